@@ -1,0 +1,5 @@
+//! The control chain of paper Section II: position, attitude, mixer.
+
+pub mod attitude;
+pub mod mixer;
+pub mod position;

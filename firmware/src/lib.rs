@@ -1,0 +1,30 @@
+//! AQWUA flight software (the system of Semenov, Brown and Otte, "Control and Dynamic Motion
+//! Planning for a Hybrid Air-Underwater Quadrotor").
+//!
+//! `no_std` and heap-free: every algorithm is a plain struct or function with no IO, and
+//! every buffer has a named capacity. The same code runs on a Cortex-M4F flight controller
+//! and inside the host simulator; the boundary to hardware is the small set of traits in
+//! [`hal`].
+//!
+//! Map of the paper onto the crate:
+//!
+//! | paper | module |
+//! |---|---|
+//! | II-A trajectory generator, pre-filter | [`trajectory`] |
+//! | II-B / II-C positional controller, air and water | [`control::position`] |
+//! | II-D quaternion attitude controller | [`control::attitude`] |
+//! | II-E rotor mapping (X configuration) | [`control::mixer`] |
+//! | state estimation (not in the paper) | [`estimator`] |
+//! | fixed-rate loops | [`scheduler`], [`flight`] |
+//! | III planning | [`planning`] |
+#![no_std]
+
+pub mod control;
+pub mod estimator;
+pub mod flight;
+pub mod hal;
+pub mod math;
+pub mod params;
+pub mod planning;
+pub mod scheduler;
+pub mod trajectory;

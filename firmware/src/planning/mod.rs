@@ -1,0 +1,1 @@
+//! Motion planning for air and water (paper Section III).

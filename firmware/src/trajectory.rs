@@ -1,0 +1,1 @@
+//! Trajectory generator for air and water (paper Section II-A).
