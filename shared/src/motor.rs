@@ -50,7 +50,11 @@ pub fn operating_point(omega: f64, torque: f64) -> OperatingPoint {
     let k = back_emf_constant();
     let current = torque.max(0.0) / k + MOTOR_NO_LOAD_CURRENT;
     let voltage = current * MOTOR_WINDING_RESISTANCE + k * omega;
-    OperatingPoint { current, voltage, power: current * voltage }
+    OperatingPoint {
+        current,
+        voltage,
+        power: current * voltage,
+    }
 }
 
 /// Electrical power, W, of a rotor with torque constant `k_q` turning at `omega` rad/s.
@@ -89,10 +93,17 @@ mod tests {
 
     #[test]
     fn water_hover_is_cheaper_but_not_free() {
-        let air = 4.0 * rotor_power(RotorConstants::for_medium(Medium::Air).k_q, RotorConstants::hover_speed(Medium::Air));
+        let air = 4.0
+            * rotor_power(
+                RotorConstants::for_medium(Medium::Air).k_q,
+                RotorConstants::hover_speed(Medium::Air),
+            );
         let c = RotorConstants::for_medium(Medium::Water);
         let water = 4.0 * rotor_power(c.k_q, RotorConstants::hover_speed(Medium::Water));
-        assert!(water > 5.0 && water < air / 5.0, "water {water} W, air {air} W");
+        assert!(
+            water > 5.0 && water < air / 5.0,
+            "water {water} W, air {air} W"
+        );
     }
 
     #[test]
@@ -117,7 +128,8 @@ mod tests {
             assert!(op.voltage <= BATTERY_VOLTAGE + 1e-6, "{m:?} {op:?}");
             assert!(op.current <= MOTOR_CURRENT_LIMIT + 1e-6, "{m:?} {op:?}");
             assert!(
-                (op.voltage - BATTERY_VOLTAGE).abs() < 1e-6 || (op.current - MOTOR_CURRENT_LIMIT).abs() < 1e-6
+                (op.voltage - BATTERY_VOLTAGE).abs() < 1e-6
+                    || (op.current - MOTOR_CURRENT_LIMIT).abs() < 1e-6
             );
             // Enough margin above hover for control authority.
             assert!(w > 1.4 * RotorConstants::hover_speed(m), "{m:?}: {w}");

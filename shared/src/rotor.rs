@@ -33,7 +33,10 @@ pub struct RotorConstants {
 impl RotorConstants {
     /// Constants for fluid density `rho`, kg/m^3.
     pub fn for_density(rho: f64) -> Self {
-        RotorConstants { k_t: thrust_constant(rho), k_q: torque_constant(rho) }
+        RotorConstants {
+            k_t: thrust_constant(rho),
+            k_q: torque_constant(rho),
+        }
     }
 
     /// Constants in a medium.
@@ -43,7 +46,11 @@ impl RotorConstants {
 
     /// Rotor speed (rad/s) that produces `thrust` N; 0 for non-positive thrust.
     pub fn speed_for_thrust(&self, thrust: f64) -> f64 {
-        if thrust > 0.0 { libm::sqrt(thrust / self.k_t) } else { 0.0 }
+        if thrust > 0.0 {
+            libm::sqrt(thrust / self.k_t)
+        } else {
+            0.0
+        }
     }
 
     /// Speed of each of four equal rotors holding the vehicle still in `medium`,

@@ -72,10 +72,22 @@ const D: f64 = ARM_LENGTH * core::f64::consts::FRAC_1_SQRT_2;
 /// The four rotors in PX4's quad-X order: 1 front-right (CCW), 2 rear-left (CCW),
 /// 3 front-left (CW), 4 rear-right (CW). The mixer and the physics both use this table.
 pub const ROTORS: [Rotor; 4] = [
-    Rotor { position: [D, D], spin: Spin::CounterClockwise },
-    Rotor { position: [-D, -D], spin: Spin::CounterClockwise },
-    Rotor { position: [D, -D], spin: Spin::Clockwise },
-    Rotor { position: [-D, D], spin: Spin::Clockwise },
+    Rotor {
+        position: [D, D],
+        spin: Spin::CounterClockwise,
+    },
+    Rotor {
+        position: [-D, -D],
+        spin: Spin::CounterClockwise,
+    },
+    Rotor {
+        position: [D, -D],
+        spin: Spin::Clockwise,
+    },
+    Rotor {
+        position: [-D, D],
+        spin: Spin::Clockwise,
+    },
 ];
 
 /// Weight of the vehicle, N.

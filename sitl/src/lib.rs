@@ -1,1 +1,7 @@
 //! The AQWUA software-in-the-loop simulator: the world the firmware flies in.
+//!
+//! The firmware crate is the flight software; this crate never re-implements control,
+//! estimation or planning. It provides the physics, the sensors and the links, and drives
+//! the firmware through `firmware::hal`.
+
+pub mod cli;
