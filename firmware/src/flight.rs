@@ -1,1 +1,404 @@
-//! TODO
+//! The flight stack: estimator, navigation, position and attitude loops and the mixer,
+//! scheduled from one tick counter. This module only moves data between the pure
+//! algorithms; it owns no physics and does no IO (paper Fig. 2a, the layered controller).
+
+use crate::control::attitude::attitude_control;
+use crate::control::mixer::{Mixer, MixerOutput};
+use crate::control::position::{AttitudeTarget, Formulation, PositionController, PositionSetpoint, ThrustLimits};
+use crate::estimator::{Estimator, EstimatorConfig, EstimatorState, NavigationEstimate};
+use crate::hal::{ActuatorFrame, SensorFrame};
+use crate::math::{Quat, Vec3, rotate, vec3};
+use crate::params::{FlightParams, MediumGains, RotorLimits, VehicleModel};
+use crate::scheduler::{LoopRates, RateError, Scheduler};
+use crate::trajectory::{KinematicState, Trajectory};
+use shared::Medium;
+
+/// Depth above which the pressure sensor declares the vehicle in water, m.
+pub const WATER_ENTRY_DEPTH: f32 = 0.03;
+/// Depth below which the pressure sensor declares the vehicle back in air, m.
+pub const WATER_EXIT_DEPTH: f32 = 0.01;
+
+/// Static configuration of the stack.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightConfig {
+    /// Loop rates.
+    pub rates: LoopRates,
+    /// Estimator tuning.
+    pub estimator: EstimatorConfig,
+    /// h of the water surface, m (from the mission's map; far away in open air or water).
+    pub water_level: f32,
+    /// Whether the trajectory generator applies the paper's pre-filter.
+    pub prefilter: bool,
+}
+
+impl Default for FlightConfig {
+    fn default() -> Self {
+        FlightConfig { rates: LoopRates::default(), estimator: EstimatorConfig::default(), water_level: 1.0e3, prefilter: true }
+    }
+}
+
+/// What the vehicle is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FlightMode {
+    /// Rotors stopped.
+    Disarmed,
+    /// Holding a position.
+    Hold,
+    /// Following a trajectory.
+    Trajectory,
+}
+
+/// A command the stack refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandError {
+    /// The estimator has no valid state yet.
+    EstimatorNotReady,
+    /// The vehicle must be armed first.
+    NotArmed,
+    /// A coordinate was not finite.
+    InvalidTarget,
+    /// The trajectory generator could not join the nodes.
+    TrajectoryFailed,
+}
+
+/// Everything a log or a telemetry stream wants from one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightStatus {
+    /// Flight mode.
+    pub mode: FlightMode,
+    /// Medium from the depth sensor.
+    pub medium: Medium,
+    /// Submerged fraction of the hull, from the estimate.
+    pub body_water_fraction: f32,
+    /// Estimated state.
+    pub estimate: NavigationEstimate,
+    /// Current position setpoint.
+    pub setpoint: PositionSetpoint,
+    /// Current attitude target.
+    pub attitude_target: AttitudeTarget,
+    /// Last mixer result.
+    pub mixer: MixerOutput,
+    /// Electrical energy consumed according to the power monitor, J.
+    pub energy_consumed: f32,
+    /// Stack time, s.
+    pub time: f64,
+    /// True once the current trajectory has reached its end.
+    pub trajectory_complete: bool,
+}
+
+/// The flight software of the AQWUA.
+#[derive(Debug, Clone)]
+pub struct FlightStack {
+    model: VehicleModel,
+    params: FlightParams,
+    config: FlightConfig,
+    scheduler: Scheduler,
+    estimator: Estimator,
+    position_controller: PositionController,
+    mixer: Mixer,
+    mode: FlightMode,
+    medium: Medium,
+    body_water_fraction: f32,
+    rotor_limits: [RotorLimits; 4],
+    hold_position: Vec3,
+    trajectory: Option<(Trajectory, f64)>,
+    trajectory_complete: bool,
+    setpoint: PositionSetpoint,
+    attitude_target: AttitudeTarget,
+    mixer_output: MixerOutput,
+    last_odometry_us: Option<u64>,
+    last_battery_us: Option<u64>,
+    energy_consumed: f32,
+}
+
+impl FlightStack {
+    /// A disarmed stack.
+    pub fn new(config: FlightConfig, params: FlightParams) -> Result<Self, RateError> {
+        let model = VehicleModel::aqwua();
+        let scheduler = Scheduler::new(config.rates)?;
+        let air = RotorLimits::for_water_fraction(0.0);
+        let hover = model.mass * model.gravity;
+        Ok(FlightStack {
+            model,
+            params,
+            config,
+            scheduler,
+            estimator: Estimator::new(config.estimator),
+            position_controller: PositionController::new(model, params.force_rate_filter),
+            mixer: Mixer::new(&model),
+            mode: FlightMode::Disarmed,
+            medium: Medium::Air,
+            body_water_fraction: 0.0,
+            rotor_limits: [air; 4],
+            hold_position: Vec3::zeros(),
+            trajectory: None,
+            trajectory_complete: false,
+            setpoint: PositionSetpoint::default(),
+            attitude_target: AttitudeTarget {
+                attitude: Quat::identity(),
+                body_rates: Vec3::zeros(),
+                thrust: 0.0,
+                force: Vec3::new(0.0, 0.0, -hover),
+            },
+            mixer_output: MixerOutput {
+                rotor_speed: [0.0; 4],
+                rotor_thrust: [0.0; 4],
+                roll_pitch_scale: 1.0,
+                yaw_scale: 1.0,
+                rejected_input: false,
+            },
+            last_odometry_us: None,
+            last_battery_us: None,
+            energy_consumed: 0.0,
+        })
+    }
+
+    /// The vehicle model the controllers use.
+    pub fn model(&self) -> &VehicleModel {
+        &self.model
+    }
+
+    /// Tunable parameters.
+    pub fn params(&self) -> &FlightParams {
+        &self.params
+    }
+
+    /// Mutable access to the tunable parameters (the parameter protocol writes here).
+    pub fn params_mut(&mut self) -> &mut FlightParams {
+        &mut self.params
+    }
+
+    /// Static configuration.
+    pub fn config(&self) -> &FlightConfig {
+        &self.config
+    }
+
+    /// Stack time, s.
+    pub fn time(&self) -> f64 {
+        self.scheduler.tick() as f64 / f64::from(self.config.rates.base_hz)
+    }
+
+    /// Arms and holds the current estimated position.
+    pub fn arm(&mut self) -> Result<(), CommandError> {
+        if self.estimator.state() != EstimatorState::Running {
+            return Err(CommandError::EstimatorNotReady);
+        }
+        if self.mode == FlightMode::Disarmed {
+            self.hold_position = self.estimator.estimate().position;
+            self.setpoint = PositionSetpoint { position: self.hold_position, ..Default::default() };
+            self.position_controller.reset();
+            self.mode = FlightMode::Hold;
+        }
+        Ok(())
+    }
+
+    /// Stops the rotors.
+    pub fn disarm(&mut self) {
+        self.mode = FlightMode::Disarmed;
+        self.trajectory = None;
+    }
+
+    /// Holds position `target` (m), replacing any trajectory.
+    pub fn hold(&mut self, target: [f32; 3]) -> Result<(), CommandError> {
+        let target = vec3(target);
+        if !target.iter().all(|c| c.is_finite()) {
+            return Err(CommandError::InvalidTarget);
+        }
+        if self.mode == FlightMode::Disarmed {
+            return Err(CommandError::NotArmed);
+        }
+        self.hold_position = target;
+        self.trajectory = None;
+        self.mode = FlightMode::Hold;
+        Ok(())
+    }
+
+    /// A stop-stop maneuver from the current hold position at rest to `target` (paper Section
+    /// II-E): the 3-node generator through the start, the midpoint and the target, which ends
+    /// at rest.
+    pub fn fly_to(&mut self, target: [f32; 3]) -> Result<(), CommandError> {
+        let goal = vec3(target);
+        if !goal.iter().all(|c| c.is_finite()) {
+            return Err(CommandError::InvalidTarget);
+        }
+        if self.mode == FlightMode::Disarmed {
+            return Err(CommandError::NotArmed);
+        }
+        let start = self.hold_position;
+        let mid = (start + goal) * 0.5;
+        let state = KinematicState {
+            position: to_f64(&start),
+            velocity: [0.0; 3],
+            acceleration: [0.0; 3],
+        };
+        let cruise = f64::from(self.current_gains().cruise_speed);
+        let trajectory = Trajectory::through_nodes(&state, to_f64(&mid), to_f64(&goal), cruise, self.config.prefilter)
+            .map_err(|_| CommandError::TrajectoryFailed)?;
+        self.trajectory = Some((trajectory, self.time()));
+        self.trajectory_complete = false;
+        self.hold_position = goal;
+        self.mode = FlightMode::Trajectory;
+        Ok(())
+    }
+
+    /// Status for logs and telemetry.
+    pub fn status(&self) -> FlightStatus {
+        FlightStatus {
+            mode: self.mode,
+            medium: self.medium,
+            body_water_fraction: self.body_water_fraction,
+            estimate: self.estimator.estimate(),
+            setpoint: self.setpoint,
+            attitude_target: self.attitude_target,
+            mixer: self.mixer_output,
+            energy_consumed: self.energy_consumed,
+            time: self.time(),
+            trajectory_complete: self.trajectory_complete,
+        }
+    }
+
+    fn current_gains(&self) -> MediumGains {
+        MediumGains::blend(&self.params.air, &self.params.water, self.body_water_fraction)
+    }
+
+    /// One base tick: consume the sensor frame, run the loops that are due, command rotors.
+    pub fn step(&mut self, frame: &SensorFrame) -> ActuatorFrame {
+        let due = self.scheduler.advance();
+        let dt = self.scheduler.base_period();
+        self.fuse_sensors(frame, dt);
+        self.update_medium();
+
+        if self.mode == FlightMode::Disarmed {
+            return ActuatorFrame { rotor_speed: [0.0; 4], armed: false };
+        }
+        let estimate = self.estimator.estimate();
+        let gains = self.current_gains();
+        if due.navigation {
+            self.navigate();
+        }
+        if due.position {
+            self.setpoint = self.position_setpoint();
+            let f = self.body_water_fraction;
+            let formulation = if f > 0.0 {
+                Formulation::Water {
+                    buoyancy_factor: Medium::blended_buoyancy_factor(f64::from(f)) as f32,
+                    density: Medium::blended_density(f64::from(f)) as f32,
+                }
+            } else {
+                Formulation::Air
+            };
+            let max_total: f32 = self.rotor_limits.iter().map(RotorLimits::max_thrust).sum();
+            let limits = ThrustLimits {
+                max_tilt: gains.max_tilt,
+                min_lift: 0.1 * Medium::blended_buoyancy_factor(f64::from(f)) as f32 * self.model.mass * self.model.gravity,
+                max_thrust: max_total,
+                max_body_rate: self.params.max_body_rate,
+            };
+            self.attitude_target = self.position_controller.update(
+                &self.setpoint,
+                &estimate.position,
+                &estimate.velocity,
+                &estimate.attitude,
+                &gains.position,
+                formulation,
+                &limits,
+                self.scheduler.position_period(),
+            );
+        }
+        if due.attitude {
+            let moments = attitude_control(
+                &self.attitude_target.attitude,
+                &self.attitude_target.body_rates,
+                &estimate.attitude,
+                &estimate.body_rates,
+                &gains.attitude,
+            );
+            self.rotor_limits = self.estimated_rotor_limits(&estimate);
+            self.mixer_output =
+                self.mixer.mix([self.attitude_target.thrust, moments.x, moments.y, moments.z], &self.rotor_limits);
+        }
+        ActuatorFrame { rotor_speed: self.mixer_output.rotor_speed, armed: true }
+    }
+
+    fn fuse_sensors(&mut self, frame: &SensorFrame, dt: f32) {
+        if let Some(imu) = &frame.imu
+            && imu.gyro.iter().chain(imu.accel.iter()).all(|c| c.is_finite()) {
+                self.estimator.predict(imu, dt, self.model.gravity);
+            }
+        if let Some(odometry) = &frame.odometry {
+            let since = self.last_odometry_us.map_or(0.0, |t| frame.time_us.saturating_sub(t) as f32 * 1e-6);
+            self.estimator.fuse_odometry(odometry, since);
+            self.last_odometry_us = Some(frame.time_us);
+        }
+        if let Some(depth) = frame.depth {
+            self.estimator.fuse_depth(depth, self.config.water_level);
+            if depth.is_finite() {
+                if depth > WATER_ENTRY_DEPTH {
+                    self.medium = Medium::Water;
+                } else if depth < WATER_EXIT_DEPTH {
+                    self.medium = Medium::Air;
+                }
+            }
+        }
+        if let Some(battery) = &frame.battery {
+            if let Some(last) = self.last_battery_us {
+                let power = battery.voltage * battery.current;
+                let since = frame.time_us.saturating_sub(last) as f32 * 1e-6;
+                if power.is_finite() && power >= 0.0 {
+                    self.energy_consumed += power * since;
+                }
+            }
+            self.last_battery_us = Some(frame.time_us);
+        }
+    }
+
+    /// The hull's submerged fraction from the estimated depth (the shared transition model).
+    fn update_medium(&mut self) {
+        let h = self.estimator.estimate().position.z;
+        let depth = f64::from(h - self.config.water_level);
+        self.body_water_fraction = shared::transition::body_fraction(depth) as f32;
+    }
+
+    /// Each rotor's constants from its estimated hub depth.
+    fn estimated_rotor_limits(&self, estimate: &NavigationEstimate) -> [RotorLimits; 4] {
+        let mut limits = self.rotor_limits;
+        for (limit, pos) in limits.iter_mut().zip(self.model.rotor_positions) {
+            let hub = rotate(&estimate.attitude, &Vec3::new(pos[0], pos[1], -self.model.rotor_plane_height));
+            let depth = f64::from(estimate.position.z + hub.z - self.config.water_level);
+            *limit = RotorLimits::for_water_fraction(shared::transition::rotor_fraction(depth) as f32);
+        }
+        limits
+    }
+
+    fn navigate(&mut self) {
+        if let Some((trajectory, start)) = &self.trajectory
+            && self.time() - start >= trajectory.duration() {
+                self.trajectory_complete = true;
+                self.mode = FlightMode::Hold;
+                self.trajectory = None;
+            }
+    }
+
+    fn position_setpoint(&self) -> PositionSetpoint {
+        match &self.trajectory {
+            Some((trajectory, start)) => {
+                let s = trajectory.sample(self.time() - start);
+                PositionSetpoint {
+                    position: from_f64(s.position),
+                    velocity: from_f64(s.velocity),
+                    acceleration: from_f64(s.acceleration),
+                    yaw: 0.0,
+                }
+            }
+            None => PositionSetpoint { position: self.hold_position, ..Default::default() },
+        }
+    }
+}
+
+fn to_f64(v: &Vec3) -> [f64; 3] {
+    [f64::from(v.x), f64::from(v.y), f64::from(v.z)]
+}
+
+fn from_f64(v: [f64; 3]) -> Vec3 {
+    Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32)
+}

@@ -1,1 +1,215 @@
-//! TODO
+//! Flight parameters: the vehicle model the controllers use and the tunable gains.
+//!
+//! The vehicle model is derived once, at start-up, from the `shared` crate (paper Table 1),
+//! so the firmware and the simulator cannot disagree on a constant. Gains are tunable at run
+//! time (the MAVLink parameter protocol writes them).
+
+use crate::math::Vec3;
+use shared::Medium;
+use shared::rotor::RotorConstants;
+
+/// The vehicle as the controllers model it, in `f32`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleModel {
+    /// Mass, kg.
+    pub mass: f32,
+    /// Principal inertia, kg m^2.
+    pub inertia: [f32; 3],
+    /// Flat-plate drag areas `C_D A`, m^2.
+    pub drag_area: [f32; 3],
+    /// Gravity, m/s^2 (positive down).
+    pub gravity: f32,
+    /// Rotor hub positions in the body frame `[x, y]`, m.
+    pub rotor_positions: [[f32; 2]; 4],
+    /// Yaw reaction sign of each rotor.
+    pub rotor_yaw_signs: [f32; 4],
+    /// Height of the rotor plane above the centre of mass, m.
+    pub rotor_plane_height: f32,
+    /// Ratio `K_Q / K_T` = `C_Q R / C_T`, m: the same in both media.
+    pub torque_per_thrust: f32,
+}
+
+impl VehicleModel {
+    /// The AQWUA of paper Table 1.
+    pub fn aqwua() -> Self {
+        use shared::vehicle as v;
+        let air = RotorConstants::for_medium(Medium::Air);
+        let mut rotor_positions = [[0.0; 2]; 4];
+        let mut rotor_yaw_signs = [0.0; 4];
+        for ((pos, sign), rotor) in rotor_positions.iter_mut().zip(rotor_yaw_signs.iter_mut()).zip(v::ROTORS) {
+            *pos = [rotor.position[0] as f32, rotor.position[1] as f32];
+            *sign = rotor.spin.yaw_sign() as f32;
+        }
+        VehicleModel {
+            mass: v::MASS as f32,
+            inertia: v::INERTIA.map(|j| j as f32),
+            drag_area: v::DRAG_AREA.map(|a| a as f32),
+            gravity: shared::frames::GRAVITY as f32,
+            rotor_positions,
+            rotor_yaw_signs,
+            rotor_plane_height: v::ROTOR_PLANE_HEIGHT as f32,
+            torque_per_thrust: (air.k_q / air.k_t) as f32,
+        }
+    }
+
+    /// Gravity vector in the inertial frame, m/s^2.
+    pub fn gravity_vector(&self) -> Vec3 {
+        Vec3::new(0.0, 0.0, self.gravity)
+    }
+}
+
+/// Rotor constants of a (possibly partly submerged) rotor, `f32`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RotorLimits {
+    /// Thrust constant `K_T`, N/(rad/s)^2.
+    pub k_t: f32,
+    /// Highest rotor speed the motor sustains, rad/s.
+    pub max_speed: f32,
+}
+
+impl RotorLimits {
+    /// Constants for a rotor whose disk is `water_fraction` submerged.
+    pub fn for_water_fraction(water_fraction: f32) -> Self {
+        let rho = Medium::blended_density(water_fraction as f64);
+        let c = RotorConstants::for_density(rho);
+        RotorLimits { k_t: c.k_t as f32, max_speed: shared::motor::max_rotor_speed(c.k_q) as f32 }
+    }
+
+    /// Largest thrust, N.
+    pub fn max_thrust(&self) -> f32 {
+        self.k_t * self.max_speed * self.max_speed
+    }
+}
+
+/// Position controller gains (paper eq. 2): `r'' = x_d'' + K_p (x_d - x) + K_d (x_d' - x')`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionGains {
+    /// Proportional gain per axis, 1/s^2.
+    pub kp: [f32; 3],
+    /// Derivative gain per axis, 1/s.
+    pub kd: [f32; 3],
+}
+
+/// Attitude controller gains (paper eq. C1): `U = -K_p q_e - K_d w_e`.
+///
+/// `K_p` is isotropic (`k_p I`): the paper's Lyapunov function
+/// `V = 1/2 w^T K_p^-1 J w + (q0 - 1)^2 + |q|^2` has `V' = -w^T K_p^-1 K_d w` only when the
+/// gyroscopic term `w^T K_p^-1 (w x J w)` vanishes, which needs `K_p` proportional to the
+/// identity. `K_d` stays diagonal, one value per axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttitudeGains {
+    /// Proportional gain on the quaternion error vector, N m.
+    pub kp: f32,
+    /// Derivative gain on the body-rate error per axis, N m s/rad.
+    pub kd: [f32; 3],
+}
+
+/// Gains of one medium.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MediumGains {
+    /// Position loop.
+    pub position: PositionGains,
+    /// Attitude loop.
+    pub attitude: AttitudeGains,
+    /// Cruise speed `v_c` of the trajectory generator, m/s.
+    pub cruise_speed: f32,
+    /// Largest tilt the position controller may command, rad.
+    pub max_tilt: f32,
+}
+
+impl MediumGains {
+    /// Linear blend `a + f (b - a)` of two gain sets (used across the surface).
+    pub fn blend(a: &MediumGains, b: &MediumGains, f: f32) -> MediumGains {
+        let f = f.clamp(0.0, 1.0);
+        let mix = |x: f32, y: f32| x + f * (y - x);
+        let mix3 = |x: [f32; 3], y: [f32; 3]| [mix(x[0], y[0]), mix(x[1], y[1]), mix(x[2], y[2])];
+        MediumGains {
+            position: PositionGains {
+                kp: mix3(a.position.kp, b.position.kp),
+                kd: mix3(a.position.kd, b.position.kd),
+            },
+            attitude: AttitudeGains {
+                kp: mix(a.attitude.kp, b.attitude.kp),
+                kd: mix3(a.attitude.kd, b.attitude.kd),
+            },
+            cruise_speed: mix(a.cruise_speed, b.cruise_speed),
+            max_tilt: mix(a.max_tilt, b.max_tilt),
+        }
+    }
+}
+
+/// Every tunable value of the flight stack.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightParams {
+    /// Gains in air.
+    pub air: MediumGains,
+    /// Gains in water.
+    pub water: MediumGains,
+    /// Time constant of the low-pass on the numerically differentiated thrust vector, s.
+    pub force_rate_filter: f32,
+    /// Largest desired body rate from the thrust-vector derivative, rad/s.
+    pub max_body_rate: f32,
+}
+
+impl Default for FlightParams {
+    /// Defaults tuned in closed loop against the simulator (docs/model.md): attitude natural
+    /// frequency about 25 rad/s in roll with damping ratio 0.8; position bandwidth about
+    /// 1.7 rad/s in air and 1.4 rad/s in water, critically damped.
+    fn default() -> Self {
+        FlightParams {
+            air: MediumGains {
+                position: PositionGains { kp: [3.0, 3.0, 3.0], kd: [3.5, 3.5, 3.5] },
+                attitude: AttitudeGains { kp: 20.0, kd: [0.65, 0.9, 1.0] },
+                cruise_speed: 1.0,
+                max_tilt: 0.6,
+            },
+            water: MediumGains {
+                position: PositionGains { kp: [2.0, 2.0, 2.0], kd: [2.8, 2.8, 2.8] },
+                attitude: AttitudeGains { kp: 20.0, kd: [0.55, 0.8, 1.0] },
+                cruise_speed: 0.5,
+                max_tilt: 0.6,
+            },
+            force_rate_filter: 0.02,
+            max_body_rate: 3.0,
+        }
+    }
+}
+
+impl FlightParams {
+    /// Gains of a medium.
+    pub fn gains(&self, medium: Medium) -> &MediumGains {
+        match medium {
+            Medium::Air => &self.air,
+            Medium::Water => &self.water,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn model_matches_table_1() {
+        let m = VehicleModel::aqwua();
+        assert_eq!(m.mass, 3.865);
+        assert_eq!(m.inertia, [0.0165, 0.0324, 0.0385]);
+        assert!((m.torque_per_thrust - 0.00118 * 0.1905 / 0.0103).abs() < 1e-6);
+    }
+
+    #[test]
+    fn rotor_limits_leave_authority_above_hover_in_both_media() {
+        let m = VehicleModel::aqwua();
+        let air = RotorLimits::for_water_fraction(0.0);
+        let water = RotorLimits::for_water_fraction(1.0);
+        assert!(4.0 * air.max_thrust() > 1.8 * m.mass * m.gravity);
+        assert!(4.0 * water.max_thrust() > 1.8 * 0.75 * m.mass * m.gravity);
+    }
+
+    #[test]
+    fn blend_hits_both_ends() {
+        let p = FlightParams::default();
+        assert_eq!(MediumGains::blend(&p.air, &p.water, 0.0), p.air);
+        assert_eq!(MediumGains::blend(&p.air, &p.water, 1.0), p.water);
+    }
+}
