@@ -5,3 +5,6 @@
 //! the firmware through `firmware::hal`.
 
 pub mod cli;
+pub mod energy;
+pub mod physics;
+pub mod sensors;
