@@ -60,7 +60,10 @@ struct AxisFilter {
 
 impl AxisFilter {
     fn new(position: f32, velocity: f32, sigma_p: f32, sigma_v: f32) -> Self {
-        AxisFilter { x: [position, velocity], p: [[sigma_p * sigma_p, 0.0], [0.0, sigma_v * sigma_v]] }
+        AxisFilter {
+            x: [position, velocity],
+            p: [[sigma_p * sigma_p, 0.0], [0.0, sigma_v * sigma_v]],
+        }
     }
 
     fn predict(&mut self, accel: f32, dt: f32, q_accel: f32) {
@@ -71,7 +74,10 @@ impl AxisFilter {
         let q = q_accel * q_accel;
         let (dt2, dt3, dt4) = (dt * dt, dt * dt * dt, dt * dt * dt * dt);
         self.p = [
-            [a + dt * (b + c) + dt2 * d + q * dt4 / 4.0, b + dt * d + q * dt3 / 2.0],
+            [
+                a + dt * (b + c) + dt2 * d + q * dt4 / 4.0,
+                b + dt * d + q * dt3 / 2.0,
+            ],
             [c + dt * d + q * dt3 / 2.0, d + q * dt2],
         ];
     }
@@ -166,13 +172,20 @@ impl Estimator {
 
     /// Whether the estimate can be flown on.
     pub fn state(&self) -> EstimatorState {
-        if self.attitude_ready && self.axes.is_some() { EstimatorState::Running } else { EstimatorState::Initialising }
+        if self.attitude_ready && self.axes.is_some() {
+            EstimatorState::Running
+        } else {
+            EstimatorState::Initialising
+        }
     }
 
     /// The current estimate (position zero until the first odometry sample).
     pub fn estimate(&self) -> NavigationEstimate {
         let (position, velocity) = match &self.axes {
-            Some(a) => (Vec3::new(a[0].x[0], a[1].x[0], a[2].x[0]), Vec3::new(a[0].x[1], a[1].x[1], a[2].x[1])),
+            Some(a) => (
+                Vec3::new(a[0].x[0], a[1].x[0], a[2].x[0]),
+                Vec3::new(a[0].x[1], a[1].x[1], a[2].x[1]),
+            ),
             None => (Vec3::zeros(), Vec3::zeros()),
         };
         NavigationEstimate {
@@ -203,12 +216,14 @@ impl Estimator {
         let reference = self.odometry_acceleration - g;
         let gate = self.config.accel_gate * gravity;
         if (magnitude - reference.norm()).abs() < gate
-            && let (Some(measured), Some(expected_inertial)) = (unit3(&specific_force), unit3(&reference)) {
-                let expected = rotate_inverse(&self.attitude, &expected_inertial);
-                let error = measured.cross(&expected);
-                correction = error * self.config.attitude_kp;
-                self.gyro_bias -= error * (self.config.attitude_ki * dt);
-            }
+            && let (Some(measured), Some(expected_inertial)) =
+                (unit3(&specific_force), unit3(&reference))
+        {
+            let expected = rotate_inverse(&self.attitude, &expected_inertial);
+            let error = measured.cross(&expected);
+            correction = error * self.config.attitude_kp;
+            self.gyro_bias -= error * (self.config.attitude_ki * dt);
+        }
         self.body_rates = gyro - self.gyro_bias;
         let w = self.body_rates + correction;
         // q <- q (x) exp(w dt / 2), first order, renormalised.
@@ -220,7 +235,11 @@ impl Estimator {
         self.acceleration = rotate(&self.attitude, &specific_force) + g;
         if let Some(axes) = &mut self.axes {
             for (axis, filter) in axes.iter_mut().enumerate() {
-                filter.predict(self.acceleration[axis], dt, self.config.process_acceleration);
+                filter.predict(
+                    self.acceleration[axis],
+                    dt,
+                    self.config.process_acceleration,
+                );
             }
         }
     }
@@ -233,13 +252,17 @@ impl Estimator {
             return;
         }
         if let Some(last) = self.last_odometry_velocity
-            && dt > 0.0 {
-                let raw = (v - last) / dt;
-                let alpha = dt / (self.config.acceleration_filter + dt);
-                self.odometry_acceleration += (raw - self.odometry_acceleration) * alpha;
-            }
+            && dt > 0.0
+        {
+            let raw = (v - last) / dt;
+            let alpha = dt / (self.config.acceleration_filter + dt);
+            self.odometry_acceleration += (raw - self.odometry_acceleration) * alpha;
+        }
         self.last_odometry_velocity = Some(v);
-        let (sp, sv) = (self.config.odometry_position_sigma, self.config.odometry_velocity_sigma);
+        let (sp, sv) = (
+            self.config.odometry_position_sigma,
+            self.config.odometry_velocity_sigma,
+        );
         match &mut self.axes {
             None => {
                 self.axes = Some([
@@ -277,9 +300,18 @@ mod tests {
     #[test]
     fn levels_on_the_first_sample_and_holds_still() {
         let mut e = Estimator::new(EstimatorConfig::default());
-        let imu = ImuSample { gyro: [0.0; 3], accel: [0.0, 0.0, -9.81] };
+        let imu = ImuSample {
+            gyro: [0.0; 3],
+            accel: [0.0, 0.0, -9.81],
+        };
         e.predict(&imu, 0.001, 9.81);
-        e.fuse_odometry(&OdometrySample { position: [1.0, 2.0, 3.0], velocity: [0.0; 3] }, 0.02);
+        e.fuse_odometry(
+            &OdometrySample {
+                position: [1.0, 2.0, 3.0],
+                velocity: [0.0; 3],
+            },
+            0.02,
+        );
         assert_eq!(e.state(), EstimatorState::Running);
         for _ in 0..1000 {
             e.predict(&imu, 0.001, 9.81);
@@ -292,19 +324,33 @@ mod tests {
     #[test]
     fn accelerometer_corrects_a_wrong_tilt_and_learns_the_gyro_bias() {
         let mut e = Estimator::new(EstimatorConfig::default());
-        let level = ImuSample { gyro: [0.0; 3], accel: [0.0, 0.0, -9.81] };
+        let level = ImuSample {
+            gyro: [0.0; 3],
+            accel: [0.0, 0.0, -9.81],
+        };
         e.predict(&level, 0.001, 9.81);
         e.fuse_odometry(&OdometrySample::default(), 0.02);
         // Inject a 10 degree tilt error and a constant gyro bias.
         let tilt = quat_from_wxyz(libm::cosf(0.0873), libm::sinf(0.0873), 0.0, 0.0);
         e.attitude = tilt;
-        let biased = ImuSample { gyro: [0.01, -0.02, 0.0], accel: [0.0, 0.0, -9.81] };
+        let biased = ImuSample {
+            gyro: [0.01, -0.02, 0.0],
+            accel: [0.0, 0.0, -9.81],
+        };
         for _ in 0..60_000 {
             e.predict(&biased, 0.001, 9.81);
         }
         let est = e.estimate();
-        assert!(tilt_angle(&est.attitude) < 0.005, "tilt {}", tilt_angle(&est.attitude));
-        assert!((est.gyro_bias - Vec3::new(0.01, -0.02, 0.0)).norm() < 2e-3, "{:?}", est.gyro_bias);
+        assert!(
+            tilt_angle(&est.attitude) < 0.005,
+            "tilt {}",
+            tilt_angle(&est.attitude)
+        );
+        assert!(
+            (est.gyro_bias - Vec3::new(0.01, -0.02, 0.0)).norm() < 2e-3,
+            "{:?}",
+            est.gyro_bias
+        );
     }
 
     #[test]
@@ -312,7 +358,10 @@ mod tests {
         let mut e = Estimator::new(EstimatorConfig::default());
         let a = 0.5f32;
         // Level body accelerating along +x: specific force = a - g.
-        let imu = ImuSample { gyro: [0.0; 3], accel: [a, 0.0, -9.81] };
+        let imu = ImuSample {
+            gyro: [0.0; 3],
+            accel: [a, 0.0, -9.81],
+        };
         e.predict(&imu, 0.001, 9.81);
         e.fuse_odometry(&OdometrySample::default(), 0.02);
         let mut t = 0.0f32;
@@ -320,21 +369,41 @@ mod tests {
             e.predict(&imu, 0.001, 9.81);
             t += 0.001;
             if step % 20 == 0 {
-                let odo = OdometrySample { position: [0.5 * a * t * t, 0.0, 0.0], velocity: [a * t, 0.0, 0.0] };
+                let odo = OdometrySample {
+                    position: [0.5 * a * t * t, 0.0, 0.0],
+                    velocity: [a * t, 0.0, 0.0],
+                };
                 e.fuse_odometry(&odo, 0.02);
             }
         }
         let est = e.estimate();
-        assert!((est.position.x - 0.5 * a * t * t).abs() < 0.01, "{:?}", est.position);
+        assert!(
+            (est.position.x - 0.5 * a * t * t).abs() < 0.01,
+            "{:?}",
+            est.position
+        );
         assert!((est.velocity.x - a * t).abs() < 0.01);
     }
 
     #[test]
     fn non_finite_samples_are_ignored() {
         let mut e = Estimator::new(EstimatorConfig::default());
-        e.predict(&ImuSample { gyro: [0.0; 3], accel: [0.0, 0.0, -9.81] }, 0.001, 9.81);
+        e.predict(
+            &ImuSample {
+                gyro: [0.0; 3],
+                accel: [0.0, 0.0, -9.81],
+            },
+            0.001,
+            9.81,
+        );
         e.fuse_odometry(&OdometrySample::default(), 0.02);
-        e.fuse_odometry(&OdometrySample { position: [f32::NAN, 0.0, 0.0], velocity: [0.0; 3] }, 0.02);
+        e.fuse_odometry(
+            &OdometrySample {
+                position: [f32::NAN, 0.0, 0.0],
+                velocity: [0.0; 3],
+            },
+            0.02,
+        );
         e.fuse_depth(f32::INFINITY, 0.0);
         assert!(e.estimate().position.iter().all(|c| c.is_finite()));
     }

@@ -4,9 +4,11 @@
 
 use crate::control::attitude::attitude_control;
 use crate::control::mixer::{Mixer, MixerOutput};
-use crate::control::position::{AttitudeTarget, Formulation, PositionController, PositionSetpoint, ThrustLimits};
+use crate::control::position::{
+    AttitudeTarget, Formulation, PositionController, PositionSetpoint, ThrustLimits,
+};
 use crate::estimator::{Estimator, EstimatorConfig, EstimatorState, NavigationEstimate};
-use crate::hal::{ActuatorFrame, SensorFrame};
+use crate::hal::{ActuatorFrame, MotorOutputs, SensorBus, SensorFrame};
 use crate::math::{Quat, Vec3, rotate, vec3};
 use crate::params::{FlightParams, MediumGains, RotorLimits, VehicleModel};
 use crate::scheduler::{LoopRates, RateError, Scheduler};
@@ -17,6 +19,9 @@ use shared::Medium;
 pub const WATER_ENTRY_DEPTH: f32 = 0.03;
 /// Depth below which the pressure sensor declares the vehicle back in air, m.
 pub const WATER_EXIT_DEPTH: f32 = 0.01;
+
+/// Vertical setpoint speed above which a surface crossing is under way, m/s.
+pub const CROSSING_SPEED_MIN: f32 = 0.05;
 
 /// Static configuration of the stack.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,7 +38,12 @@ pub struct FlightConfig {
 
 impl Default for FlightConfig {
     fn default() -> Self {
-        FlightConfig { rates: LoopRates::default(), estimator: EstimatorConfig::default(), water_level: 1.0e3, prefilter: true }
+        FlightConfig {
+            rates: LoopRates::default(),
+            estimator: EstimatorConfig::default(),
+            water_level: 1.0e3,
+            prefilter: true,
+        }
     }
 }
 
@@ -185,7 +195,10 @@ impl FlightStack {
         }
         if self.mode == FlightMode::Disarmed {
             self.hold_position = self.estimator.estimate().position;
-            self.setpoint = PositionSetpoint { position: self.hold_position, ..Default::default() };
+            self.setpoint = PositionSetpoint {
+                position: self.hold_position,
+                ..Default::default()
+            };
             self.position_controller.reset();
             self.mode = FlightMode::Hold;
         }
@@ -231,9 +244,27 @@ impl FlightStack {
             velocity: [0.0; 3],
             acceleration: [0.0; 3],
         };
-        let cruise = f64::from(self.current_gains().cruise_speed);
-        let trajectory = Trajectory::through_nodes(&state, to_f64(&mid), to_f64(&goal), cruise, self.config.prefilter)
-            .map_err(|_| CommandError::TrajectoryFailed)?;
+        // A move that crosses the surface flies at the slower of the two cruise speeds.
+        let crosses =
+            (start.z - self.config.water_level) * (goal.z - self.config.water_level) <= 0.0;
+        let cruise = if crosses {
+            f64::from(
+                self.params
+                    .air
+                    .cruise_speed
+                    .min(self.params.water.cruise_speed),
+            )
+        } else {
+            f64::from(self.current_gains().cruise_speed)
+        };
+        let trajectory = Trajectory::through_nodes(
+            &state,
+            to_f64(&mid),
+            to_f64(&goal),
+            cruise,
+            self.config.prefilter,
+        )
+        .map_err(|_| CommandError::TrajectoryFailed)?;
         self.trajectory = Some((trajectory, self.time()));
         self.trajectory_complete = false;
         self.hold_position = goal;
@@ -258,7 +289,18 @@ impl FlightStack {
     }
 
     fn current_gains(&self) -> MediumGains {
-        MediumGains::blend(&self.params.air, &self.params.water, self.body_water_fraction)
+        MediumGains::blend(
+            &self.params.air,
+            &self.params.water,
+            self.body_water_fraction,
+        )
+    }
+
+    /// One base tick on a board or in the simulator: read the sensors, step, drive the motors.
+    pub fn run_tick<H: SensorBus + MotorOutputs>(&mut self, hardware: &mut H) {
+        let frame = hardware.read();
+        let command = self.step(&frame);
+        hardware.write(&command);
     }
 
     /// One base tick: consume the sensor frame, run the loops that are due, command rotors.
@@ -269,7 +311,10 @@ impl FlightStack {
         self.update_medium();
 
         if self.mode == FlightMode::Disarmed {
-            return ActuatorFrame { rotor_speed: [0.0; 4], armed: false };
+            return ActuatorFrame {
+                rotor_speed: [0.0; 4],
+                armed: false,
+            };
         }
         let estimate = self.estimator.estimate();
         let gains = self.current_gains();
@@ -290,7 +335,10 @@ impl FlightStack {
             let max_total: f32 = self.rotor_limits.iter().map(RotorLimits::max_thrust).sum();
             let limits = ThrustLimits {
                 max_tilt: gains.max_tilt,
-                min_lift: 0.1 * Medium::blended_buoyancy_factor(f64::from(f)) as f32 * self.model.mass * self.model.gravity,
+                min_lift: 0.1
+                    * Medium::blended_buoyancy_factor(f64::from(f)) as f32
+                    * self.model.mass
+                    * self.model.gravity,
                 max_thrust: max_total,
                 max_body_rate: self.params.max_body_rate,
             };
@@ -314,19 +362,31 @@ impl FlightStack {
                 &gains.attitude,
             );
             self.rotor_limits = self.estimated_rotor_limits(&estimate);
-            self.mixer_output =
-                self.mixer.mix([self.attitude_target.thrust, moments.x, moments.y, moments.z], &self.rotor_limits);
+            self.mixer_output = self.mixer.mix(
+                [self.attitude_target.thrust, moments.x, moments.y, moments.z],
+                &self.rotor_limits,
+            );
         }
-        ActuatorFrame { rotor_speed: self.mixer_output.rotor_speed, armed: true }
+        ActuatorFrame {
+            rotor_speed: self.mixer_output.rotor_speed,
+            armed: true,
+        }
     }
 
     fn fuse_sensors(&mut self, frame: &SensorFrame, dt: f32) {
         if let Some(imu) = &frame.imu
-            && imu.gyro.iter().chain(imu.accel.iter()).all(|c| c.is_finite()) {
-                self.estimator.predict(imu, dt, self.model.gravity);
-            }
+            && imu
+                .gyro
+                .iter()
+                .chain(imu.accel.iter())
+                .all(|c| c.is_finite())
+        {
+            self.estimator.predict(imu, dt, self.model.gravity);
+        }
         if let Some(odometry) = &frame.odometry {
-            let since = self.last_odometry_us.map_or(0.0, |t| frame.time_us.saturating_sub(t) as f32 * 1e-6);
+            let since = self
+                .last_odometry_us
+                .map_or(0.0, |t| frame.time_us.saturating_sub(t) as f32 * 1e-6);
             self.estimator.fuse_odometry(odometry, since);
             self.last_odometry_us = Some(frame.time_us);
         }
@@ -359,24 +419,42 @@ impl FlightStack {
         self.body_water_fraction = shared::transition::body_fraction(depth) as f32;
     }
 
-    /// Each rotor's constants from its estimated hub depth.
+    /// Each rotor's constants from its estimated hub depth, predicted one motor time constant
+    /// ahead so the commanded speed leads the rotor's lag through the surface, and shifted one
+    /// transition height in the direction of travel: a descending rotor is treated as wet a
+    /// little early (low thrust, the vehicle sinks through since `b < 1`), an ascending one as
+    /// dry a little early (it pushes out). Without the shift the vehicle hangs at the surface,
+    /// where thrust changes 800-fold over a few centimetres.
     fn estimated_rotor_limits(&self, estimate: &NavigationEstimate) -> [RotorLimits; 4] {
         let mut limits = self.rotor_limits;
+        let lead = shared::vehicle::MOTOR_TIME_CONSTANT as f32;
+        let vertical = self.setpoint.velocity.z;
+        let shift = if vertical.abs() > CROSSING_SPEED_MIN {
+            vertical.signum() * shared::vehicle::ROTOR_TRANSITION_HEIGHT as f32
+        } else {
+            0.0
+        };
         for (limit, pos) in limits.iter_mut().zip(self.model.rotor_positions) {
-            let hub = rotate(&estimate.attitude, &Vec3::new(pos[0], pos[1], -self.model.rotor_plane_height));
-            let depth = f64::from(estimate.position.z + hub.z - self.config.water_level);
-            *limit = RotorLimits::for_water_fraction(shared::transition::rotor_fraction(depth) as f32);
+            let hub = rotate(
+                &estimate.attitude,
+                &Vec3::new(pos[0], pos[1], -self.model.rotor_plane_height),
+            );
+            let h = estimate.position.z + estimate.velocity.z * lead + shift + hub.z;
+            let depth = f64::from(h - self.config.water_level);
+            *limit =
+                RotorLimits::for_water_fraction(shared::transition::rotor_fraction(depth) as f32);
         }
         limits
     }
 
     fn navigate(&mut self) {
         if let Some((trajectory, start)) = &self.trajectory
-            && self.time() - start >= trajectory.duration() {
-                self.trajectory_complete = true;
-                self.mode = FlightMode::Hold;
-                self.trajectory = None;
-            }
+            && self.time() - start >= trajectory.duration()
+        {
+            self.trajectory_complete = true;
+            self.mode = FlightMode::Hold;
+            self.trajectory = None;
+        }
     }
 
     fn position_setpoint(&self) -> PositionSetpoint {
@@ -390,7 +468,10 @@ impl FlightStack {
                     yaw: 0.0,
                 }
             }
-            None => PositionSetpoint { position: self.hold_position, ..Default::default() },
+            None => PositionSetpoint {
+                position: self.hold_position,
+                ..Default::default()
+            },
         }
     }
 }

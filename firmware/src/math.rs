@@ -28,7 +28,11 @@ pub fn norm3(v: &Vec3) -> f32 {
 /// `v / |v|`, or `None` when `v` is (nearly) zero or not finite.
 pub fn unit3(v: &Vec3) -> Option<Vec3> {
     let n = norm3(v);
-    if n.is_finite() && n > 1e-9 { Some(v / n) } else { None }
+    if n.is_finite() && n > 1e-9 {
+        Some(v / n)
+    } else {
+        None
+    }
 }
 
 /// The skew-symmetric matrix of the paper (`w~ x = w x x`), applied as a cross product.
@@ -66,7 +70,11 @@ pub fn shortest_arc(from: &Vec3, to: &Vec3) -> Quat {
     let axis = from.cross(to);
     if 1.0 + c < 1e-6 {
         // Any axis perpendicular to `from` will do.
-        let helper = if from.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() };
+        let helper = if from.x.abs() < 0.9 {
+            Vec3::x()
+        } else {
+            Vec3::y()
+        };
         let perp = unit3(&from.cross(&helper)).unwrap_or_else(Vec3::x);
         return quat_from_wxyz(0.0, perp.x, perp.y, perp.z);
     }
@@ -105,7 +113,12 @@ mod tests {
     #[test]
     fn shortest_arc_maps_from_onto_to() {
         let from = Vec3::new(0.0, 0.0, -1.0);
-        for to in [Vec3::new(0.3, -0.2, -0.9), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 1.0), from] {
+        for to in [
+            Vec3::new(0.3, -0.2, -0.9),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            from,
+        ] {
             let to = unit3(&to).unwrap_or(from);
             let q = shortest_arc(&from, &to);
             assert!(close(&rotate(&q, &from), &to, 1e-5), "{to:?}");

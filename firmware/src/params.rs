@@ -36,7 +36,11 @@ impl VehicleModel {
         let air = RotorConstants::for_medium(Medium::Air);
         let mut rotor_positions = [[0.0; 2]; 4];
         let mut rotor_yaw_signs = [0.0; 4];
-        for ((pos, sign), rotor) in rotor_positions.iter_mut().zip(rotor_yaw_signs.iter_mut()).zip(v::ROTORS) {
+        for ((pos, sign), rotor) in rotor_positions
+            .iter_mut()
+            .zip(rotor_yaw_signs.iter_mut())
+            .zip(v::ROTORS)
+        {
             *pos = [rotor.position[0] as f32, rotor.position[1] as f32];
             *sign = rotor.spin.yaw_sign() as f32;
         }
@@ -72,7 +76,10 @@ impl RotorLimits {
     pub fn for_water_fraction(water_fraction: f32) -> Self {
         let rho = Medium::blended_density(water_fraction as f64);
         let c = RotorConstants::for_density(rho);
-        RotorLimits { k_t: c.k_t as f32, max_speed: shared::motor::max_rotor_speed(c.k_q) as f32 }
+        RotorLimits {
+            k_t: c.k_t as f32,
+            max_speed: shared::motor::max_rotor_speed(c.k_q) as f32,
+        }
     }
 
     /// Largest thrust, N.
@@ -158,14 +165,26 @@ impl Default for FlightParams {
     fn default() -> Self {
         FlightParams {
             air: MediumGains {
-                position: PositionGains { kp: [3.0, 3.0, 3.0], kd: [3.5, 3.5, 3.5] },
-                attitude: AttitudeGains { kp: 20.0, kd: [0.65, 0.9, 1.0] },
+                position: PositionGains {
+                    kp: [3.0, 3.0, 3.0],
+                    kd: [3.5, 3.5, 3.5],
+                },
+                attitude: AttitudeGains {
+                    kp: 20.0,
+                    kd: [0.65, 0.9, 1.0],
+                },
                 cruise_speed: 1.0,
                 max_tilt: 0.6,
             },
             water: MediumGains {
-                position: PositionGains { kp: [2.0, 2.0, 2.0], kd: [2.8, 2.8, 2.8] },
-                attitude: AttitudeGains { kp: 20.0, kd: [0.55, 0.8, 1.0] },
+                position: PositionGains {
+                    kp: [2.0, 2.0, 2.0],
+                    kd: [2.8, 2.8, 2.8],
+                },
+                attitude: AttitudeGains {
+                    kp: 20.0,
+                    kd: [0.55, 0.8, 1.0],
+                },
                 cruise_speed: 0.5,
                 max_tilt: 0.6,
             },

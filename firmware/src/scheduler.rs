@@ -21,7 +21,13 @@ pub struct LoopRates {
 
 impl Default for LoopRates {
     fn default() -> Self {
-        LoopRates { base_hz: 1000, attitude_hz: 1000, position_hz: 250, navigation_hz: 50, planning_hz: 10 }
+        LoopRates {
+            base_hz: 1000,
+            attitude_hz: 1000,
+            position_hz: 250,
+            navigation_hz: 50,
+            planning_hz: 10,
+        }
     }
 }
 
@@ -59,14 +65,30 @@ impl Scheduler {
     /// A scheduler for `rates`, or the first rate that does not divide the base rate.
     pub fn new(rates: LoopRates) -> Result<Self, RateError> {
         let mut dividers = [1u32; 4];
-        let loops = [rates.attitude_hz, rates.position_hz, rates.navigation_hz, rates.planning_hz];
+        let loops = [
+            rates.attitude_hz,
+            rates.position_hz,
+            rates.navigation_hz,
+            rates.planning_hz,
+        ];
         for (d, rate) in dividers.iter_mut().zip(loops) {
-            if rate == 0 || rates.base_hz == 0 || rate > rates.base_hz || !rates.base_hz.is_multiple_of(rate) {
-                return Err(RateError { rate_hz: rate, base_hz: rates.base_hz });
+            if rate == 0
+                || rates.base_hz == 0
+                || rate > rates.base_hz
+                || !rates.base_hz.is_multiple_of(rate)
+            {
+                return Err(RateError {
+                    rate_hz: rate,
+                    base_hz: rates.base_hz,
+                });
             }
             *d = rates.base_hz / rate;
         }
-        Ok(Scheduler { rates, dividers, tick: 0 })
+        Ok(Scheduler {
+            rates,
+            dividers,
+            tick: 0,
+        })
     }
 
     /// The configured rates.
@@ -144,9 +166,21 @@ mod tests {
 
     #[test]
     fn rates_that_do_not_divide_the_base_are_refused() {
-        let bad = LoopRates { position_hz: 300, ..LoopRates::default() };
-        assert_eq!(Scheduler::new(bad), Err(RateError { rate_hz: 300, base_hz: 1000 }));
-        let zero = LoopRates { planning_hz: 0, ..LoopRates::default() };
+        let bad = LoopRates {
+            position_hz: 300,
+            ..LoopRates::default()
+        };
+        assert_eq!(
+            Scheduler::new(bad),
+            Err(RateError {
+                rate_hz: 300,
+                base_hz: 1000
+            })
+        );
+        let zero = LoopRates {
+            planning_hz: 0,
+            ..LoopRates::default()
+        };
         assert!(Scheduler::new(zero).is_err());
     }
 }

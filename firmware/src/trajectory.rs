@@ -149,16 +149,10 @@ impl Trajectory {
         if !(cruise_speed.is_finite() && cruise_speed > 0.0) {
             return Err(TrajectoryError::InvalidCruiseSpeed);
         }
-        let all_finite = [
-            start.position,
-            start.velocity,
-            start.acceleration,
-            n1,
-            n2,
-        ]
-        .iter()
-        .flatten()
-        .all(|v| v.is_finite());
+        let all_finite = [start.position, start.velocity, start.acceleration, n1, n2]
+            .iter()
+            .flatten()
+            .all(|v| v.is_finite());
         if !all_finite {
             return Err(TrajectoryError::NonFiniteInput);
         }
@@ -423,8 +417,8 @@ mod tests {
     extern crate std;
 
     use super::*;
-    use std::format;
     use proptest::prelude::*;
+    use std::format;
 
     const TOLERANCE: f64 = 1e-6;
 
@@ -533,8 +527,10 @@ mod tests {
     fn prefilter_removes_overshoot_of_the_1d_example() {
         let start = KinematicState::at_rest([0.0; 3]);
         for cruise_speed in [0.5, 1.0, 2.0] {
-            let raw = Trajectory::through_nodes(&start, [1.0, 0.0, 0.0], [0.0; 3], cruise_speed, false);
-            let filtered = Trajectory::through_nodes(&start, [1.0, 0.0, 0.0], [0.0; 3], cruise_speed, true);
+            let raw =
+                Trajectory::through_nodes(&start, [1.0, 0.0, 0.0], [0.0; 3], cruise_speed, false);
+            let filtered =
+                Trajectory::through_nodes(&start, [1.0, 0.0, 0.0], [0.0; 3], cruise_speed, true);
             let (Ok(raw), Ok(filtered)) = (raw, filtered) else {
                 panic!("1D example must plan");
             };
@@ -552,12 +548,21 @@ mod tests {
         assert_eq!(v[0], 0.0);
         assert_eq!(v[1], 0.0);
         assert!(libm::fabs(v[2] - along) < 1e-12);
-        let unfiltered = node_velocity([0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.0, 1.0, 3.0], 2.0, false);
+        let unfiltered = node_velocity(
+            [0.0, 0.0, 0.0],
+            [1.0, 1.0, 1.0],
+            [0.0, 1.0, 3.0],
+            2.0,
+            false,
+        );
         for c in unfiltered {
             assert!(libm::fabs(c - along) < 1e-12);
         }
         // A zero-length leg out of n1 zeroes every component.
-        assert_eq!(node_velocity([0.0; 3], [1.0, 2.0, 3.0], [1.0, 2.0, 3.0], 1.0, true), [0.0; 3]);
+        assert_eq!(
+            node_velocity([0.0; 3], [1.0, 2.0, 3.0], [1.0, 2.0, 3.0], 1.0, true),
+            [0.0; 3]
+        );
     }
 
     #[test]
@@ -569,7 +574,10 @@ mod tests {
                 Err(TrajectoryError::InvalidCruiseSpeed)
             );
         }
-        let nan_start = KinematicState { velocity: [0.0, f64::NAN, 0.0], ..start };
+        let nan_start = KinematicState {
+            velocity: [0.0, f64::NAN, 0.0],
+            ..start
+        };
         assert_eq!(
             Trajectory::through_nodes(&nan_start, [1.0; 3], [2.0; 3], 1.0, true),
             Err(TrajectoryError::NonFiniteInput)
@@ -586,7 +594,10 @@ mod tests {
     }
 
     fn all_finite(s: &Setpoint) -> bool {
-        [s.position, s.velocity, s.acceleration, s.jerk].iter().flatten().all(|v| v.is_finite())
+        [s.position, s.velocity, s.acceleration, s.jerk]
+            .iter()
+            .flatten()
+            .all(|v| v.is_finite())
     }
 
     #[test]
@@ -605,14 +616,20 @@ mod tests {
             }
         }
         // n2 == n1 with the pre-filter: a stop at n1.
-        let Ok(stop) = Trajectory::through_nodes(&KinematicState::at_rest([0.0; 3]), node, node, 1.0, true) else {
+        let Ok(stop) =
+            Trajectory::through_nodes(&KinematicState::at_rest([0.0; 3]), node, node, 1.0, true)
+        else {
             panic!("stop must plan");
         };
         let at_node = stop.sample(stop.node_time());
         assert_vec_close("stop position", at_node.position, node);
         assert_vec_close("stop velocity", at_node.velocity, [0.0; 3]);
         // Moving start on a zero-length first leg: finite everywhere.
-        let moving = KinematicState { position: node, velocity: [1.0, 0.5, -0.3], acceleration: [0.2; 3] };
+        let moving = KinematicState {
+            position: node,
+            velocity: [1.0, 0.5, -0.3],
+            acceleration: [0.2; 3],
+        };
         let Ok(back) = Trajectory::through_nodes(&moving, node, [4.0, 0.0, 0.0], 1.0, false) else {
             panic!("zero-length first leg must plan");
         };
@@ -623,8 +640,14 @@ mod tests {
 
     #[test]
     fn sampling_outside_the_trajectory_clamps() {
-        let start = KinematicState { position: [0.0; 3], velocity: [0.3, 0.0, 0.0], acceleration: [0.1, 0.0, 0.0] };
-        let Ok(trajectory) = Trajectory::through_nodes(&start, [1.0, 1.0, 0.0], [2.0, 0.0, 1.0], 1.0, true) else {
+        let start = KinematicState {
+            position: [0.0; 3],
+            velocity: [0.3, 0.0, 0.0],
+            acceleration: [0.1, 0.0, 0.0],
+        };
+        let Ok(trajectory) =
+            Trajectory::through_nodes(&start, [1.0, 1.0, 0.0], [2.0, 0.0, 1.0], 1.0, true)
+        else {
             panic!("must plan");
         };
         assert_eq!(trajectory.sample(-5.0), trajectory.sample(0.0));

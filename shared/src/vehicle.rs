@@ -28,6 +28,10 @@ pub const ATTITUDE_DRAG_AIR: [f64; 3] = [1.5e-4, 1.5e-4, 0.5e-4];
 /// 0.5 * 997 * 0.03 * 0.2^3 = 0.12 and 0.5 * 997 * 0.01 * 0.2^3 = 0.04.
 pub const ATTITUDE_DRAG_WATER: [f64; 3] = [0.12, 0.12, 0.04];
 
+/// Time constant of a rotor's speed response to its command (motor, ESC and propeller), s.
+/// Chosen: 30 ms, typical of a 15-inch propeller on a 5212-class motor with a closed-loop ESC.
+pub const MOTOR_TIME_CONSTANT: f64 = 0.030;
+
 /// Height of the rotor plane above the centre of mass, m (body -z). Chosen: 4 cm, typical
 /// of a quadrotor whose battery hangs below the arms. It makes the rotors leave the water
 /// after the body's centre, as on the real vehicle.

@@ -5,6 +5,11 @@
 //! the firmware through `firmware::hal`.
 
 pub mod cli;
+pub mod crossing;
 pub mod energy;
+pub mod figures;
+pub mod maneuver;
 pub mod physics;
+pub mod plot;
 pub mod sensors;
+pub mod sim;

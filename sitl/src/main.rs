@@ -1,3 +1,290 @@
+//! `sitl`: fly the AQWUA firmware in the simulated world.
+
+use clap::{Parser, Subcommand};
+use serde_json::json;
+use shared::Medium;
+use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
+use sitl::crossing::{CrossingReport, LegReport, fly_crossing};
+use sitl::figures::{appendix_figure, write_trace_csv};
+use sitl::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, fly};
+use sitl::sensors::SensorConfig;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "sitl",
+    version,
+    about = "AQWUA software-in-the-loop: the firmware flies the simulated vehicle"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, clap::Args)]
+struct Common {
+    /// Turn sensor noise and bias off.
+    #[arg(long)]
+    ideal_sensors: bool,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+    /// Write the figure(s) as PNG into this directory.
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
+    /// Write the trace as CSV to this file.
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// A stop-stop maneuver from rest in open air or open water (paper appendix).
+    Maneuver {
+        /// Medium: air or water.
+        #[arg(long, value_parser = parse_medium)]
+        medium: Medium,
+        /// Start position X,Y,Z in m (h down).
+        #[arg(long, value_parser = parse_vec3, default_value = "0,0,0", allow_hyphen_values = true)]
+        from: [f64; 3],
+        /// Target position X,Y,Z in m (h down).
+        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+        to: [f64; 3],
+        #[command(flatten)]
+        common: Common,
+    },
+    /// From 2 m above the surface to 2 m below and back up.
+    Crossing {
+        #[command(flatten)]
+        common: Common,
+    },
+}
+
+fn parse_medium(text: &str) -> Result<Medium, String> {
+    Medium::from_name(text)
+        .ok_or_else(|| format!("unknown medium '{text}' (expected air or water)"))
+}
+
+fn sensors(common: &Common) -> SensorConfig {
+    if common.ideal_sensors {
+        SensorConfig::ideal()
+    } else {
+        SensorConfig::default()
+    }
+}
+
+fn ensure_dir(dir: &Path) {
+    if let Err(e) = std::fs::create_dir_all(dir) {
+        exit_failure(&anyhow::anyhow!("cannot create {}: {e}", dir.display()));
+    }
+}
+
+fn maneuver_json(r: &ManeuverResult) -> serde_json::Value {
+    json!({
+        "medium": r.medium.name(),
+        "from": r.from,
+        "target": r.target,
+        "settled": r.settled,
+        "settling_time_s": r.settling_time_s,
+        "overshoot_pct": r.overshoot_pct,
+        "final_position": r.final_position,
+        "energy_j": r.energy_j,
+        "rotor_rpm": r.rotor_rpm,
+        "max_tilt_deg": r.max_tilt_deg,
+        "max_attitude_error_deg": r.max_attitude_error_deg,
+        "max_position_error_m": r.max_position_error_m,
+        "trajectory_duration_s": r.trajectory_duration_s,
+        "sim_time_s": r.sim_time_s,
+        "real_time_factor": r.real_time_factor,
+        "non_finite": r.non_finite,
+    })
+}
+
+fn run_maneuver(medium: Medium, from: [f64; 3], to: [f64; 3], common: &Common) -> ManeuverResult {
+    let mut spec = ManeuverSpec::new(medium, from, to);
+    spec.sensors = sensors(common);
+    spec.seed = common.seed;
+    spec.trace_every = if common.plot.is_some() || common.csv.is_some() {
+        10
+    } else {
+        0
+    };
+    let result = match fly(&spec) {
+        Ok(r) => r,
+        Err(ManeuverError::OutOfLimits(why)) => exit_bad_input(&why),
+        Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
+    };
+    if let Some(dir) = &common.plot {
+        ensure_dir(dir);
+        let path = dir.join(format!("maneuver-{}.png", medium.name()));
+        let title = format!(
+            "{} maneuver ({}, {}, {}) -> ({}, {}, {})",
+            medium.name(),
+            from[0],
+            from[1],
+            from[2],
+            to[0],
+            to[1],
+            to[2]
+        );
+        if let Err(e) = appendix_figure(&path, &title, &result.trace) {
+            exit_failure(&e.context(format!("writing {}", path.display())));
+        }
+        println!("figure: {}", path.display());
+    }
+    if let Some(csv) = &common.csv {
+        if let Err(e) = write_trace_csv(csv, &result.trace) {
+            exit_failure(&e.context(format!("writing {}", csv.display())));
+        }
+        println!("trace: {}", csv.display());
+    }
+    result
+}
+
+fn print_maneuver(r: &ManeuverResult) {
+    println!(
+        "{} maneuver ({:.2}, {:.2}, {:.2}) -> ({:.2}, {:.2}, {:.2}): {} in {:.2} s, overshoot {:.2} %, energy {:.1} J, max tilt {:.1} deg",
+        r.medium.name(),
+        r.from[0],
+        r.from[1],
+        r.from[2],
+        r.target[0],
+        r.target[1],
+        r.target[2],
+        if r.settled {
+            "settled (2 % criterion)"
+        } else {
+            "NOT settled"
+        },
+        r.settling_time_s,
+        r.overshoot_pct,
+        r.energy_j,
+        r.max_tilt_deg
+    );
+    println!(
+        "  final position ({:.3}, {:.3}, {:.3}) m, rotors {:.0} {:.0} {:.0} {:.0} rpm, estimator error <= {:.2} deg / {:.3} m, {:.0}x real time",
+        r.final_position[0],
+        r.final_position[1],
+        r.final_position[2],
+        r.rotor_rpm[0],
+        r.rotor_rpm[1],
+        r.rotor_rpm[2],
+        r.rotor_rpm[3],
+        r.max_attitude_error_deg,
+        r.max_position_error_m,
+        r.real_time_factor
+    );
+}
+
+fn leg_json(l: &LegReport) -> serde_json::Value {
+    json!({
+        "direction": l.direction,
+        "max_height_error_m": l.max_height_error_m,
+        "max_tilt_deg": l.max_tilt_deg,
+        "max_horizontal_error_m": l.max_horizontal_error_m,
+        "max_buoyancy_step_n": l.max_buoyancy_step_n,
+        "max_drag_step_n": l.max_drag_step_n,
+        "max_thrust_step_n": l.max_thrust_step_n,
+        "reached": l.reached,
+        "duration_s": l.duration_s,
+        "energy_j": l.energy_j,
+    })
+}
+
+fn run_crossing(common: &Common) -> CrossingReport {
+    let report = match fly_crossing(
+        sensors(common),
+        common.seed,
+        firmware::params::FlightParams::default(),
+    ) {
+        Ok(r) => r,
+        Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
+    };
+    for l in &report.legs {
+        println!(
+            "crossing {:>4}: {} in {:.1} s, max height error {:.3} m, max tilt {:.1} deg, drift {:.3} m, largest force step: buoyancy {:.3} N, drag {:.3} N, thrust {:.3} N",
+            l.direction,
+            if l.reached { "reached" } else { "NOT reached" },
+            l.duration_s,
+            l.max_height_error_m,
+            l.max_tilt_deg,
+            l.max_horizontal_error_m,
+            l.max_buoyancy_step_n,
+            l.max_drag_step_n,
+            l.max_thrust_step_n
+        );
+    }
+    if let Some(dir) = &common.plot {
+        ensure_dir(dir);
+        let path = dir.join("crossing.png");
+        if let Err(e) = appendix_figure(
+            &path,
+            "surface crossing: h = -2 m -> +2 m -> -2 m (surface at h = 0)",
+            &report.trace,
+        ) {
+            exit_failure(&e.context(format!("writing {}", path.display())));
+        }
+        println!("figure: {}", path.display());
+    }
+    if let Some(csv) = &common.csv {
+        if let Err(e) = write_trace_csv(csv, &report.trace) {
+            exit_failure(&e.context(format!("writing {}", csv.display())));
+        }
+    }
+    report
+}
+
 fn main() {
-    println!("sitl");
+    let cli: Cli = parse_or_exit();
+    match cli.command {
+        Some(Command::Maneuver {
+            medium,
+            from,
+            to,
+            common,
+        }) => {
+            let r = run_maneuver(medium, from, to, &common);
+            print_maneuver(&r);
+            if common.json {
+                println!("{}", maneuver_json(&r));
+            }
+            if !r.settled {
+                std::process::exit(1);
+            }
+        }
+        Some(Command::Crossing { common }) => {
+            let r = run_crossing(&common);
+            if common.json {
+                println!(
+                    "{}",
+                    json!({
+                        "legs": [leg_json(&r.legs[0]), leg_json(&r.legs[1])],
+                        "non_finite": r.non_finite,
+                        "sim_time_s": r.sim_time_s,
+                        "real_time_factor": r.real_time_factor,
+                    })
+                );
+            }
+            if r.non_finite || !r.legs.iter().all(|l| l.reached) {
+                std::process::exit(1);
+            }
+        }
+        None => {
+            // Until cave missions land, the main job is the paper's appendix maneuver in both media.
+            let common = Common {
+                ideal_sensors: false,
+                seed: 1,
+                json: false,
+                plot: Some(PathBuf::from("out/appendix")),
+                csv: None,
+            };
+            for medium in Medium::ALL {
+                let r = run_maneuver(medium, [0.0; 3], [1.0, 2.0, 3.0], &common);
+                print_maneuver(&r);
+            }
+        }
+    }
 }

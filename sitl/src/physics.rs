@@ -22,7 +22,8 @@ use shared::motor::max_rotor_speed;
 use shared::rotor::{thrust_constant, torque_constant};
 use shared::transition::{body_fraction, rotor_fraction};
 use shared::vehicle::{
-    ATTITUDE_DRAG_AIR, ATTITUDE_DRAG_WATER, DRAG_AREA, INERTIA, MASS, ROTOR_PLANE_HEIGHT, ROTORS,
+    ATTITUDE_DRAG_AIR, ATTITUDE_DRAG_WATER, DRAG_AREA, INERTIA, MASS, MOTOR_TIME_CONSTANT,
+    ROTOR_PLANE_HEIGHT, ROTORS,
 };
 
 /// Default integration step, s (1 kHz, the attitude loop rate; design brief section 2).
@@ -32,7 +33,6 @@ pub const DEFAULT_TIME_STEP: f64 = 1.0e-3;
 ///
 /// Chosen: 30 ms. Measured step responses of 12-15 inch propellers on 5212-class motors
 /// under a closed-loop ESC lie between 20 and 50 ms; 30 ms sits in the middle.
-pub const ROTOR_TIME_CONSTANT: f64 = 0.030;
 
 /// Distance, m, between the vehicle and the water surface of [`PhysicsConfig::open_air`]
 /// and [`PhysicsConfig::open_water`]: far enough that no flight reaches it, small enough that
@@ -73,7 +73,7 @@ impl PhysicsConfig {
         PhysicsConfig {
             time_step: DEFAULT_TIME_STEP,
             water_surface,
-            rotor_time_constant: ROTOR_TIME_CONSTANT,
+            rotor_time_constant: MOTOR_TIME_CONSTANT,
             attitude_drag_air: ATTITUDE_DRAG_AIR,
             attitude_drag_water: ATTITUDE_DRAG_WATER,
         }
@@ -783,7 +783,7 @@ mod tests {
     fn rotor_lag_reaches_63_percent_in_one_time_constant() {
         let target = 300.0;
         let mut physics = Physics::new(PhysicsConfig::open_air());
-        let steps = (ROTOR_TIME_CONSTANT / DEFAULT_TIME_STEP).round() as usize;
+        let steps = (MOTOR_TIME_CONSTANT / DEFAULT_TIME_STEP).round() as usize;
         for _ in 0..steps {
             physics.step(&[target; 4]);
         }

@@ -11,7 +11,11 @@ use crate::params::AttitudeGains;
 /// Attitude error `q_e = q_d* (x) q_m` with `q0e >= 0`.
 pub fn attitude_error(desired: &Quat, measured: &Quat) -> Quat {
     let e = desired.inverse() * measured;
-    if e.w < 0.0 { Quat::new_unchecked(-e.into_inner()) } else { e }
+    if e.w < 0.0 {
+        Quat::new_unchecked(-e.into_inner())
+    } else {
+        e
+    }
 }
 
 /// Body-rate error: the measured rates minus the desired rates expressed in the measured
@@ -44,7 +48,11 @@ pub fn attitude_control(
     let e = attitude_error(desired, measured);
     let w_e = rate_error(&e, desired_rates, measured_rates);
     let u = control_moments(&e, &w_e, gains);
-    if u.iter().all(|c| c.is_finite()) { u } else { Vec3::zeros() }
+    if u.iter().all(|c| c.is_finite()) {
+        u
+    } else {
+        Vec3::zeros()
+    }
 }
 
 /// The paper's Lyapunov function for the error state (Section II-D).
@@ -53,7 +61,11 @@ pub fn lyapunov(error: &Quat, rate_error: &Vec3, gains: &AttitudeGains, inertia:
     for axis in 0..3 {
         kinetic += 0.5 * rate_error[axis] * rate_error[axis] * inertia[axis] / gains.kp;
     }
-    let e = if error.w < 0.0 { -error.into_inner() } else { error.into_inner() };
+    let e = if error.w < 0.0 {
+        -error.into_inner()
+    } else {
+        error.into_inner()
+    };
     kinetic + (e.w - 1.0) * (e.w - 1.0) + e.i * e.i + e.j * e.j + e.k * e.k
 }
 
@@ -71,7 +83,10 @@ mod tests {
     const J: [f32; 3] = [0.0165, 0.0324, 0.0385];
 
     fn gains() -> AttitudeGains {
-        AttitudeGains { kp: 20.0, kd: [0.65, 0.9, 1.0] }
+        AttitudeGains {
+            kp: 20.0,
+            kd: [0.65, 0.9, 1.0],
+        }
     }
 
     /// Rigid-body attitude dynamics J w' = U - w x J w, q' = 1/2 q (x) [0, w], RK4 in f64.
@@ -79,8 +94,16 @@ mod tests {
         fn deriv(q: &[f64; 4], w: &[f64; 3], u: &[f64; 3]) -> ([f64; 4], [f64; 3]) {
             let j = [J[0] as f64, J[1] as f64, J[2] as f64];
             let jw = [j[0] * w[0], j[1] * w[1], j[2] * w[2]];
-            let wxjw = [w[1] * jw[2] - w[2] * jw[1], w[2] * jw[0] - w[0] * jw[2], w[0] * jw[1] - w[1] * jw[0]];
-            let dw = [(u[0] - wxjw[0]) / j[0], (u[1] - wxjw[1]) / j[1], (u[2] - wxjw[2]) / j[2]];
+            let wxjw = [
+                w[1] * jw[2] - w[2] * jw[1],
+                w[2] * jw[0] - w[0] * jw[2],
+                w[0] * jw[1] - w[1] * jw[0],
+            ];
+            let dw = [
+                (u[0] - wxjw[0]) / j[0],
+                (u[1] - wxjw[1]) / j[1],
+                (u[2] - wxjw[2]) / j[2],
+            ];
             let (q0, q1, q2, q3) = (q[0], q[1], q[2], q[3]);
             let dq = [
                 -0.5 * (q1 * w[0] + q2 * w[1] + q3 * w[2]),
@@ -133,9 +156,21 @@ mod tests {
     fn moments_oppose_the_error() {
         // Measured attitude rolled right of desired: the moment rolls left.
         let rolled = quat_from_wxyz(libm::cosf(0.1), libm::sinf(0.1), 0.0, 0.0);
-        let u = attitude_control(&Quat::identity(), &Vec3::zeros(), &rolled, &Vec3::zeros(), &gains());
+        let u = attitude_control(
+            &Quat::identity(),
+            &Vec3::zeros(),
+            &rolled,
+            &Vec3::zeros(),
+            &gains(),
+        );
         assert!(u.x < 0.0 && u.y.abs() < 1e-6 && u.z.abs() < 1e-6);
-        let nan = attitude_control(&Quat::identity(), &Vec3::new(f32::NAN, 0.0, 0.0), &rolled, &Vec3::zeros(), &gains());
+        let nan = attitude_control(
+            &Quat::identity(),
+            &Vec3::new(f32::NAN, 0.0, 0.0),
+            &rolled,
+            &Vec3::zeros(),
+            &gains(),
+        );
         assert_eq!(nan, Vec3::zeros());
     }
 
@@ -145,10 +180,19 @@ mod tests {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
         let dt = 1e-4;
         for case in 0..40 {
-            let mut q = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0f64)];
+            let mut q = [
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0f64),
+            ];
             let n = q.iter().map(|c| c * c).sum::<f64>().sqrt();
             q.iter_mut().for_each(|c| *c /= n);
-            let mut w = [rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0f64)];
+            let mut w = [
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0f64),
+            ];
             let desired = Quat::identity();
             let mut last_v = f32::INFINITY;
             for _ in 0..40_000 {
@@ -156,7 +200,10 @@ mod tests {
                 let wm = Vec3::new(w[0] as f32, w[1] as f32, w[2] as f32);
                 let e = attitude_error(&desired, &qm);
                 let v = lyapunov(&e, &wm, &gains(), &J);
-                assert!(v <= last_v + 2e-5, "case {case}: V rose from {last_v} to {v}");
+                assert!(
+                    v <= last_v + 2e-5,
+                    "case {case}: V rose from {last_v} to {v}"
+                );
                 last_v = v;
                 let u = attitude_control(&desired, &Vec3::zeros(), &qm, &wm, &gains());
                 rk4_step(&mut q, &mut w, [u.x as f64, u.y as f64, u.z as f64], dt);

@@ -40,7 +40,12 @@ impl Mixer {
     /// The mixer of `model`'s rotor geometry.
     pub fn new(model: &VehicleModel) -> Self {
         let mut rows = [[0.0f32; 4]; 4];
-        for (i, (pos, sign)) in model.rotor_positions.iter().zip(model.rotor_yaw_signs).enumerate() {
+        for (i, (pos, sign)) in model
+            .rotor_positions
+            .iter()
+            .zip(model.rotor_yaw_signs)
+            .enumerate()
+        {
             rows[0][i] = 1.0;
             rows[1][i] = -pos[1];
             rows[2][i] = pos[0];
@@ -99,7 +104,11 @@ impl Mixer {
         }
         // Roll and pitch: scale down only if their spread alone exceeds the thrust range.
         let spread = max4(&rp) - min4(&rp);
-        let roll_pitch_scale = if spread > range && spread > 0.0 { range / spread } else { 1.0 };
+        let roll_pitch_scale = if spread > range && spread > 0.0 {
+            range / spread
+        } else {
+            1.0
+        };
         let mut t = [0.0f32; 4];
         for i in 0..4 {
             t[i] = collective[i] + roll_pitch_scale * rp[i];
@@ -109,7 +118,9 @@ impl Mixer {
         if low < 0.0 {
             t.iter_mut().for_each(|ti| *ti -= low);
         }
-        let over = (0..4).map(|i| t[i] - t_max[i]).fold(f32::NEG_INFINITY, f32::max);
+        let over = (0..4)
+            .map(|i| t[i] - t_max[i])
+            .fold(f32::NEG_INFINITY, f32::max);
         if over > 0.0 {
             t.iter_mut().for_each(|ti| *ti -= over);
             let low = t.iter().copied().fold(f32::INFINITY, f32::min);
@@ -143,10 +154,24 @@ impl Mixer {
     ) -> MixerOutput {
         let mut rotor_speed = [0.0f32; 4];
         for ((speed, t), r) in rotor_speed.iter_mut().zip(thrust).zip(rotors) {
-            let s = if r.k_t > 0.0 { libm::sqrtf(t.max(0.0) / r.k_t) } else { 0.0 };
-            *speed = if s.is_finite() { s.clamp(0.0, r.max_speed) } else { 0.0 };
+            let s = if r.k_t > 0.0 {
+                libm::sqrtf(t.max(0.0) / r.k_t)
+            } else {
+                0.0
+            };
+            *speed = if s.is_finite() {
+                s.clamp(0.0, r.max_speed)
+            } else {
+                0.0
+            };
         }
-        MixerOutput { rotor_speed, rotor_thrust: thrust, roll_pitch_scale, yaw_scale, rejected_input }
+        MixerOutput {
+            rotor_speed,
+            rotor_thrust: thrust,
+            roll_pitch_scale,
+            yaw_scale,
+            rejected_input,
+        }
     }
 }
 
@@ -165,7 +190,10 @@ mod tests {
 
     fn setup(fraction: f32) -> (Mixer, [RotorLimits; 4]) {
         let m = VehicleModel::aqwua();
-        (Mixer::new(&m), [RotorLimits::for_water_fraction(fraction); 4])
+        (
+            Mixer::new(&m),
+            [RotorLimits::for_water_fraction(fraction); 4],
+        )
     }
 
     #[test]
@@ -190,7 +218,9 @@ mod tests {
         let (mixer, rotors) = setup(0.0);
         let out = mixer.mix([38.0, 1.0, 0.0, 0.0], &rotors);
         // Rotors 2 (rear-left) and 3 (front-left) have y < 0 and push more for +roll (right side down).
-        assert!(out.rotor_thrust[1] > out.rotor_thrust[0] && out.rotor_thrust[2] > out.rotor_thrust[3]);
+        assert!(
+            out.rotor_thrust[1] > out.rotor_thrust[0] && out.rotor_thrust[2] > out.rotor_thrust[3]
+        );
     }
 
     proptest! {

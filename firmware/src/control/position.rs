@@ -86,7 +86,12 @@ impl PositionController {
     /// A controller for `model` whose thrust-vector derivative is low-passed with time
     /// constant `filter_time_constant` s.
     pub fn new(model: VehicleModel, filter_time_constant: f32) -> Self {
-        PositionController { model, previous_force: None, force_rate: Vec3::zeros(), filter_time_constant }
+        PositionController {
+            model,
+            previous_force: None,
+            force_rate: Vec3::zeros(),
+            filter_time_constant,
+        }
     }
 
     /// Forgets the derivative history (after a mode change or a reset).
@@ -114,7 +119,10 @@ impl PositionController {
         let g = self.model.gravity_vector();
         match formulation {
             Formulation::Air => (accel - g) * m,
-            Formulation::Water { buoyancy_factor, density } => {
+            Formulation::Water {
+                buoyancy_factor,
+                density,
+            } => {
                 let drag = drag_force(&self.model, attitude, velocity, density);
                 (accel - g * buoyancy_factor) * m - drag
             }
@@ -140,17 +148,20 @@ impl PositionController {
         let raw = self.desired_force(setpoint, position, velocity, attitude, gains, formulation);
         let hover = match formulation {
             Formulation::Air => self.model.mass * self.model.gravity,
-            Formulation::Water { buoyancy_factor, .. } => buoyancy_factor * self.model.mass * self.model.gravity,
+            Formulation::Water {
+                buoyancy_factor, ..
+            } => buoyancy_factor * self.model.mass * self.model.gravity,
         };
         let force = limit_force(raw, hover, limits);
 
         // Numerical derivative of F^I, low-pass filtered (first order).
         if let Some(previous) = self.previous_force
-            && dt > 0.0 {
-                let rate = (force - previous) / dt;
-                let alpha = dt / (self.filter_time_constant + dt);
-                self.force_rate += (rate - self.force_rate) * alpha;
-            }
+            && dt > 0.0
+        {
+            let rate = (force - previous) / dt;
+            let alpha = dt / (self.filter_time_constant + dt);
+            self.force_rate += (rate - self.force_rate) * alpha;
+        }
         self.previous_force = Some(force);
 
         // q_d: roll/pitch from F-bar, then the yaw correction (paper Section II-B).
@@ -161,7 +172,8 @@ impl PositionController {
         let attitude_d = roll_pitch * yaw_quaternion(setpoint.yaw);
 
         // w_d = F-bar~ F-bar', F-bar' = F'/|F| - F (F.F') / |F|^3 (eq. dFi), in the desired body frame.
-        let f_bar_rate = self.force_rate / f_norm - force * (force.dot(&self.force_rate)) / (f_norm * f_norm * f_norm);
+        let f_bar_rate = self.force_rate / f_norm
+            - force * (force.dot(&self.force_rate)) / (f_norm * f_norm * f_norm);
         let omega_inertial = f_bar.cross(&f_bar_rate);
         let mut body_rates = rotate_inverse(&attitude_d, &omega_inertial);
         let rate_norm = norm3(&body_rates);
@@ -174,7 +186,12 @@ impl PositionController {
         // U_0: the part of F^I along the current thrust axis (zero when pointing away).
         let current_axis = rotate(attitude, &thrust_axis);
         let thrust = force.dot(&current_axis).clamp(0.0, limits.max_thrust);
-        AttitudeTarget { attitude: attitude_d, body_rates, thrust, force }
+        AttitudeTarget {
+            attitude: attitude_d,
+            body_rates,
+            thrust,
+            force,
+        }
     }
 }
 
@@ -189,10 +206,18 @@ pub fn limit_force(force: Vec3, hover: f32, limits: &ThrustLimits) -> Vec3 {
     let horizontal = Vec3::new(force.x, force.y, 0.0);
     let max_horizontal = up * libm::tanf(limits.max_tilt);
     let h_norm = norm3(&horizontal);
-    let horizontal = if h_norm > max_horizontal { horizontal * (max_horizontal / h_norm) } else { horizontal };
+    let horizontal = if h_norm > max_horizontal {
+        horizontal * (max_horizontal / h_norm)
+    } else {
+        horizontal
+    };
     let limited = Vec3::new(horizontal.x, horizontal.y, -up);
     let n = norm3(&limited);
-    if n > limits.max_thrust { unit3(&limited).map_or(limited, |u| u * limits.max_thrust) } else { limited }
+    if n > limits.max_thrust {
+        unit3(&limited).map_or(limited, |u| u * limits.max_thrust)
+    } else {
+        limited
+    }
 }
 
 #[cfg(test)]
@@ -201,11 +226,19 @@ mod tests {
     use crate::math::tilt_angle;
 
     fn limits() -> ThrustLimits {
-        ThrustLimits { max_tilt: 0.6, min_lift: 3.0, max_thrust: 80.0, max_body_rate: 3.0 }
+        ThrustLimits {
+            max_tilt: 0.6,
+            min_lift: 3.0,
+            max_thrust: 80.0,
+            max_body_rate: 3.0,
+        }
     }
 
     fn gains() -> PositionGains {
-        PositionGains { kp: [3.0; 3], kd: [3.5; 3] }
+        PositionGains {
+            kp: [3.0; 3],
+            kd: [3.5; 3],
+        }
     }
 
     #[test]
@@ -215,10 +248,22 @@ mod tests {
         let sp = PositionSetpoint::default();
         let q = Quat::identity();
         let z = Vec3::zeros();
-        let air = c.update(&sp, &z, &z, &q, &gains(), Formulation::Air, &limits(), 0.004);
+        let air = c.update(
+            &sp,
+            &z,
+            &z,
+            &q,
+            &gains(),
+            Formulation::Air,
+            &limits(),
+            0.004,
+        );
         assert!((air.thrust - model.mass * model.gravity).abs() < 1e-4);
         assert!(air.attitude.angle() < 1e-6);
-        let water = Formulation::Water { buoyancy_factor: 0.75, density: 997.0 };
+        let water = Formulation::Water {
+            buoyancy_factor: 0.75,
+            density: 997.0,
+        };
         let w = c.update(&sp, &z, &z, &q, &gains(), water, &limits(), 0.004);
         assert!((w.thrust - 0.75 * model.mass * model.gravity).abs() < 1e-4);
     }
@@ -227,12 +272,31 @@ mod tests {
     fn lateral_error_tilts_the_thrust_towards_the_target() {
         let model = VehicleModel::aqwua();
         let c = PositionController::new(model, 0.02);
-        let sp = PositionSetpoint { position: Vec3::new(1.0, 0.0, 0.0), ..Default::default() };
-        let f = c.desired_force(&sp, &Vec3::zeros(), &Vec3::zeros(), &Quat::identity(), &gains(), Formulation::Air);
+        let sp = PositionSetpoint {
+            position: Vec3::new(1.0, 0.0, 0.0),
+            ..Default::default()
+        };
+        let f = c.desired_force(
+            &sp,
+            &Vec3::zeros(),
+            &Vec3::zeros(),
+            &Quat::identity(),
+            &gains(),
+            Formulation::Air,
+        );
         assert!(f.x > 0.0 && f.z < 0.0);
         // Tilting the body towards +x: pitch nose down, i.e. the thrust axis leans forward.
         let mut c = c;
-        let t = c.update(&sp, &Vec3::zeros(), &Vec3::zeros(), &Quat::identity(), &gains(), Formulation::Air, &limits(), 0.004);
+        let t = c.update(
+            &sp,
+            &Vec3::zeros(),
+            &Vec3::zeros(),
+            &Quat::identity(),
+            &gains(),
+            Formulation::Air,
+            &limits(),
+            0.004,
+        );
         let axis = rotate(&t.attitude, &Vec3::new(0.0, 0.0, -1.0));
         assert!(axis.x > 0.0);
         assert!((unit3(&t.force).unwrap_or_default() - axis).norm() < 1e-5);
@@ -243,8 +307,14 @@ mod tests {
         let model = VehicleModel::aqwua();
         let c = PositionController::new(model, 0.02);
         let v = Vec3::new(1.0, 0.0, 0.0);
-        let sp = PositionSetpoint { velocity: v, ..Default::default() };
-        let water = Formulation::Water { buoyancy_factor: 0.75, density: 997.0 };
+        let sp = PositionSetpoint {
+            velocity: v,
+            ..Default::default()
+        };
+        let water = Formulation::Water {
+            buoyancy_factor: 0.75,
+            density: 997.0,
+        };
         let f = c.desired_force(&sp, &Vec3::zeros(), &v, &Quat::identity(), &gains(), water);
         // Drag 1/2 rho f1 v^2 = 4.985 N backwards: the thrust must push forwards by as much.
         assert!((f.x - 0.5 * 997.0 * 0.01).abs() < 1e-3, "{f:?}");
@@ -258,7 +328,10 @@ mod tests {
         let tilt = libm::atanf(libm::hypotf(f.x, f.y) / -f.z);
         assert!(tilt <= l.max_tilt + 1e-5);
         assert!(norm3(&f) <= l.max_thrust + 1e-4);
-        assert_eq!(limit_force(Vec3::new(f32::NAN, 0.0, 0.0), 37.9, &l), Vec3::new(0.0, 0.0, -37.9));
+        assert_eq!(
+            limit_force(Vec3::new(f32::NAN, 0.0, 0.0), 37.9, &l),
+            Vec3::new(0.0, 0.0, -37.9)
+        );
     }
 
     #[test]
@@ -274,7 +347,16 @@ mod tests {
                 acceleration: Vec3::new(libm::cosf(t), libm::sinf(t), 0.0),
                 ..Default::default()
             };
-            let out = c.update(&sp, &Vec3::zeros(), &Vec3::zeros(), &Quat::identity(), &gains(), Formulation::Air, &limits(), dt);
+            let out = c.update(
+                &sp,
+                &Vec3::zeros(),
+                &Vec3::zeros(),
+                &Quat::identity(),
+                &gains(),
+                Formulation::Air,
+                &limits(),
+                dt,
+            );
             assert!(out.body_rates.iter().all(|r| r.is_finite()));
             assert!(norm3(&out.body_rates) <= 3.0 + 1e-4);
             assert!(tilt_angle(&out.attitude) < 0.2);

@@ -1,0 +1,418 @@
+//! Stop-stop maneuvers in open air or open water (paper Section II-E and the appendix).
+//!
+//! The vehicle starts level and at rest, is aligned on a stand (the estimator converges),
+//! armed, hovers, and then flies the 3-node trajectory to the target. The maneuver is complete
+//! when the paper's 2 % settling criterion holds in x, y and h; its energy is the electrical
+//! energy of the four motors from the start of the move to the settling time.
+
+use crate::physics::{PhysicsConfig, RigidBodyState};
+use crate::sensors::SensorConfig;
+use crate::sim::{SimConfig, SimError, Simulation};
+use firmware::flight::{FlightConfig, FlightMode};
+use firmware::params::FlightParams;
+use nalgebra::Vector3;
+use shared::Medium;
+use shared::rotor::RotorConstants;
+
+/// Settling band as a fraction of the step (the paper's 2 % criterion).
+pub const SETTLING_FRACTION: f64 = 0.02;
+/// Smallest settling band, m: below the odometry's resolution a band means nothing.
+pub const SETTLING_FLOOR: f64 = 0.01;
+/// How long the response must stay inside the band to count as settled, s.
+pub const SETTLING_HOLD: f64 = 2.0;
+/// Alignment on the stand before arming, s.
+pub const ALIGNMENT_TIME: f64 = 1.0;
+/// Hover after arming before the move starts, s.
+pub const PRE_MOVE_HOVER: f64 = 1.0;
+/// Time allowed after the trajectory ends before a maneuver counts as unsettled, s.
+pub const SETTLING_TIMEOUT: f64 = 20.0;
+/// Largest coordinate of a maneuver target, m (the energy table spans +-8 m).
+pub const MAX_COORDINATE: f64 = 100.0;
+
+/// One maneuver to fly.
+#[derive(Debug, Clone, Copy)]
+pub struct ManeuverSpec {
+    /// Open air or open water.
+    pub medium: Medium,
+    /// Start position, m.
+    pub from: [f64; 3],
+    /// Target position, m.
+    pub to: [f64; 3],
+    /// Sensor noise model.
+    pub sensors: SensorConfig,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+    /// Firmware parameters.
+    pub params: FlightParams,
+    /// Record a trace for plots and CSV (every `trace_every` ticks; 0 = none).
+    pub trace_every: u32,
+}
+
+impl ManeuverSpec {
+    /// The appendix maneuver shape with ideal sensors and the default parameters.
+    pub fn new(medium: Medium, from: [f64; 3], to: [f64; 3]) -> Self {
+        ManeuverSpec {
+            medium,
+            from,
+            to,
+            sensors: SensorConfig::default(),
+            seed: 1,
+            params: FlightParams::default(),
+            trace_every: 0,
+        }
+    }
+}
+
+/// Invalid maneuver input.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ManeuverError {
+    /// A coordinate is not finite or beyond [`MAX_COORDINATE`].
+    OutOfLimits(String),
+    /// The simulation could not be set up.
+    Setup(SimError),
+    /// The firmware refused a command.
+    Refused(String),
+}
+
+impl core::fmt::Display for ManeuverError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ManeuverError::OutOfLimits(why) => write!(f, "{why}"),
+            ManeuverError::Setup(e) => write!(f, "{e}"),
+            ManeuverError::Refused(why) => write!(f, "firmware refused: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for ManeuverError {}
+
+/// One sample of a maneuver trace (the appendix figure's quantities).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceSample {
+    /// Time since the move started, s (negative during the pre-move hover).
+    pub time: f64,
+    /// True position, m.
+    pub position: [f64; 3],
+    /// Setpoint position, m.
+    pub position_target: [f64; 3],
+    /// True velocity, m/s.
+    pub velocity: [f64; 3],
+    /// Setpoint velocity, m/s.
+    pub velocity_target: [f64; 3],
+    /// True acceleration, m/s^2.
+    pub acceleration: [f64; 3],
+    /// Setpoint acceleration, m/s^2.
+    pub acceleration_target: [f64; 3],
+    /// True roll, pitch, yaw, deg.
+    pub euler_deg: [f64; 3],
+    /// Desired roll, pitch, yaw, deg.
+    pub euler_target_deg: [f64; 3],
+    /// True body rates, deg/s.
+    pub body_rates_deg: [f64; 3],
+    /// Desired body rates, deg/s.
+    pub body_rates_target_deg: [f64; 3],
+    /// Rotor speeds, rpm.
+    pub rotor_rpm: [f64; 4],
+    /// Commanded rotor speeds, rpm.
+    pub rotor_rpm_target: [f64; 4],
+    /// Energy since the move started, J.
+    pub energy: f64,
+    /// Electrical power, W.
+    pub power: f64,
+    /// Estimated position, m.
+    pub position_estimate: [f64; 3],
+    /// Angle between estimated and true attitude, deg.
+    pub attitude_error_deg: f64,
+}
+
+/// What a maneuver produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ManeuverResult {
+    /// Medium flown in.
+    pub medium: Medium,
+    /// Start, m.
+    pub from: [f64; 3],
+    /// Target, m.
+    pub target: [f64; 3],
+    /// Whether the 2 % criterion held in x, y and h.
+    pub settled: bool,
+    /// Time from the start of the move to settling, s (the whole run when unsettled).
+    pub settling_time_s: f64,
+    /// Largest overshoot over the axes with a non-zero step, % of the step.
+    pub overshoot_pct: f64,
+    /// Position at the end of the run, m.
+    pub final_position: [f64; 3],
+    /// Electrical energy from the start of the move to the settling time, J.
+    pub energy_j: f64,
+    /// Rotor speeds at the end, rpm.
+    pub rotor_rpm: [f64; 4],
+    /// Largest tilt during the move, deg.
+    pub max_tilt_deg: f64,
+    /// Largest estimator attitude error during the move, deg.
+    pub max_attitude_error_deg: f64,
+    /// Largest estimator position error during the move, m.
+    pub max_position_error_m: f64,
+    /// Duration of the planned trajectory, s.
+    pub trajectory_duration_s: f64,
+    /// Simulated time of the whole run, s.
+    pub sim_time_s: f64,
+    /// Simulated seconds per wall-clock second.
+    pub real_time_factor: f64,
+    /// True if any state or command was not finite.
+    pub non_finite: bool,
+    /// The trace, if requested.
+    pub trace: Vec<TraceSample>,
+}
+
+/// Per-axis settling band of a step `delta` (m).
+///
+/// 2 % of the axis' own step; an axis with no step uses 2 % of the whole displacement;
+/// never below [`SETTLING_FLOOR`].
+pub fn settling_bands(delta: [f64; 3]) -> [f64; 3] {
+    let total = (delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]).sqrt();
+    delta.map(|d| {
+        let base = if d.abs() > 1e-9 { d.abs() } else { total };
+        (SETTLING_FRACTION * base).max(SETTLING_FLOOR)
+    })
+}
+
+fn check_point(name: &str, p: [f64; 3]) -> Result<(), ManeuverError> {
+    if p.iter().any(|c| !c.is_finite() || c.abs() > MAX_COORDINATE) {
+        return Err(ManeuverError::OutOfLimits(format!(
+            "{name} ({}, {}, {}) is outside +-{MAX_COORDINATE} m",
+            p[0], p[1], p[2]
+        )));
+    }
+    Ok(())
+}
+
+/// Flies one maneuver to completion.
+pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
+    check_point("start", spec.from)?;
+    check_point("target", spec.to)?;
+    let physics = match spec.medium {
+        Medium::Air => PhysicsConfig::open_air(),
+        Medium::Water => PhysicsConfig::open_water(),
+    };
+    let flight = FlightConfig {
+        water_level: physics.water_surface as f32,
+        ..FlightConfig::default()
+    };
+    let config = SimConfig {
+        physics,
+        sensors: spec.sensors,
+        seed: spec.seed,
+        flight,
+        params: spec.params,
+    };
+    let hover = RotorConstants::hover_speed(spec.medium);
+    let initial = RigidBodyState {
+        position: Vector3::from(spec.from),
+        rotor_speeds: [hover; 4],
+        ..RigidBodyState::default()
+    };
+    let mut sim = Simulation::new(&config, initial).map_err(ManeuverError::Setup)?;
+    let wall = std::time::Instant::now();
+    let ticks_per_s = f64::from(flight.rates.base_hz);
+
+    for _ in 0..(ALIGNMENT_TIME * ticks_per_s) as u32 {
+        sim.step_clamped();
+    }
+    sim.firmware
+        .arm()
+        .map_err(|e| ManeuverError::Refused(format!("arm: {e:?}")))?;
+    sim.firmware
+        .hold(spec.from.map(|c| c as f32))
+        .map_err(|e| ManeuverError::Refused(format!("{e:?}")))?;
+    let mut trace = Vec::new();
+    let record = |sim: &Simulation, t: f64, e0: f64, trace: &mut Vec<TraceSample>| {
+        trace.push(sample(sim, t, e0));
+    };
+    let hover_ticks = (PRE_MOVE_HOVER * ticks_per_s) as u32;
+    for tick in 0..hover_ticks {
+        sim.step();
+        if spec.trace_every > 0 && tick % spec.trace_every == 0 {
+            record(
+                &sim,
+                -PRE_MOVE_HOVER + f64::from(tick) / ticks_per_s,
+                sim.hardware.energy.energy(),
+                &mut trace,
+            );
+        }
+    }
+    sim.firmware
+        .fly_to(spec.to.map(|c| c as f32))
+        .map_err(|e| ManeuverError::Refused(format!("fly_to: {e:?}")))?;
+    let trajectory_duration = trajectory_duration(&spec.from, &spec.to, &spec.params, spec.medium);
+    let energy_at_start = sim.hardware.energy.energy();
+    let start_time = sim.time();
+    let delta = [
+        spec.to[0] - spec.from[0],
+        spec.to[1] - spec.from[1],
+        spec.to[2] - spec.from[2],
+    ];
+    let bands = settling_bands(delta);
+    let max_ticks = ((trajectory_duration + SETTLING_TIMEOUT) * ticks_per_s) as u64;
+
+    let mut inside_since: Option<(f64, f64)> = None;
+    let mut settled_at: Option<(f64, f64)> = None;
+    let mut peak = [0.0f64; 3];
+    let mut max_tilt = 0.0f64;
+    let mut max_att_err = 0.0f64;
+    let mut max_pos_err = 0.0f64;
+    let mut non_finite = false;
+    for tick in 0..max_ticks {
+        sim.step();
+        let t = sim.time() - start_time;
+        let state = *sim.hardware.physics.state();
+        if !(state
+            .position
+            .iter()
+            .chain(state.velocity.iter())
+            .all(|c| c.is_finite()))
+            || !state.attitude.coords.iter().all(|c| c.is_finite())
+        {
+            non_finite = true;
+            break;
+        }
+        let status = sim.firmware.status();
+        max_tilt = max_tilt.max(tilt_deg(&state));
+        let est_q = status.estimate.attitude;
+        let est = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            f64::from(est_q.w),
+            f64::from(est_q.i),
+            f64::from(est_q.j),
+            f64::from(est_q.k),
+        ));
+        max_att_err = max_att_err.max(est.angle_to(&state.attitude).to_degrees());
+        let est_p = status.estimate.position;
+        let err = Vector3::new(f64::from(est_p.x), f64::from(est_p.y), f64::from(est_p.z))
+            - state.position;
+        max_pos_err = max_pos_err.max(err.norm());
+        for axis in 0..3 {
+            if delta[axis].abs() > 1e-9 {
+                let beyond = (state.position[axis] - spec.to[axis]) * delta[axis].signum();
+                peak[axis] = peak[axis].max(beyond / delta[axis].abs());
+            }
+        }
+        if spec.trace_every > 0 && tick % u64::from(spec.trace_every) == 0 {
+            record(&sim, t, energy_at_start, &mut trace);
+        }
+        let inside = (0..3).all(|a| (state.position[a] - spec.to[a]).abs() <= bands[a]);
+        let energy = sim.hardware.energy.energy() - energy_at_start;
+        match (inside, inside_since) {
+            (true, None) => inside_since = Some((t, energy)),
+            (false, Some(_)) => inside_since = None,
+            _ => {}
+        }
+        if let Some((since, e)) = inside_since {
+            if status.mode == FlightMode::Hold
+                && t - since >= SETTLING_HOLD
+                && t >= trajectory_duration
+            {
+                settled_at = Some((since, e));
+                break;
+            }
+        }
+    }
+    let state = *sim.hardware.physics.state();
+    let end = sim.time() - start_time;
+    let (settling_time_s, energy_j) =
+        settled_at.unwrap_or((end, sim.hardware.energy.energy() - energy_at_start));
+    let sim_time_s = sim.time();
+    let wall_s = wall.elapsed().as_secs_f64().max(1e-9);
+    Ok(ManeuverResult {
+        medium: spec.medium,
+        from: spec.from,
+        target: spec.to,
+        settled: settled_at.is_some() && !non_finite,
+        settling_time_s,
+        overshoot_pct: 100.0 * peak.iter().copied().fold(0.0, f64::max),
+        final_position: [state.position.x, state.position.y, state.position.z],
+        energy_j,
+        rotor_rpm: state.rotor_speeds.map(shared::frames::rad_s_to_rpm),
+        max_tilt_deg: max_tilt,
+        max_attitude_error_deg: max_att_err,
+        max_position_error_m: max_pos_err,
+        trajectory_duration_s: trajectory_duration,
+        sim_time_s,
+        real_time_factor: sim_time_s / wall_s,
+        non_finite,
+        trace,
+    })
+}
+
+/// Duration of the stop-stop trajectory the firmware flies from `from` to `to`.
+fn trajectory_duration(
+    from: &[f64; 3],
+    to: &[f64; 3],
+    params: &FlightParams,
+    medium: Medium,
+) -> f64 {
+    let mid = [
+        (from[0] + to[0]) / 2.0,
+        (from[1] + to[1]) / 2.0,
+        (from[2] + to[2]) / 2.0,
+    ];
+    let start = firmware::trajectory::KinematicState::at_rest(*from);
+    let cruise = f64::from(params.gains(medium).cruise_speed);
+    firmware::trajectory::Trajectory::through_nodes(&start, mid, *to, cruise, true)
+        .map_or(0.0, |t| t.duration())
+}
+
+/// Tilt of the thrust axis from the vertical, deg.
+pub fn tilt_deg(state: &RigidBodyState) -> f64 {
+    let axis = state
+        .attitude
+        .transform_vector(&Vector3::new(0.0, 0.0, -1.0));
+    (-axis.z).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+fn euler_deg(q: &nalgebra::UnitQuaternion<f64>) -> [f64; 3] {
+    let (r, p, y) = q.euler_angles();
+    [r.to_degrees(), p.to_degrees(), y.to_degrees()]
+}
+
+/// One trace sample of the running simulation; energy counted from `energy_at_start`.
+pub fn sample(sim: &Simulation, time: f64, energy_at_start: f64) -> TraceSample {
+    let state = sim.hardware.physics.state();
+    let forces = sim.hardware.physics.forces();
+    let status = sim.firmware.status();
+    let f = |v: firmware::math::Vec3| [f64::from(v.x), f64::from(v.y), f64::from(v.z)];
+    let q = status.attitude_target.attitude;
+    let target_q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        f64::from(q.w),
+        f64::from(q.i),
+        f64::from(q.j),
+        f64::from(q.k),
+    ));
+    let est_q = status.estimate.attitude;
+    let est = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        f64::from(est_q.w),
+        f64::from(est_q.i),
+        f64::from(est_q.j),
+        f64::from(est_q.k),
+    ));
+    TraceSample {
+        time,
+        position: state.position.into(),
+        position_target: f(status.setpoint.position),
+        velocity: state.velocity.into(),
+        velocity_target: f(status.setpoint.velocity),
+        acceleration: forces.acceleration.into(),
+        acceleration_target: f(status.setpoint.acceleration),
+        euler_deg: euler_deg(&state.attitude),
+        euler_target_deg: euler_deg(&target_q),
+        body_rates_deg: state.body_rates.map(f64::to_degrees).into(),
+        body_rates_target_deg: f(status.attitude_target.body_rates).map(f64::to_degrees),
+        rotor_rpm: state.rotor_speeds.map(shared::frames::rad_s_to_rpm),
+        rotor_rpm_target: status
+            .mixer
+            .rotor_speed
+            .map(|w| shared::frames::rad_s_to_rpm(f64::from(w))),
+        energy: sim.hardware.energy.energy() - energy_at_start,
+        power: sim.hardware.energy.power(),
+        position_estimate: f(status.estimate.position),
+        attitude_error_deg: est.angle_to(&state.attitude).to_degrees(),
+    }
+}
