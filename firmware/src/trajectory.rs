@@ -149,16 +149,10 @@ impl Trajectory {
         if !(cruise_speed.is_finite() && cruise_speed > 0.0) {
             return Err(TrajectoryError::InvalidCruiseSpeed);
         }
-        let all_finite = [
-            start.position,
-            start.velocity,
-            start.acceleration,
-            n1,
-            n2,
-        ]
-        .iter()
-        .flatten()
-        .all(|v| v.is_finite());
+        let all_finite = [start.position, start.velocity, start.acceleration, n1, n2]
+            .iter()
+            .flatten()
+            .all(|v| v.is_finite());
         if !all_finite {
             return Err(TrajectoryError::NonFiniteInput);
         }
@@ -172,9 +166,8 @@ impl Trajectory {
 
         let kkt = kkt_matrix(t1, t2);
         let mut rhs = SMatrix::<f64, KKT, 3>::zeros();
-        let mut fixed = [FixedCoefficients::default(); 3];
-        for axis in 0..3 {
-            // `axis` < 3 indexes the three-element arrays above.
+        // `from_fn` hands out `axis` in 0..3, in range for every three-element array here.
+        let fixed: [FixedCoefficients; 3] = core::array::from_fn(|axis| {
             let boundary = AxisBoundary {
                 x0: start.position[axis],
                 v0: start.velocity[axis],
@@ -184,9 +177,9 @@ impl Trajectory {
                 x2: n2[axis],
             };
             let (f, column) = kkt_rhs(&boundary, t1, t2);
-            fixed[axis] = f;
             rhs.set_column(axis, &column);
-        }
+            f
+        });
         let solution = kkt
             .lu()
             .solve(&rhs)
@@ -203,21 +196,19 @@ impl Trajectory {
             duration: t2,
             coefficients: [[0.0; COEFFICIENTS]; 3],
         };
-        for axis in 0..3 {
-            let f = fixed[axis];
-            let z = solution.column(axis);
-            let a = &mut first.coefficients[axis];
-            a[0] = f.a0;
-            a[1] = f.a1;
-            a[2] = f.a2;
-            for (slot, k) in a.iter_mut().skip(FIRST_FREE_A).zip(0..) {
-                *slot = z[k];
+        let axes = fixed
+            .iter()
+            .zip(solution.column_iter())
+            .zip(first.coefficients.iter_mut())
+            .zip(second.coefficients.iter_mut());
+        for (((f, z), a), b) in axes {
+            *a = [f.a0, f.a1, f.a2, 0.0, 0.0, 0.0, 0.0, 0.0];
+            for (slot, value) in a.iter_mut().skip(FIRST_FREE_A).zip(z.iter()) {
+                *slot = *value;
             }
-            let b = &mut second.coefficients[axis];
-            b[0] = f.b0;
-            b[1] = f.b1;
-            for (slot, k) in b.iter_mut().skip(FIRST_FREE_B).zip(B_OFFSET..) {
-                *slot = z[k];
+            *b = [f.b0, f.b1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+            for (slot, value) in b.iter_mut().skip(FIRST_FREE_B).zip(z.iter().skip(B_OFFSET)) {
+                *slot = *value;
             }
         }
         Ok(Self {
@@ -230,7 +221,7 @@ impl Trajectory {
     /// Samples the trajectory at time `t` after the start. Before the start (or for a NaN
     /// time) it returns the start state; after [`Self::duration`] it returns rest at `n2`.
     pub fn sample(&self, t: f64) -> Setpoint {
-        if !(t > 0.0) {
+        if t.is_nan() || t <= 0.0 {
             return self.first.sample(0.0);
         }
         if t < self.first.duration {
@@ -318,7 +309,7 @@ struct AxisBoundary {
 }
 
 /// Normalised-time coefficients fixed directly by the boundary conditions.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 struct FixedCoefficients {
     a0: f64,
     a1: f64,
@@ -423,8 +414,8 @@ mod tests {
     extern crate std;
 
     use super::*;
-    use std::format;
     use proptest::prelude::*;
+    use std::format;
 
     const TOLERANCE: f64 = 1e-6;
 
@@ -518,6 +509,190 @@ mod tests {
         }
     }
 
+    /// Dimension of the feasible set per axis: 16 coefficients, 11 constraints.
+    const NULL_SPACE: usize = 5;
+    /// Simpson intervals per segment (even).
+    const SIMPSON_INTERVALS: usize = 400;
+
+    /// `d/dtau [tau^p (1 - tau)^q]`.
+    fn bump_derivative(p: i32, q: i32, tau: f64) -> f64 {
+        let one_minus = 1.0 - tau;
+        let left = if p == 0 {
+            0.0
+        } else {
+            p as f64 * libm::pow(tau, (p - 1) as f64) * libm::pow(one_minus, q as f64)
+        };
+        let right = if q == 0 {
+            0.0
+        } else {
+            q as f64 * libm::pow(tau, p as f64) * libm::pow(one_minus, (q - 1) as f64)
+        };
+        left - right
+    }
+
+    /// Velocities (real time) of a basis of the homogeneous constraints, built independently
+    /// of the KKT code: on `s01`, `tau^3 (1-tau)^3 {1, tau}` vanish to second order at both
+    /// ends; on `s12`, `sigma^3 (1-sigma)^3 {1, sigma}` likewise; the coupled direction
+    /// `T1^2 tau^3 (1-tau)^2` / `T2^2 sigma^2 (1-sigma)^3` has zero velocity at `n1` and equal
+    /// accelerations (2) from both sides.
+    fn null_space_velocity(k: usize, second: bool, tau: f64, t1: f64, t2: f64) -> f64 {
+        match (k, second) {
+            (0, false) => bump_derivative(3, 3, tau) / t1,
+            (1, false) => bump_derivative(4, 3, tau) / t1,
+            (2, true) => bump_derivative(3, 3, tau) / t2,
+            (3, true) => bump_derivative(4, 3, tau) / t2,
+            (4, false) => t1 * bump_derivative(3, 2, tau),
+            (4, true) => t2 * bump_derivative(2, 3, tau),
+            _ => 0.0,
+        }
+    }
+
+    /// `integral xdot^2 dt` over both segments of one axis, for the closed-form solution
+    /// plus `sum z_k phi_k`, by Simpson's rule on precomputed nodes.
+    struct QuadraticCostOracle {
+        /// Per Simpson node: Simpson weight * dt, closed-form velocity, basis velocities.
+        nodes: std::vec::Vec<(f64, f64, [f64; NULL_SPACE])>,
+    }
+
+    impl QuadraticCostOracle {
+        fn new(trajectory: &Trajectory, axis: usize) -> Self {
+            let (t1, t2) = (trajectory.first.duration, trajectory.second.duration);
+            let mut nodes = std::vec::Vec::new();
+            for (segment, second) in [(&trajectory.first, false), (&trajectory.second, true)] {
+                let h = segment.duration / SIMPSON_INTERVALS as f64;
+                for j in 0..=SIMPSON_INTERVALS {
+                    let simpson = if j == 0 || j == SIMPSON_INTERVALS {
+                        1.0
+                    } else if j % 2 == 1 {
+                        4.0
+                    } else {
+                        2.0
+                    };
+                    let tau = j as f64 / SIMPSON_INTERVALS as f64;
+                    let velocity = segment.sample(tau * segment.duration).velocity[axis];
+                    let basis =
+                        core::array::from_fn(|k| null_space_velocity(k, second, tau, t1, t2));
+                    nodes.push((simpson * h / 3.0, velocity, basis));
+                }
+            }
+            let mut oracle = Self { nodes };
+            // Diagonal preconditioning: every basis direction gets unit cost.
+            for k in 0..NULL_SPACE {
+                let size = libm::sqrt(
+                    oracle
+                        .nodes
+                        .iter()
+                        .map(|(w, _, b)| w * b[k] * b[k])
+                        .sum::<f64>(),
+                );
+                for node in &mut oracle.nodes {
+                    node.2[k] /= size;
+                }
+            }
+            oracle
+        }
+
+        fn cost(&self, z: &[f64; NULL_SPACE]) -> f64 {
+            self.nodes
+                .iter()
+                .map(|(w, v, b)| {
+                    let xdot = v + b.iter().zip(z).map(|(bk, zk)| bk * zk).sum::<f64>();
+                    w * xdot * xdot
+                })
+                .sum()
+        }
+    }
+
+    /// Plain Nelder-Mead (reflection 1, expansion 2, contraction 1/2, shrink 1/2).
+    fn nelder_mead(
+        f: impl Fn(&[f64; NULL_SPACE]) -> f64,
+        start: [f64; NULL_SPACE],
+        step: f64,
+        iterations: usize,
+    ) -> [f64; NULL_SPACE] {
+        let mut simplex: std::vec::Vec<([f64; NULL_SPACE], f64)> = (0..=NULL_SPACE)
+            .map(|i| {
+                let mut x = start;
+                if i > 0 {
+                    x[i - 1] += step;
+                }
+                (x, f(&x))
+            })
+            .collect();
+        let combine = |a: &[f64; NULL_SPACE], b: &[f64; NULL_SPACE], t: f64| -> [f64; NULL_SPACE] {
+            core::array::from_fn(|k| a[k] + t * (b[k] - a[k]))
+        };
+        for _ in 0..iterations {
+            simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+            let (best, worst) = (simplex[0].1, simplex[NULL_SPACE].1);
+            if worst - best <= 1e-16 * libm::fabs(best) {
+                break;
+            }
+            let centroid: [f64; NULL_SPACE] = core::array::from_fn(|k| {
+                simplex[..NULL_SPACE].iter().map(|(x, _)| x[k]).sum::<f64>() / NULL_SPACE as f64
+            });
+            let worst_x = simplex[NULL_SPACE].0;
+            let reflected = combine(&centroid, &worst_x, -1.0);
+            let fr = f(&reflected);
+            if fr < best {
+                let expanded = combine(&centroid, &worst_x, -2.0);
+                let fe = f(&expanded);
+                simplex[NULL_SPACE] = if fe < fr {
+                    (expanded, fe)
+                } else {
+                    (reflected, fr)
+                };
+            } else if fr < simplex[NULL_SPACE - 1].1 {
+                simplex[NULL_SPACE] = (reflected, fr);
+            } else {
+                let contracted = combine(&centroid, &worst_x, 0.5);
+                let fc = f(&contracted);
+                if fc < worst {
+                    simplex[NULL_SPACE] = (contracted, fc);
+                } else {
+                    let best_x = simplex[0].0;
+                    for vertex in simplex.iter_mut().skip(1) {
+                        vertex.0 = combine(&best_x, &vertex.0, 0.5);
+                        vertex.1 = f(&vertex.0);
+                    }
+                }
+            }
+        }
+        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+        simplex[0].0
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+
+        /// The closed form is the minimiser of `integral xdot^2 dt` over the feasible set: a
+        /// derivative-free search over an independently built null space, started away from
+        /// it, finds no lower cost and returns to it.
+        #[test]
+        fn closed_form_matches_numerical_minimiser(
+            n0 in vec3(5.0), n1 in vec3(5.0), n2 in vec3(5.0),
+            v0 in vec3(2.0), a0 in vec3(2.0), cruise_speed in 0.5..2.0f64,
+            prefilter in any::<bool>(), offset in prop::array::uniform5(-1.0..1.0f64),
+        ) {
+            let start = KinematicState { position: n0, velocity: v0, acceleration: a0 };
+            let trajectory = Trajectory::through_nodes(&start, n1, n2, cruise_speed, prefilter)
+                .map_err(|e| TestCaseError::fail(format!("{e:?}")))?;
+            for axis in 0..3 {
+                let oracle = QuadraticCostOracle::new(&trajectory, axis);
+                let closed = oracle.cost(&[0.0; NULL_SPACE]);
+                let mut z = offset;
+                for _ in 0..4 {
+                    z = nelder_mead(|z| oracle.cost(z), z, 0.1, 4000);
+                }
+                let numerical = oracle.cost(&z);
+                prop_assert!(numerical >= closed * (1.0 - 1e-9) - 1e-12, "minimiser beat the closed form: {numerical} < {closed}");
+                prop_assert!(numerical <= closed * (1.0 + 1e-6) + 1e-12, "axis {axis}: {numerical} vs {closed}");
+                let distance = libm::sqrt(z.iter().map(|v| v * v).sum::<f64>());
+                prop_assert!(distance < 1e-2 * (1.0 + libm::sqrt(closed)), "axis {axis}: coefficients differ by {distance}");
+            }
+        }
+    }
+
     /// Largest position along x over a dense grid of the whole trajectory.
     fn max_x(trajectory: &Trajectory) -> f64 {
         const SAMPLES: usize = 20_000;
@@ -530,18 +705,24 @@ mod tests {
     /// Paper Fig. 2: 1D, 0 -> 1 -> 0 from rest. Without the pre-filter the node velocity
     /// points on past `n1` and the path overshoots; with it the peak is `n1` itself.
     #[test]
-    fn prefilter_removes_overshoot_of_the_1d_example() {
+    fn prefilter_removes_overshoot_of_the_1d_example() -> Result<(), TrajectoryError> {
         let start = KinematicState::at_rest([0.0; 3]);
         for cruise_speed in [0.5, 1.0, 2.0] {
-            let raw = Trajectory::through_nodes(&start, [1.0, 0.0, 0.0], [0.0; 3], cruise_speed, false);
-            let filtered = Trajectory::through_nodes(&start, [1.0, 0.0, 0.0], [0.0; 3], cruise_speed, true);
-            let (Ok(raw), Ok(filtered)) = (raw, filtered) else {
-                panic!("1D example must plan");
+            let plan = |prefilter| {
+                Trajectory::through_nodes(
+                    &start,
+                    [1.0, 0.0, 0.0],
+                    [0.0; 3],
+                    cruise_speed,
+                    prefilter,
+                )
             };
+            let (raw, filtered) = (plan(false)?, plan(true)?);
             assert!(max_x(&raw) > 1.0 + 1e-3, "no overshoot without pre-filter");
             assert!(max_x(&filtered) <= 1.0 + 1e-9, "overshoot with pre-filter");
             assert_eq!(filtered.sample(filtered.node_time()).velocity, [0.0; 3]);
         }
+        Ok(())
     }
 
     #[test]
@@ -552,12 +733,21 @@ mod tests {
         assert_eq!(v[0], 0.0);
         assert_eq!(v[1], 0.0);
         assert!(libm::fabs(v[2] - along) < 1e-12);
-        let unfiltered = node_velocity([0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.0, 1.0, 3.0], 2.0, false);
+        let unfiltered = node_velocity(
+            [0.0, 0.0, 0.0],
+            [1.0, 1.0, 1.0],
+            [0.0, 1.0, 3.0],
+            2.0,
+            false,
+        );
         for c in unfiltered {
             assert!(libm::fabs(c - along) < 1e-12);
         }
         // A zero-length leg out of n1 zeroes every component.
-        assert_eq!(node_velocity([0.0; 3], [1.0, 2.0, 3.0], [1.0, 2.0, 3.0], 1.0, true), [0.0; 3]);
+        assert_eq!(
+            node_velocity([0.0; 3], [1.0, 2.0, 3.0], [1.0, 2.0, 3.0], 1.0, true),
+            [0.0; 3]
+        );
     }
 
     #[test]
@@ -569,7 +759,10 @@ mod tests {
                 Err(TrajectoryError::InvalidCruiseSpeed)
             );
         }
-        let nan_start = KinematicState { velocity: [0.0, f64::NAN, 0.0], ..start };
+        let nan_start = KinematicState {
+            velocity: [0.0, f64::NAN, 0.0],
+            ..start
+        };
         assert_eq!(
             Trajectory::through_nodes(&nan_start, [1.0; 3], [2.0; 3], 1.0, true),
             Err(TrajectoryError::NonFiniteInput)
@@ -586,17 +779,18 @@ mod tests {
     }
 
     fn all_finite(s: &Setpoint) -> bool {
-        [s.position, s.velocity, s.acceleration, s.jerk].iter().flatten().all(|v| v.is_finite())
+        [s.position, s.velocity, s.acceleration, s.jerk]
+            .iter()
+            .flatten()
+            .all(|v| v.is_finite())
     }
 
     #[test]
-    fn coincident_nodes_give_finite_trajectories() {
+    fn coincident_nodes_give_finite_trajectories() -> Result<(), TrajectoryError> {
         let node = [1.0, -2.0, 3.0];
         let at_rest = KinematicState::at_rest(node);
         for prefilter in [false, true] {
-            let Ok(hold) = Trajectory::through_nodes(&at_rest, node, node, 1.0, prefilter) else {
-                panic!("coincident nodes must plan");
-            };
+            let hold = Trajectory::through_nodes(&at_rest, node, node, 1.0, prefilter)?;
             for k in 0..=100 {
                 let s = hold.sample(hold.duration() * k as f64 / 100.0);
                 assert_vec_close("hold position", s.position, node);
@@ -605,28 +799,33 @@ mod tests {
             }
         }
         // n2 == n1 with the pre-filter: a stop at n1.
-        let Ok(stop) = Trajectory::through_nodes(&KinematicState::at_rest([0.0; 3]), node, node, 1.0, true) else {
-            panic!("stop must plan");
-        };
+        let stop =
+            Trajectory::through_nodes(&KinematicState::at_rest([0.0; 3]), node, node, 1.0, true)?;
         let at_node = stop.sample(stop.node_time());
         assert_vec_close("stop position", at_node.position, node);
         assert_vec_close("stop velocity", at_node.velocity, [0.0; 3]);
         // Moving start on a zero-length first leg: finite everywhere.
-        let moving = KinematicState { position: node, velocity: [1.0, 0.5, -0.3], acceleration: [0.2; 3] };
-        let Ok(back) = Trajectory::through_nodes(&moving, node, [4.0, 0.0, 0.0], 1.0, false) else {
-            panic!("zero-length first leg must plan");
+        let moving = KinematicState {
+            position: node,
+            velocity: [1.0, 0.5, -0.3],
+            acceleration: [0.2; 3],
         };
+        let back = Trajectory::through_nodes(&moving, node, [4.0, 0.0, 0.0], 1.0, false)?;
         for k in 0..=100 {
             assert!(all_finite(&back.sample(back.duration() * k as f64 / 100.0)));
         }
+        Ok(())
     }
 
     #[test]
-    fn sampling_outside_the_trajectory_clamps() {
-        let start = KinematicState { position: [0.0; 3], velocity: [0.3, 0.0, 0.0], acceleration: [0.1, 0.0, 0.0] };
-        let Ok(trajectory) = Trajectory::through_nodes(&start, [1.0, 1.0, 0.0], [2.0, 0.0, 1.0], 1.0, true) else {
-            panic!("must plan");
+    fn sampling_outside_the_trajectory_clamps() -> Result<(), TrajectoryError> {
+        let start = KinematicState {
+            position: [0.0; 3],
+            velocity: [0.3, 0.0, 0.0],
+            acceleration: [0.1, 0.0, 0.0],
         };
+        let trajectory =
+            Trajectory::through_nodes(&start, [1.0, 1.0, 0.0], [2.0, 0.0, 1.0], 1.0, true)?;
         assert_eq!(trajectory.sample(-5.0), trajectory.sample(0.0));
         assert_eq!(trajectory.sample(f64::NAN), trajectory.sample(0.0));
         let after = trajectory.sample(trajectory.duration() + 1.0);
@@ -634,5 +833,6 @@ mod tests {
         assert_eq!(after.velocity, [0.0; 3]);
         assert_eq!(after.acceleration, [0.0; 3]);
         assert_eq!(after.jerk, [0.0; 3]);
+        Ok(())
     }
 }
