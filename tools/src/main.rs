@@ -1,5 +1,7 @@
 //! `tools`: the paper's experiments and helpers around the flight stack.
 
+mod trajectory;
+
 use clap::{Parser, Subcommand};
 
 #[derive(Debug, Parser)]
@@ -14,9 +16,17 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// The paper's pre-filter example (Section II-A): 1D 0 -> 1 -> 0 from rest.
+    Trajectory(trajectory::TrajectoryArgs),
+}
 
 fn main() {
     let cli: Cli = sitl::cli::parse_or_exit();
-    match cli.command {}
+    let outcome = match &cli.command {
+        Command::Trajectory(args) => trajectory::run(args),
+    };
+    if let Err(error) = outcome {
+        sitl::cli::exit_failure(&error);
+    }
 }
