@@ -347,6 +347,7 @@ fn weights(t1: f64, t2: f64) -> (f64, f64) {
 fn kkt_matrix(t1: f64, t2: f64) -> SMatrix<f64, KKT, KKT> {
     let (w1, w2) = weights(t1, t2);
     let mut m = SMatrix::<f64, KKT, KKT>::zeros();
+    // Every index below is bounded by a const loop range: rows and columns < KKT.
     // Hessian blocks (the factor 2 of the gradient is dropped on both sides).
     for r in 0..B_OFFSET {
         for c in 0..B_OFFSET {
