@@ -38,9 +38,9 @@ pub struct EstimatorConfig {
 impl Default for EstimatorConfig {
     fn default() -> Self {
         EstimatorConfig {
-            attitude_kp: 1.0,
+            attitude_kp: 0.3,
             attitude_ki: 0.05,
-            acceleration_filter: 0.08,
+            acceleration_filter: 0.04,
             accel_gate: 0.3,
             process_acceleration: 0.3,
             odometry_position_sigma: 0.01,

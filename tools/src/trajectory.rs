@@ -13,7 +13,6 @@ use anyhow::{Context, Result, bail};
 use firmware::trajectory::{KinematicState, Trajectory};
 use nalgebra::{SMatrix, SVector};
 use plotters::prelude::*;
-use plotters::style::{FontStyle, register_font};
 use serde::Serialize;
 
 /// The example's nodes along x: start, turn-around node, goal.
@@ -29,8 +28,7 @@ const NEWTON_MAX_ITERATIONS: usize = 100;
 /// Smallest step fraction the line search tries before taking it anyway.
 const LINE_SEARCH_MIN_FRACTION: f64 = 1e-6;
 /// Font for plot text (DejaVu Sans Mono, Bitstream Vera licence, see `assets/`).
-const PLOT_FONT: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
-const PLOT_FONT_FAMILY: &str = "sans-serif";
+use sitl::plot::FONT_FAMILY as PLOT_FONT_FAMILY;
 
 /// Which cost selects the trajectory among those meeting the constraints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -345,8 +343,9 @@ impl Profile {
 
 /// Draws x(t) above xdot(t).
 fn plot(profile: &Profile, summary: &Summary, path: &Path) -> Result<()> {
-    register_font(PLOT_FONT_FAMILY, FontStyle::Normal, PLOT_FONT)
-        .map_err(|_| anyhow::anyhow!("the bundled plot font does not parse"))?;
+    if !sitl::plot::ensure_font() {
+        anyhow::bail!("the bundled plot font does not parse");
+    }
     const SAMPLES: usize = 1000;
     let duration = profile.trajectory.duration();
     let samples: Vec<(f64, f64, f64)> = (0..=SAMPLES)
