@@ -191,6 +191,8 @@ pub struct Physics {
     half_step_decay: f64,
     /// `exp(-dt / tau)`: rotor lag decay over a whole step.
     full_step_decay: f64,
+    /// Rotor speed limit of a dry and of a fully wet rotor, rad/s (the common cases, cached).
+    dry_and_wet_speed_limits: [f64; 2],
 }
 
 /// The part of the state RK4 integrates; the quaternion is not kept unit between stages.
@@ -254,6 +256,8 @@ impl Physics {
             ),
             half_step_decay: (-0.5 * ratio).exp(),
             full_step_decay: (-ratio).exp(),
+            dry_and_wet_speed_limits: [0.0, 1.0]
+                .map(|f| max_rotor_speed(torque_constant(Medium::blended_density(f)))),
         }
     }
 
@@ -286,9 +290,20 @@ impl Physics {
     /// Highest speed each rotor may be commanded to in its current medium, rad/s
     /// (`shared::motor::max_rotor_speed` with `K_Q` at the hub's blended density).
     pub fn rotor_speed_limits(&self) -> [f64; 4] {
-        self.forces
-            .rotor_density
-            .map(|rho| max_rotor_speed(torque_constant(rho)))
+        let mut limits = [0.0; 4];
+        let fractions = self.forces.rotor_water_fraction;
+        for ((limit, fraction), rho) in limits
+            .iter_mut()
+            .zip(fractions)
+            .zip(self.forces.rotor_density)
+        {
+            *limit = match fraction {
+                0.0 => self.dry_and_wet_speed_limits[0],
+                1.0 => self.dry_and_wet_speed_limits[1],
+                _ => max_rotor_speed(torque_constant(rho)),
+            };
+        }
+        limits
     }
 
     /// Advances the simulation by one time step with the given rotor speed commands, rad/s.
@@ -350,11 +365,30 @@ fn blend_diagonal(a: &[f64; 3], b: &[f64; 3], f: f64) -> Vector3<f64> {
     )
 }
 
+/// Body-to-inertial rotation matrix of the unit quaternion `q / |q|` (Hamilton, scalar
+/// first), without normalising `q` first.
+fn rotation_matrix(q: &Quaternion<f64>) -> Matrix3<f64> {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let s = 2.0 / (w * w + x * x + y * y + z * z);
+    let (xx, yy, zz) = (s * x * x, s * y * y, s * z * z);
+    let (xy, xz, yz) = (s * x * y, s * x * z, s * y * z);
+    let (wx, wy, wz) = (s * w * x, s * w * y, s * w * z);
+    Matrix3::new(
+        1.0 - yy - zz,
+        xy - wz,
+        xz + wy,
+        xy + wz,
+        1.0 - xx - zz,
+        yz - wx,
+        xz - wy,
+        yz + wx,
+        1.0 - xx - yy,
+    )
+}
+
 /// Forces and accelerations at kinematic state `y` with rotor speeds `rotor_speeds`.
 fn evaluate(config: &PhysicsConfig, y: &Kinematics, rotor_speeds: &[f64; 4]) -> ForceBreakdown {
-    let rotation: Matrix3<f64> = UnitQuaternion::from_quaternion(y.attitude)
-        .to_rotation_matrix()
-        .into_inner();
+    let rotation = rotation_matrix(&y.attitude);
     let depth = y.position.z - config.water_surface;
 
     let body_water_fraction = body_fraction(depth);
@@ -458,6 +492,15 @@ mod tests {
     }
 
     #[test]
+    fn rotation_matrix_is_that_of_the_normalised_quaternion() {
+        let q = Quaternion::new(0.9, -0.3, 0.5, 0.2) * 1.7;
+        let expected = UnitQuaternion::from_quaternion(q)
+            .to_rotation_matrix()
+            .into_inner();
+        assert!((rotation_matrix(&q) - expected).norm() < 1e-14);
+    }
+
+    #[test]
     fn hover_speed_holds_the_body_still_in_air_and_in_water() {
         for (config, medium) in [
             (PhysicsConfig::open_air(), Medium::Air),
@@ -548,7 +591,8 @@ mod tests {
         let right_axis = Vector3::new(0.0, 1.0, 0.0);
         let nose_axis = Vector3::new(1.0, 0.0, 0.0);
         // Left rotors have y < 0, front rotors x > 0 (FRD).
-        let cases: [(fn(&[f64; 2]) -> bool, usize); 2] = [(|p| p[1] < 0.0, 0), (|p| p[0] > 0.0, 1)];
+        type IsStrong = fn(&[f64; 2]) -> bool;
+        let cases: [(IsStrong, usize); 2] = [(|p| p[1] < 0.0, 0), (|p| p[0] > 0.0, 1)];
         for (is_strong, axis) in cases {
             let speeds = ROTORS.map(|r| if is_strong(&r.position) { strong } else { weak });
             let mut physics = physics_at(PhysicsConfig::open_air(), spinning(speeds));

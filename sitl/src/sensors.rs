@@ -358,11 +358,15 @@ mod tests {
         // Every 20 ms all four sensors are due.
         for k in 0..n {
             let frame = sensors.sample(&physics, k * 20_000);
-            let (Some(imu), Some(d), Some(odometry), Some(battery)) =
-                (frame.imu, frame.depth, frame.odometry, frame.battery)
-            else {
-                panic!("a sensor missed its slot at {}", frame.time_us);
-            };
+            let all_due = frame.imu.is_some()
+                && frame.depth.is_some()
+                && frame.odometry.is_some()
+                && frame.battery.is_some();
+            assert!(all_due, "a sensor missed its slot at {}", frame.time_us);
+            let imu = frame.imu.unwrap_or_default();
+            let d = frame.depth.unwrap_or_default();
+            let odometry = frame.odometry.unwrap_or_default();
+            let battery = frame.battery.unwrap_or_default();
             for axis in 0..3 {
                 gyro[axis].push(f64::from(imu.gyro[axis]));
                 accel[axis].push(f64::from(imu.accel[axis]));
@@ -434,18 +438,13 @@ mod tests {
         let mut sensors = Sensors::new(SensorConfig::ideal(), 3);
         let frame = sensors.sample(&physics, 0);
         let s = physics.state();
-        let imu = frame.imu.unwrap_or_else(|| panic!("no IMU sample"));
-        assert_eq!(imu.gyro, to_f32(&s.body_rates));
-        let odometry = frame.odometry.unwrap_or_else(|| panic!("no odometry"));
-        assert_eq!(odometry.position, to_f32(&s.position));
-        assert_eq!(odometry.velocity, to_f32(&s.velocity));
+        assert_eq!(frame.imu.map(|i| i.gyro), Some(to_f32(&s.body_rates)));
+        let odometry = frame.odometry.map(|o| (o.position, o.velocity));
+        assert_eq!(odometry, Some((to_f32(&s.position), to_f32(&s.velocity))));
         assert_eq!(frame.depth, Some((s.position.z - SURFACE) as f32));
-        let battery = frame.battery.unwrap_or_else(|| panic!("no battery sample"));
-        assert_eq!(battery.voltage, BATTERY_VOLTAGE as f32);
-        assert_eq!(
-            battery.current,
-            (total_power(&physics) / BATTERY_VOLTAGE) as f32
-        );
+        let current = (total_power(&physics) / BATTERY_VOLTAGE) as f32;
+        let battery = frame.battery.map(|b| (b.voltage, b.current));
+        assert_eq!(battery, Some((BATTERY_VOLTAGE as f32, current)));
     }
 
     #[test]
@@ -462,10 +461,11 @@ mod tests {
                 ..RigidBodyState::default()
             });
             let mut sensors = Sensors::new(SensorConfig::ideal(), 0);
-            let accel = sensors.sample(&physics, 0).imu.map(|s| s.accel);
+            let imu = sensors.sample(&physics, 0).imu;
+            assert!(imu.is_some());
             // At rest in air only thrust acts besides gravity.
             let thrust = 4.0 * RotorConstants::for_medium(Medium::Air).k_t * omega * omega;
-            let [x, y, z] = accel.unwrap_or_else(|| panic!("no IMU sample"));
+            let [x, y, z] = imu.unwrap_or_default().accel;
             assert!(x.abs() < 1e-5 && y.abs() < 1e-5, "{x} {y}");
             assert!((f64::from(z) + thrust / MASS).abs() < 1e-5, "{z}");
         }
@@ -486,7 +486,7 @@ mod tests {
         for k in 0..200 {
             let frame = sensors.sample(&physics, k * 20_000);
             assert!(
-                frame.depth.is_some_and(|d| d >= 0.0 && d < 0.02),
+                frame.depth.is_some_and(|d| (0.0..0.02).contains(&d)),
                 "{:?}",
                 frame.depth
             );
