@@ -14,6 +14,13 @@
 //! The rigid body is integrated with classical RK4 at a fixed step, the quaternion
 //! renormalised after each step. Each rotor follows its commanded speed with a first-order
 //! lag, solved exactly inside the step, so every RK4 stage sees the rotor speed of its time.
+//! The commanded speed is clamped to the motor's limit in the rotor's medium at the start of
+//! the step; a rotor that plunges at an air speed above the water limit spins down with the
+//! same lag.
+//!
+//! As in the paper, buoyancy acts through the centre of mass (a reduced gravity, no
+//! hydrostatic righting moment), and rotor inertia, blade flapping, ground and surface
+//! effects and added mass are not modelled.
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use shared::frames::GRAVITY_VECTOR;
