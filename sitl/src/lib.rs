@@ -4,4 +4,5 @@
 //! estimation or planning. It provides the physics, the sensors and the links, and drives
 //! the firmware through `firmware::hal`.
 
+pub mod cave;
 pub mod cli;
