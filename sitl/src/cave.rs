@@ -42,6 +42,8 @@
 
 mod ply;
 mod slices;
+#[cfg(test)]
+mod tests;
 
 use std::collections::VecDeque;
 use std::fmt;
