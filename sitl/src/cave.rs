@@ -36,6 +36,16 @@
 //! `i_phantom` keeps more than `endpoint_margin` voxels from both x boundaries, where the
 //! start and goal sit.
 //!
+//! # Endpoints (paper Section IV)
+//! Each cave poses an air problem and a water problem: start and goal are free voxels of
+//! that medium (in truth and prior) within `endpoint_margin` columns of x = 0 and of
+//! x = nx - 1, picked by a generator seeded from the cave. Because bores mostly run along
+//! +x from random starts, many drawn caves lack such voxels in some medium near x = 0; a
+//! seed therefore draws caves (fresh noise, bores and planes from the same generator) until
+//! one has candidates for both problems ([`Cave::draw`] says which draw was kept). Whether
+//! the endpoints connect is [`Cave::connects`] on the truth, with [`Neighbourhood::Face`]
+//! in [`Cave::summary`].
+//!
 //! # Determinism
 //! Only the seeded `Pcg64` and the noise crate's seeded permutation tables are used: the same
 //! seed and parameters give a byte-identical cave ([`Cave::content_hash`]).
@@ -43,6 +53,7 @@
 mod ply;
 mod slices;
 #[cfg(test)]
+#[allow(clippy::panic)] // a test reports failure by panicking
 mod tests;
 
 use std::collections::VecDeque;
@@ -323,7 +334,7 @@ impl Cave {
         let mut rng = Pcg64::seed_from_u64(seed);
         let mut failure = None;
         for draw in 1..=params.max_cave_attempts {
-            match Cave::draw(seed, params, &mut rng) {
+            match Cave::draw_once(seed, params, &mut rng) {
                 Ok(cave) if cave.has_endpoint_candidates() => return Ok(Cave { draw, ..cave }),
                 Ok(_) => {}
                 Err(too_few) => failure = Some(too_few),
@@ -336,7 +347,7 @@ impl Cave {
 
     /// Draws one cave: fresh noise fields, bores, phantom planes. Fails when the noise field
     /// admits too few long bores.
-    fn draw(seed: u64, params: &CaveParams, rng: &mut Pcg64) -> Result<Cave, CaveError> {
+    fn draw_once(seed: u64, params: &CaveParams, rng: &mut Pcg64) -> Result<Cave, CaveError> {
         let theta_noise = Perlin::new(rng.next_u32());
         let phi_noise = Perlin::new(rng.next_u32());
         let dims = params.dims;
@@ -432,7 +443,9 @@ impl Cave {
                 let columns = columns.clone();
                 (0..ny).flat_map(move |j| columns.clone().map(move |i| [i, j, k]))
             })
-            .filter(|&[i, j, k]| !self.is_obstacle_truth(i, j, k) && !self.is_obstacle_prior(i, j, k))
+            .filter(|&[i, j, k]| {
+                !self.is_obstacle_truth(i, j, k) && !self.is_obstacle_prior(i, j, k)
+            })
     }
 
     fn start_columns(&self) -> std::ops::Range<usize> {
@@ -445,8 +458,13 @@ impl Cave {
 
     fn has_endpoint_candidates(&self) -> bool {
         Medium::ALL.iter().all(|&m| {
-            self.endpoint_candidates(m, self.start_columns()).next().is_some()
-                && self.endpoint_candidates(m, self.goal_columns()).next().is_some()
+            self.endpoint_candidates(m, self.start_columns())
+                .next()
+                .is_some()
+                && self
+                    .endpoint_candidates(m, self.goal_columns())
+                    .next()
+                    .is_some()
         })
     }
 
@@ -534,9 +552,11 @@ impl Cave {
             .iter()
             .enumerate()
             .filter(|&(_, &rock)| !rock)
-            .fold((0, 0), |(air, water), (n, _)| match self.medium_of(n / layer) {
-                Medium::Air => (air + 1, water),
-                Medium::Water => (air, water + 1),
+            .fold((0, 0), |(air, water), (n, _)| {
+                match self.medium_of(n / layer) {
+                    Medium::Air => (air + 1, water),
+                    Medium::Water => (air, water + 1),
+                }
             })
     }
 
@@ -547,7 +567,12 @@ impl Cave {
             Ok(ProblemSummary {
                 start,
                 goal,
-                single_medium: self.connects(start, goal, Domain::Only(medium), Neighbourhood::Face),
+                single_medium: self.connects(
+                    start,
+                    goal,
+                    Domain::Only(medium),
+                    Neighbourhood::Face,
+                ),
                 hybrid: self.connects(start, goal, Domain::Hybrid, Neighbourhood::Face),
             })
         };
@@ -558,7 +583,12 @@ impl Cave {
             water_level: self.water_level,
             free_air,
             free_water,
-            prior_differences: self.truth.iter().zip(&self.prior).filter(|(t, p)| t != p).count(),
+            prior_differences: self
+                .truth
+                .iter()
+                .zip(&self.prior)
+                .filter(|(t, p)| t != p)
+                .count(),
             phantom_wall_i: self.phantom_wall_i,
             phantom_gallery_k: self.phantom_gallery_k,
             draw: self.draw,
@@ -570,7 +600,12 @@ impl Cave {
 }
 
 /// Grows one bore from `start` along the noise-encoded directions (paper Appendix).
-fn grow_bore(start: [f64; 3], params: &CaveParams, theta_noise: &Perlin, phi_noise: &Perlin) -> Bore {
+fn grow_bore(
+    start: [f64; 3],
+    params: &CaveParams,
+    theta_noise: &Perlin,
+    phi_noise: &Perlin,
+) -> Bore {
     let upper = params.dims.map(|n| (n - 1) as f64);
     let inside = |p: &[f64; 3]| p.iter().zip(&upper).all(|(&c, &u)| (0.0..=u).contains(&c));
     let mut points = vec![start];
@@ -636,7 +671,11 @@ fn neighbours(v: Voxel, neighbourhood: Neighbourhood) -> impl Iterator<Item = Vo
     const STEPS: [isize; 3] = [-1, 0, 1];
     STEPS
         .iter()
-        .flat_map(|&dk| STEPS.iter().flat_map(move |&dj| STEPS.iter().map(move |&di| [di, dj, dk])))
+        .flat_map(|&dk| {
+            STEPS
+                .iter()
+                .flat_map(move |&dj| STEPS.iter().map(move |&di| [di, dj, dk]))
+        })
         .filter(move |d| {
             let moved = d.iter().filter(|&&c| c != 0).count();
             match neighbourhood {

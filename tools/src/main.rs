@@ -1,5 +1,7 @@
 //! `tools`: the paper's experiments and helpers around the flight stack.
 
+mod cave;
+
 use clap::{Parser, Subcommand};
 
 #[derive(Debug, Parser)]
@@ -14,9 +16,17 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Generate one procedural cave; describe it and export a PLY mesh and slice pictures.
+    Cave(cave::CaveArgs),
+}
 
 fn main() {
     let cli: Cli = sitl::cli::parse_or_exit();
-    match cli.command {}
+    let outcome = match &cli.command {
+        Command::Cave(args) => cave::run(args),
+    };
+    if let Err(error) = outcome {
+        sitl::cli::exit_failure(&error);
+    }
 }

@@ -48,7 +48,10 @@ impl Cave {
             "comment AQWUA cave seed {} dims {}x{}x{} water level h={} (voxel units, 1 m)",
             self.seed, self.dims[0], self.dims[1], self.dims[2], self.water_level
         )?;
-        writeln!(out, "comment vertex = (x, -y, -h) m; faces bound the free space")?;
+        writeln!(
+            out,
+            "comment vertex = (x, -y, -h) m; faces bound the free space"
+        )?;
         writeln!(out, "element vertex {}", vertices.len())?;
         writeln!(out, "property float x")?;
         writeln!(out, "property float y")?;

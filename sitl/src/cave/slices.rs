@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use anyhow::{Context, anyhow};
+use anyhow::anyhow;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 use shared::Medium;
@@ -35,8 +35,10 @@ const LEGEND: i32 = 40;
 
 fn font_registered() -> anyhow::Result<()> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| register_font(FONT_FAMILY, FontStyle::Normal, FONT).is_ok());
-    ok.then_some(()).ok_or_else(|| anyhow!("the bundled font did not load"))
+    let ok =
+        *REGISTERED.get_or_init(|| register_font(FONT_FAMILY, FontStyle::Normal, FONT).is_ok());
+    ok.then_some(())
+        .ok_or_else(|| anyhow!("the bundled font did not load"))
 }
 
 /// One slice: a title and a voxel lookup from panel cell (column, row) to `(i, j, k)`.
@@ -63,7 +65,13 @@ impl Cave {
         let width = 2 * panel_w + 3 * PAD;
         let height = ROWS as i32 * (panel_h + TITLE + PAD) + PAD + LEGEND;
         let half = nh / 2;
-        let layers: [usize; ROWS] = [half / 2, half - 1, half, half + half / 2, self.phantom_gallery_k];
+        let layers: [usize; ROWS] = [
+            half / 2,
+            half - 1,
+            half,
+            half + half / 2,
+            self.phantom_gallery_k,
+        ];
         let left: Vec<Slice> = layers
             .iter()
             .enumerate()
@@ -153,12 +161,14 @@ impl Cave {
             x += 24 + 8 * label.len() as i32;
         }
         root.present()
-            .map_err(draw_err)
-            .with_context(|| format!("writing {}", path.display()))
+            .map_err(|e| anyhow!("writing {}: {e}", path.display()))
     }
 
     fn voxel_colour(&self, i: usize, j: usize, k: usize) -> RGBColor {
-        match (self.is_obstacle_truth(i, j, k), self.is_obstacle_prior(i, j, k)) {
+        match (
+            self.is_obstacle_truth(i, j, k),
+            self.is_obstacle_prior(i, j, k),
+        ) {
             (true, true) => ROCK,
             (true, false) => PHANTOM_FREE,
             (false, true) => HIDDEN_FREE,

@@ -11,14 +11,17 @@ fn cave(seed: u64) -> Cave {
 }
 
 fn all_voxels(dims: [usize; 3]) -> impl Iterator<Item = Voxel> {
-    (0..dims[2]).flat_map(move |k| (0..dims[1]).flat_map(move |j| (0..dims[0]).map(move |i| [i, j, k])))
+    (0..dims[2])
+        .flat_map(move |k| (0..dims[1]).flat_map(move |j| (0..dims[0]).map(move |i| [i, j, k])))
 }
 
 /// Distance from point `c` to segment `a`-`b`, by sampling the segment densely and refining
 /// with the closed-form projection: an oracle written independently of `distance_to_segment`.
 fn oracle_distance(c: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
     let at = |t: f64| [0, 1, 2].map(|n| a[n] + t * (b[n] - a[n]));
-    let dist = |p: [f64; 3]| ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt();
+    let dist = |p: [f64; 3]| {
+        ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt()
+    };
     // Ternary search on the convex distance along the segment.
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     for _ in 0..100 {
@@ -109,7 +112,10 @@ fn water_fills_exactly_the_lower_half() {
         dims: [48, 24, 15],
         ..CaveParams::default()
     };
-    assert!(matches!(Cave::generate(1, &odd), Err(CaveError::InvalidParams(_))));
+    assert!(matches!(
+        Cave::generate(1, &odd),
+        Err(CaveError::InvalidParams(_))
+    ));
 }
 
 #[test]
@@ -120,14 +126,19 @@ fn bores_respect_the_parameters_and_are_continuous() {
         assert_eq!(c.bores.len(), params.bores);
         let mut union: HashSet<Voxel> = HashSet::new();
         for bore in &c.bores {
-            assert!(bore.segments() > params.min_segments && bore.segments() <= params.max_segments);
+            assert!(
+                bore.segments() > params.min_segments && bore.segments() <= params.max_segments
+            );
             for pair in bore.points.windows(2) {
-                let len = (0..3).map(|n| (pair[1][n] - pair[0][n]).powi(2)).sum::<f64>().sqrt();
+                let len = (0..3)
+                    .map(|n| (pair[1][n] - pair[0][n]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
                 assert!((len - params.segment_length).abs() < 1e-9);
             }
             for p in &bore.points {
-                for n in 0..3 {
-                    assert!(p[n] >= 0.0 && p[n] <= (c.dims[n] - 1) as f64);
+                for (&x, &n) in p.iter().zip(&c.dims) {
+                    assert!(x >= 0.0 && x <= (n - 1) as f64);
                 }
             }
             let voxels: HashSet<Voxel> = all_voxels(c.dims)
@@ -145,15 +156,30 @@ fn bores_respect_the_parameters_and_are_continuous() {
                         .any(|s| near_box(s) && oracle_distance(centre, s[0], s[1]) <= r + 1e-9)
                 })
                 .collect();
-            assert!(voxels.iter().all(|&[i, j, k]| !c.is_obstacle_truth(i, j, k)));
-            assert_eq!(components(&voxels, true), 1, "seed {seed}: bore not 26-connected");
-            assert_eq!(components(&voxels, false), 1, "seed {seed}: bore not face-connected");
+            assert!(
+                voxels
+                    .iter()
+                    .all(|&[i, j, k]| !c.is_obstacle_truth(i, j, k))
+            );
+            assert_eq!(
+                components(&voxels, true),
+                1,
+                "seed {seed}: bore not 26-connected"
+            );
+            assert_eq!(
+                components(&voxels, false),
+                1,
+                "seed {seed}: bore not face-connected"
+            );
             union.extend(voxels);
         }
         let free: HashSet<Voxel> = all_voxels(c.dims)
             .filter(|&[i, j, k]| !c.is_obstacle_truth(i, j, k))
             .collect();
-        assert_eq!(free, union, "seed {seed}: free space is not exactly the bores");
+        assert_eq!(
+            free, union,
+            "seed {seed}: free space is not exactly the bores"
+        );
     }
 }
 
@@ -177,8 +203,14 @@ fn prior_differs_from_truth_only_in_the_two_phantom_planes() {
                 assert_eq!(truth, prior, "seed {seed} voxel {:?}", [i, j, k]);
             }
         }
-        assert!(phantom_free > 0 && hidden_free > 0, "seed {seed}: a plane changes nothing");
-        assert_eq!(c.summary().map(|s| s.prior_differences), Ok(phantom_free + hidden_free));
+        assert!(
+            phantom_free > 0 && hidden_free > 0,
+            "seed {seed}: a plane changes nothing"
+        );
+        assert_eq!(
+            c.summary().map(|s| s.prior_differences),
+            Ok(phantom_free + hidden_free)
+        );
     }
 }
 
@@ -223,7 +255,9 @@ fn labels(c: &Cave, domain: Domain, full: bool) -> Vec<Option<usize>> {
             let Some(mine) = label[x] else { continue };
             let v = voxels[x].map(|q| q as i64);
             let mut best = mine;
-            for d in (-1..=1).flat_map(|a| (-1..=1).flat_map(move |b| (-1..=1).map(move |e| [a, b, e]))) {
+            for d in
+                (-1..=1).flat_map(|a| (-1..=1).flat_map(move |b| (-1..=1).map(move |e| [a, b, e])))
+            {
                 let moved = d.iter().filter(|&&q: &&i64| q != 0).count();
                 if moved == 0 || (!full && moved > 1) {
                     continue;
@@ -247,11 +281,16 @@ fn labels(c: &Cave, domain: Domain, full: bool) -> Vec<Option<usize>> {
 
 #[test]
 fn connectivity_matches_a_component_labelling_oracle() {
-    let domains = [Domain::Only(Medium::Air), Domain::Only(Medium::Water), Domain::Hybrid];
+    let domains = [
+        Domain::Only(Medium::Air),
+        Domain::Only(Medium::Water),
+        Domain::Hybrid,
+    ];
     for seed in [0, 4] {
         let c = cave(seed);
         for domain in domains {
-            for (full, neighbourhood) in [(false, Neighbourhood::Face), (true, Neighbourhood::Full)] {
+            for (full, neighbourhood) in [(false, Neighbourhood::Face), (true, Neighbourhood::Full)]
+            {
                 let label = labels(&c, domain, full);
                 for medium in Medium::ALL {
                     let (s, g) = c.endpoints(medium).unwrap_or_else(|e| panic!("{e}"));
@@ -283,22 +322,56 @@ fn impossible_and_invalid_parameters_are_errors() {
     };
     assert!(matches!(
         Cave::generate(1, &impossible),
-        Err(CaveError::TooFewBores { wanted: 50, attempts: 200, .. })
+        Err(CaveError::TooFewBores {
+            wanted: 50,
+            attempts: 200,
+            ..
+        })
     ));
     let d = CaveParams::default();
     let invalid = [
-        CaveParams { dims: [64, 64, 32], ..d.clone() },
-        CaveParams { dims: [1, 24, 16], ..d.clone() },
-        CaveParams { bores: 0, ..d.clone() },
-        CaveParams { min_segments: 40, ..d.clone() },
-        CaveParams { segment_length: 0.0, ..d.clone() },
-        CaveParams { bore_radius: 0.5, ..d.clone() },
-        CaveParams { noise_period: f64::NAN, ..d.clone() },
-        CaveParams { endpoint_margin: 30, ..d.clone() },
-        CaveParams { max_cave_attempts: 0, ..d.clone() },
+        CaveParams {
+            dims: [64, 64, 32],
+            ..d.clone()
+        },
+        CaveParams {
+            dims: [1, 24, 16],
+            ..d.clone()
+        },
+        CaveParams {
+            bores: 0,
+            ..d.clone()
+        },
+        CaveParams {
+            min_segments: 40,
+            ..d.clone()
+        },
+        CaveParams {
+            segment_length: 0.0,
+            ..d.clone()
+        },
+        CaveParams {
+            bore_radius: 0.5,
+            ..d.clone()
+        },
+        CaveParams {
+            noise_period: f64::NAN,
+            ..d.clone()
+        },
+        CaveParams {
+            endpoint_margin: 30,
+            ..d.clone()
+        },
+        CaveParams {
+            max_cave_attempts: 0,
+            ..d.clone()
+        },
     ];
     for p in invalid {
-        assert!(matches!(Cave::generate(1, &p), Err(CaveError::InvalidParams(_))), "{p:?}");
+        assert!(
+            matches!(Cave::generate(1, &p), Err(CaveError::InvalidParams(_))),
+            "{p:?}"
+        );
     }
 }
 
@@ -328,11 +401,17 @@ fn ply_mesh_matches_its_header_and_the_rock_boundary() {
     let points: Vec<[f64; 3]> = body[..vertices]
         .iter()
         .map(|l| {
-            let v: Vec<f64> = l.split(' ').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
+            let v: Vec<f64> = l
+                .split(' ')
+                .map(|x| x.parse().unwrap_or(f64::NAN))
+                .collect();
             assert_eq!(v.len(), 3);
             // Back from (x, -y, -h) to (x, y, h); corners sit on half-integers.
             let p = [v[0], -v[1], -v[2]];
-            assert!(p.iter().all(|x| (x - 0.5).fract() == 0.0 || (x + 0.5).fract() == 0.0));
+            assert!(
+                p.iter()
+                    .all(|x| (x - 0.5).fract() == 0.0 || (x + 0.5).fract() == 0.0)
+            );
             p
         })
         .collect();
@@ -352,24 +431,42 @@ fn ply_mesh_matches_its_header_and_the_rock_boundary() {
         .sum();
     assert_eq!(faces, expected_faces);
     for line in &body[vertices..] {
-        let f: Vec<usize> = line.split(' ').map(|x| x.parse().unwrap_or(usize::MAX)).collect();
+        let f: Vec<usize> = line
+            .split(' ')
+            .map(|x| x.parse().unwrap_or(usize::MAX))
+            .collect();
         assert_eq!(f.len(), 8);
         assert_eq!(f[0], 4);
         let q: Vec<[f64; 3]> = f[1..5].iter().map(|&n| points[n]).collect();
         let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
         for n in 0..4 {
             let e = sub(q[(n + 1) % 4], q[n]);
-            assert_eq!(e.iter().map(|x| x * x).sum::<f64>(), 1.0, "unit square edges");
+            assert_eq!(
+                e.iter().map(|x| x * x).sum::<f64>(),
+                1.0,
+                "unit square edges"
+            );
         }
         // Right-hand normal of the corner order, then the voxel on each side of the face.
         let (e1, e2) = (sub(q[1], q[0]), sub(q[2], q[1]));
-        let normal = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+        let normal = [
+            e1[1] * e2[2] - e1[2] * e2[1],
+            e1[2] * e2[0] - e1[0] * e2[2],
+            e1[0] * e2[1] - e1[1] * e2[0],
+        ];
         let centre = [0, 1, 2].map(|a| q.iter().map(|p| p[a]).sum::<f64>() / 4.0);
         let side = |s: f64| [0, 1, 2].map(|a| (centre[a] + s * 0.5 * normal[a]).round() as i64);
         let inside = side(-1.0);
         let outside = side(1.0);
         assert!(!c.is_obstacle_truth(inside[0] as usize, inside[1] as usize, inside[2] as usize));
-        assert!(outside.iter().any(|&x| x < 0) || c.is_obstacle_truth(outside[0] as usize, outside[1] as usize, outside[2] as usize));
+        assert!(
+            outside.iter().any(|&x| x < 0)
+                || c.is_obstacle_truth(
+                    outside[0] as usize,
+                    outside[1] as usize,
+                    outside[2] as usize
+                )
+        );
     }
 }
 
@@ -379,39 +476,68 @@ fn slices_png_is_written_and_unwritable_paths_fail() {
     let dir = std::env::temp_dir().join(format!("aqwua-cave-slices-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
     let path = dir.join("slices.png");
-    c.write_slices_png(&path).unwrap_or_else(|e| panic!("{e:#}"));
+    c.write_slices_png(&path)
+        .unwrap_or_else(|e| panic!("{e:#}"));
     let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
     let width = u32::from_be_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]);
     assert!(width > 2 * c.dims[0] as u32);
-    assert!(c.write_slices_png(&dir.join("missing-dir").join("x.png")).is_err());
+    assert!(
+        c.write_slices_png(&dir.join("missing-dir").join("x.png"))
+            .is_err()
+    );
     std::fs::remove_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
 }
 
-/// Connectivity counts over `seeds`: (air single, air hybrid, water single, water hybrid),
-/// each hybrid count checked to include the single-medium one, and the mean time per cave.
-fn statistics(seeds: std::ops::Range<u64>) -> ([usize; 4], f64) {
+/// What [`statistics`] measures over a range of seeds.
+struct Statistics {
+    /// Air single-medium, air hybrid, water single-medium, water hybrid connections.
+    counts: [usize; 4],
+    /// Mean wall time of `Cave::generate`, s.
+    generate_s: f64,
+    /// Mean wall time of `Cave::summary` (endpoints and four searches), s.
+    summary_s: f64,
+    /// Mean number of draws until a cave had endpoints in both media.
+    draws: f64,
+}
+
+/// Connectivity counts over `seeds`, each hybrid connection checked to include the
+/// single-medium one.
+fn statistics(seeds: std::ops::Range<u64>) -> Statistics {
     let mut counts = [0; 4];
-    let started = Instant::now();
-    let n = seeds.end - seeds.start;
+    let (mut generate_s, mut summary_s, mut draws) = (0.0, 0.0, 0);
+    let n = (seeds.end - seeds.start) as f64;
     for seed in seeds {
-        let s = cave(seed).summary().unwrap_or_else(|e| panic!("{e}"));
+        let started = Instant::now();
+        let c = cave(seed);
+        generate_s += started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        let s = c.summary().unwrap_or_else(|e| panic!("{e}"));
+        summary_s += started.elapsed().as_secs_f64();
+        draws += c.draw;
         for (slot, problem) in [(0, &s.air), (2, &s.water)] {
             assert!(problem.hybrid || !problem.single_medium, "seed {seed}");
             counts[slot] += usize::from(problem.single_medium);
             counts[slot + 1] += usize::from(problem.hybrid);
         }
     }
-    (counts, started.elapsed().as_secs_f64() / n as f64)
+    Statistics {
+        counts,
+        generate_s: generate_s / n,
+        summary_s: summary_s / n,
+        draws: draws as f64 / n,
+    }
 }
 
 #[test]
 fn statistics_hybrid_connects_more_but_not_all() {
-    let seeds = 0..20;
-    let ([air, air_hybrid, water, water_hybrid], _) = statistics(seeds.clone());
-    let n = (seeds.end - seeds.start) as usize;
+    let n = 20;
+    let [air, air_hybrid, water, water_hybrid] = statistics(0..n as u64).counts;
     for (single, hybrid) in [(air, air_hybrid), (water, water_hybrid)] {
-        assert!(single > 0 && single < hybrid && hybrid < n, "{single} {hybrid} of {n}");
+        assert!(
+            single > 0 && single < hybrid && hybrid < n,
+            "{single} {hybrid} of {n}"
+        );
     }
 }
 
@@ -420,10 +546,14 @@ fn statistics_hybrid_connects_more_but_not_all() {
 #[test]
 #[ignore = "measurement over 200 caves; run explicitly"]
 fn statistics_over_200_caves() {
-    let ([air, air_hybrid, water, water_hybrid], per_cave) = statistics(0..200);
+    let s = statistics(0..200);
+    let [air, air_hybrid, water, water_hybrid] = s.counts;
     println!(
-        "200 caves, {:.2} ms per cave (generate + summary): air endpoints connect air-only \
-         {air}, hybrid {air_hybrid}; water endpoints water-only {water}, hybrid {water_hybrid}",
-        per_cave * 1e3
+        "200 caves: generate {:.2} ms, summary {:.2} ms per cave, {:.1} draws per seed; air \
+         endpoints connect air-only {air}, hybrid {air_hybrid}; water endpoints water-only \
+         {water}, hybrid {water_hybrid}",
+        s.generate_s * 1e3,
+        s.summary_s * 1e3,
+        s.draws
     );
 }
