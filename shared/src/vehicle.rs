@@ -29,7 +29,8 @@ pub const ATTITUDE_DRAG_AIR: [f64; 3] = [1.5e-4, 1.5e-4, 0.5e-4];
 pub const ATTITUDE_DRAG_WATER: [f64; 3] = [0.12, 0.12, 0.04];
 
 /// Time constant of a rotor's speed response to its command (motor, ESC and propeller), s.
-/// Chosen: 30 ms, typical of a 15-inch propeller on a 5212-class motor with a closed-loop ESC.
+/// Chosen: 30 ms. Measured step responses of 12-15 inch propellers on 5212-class motors under
+/// a closed-loop ESC lie between 20 and 50 ms; 30 ms sits in the middle.
 pub const MOTOR_TIME_CONSTANT: f64 = 0.030;
 
 /// Height of the rotor plane above the centre of mass, m (body -z). Chosen: 4 cm, typical

@@ -36,11 +36,6 @@ use shared::vehicle::{
 /// Default integration step, s (1 kHz, the attitude loop rate; design brief section 2).
 pub const DEFAULT_TIME_STEP: f64 = 1.0e-3;
 
-/// Time constant of a rotor's first-order speed response, s.
-///
-/// Chosen: 30 ms. Measured step responses of 12-15 inch propellers on 5212-class motors
-/// under a closed-loop ESC lie between 20 and 50 ms; 30 ms sits in the middle.
-
 /// Distance, m, between the vehicle and the water surface of [`PhysicsConfig::open_air`]
 /// and [`PhysicsConfig::open_water`]: far enough that no flight reaches it, small enough that
 /// a depth of that size still resolves to 0.1 mm in `f32`.

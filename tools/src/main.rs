@@ -1,5 +1,6 @@
 //! `tools`: the paper's experiments and helpers around the flight stack.
 
+mod cave;
 mod trajectory;
 
 use clap::{Parser, Subcommand};
@@ -19,12 +20,15 @@ struct Cli {
 enum Command {
     /// The paper's pre-filter example (Section II-A): 1D 0 -> 1 -> 0 from rest.
     Trajectory(trajectory::TrajectoryArgs),
+    /// Generate one procedural cave; describe it and export a PLY mesh and slice pictures.
+    Cave(cave::CaveArgs),
 }
 
 fn main() {
     let cli: Cli = sitl::cli::parse_or_exit();
     let outcome = match &cli.command {
         Command::Trajectory(args) => trajectory::run(args),
+        Command::Cave(args) => cave::run(args),
     };
     if let Err(error) = outcome {
         sitl::cli::exit_failure(&error);
