@@ -18,6 +18,18 @@
 //! | fixed-rate loops | [`scheduler`], [`flight`] |
 //! | III planning | [`planning`] |
 #![no_std]
+// Flight code never panics: a full buffer or bad input is a returned error or a reported state.
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::unreachable,
+        clippy::todo,
+        clippy::unimplemented
+    )
+)]
 
 pub mod control;
 pub mod estimator;

@@ -5,11 +5,14 @@ use crate::plot::{Panel, Series, draw_panels};
 use std::io::Write;
 use std::path::Path;
 
+/// Reads one 3-vector out of a trace sample.
+type Field<'a> = &'a dyn Fn(&TraceSample) -> [f64; 3];
+
 fn axis_series(
     trace: &[TraceSample],
     label: &str,
-    observed: impl Fn(&TraceSample) -> [f64; 3],
-    target: Option<&dyn Fn(&TraceSample) -> [f64; 3]>,
+    observed: Field<'_>,
+    target: Option<Field<'_>>,
 ) -> Vec<Series> {
     let names = ["x", "y", "h"];
     let mut out = Vec::new();
@@ -104,7 +107,7 @@ pub fn appendix_figure(path: &Path, title: &str, trace: &[TraceSample]) -> anyho
             axis_series(
                 trace,
                 "",
-                |s| s.position,
+                &|s: &TraceSample| s.position,
                 Some(&|s: &TraceSample| s.position_target),
             ),
         ),
@@ -115,7 +118,7 @@ pub fn appendix_figure(path: &Path, title: &str, trace: &[TraceSample]) -> anyho
             axis_series(
                 trace,
                 "",
-                |s| s.velocity,
+                &|s: &TraceSample| s.velocity,
                 Some(&|s: &TraceSample| s.velocity_target),
             ),
         ),
@@ -126,7 +129,7 @@ pub fn appendix_figure(path: &Path, title: &str, trace: &[TraceSample]) -> anyho
             axis_series(
                 trace,
                 "",
-                |s| s.acceleration,
+                &|s: &TraceSample| s.acceleration,
                 Some(&|s: &TraceSample| s.acceleration_target),
             ),
         ),

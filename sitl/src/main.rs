@@ -229,10 +229,10 @@ fn run_crossing(common: &Common) -> CrossingReport {
         }
         println!("figure: {}", path.display());
     }
-    if let Some(csv) = &common.csv {
-        if let Err(e) = write_trace_csv(csv, &report.trace) {
-            exit_failure(&e.context(format!("writing {}", csv.display())));
-        }
+    if let Some(csv) = &common.csv
+        && let Err(e) = write_trace_csv(csv, &report.trace)
+    {
+        exit_failure(&e.context(format!("writing {}", csv.display())));
     }
     report
 }

@@ -305,14 +305,13 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
             (false, Some(_)) => inside_since = None,
             _ => {}
         }
-        if let Some((since, e)) = inside_since {
-            if status.mode == FlightMode::Hold
-                && t - since >= SETTLING_HOLD
-                && t >= trajectory_duration
-            {
-                settled_at = Some((since, e));
-                break;
-            }
+        if let Some((since, e)) = inside_since
+            && status.mode == FlightMode::Hold
+            && t - since >= SETTLING_HOLD
+            && t >= trajectory_duration
+        {
+            settled_at = Some((since, e));
+            break;
         }
     }
     let state = *sim.hardware.physics.state();
