@@ -14,12 +14,17 @@ pub fn parse_or_exit<T: Parser>() -> T {
                 e.exit()
             }
             _ => {
+                // clap's message spans lines (the missing arguments, usage, a hint): keep what
+                // precedes the usage, joined into one line.
                 let text = e.to_string();
-                let line = text
+                let message: Vec<&str> = text
                     .lines()
-                    .find(|l| !l.trim().is_empty())
-                    .unwrap_or("invalid arguments");
-                eprintln!("{}", line.trim());
+                    .take_while(|l| !l.starts_with("Usage:"))
+                    .map(str::trim)
+                    .filter(|l| !l.is_empty() && !l.starts_with("tip:"))
+                    .collect();
+                let line = if message.is_empty() { "error: invalid arguments".to_string() } else { message.join(" ") };
+                eprintln!("{line}");
                 std::process::exit(2)
             }
         },
