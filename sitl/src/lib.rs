@@ -5,3 +5,4 @@
 //! the firmware through `firmware::hal`.
 
 pub mod cli;
+pub mod range_sensor;

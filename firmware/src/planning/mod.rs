@@ -1,4 +1,5 @@
 //! Motion planning for air and water (paper Section III).
 
+pub mod rays;
 pub mod supercover;
 pub mod voxel;
