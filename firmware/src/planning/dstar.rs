@@ -14,7 +14,8 @@ pub const INFINITE_COST: f32 = f32::INFINITY;
 
 /// The directed graph the planner searches. Successor and predecessor lists must agree
 /// (`v` is a successor of `u` with cost `c` exactly when `u` is a predecessor of `v` with
-/// cost `c`); costs are non-negative, possibly [`INFINITE_COST`].
+/// cost `c`); costs are positive, possibly [`INFINITE_COST`] (D* Lite's assumption: with
+/// zero-cost edges keys tie and the path read from `g` may stall).
 pub trait PlanningGraph {
     /// Calls `visit(v, c(u, v))` for every edge `u -> v`.
     fn for_each_successor(&self, u: NodeId, visit: impl FnMut(NodeId, f32));
@@ -556,7 +557,7 @@ mod tests {
     const MAX_TEST_NODES: usize = 20;
 
     fn random_cost(graph: &TestGraph, u: usize, v: usize, extra: u8) -> f32 {
-        graph.chebyshev(u, v) + f32::from(extra % 20)
+        graph.chebyshev(u, v) + 1.0 + f32::from(extra % 20)
     }
 
     fn check_against_oracle(planner: &mut DStarLite<32>, graph: &TestGraph, budget: u32) -> Result<(), TestCaseError> {

@@ -1,6 +1,9 @@
 //! Motion planning for air and water (paper Section III).
 
 pub mod dstar;
+pub mod graph;
+pub mod planner;
+pub mod prm;
 pub mod rays;
 pub mod supercover;
 pub mod voxel;

@@ -1,0 +1,528 @@
+//! The online planning loop of paper Section III-C around D* Lite: sensing updates the map,
+//! edges whose supercover meets a changed voxel are re-priced, PRM on the go adds nodes,
+//! and the edge-case procedure adds sensed voxels until a finite path exists or none is left.
+
+use heapless::Vec;
+use rand::SeedableRng;
+use rand_pcg::Pcg32;
+
+use super::dstar::{DStarError, DStarLite, INFINITE_COST, NodeId, PathError, SearchStatus};
+use super::graph::{CostedRoadmap, EdgeClass, EdgeCostModel, InsertError, MAX_NODES, Roadmap};
+use super::prm::{ON_THE_GO_NODES, add_sensed_nodes};
+use super::rays::{ScanUpdate, apply_scan};
+use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState};
+use crate::hal::RangeScan;
+
+/// Capacity of the list of edges re-priced by one map update.
+pub const CHANGED_EDGES_CAPACITY: usize = 512;
+/// Longest path (in nodes) the planner hands out.
+pub const PATH_CAPACITY: usize = 256;
+
+/// Why a planner operation failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlannerError {
+    /// A roadmap insertion failed.
+    Insert(InsertError),
+    /// D* Lite refused an operation.
+    DStar(DStarError),
+}
+
+impl From<InsertError> for PlannerError {
+    fn from(e: InsertError) -> Self {
+        PlannerError::Insert(e)
+    }
+}
+
+impl From<DStarError> for PlannerError {
+    fn from(e: DStarError) -> Self {
+        PlannerError::DStar(e)
+    }
+}
+
+/// What one map update did to the graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct GraphUpdate {
+    /// Edges whose class changed.
+    pub edges_repriced: usize,
+    /// True when more edges changed than [`CHANGED_EDGES_CAPACITY`] (or the scan's change
+    /// list overflowed): D* Lite was re-initialised instead of updated incrementally.
+    pub replanned_from_scratch: bool,
+    /// Nodes added by PRM on the go.
+    pub nodes_added: usize,
+    /// Set when PRM on the go hit a full container (the roadmap keeps the state too).
+    pub insert_error: Option<InsertError>,
+}
+
+/// Progress of the edge-case procedure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EdgeCaseStatus {
+    /// A finite path exists.
+    PathFound,
+    /// Nodes were added but no finite path yet; call again.
+    Continue,
+    /// Every sensed voxel is a node and no finite path exists: conclude "no path".
+    NoPath,
+}
+
+/// Map, roadmap, D* Lite and cost model of one mission.
+#[derive(Debug, Clone)]
+pub struct Planner<M> {
+    map: VoxelMap,
+    roadmap: Roadmap,
+    dstar: DStarLite<MAX_NODES>,
+    model: M,
+    rng: Pcg32,
+    edge_case_cursor: usize,
+}
+
+impl<M: EdgeCostModel> Planner<M> {
+    /// A planner over `map` and the pre-processed `roadmap`; `seed` drives PRM on the go.
+    pub fn new(map: VoxelMap, roadmap: Roadmap, model: M, seed: u64) -> Self {
+        Self {
+            map,
+            roadmap,
+            dstar: DStarLite::new(),
+            model,
+            rng: Pcg32::seed_from_u64(seed),
+            edge_case_cursor: 0,
+        }
+    }
+
+    /// The map.
+    pub fn map(&self) -> &VoxelMap {
+        &self.map
+    }
+
+    /// The roadmap.
+    pub fn roadmap(&self) -> &Roadmap {
+        &self.roadmap
+    }
+
+    /// The D* Lite state.
+    pub fn dstar(&self) -> &DStarLite<MAX_NODES> {
+        &self.dstar
+    }
+
+    /// The graph D* Lite searches.
+    pub fn graph(&self) -> CostedRoadmap<'_, M> {
+        CostedRoadmap { roadmap: &self.roadmap, model: &self.model }
+    }
+
+    /// Makes `start` and `goal` nodes (inserted when missing) and initialises D* Lite.
+    pub fn set_mission(&mut self, start: Voxel, goal: Voxel) -> Result<(NodeId, NodeId), PlannerError> {
+        let s = self.roadmap.insert_node(&self.map, &self.model, start)?;
+        let g = self.roadmap.insert_node(&self.map, &self.model, goal)?;
+        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        self.dstar.initialise(&graph, s, g)?;
+        self.edge_case_cursor = 0;
+        Ok((s, g))
+    }
+
+    /// One bounded D* Lite search (at most `max_expansions` queue pops).
+    pub fn plan(&mut self, max_expansions: u32) -> Result<SearchStatus, PlannerError> {
+        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        Ok(self.dstar.compute_shortest_path(&graph, max_expansions)?)
+    }
+
+    /// Cost of the current best path ([`INFINITE_COST`] when none is known).
+    pub fn path_cost(&self) -> f32 {
+        self.dstar.start_cost()
+    }
+
+    /// The current best path as nodes, start first.
+    pub fn path(&self, out: &mut Vec<NodeId, PATH_CAPACITY>) -> Result<(), PathError> {
+        self.dstar.extract_path(&self.graph(), out)
+    }
+
+    /// The vehicle reached `node`: it becomes the start.
+    pub fn advance_to(&mut self, node: NodeId) -> Result<(), PlannerError> {
+        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        Ok(self.dstar.move_start(&graph, node)?)
+    }
+
+    /// Applies one range scan taken at `sensor` and updates the graph; PRM on the go then
+    /// adds [`ON_THE_GO_NODES`] nodes from the voxels seen free.
+    pub fn sense(&mut self, sensor: Voxel, scan: &RangeScan, max_range_m: f32) -> Result<(GraphUpdate, ScanUpdate), PlannerError> {
+        let scan_update = apply_scan(&mut self.map, sensor, scan, max_range_m);
+        let mut update = if scan_update.changes_overflowed {
+            self.reprice_all_edges()?
+        } else {
+            self.voxels_changed(&scan_update.changed)?
+        };
+        let added = add_sensed_nodes::<ON_THE_GO_NODES>(
+            &mut self.roadmap,
+            &self.map,
+            &self.model,
+            &scan_update.sensed_free,
+            ON_THE_GO_NODES,
+            &mut self.rng,
+        );
+        match added {
+            Ok(nodes) => {
+                update.nodes_added = nodes.len();
+                for node in nodes {
+                    self.announce_new_node(node)?;
+                }
+            }
+            Err(e) => update.insert_error = Some(e),
+        }
+        Ok((update, scan_update))
+    }
+
+    /// Sets `voxel` to `state` in the map and re-prices the edges it affects (for map
+    /// sources other than the range sensor).
+    pub fn set_voxel(&mut self, voxel: Voxel, state: VoxelState) -> Result<GraphUpdate, PlannerError> {
+        match self.map.set_state(voxel, state) {
+            Some(previous) if previous != state => self.voxels_changed(&[voxel]),
+            _ => Ok(GraphUpdate::default()),
+        }
+    }
+
+    /// Re-prices every edge whose supercover may touch one of `changed` (both ends within
+    /// `r_MaxEdge + 1` of it) and tells D* Lite about each directed cost that changed.
+    pub fn voxels_changed(&mut self, changed: &[Voxel]) -> Result<GraphUpdate, PlannerError> {
+        let reach = libm::ceilf(self.roadmap.r_max_edge_m()) as i64 + 1;
+        let mut repriced: Vec<(u16, EdgeClass), CHANGED_EDGES_CAPACITY> = Vec::new();
+        let mut overflow = false;
+        for &voxel in changed {
+            let mut near: Vec<NodeId, MAX_NODES> = Vec::new();
+            self.roadmap.for_each_node_within(voxel, reach * reach, |n| {
+                let _ = near.push(n); // at most MAX_NODES nodes exist
+            });
+            for node in near {
+                let edges: Vec<u16, { super::graph::MAX_DEGREE }> =
+                    self.roadmap.incident_edges(node).iter().copied().collect();
+                for edge in edges {
+                    if let Some(old) = self.roadmap.reclassify_edge(&self.map, edge) {
+                        overflow |= repriced.push((edge, old)).is_err();
+                    }
+                }
+            }
+        }
+        if overflow {
+            self.restart_search()?;
+            return Ok(GraphUpdate { edges_repriced: CHANGED_EDGES_CAPACITY, replanned_from_scratch: true, ..Default::default() });
+        }
+        for &(edge, old) in &repriced {
+            self.announce_edge(edge, old)?;
+        }
+        Ok(GraphUpdate { edges_repriced: repriced.len(), ..Default::default() })
+    }
+
+    fn reprice_all_edges(&mut self) -> Result<GraphUpdate, PlannerError> {
+        let mut count = 0;
+        for edge in 0..self.roadmap.edge_count() as u16 {
+            count += usize::from(self.roadmap.reclassify_edge(&self.map, edge).is_some());
+        }
+        self.restart_search()?;
+        Ok(GraphUpdate { edges_repriced: count, replanned_from_scratch: true, ..Default::default() })
+    }
+
+    fn restart_search(&mut self) -> Result<(), PlannerError> {
+        let (start, goal) = (self.dstar.start(), self.dstar.goal());
+        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        Ok(self.dstar.initialise(&graph, start, goal)?)
+    }
+
+    /// Tells D* Lite both directed costs of `edge` changed from class `old`.
+    fn announce_edge(&mut self, edge: u16, old: EdgeClass) -> Result<(), PlannerError> {
+        let (Some([a, b]), Some(class)) = (self.roadmap.edge_ends(edge), self.roadmap.edge_class(edge)) else {
+            return Ok(());
+        };
+        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        for (u, v) in [(a, b), (b, a)] {
+            let old_cost = self.roadmap.directed_cost(&self.model, edge, u, old);
+            let new_cost = self.roadmap.directed_cost(&self.model, edge, u, class);
+            if old_cost != new_cost {
+                self.dstar.edge_cost_changed(&graph, u, v, old_cost, new_cost)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Tells D* Lite about every edge of a node just inserted (each was infinite before).
+    fn announce_new_node(&mut self, node: NodeId) -> Result<(), PlannerError> {
+        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        for &edge in self.roadmap.incident_edges(node) {
+            let (Some([a, b]), Some(class)) = (self.roadmap.edge_ends(edge), self.roadmap.edge_class(edge)) else {
+                continue;
+            };
+            for (u, v) in [(a, b), (b, a)] {
+                let cost = self.roadmap.directed_cost(&self.model, edge, u, class);
+                self.dstar.edge_cost_changed(&graph, u, v, INFINITE_COST, cost)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One step of the edge-case procedure (paper Section III-C): while no finite path
+    /// exists, adds up to `max_new_nodes` confirmed-free voxels of the vehicle's media that
+    /// are not nodes yet, then searches with `max_expansions`. A full container is an error.
+    pub fn edge_case_step(&mut self, max_new_nodes: usize, max_expansions: u32) -> Result<EdgeCaseStatus, PlannerError> {
+        if self.plan(max_expansions)? == SearchStatus::Converged && self.path_cost().is_finite() {
+            return Ok(EdgeCaseStatus::PathFound);
+        }
+        let level = self.map.water_level();
+        let mut added = 0;
+        while added < max_new_nodes && self.edge_case_cursor < self.map.voxel_count() {
+            let index = self.edge_case_cursor;
+            self.edge_case_cursor += 1;
+            let Some(v) = self.map.voxel_at_index(index) else { continue };
+            let eligible = self.map.state(v) == Some(VoxelState::ConfirmedFree)
+                && self.roadmap.mode().allows(level.medium_of(v))
+                && self.roadmap.node_at(v).is_none();
+            if eligible {
+                let node = self.roadmap.insert_node(&self.map, &self.model, v)?;
+                self.announce_new_node(node)?;
+                added += 1;
+            }
+        }
+        let converged = self.plan(max_expansions)? == SearchStatus::Converged;
+        Ok(if converged && self.path_cost().is_finite() {
+            EdgeCaseStatus::PathFound
+        } else if converged && self.edge_case_cursor >= self.map.voxel_count() {
+            EdgeCaseStatus::NoPath
+        } else {
+            EdgeCaseStatus::Continue
+        })
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::expect_used, clippy::unwrap_used)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::planning::dstar::PlanningGraph;
+    use crate::planning::graph::{CapacityExceeded, CostPolicy, VehicleMode};
+    use crate::planning::prm::{build_roadmap, equal_density_node_count};
+    use crate::planning::voxel::WaterLevel;
+    use proptest::prelude::*;
+    use shared::Medium;
+    use std::boxed::Box;
+    use std::vec;
+
+    /// Stand-in energy model: a fixed start-stop overhead plus a per-metre energy per
+    /// medium, transitions dearer; reach of the paper's 16 m table (|d| <= 8 per axis).
+    #[derive(Debug)]
+    struct LinearModel;
+
+    impl EdgeCostModel for LinearModel {
+        fn stop_stop_energy(&self, d: [i32; 3], medium: Medium) -> Option<f32> {
+            let metres = libm::sqrtf(d.iter().map(|x| (x * x) as f32).sum());
+            let per_metre = if medium == Medium::Air { 10.0 } else { 6.0 };
+            d.iter().all(|x| x.abs() <= 8).then_some(2.0 + per_metre * metres)
+        }
+        fn transition_energy(&self, from: Voxel, to: Voxel, _level: WaterLevel) -> Option<f32> {
+            Some(30.0 + 8.0 * from.distance_m(to))
+        }
+        fn least_energy_per_metre(&self) -> f32 {
+            6.0
+        }
+        fn greatest_energy_per_metre(&self) -> f32 {
+            38.0
+        }
+    }
+
+    fn dijkstra(graph: &impl PlanningGraph, nodes: usize, start: NodeId, goal: NodeId) -> f32 {
+        let mut dist = vec![f32::INFINITY; nodes];
+        let mut done = vec![false; nodes];
+        dist[usize::from(start)] = 0.0;
+        loop {
+            let next = (0..nodes).filter(|&n| !done[n] && dist[n].is_finite()).min_by(|&a, &b| dist[a].total_cmp(&dist[b]));
+            let Some(u) = next else { break };
+            done[u] = true;
+            graph.for_each_successor(u as NodeId, |v, c| {
+                let v = usize::from(v);
+                dist[v] = dist[v].min(dist[u] + c);
+            });
+        }
+        dist[usize::from(goal)]
+    }
+
+    fn close(a: f32, b: f32) -> bool {
+        a == b || (a - b).abs() <= 1e-4 * a.abs().max(b.abs())
+    }
+
+    fn map_with(dims: [u32; 3], last_air: i32, assumed: &[Voxel]) -> VoxelMap {
+        let mut m = VoxelMap::new(dims, [0.0; 3], WaterLevel::below_layer(last_air)).expect("fits");
+        for &v in assumed {
+            m.set_state(v, VoxelState::AssumedObstacle);
+        }
+        m
+    }
+
+    fn mode_of(n: u8) -> VehicleMode {
+        [VehicleMode::Hybrid, VehicleMode::AirOnly, VehicleMode::WaterOnly][usize::from(n % 3)]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(60))]
+        #[test]
+        fn prm_joins_exactly_the_admissible_pairs(
+            nodes in 2usize..60, r in 1.0f32..3.0, mode in 0u8..3, last_air in 0i32..7, seed in any::<u64>(),
+        ) {
+            let map = map_with([12, 12, 8], last_air, &[]);
+            let mode = mode_of(mode);
+            let mut roadmap = Box::new(Roadmap::new(&map, r, mode, CostPolicy::Modified, &LinearModel));
+            let mut rng = Pcg32::seed_from_u64(seed);
+            build_roadmap(&mut roadmap, &map, &LinearModel, nodes, &mut rng).expect("fits");
+            prop_assume!(roadmap.capacity_exceeded().is_none());
+            let level = map.water_level();
+            let n = roadmap.node_count();
+            let mut joined = vec![vec![false; n]; n];
+            for e in 0..roadmap.edge_count() as u16 {
+                let [a, b] = roadmap.edge_ends(e).expect("edge");
+                prop_assert!(!joined[usize::from(a)][usize::from(b)], "edge twice");
+                joined[usize::from(a)][usize::from(b)] = true;
+                joined[usize::from(b)][usize::from(a)] = true;
+            }
+            for a in 0..n {
+                let va = roadmap.voxel(a as NodeId).expect("node");
+                prop_assert!(mode.allows(level.medium_of(va)));
+                for b in 0..n {
+                    let vb = roadmap.voxel(b as NodeId).expect("node");
+                    if a == b { continue; }
+                    prop_assert_ne!(va, vb, "nodes not unique");
+                    let d = va.displacement_to(vb);
+                    let within = ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64) <= f64::from(r) * f64::from(r);
+                    let same_medium = level.medium_of(va) == level.medium_of(vb);
+                    let expected = within && (same_medium || (d[0] == 0 && d[1] == 0));
+                    prop_assert_eq!(joined[a][b], expected, "{:?} {:?}", va, vb);
+                }
+            }
+        }
+
+        #[test]
+        fn planner_equals_dijkstra_after_map_changes(
+            assumed in proptest::collection::vec(proptest::array::uniform3(0i32..10), 0..60),
+            seed in any::<u64>(),
+            changes in proptest::collection::vec((proptest::array::uniform3(0i32..10), 0u8..3, any::<bool>()), 1..15),
+            plain in any::<bool>(),
+        ) {
+            let assumed: std::vec::Vec<Voxel> = assumed.into_iter().map(|c| Voxel::new(c[0], c[1], c[2] % 4)).collect();
+            let map = map_with([10, 10, 4], 1, &assumed);
+            let policy = if plain { CostPolicy::Plain } else { CostPolicy::Modified };
+            let mut roadmap = Box::new(Roadmap::new(&map, 2.0, VehicleMode::Hybrid, policy, &LinearModel));
+            let mut rng = Pcg32::seed_from_u64(seed);
+            build_roadmap(&mut roadmap, &map, &LinearModel, 40, &mut rng).expect("fits");
+            let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, seed));
+            planner.set_mission(Voxel::new(0, 0, 0), Voxel::new(9, 9, 3)).expect("fits");
+            for (c, state, moves) in changes {
+                planner.plan(u32::MAX).expect("plans");
+                let graph = planner.graph();
+                let d = planner.dstar();
+                let expected = dijkstra(&graph, planner.roadmap().node_count(), d.start(), d.goal());
+                prop_assert!(close(planner.path_cost(), expected), "{} vs {}", planner.path_cost(), expected);
+                if moves {
+                    if let Some(next) = d.next_node(&graph, d.start()) {
+                        planner.advance_to(next).expect("moves");
+                    }
+                }
+                let state = [VoxelState::ConfirmedFree, VoxelState::ConfirmedObstacle, VoxelState::AssumedObstacle][usize::from(state)];
+                planner.set_voxel(Voxel::new(c[0], c[1], c[2] % 4), state).expect("updates");
+            }
+        }
+    }
+
+    /// Paper Fig. 5 in 2D: the prior map's only passage through a wall is in truth blocked,
+    /// while an assumed-obstacle voxel of the wall is in truth free.
+    fn fig5(policy: CostPolicy) -> Box<Planner<LinearModel>> {
+        let wall: std::vec::Vec<Voxel> = (1..5).map(|j| Voxel::new(5, j, 0)).collect();
+        let map = map_with([10, 5, 1], 0, &wall);
+        let mut roadmap = Box::new(Roadmap::new(&map, 1.5, VehicleMode::AirOnly, policy, &LinearModel));
+        for index in 0..map.voxel_count() {
+            roadmap.insert_node(&map, &LinearModel, map.voxel_at_index(index).expect("in map")).expect("fits");
+        }
+        let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 7));
+        planner.set_mission(Voxel::new(0, 2, 0), Voxel::new(9, 2, 0)).expect("fits");
+        planner.plan(u32::MAX).expect("plans");
+        assert!(planner.path_cost() < planner.roadmap().c_large(), "prior path through the gap");
+        // Sensing finds the gap blocked.
+        planner.set_voxel(Voxel::new(5, 0, 0), VoxelState::ConfirmedObstacle).expect("updates");
+        planner.plan(u32::MAX).expect("plans");
+        planner
+    }
+
+    #[test]
+    fn fig5_plain_dstar_finds_no_path_cost_modified_does() {
+        let plain = fig5(CostPolicy::Plain);
+        assert!(plain.path_cost().is_infinite(), "plain D* Lite concludes no path");
+        let mut path = Vec::new();
+        assert_eq!(plain.path(&mut path), Err(PathError::NoPath));
+
+        let mut modified = fig5(CostPolicy::Modified);
+        let c_large = modified.roadmap().c_large();
+        assert!(modified.path_cost().is_finite() && modified.path_cost() >= c_large);
+        // Exploring the wall: voxel (5,3) turns out free, the rest of the wall is confirmed.
+        for j in [1, 2, 4] {
+            modified.set_voxel(Voxel::new(5, j, 0), VoxelState::ConfirmedObstacle).expect("updates");
+        }
+        modified.set_voxel(Voxel::new(5, 3, 0), VoxelState::ConfirmedFree).expect("updates");
+        modified.plan(u32::MAX).expect("plans");
+        assert!(modified.path_cost() < c_large);
+        modified.path(&mut path).expect("path");
+        let through: std::vec::Vec<Voxel> = path.iter().filter_map(|&n| modified.roadmap().voxel(n)).filter(|v| v.i == 5).collect();
+        assert_eq!(through, [Voxel::new(5, 3, 0)]);
+        let expected = dijkstra(&modified.graph(), modified.roadmap().node_count(), modified.dstar().start(), modified.dstar().goal());
+        assert!(close(modified.path_cost(), expected));
+    }
+
+    #[test]
+    fn capacity_overflow_is_reported() {
+        let map = map_with([64, 64, 16], 7, &[]);
+        let mut roadmap = Box::new(Roadmap::new(&map, 0.0, VehicleMode::Hybrid, CostPolicy::Modified, &LinearModel));
+        for index in 0..MAX_NODES {
+            roadmap.insert_node(&map, &LinearModel, map.voxel_at_index(index).expect("in map")).expect("fits");
+        }
+        assert_eq!(roadmap.capacity_exceeded(), None);
+        let extra = map.voxel_at_index(MAX_NODES).expect("in map");
+        assert_eq!(roadmap.insert_node(&map, &LinearModel, extra), Err(InsertError::Capacity(CapacityExceeded::Nodes)));
+        assert_eq!(roadmap.capacity_exceeded(), Some(CapacityExceeded::Nodes));
+        assert_eq!(roadmap.node_count(), MAX_NODES);
+
+        let mut dense = Box::new(Roadmap::new(&map, 3.0, VehicleMode::AirOnly, CostPolicy::Modified, &LinearModel));
+        let mut last = Ok(0);
+        for i in 0..4 {
+            for j in 0..4 {
+                for k in 0..2 {
+                    last = last.and(dense.insert_node(&map, &LinearModel, Voxel::new(i, j, k)));
+                }
+            }
+        }
+        assert!(matches!(last, Err(InsertError::Capacity(CapacityExceeded::Degree { .. }))));
+        assert!(matches!(dense.capacity_exceeded(), Some(CapacityExceeded::Degree { .. })));
+        assert_eq!(roadmap.insert_node(&map, &LinearModel, Voxel::new(64, 0, 0)), Err(InsertError::OutsideMap));
+    }
+
+    #[test]
+    fn edge_case_procedure_adds_sensed_voxels_until_a_path_or_none() {
+        for blocked in [false, true] {
+            let map = map_with([12, 3, 1], 0, &[]);
+            let roadmap = Box::new(Roadmap::new(&map, 1.5, VehicleMode::AirOnly, CostPolicy::Modified, &LinearModel));
+            let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 3));
+            planner.set_mission(Voxel::new(0, 1, 0), Voxel::new(11, 1, 0)).expect("fits");
+            for index in 0..planner.map().voxel_count() {
+                let v = planner.map().voxel_at_index(index).expect("in map");
+                let state = if blocked && v.i == 6 { VoxelState::ConfirmedObstacle } else { VoxelState::ConfirmedFree };
+                planner.set_voxel(v, state).expect("updates");
+            }
+            let mut status = EdgeCaseStatus::Continue;
+            let mut steps = 0;
+            while status == EdgeCaseStatus::Continue {
+                status = planner.edge_case_step(4, u32::MAX).expect("fits");
+                steps += 1;
+                assert!(steps < 100);
+            }
+            assert_eq!(status, if blocked { EdgeCaseStatus::NoPath } else { EdgeCaseStatus::PathFound });
+        }
+    }
+
+    #[test]
+    fn equal_density_restricts_to_the_medium() {
+        let map = map_with([10, 10, 8], 5, &[]);
+        assert_eq!(equal_density_node_count(&map, VehicleMode::Hybrid, 400), 400);
+        assert_eq!(equal_density_node_count(&map, VehicleMode::AirOnly, 400), 300);
+        assert_eq!(equal_density_node_count(&map, VehicleMode::WaterOnly, 400), 100);
+    }
+}
