@@ -2,6 +2,8 @@
 
 use clap::{Parser, Subcommand};
 
+mod supercover;
+
 #[derive(Debug, Parser)]
 #[command(
     name = "tools",
@@ -14,9 +16,14 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Voxels a segment between two voxel centres touches (paper collision rule).
+    Supercover(supercover::SupercoverArgs),
+}
 
 fn main() {
     let cli: Cli = sitl::cli::parse_or_exit();
-    match cli.command {}
+    match cli.command {
+        Command::Supercover(args) => supercover::run(&args),
+    }
 }
