@@ -1,1 +1,207 @@
-fn main() {}
+//! Planning chain timings: supercover per segment, PRM build on a synthetic 32 x 32 x 16
+//! map, and D* Lite re-planning after a local cost change against Dijkstra from scratch.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use firmware::planning::dstar::{NodeId, PlanningGraph};
+use firmware::planning::graph::{CostPolicy, EdgeCostModel, Roadmap, VehicleMode};
+use firmware::planning::planner::Planner;
+use firmware::planning::prm::build_roadmap;
+use firmware::planning::supercover::Supercover;
+use firmware::planning::voxel::{Voxel, VoxelMap, VoxelState, WaterLevel};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg32;
+use shared::Medium;
+
+/// Stand-in energy model (overhead plus energy per metre per medium) until the table lands.
+struct LinearModel;
+
+impl EdgeCostModel for LinearModel {
+    fn stop_stop_energy(&self, d: [i32; 3], medium: Medium) -> Option<f32> {
+        let metres = d.iter().map(|x| (x * x) as f32).sum::<f32>().sqrt();
+        let per_metre = if medium == Medium::Air { 10.0 } else { 6.0 };
+        d.iter()
+            .all(|x| x.abs() <= 8)
+            .then_some(2.0 + per_metre * metres)
+    }
+    fn transition_energy(&self, from: Voxel, to: Voxel, _level: WaterLevel) -> Option<f32> {
+        Some(30.0 + 8.0 * from.distance_m(to))
+    }
+    fn least_energy_per_metre(&self) -> f32 {
+        6.0
+    }
+    fn greatest_energy_per_metre(&self) -> f32 {
+        38.0
+    }
+}
+
+const R_MAX_EDGE_M: f32 = 3.2;
+const PRM_NODES: usize = 800;
+
+fn synthetic_map() -> VoxelMap {
+    let mut map = VoxelMap::new([32, 32, 16], [0.0; 3], WaterLevel::below_layer(7))
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let mut rng = Pcg32::seed_from_u64(11);
+    for _ in 0..1500 {
+        let v = Voxel::new(
+            (rng.next_u32() % 32) as i32,
+            (rng.next_u32() % 32) as i32,
+            (rng.next_u32() % 16) as i32,
+        );
+        map.set_state(v, VoxelState::AssumedObstacle);
+    }
+    map
+}
+
+fn roadmap(map: &VoxelMap) -> Box<Roadmap> {
+    let mut roadmap = Box::new(Roadmap::new(
+        map,
+        R_MAX_EDGE_M,
+        VehicleMode::Hybrid,
+        CostPolicy::Modified,
+        &LinearModel,
+    ));
+    let mut rng = Pcg32::seed_from_u64(5);
+    build_roadmap(&mut roadmap, map, &LinearModel, PRM_NODES, &mut rng)
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    roadmap
+}
+
+/// Dijkstra from scratch over successors; returns the cost and the number of pops.
+fn dijkstra(graph: &impl PlanningGraph, nodes: usize, start: NodeId, goal: NodeId) -> (f32, usize) {
+    #[derive(PartialEq)]
+    struct Item(f32, NodeId);
+    impl Eq for Item {}
+    impl PartialOrd for Item {
+        fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+            Some(self.cmp(o))
+        }
+    }
+    impl Ord for Item {
+        fn cmp(&self, o: &Self) -> Ordering {
+            o.0.total_cmp(&self.0)
+        }
+    }
+    let mut dist = vec![f32::INFINITY; nodes];
+    dist[usize::from(start)] = 0.0;
+    let mut heap = BinaryHeap::from([Item(0.0, start)]);
+    let mut pops = 0;
+    while let Some(Item(d, u)) = heap.pop() {
+        pops += 1;
+        if u == goal {
+            break;
+        }
+        if d > dist[usize::from(u)] {
+            continue;
+        }
+        graph.for_each_successor(u, |v, c| {
+            if d + c < dist[usize::from(v)] {
+                dist[usize::from(v)] = d + c;
+                heap.push(Item(d + c, v));
+            }
+        });
+    }
+    (dist[usize::from(goal)], pops)
+}
+
+fn bench(c: &mut Criterion) {
+    let mut rng = Pcg32::seed_from_u64(3);
+    let segments: Vec<(Voxel, Voxel)> = (0..1024)
+        .map(|_| {
+            let mut v = || {
+                Voxel::new(
+                    (rng.next_u32() % 21) as i32 - 10,
+                    (rng.next_u32() % 21) as i32 - 10,
+                    (rng.next_u32() % 21) as i32 - 10,
+                )
+            };
+            (v(), v())
+        })
+        .collect();
+    let touched: usize = segments
+        .iter()
+        .map(|&(a, b)| Supercover::new(a, b).count())
+        .sum();
+    eprintln!(
+        "supercover: {:.1} voxels per segment on average",
+        touched as f64 / segments.len() as f64
+    );
+    let mut n = 0;
+    c.bench_function("supercover_per_segment", |b| {
+        b.iter(|| {
+            n = (n + 1) % segments.len();
+            let (from, to) = segments[n];
+            black_box(Supercover::new(black_box(from), black_box(to)).count())
+        })
+    });
+
+    let map = synthetic_map();
+    let built = roadmap(&map);
+    eprintln!(
+        "PRM: {} nodes, {} edges, capacity exceeded: {:?}",
+        built.node_count(),
+        built.edge_count(),
+        built.capacity_exceeded()
+    );
+    c.bench_function("prm_build_800_nodes_32x32x16", |b| {
+        b.iter(|| black_box(roadmap(&map).edge_count()))
+    });
+
+    let mut planner = Box::new(Planner::new(map, *built, LinearModel, 9));
+    planner
+        .set_mission(Voxel::new(1, 1, 2), Voxel::new(30, 30, 5))
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    planner.plan(u32::MAX).unwrap_or_else(|e| panic!("{e:?}"));
+    let initial_expansions = planner.dstar().expansions();
+    let mut path = heapless::Vec::new();
+    planner.path(&mut path).unwrap_or_else(|e| panic!("{e:?}"));
+    // A voxel in the middle of the first edge of the path: blocking it forces a re-plan.
+    let (a, b) = (
+        planner.roadmap().voxel(path[0]).unwrap_or_default(),
+        planner.roadmap().voxel(path[1]).unwrap_or_default(),
+    );
+    let blocker = Supercover::new(a, b).nth(1).map(|c| c.voxel).unwrap_or(b);
+    let before = planner.dstar().expansions();
+    let toggle = |p: &mut Planner<LinearModel>, state| {
+        p.set_voxel(blocker, state)
+            .unwrap_or_else(|e| panic!("{e:?}"));
+        p.plan(u32::MAX).unwrap_or_else(|e| panic!("{e:?}"));
+    };
+    toggle(&mut planner, VoxelState::ConfirmedObstacle);
+    let block_expansions = planner.dstar().expansions() - before;
+    let blocked_cost = planner.path_cost();
+    toggle(&mut planner, VoxelState::ConfirmedFree);
+    let (d_cost, d_pops) = dijkstra(
+        &planner.graph(),
+        planner.roadmap().node_count(),
+        planner.dstar().start(),
+        planner.dstar().goal(),
+    );
+    eprintln!(
+        "D* Lite: initial search {initial_expansions} expansions, re-plan after blocking {blocker:?}: {block_expansions} expansions \
+         (cost {blocked_cost}); Dijkstra from scratch: {d_pops} pops (cost {d_cost}, D* {})",
+        planner.path_cost()
+    );
+    c.bench_function("dstar_replan_block_and_unblock", |b| {
+        b.iter(|| {
+            toggle(&mut planner, VoxelState::ConfirmedObstacle);
+            toggle(&mut planner, VoxelState::ConfirmedFree);
+        })
+    });
+    c.bench_function("dijkstra_from_scratch", |b| {
+        b.iter(|| {
+            black_box(dijkstra(
+                &planner.graph(),
+                planner.roadmap().node_count(),
+                planner.dstar().start(),
+                planner.dstar().goal(),
+            ))
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -10,7 +10,12 @@ use firmware::planning::supercover::Supercover;
 use firmware::planning::voxel::{Occupancy, Voxel};
 
 /// Where a ray from the centre of `sensor` along `direction` ends in `truth`.
-pub fn ray_extent(truth: &impl Occupancy, sensor: Voxel, direction: [i8; 3], max_range_m: f32) -> RayExtent {
+pub fn ray_extent(
+    truth: &impl Occupancy,
+    sensor: Voxel,
+    direction: [i8; 3],
+    max_range_m: f32,
+) -> RayExtent {
     let level = truth.water_level();
     let side = level.medium_of(sensor);
     let steps = ray_steps(direction, max_range_m);
@@ -21,7 +26,9 @@ pub fn ray_extent(truth: &impl Occupancy, sensor: Voxel, direction: [i8; 3], max
         if obstacle {
             Some(RayExtent::Hit { group })
         } else if other_side {
-            Some(RayExtent::Clear { last_group: group - 1 })
+            Some(RayExtent::Clear {
+                last_group: group - 1,
+            })
         } else {
             None
         }
@@ -50,7 +57,12 @@ pub fn ray_extent(truth: &impl Occupancy, sensor: Voxel, direction: [i8; 3], max
 }
 
 /// One reading of the ray along `direction`.
-pub fn cast_ray(truth: &impl Occupancy, sensor: Voxel, direction: [i8; 3], max_range_m: f32) -> RangeReading {
+pub fn cast_ray(
+    truth: &impl Occupancy,
+    sensor: Voxel,
+    direction: [i8; 3],
+    max_range_m: f32,
+) -> RangeReading {
     ray_extent(truth, sensor, direction, max_range_m).to_reading(direction)
 }
 
@@ -72,7 +84,8 @@ mod tests {
 
     /// A truth world: obstacles are the map's `AssumedObstacle` voxels.
     fn world(dims: [u32; 3], last_air: i32, obstacles: &[Voxel]) -> VoxelMap {
-        let mut m = VoxelMap::new(dims, [0.0; 3], WaterLevel::below_layer(last_air)).unwrap_or_else(|e| panic!("{e:?}"));
+        let mut m = VoxelMap::new(dims, [0.0; 3], WaterLevel::below_layer(last_air))
+            .unwrap_or_else(|e| panic!("{e:?}"));
         for &v in obstacles {
             m.set_state(v, VoxelState::AssumedObstacle);
         }
@@ -83,10 +96,17 @@ mod tests {
     /// supercover walk): per axis every integer within 1/2, in units of 1/20 voxel.
     fn touched_at(sensor: Voxel, direction: [i8; 3], n: i64) -> impl Iterator<Item = Voxel> {
         let c = sensor.to_array();
-        let scaled: [i64; 3] = core::array::from_fn(|x| 20 * i64::from(c[x]) + n * i64::from(direction[x]));
-        let candidates = |x: i64| [x.div_euclid(20), x.div_euclid(20) + 1].into_iter().filter(move |v| (x - 20 * v).abs() <= 10);
+        let scaled: [i64; 3] =
+            core::array::from_fn(|x| 20 * i64::from(c[x]) + n * i64::from(direction[x]));
+        let candidates = |x: i64| {
+            [x.div_euclid(20), x.div_euclid(20) + 1]
+                .into_iter()
+                .filter(move |v| (x - 20 * v).abs() <= 10)
+        };
         candidates(scaled[0]).flat_map(move |i| {
-            candidates(scaled[1]).flat_map(move |j| candidates(scaled[2]).map(move |k| Voxel::new(i as i32, j as i32, k as i32)))
+            candidates(scaled[1]).flat_map(move |j| {
+                candidates(scaled[2]).map(move |k| Voxel::new(i as i32, j as i32, k as i32))
+            })
         })
     }
 
@@ -99,17 +119,37 @@ mod tests {
         assert!((reading.distance - 2.5).abs() < 1e-6);
 
         let mut map = world([12, 12, 6], 5, &[]);
-        let update = apply_scan(&mut map, sensor, &scan(&truth, sensor, DEFAULT_MAX_RANGE_M), DEFAULT_MAX_RANGE_M);
-        assert_eq!(map.state(Voxel::new(3, 5, 2)), Some(VoxelState::ConfirmedFree));
-        assert_eq!(map.state(Voxel::new(4, 5, 2)), Some(VoxelState::ConfirmedFree));
-        assert_eq!(map.state(Voxel::new(5, 5, 2)), Some(VoxelState::ConfirmedObstacle));
+        let update = apply_scan(
+            &mut map,
+            sensor,
+            &scan(&truth, sensor, DEFAULT_MAX_RANGE_M),
+            DEFAULT_MAX_RANGE_M,
+        );
+        assert_eq!(
+            map.state(Voxel::new(3, 5, 2)),
+            Some(VoxelState::ConfirmedFree)
+        );
+        assert_eq!(
+            map.state(Voxel::new(4, 5, 2)),
+            Some(VoxelState::ConfirmedFree)
+        );
+        assert_eq!(
+            map.state(Voxel::new(5, 5, 2)),
+            Some(VoxelState::ConfirmedObstacle)
+        );
         assert_eq!(map.state(Voxel::new(6, 5, 2)), Some(VoxelState::Free));
         assert_eq!(map.state(Voxel::new(7, 5, 2)), Some(VoxelState::Free));
         assert!(update.changed.contains(&Voxel::new(5, 5, 2)));
         assert!(!update.changes_overflowed);
         // Open directions see out to the range: 5 voxels along -x would leave the map at i = -1.
-        assert_eq!(map.state(Voxel::new(0, 5, 2)), Some(VoxelState::ConfirmedFree));
-        assert_eq!(map.state(Voxel::new(2, 10, 2)), Some(VoxelState::ConfirmedFree));
+        assert_eq!(
+            map.state(Voxel::new(0, 5, 2)),
+            Some(VoxelState::ConfirmedFree)
+        );
+        assert_eq!(
+            map.state(Voxel::new(2, 10, 2)),
+            Some(VoxelState::ConfirmedFree)
+        );
         assert_eq!(map.state(Voxel::new(2, 11, 2)), Some(VoxelState::Free));
     }
 
@@ -122,16 +162,36 @@ mod tests {
         assert!((down.distance - 1.0).abs() < 1e-6, "{down:?}");
         let at_surface = Voxel::new(5, 5, 4);
         let diagonal = cast_ray(&truth, at_surface, [1, 1, 1], DEFAULT_MAX_RANGE_M);
-        assert_eq!(diagonal, RangeReading { distance: 0.0, hit: false });
+        assert_eq!(
+            diagonal,
+            RangeReading {
+                distance: 0.0,
+                hit: false
+            }
+        );
         let mut map = world([10, 10, 10], 4, &[]);
-        apply_scan(&mut map, in_air, &scan(&truth, in_air, DEFAULT_MAX_RANGE_M), DEFAULT_MAX_RANGE_M);
+        apply_scan(
+            &mut map,
+            in_air,
+            &scan(&truth, in_air, DEFAULT_MAX_RANGE_M),
+            DEFAULT_MAX_RANGE_M,
+        );
         for index in 0..map.voxel_count() {
-            let Some(v) = map.voxel_at_index(index) else { continue };
+            let Some(v) = map.voxel_at_index(index) else {
+                continue;
+            };
             if v.k >= 5 {
-                assert_eq!(map.state(v), Some(VoxelState::Free), "{v:?} across the surface was sensed");
+                assert_eq!(
+                    map.state(v),
+                    Some(VoxelState::Free),
+                    "{v:?} across the surface was sensed"
+                );
             }
         }
-        assert_eq!(map.state(Voxel::new(5, 5, 4)), Some(VoxelState::ConfirmedFree));
+        assert_eq!(
+            map.state(Voxel::new(5, 5, 4)),
+            Some(VoxelState::ConfirmedFree)
+        );
     }
 
     proptest! {

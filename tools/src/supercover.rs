@@ -30,7 +30,9 @@ pub fn parse_voxel(text: &str) -> Result<Voxel, String> {
     }
     let mut c = [0i32; 3];
     for (slot, p) in c.iter_mut().zip(&parts) {
-        let v: i64 = p.parse().map_err(|_| format!("'{p}' in '{text}' is not an integer"))?;
+        let v: i64 = p
+            .parse()
+            .map_err(|_| format!("'{p}' in '{text}' is not an integer"))?;
         if v.abs() > MAX_COORDINATE {
             return Err(format!("'{p}' in '{text}' is beyond +-{MAX_COORDINATE}"));
         }
@@ -41,21 +43,37 @@ pub fn parse_voxel(text: &str) -> Result<Voxel, String> {
 
 /// The sorted supercover of the segment between the centres of `from` and `to`.
 pub fn sorted_supercover(from: Voxel, to: Voxel) -> Vec<[i32; 3]> {
-    let mut voxels: Vec<[i32; 3]> = Supercover::new(from, to).map(|c| c.voxel.to_array()).collect();
+    let mut voxels: Vec<[i32; 3]> = Supercover::new(from, to)
+        .map(|c| c.voxel.to_array())
+        .collect();
     voxels.sort_unstable();
     voxels
 }
 
 /// Runs the command.
 pub fn run(args: &SupercoverArgs) {
-    let from = parse_voxel(&args.from).unwrap_or_else(|e| sitl::cli::exit_bad_input(&format!("--from: {e}")));
-    let to = parse_voxel(&args.to).unwrap_or_else(|e| sitl::cli::exit_bad_input(&format!("--to: {e}")));
+    let from = parse_voxel(&args.from)
+        .unwrap_or_else(|e| sitl::cli::exit_bad_input(&format!("--from: {e}")));
+    let to =
+        parse_voxel(&args.to).unwrap_or_else(|e| sitl::cli::exit_bad_input(&format!("--to: {e}")));
     let voxels = sorted_supercover(from, to);
-    println!("{} voxels touched by ({},{},{}) -> ({},{},{})", voxels.len(), from.i, from.j, from.k, to.i, to.j, to.k);
+    println!(
+        "{} voxels touched by ({},{},{}) -> ({},{},{})",
+        voxels.len(),
+        from.i,
+        from.j,
+        from.k,
+        to.i,
+        to.j,
+        to.k
+    );
     for v in &voxels {
         println!("{},{},{}", v[0], v[1], v[2]);
     }
     if args.json {
-        println!("{}", serde_json::to_string(&voxels).unwrap_or_else(|_| "[]".to_owned()));
+        println!(
+            "{}",
+            serde_json::to_string(&voxels).unwrap_or_else(|_| "[]".to_owned())
+        );
     }
 }

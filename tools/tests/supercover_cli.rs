@@ -3,7 +3,11 @@
 use std::process::Command;
 
 fn run(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_tools")).arg("supercover").args(args).output().unwrap_or_else(|e| panic!("runs: {e}"))
+    Command::new(env!("CARGO_BIN_EXE_tools"))
+        .arg("supercover")
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("runs: {e}"))
 }
 
 fn json_voxels(out: &std::process::Output) -> Vec<[i32; 3]> {

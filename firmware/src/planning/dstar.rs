@@ -102,7 +102,10 @@ impl<const N: usize> IndexedHeap<N> {
     }
 
     fn top(&self) -> Option<HeapEntry> {
-        self.entries.get(..self.len).and_then(<[HeapEntry]>::first).copied()
+        self.entries
+            .get(..self.len)
+            .and_then(<[HeapEntry]>::first)
+            .copied()
     }
 
     fn key_at(&self, slot: usize) -> Option<Key> {
@@ -173,7 +176,10 @@ impl<const N: usize> IndexedHeap<N> {
         }
         // Each node is queued at most once and node < N, so len < N here.
         let slot = self.len;
-        let entry = self.entries.get_mut(slot).ok_or(DStarError::NodeOutOfCapacity { node })?;
+        let entry = self
+            .entries
+            .get_mut(slot)
+            .ok_or(DStarError::NodeOutOfCapacity { node })?;
         *entry = HeapEntry { key, node };
         if let Some(p) = self.position.get_mut(usize::from(node)) {
             *p = slot as u16;
@@ -226,7 +232,11 @@ impl<const N: usize> Default for DStarLite<N> {
 
 impl<const N: usize> DStarLite<N> {
     /// Node capacity (`N`, at most `u16::MAX`).
-    pub const CAPACITY: usize = if N < NOT_QUEUED as usize { N } else { NOT_QUEUED as usize };
+    pub const CAPACITY: usize = if N < NOT_QUEUED as usize {
+        N
+    } else {
+        NOT_QUEUED as usize
+    };
 
     /// An uninitialised planner.
     pub fn new() -> Self {
@@ -259,7 +269,10 @@ impl<const N: usize> DStarLite<N> {
 
     /// `rhs(s)`: the one-step lookahead cost to the goal.
     pub fn rhs(&self, s: NodeId) -> f32 {
-        self.rhs.get(usize::from(s)).copied().unwrap_or(INFINITE_COST)
+        self.rhs
+            .get(usize::from(s))
+            .copied()
+            .unwrap_or(INFINITE_COST)
     }
 
     fn set_g(&mut self, s: NodeId, value: f32) {
@@ -302,7 +315,12 @@ impl<const N: usize> DStarLite<N> {
     }
 
     /// `Initialize()`: forgets every cost and searches from `goal` towards `start`.
-    pub fn initialise<G: PlanningGraph>(&mut self, graph: &G, start: NodeId, goal: NodeId) -> Result<(), DStarError> {
+    pub fn initialise<G: PlanningGraph>(
+        &mut self,
+        graph: &G,
+        start: NodeId,
+        goal: NodeId,
+    ) -> Result<(), DStarError> {
         Self::check(start)?;
         Self::check(goal)?;
         self.g = [INFINITE_COST; N];
@@ -313,7 +331,8 @@ impl<const N: usize> DStarLite<N> {
         self.last_start = start;
         self.goal = goal;
         self.set_rhs(goal, 0.0);
-        self.queue.upsert(goal, Key(graph.heuristic(start, goal), 0.0))?;
+        self.queue
+            .upsert(goal, Key(graph.heuristic(start, goal), 0.0))?;
         self.initialised = true;
         Ok(())
     }
@@ -367,7 +386,11 @@ impl<const N: usize> DStarLite<N> {
 
     /// The vehicle moved: `new_start` becomes the start and `k_m` grows by
     /// `h(s_last, s_start)` so queued keys stay lower bounds.
-    pub fn move_start<G: PlanningGraph>(&mut self, graph: &G, new_start: NodeId) -> Result<(), DStarError> {
+    pub fn move_start<G: PlanningGraph>(
+        &mut self,
+        graph: &G,
+        new_start: NodeId,
+    ) -> Result<(), DStarError> {
         if !self.initialised {
             return Err(DStarError::NotInitialised);
         }
@@ -560,14 +583,26 @@ mod tests {
         graph.chebyshev(u, v) + 1.0 + f32::from(extra % 20)
     }
 
-    fn check_against_oracle(planner: &mut DStarLite<32>, graph: &TestGraph, budget: u32) -> Result<(), TestCaseError> {
+    fn check_against_oracle(
+        planner: &mut DStarLite<32>,
+        graph: &TestGraph,
+        budget: u32,
+    ) -> Result<(), TestCaseError> {
         // Resume the bounded search until it converges.
         let mut calls = 0;
-        while planner.compute_shortest_path(graph, budget).expect("in capacity") == SearchStatus::BudgetExhausted {
+        while planner
+            .compute_shortest_path(graph, budget)
+            .expect("in capacity")
+            == SearchStatus::BudgetExhausted
+        {
             calls += 1;
             prop_assert!(calls < 100_000, "search does not converge");
         }
-        let expected = dijkstra(graph, usize::from(planner.start()), usize::from(planner.goal()));
+        let expected = dijkstra(
+            graph,
+            usize::from(planner.start()),
+            usize::from(planner.goal()),
+        );
         prop_assert_eq!(planner.start_cost(), expected);
         let mut path: Vec<NodeId, 64> = Vec::new();
         match planner.extract_path(graph, &mut path) {
@@ -661,10 +696,17 @@ mod tests {
 
     #[test]
     fn start_equal_to_goal_costs_nothing() {
-        let graph = TestGraph { position: vec![(0, 0), (3, 1)], cost: vec![vec![f32::INFINITY, 3.0], vec![4.0, f32::INFINITY]], active: 2 };
+        let graph = TestGraph {
+            position: vec![(0, 0), (3, 1)],
+            cost: vec![vec![f32::INFINITY, 3.0], vec![4.0, f32::INFINITY]],
+            active: 2,
+        };
         let mut planner: DStarLite<4> = DStarLite::new();
         planner.initialise(&graph, 1, 1).expect("in capacity");
-        assert_eq!(planner.compute_shortest_path(&graph, u32::MAX), Ok(SearchStatus::Converged));
+        assert_eq!(
+            planner.compute_shortest_path(&graph, u32::MAX),
+            Ok(SearchStatus::Converged)
+        );
         assert_eq!(planner.start_cost(), 0.0);
         let mut path: Vec<NodeId, 4> = Vec::new();
         assert_eq!(planner.extract_path(&graph, &mut path), Ok(()));
@@ -673,22 +715,41 @@ mod tests {
 
     #[test]
     fn nodes_beyond_capacity_are_an_error() {
-        let graph = TestGraph { position: vec![(0, 0); 6], cost: vec![vec![f32::INFINITY; 6]; 6], active: 6 };
+        let graph = TestGraph {
+            position: vec![(0, 0); 6],
+            cost: vec![vec![f32::INFINITY; 6]; 6],
+            active: 6,
+        };
         let mut planner: DStarLite<4> = DStarLite::new();
-        assert_eq!(planner.initialise(&graph, 0, 5), Err(DStarError::NodeOutOfCapacity { node: 5 }));
-        assert_eq!(planner.compute_shortest_path(&graph, 10), Err(DStarError::NotInitialised));
+        assert_eq!(
+            planner.initialise(&graph, 0, 5),
+            Err(DStarError::NodeOutOfCapacity { node: 5 })
+        );
+        assert_eq!(
+            planner.compute_shortest_path(&graph, 10),
+            Err(DStarError::NotInitialised)
+        );
         planner.initialise(&graph, 0, 3).expect("in capacity");
         assert_eq!(
             planner.edge_cost_changed(&graph, 4, 3, f32::INFINITY, 1.0),
             Err(DStarError::NodeOutOfCapacity { node: 4 })
         );
         let mut short: Vec<NodeId, 1> = Vec::new();
-        let mut chain = TestGraph { position: vec![(0, 0), (1, 0), (2, 0)], cost: vec![vec![f32::INFINITY; 3]; 3], active: 3 };
+        let mut chain = TestGraph {
+            position: vec![(0, 0), (1, 0), (2, 0)],
+            cost: vec![vec![f32::INFINITY; 3]; 3],
+            active: 3,
+        };
         chain.cost[0][1] = 1.0;
         chain.cost[1][2] = 1.0;
         let mut planner: DStarLite<4> = DStarLite::new();
         planner.initialise(&chain, 0, 2).expect("in capacity");
-        planner.compute_shortest_path(&chain, u32::MAX).expect("in capacity");
-        assert_eq!(planner.extract_path(&chain, &mut short), Err(PathError::TooLong));
+        planner
+            .compute_shortest_path(&chain, u32::MAX)
+            .expect("in capacity");
+        assert_eq!(
+            planner.extract_path(&chain, &mut short),
+            Err(PathError::TooLong)
+        );
     }
 }

@@ -146,12 +146,29 @@ pub struct Roadmap {
 impl Roadmap {
     /// An empty roadmap over `map` whose nodes connect within `r_max_edge_m` (m); `C_large`
     /// is 1.5 times twice the largest map dimension at the model's greatest energy per metre.
-    pub fn new(map: &VoxelMap, r_max_edge_m: f32, mode: VehicleMode, policy: CostPolicy, model: &impl EdgeCostModel) -> Self {
+    pub fn new(
+        map: &VoxelMap,
+        r_max_edge_m: f32,
+        mode: VehicleMode,
+        policy: CostPolicy,
+        model: &impl EdgeCostModel,
+    ) -> Self {
         let dims = map.dims();
-        let r = if r_max_edge_m.is_finite() { r_max_edge_m.max(0.0) } else { 0.0 };
+        let r = if r_max_edge_m.is_finite() {
+            r_max_edge_m.max(0.0)
+        } else {
+            0.0
+        };
         let mut bucket_edge = (libm::ceilf(r) as i32).max(1);
-        let bucket_dims = |edge: i32| -> [i32; 3] { core::array::from_fn(|x| (dims[x] as i32 + edge - 1) / edge) };
-        while bucket_dims(bucket_edge).iter().map(|&d| d as usize).product::<usize>() > MAX_BUCKETS {
+        let bucket_dims = |edge: i32| -> [i32; 3] {
+            core::array::from_fn(|x| (dims[x] as i32 + edge - 1) / edge)
+        };
+        while bucket_dims(bucket_edge)
+            .iter()
+            .map(|&d| d as usize)
+            .product::<usize>()
+            > MAX_BUCKETS
+        {
             bucket_edge += 1;
         }
         let largest_m = dims.iter().copied().max().unwrap_or(1) as f32;
@@ -245,22 +262,42 @@ impl Roadmap {
     }
 
     /// Calls `visit(node)` for every node within `radius_sq` (voxels^2) of `centre`.
-    pub fn for_each_node_within(&self, centre: Voxel, radius_sq: i64, mut visit: impl FnMut(NodeId)) {
+    pub fn for_each_node_within(
+        &self,
+        centre: Voxel,
+        radius_sq: i64,
+        mut visit: impl FnMut(NodeId),
+    ) {
         let reach = libm::ceil(libm::sqrt(radius_sq.max(0) as f64)) as i32;
         let c = centre.to_array();
-        let lo: [i32; 3] = core::array::from_fn(|x| (c[x].saturating_sub(reach)).div_euclid(self.bucket_edge).max(0));
-        let hi: [i32; 3] =
-            core::array::from_fn(|x| (c[x].saturating_add(reach)).div_euclid(self.bucket_edge).min(self.bucket_dims[x] - 1));
+        let lo: [i32; 3] = core::array::from_fn(|x| {
+            (c[x].saturating_sub(reach))
+                .div_euclid(self.bucket_edge)
+                .max(0)
+        });
+        let hi: [i32; 3] = core::array::from_fn(|x| {
+            (c[x].saturating_add(reach))
+                .div_euclid(self.bucket_edge)
+                .min(self.bucket_dims[x] - 1)
+        });
         for bk in lo[2]..=hi[2] {
             for bj in lo[1]..=hi[1] {
                 for bi in lo[0]..=hi[0] {
-                    let bucket = ((bk * self.bucket_dims[1] + bj) * self.bucket_dims[0] + bi) as usize;
+                    let bucket =
+                        ((bk * self.bucket_dims[1] + bj) * self.bucket_dims[0] + bi) as usize;
                     let mut node = self.bucket_head.get(bucket).copied().unwrap_or(NO_NODE);
                     while node != NO_NODE {
-                        if self.voxel(node).is_some_and(|v| v.distance_squared(centre) <= radius_sq) {
+                        if self
+                            .voxel(node)
+                            .is_some_and(|v| v.distance_squared(centre) <= radius_sq)
+                        {
                             visit(node);
                         }
-                        node = self.next_in_bucket.get(usize::from(node)).copied().unwrap_or(NO_NODE);
+                        node = self
+                            .next_in_bucket
+                            .get(usize::from(node))
+                            .copied()
+                            .unwrap_or(NO_NODE);
                     }
                 }
             }
@@ -308,7 +345,12 @@ impl Roadmap {
     /// prices in both directions; returns the node. An existing node at `v` is returned as
     /// it is. On a full container the state is recorded and returned; a node added before
     /// its edges filled up keeps the edges it got.
-    pub fn insert_node(&mut self, map: &VoxelMap, model: &impl EdgeCostModel, v: Voxel) -> Result<NodeId, InsertError> {
+    pub fn insert_node(
+        &mut self,
+        map: &VoxelMap,
+        model: &impl EdgeCostModel,
+        v: Voxel,
+    ) -> Result<NodeId, InsertError> {
         if let Some(existing) = self.node_at(v) {
             return Ok(existing);
         }
@@ -334,7 +376,10 @@ impl Roadmap {
             }
         });
         // Link into the bucket only now so the search above never meets the node itself.
-        if let (Some(next), Some(head)) = (self.next_in_bucket.get_mut(usize::from(node)), self.bucket_head.get_mut(bucket)) {
+        if let (Some(next), Some(head)) = (
+            self.next_in_bucket.get_mut(usize::from(node)),
+            self.bucket_head.get_mut(bucket),
+        ) {
             *next = *head;
             *head = node;
         }
@@ -360,11 +405,15 @@ impl Roadmap {
             return Ok(());
         };
         for n in [a, b] {
-            if usize::from(self.degree.get(usize::from(n)).copied().unwrap_or(u8::MAX)) >= MAX_DEGREE {
+            if usize::from(self.degree.get(usize::from(n)).copied().unwrap_or(u8::MAX))
+                >= MAX_DEGREE
+            {
                 return Err(CapacityExceeded::Degree { node: n });
             }
         }
-        self.edge_ends.push([a, b]).map_err(|_| CapacityExceeded::Edges)?;
+        self.edge_ends
+            .push([a, b])
+            .map_err(|_| CapacityExceeded::Edges)?;
         if let Some(class) = self.edge_class.get_mut(edge) {
             *class = classify_segment(map, va, vb);
         }
@@ -391,20 +440,41 @@ impl Roadmap {
     }
 
     /// The directed cost `from -> to` along `edge` with the given class.
-    pub fn directed_cost(&self, model: &impl EdgeCostModel, edge: u16, from: NodeId, class: EdgeClass) -> f32 {
-        let Some([a, b]) = self.edge_ends(edge) else { return INFINITE_COST };
+    pub fn directed_cost(
+        &self,
+        model: &impl EdgeCostModel,
+        edge: u16,
+        from: NodeId,
+        class: EdgeClass,
+    ) -> f32 {
+        let Some([a, b]) = self.edge_ends(edge) else {
+            return INFINITE_COST;
+        };
         let to = if from == a { b } else { a };
         match (self.voxel(from), self.voxel(to)) {
-            (Some(u), Some(v)) => self.base_cost(model, u, v).map_or(INFINITE_COST, |base| self.modified_cost(class, base)),
+            (Some(u), Some(v)) => self
+                .base_cost(model, u, v)
+                .map_or(INFINITE_COST, |base| self.modified_cost(class, base)),
             _ => INFINITE_COST,
         }
     }
 
-    fn for_each_neighbour(&self, model: &impl EdgeCostModel, u: NodeId, mut visit: impl FnMut(NodeId, f32, f32)) {
+    fn for_each_neighbour(
+        &self,
+        model: &impl EdgeCostModel,
+        u: NodeId,
+        mut visit: impl FnMut(NodeId, f32, f32),
+    ) {
         for &edge in self.incident_edges(u) {
-            let (Some([a, b]), Some(class)) = (self.edge_ends(edge), self.edge_class(edge)) else { continue };
+            let (Some([a, b]), Some(class)) = (self.edge_ends(edge), self.edge_class(edge)) else {
+                continue;
+            };
             let other = if a == u { b } else { a };
-            visit(other, self.directed_cost(model, edge, u, class), self.directed_cost(model, edge, other, class));
+            visit(
+                other,
+                self.directed_cost(model, edge, u, class),
+                self.directed_cost(model, edge, other, class),
+            );
         }
     }
 }
@@ -420,11 +490,13 @@ pub struct CostedRoadmap<'a, M> {
 
 impl<M: EdgeCostModel> PlanningGraph for CostedRoadmap<'_, M> {
     fn for_each_successor(&self, u: NodeId, mut visit: impl FnMut(NodeId, f32)) {
-        self.roadmap.for_each_neighbour(self.model, u, |v, out, _| visit(v, out));
+        self.roadmap
+            .for_each_neighbour(self.model, u, |v, out, _| visit(v, out));
     }
 
     fn for_each_predecessor(&self, u: NodeId, mut visit: impl FnMut(NodeId, f32)) {
-        self.roadmap.for_each_neighbour(self.model, u, |s, _, into| visit(s, into));
+        self.roadmap
+            .for_each_neighbour(self.model, u, |s, _, into| visit(s, into));
     }
 
     /// Least energy per metre times the straight-line distance (consistent by the

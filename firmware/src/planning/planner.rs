@@ -105,14 +105,24 @@ impl<M: EdgeCostModel> Planner<M> {
 
     /// The graph D* Lite searches.
     pub fn graph(&self) -> CostedRoadmap<'_, M> {
-        CostedRoadmap { roadmap: &self.roadmap, model: &self.model }
+        CostedRoadmap {
+            roadmap: &self.roadmap,
+            model: &self.model,
+        }
     }
 
     /// Makes `start` and `goal` nodes (inserted when missing) and initialises D* Lite.
-    pub fn set_mission(&mut self, start: Voxel, goal: Voxel) -> Result<(NodeId, NodeId), PlannerError> {
+    pub fn set_mission(
+        &mut self,
+        start: Voxel,
+        goal: Voxel,
+    ) -> Result<(NodeId, NodeId), PlannerError> {
         let s = self.roadmap.insert_node(&self.map, &self.model, start)?;
         let g = self.roadmap.insert_node(&self.map, &self.model, goal)?;
-        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        let graph = CostedRoadmap {
+            roadmap: &self.roadmap,
+            model: &self.model,
+        };
         self.dstar.initialise(&graph, s, g)?;
         self.edge_case_cursor = 0;
         Ok((s, g))
@@ -120,7 +130,10 @@ impl<M: EdgeCostModel> Planner<M> {
 
     /// One bounded D* Lite search (at most `max_expansions` queue pops).
     pub fn plan(&mut self, max_expansions: u32) -> Result<SearchStatus, PlannerError> {
-        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        let graph = CostedRoadmap {
+            roadmap: &self.roadmap,
+            model: &self.model,
+        };
         Ok(self.dstar.compute_shortest_path(&graph, max_expansions)?)
     }
 
@@ -136,13 +149,21 @@ impl<M: EdgeCostModel> Planner<M> {
 
     /// The vehicle reached `node`: it becomes the start.
     pub fn advance_to(&mut self, node: NodeId) -> Result<(), PlannerError> {
-        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        let graph = CostedRoadmap {
+            roadmap: &self.roadmap,
+            model: &self.model,
+        };
         Ok(self.dstar.move_start(&graph, node)?)
     }
 
     /// Applies one range scan taken at `sensor` and updates the graph; PRM on the go then
     /// adds [`ON_THE_GO_NODES`] nodes from the voxels seen free.
-    pub fn sense(&mut self, sensor: Voxel, scan: &RangeScan, max_range_m: f32) -> Result<(GraphUpdate, ScanUpdate), PlannerError> {
+    pub fn sense(
+        &mut self,
+        sensor: Voxel,
+        scan: &RangeScan,
+        max_range_m: f32,
+    ) -> Result<(GraphUpdate, ScanUpdate), PlannerError> {
         let scan_update = apply_scan(&mut self.map, sensor, scan, max_range_m);
         let mut update = if scan_update.changes_overflowed {
             self.reprice_all_edges()?
@@ -171,7 +192,11 @@ impl<M: EdgeCostModel> Planner<M> {
 
     /// Sets `voxel` to `state` in the map and re-prices the edges it affects (for map
     /// sources other than the range sensor).
-    pub fn set_voxel(&mut self, voxel: Voxel, state: VoxelState) -> Result<GraphUpdate, PlannerError> {
+    pub fn set_voxel(
+        &mut self,
+        voxel: Voxel,
+        state: VoxelState,
+    ) -> Result<GraphUpdate, PlannerError> {
         match self.map.set_state(voxel, state) {
             Some(previous) if previous != state => self.voxels_changed(&[voxel]),
             _ => Ok(GraphUpdate::default()),
@@ -186,9 +211,10 @@ impl<M: EdgeCostModel> Planner<M> {
         let mut overflow = false;
         for &voxel in changed {
             let mut near: Vec<NodeId, MAX_NODES> = Vec::new();
-            self.roadmap.for_each_node_within(voxel, reach * reach, |n| {
-                let _ = near.push(n); // at most MAX_NODES nodes exist
-            });
+            self.roadmap
+                .for_each_node_within(voxel, reach * reach, |n| {
+                    let _ = near.push(n); // at most MAX_NODES nodes exist
+                });
             for node in near {
                 let edges: Vec<u16, { super::graph::MAX_DEGREE }> =
                     self.roadmap.incident_edges(node).iter().copied().collect();
@@ -201,12 +227,19 @@ impl<M: EdgeCostModel> Planner<M> {
         }
         if overflow {
             self.restart_search()?;
-            return Ok(GraphUpdate { edges_repriced: CHANGED_EDGES_CAPACITY, replanned_from_scratch: true, ..Default::default() });
+            return Ok(GraphUpdate {
+                edges_repriced: CHANGED_EDGES_CAPACITY,
+                replanned_from_scratch: true,
+                ..Default::default()
+            });
         }
         for &(edge, old) in &repriced {
             self.announce_edge(edge, old)?;
         }
-        Ok(GraphUpdate { edges_repriced: repriced.len(), ..Default::default() })
+        Ok(GraphUpdate {
+            edges_repriced: repriced.len(),
+            ..Default::default()
+        })
     }
 
     fn reprice_all_edges(&mut self) -> Result<GraphUpdate, PlannerError> {
@@ -215,26 +248,39 @@ impl<M: EdgeCostModel> Planner<M> {
             count += usize::from(self.roadmap.reclassify_edge(&self.map, edge).is_some());
         }
         self.restart_search()?;
-        Ok(GraphUpdate { edges_repriced: count, replanned_from_scratch: true, ..Default::default() })
+        Ok(GraphUpdate {
+            edges_repriced: count,
+            replanned_from_scratch: true,
+            ..Default::default()
+        })
     }
 
     fn restart_search(&mut self) -> Result<(), PlannerError> {
         let (start, goal) = (self.dstar.start(), self.dstar.goal());
-        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        let graph = CostedRoadmap {
+            roadmap: &self.roadmap,
+            model: &self.model,
+        };
         Ok(self.dstar.initialise(&graph, start, goal)?)
     }
 
     /// Tells D* Lite both directed costs of `edge` changed from class `old`.
     fn announce_edge(&mut self, edge: u16, old: EdgeClass) -> Result<(), PlannerError> {
-        let (Some([a, b]), Some(class)) = (self.roadmap.edge_ends(edge), self.roadmap.edge_class(edge)) else {
+        let (Some([a, b]), Some(class)) =
+            (self.roadmap.edge_ends(edge), self.roadmap.edge_class(edge))
+        else {
             return Ok(());
         };
-        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        let graph = CostedRoadmap {
+            roadmap: &self.roadmap,
+            model: &self.model,
+        };
         for (u, v) in [(a, b), (b, a)] {
             let old_cost = self.roadmap.directed_cost(&self.model, edge, u, old);
             let new_cost = self.roadmap.directed_cost(&self.model, edge, u, class);
             if old_cost != new_cost {
-                self.dstar.edge_cost_changed(&graph, u, v, old_cost, new_cost)?;
+                self.dstar
+                    .edge_cost_changed(&graph, u, v, old_cost, new_cost)?;
             }
         }
         Ok(())
@@ -242,14 +288,20 @@ impl<M: EdgeCostModel> Planner<M> {
 
     /// Tells D* Lite about every edge of a node just inserted (each was infinite before).
     fn announce_new_node(&mut self, node: NodeId) -> Result<(), PlannerError> {
-        let graph = CostedRoadmap { roadmap: &self.roadmap, model: &self.model };
+        let graph = CostedRoadmap {
+            roadmap: &self.roadmap,
+            model: &self.model,
+        };
         for &edge in self.roadmap.incident_edges(node) {
-            let (Some([a, b]), Some(class)) = (self.roadmap.edge_ends(edge), self.roadmap.edge_class(edge)) else {
+            let (Some([a, b]), Some(class)) =
+                (self.roadmap.edge_ends(edge), self.roadmap.edge_class(edge))
+            else {
                 continue;
             };
             for (u, v) in [(a, b), (b, a)] {
                 let cost = self.roadmap.directed_cost(&self.model, edge, u, class);
-                self.dstar.edge_cost_changed(&graph, u, v, INFINITE_COST, cost)?;
+                self.dstar
+                    .edge_cost_changed(&graph, u, v, INFINITE_COST, cost)?;
             }
         }
         Ok(())
@@ -258,7 +310,11 @@ impl<M: EdgeCostModel> Planner<M> {
     /// One step of the edge-case procedure (paper Section III-C): while no finite path
     /// exists, adds up to `max_new_nodes` confirmed-free voxels of the vehicle's media that
     /// are not nodes yet, then searches with `max_expansions`. A full container is an error.
-    pub fn edge_case_step(&mut self, max_new_nodes: usize, max_expansions: u32) -> Result<EdgeCaseStatus, PlannerError> {
+    pub fn edge_case_step(
+        &mut self,
+        max_new_nodes: usize,
+        max_expansions: u32,
+    ) -> Result<EdgeCaseStatus, PlannerError> {
         if self.plan(max_expansions)? == SearchStatus::Converged && self.path_cost().is_finite() {
             return Ok(EdgeCaseStatus::PathFound);
         }
@@ -267,7 +323,9 @@ impl<M: EdgeCostModel> Planner<M> {
         while added < max_new_nodes && self.edge_case_cursor < self.map.voxel_count() {
             let index = self.edge_case_cursor;
             self.edge_case_cursor += 1;
-            let Some(v) = self.map.voxel_at_index(index) else { continue };
+            let Some(v) = self.map.voxel_at_index(index) else {
+                continue;
+            };
             let eligible = self.map.state(v) == Some(VoxelState::ConfirmedFree)
                 && self.roadmap.mode().allows(level.medium_of(v))
                 && self.roadmap.node_at(v).is_none();
@@ -311,7 +369,9 @@ mod tests {
         fn stop_stop_energy(&self, d: [i32; 3], medium: Medium) -> Option<f32> {
             let metres = libm::sqrtf(d.iter().map(|x| (x * x) as f32).sum());
             let per_metre = if medium == Medium::Air { 10.0 } else { 6.0 };
-            d.iter().all(|x| x.abs() <= 8).then_some(2.0 + per_metre * metres)
+            d.iter()
+                .all(|x| x.abs() <= 8)
+                .then_some(2.0 + per_metre * metres)
         }
         fn transition_energy(&self, from: Voxel, to: Voxel, _level: WaterLevel) -> Option<f32> {
             Some(30.0 + 8.0 * from.distance_m(to))
@@ -329,7 +389,9 @@ mod tests {
         let mut done = vec![false; nodes];
         dist[usize::from(start)] = 0.0;
         loop {
-            let next = (0..nodes).filter(|&n| !done[n] && dist[n].is_finite()).min_by(|&a, &b| dist[a].total_cmp(&dist[b]));
+            let next = (0..nodes)
+                .filter(|&n| !done[n] && dist[n].is_finite())
+                .min_by(|&a, &b| dist[a].total_cmp(&dist[b]));
             let Some(u) = next else { break };
             done[u] = true;
             graph.for_each_successor(u as NodeId, |v, c| {
@@ -353,7 +415,11 @@ mod tests {
     }
 
     fn mode_of(n: u8) -> VehicleMode {
-        [VehicleMode::Hybrid, VehicleMode::AirOnly, VehicleMode::WaterOnly][usize::from(n % 3)]
+        [
+            VehicleMode::Hybrid,
+            VehicleMode::AirOnly,
+            VehicleMode::WaterOnly,
+        ][usize::from(n % 3)]
     }
 
     proptest! {
@@ -430,16 +496,35 @@ mod tests {
     fn fig5(policy: CostPolicy) -> Box<Planner<LinearModel>> {
         let wall: std::vec::Vec<Voxel> = (1..5).map(|j| Voxel::new(5, j, 0)).collect();
         let map = map_with([10, 5, 1], 0, &wall);
-        let mut roadmap = Box::new(Roadmap::new(&map, 1.5, VehicleMode::AirOnly, policy, &LinearModel));
+        let mut roadmap = Box::new(Roadmap::new(
+            &map,
+            1.5,
+            VehicleMode::AirOnly,
+            policy,
+            &LinearModel,
+        ));
         for index in 0..map.voxel_count() {
-            roadmap.insert_node(&map, &LinearModel, map.voxel_at_index(index).expect("in map")).expect("fits");
+            roadmap
+                .insert_node(
+                    &map,
+                    &LinearModel,
+                    map.voxel_at_index(index).expect("in map"),
+                )
+                .expect("fits");
         }
         let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 7));
-        planner.set_mission(Voxel::new(0, 2, 0), Voxel::new(9, 2, 0)).expect("fits");
+        planner
+            .set_mission(Voxel::new(0, 2, 0), Voxel::new(9, 2, 0))
+            .expect("fits");
         planner.plan(u32::MAX).expect("plans");
-        assert!(planner.path_cost() < planner.roadmap().c_large(), "prior path through the gap");
+        assert!(
+            planner.path_cost() < planner.roadmap().c_large(),
+            "prior path through the gap"
+        );
         // Sensing finds the gap blocked.
-        planner.set_voxel(Voxel::new(5, 0, 0), VoxelState::ConfirmedObstacle).expect("updates");
+        planner
+            .set_voxel(Voxel::new(5, 0, 0), VoxelState::ConfirmedObstacle)
+            .expect("updates");
         planner.plan(u32::MAX).expect("plans");
         planner
     }
@@ -447,7 +532,10 @@ mod tests {
     #[test]
     fn fig5_plain_dstar_finds_no_path_cost_modified_does() {
         let plain = fig5(CostPolicy::Plain);
-        assert!(plain.path_cost().is_infinite(), "plain D* Lite concludes no path");
+        assert!(
+            plain.path_cost().is_infinite(),
+            "plain D* Lite concludes no path"
+        );
         let mut path = Vec::new();
         assert_eq!(plain.path(&mut path), Err(PathError::NoPath));
 
@@ -456,32 +544,66 @@ mod tests {
         assert!(modified.path_cost().is_finite() && modified.path_cost() >= c_large);
         // Exploring the wall: voxel (5,3) turns out free, the rest of the wall is confirmed.
         for j in [1, 2, 4] {
-            modified.set_voxel(Voxel::new(5, j, 0), VoxelState::ConfirmedObstacle).expect("updates");
+            modified
+                .set_voxel(Voxel::new(5, j, 0), VoxelState::ConfirmedObstacle)
+                .expect("updates");
         }
-        modified.set_voxel(Voxel::new(5, 3, 0), VoxelState::ConfirmedFree).expect("updates");
+        modified
+            .set_voxel(Voxel::new(5, 3, 0), VoxelState::ConfirmedFree)
+            .expect("updates");
         modified.plan(u32::MAX).expect("plans");
         assert!(modified.path_cost() < c_large);
         modified.path(&mut path).expect("path");
-        let through: std::vec::Vec<Voxel> = path.iter().filter_map(|&n| modified.roadmap().voxel(n)).filter(|v| v.i == 5).collect();
+        let through: std::vec::Vec<Voxel> = path
+            .iter()
+            .filter_map(|&n| modified.roadmap().voxel(n))
+            .filter(|v| v.i == 5)
+            .collect();
         assert_eq!(through, [Voxel::new(5, 3, 0)]);
-        let expected = dijkstra(&modified.graph(), modified.roadmap().node_count(), modified.dstar().start(), modified.dstar().goal());
+        let expected = dijkstra(
+            &modified.graph(),
+            modified.roadmap().node_count(),
+            modified.dstar().start(),
+            modified.dstar().goal(),
+        );
         assert!(close(modified.path_cost(), expected));
     }
 
     #[test]
     fn capacity_overflow_is_reported() {
         let map = map_with([64, 64, 16], 7, &[]);
-        let mut roadmap = Box::new(Roadmap::new(&map, 0.0, VehicleMode::Hybrid, CostPolicy::Modified, &LinearModel));
+        let mut roadmap = Box::new(Roadmap::new(
+            &map,
+            0.0,
+            VehicleMode::Hybrid,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
         for index in 0..MAX_NODES {
-            roadmap.insert_node(&map, &LinearModel, map.voxel_at_index(index).expect("in map")).expect("fits");
+            roadmap
+                .insert_node(
+                    &map,
+                    &LinearModel,
+                    map.voxel_at_index(index).expect("in map"),
+                )
+                .expect("fits");
         }
         assert_eq!(roadmap.capacity_exceeded(), None);
         let extra = map.voxel_at_index(MAX_NODES).expect("in map");
-        assert_eq!(roadmap.insert_node(&map, &LinearModel, extra), Err(InsertError::Capacity(CapacityExceeded::Nodes)));
+        assert_eq!(
+            roadmap.insert_node(&map, &LinearModel, extra),
+            Err(InsertError::Capacity(CapacityExceeded::Nodes))
+        );
         assert_eq!(roadmap.capacity_exceeded(), Some(CapacityExceeded::Nodes));
         assert_eq!(roadmap.node_count(), MAX_NODES);
 
-        let mut dense = Box::new(Roadmap::new(&map, 3.0, VehicleMode::AirOnly, CostPolicy::Modified, &LinearModel));
+        let mut dense = Box::new(Roadmap::new(
+            &map,
+            3.0,
+            VehicleMode::AirOnly,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
         let mut last = Ok(0);
         for i in 0..4 {
             for j in 0..4 {
@@ -490,21 +612,42 @@ mod tests {
                 }
             }
         }
-        assert!(matches!(last, Err(InsertError::Capacity(CapacityExceeded::Degree { .. }))));
-        assert!(matches!(dense.capacity_exceeded(), Some(CapacityExceeded::Degree { .. })));
-        assert_eq!(roadmap.insert_node(&map, &LinearModel, Voxel::new(64, 0, 0)), Err(InsertError::OutsideMap));
+        assert!(matches!(
+            last,
+            Err(InsertError::Capacity(CapacityExceeded::Degree { .. }))
+        ));
+        assert!(matches!(
+            dense.capacity_exceeded(),
+            Some(CapacityExceeded::Degree { .. })
+        ));
+        assert_eq!(
+            roadmap.insert_node(&map, &LinearModel, Voxel::new(64, 0, 0)),
+            Err(InsertError::OutsideMap)
+        );
     }
 
     #[test]
     fn edge_case_procedure_adds_sensed_voxels_until_a_path_or_none() {
         for blocked in [false, true] {
             let map = map_with([12, 3, 1], 0, &[]);
-            let roadmap = Box::new(Roadmap::new(&map, 1.5, VehicleMode::AirOnly, CostPolicy::Modified, &LinearModel));
+            let roadmap = Box::new(Roadmap::new(
+                &map,
+                1.5,
+                VehicleMode::AirOnly,
+                CostPolicy::Modified,
+                &LinearModel,
+            ));
             let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 3));
-            planner.set_mission(Voxel::new(0, 1, 0), Voxel::new(11, 1, 0)).expect("fits");
+            planner
+                .set_mission(Voxel::new(0, 1, 0), Voxel::new(11, 1, 0))
+                .expect("fits");
             for index in 0..planner.map().voxel_count() {
                 let v = planner.map().voxel_at_index(index).expect("in map");
-                let state = if blocked && v.i == 6 { VoxelState::ConfirmedObstacle } else { VoxelState::ConfirmedFree };
+                let state = if blocked && v.i == 6 {
+                    VoxelState::ConfirmedObstacle
+                } else {
+                    VoxelState::ConfirmedFree
+                };
                 planner.set_voxel(v, state).expect("updates");
             }
             let mut status = EdgeCaseStatus::Continue;
@@ -514,15 +657,50 @@ mod tests {
                 steps += 1;
                 assert!(steps < 100);
             }
-            assert_eq!(status, if blocked { EdgeCaseStatus::NoPath } else { EdgeCaseStatus::PathFound });
+            assert_eq!(
+                status,
+                if blocked {
+                    EdgeCaseStatus::NoPath
+                } else {
+                    EdgeCaseStatus::PathFound
+                }
+            );
         }
     }
 
     #[test]
     fn equal_density_restricts_to_the_medium() {
         let map = map_with([10, 10, 8], 5, &[]);
-        assert_eq!(equal_density_node_count(&map, VehicleMode::Hybrid, 400), 400);
-        assert_eq!(equal_density_node_count(&map, VehicleMode::AirOnly, 400), 300);
-        assert_eq!(equal_density_node_count(&map, VehicleMode::WaterOnly, 400), 100);
+        assert_eq!(
+            equal_density_node_count(&map, VehicleMode::Hybrid, 400),
+            400
+        );
+        assert_eq!(
+            equal_density_node_count(&map, VehicleMode::AirOnly, 400),
+            300
+        );
+        assert_eq!(
+            equal_density_node_count(&map, VehicleMode::WaterOnly, 400),
+            100
+        );
+    }
+}
+
+#[cfg(test)]
+mod ram_budget {
+    extern crate std;
+    use super::*;
+
+    /// Static RAM of the planner's structures at the default capacities.
+    #[test]
+    fn map_graph_and_dstar_fit_in_160_kib() {
+        let map = core::mem::size_of::<VoxelMap>();
+        let roadmap = core::mem::size_of::<Roadmap>();
+        let dstar = core::mem::size_of::<DStarLite<MAX_NODES>>();
+        std::println!(
+            "RAM: map {map} B, roadmap {roadmap} B, D* Lite {dstar} B, total {} B",
+            map + roadmap + dstar
+        );
+        assert!(map + roadmap + dstar <= 160 * 1024);
     }
 }

@@ -44,7 +44,8 @@ pub fn equal_density_node_count(map: &VoxelMap, mode: VehicleMode, hybrid_nodes:
 pub fn sample_voxel(map: &VoxelMap, mode: VehicleMode, rng: &mut impl Rng) -> Option<Voxel> {
     let dims = map.dims();
     let layer = dims[0] * dims[1];
-    let air_layers = (i64::from(map.water_level().last_air_layer()) + 1).clamp(0, i64::from(dims[2])) as u32;
+    let air_layers =
+        (i64::from(map.water_level().last_air_layer()) + 1).clamp(0, i64::from(dims[2])) as u32;
     let (first_layer, layers) = match mode {
         VehicleMode::Hybrid => (0, dims[2]),
         VehicleMode::AirOnly => (0, air_layers),
@@ -82,7 +83,9 @@ pub fn build_roadmap(
     let mut attempts = 16 * node_count + 64;
     while roadmap.node_count() < node_count && attempts > 0 {
         attempts -= 1;
-        let Some(v) = sample_voxel(map, roadmap.mode(), rng) else { break };
+        let Some(v) = sample_voxel(map, roadmap.mode(), rng) else {
+            break;
+        };
         if roadmap.node_at(v).is_none() {
             roadmap.insert_node(map, model, v)?;
         }
@@ -106,14 +109,17 @@ pub fn add_sensed_nodes<const C: usize>(
 ) -> Result<Vec<NodeId, C>, InsertError> {
     let mut added = Vec::new();
     let level = map.water_level();
-    let eligible = |r: &Roadmap, v: &Voxel| r.mode().allows(level.medium_of(*v)) && r.node_at(*v).is_none();
+    let eligible =
+        |r: &Roadmap, v: &Voxel| r.mode().allows(level.medium_of(*v)) && r.node_at(*v).is_none();
     for _ in 0..count.min(C) {
         let candidates = sensed.iter().filter(|v| eligible(roadmap, v)).count();
         if candidates == 0 {
             break;
         }
         let pick = uniform_below(rng, candidates as u32) as usize;
-        let Some(&v) = sensed.iter().filter(|v| eligible(roadmap, v)).nth(pick) else { break };
+        let Some(&v) = sensed.iter().filter(|v| eligible(roadmap, v)).nth(pick) else {
+            break;
+        };
         let node = roadmap.insert_node(map, model, v)?;
         if added.push(node).is_err() {
             break;

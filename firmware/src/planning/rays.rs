@@ -12,8 +12,8 @@
 use heapless::Vec;
 
 use super::supercover::Supercover;
-use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState, VOXEL_SIZE_M};
-use crate::hal::{RangeReading, RangeScan, RANGE_RAYS};
+use super::voxel::{Occupancy, VOXEL_SIZE_M, Voxel, VoxelMap, VoxelState};
+use crate::hal::{RANGE_RAYS, RangeReading, RangeScan};
 
 /// Default maximum range of every ray, m (paper Section III-C: radius 5 m).
 pub const DEFAULT_MAX_RANGE_M: f32 = 5.0;
@@ -21,11 +21,32 @@ pub const DEFAULT_MAX_RANGE_M: f32 = 5.0;
 /// The 26 ray directions, in the order of [`RangeScan::rays`]: every non-zero vector with
 /// components in {-1, 0, 1}, enumerated with `i` fastest then `j` then `k`.
 pub const RAY_DIRECTIONS: [[i8; 3]; RANGE_RAYS] = [
-    [-1, -1, -1], [0, -1, -1], [1, -1, -1], [-1, 0, -1], [0, 0, -1], [1, 0, -1],
-    [-1, 1, -1], [0, 1, -1], [1, 1, -1], [-1, -1, 0], [0, -1, 0], [1, -1, 0],
-    [-1, 0, 0], [1, 0, 0], [-1, 1, 0], [0, 1, 0], [1, 1, 0], [-1, -1, 1],
-    [0, -1, 1], [1, -1, 1], [-1, 0, 1], [0, 0, 1], [1, 0, 1], [-1, 1, 1],
-    [0, 1, 1], [1, 1, 1],
+    [-1, -1, -1],
+    [0, -1, -1],
+    [1, -1, -1],
+    [-1, 0, -1],
+    [0, 0, -1],
+    [1, 0, -1],
+    [-1, 1, -1],
+    [0, 1, -1],
+    [1, 1, -1],
+    [-1, -1, 0],
+    [0, -1, 0],
+    [1, -1, 0],
+    [-1, 0, 0],
+    [1, 0, 0],
+    [-1, 1, 0],
+    [0, 1, 0],
+    [1, 1, 0],
+    [-1, -1, 1],
+    [0, -1, 1],
+    [1, -1, 1],
+    [-1, 0, 1],
+    [0, 0, 1],
+    [1, 0, 1],
+    [-1, 1, 1],
+    [0, 1, 1],
+    [1, 1, 1],
 ];
 
 /// Capacity of the list of voxels whose state one scan changed.
@@ -93,7 +114,9 @@ impl RayExtent {
             let group = libm::roundf(steps + 0.5).max(1.0) as u32;
             if group > max_steps {
                 // The obstacle lies beyond the array's range: nothing on the ray was seen.
-                return Some(RayExtent::Clear { last_group: max_steps });
+                return Some(RayExtent::Clear {
+                    last_group: max_steps,
+                });
             }
             Some(RayExtent::Hit { group })
         } else {
@@ -148,12 +171,19 @@ impl ScanUpdate {
 /// [`VoxelState::ConfirmedObstacle`] when it is the only voxel of its touch group on the
 /// sensor's side of the surface that is out of bounds or not seen free by this or an
 /// earlier scan. Voxels behind an obstacle keep their state.
-pub fn apply_scan(map: &mut VoxelMap, sensor: Voxel, scan: &RangeScan, max_range_m: f32) -> ScanUpdate {
+pub fn apply_scan(
+    map: &mut VoxelMap,
+    sensor: Voxel,
+    scan: &RangeScan,
+    max_range_m: f32,
+) -> ScanUpdate {
     let mut update = ScanUpdate::default();
     let mut extents = [None; RANGE_RAYS];
     // Pass 1: everything before the stop point is free.
     update.record(map, sensor, VoxelState::ConfirmedFree);
-    for ((reading, direction), extent) in scan.rays.iter().zip(RAY_DIRECTIONS).zip(extents.iter_mut()) {
+    for ((reading, direction), extent) in
+        scan.rays.iter().zip(RAY_DIRECTIONS).zip(extents.iter_mut())
+    {
         let max_steps = ray_steps(direction, max_range_m);
         *extent = RayExtent::from_reading(*reading, direction, max_steps);
         let free_groups = match *extent {
@@ -223,10 +253,16 @@ mod tests {
             let max = ray_steps(d, DEFAULT_MAX_RANGE_M);
             for g in 0..=max {
                 let clear = RayExtent::Clear { last_group: g };
-                assert_eq!(RayExtent::from_reading(clear.to_reading(d), d, max), Some(clear));
+                assert_eq!(
+                    RayExtent::from_reading(clear.to_reading(d), d, max),
+                    Some(clear)
+                );
                 if g >= 1 {
                     let hit = RayExtent::Hit { group: g };
-                    assert_eq!(RayExtent::from_reading(hit.to_reading(d), d, max), Some(hit));
+                    assert_eq!(
+                        RayExtent::from_reading(hit.to_reading(d), d, max),
+                        Some(hit)
+                    );
                 }
             }
         }

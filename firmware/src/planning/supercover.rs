@@ -117,7 +117,9 @@ impl Supercover {
     fn finish_event(&mut self) {
         for axis in 0..3 {
             if self.crossing_axes & (1 << axis) != 0 {
-                if let (Some(c), Some(m)) = (self.current.get_mut(axis), self.next_crossing.get_mut(axis)) {
+                if let (Some(c), Some(m)) =
+                    (self.current.get_mut(axis), self.next_crossing.get_mut(axis))
+                {
                     *c += self.step[axis];
                     *m += 1;
                 }

@@ -174,7 +174,11 @@ pub struct VoxelMap {
 impl VoxelMap {
     /// An all-[`VoxelState::Free`] map of `dims` voxels whose voxel `(0,0,0)` is centred on
     /// the world point `origin_m` (inertial frame, m).
-    pub fn new(dims: [u32; 3], origin_m: [f32; 3], water_level: WaterLevel) -> Result<Self, MapError> {
+    pub fn new(
+        dims: [u32; 3],
+        origin_m: [f32; 3],
+        water_level: WaterLevel,
+    ) -> Result<Self, MapError> {
         if dims.contains(&0) {
             return Err(MapError::EmptyDimension);
         }
@@ -254,9 +258,12 @@ impl VoxelMap {
 
     /// The voxel containing the world point `p_m` (nearest centre), `None` outside the map.
     pub fn voxel_at_m(&self, p_m: [f32; 3]) -> Option<Voxel> {
-        let c: [f32; 3] =
-            core::array::from_fn(|axis| libm::floorf((p_m[axis] - self.origin_m[axis]) / VOXEL_SIZE_M + 0.5));
-        if c.iter().any(|x| !x.is_finite() || x.abs() > i32::MAX as f32 / 2.0) {
+        let c: [f32; 3] = core::array::from_fn(|axis| {
+            libm::floorf((p_m[axis] - self.origin_m[axis]) / VOXEL_SIZE_M + 0.5)
+        });
+        if c.iter()
+            .any(|x| !x.is_finite() || x.abs() > i32::MAX as f32 / 2.0)
+        {
             return None;
         }
         let v = Voxel::new(c[0] as i32, c[1] as i32, c[2] as i32);
@@ -266,7 +273,8 @@ impl VoxelMap {
     /// Number of voxels of `medium` in the map.
     pub fn medium_voxel_count(&self, medium: Medium) -> usize {
         let layer = self.dims[0] as usize * self.dims[1] as usize;
-        let air_layers = (i64::from(self.water_level.last_air_layer()) + 1).clamp(0, i64::from(self.dims[2])) as usize;
+        let air_layers = (i64::from(self.water_level.last_air_layer()) + 1)
+            .clamp(0, i64::from(self.dims[2])) as usize;
         match medium {
             Medium::Air => layer * air_layers,
             Medium::Water => layer * (self.dims[2] as usize - air_layers),
@@ -320,7 +328,11 @@ mod tests {
     #[test]
     fn out_of_bounds_is_obstacle_and_unchanged() {
         let mut m = map([4, 4, 4]);
-        for v in [Voxel::new(-1, 0, 0), Voxel::new(0, 4, 0), Voxel::new(0, 0, 4)] {
+        for v in [
+            Voxel::new(-1, 0, 0),
+            Voxel::new(0, 4, 0),
+            Voxel::new(0, 0, 4),
+        ] {
             assert!(!m.in_bounds(v));
             assert!(m.is_obstacle(v));
             assert_eq!(m.set_state(v, VoxelState::ConfirmedFree), None);
@@ -333,7 +345,9 @@ mod tests {
         assert!(VoxelMap::new([64, 64, 16], [0.0; 3], WaterLevel::below_layer(7)).is_ok());
         assert_eq!(
             VoxelMap::new([64, 64, 17], [0.0; 3], WaterLevel::below_layer(7)).err(),
-            Some(MapError::TooLarge { voxels: 64 * 64 * 17 })
+            Some(MapError::TooLarge {
+                voxels: 64 * 64 * 17
+            })
         );
         assert_eq!(
             VoxelMap::new([0, 4, 4], [0.0; 3], WaterLevel::below_layer(1)).err(),
