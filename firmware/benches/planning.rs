@@ -1,5 +1,6 @@
 //! Planning chain timings: supercover per segment, PRM build on a synthetic 32 x 32 x 16
 //! map, and D* Lite re-planning after a local cost change against Dijkstra from scratch.
+#![allow(clippy::panic)] // a failed set-up aborts the benchmark
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;

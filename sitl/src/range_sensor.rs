@@ -48,10 +48,10 @@ pub fn ray_extent(
             other_side_in_group = true;
         }
     }
-    if steps >= 1 {
-        if let Some(extent) = resolve(group, obstacle_in_group, other_side_in_group) {
-            return extent;
-        }
+    if steps >= 1
+        && let Some(extent) = resolve(group, obstacle_in_group, other_side_in_group)
+    {
+        return extent;
     }
     RayExtent::Clear { last_group: steps }
 }
@@ -76,6 +76,7 @@ pub fn scan(truth: &impl Occupancy, sensor: Voxel, max_range_m: f32) -> RangeSca
 }
 
 #[cfg(test)]
+#[allow(clippy::panic)]
 mod tests {
     use super::*;
     use firmware::planning::rays::{DEFAULT_MAX_RANGE_M, apply_scan, step_length_m};

@@ -1,4 +1,5 @@
 //! `tools supercover` end to end.
+#![allow(clippy::panic)] // a failed set-up aborts the test run
 
 use std::process::Command;
 

@@ -118,10 +118,10 @@ impl<const N: usize> IndexedHeap<N> {
         }
         self.entries.swap(a, b); // both below len <= N, checked above
         for slot in [a, b] {
-            if let Some(entry) = self.entries.get(slot) {
-                if let Some(p) = self.position.get_mut(usize::from(entry.node)) {
-                    *p = slot as u16;
-                }
+            if let Some(entry) = self.entries.get(slot)
+                && let Some(p) = self.position.get_mut(usize::from(entry.node))
+            {
+                *p = slot as u16;
             }
         }
     }
@@ -143,12 +143,11 @@ impl<const N: usize> IndexedHeap<N> {
         loop {
             let mut smallest = slot;
             for child in [2 * slot + 1, 2 * slot + 2] {
-                if child < self.len {
-                    if let (Some(kc), Some(ks)) = (self.key_at(child), self.key_at(smallest)) {
-                        if kc.less_than(ks) {
-                            smallest = child;
-                        }
-                    }
+                if child < self.len
+                    && let (Some(kc), Some(ks)) = (self.key_at(child), self.key_at(smallest))
+                    && kc.less_than(ks)
+                {
+                    smallest = child;
                 }
             }
             if smallest == slot {
@@ -497,7 +496,7 @@ impl<const N: usize> DStarLite<N> {
 }
 
 #[cfg(test)]
-#[allow(clippy::expect_used, clippy::unwrap_used)]
+#[allow(clippy::expect_used, clippy::unwrap_used, clippy::needless_range_loop)]
 mod tests {
     extern crate std;
     use super::*;

@@ -419,11 +419,11 @@ impl Roadmap {
         }
         for n in [a, b] {
             let i = usize::from(n);
-            if let (Some(d), Some(row)) = (self.degree.get_mut(i), self.adjacency.get_mut(i)) {
-                if let Some(slot) = row.get_mut(usize::from(*d)) {
-                    *slot = edge as u16;
-                    *d += 1;
-                }
+            if let (Some(d), Some(row)) = (self.degree.get_mut(i), self.adjacency.get_mut(i))
+                && let Some(slot) = row.get_mut(usize::from(*d))
+            {
+                *slot = edge as u16;
+                *d += 1;
             }
         }
         Ok(())

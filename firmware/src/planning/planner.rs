@@ -347,7 +347,7 @@ impl<M: EdgeCostModel> Planner<M> {
 }
 
 #[cfg(test)]
-#[allow(clippy::expect_used, clippy::unwrap_used)]
+#[allow(clippy::expect_used, clippy::unwrap_used, clippy::needless_range_loop)]
 mod tests {
     extern crate std;
     use super::*;
@@ -480,11 +480,10 @@ mod tests {
                 let d = planner.dstar();
                 let expected = dijkstra(&graph, planner.roadmap().node_count(), d.start(), d.goal());
                 prop_assert!(close(planner.path_cost(), expected), "{} vs {}", planner.path_cost(), expected);
-                if moves {
-                    if let Some(next) = d.next_node(&graph, d.start()) {
+                if moves
+                    && let Some(next) = d.next_node(&graph, d.start()) {
                         planner.advance_to(next).expect("moves");
                     }
-                }
                 let state = [VoxelState::ConfirmedFree, VoxelState::ConfirmedObstacle, VoxelState::AssumedObstacle][usize::from(state)];
                 planner.set_voxel(Voxel::new(c[0], c[1], c[2] % 4), state).expect("updates");
             }

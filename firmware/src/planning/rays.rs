@@ -64,7 +64,7 @@ pub fn step_length_m(direction: [i8; 3]) -> f32 {
 /// Whole voxel steps a ray of `max_range_m` takes along `direction` (it ends on a centre).
 pub fn ray_steps(direction: [i8; 3], max_range_m: f32) -> u32 {
     let step = step_length_m(direction);
-    if step <= 0.0 || !(max_range_m > 0.0) {
+    if step <= 0.0 || max_range_m.is_nan() || max_range_m <= 0.0 {
         return 0;
     }
     // A small tolerance keeps exactly representable ranges (e.g. 2 sqrt 2) on their step.
@@ -106,7 +106,7 @@ impl RayExtent {
     /// limited to `max_steps`; `None` for a non-finite or negative distance.
     pub fn from_reading(reading: RangeReading, direction: [i8; 3], max_steps: u32) -> Option<Self> {
         let step = step_length_m(direction);
-        if !(reading.distance >= 0.0) || !reading.distance.is_finite() || step <= 0.0 {
+        if !reading.distance.is_finite() || reading.distance < 0.0 || step <= 0.0 {
             return None;
         }
         let steps = reading.distance / step;
@@ -149,10 +149,8 @@ pub struct ScanUpdate {
 impl ScanUpdate {
     fn record(&mut self, map: &mut VoxelMap, v: Voxel, state: VoxelState) {
         match map.set_state(v, state) {
-            Some(previous) if previous != state => {
-                if self.changed.push(v).is_err() {
-                    self.changes_overflowed = true;
-                }
+            Some(previous) if previous != state && self.changed.push(v).is_err() => {
+                self.changes_overflowed = true;
             }
             _ => {}
         }

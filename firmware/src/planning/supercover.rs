@@ -116,13 +116,12 @@ impl Supercover {
     /// Moves past the pending event: every crossing axis takes its value after the crossing.
     fn finish_event(&mut self) {
         for axis in 0..3 {
-            if self.crossing_axes & (1 << axis) != 0 {
-                if let (Some(c), Some(m)) =
+            if self.crossing_axes & (1 << axis) != 0
+                && let (Some(c), Some(m)) =
                     (self.current.get_mut(axis), self.next_crossing.get_mut(axis))
-                {
-                    *c += self.step[axis];
-                    *m += 1;
-                }
+            {
+                *c += self.step[axis];
+                *m += 1;
             }
         }
         self.find_next_event();

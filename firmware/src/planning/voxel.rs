@@ -298,6 +298,7 @@ impl Occupancy for VoxelMap {
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)]
 mod tests {
     use super::*;
 
