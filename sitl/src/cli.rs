@@ -23,7 +23,11 @@ pub fn parse_or_exit<T: Parser>() -> T {
                     .map(str::trim)
                     .filter(|l| !l.is_empty() && !l.starts_with("tip:"))
                     .collect();
-                let line = if message.is_empty() { "error: invalid arguments".to_string() } else { message.join(" ") };
+                let line = if message.is_empty() {
+                    "error: invalid arguments".to_string()
+                } else {
+                    message.join(" ")
+                };
                 eprintln!("{line}");
                 std::process::exit(2)
             }

@@ -12,5 +12,6 @@ pub mod figures;
 pub mod maneuver;
 pub mod physics;
 pub mod plot;
+pub mod range_sensor;
 pub mod sensors;
 pub mod sim;

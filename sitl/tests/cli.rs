@@ -3,7 +3,10 @@
 use std::process::Command;
 
 fn sitl(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_sitl")).args(args).output().expect("run sitl")
+    Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args(args)
+        .output()
+        .expect("run sitl")
 }
 
 fn last_json(out: &std::process::Output) -> serde_json::Value {
@@ -17,14 +20,35 @@ fn maneuver_prints_the_documented_json_and_writes_the_figure() {
     let dir = std::env::temp_dir().join(format!("aqwua-sitl-cli-{}", std::process::id()));
     let csv = dir.join("trace.csv");
     let out = sitl(&[
-        "maneuver", "--medium", "water", "--to", "1,2,3", "--json", "--plot", dir.to_str().unwrap(), "--csv",
+        "maneuver",
+        "--medium",
+        "water",
+        "--to",
+        "1,2,3",
+        "--json",
+        "--plot",
+        dir.to_str().unwrap(),
+        "--csv",
         csv.to_str().unwrap(),
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let j = last_json(&out);
     for key in [
-        "medium", "target", "settled", "settling_time_s", "overshoot_pct", "final_position", "energy_j", "rotor_rpm",
-        "max_tilt_deg", "sim_time_s", "real_time_factor",
+        "medium",
+        "target",
+        "settled",
+        "settling_time_s",
+        "overshoot_pct",
+        "final_position",
+        "energy_j",
+        "rotor_rpm",
+        "max_tilt_deg",
+        "sim_time_s",
+        "real_time_factor",
     ] {
         assert!(j.get(key).is_some(), "missing {key} in {j}");
     }
@@ -41,14 +65,22 @@ fn maneuver_prints_the_documented_json_and_writes_the_figure() {
 #[test]
 fn crossing_reports_both_legs() {
     let out = sitl(&["crossing", "--json", "--ideal-sensors"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let j = last_json(&out);
     let legs = j["legs"].as_array().expect("legs");
     assert_eq!(legs.len(), 2);
     assert_eq!(legs[0]["direction"], "down");
     assert_eq!(legs[1]["direction"], "up");
     for leg in legs {
-        assert!(leg["max_height_error_m"].as_f64().is_some_and(f64::is_finite));
+        assert!(
+            leg["max_height_error_m"]
+                .as_f64()
+                .is_some_and(f64::is_finite)
+        );
         assert!(leg["max_tilt_deg"].as_f64().is_some_and(|t| t < 10.0));
     }
 }
@@ -62,12 +94,19 @@ fn bad_input_exits_2_with_one_line() {
         &["maneuver", "--medium", "air", "--to", "1,NaN,3"],
         &["maneuver", "--medium", "air", "--to", "1,2,inf"],
         &["maneuver", "--medium", "air", "--to", "1000,0,0"],
-        &["maneuver", "--medium", "air", "--from", "0,0,-500", "--to", "0,0,0"],
+        &[
+            "maneuver", "--medium", "air", "--from", "0,0,-500", "--to", "0,0,0",
+        ],
         &["maneuver", "--medium", "air"],
         &["fly-to-the-moon"],
     ] {
         let out = sitl(args);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
         assert!(out.stdout.is_empty(), "{args:?} printed to stdout");

@@ -18,8 +18,17 @@ fn hover(medium: Medium, sensors: SensorConfig, seconds: f64) -> (f64, [f64; 4])
         Medium::Air => PhysicsConfig::open_air(),
         Medium::Water => PhysicsConfig::open_water(),
     };
-    let flight = FlightConfig { water_level: physics.water_surface as f32, ..FlightConfig::default() };
-    let config = SimConfig { physics, sensors, seed: 3, flight, params: FlightParams::default() };
+    let flight = FlightConfig {
+        water_level: physics.water_surface as f32,
+        ..FlightConfig::default()
+    };
+    let config = SimConfig {
+        physics,
+        sensors,
+        seed: 3,
+        flight,
+        params: FlightParams::default(),
+    };
     let start = Vector3::new(1.0, -2.0, 0.5);
     let initial = RigidBodyState {
         position: start,
@@ -60,7 +69,10 @@ fn hover_holds_position_with_the_medium_hover_speed() {
 fn hover_with_default_sensor_noise_stays_within_odometry_noise() {
     for medium in Medium::ALL {
         let (worst, _) = hover(medium, SensorConfig::default(), 10.0);
-        assert!(worst < 0.03, "{medium:?}: drifted {worst} m with noisy sensors");
+        assert!(
+            worst < 0.03,
+            "{medium:?}: drifted {worst} m with noisy sensors"
+        );
     }
 }
 
@@ -76,25 +88,53 @@ fn appendix_maneuver_settles_in_air_and_water() {
         let r = fly(&spec).expect("maneuver");
         assert!(!r.non_finite, "{medium:?}: non-finite state");
         assert!(r.settled, "{medium:?}: not settled: {r:?}");
-        assert!(r.settling_time_s <= r.trajectory_duration_s + 2.0, "{medium:?}: settling {} s", r.settling_time_s);
-        assert!(r.overshoot_pct < 2.0, "{medium:?}: overshoot {} %", r.overshoot_pct);
+        assert!(
+            r.settling_time_s <= r.trajectory_duration_s + 2.0,
+            "{medium:?}: settling {} s",
+            r.settling_time_s
+        );
+        assert!(
+            r.overshoot_pct < 2.0,
+            "{medium:?}: overshoot {} %",
+            r.overshoot_pct
+        );
         let bands = settling_bands(target);
         for axis in 0..3 {
             assert!((r.final_position[axis] - target[axis]).abs() <= bands[axis]);
         }
-        assert!(r.max_attitude_error_deg < 2.0, "{medium:?}: estimator attitude error {}", r.max_attitude_error_deg);
-        assert!(r.max_position_error_m < 0.05, "{medium:?}: estimator position error {}", r.max_position_error_m);
-        assert!(r.energy_j > 0.0 && r.energy_j.is_finite());
         assert!(
-            r.trace
-                .iter()
-                .all(|s| s.position.iter().chain(&s.rotor_rpm).chain(&s.euler_deg).all(|v| v.is_finite()))
+            r.max_attitude_error_deg < 2.0,
+            "{medium:?}: estimator attitude error {}",
+            r.max_attitude_error_deg
         );
+        assert!(
+            r.max_position_error_m < 0.05,
+            "{medium:?}: estimator position error {}",
+            r.max_position_error_m
+        );
+        assert!(r.energy_j > 0.0 && r.energy_j.is_finite());
+        assert!(r.trace.iter().all(|s| {
+            s.position
+                .iter()
+                .chain(&s.rotor_rpm)
+                .chain(&s.euler_deg)
+                .all(|v| v.is_finite())
+        }));
         // The metered energy is the integral of the logged power (trapezoid over the 10 ms trace).
-        let moving: Vec<_> = r.trace.iter().filter(|s| s.time >= 0.0 && s.time <= r.settling_time_s).collect();
-        let integral: f64 =
-            moving.windows(2).map(|w| 0.5 * (w[0].power + w[1].power) * (w[1].time - w[0].time)).sum();
-        assert!((integral - r.energy_j).abs() / r.energy_j < 0.03, "{medium:?}: {integral} vs {}", r.energy_j);
+        let moving: Vec<_> = r
+            .trace
+            .iter()
+            .filter(|s| s.time >= 0.0 && s.time <= r.settling_time_s)
+            .collect();
+        let integral: f64 = moving
+            .windows(2)
+            .map(|w| 0.5 * (w[0].power + w[1].power) * (w[1].time - w[0].time))
+            .sum();
+        assert!(
+            (integral - r.energy_j).abs() / r.energy_j < 0.03,
+            "{medium:?}: {integral} vs {}",
+            r.energy_j
+        );
     }
 }
 
@@ -103,7 +143,12 @@ fn water_moves_cost_less_energy_than_air_moves() {
     let air = fly(&ManeuverSpec::new(Medium::Air, [0.0; 3], [2.0, 0.0, 0.0])).expect("air");
     let water = fly(&ManeuverSpec::new(Medium::Water, [0.0; 3], [2.0, 0.0, 0.0])).expect("water");
     assert!(air.settled && water.settled);
-    assert!(water.energy_j < air.energy_j, "water {} J, air {} J", water.energy_j, air.energy_j);
+    assert!(
+        water.energy_j < air.energy_j,
+        "water {} J, air {} J",
+        water.energy_j,
+        air.energy_j
+    );
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! `tools`: the paper's experiments and helpers around the flight stack.
 
 mod cave;
+mod supercover;
 mod trajectory;
 
 use clap::{Parser, Subcommand};
@@ -22,6 +23,8 @@ enum Command {
     Trajectory(trajectory::TrajectoryArgs),
     /// Generate one procedural cave; describe it and export a PLY mesh and slice pictures.
     Cave(cave::CaveArgs),
+    /// Voxels a segment between two voxel centres touches (paper collision rule).
+    Supercover(supercover::SupercoverArgs),
 }
 
 fn main() {
@@ -29,6 +32,10 @@ fn main() {
     let outcome = match &cli.command {
         Command::Trajectory(args) => trajectory::run(args),
         Command::Cave(args) => cave::run(args),
+        Command::Supercover(args) => {
+            supercover::run(args);
+            Ok(())
+        }
     };
     if let Err(error) = outcome {
         sitl::cli::exit_failure(&error);
