@@ -362,7 +362,12 @@ mod tests {
             gyro: [0.0; 3],
             accel: [a, 0.0, -9.81],
         };
-        e.predict(&imu, 0.001, 9.81);
+        // Aligned at rest, then the acceleration starts.
+        let rest = ImuSample {
+            gyro: [0.0; 3],
+            accel: [0.0, 0.0, -9.81],
+        };
+        e.predict(&rest, 0.001, 9.81);
         e.fuse_odometry(&OdometrySample::default(), 0.02);
         let mut t = 0.0f32;
         for step in 1..=4000 {
