@@ -159,9 +159,11 @@ pub struct FlightParams {
 }
 
 impl Default for FlightParams {
-    /// Defaults tuned in closed loop against the simulator (docs/model.md): attitude natural
-    /// frequency about 25 rad/s in roll with damping ratio 0.8; position bandwidth about
-    /// 1.7 rad/s in air and 1.4 rad/s in water, critically damped.
+    /// Defaults tuned in closed loop against the simulator (docs/model.md): attitude
+    /// `k_p = 20` gives a natural frequency of about 25 rad/s in roll; `K_d` is set well above
+    /// critical (about 1.5x) because the 30 ms rotor lag eats phase margin; in water `K_d` is
+    /// lowered by the attitude drag `D_w`. Position bandwidth about 1.7 rad/s in air and
+    /// 1.4 rad/s in water, critically damped.
     fn default() -> Self {
         FlightParams {
             air: MediumGains {
@@ -171,7 +173,7 @@ impl Default for FlightParams {
                 },
                 attitude: AttitudeGains {
                     kp: 20.0,
-                    kd: [0.65, 0.9, 1.0],
+                    kd: [1.3, 1.8, 2.0],
                 },
                 cruise_speed: 1.0,
                 max_tilt: 0.6,
@@ -183,7 +185,7 @@ impl Default for FlightParams {
                 },
                 attitude: AttitudeGains {
                     kp: 20.0,
-                    kd: [0.55, 0.8, 1.0],
+                    kd: [1.2, 1.7, 1.9],
                 },
                 cruise_speed: 0.5,
                 max_tilt: 0.6,
