@@ -23,6 +23,7 @@ pub mod control;
 pub mod estimator;
 pub mod flight;
 pub mod hal;
+pub mod link;
 pub mod math;
 pub mod params;
 pub mod planning;

@@ -10,6 +10,7 @@
 #![no_std]
 
 pub mod frames;
+pub mod mavlink;
 pub mod medium;
 pub mod motor;
 pub mod rotor;

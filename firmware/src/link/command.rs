@@ -1,0 +1,191 @@
+//! MAVLink command protocol (COMMAND_LONG -> COMMAND_ACK).
+//!
+//! COMMAND_LONG is decoded by hand rather than through the generated type so that a command
+//! id outside the dialect's `MAV_CMD` enum can still be echoed in its MAV_RESULT_UNSUPPORTED
+//! acknowledgement. Supported commands become a [`PendingCommand`] that the flight stack must
+//! resolve (accept or refuse) into the [`CommandAck`] that answers it.
+
+use shared::mavlink::aqwua::{COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavResult};
+
+/// MAV_CMD_COMPONENT_ARM_DISARM param2 value that forces arming/disarming.
+pub const FORCE_ARM_DISARM_MAGIC: f32 = 21196.0;
+
+/// A command received over COMMAND_LONG (payload layout of the common set, id 76).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandRequest {
+    /// Command id (`MAV_CMD`), possibly unknown to the dialect.
+    pub command: u16,
+    /// param1 .. param7.
+    pub params: [f32; 7],
+    /// Addressed system.
+    pub target_system: u8,
+    /// Addressed component.
+    pub target_component: u8,
+    /// Retransmission counter.
+    pub confirmation: u8,
+}
+
+impl CommandRequest {
+    /// Decodes a COMMAND_LONG payload; MAVLink 2 truncated payloads are zero-extended.
+    pub fn decode(payload: &[u8]) -> Self {
+        let mut bytes = [0u8; COMMAND_LONG_DATA::ENCODED_LEN];
+        for (slot, &byte) in bytes.iter_mut().zip(payload) {
+            *slot = byte;
+        }
+        let mut params = [0.0f32; 7];
+        for (param, chunk) in params.iter_mut().zip(bytes.chunks_exact(4)) {
+            if let [b0, b1, b2, b3] = *chunk {
+                *param = f32::from_le_bytes([b0, b1, b2, b3]);
+            }
+        }
+        let [.., c0, c1, target_system, target_component, confirmation] = bytes;
+        Self {
+            command: u16::from_le_bytes([c0, c1]),
+            params,
+            target_system,
+            target_component,
+            confirmation,
+        }
+    }
+}
+
+/// The commands the vehicle acts on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum VehicleCommand {
+    /// MAV_CMD_COMPONENT_ARM_DISARM, param1 = 1.
+    Arm {
+        /// param2 = 21196: skip the pre-arm checks.
+        force: bool,
+    },
+    /// MAV_CMD_COMPONENT_ARM_DISARM, param1 = 0.
+    Disarm {
+        /// param2 = 21196: disarm even in flight.
+        force: bool,
+    },
+    /// MAV_CMD_MISSION_START: fly the uploaded mission.
+    StartMission {
+        /// param1: first item (0 = start).
+        first_item: u16,
+        /// param2: last item (0 = the last).
+        last_item: u16,
+    },
+    /// MAV_CMD_NAV_RETURN_TO_LAUNCH: return to the start position.
+    ReturnToStart,
+}
+
+/// The flight stack's answer to a [`VehicleCommand`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandDecision {
+    /// Executed or started.
+    Accepted,
+    /// Not allowed in the current state (e.g. arming refused by a pre-arm check).
+    Denied,
+    /// Valid but cannot be executed right now; the sender may retry.
+    TemporarilyRejected,
+    /// Executing failed.
+    Failed,
+}
+
+/// A COMMAND_ACK to send, addressed to the command's sender.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandAck {
+    /// The acknowledged command id.
+    pub command: u16,
+    /// Outcome.
+    pub result: MavResult,
+    /// Sender of the command.
+    pub target_system: u8,
+    /// Sender component of the command.
+    pub target_component: u8,
+}
+
+impl CommandAck {
+    /// COMMAND_ACK payload (id 77): command u16, result u8, progress u8, result_param2 i32,
+    /// target_system u8, target_component u8.
+    pub fn payload(&self) -> [u8; COMMAND_ACK_DATA::ENCODED_LEN] {
+        let [c0, c1] = self.command.to_le_bytes();
+        [
+            c0,
+            c1,
+            self.result as u8,
+            0,
+            0,
+            0,
+            0,
+            0,
+            self.target_system,
+            self.target_component,
+        ]
+    }
+}
+
+/// A supported command waiting for the flight stack's decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[must_use = "a pending command must be resolved into its COMMAND_ACK"]
+pub struct PendingCommand {
+    command: VehicleCommand,
+    command_id: u16,
+    sender: (u8, u8),
+}
+
+impl PendingCommand {
+    /// What the ground station asked for.
+    pub fn command(&self) -> VehicleCommand {
+        self.command
+    }
+
+    /// The acknowledgement carrying `decision`.
+    pub fn resolve(self, decision: CommandDecision) -> CommandAck {
+        let result = match decision {
+            CommandDecision::Accepted => MavResult::MAV_RESULT_ACCEPTED,
+            CommandDecision::Denied => MavResult::MAV_RESULT_DENIED,
+            CommandDecision::TemporarilyRejected => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+            CommandDecision::Failed => MavResult::MAV_RESULT_FAILED,
+        };
+        ack(self.command_id, result, self.sender)
+    }
+}
+
+fn ack(command: u16, result: MavResult, sender: (u8, u8)) -> CommandAck {
+    CommandAck {
+        command,
+        result,
+        target_system: sender.0,
+        target_component: sender.1,
+    }
+}
+
+/// Maps a command to the vehicle, or answers it directly: MAV_RESULT_UNSUPPORTED for
+/// commands the vehicle does not implement, MAV_RESULT_DENIED for invalid parameters.
+pub fn interpret(request: &CommandRequest, sender: (u8, u8)) -> Result<PendingCommand, CommandAck> {
+    let [p1, p2, ..] = request.params;
+    let command = if request.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM as u16 {
+        let force = p2 == FORCE_ARM_DISARM_MAGIC;
+        if p1 == 1.0 {
+            VehicleCommand::Arm { force }
+        } else if p1 == 0.0 {
+            VehicleCommand::Disarm { force }
+        } else {
+            return Err(ack(request.command, MavResult::MAV_RESULT_DENIED, sender));
+        }
+    } else if request.command == MavCmd::MAV_CMD_MISSION_START as u16 {
+        // `as` saturates and maps NaN to 0, the protocol's "default".
+        VehicleCommand::StartMission {
+            first_item: p1 as u16,
+            last_item: p2 as u16,
+        }
+    } else if request.command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH as u16 {
+        VehicleCommand::ReturnToStart
+    } else {
+        return Err(ack(
+            request.command,
+            MavResult::MAV_RESULT_UNSUPPORTED,
+            sender,
+        ));
+    };
+    Ok(PendingCommand {
+        command,
+        command_id: request.command,
+        sender,
+    })
+}

@@ -1,0 +1,432 @@
+//! MAVLink 2 framing (v1 frames are accepted on input): a resynchronising byte-stream parser
+//! with a fixed buffer, and an encoder into a bounded transmit buffer.
+//!
+//! Wire format per the MAVLink serialisation spec: `0xFD len incompat compat seq sysid compid
+//! msgid[3] payload crc[2] (signature[13])` for v2, `0xFE len seq sysid compid msgid payload
+//! crc[2]` for v1; the checksum is CRC-16/MCRF4XX over everything after the magic byte, then
+//! the message's CRC_EXTRA.
+
+use heapless::Vec;
+use shared::mavlink::{MAGIC_V1, MAGIC_V2, MAX_PAYLOAD_LEN, MavlinkVersion, MessageData};
+
+/// Header bytes of a MAVLink 2 frame, magic included.
+pub const V2_HEADER_LEN: usize = 10;
+/// Header bytes of a MAVLink 1 frame, magic included.
+pub const V1_HEADER_LEN: usize = 6;
+/// Checksum bytes.
+pub const CHECKSUM_LEN: usize = 2;
+/// Signature bytes appended to a signed MAVLink 2 frame.
+pub const SIGNATURE_LEN: usize = 13;
+/// Largest frame on the wire: a signed MAVLink 2 frame with a full payload.
+pub const MAX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CHECKSUM_LEN + SIGNATURE_LEN;
+/// Incompatibility flag: the frame carries a signature.
+pub const INCOMPAT_FLAG_SIGNED: u8 = 0x01;
+/// Capacity of the transmit buffer, bytes (a few telemetry frames per tick).
+pub const TX_CAPACITY: usize = 1024;
+
+/// Accumulates the MAVLink checksum (CRC-16/MCRF4XX, "X.25" in the MAVLink docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Checksum(u16);
+
+impl Default for Checksum {
+    fn default() -> Self {
+        Self(0xFFFF)
+    }
+}
+
+impl Checksum {
+    /// Adds bytes to the checksum.
+    pub fn update(&mut self, bytes: &[u8]) {
+        for &byte in bytes {
+            let mut tmp = byte ^ (self.0 as u8);
+            tmp ^= tmp << 4;
+            let tmp = u16::from(tmp);
+            self.0 = (self.0 >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4);
+        }
+    }
+
+    /// Checksum of a frame's bytes after the magic byte, closed with the message's CRC_EXTRA.
+    pub fn of_frame(bytes_after_magic: &[u8], crc_extra: u8) -> u16 {
+        let mut checksum = Self::default();
+        checksum.update(bytes_after_magic);
+        checksum.update(&[crc_extra]);
+        checksum.0
+    }
+}
+
+/// What the parser must know about a message id to validate a frame carrying it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MessageSpec {
+    /// Message id.
+    pub id: u32,
+    /// CRC_EXTRA seed of the message definition.
+    pub crc_extra: u8,
+    /// Encoded payload length with extensions; MAVLink 2 may send fewer bytes, never more.
+    pub max_payload_len: usize,
+}
+
+impl MessageSpec {
+    /// The spec of a generated message type.
+    pub const fn of<M: MessageData>() -> Self {
+        Self {
+            id: M::ID,
+            crc_extra: M::EXTRA_CRC,
+            max_payload_len: M::ENCODED_LEN,
+        }
+    }
+}
+
+/// Header fields of a received frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameHeader {
+    /// Wire protocol version of the frame.
+    pub version: MavlinkVersion,
+    /// Sender's packet sequence number.
+    pub sequence: u8,
+    /// Sender system id.
+    pub system_id: u8,
+    /// Sender component id.
+    pub component_id: u8,
+    /// Message id.
+    pub message_id: u32,
+    /// True when a (not verified) MAVLink 2 signature followed the checksum.
+    pub signed: bool,
+}
+
+/// A frame whose checksum matched, borrowed from the parser's buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Frame<'a> {
+    /// Header fields.
+    pub header: FrameHeader,
+    /// Payload bytes as received (MAVLink 2 payloads may be truncated).
+    pub payload: &'a [u8],
+}
+
+/// Counters of the receive path. Every byte fed to the parser ends up in exactly one of
+/// `bytes_in_frames`, `bytes_discarded` or the bytes still buffered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ParserStats {
+    /// Frames with a valid checksum.
+    pub frames: u32,
+    /// Bytes belonging to valid frames.
+    pub bytes_in_frames: u32,
+    /// Bytes dropped while searching for the next frame.
+    pub bytes_discarded: u32,
+    /// Candidate frames whose checksum did not match.
+    pub bad_crc: u32,
+    /// Candidate frames whose message id the endpoint does not know (no CRC_EXTRA).
+    pub unknown_message: u32,
+    /// Candidate frames longer than their message's encoded length.
+    pub oversize_length: u32,
+    /// MAVLink 2 candidate frames with incompatibility flags this endpoint does not support.
+    pub incompatible_flags: u32,
+}
+
+/// What the buffered bytes amount to.
+enum Examination {
+    /// A valid frame of this many bytes starts the buffer.
+    Frame(FrameHeader, usize),
+    /// The candidate at the start of the buffer cannot be a valid frame.
+    Reject,
+    /// More bytes are needed to decide.
+    NeedMore,
+}
+
+/// Byte-stream MAVLink parser. A candidate frame that turns out invalid (bad checksum, unknown
+/// id, oversize length, unsupported flags) costs only its magic byte: the search for the next
+/// magic byte restarts right after it, so a valid frame hidden behind garbage is found.
+#[derive(Debug)]
+pub struct FrameParser {
+    buffer: Vec<u8, MAX_FRAME_LEN>,
+    specs: &'static [MessageSpec],
+    returned_frame_len: usize,
+    stats: ParserStats,
+}
+
+impl FrameParser {
+    /// A parser that accepts the messages of `specs`.
+    pub const fn new(specs: &'static [MessageSpec]) -> Self {
+        Self {
+            buffer: Vec::new(),
+            specs,
+            returned_frame_len: 0,
+            stats: ParserStats {
+                frames: 0,
+                bytes_in_frames: 0,
+                bytes_discarded: 0,
+                bad_crc: 0,
+                unknown_message: 0,
+                oversize_length: 0,
+                incompatible_flags: 0,
+            },
+        }
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> ParserStats {
+        self.stats
+    }
+
+    /// Bytes held while waiting for the rest of a candidate frame.
+    pub fn buffered(&self) -> usize {
+        self.buffer.len().saturating_sub(self.returned_frame_len)
+    }
+
+    /// Consumes bytes from the front of `input` until a valid frame is complete and returns it;
+    /// `None` once `input` is exhausted. Call again with the rest of the input.
+    pub fn next_frame<'s>(&'s mut self, input: &mut &[u8]) -> Option<Frame<'s>> {
+        self.drop_front(self.returned_frame_len);
+        self.returned_frame_len = 0;
+        loop {
+            match self.examine() {
+                Examination::Frame(header, len) => {
+                    self.returned_frame_len = len;
+                    self.stats.frames = self.stats.frames.wrapping_add(1);
+                    self.stats.bytes_in_frames =
+                        self.stats.bytes_in_frames.wrapping_add(len as u32);
+                    let payload_start = match header.version {
+                        MavlinkVersion::V1 => V1_HEADER_LEN,
+                        MavlinkVersion::V2 => V2_HEADER_LEN,
+                    };
+                    let signature = if header.signed { SIGNATURE_LEN } else { 0 };
+                    let payload_end = len.saturating_sub(CHECKSUM_LEN + signature);
+                    let payload = self.buffer.get(payload_start..payload_end).unwrap_or(&[]);
+                    return Some(Frame { header, payload });
+                }
+                Examination::Reject => self.discard(1),
+                Examination::NeedMore => {
+                    let (&byte, rest) = input.split_first()?;
+                    *input = rest;
+                    // By construction the buffer holds fewer bytes than the candidate frame
+                    // needs (at most MAX_FRAME_LEN), so there is always room; a push failure
+                    // would only drop the oldest byte.
+                    if self.buffer.push(byte).is_err() {
+                        self.discard(1);
+                        let _ = self.buffer.push(byte);
+                    }
+                }
+            }
+        }
+    }
+
+    fn drop_front(&mut self, count: usize) {
+        let len = self.buffer.len();
+        let count = count.min(len);
+        self.buffer.copy_within(count.., 0);
+        self.buffer.truncate(len - count);
+    }
+
+    fn discard(&mut self, count: usize) {
+        let count = count.min(self.buffer.len());
+        self.stats.bytes_discarded = self.stats.bytes_discarded.wrapping_add(count as u32);
+        self.drop_front(count);
+    }
+
+    fn spec(&self, id: u32) -> Option<MessageSpec> {
+        self.specs.iter().find(|spec| spec.id == id).copied()
+    }
+
+    fn examine(&mut self) -> Examination {
+        let garbage = self
+            .buffer
+            .iter()
+            .position(|&b| b == MAGIC_V2 || b == MAGIC_V1)
+            .unwrap_or(self.buffer.len());
+        self.discard(garbage);
+        let buffered = self.buffer.len();
+        let (header, payload_len, header_len, trailer_len) = match self.buffer.as_slice() {
+            [
+                MAGIC_V2,
+                len,
+                incompat,
+                _compat,
+                sequence,
+                system_id,
+                component_id,
+                id0,
+                id1,
+                id2,
+                ..,
+            ] => {
+                let signed = incompat & INCOMPAT_FLAG_SIGNED != 0;
+                if incompat & !INCOMPAT_FLAG_SIGNED != 0 {
+                    self.stats.incompatible_flags = self.stats.incompatible_flags.wrapping_add(1);
+                    return Examination::Reject;
+                }
+                let header = FrameHeader {
+                    version: MavlinkVersion::V2,
+                    sequence: *sequence,
+                    system_id: *system_id,
+                    component_id: *component_id,
+                    message_id: u32::from_le_bytes([*id0, *id1, *id2, 0]),
+                    signed,
+                };
+                let signature = if signed { SIGNATURE_LEN } else { 0 };
+                (
+                    header,
+                    usize::from(*len),
+                    V2_HEADER_LEN,
+                    CHECKSUM_LEN + signature,
+                )
+            }
+            [MAGIC_V1, len, sequence, system_id, component_id, id, ..] => {
+                let header = FrameHeader {
+                    version: MavlinkVersion::V1,
+                    sequence: *sequence,
+                    system_id: *system_id,
+                    component_id: *component_id,
+                    message_id: u32::from(*id),
+                    signed: false,
+                };
+                (header, usize::from(*len), V1_HEADER_LEN, CHECKSUM_LEN)
+            }
+            _ => return Examination::NeedMore,
+        };
+        let Some(spec) = self.spec(header.message_id) else {
+            self.stats.unknown_message = self.stats.unknown_message.wrapping_add(1);
+            return Examination::Reject;
+        };
+        if payload_len > spec.max_payload_len {
+            self.stats.oversize_length = self.stats.oversize_length.wrapping_add(1);
+            return Examination::Reject;
+        }
+        let crc_end = header_len + payload_len;
+        let frame_len = crc_end + trailer_len;
+        if buffered < frame_len {
+            return Examination::NeedMore;
+        }
+        let (Some(covered), Some(&[crc_lo, crc_hi])) = (
+            self.buffer.get(1..crc_end),
+            self.buffer.get(crc_end..crc_end + CHECKSUM_LEN),
+        ) else {
+            return Examination::NeedMore;
+        };
+        if Checksum::of_frame(covered, spec.crc_extra) == u16::from_le_bytes([crc_lo, crc_hi]) {
+            Examination::Frame(header, frame_len)
+        } else {
+            self.stats.bad_crc = self.stats.bad_crc.wrapping_add(1);
+            Examination::Reject
+        }
+    }
+}
+
+/// The transmit buffer had no room for a frame; the frame was dropped (and counted).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TxFull;
+
+/// Counters of the transmit path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EncoderStats {
+    /// Frames queued for transmission.
+    pub frames: u32,
+    /// Frames dropped because the transmit buffer was full.
+    pub dropped: u32,
+}
+
+/// Encodes MAVLink 2 frames, one message type at a time, into a bounded transmit buffer that
+/// the board shell drains to its UART or socket.
+#[derive(Debug)]
+pub struct FrameEncoder {
+    system_id: u8,
+    component_id: u8,
+    sequence: u8,
+    buffer: Vec<u8, TX_CAPACITY>,
+    stats: EncoderStats,
+}
+
+impl FrameEncoder {
+    /// An encoder sending as `system_id` / `component_id`.
+    pub const fn new(system_id: u8, component_id: u8) -> Self {
+        Self {
+            system_id,
+            component_id,
+            sequence: 0,
+            buffer: Vec::new(),
+            stats: EncoderStats {
+                frames: 0,
+                dropped: 0,
+            },
+        }
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> EncoderStats {
+        self.stats
+    }
+
+    /// Queues one message.
+    pub fn send<M: MessageData>(&mut self, message: &M) -> Result<(), TxFull> {
+        let mut payload = [0u8; MAX_PAYLOAD_LEN];
+        // `ser` needs ENCODED_LEN bytes; no MAVLink message exceeds MAX_PAYLOAD_LEN.
+        let len = message.ser(MavlinkVersion::V2, &mut payload);
+        self.send_payload(M::ID, M::EXTRA_CRC, payload.get(..len).unwrap_or(&[]))
+    }
+
+    /// Queues a payload serialised by hand, trimming trailing zero bytes as MAVLink 2 requires.
+    pub fn send_payload(
+        &mut self,
+        message_id: u32,
+        crc_extra: u8,
+        payload: &[u8],
+    ) -> Result<(), TxFull> {
+        let trimmed = payload
+            .iter()
+            .rposition(|&b| b != 0)
+            .map_or(1, |last| last + 1);
+        let payload = payload.get(..trimmed.min(payload.len())).unwrap_or(&[]);
+        let Ok(payload_len) = u8::try_from(payload.len()) else {
+            self.stats.dropped = self.stats.dropped.wrapping_add(1);
+            return Err(TxFull);
+        };
+        let frame_len = V2_HEADER_LEN + payload.len() + CHECKSUM_LEN;
+        if self.buffer.capacity() - self.buffer.len() < frame_len {
+            self.stats.dropped = self.stats.dropped.wrapping_add(1);
+            return Err(TxFull);
+        }
+        let [id0, id1, id2, _] = message_id.to_le_bytes();
+        let header = [
+            MAGIC_V2,
+            payload_len,
+            0,
+            0,
+            self.sequence,
+            self.system_id,
+            self.component_id,
+            id0,
+            id1,
+            id2,
+        ];
+        let start = self.buffer.len();
+        let mut checksum = Checksum::default();
+        checksum.update(header.get(1..).unwrap_or(&[]));
+        checksum.update(payload);
+        checksum.update(&[crc_extra]);
+        let queued = self
+            .buffer
+            .extend_from_slice(&header)
+            .and_then(|()| self.buffer.extend_from_slice(payload))
+            .and_then(|()| self.buffer.extend_from_slice(&checksum.0.to_le_bytes()));
+        if queued.is_err() {
+            // Unreachable after the room check above; keep the buffer frame-aligned anyway.
+            self.buffer.truncate(start);
+            self.stats.dropped = self.stats.dropped.wrapping_add(1);
+            return Err(TxFull);
+        }
+        self.sequence = self.sequence.wrapping_add(1);
+        self.stats.frames = self.stats.frames.wrapping_add(1);
+        Ok(())
+    }
+
+    /// Bytes waiting for transmission.
+    pub fn pending(&self) -> &[u8] {
+        &self.buffer
+    }
+
+    /// Removes the first `count` transmitted bytes.
+    pub fn consume(&mut self, count: usize) {
+        let len = self.buffer.len();
+        let count = count.min(len);
+        self.buffer.copy_within(count.., 0);
+        self.buffer.truncate(len - count);
+    }
+}

@@ -1,0 +1,291 @@
+//! MAVLink mission protocol: upload (MISSION_COUNT -> MISSION_REQUEST_INT per item ->
+//! MISSION_ITEM_INT -> MISSION_ACK), download (MISSION_REQUEST_LIST -> MISSION_COUNT ->
+//! MISSION_REQUEST_INT -> MISSION_ITEM_INT -> MISSION_ACK from the ground) and clear.
+//!
+//! A mission is a list of goals, each a MAV_CMD_NAV_WAYPOINT in MAV_FRAME_LOCAL_NED; the
+//! onboard planner (paper Section III) finds the path to each. In a local frame the int32
+//! `x`, `y` of MISSION_ITEM_INT are metres * 1e4 and `z` is metres (positive down).
+//! Only the MISSION mission type is stored; fence and rally requests get an empty list,
+//! uploads of them MAV_MISSION_UNSUPPORTED.
+
+use heapless::Vec;
+use shared::mavlink::aqwua::{
+    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MavCmd,
+    MavFrame, MavMissionResult, MavMissionType,
+};
+
+/// Most goals a mission holds.
+pub const MISSION_CAPACITY: usize = 16;
+/// Time without the requested item after which the request is repeated, microseconds.
+pub const ITEM_TIMEOUT_US: u64 = 1_500_000;
+/// Repeated requests before an upload is cancelled.
+pub const MAX_RETRIES: u8 = 4;
+/// Scale of local-frame x, y in MISSION_ITEM_INT: int32 = metres * 1e4.
+pub const LOCAL_POSITION_SCALE: f32 = 1.0e4;
+
+/// One goal: a position in the local NED frame, metres (x north, y east, z = h down).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LocalWaypoint {
+    /// x, y, z in metres.
+    pub position: [f32; 3],
+}
+
+/// A message for the ground station.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MissionReply {
+    /// Ask for an item.
+    Request(MISSION_REQUEST_INT_DATA),
+    /// Announce the stored list length.
+    Count(MISSION_COUNT_DATA),
+    /// Send a stored item.
+    Item(MISSION_ITEM_INT_DATA),
+    /// End of an upload or a clear.
+    Ack(MISSION_ACK_DATA),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Upload {
+    partner: (u8, u8),
+    count: u16,
+    last_request_us: u64,
+    retries: u8,
+}
+
+/// Mission protocol state machine. Time comes in as an argument; nothing here does IO.
+#[derive(Debug, Default)]
+pub struct MissionServer {
+    mission: Vec<LocalWaypoint, MISSION_CAPACITY>,
+    staging: Vec<LocalWaypoint, MISSION_CAPACITY>,
+    upload: Option<Upload>,
+}
+
+fn request(seq: u16, partner: (u8, u8)) -> MissionReply {
+    MissionReply::Request(MISSION_REQUEST_INT_DATA {
+        seq,
+        target_system: partner.0,
+        target_component: partner.1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    })
+}
+
+fn ack(result: MavMissionResult, mission_type: MavMissionType, partner: (u8, u8)) -> MissionReply {
+    MissionReply::Ack(MISSION_ACK_DATA {
+        target_system: partner.0,
+        target_component: partner.1,
+        mavtype: result,
+        mission_type,
+        opaque_id: 0,
+    })
+}
+
+impl MissionServer {
+    /// The stored mission.
+    pub fn mission(&self) -> &[LocalWaypoint] {
+        &self.mission
+    }
+
+    /// True while an upload is in progress.
+    pub fn is_receiving(&self) -> bool {
+        self.upload.is_some()
+    }
+
+    /// MISSION_COUNT: starts an upload (or restarts one), or refuses it.
+    pub fn count(
+        &mut self,
+        message: &MISSION_COUNT_DATA,
+        partner: (u8, u8),
+        now_us: u64,
+    ) -> MissionReply {
+        let mission_type = message.mission_type;
+        if mission_type != MavMissionType::MAV_MISSION_TYPE_MISSION {
+            return ack(
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                mission_type,
+                partner,
+            );
+        }
+        if usize::from(message.count) > MISSION_CAPACITY {
+            self.upload = None;
+            return ack(
+                MavMissionResult::MAV_MISSION_NO_SPACE,
+                mission_type,
+                partner,
+            );
+        }
+        self.staging.clear();
+        if message.count == 0 {
+            self.upload = None;
+            self.mission.clear();
+            return ack(
+                MavMissionResult::MAV_MISSION_ACCEPTED,
+                mission_type,
+                partner,
+            );
+        }
+        self.upload = Some(Upload {
+            partner,
+            count: message.count,
+            last_request_us: now_us,
+            retries: 0,
+        });
+        request(0, partner)
+    }
+
+    /// MISSION_ITEM_INT during an upload. The second value is true when this item completed
+    /// the upload and the new mission replaced the stored one.
+    pub fn item(
+        &mut self,
+        item: &MISSION_ITEM_INT_DATA,
+        partner: (u8, u8),
+        now_us: u64,
+    ) -> (Option<MissionReply>, bool) {
+        let Some(mut upload) = self.upload.filter(|upload| upload.partner == partner) else {
+            return (None, false);
+        };
+        let mission_type = MavMissionType::MAV_MISSION_TYPE_MISSION;
+        let expected = self.staging.len() as u16;
+        if item.seq < expected {
+            // A repeat of an item already stored: our request crossed it; ask again.
+            return (Some(request(expected, partner)), false);
+        }
+        let refusal = if item.seq > expected || item.mission_type != mission_type {
+            Some(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)
+        } else if item.frame != MavFrame::MAV_FRAME_LOCAL_NED {
+            Some(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME)
+        } else if item.command != MavCmd::MAV_CMD_NAV_WAYPOINT {
+            Some(MavMissionResult::MAV_MISSION_UNSUPPORTED)
+        } else if !item.z.is_finite() {
+            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM7)
+        } else {
+            None
+        };
+        if let Some(result) = refusal {
+            self.upload = None;
+            return (Some(ack(result, mission_type, partner)), false);
+        }
+        let waypoint = LocalWaypoint {
+            position: [
+                item.x as f32 / LOCAL_POSITION_SCALE,
+                item.y as f32 / LOCAL_POSITION_SCALE,
+                item.z,
+            ],
+        };
+        if self.staging.push(waypoint).is_err() {
+            self.upload = None;
+            return (
+                Some(ack(
+                    MavMissionResult::MAV_MISSION_NO_SPACE,
+                    mission_type,
+                    partner,
+                )),
+                false,
+            );
+        }
+        let received = self.staging.len() as u16;
+        if received == upload.count {
+            self.upload = None;
+            core::mem::swap(&mut self.mission, &mut self.staging);
+            self.staging.clear();
+            return (
+                Some(ack(
+                    MavMissionResult::MAV_MISSION_ACCEPTED,
+                    mission_type,
+                    partner,
+                )),
+                true,
+            );
+        }
+        upload.last_request_us = now_us;
+        upload.retries = 0;
+        self.upload = Some(upload);
+        (Some(request(received, partner)), false)
+    }
+
+    /// Repeats a request that timed out, or cancels the upload after [`MAX_RETRIES`].
+    pub fn tick(&mut self, now_us: u64) -> Option<MissionReply> {
+        let mut upload = self.upload?;
+        if now_us.saturating_sub(upload.last_request_us) < ITEM_TIMEOUT_US {
+            return None;
+        }
+        if upload.retries >= MAX_RETRIES {
+            self.upload = None;
+            return Some(ack(
+                MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
+                MavMissionType::MAV_MISSION_TYPE_MISSION,
+                upload.partner,
+            ));
+        }
+        upload.retries += 1;
+        upload.last_request_us = now_us;
+        self.upload = Some(upload);
+        Some(request(self.staging.len() as u16, upload.partner))
+    }
+
+    /// MISSION_REQUEST_LIST: the stored count (0 for fence and rally, which are not kept).
+    pub fn request_list(&self, mission_type: MavMissionType, partner: (u8, u8)) -> MissionReply {
+        let count = if mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION {
+            self.mission.len() as u16
+        } else {
+            0
+        };
+        MissionReply::Count(MISSION_COUNT_DATA {
+            count,
+            target_system: partner.0,
+            target_component: partner.1,
+            mission_type,
+            opaque_id: 0,
+        })
+    }
+
+    /// MISSION_REQUEST_INT during a download: the stored item, or an error ack.
+    pub fn request_item(
+        &self,
+        message: &MISSION_REQUEST_INT_DATA,
+        partner: (u8, u8),
+    ) -> MissionReply {
+        let stored = (message.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION)
+            .then(|| self.mission.get(usize::from(message.seq)))
+            .flatten();
+        let Some(waypoint) = stored else {
+            return ack(
+                MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                message.mission_type,
+                partner,
+            );
+        };
+        let [x, y, z] = waypoint.position;
+        MissionReply::Item(MISSION_ITEM_INT_DATA {
+            param1: 0.0,
+            param2: 0.0,
+            param3: 0.0,
+            param4: f32::NAN,
+            x: (x * LOCAL_POSITION_SCALE) as i32,
+            y: (y * LOCAL_POSITION_SCALE) as i32,
+            z,
+            seq: message.seq,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: partner.0,
+            target_component: partner.1,
+            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            current: u8::from(message.seq == 0),
+            autocontinue: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        })
+    }
+
+    /// MISSION_CLEAR_ALL: forgets the mission.
+    pub fn clear(&mut self, mission_type: MavMissionType, partner: (u8, u8)) -> MissionReply {
+        if matches!(
+            mission_type,
+            MavMissionType::MAV_MISSION_TYPE_MISSION | MavMissionType::MAV_MISSION_TYPE_ALL
+        ) {
+            self.mission.clear();
+            self.upload = None;
+        }
+        ack(
+            MavMissionResult::MAV_MISSION_ACCEPTED,
+            mission_type,
+            partner,
+        )
+    }
+}

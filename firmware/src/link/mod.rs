@@ -1,0 +1,424 @@
+//! MAVLink 2 endpoint of the flight software (design brief section 1; dialect in
+//! `shared::mavlink`).
+//!
+//! Layers, each a pure state machine with no IO:
+//! - [`frame`]: resynchronising byte-stream parser and bounded frame encoder;
+//! - [`params`], [`command`], [`mission`]: the parameter, command and mission protocols;
+//! - [`telemetry`]: HEARTBEAT, SYS_STATUS, ATTITUDE_QUATERNION, LOCAL_POSITION_NED,
+//!   BATTERY_STATUS, STATUSTEXT and AQWUA_PLANNER_STATUS from a [`TelemetrySnapshot`].
+//!
+//! [`Endpoint`] ties them together: the board shell (or the simulator) feeds received bytes
+//! and the time, acts on the returned [`LinkEvent`]s and drains [`Endpoint::pending_tx`].
+//! Only the messages in [`ACCEPTED_MESSAGES`] are decoded; frames of other ids are counted as
+//! unknown and skipped, and each message is encoded on its own, so only the handful of
+//! message types used here are linked into flash.
+
+pub mod command;
+pub mod frame;
+pub mod mission;
+pub mod params;
+pub mod telemetry;
+
+#[cfg(test)]
+mod tests;
+
+pub use command::{CommandAck, CommandDecision, CommandRequest, PendingCommand, VehicleCommand};
+pub use frame::{Frame, FrameEncoder, FrameParser, MessageSpec, ParserStats, TxFull};
+pub use mission::{LocalWaypoint, MISSION_CAPACITY, MissionReply, MissionServer};
+pub use params::{ParamError, ParameterServer, ParameterTable};
+pub use telemetry::{FlightState, PlannerTelemetry, StatusQueueFull, TelemetrySnapshot};
+
+use shared::mavlink::aqwua::{
+    AQWUA_DEPTH_DATA, AQWUA_RANGE_SCAN_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
+    HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA, MISSION_CLEAR_ALL_DATA,
+    MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
+    MavSeverity, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
+};
+use shared::mavlink::{MavlinkVersion, MessageData};
+
+/// Default system id of the vehicle.
+pub const VEHICLE_SYSTEM_ID: u8 = 1;
+/// Component id of the autopilot (MAV_COMP_ID_AUTOPILOT1).
+pub const AUTOPILOT_COMPONENT_ID: u8 = 1;
+/// PARAM_VALUE messages streamed per [`Endpoint::tick`] while a list is requested.
+pub const PARAMS_PER_TICK: usize = 4;
+
+/// Messages the endpoint decodes; any other id is counted as unknown.
+pub const ACCEPTED_MESSAGES: [MessageSpec; 16] = [
+    MessageSpec::of::<HEARTBEAT_DATA>(),
+    MessageSpec::of::<PARAM_REQUEST_LIST_DATA>(),
+    MessageSpec::of::<PARAM_REQUEST_READ_DATA>(),
+    MessageSpec::of::<PARAM_SET_DATA>(),
+    MessageSpec::of::<COMMAND_LONG_DATA>(),
+    MessageSpec::of::<MISSION_COUNT_DATA>(),
+    MessageSpec::of::<MISSION_ITEM_INT_DATA>(),
+    MessageSpec::of::<MISSION_REQUEST_INT_DATA>(),
+    MessageSpec::of::<MISSION_REQUEST_LIST_DATA>(),
+    MessageSpec::of::<MISSION_ACK_DATA>(),
+    MessageSpec::of::<MISSION_CLEAR_ALL_DATA>(),
+    MessageSpec::of::<COMMAND_ACK_DATA>(),
+    MessageSpec::of::<HIL_SENSOR_DATA>(),
+    MessageSpec::of::<HIL_STATE_QUATERNION_DATA>(),
+    MessageSpec::of::<AQWUA_RANGE_SCAN_DATA>(),
+    MessageSpec::of::<AQWUA_DEPTH_DATA>(),
+];
+
+static ACCEPTED: [MessageSpec; 16] = ACCEPTED_MESSAGES;
+
+/// A decoded message of [`ACCEPTED_MESSAGES`].
+#[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)]
+pub enum Inbound {
+    /// HEARTBEAT of a ground station or companion.
+    Heartbeat(HEARTBEAT_DATA),
+    /// PARAM_REQUEST_LIST.
+    ParamRequestList(PARAM_REQUEST_LIST_DATA),
+    /// PARAM_REQUEST_READ.
+    ParamRequestRead(PARAM_REQUEST_READ_DATA),
+    /// PARAM_SET.
+    ParamSet(PARAM_SET_DATA),
+    /// COMMAND_LONG (decoded by hand, see [`command`]).
+    CommandLong(CommandRequest),
+    /// MISSION_COUNT.
+    MissionCount(MISSION_COUNT_DATA),
+    /// MISSION_ITEM_INT.
+    MissionItemInt(MISSION_ITEM_INT_DATA),
+    /// MISSION_REQUEST_INT.
+    MissionRequestInt(MISSION_REQUEST_INT_DATA),
+    /// MISSION_REQUEST_LIST.
+    MissionRequestList(MISSION_REQUEST_LIST_DATA),
+    /// MISSION_ACK (end of a download).
+    MissionAck(MISSION_ACK_DATA),
+    /// MISSION_CLEAR_ALL.
+    MissionClearAll(MISSION_CLEAR_ALL_DATA),
+    /// COMMAND_ACK (from a peer to which the vehicle sent a command).
+    CommandAck(COMMAND_ACK_DATA),
+    /// HIL_SENSOR from the simulator.
+    HilSensor(HIL_SENSOR_DATA),
+    /// HIL_STATE_QUATERNION (ground truth) from the simulator.
+    HilStateQuaternion(HIL_STATE_QUATERNION_DATA),
+    /// AQWUA_RANGE_SCAN from the simulator.
+    RangeScan(AQWUA_RANGE_SCAN_DATA),
+    /// AQWUA_DEPTH from the simulator.
+    Depth(AQWUA_DEPTH_DATA),
+}
+
+/// A valid frame whose payload does not decode (e.g. an enum value outside the dialect).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DecodeError;
+
+fn deser<M: MessageData>(
+    version: MavlinkVersion,
+    payload: &[u8],
+    wrap: fn(M) -> Inbound,
+) -> Result<Inbound, DecodeError> {
+    M::deser(version, payload)
+        .map(wrap)
+        .map_err(|_| DecodeError)
+}
+
+/// Decodes a frame of [`ACCEPTED_MESSAGES`].
+pub fn decode(frame: &Frame<'_>) -> Result<Inbound, DecodeError> {
+    let version = frame.header.version;
+    let payload = frame.payload;
+    match frame.header.message_id {
+        HEARTBEAT_DATA::ID => deser(version, payload, Inbound::Heartbeat),
+        PARAM_REQUEST_LIST_DATA::ID => deser(version, payload, Inbound::ParamRequestList),
+        PARAM_REQUEST_READ_DATA::ID => deser(version, payload, Inbound::ParamRequestRead),
+        PARAM_SET_DATA::ID => deser(version, payload, Inbound::ParamSet),
+        COMMAND_LONG_DATA::ID => Ok(Inbound::CommandLong(CommandRequest::decode(payload))),
+        MISSION_COUNT_DATA::ID => deser(version, payload, Inbound::MissionCount),
+        MISSION_ITEM_INT_DATA::ID => deser(version, payload, Inbound::MissionItemInt),
+        MISSION_REQUEST_INT_DATA::ID => deser(version, payload, Inbound::MissionRequestInt),
+        MISSION_REQUEST_LIST_DATA::ID => deser(version, payload, Inbound::MissionRequestList),
+        MISSION_ACK_DATA::ID => deser(version, payload, Inbound::MissionAck),
+        MISSION_CLEAR_ALL_DATA::ID => deser(version, payload, Inbound::MissionClearAll),
+        COMMAND_ACK_DATA::ID => deser(version, payload, Inbound::CommandAck),
+        HIL_SENSOR_DATA::ID => deser(version, payload, Inbound::HilSensor),
+        HIL_STATE_QUATERNION_DATA::ID => deser(version, payload, Inbound::HilStateQuaternion),
+        AQWUA_RANGE_SCAN_DATA::ID => deser(version, payload, Inbound::RangeScan),
+        AQWUA_DEPTH_DATA::ID => deser(version, payload, Inbound::Depth),
+        _ => Err(DecodeError),
+    }
+}
+
+/// What the flight stack must act on.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LinkEvent {
+    /// A supported command; answer it with [`Endpoint::acknowledge`].
+    Command(PendingCommand),
+    /// A mission upload completed; read it with [`Endpoint::mission`].
+    MissionUploaded,
+    /// Simulator input or a peer message the protocols here do not consume.
+    Message {
+        /// Sender system id.
+        system_id: u8,
+        /// Sender component id.
+        component_id: u8,
+        /// The message.
+        message: Inbound,
+    },
+}
+
+/// Counters of the whole endpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LinkStats {
+    /// Receive path.
+    pub parser: ParserStats,
+    /// Valid frames whose payload did not decode.
+    pub decode_errors: u32,
+    /// Frames sent.
+    pub tx_frames: u32,
+    /// Frames dropped because the transmit buffer was full.
+    pub tx_dropped: u32,
+    /// Status events dropped because their queue was full.
+    pub status_dropped: u32,
+}
+
+/// The vehicle's MAVLink endpoint.
+#[derive(Debug)]
+pub struct Endpoint {
+    system_id: u8,
+    component_id: u8,
+    parser: FrameParser,
+    encoder: FrameEncoder,
+    params: ParameterServer,
+    missions: MissionServer,
+    status: telemetry::StatusQueue,
+    decode_errors: u32,
+}
+
+impl Endpoint {
+    /// An endpoint speaking as `system_id` / `component_id`.
+    pub fn new(system_id: u8, component_id: u8) -> Self {
+        Self {
+            system_id,
+            component_id,
+            parser: FrameParser::new(&ACCEPTED),
+            encoder: FrameEncoder::new(system_id, component_id),
+            params: ParameterServer::default(),
+            missions: MissionServer::default(),
+            status: telemetry::StatusQueue::default(),
+            decode_errors: 0,
+        }
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> LinkStats {
+        let tx = self.encoder.stats();
+        LinkStats {
+            parser: self.parser.stats(),
+            decode_errors: self.decode_errors,
+            tx_frames: tx.frames,
+            tx_dropped: tx.dropped,
+            status_dropped: self.status.dropped(),
+        }
+    }
+
+    /// The stored mission.
+    pub fn mission(&self) -> &[LocalWaypoint] {
+        self.missions.mission()
+    }
+
+    /// Bytes waiting to be transmitted.
+    pub fn pending_tx(&self) -> &[u8] {
+        self.encoder.pending()
+    }
+
+    /// Removes `count` transmitted bytes from the front of the transmit buffer.
+    pub fn consume_tx(&mut self, count: usize) {
+        self.encoder.consume(count);
+    }
+
+    fn addressed_to_us(&self, target_system: u8, target_component: u8) -> bool {
+        (target_system == 0 || target_system == self.system_id)
+            && (target_component == 0 || target_component == self.component_id)
+    }
+
+    /// Consumes received bytes from the front of `input`, answers protocol requests into the
+    /// transmit buffer, and returns the next event for the flight stack (`None` once `input`
+    /// is exhausted). A full transmit buffer drops the reply (counted); the peer retries.
+    pub fn receive<P: ParameterTable>(
+        &mut self,
+        input: &mut &[u8],
+        now_us: u64,
+        params: &mut P,
+    ) -> Option<LinkEvent> {
+        loop {
+            let frame = self.parser.next_frame(input)?;
+            let sender = (frame.header.system_id, frame.header.component_id);
+            let Ok(message) = decode(&frame) else {
+                self.decode_errors = self.decode_errors.wrapping_add(1);
+                continue;
+            };
+            if let Some(event) = self.handle(message, sender, now_us, params) {
+                return Some(event);
+            }
+        }
+    }
+
+    fn handle<P: ParameterTable>(
+        &mut self,
+        message: Inbound,
+        sender: (u8, u8),
+        now_us: u64,
+        params: &mut P,
+    ) -> Option<LinkEvent> {
+        match message {
+            Inbound::ParamRequestList(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+                self.params.request_list();
+            }
+            Inbound::ParamRequestRead(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+                if let Some(value) = self.params.request_read(&m, params) {
+                    let _dropped = self.encoder.send(&value);
+                }
+            }
+            Inbound::ParamSet(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+                if let Some(value) = self.params.set(&m, params) {
+                    let _dropped = self.encoder.send(&value);
+                }
+            }
+            Inbound::CommandLong(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+                match command::interpret(&m, sender) {
+                    Ok(pending) => return Some(LinkEvent::Command(pending)),
+                    Err(ack) => {
+                        let _dropped = self.send_ack(&ack);
+                    }
+                }
+            }
+            Inbound::MissionCount(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+                let reply = self.missions.count(&m, sender, now_us);
+                self.send_mission(&reply);
+            }
+            Inbound::MissionItemInt(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+                let (reply, uploaded) = self.missions.item(&m, sender, now_us);
+                if let Some(reply) = reply {
+                    self.send_mission(&reply);
+                }
+                if uploaded {
+                    return Some(LinkEvent::MissionUploaded);
+                }
+            }
+            Inbound::MissionRequestList(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+                let reply = self.missions.request_list(m.mission_type, sender);
+                self.send_mission(&reply);
+            }
+            Inbound::MissionRequestInt(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+                let reply = self.missions.request_item(&m, sender);
+                self.send_mission(&reply);
+            }
+            Inbound::MissionClearAll(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+                let reply = self.missions.clear(m.mission_type, sender);
+                self.send_mission(&reply);
+            }
+            Inbound::ParamRequestList(_)
+            | Inbound::ParamRequestRead(_)
+            | Inbound::ParamSet(_)
+            | Inbound::CommandLong(_)
+            | Inbound::MissionCount(_)
+            | Inbound::MissionItemInt(_)
+            | Inbound::MissionRequestList(_)
+            | Inbound::MissionRequestInt(_)
+            | Inbound::MissionClearAll(_)
+            // End of a download: nothing to do.
+            | Inbound::MissionAck(_) => {}
+            message @ (Inbound::Heartbeat(_)
+            | Inbound::CommandAck(_)
+            | Inbound::HilSensor(_)
+            | Inbound::HilStateQuaternion(_)
+            | Inbound::RangeScan(_)
+            | Inbound::Depth(_)) => {
+                return Some(LinkEvent::Message {
+                    system_id: sender.0,
+                    component_id: sender.1,
+                    message,
+                });
+            }
+        }
+        None
+    }
+
+    fn send_ack(&mut self, ack: &CommandAck) -> Result<(), TxFull> {
+        self.encoder.send_payload(
+            COMMAND_ACK_DATA::ID,
+            COMMAND_ACK_DATA::EXTRA_CRC,
+            &ack.payload(),
+        )
+    }
+
+    fn send_mission(&mut self, reply: &MissionReply) {
+        let _dropped = match reply {
+            MissionReply::Request(m) => self.encoder.send(m),
+            MissionReply::Count(m) => self.encoder.send(m),
+            MissionReply::Item(m) => self.encoder.send(m),
+            MissionReply::Ack(m) => self.encoder.send(m),
+        };
+    }
+
+    /// Answers a [`LinkEvent::Command`] with the flight stack's decision.
+    pub fn acknowledge(
+        &mut self,
+        pending: PendingCommand,
+        decision: CommandDecision,
+    ) -> Result<(), TxFull> {
+        let ack = pending.resolve(decision);
+        self.send_ack(&ack)
+    }
+
+    /// Queues a STATUSTEXT event.
+    pub fn report(&mut self, severity: MavSeverity, text: &str) -> Result<(), StatusQueueFull> {
+        self.status.push(severity, text)
+    }
+
+    /// Periodic work: streams up to [`PARAMS_PER_TICK`] parameters, repeats or cancels timed
+    /// out mission requests, and sends queued status texts while there is room.
+    pub fn tick<P: ParameterTable>(&mut self, now_us: u64, params: &P) {
+        for _ in 0..PARAMS_PER_TICK {
+            let Some(value) = self.params.peek_streamed(params) else {
+                break;
+            };
+            if self.encoder.send(&value).is_err() {
+                break;
+            }
+            self.params.advance_stream(params);
+        }
+        if let Some(reply) = self.missions.tick(now_us) {
+            self.send_mission(&reply);
+        }
+        while let Some(text) = self.status.peek() {
+            if self.encoder.send(&text).is_err() {
+                break;
+            }
+            self.status.pop();
+        }
+    }
+
+    /// Queues one set of telemetry (HEARTBEAT, SYS_STATUS, ATTITUDE_QUATERNION,
+    /// LOCAL_POSITION_NED, BATTERY_STATUS, and AQWUA_PLANNER_STATUS when given); the caller
+    /// picks the rate of each group.
+    pub fn send_telemetry(
+        &mut self,
+        snapshot: &TelemetrySnapshot,
+        planner: Option<&PlannerTelemetry>,
+    ) -> Result<(), TxFull> {
+        let stats = self.parser.stats();
+        let comm_errors = stats
+            .bad_crc
+            .saturating_add(stats.oversize_length)
+            .saturating_add(stats.incompatible_flags)
+            .saturating_add(self.decode_errors);
+        self.encoder.send(&telemetry::heartbeat(snapshot))?;
+        self.encoder
+            .send(&telemetry::sys_status(snapshot, comm_errors))?;
+        self.encoder
+            .send(&telemetry::attitude_quaternion(snapshot))?;
+        self.encoder
+            .send(&telemetry::local_position_ned(snapshot))?;
+        self.encoder.send(&telemetry::battery_status(snapshot))?;
+        if let Some(planner) = planner {
+            self.encoder
+                .send(&telemetry::planner_status(snapshot.time_boot_ms, planner))?;
+        }
+        Ok(())
+    }
+}

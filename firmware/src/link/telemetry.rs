@@ -1,0 +1,334 @@
+//! Telemetry messages built from a plain [`TelemetrySnapshot`] of the flight stack.
+//!
+//! HEARTBEAT reports `MAV_TYPE_QUADROTOR` with `MAV_AUTOPILOT_GENERIC`: the airframe is an
+//! X quadrotor (paper Section II-E) that also dives; `MAV_TYPE_SUBMARINE` would make ground
+//! stations treat it as a surface-launched ROV. The flight state goes into `custom_mode`
+//! (its [`FlightState`] number) and the standard `base_mode` flags.
+
+use heapless::{Deque, String};
+use shared::mavlink::aqwua::{
+    AQWUA_PLANNER_STATUS_DATA, ATTITUDE_QUATERNION_DATA, AqwuaMedium, AqwuaPlannerState,
+    BATTERY_STATUS_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot,
+    MavBatteryChargeState, MavBatteryFault, MavBatteryFunction, MavBatteryMode, MavBatteryType,
+    MavModeFlag, MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType,
+    STATUSTEXT_DATA, SYS_STATUS_DATA,
+};
+use shared::mavlink::mavlink_core::types::CharArray;
+
+/// MAVLink protocol version reported in HEARTBEAT.
+pub const MAVLINK_VERSION: u8 = 3;
+/// Longest STATUSTEXT text, bytes.
+pub const STATUS_TEXT_LEN: usize = 50;
+/// Status events waiting to be sent.
+pub const STATUS_QUEUE_CAPACITY: usize = 8;
+
+/// Flight state as reported to the ground station (`custom_mode` = the discriminant).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum FlightState {
+    /// Initialising.
+    #[default]
+    Boot = 0,
+    /// Disarmed, ready to arm.
+    Standby = 1,
+    /// Armed, holding position.
+    Hold = 2,
+    /// Flying the uploaded mission.
+    Mission = 3,
+    /// Returning to the start position.
+    ReturnToStart = 4,
+    /// A failsafe took over.
+    Emergency = 5,
+}
+
+impl FlightState {
+    /// True when the rotors may spin.
+    pub fn is_armed(self) -> bool {
+        matches!(
+            self,
+            Self::Hold | Self::Mission | Self::ReturnToStart | Self::Emergency
+        )
+    }
+
+    /// `base_mode` flags of the state.
+    pub fn base_mode(self) -> MavModeFlag {
+        let mut mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if self.is_armed() {
+            mode |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+                | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
+        }
+        if matches!(self, Self::Hold | Self::Mission | Self::ReturnToStart) {
+            mode |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
+        }
+        if matches!(self, Self::Mission | Self::ReturnToStart) {
+            mode |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED;
+        }
+        mode
+    }
+
+    /// `system_status` of the state.
+    pub fn system_status(self) -> MavState {
+        match self {
+            Self::Boot => MavState::MAV_STATE_BOOT,
+            Self::Standby => MavState::MAV_STATE_STANDBY,
+            Self::Hold | Self::Mission | Self::ReturnToStart => MavState::MAV_STATE_ACTIVE,
+            Self::Emergency => MavState::MAV_STATE_EMERGENCY,
+        }
+    }
+}
+
+/// Battery state for telemetry.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BatteryTelemetry {
+    /// Bus voltage, V.
+    pub voltage: f32,
+    /// Current, A.
+    pub current: f32,
+    /// Charge drawn since boot, A h.
+    pub charge_consumed_ah: f32,
+    /// Energy drawn since boot, J.
+    pub energy_consumed_j: f32,
+    /// Remaining fraction 0..1, if estimated.
+    pub remaining: Option<f32>,
+}
+
+/// Which sensors deliver fresh, plausible data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SensorHealth {
+    /// Gyroscope and accelerometer.
+    pub imu: bool,
+    /// Water pressure (depth) sensor.
+    pub depth: bool,
+    /// Odometry (position source).
+    pub odometry: bool,
+    /// Range sensor array.
+    pub range: bool,
+    /// Battery monitor.
+    pub battery: bool,
+}
+
+/// Planner status for AQWUA_PLANNER_STATUS.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerTelemetry {
+    /// Medium of the vehicle.
+    pub medium: AqwuaMedium,
+    /// Planner state.
+    pub state: AqwuaPlannerState,
+    /// Energy of the remaining planned path, J (NaN if unknown).
+    pub remaining_energy_j: f32,
+    /// Length of the remaining planned path, m (NaN if unknown).
+    pub remaining_length_m: f32,
+}
+
+/// What the flight stack reports, in the firmware's own units and frames.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TelemetrySnapshot {
+    /// Milliseconds since boot.
+    pub time_boot_ms: u32,
+    /// Flight state.
+    pub state: FlightState,
+    /// Attitude quaternion, Hamilton, scalar first, body (FRD) to inertial (NED).
+    pub attitude: [f32; 4],
+    /// Body angular rate, rad/s.
+    pub body_rate: [f32; 3],
+    /// Position, m, inertial NED (h positive down).
+    pub position: [f32; 3],
+    /// Velocity, m/s, inertial NED.
+    pub velocity: [f32; 3],
+    /// Battery.
+    pub battery: BatteryTelemetry,
+    /// Sensor health.
+    pub sensors: SensorHealth,
+    /// Main loop load, 0..1.
+    pub load: f32,
+}
+
+/// HEARTBEAT of the vehicle.
+pub fn heartbeat(snapshot: &TelemetrySnapshot) -> HEARTBEAT_DATA {
+    HEARTBEAT_DATA {
+        custom_mode: snapshot.state as u32,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+        base_mode: snapshot.state.base_mode(),
+        system_status: snapshot.state.system_status(),
+        mavlink_version: MAVLINK_VERSION,
+    }
+}
+
+fn remaining_percent(battery: &BatteryTelemetry) -> i8 {
+    battery
+        .remaining
+        .map_or(-1, |fraction| (fraction.clamp(0.0, 1.0) * 100.0) as i8)
+}
+
+/// SYS_STATUS; `comm_errors` is the count of rejected receive frames.
+pub fn sys_status(snapshot: &TelemetrySnapshot, comm_errors: u32) -> SYS_STATUS_DATA {
+    let health = snapshot.sensors;
+    let present = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_VISION_POSITION
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_PROXIMITY
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
+    let mut healthy = MavSysStatusSensor::empty();
+    for (ok, sensor) in [
+        (
+            health.imu,
+            MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+        ),
+        (
+            health.depth,
+            MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+        ),
+        (
+            health.odometry,
+            MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_VISION_POSITION,
+        ),
+        (
+            health.range,
+            MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_PROXIMITY,
+        ),
+        (
+            health.battery,
+            MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY,
+        ),
+    ] {
+        if ok {
+            healthy |= sensor;
+        }
+    }
+    let battery = &snapshot.battery;
+    SYS_STATUS_DATA {
+        onboard_control_sensors_present: present,
+        onboard_control_sensors_enabled: present,
+        onboard_control_sensors_health: healthy,
+        load: (snapshot.load.clamp(0.0, 1.0) * 1000.0) as u16,
+        voltage_battery: (battery.voltage * 1000.0) as u16,
+        current_battery: (battery.current * 100.0) as i16,
+        drop_rate_comm: 0,
+        errors_comm: comm_errors.min(u32::from(u16::MAX)) as u16,
+        errors_count1: 0,
+        errors_count2: 0,
+        errors_count3: 0,
+        errors_count4: 0,
+        battery_remaining: remaining_percent(battery),
+        onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
+        onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
+        onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
+    }
+}
+
+/// ATTITUDE_QUATERNION (same convention: Hamilton, w first, body FRD to NED).
+pub fn attitude_quaternion(snapshot: &TelemetrySnapshot) -> ATTITUDE_QUATERNION_DATA {
+    let [q1, q2, q3, q4] = snapshot.attitude;
+    let [rollspeed, pitchspeed, yawspeed] = snapshot.body_rate;
+    ATTITUDE_QUATERNION_DATA {
+        time_boot_ms: snapshot.time_boot_ms,
+        q1,
+        q2,
+        q3,
+        q4,
+        rollspeed,
+        pitchspeed,
+        yawspeed,
+        repr_offset_q: [0.0; 4],
+    }
+}
+
+/// LOCAL_POSITION_NED (the firmware's inertial frame is NED with h down).
+pub fn local_position_ned(snapshot: &TelemetrySnapshot) -> LOCAL_POSITION_NED_DATA {
+    let [x, y, z] = snapshot.position;
+    let [vx, vy, vz] = snapshot.velocity;
+    LOCAL_POSITION_NED_DATA {
+        time_boot_ms: snapshot.time_boot_ms,
+        x,
+        y,
+        z,
+        vx,
+        vy,
+        vz,
+    }
+}
+
+/// BATTERY_STATUS with energy consumed in hJ and charge consumed in mAh.
+pub fn battery_status(snapshot: &TelemetrySnapshot) -> BATTERY_STATUS_DATA {
+    let battery = &snapshot.battery;
+    let mut voltages = [u16::MAX; 10];
+    voltages[0] = (battery.voltage * 1000.0).clamp(0.0, f32::from(u16::MAX - 1)) as u16;
+    BATTERY_STATUS_DATA {
+        current_consumed: (battery.charge_consumed_ah * 1000.0) as i32,
+        energy_consumed: (battery.energy_consumed_j / 100.0) as i32,
+        temperature: i16::MAX,
+        voltages,
+        current_battery: (battery.current * 100.0) as i16,
+        id: 0,
+        battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+        mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
+        battery_remaining: remaining_percent(battery),
+        time_remaining: 0,
+        charge_state: MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
+        voltages_ext: [0; 4],
+        mode: MavBatteryMode::MAV_BATTERY_MODE_UNKNOWN,
+        fault_bitmask: MavBatteryFault::empty(),
+    }
+}
+
+/// AQWUA_PLANNER_STATUS.
+pub fn planner_status(time_boot_ms: u32, planner: &PlannerTelemetry) -> AQWUA_PLANNER_STATUS_DATA {
+    AQWUA_PLANNER_STATUS_DATA {
+        time_boot_ms,
+        medium: planner.medium,
+        planner_state: planner.state,
+        remaining_energy: planner.remaining_energy_j,
+        remaining_length: planner.remaining_length_m,
+    }
+}
+
+/// The status event queue is full; the event was dropped (and counted).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StatusQueueFull;
+
+/// Bounded queue of STATUSTEXT events.
+#[derive(Debug, Default)]
+pub struct StatusQueue {
+    events: Deque<(MavSeverity, String<STATUS_TEXT_LEN>), STATUS_QUEUE_CAPACITY>,
+    dropped: u32,
+}
+
+impl StatusQueue {
+    /// Queues an event; text beyond [`STATUS_TEXT_LEN`] bytes is cut at a character boundary.
+    pub fn push(&mut self, severity: MavSeverity, text: &str) -> Result<(), StatusQueueFull> {
+        let mut stored = String::new();
+        for character in text.chars() {
+            if stored.push(character).is_err() {
+                break;
+            }
+        }
+        self.events.push_back((severity, stored)).map_err(|_| {
+            self.dropped = self.dropped.wrapping_add(1);
+            StatusQueueFull
+        })
+    }
+
+    /// Events dropped because the queue was full.
+    pub fn dropped(&self) -> u32 {
+        self.dropped
+    }
+
+    /// The oldest event as a STATUSTEXT, without removing it.
+    pub fn peek(&self) -> Option<STATUSTEXT_DATA> {
+        let (severity, text) = self.events.front()?;
+        Some(STATUSTEXT_DATA {
+            severity: *severity,
+            text: CharArray::from(text.as_str()),
+            id: 0,
+            chunk_seq: 0,
+        })
+    }
+
+    /// Removes the oldest event.
+    pub fn pop(&mut self) {
+        let _sent = self.events.pop_front();
+    }
+}
