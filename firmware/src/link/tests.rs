@@ -926,3 +926,46 @@ proptest! {
         prop_assert_eq!(s.frames as usize, got.len());
     }
 }
+
+/// Writes the committed seed corpus of the `mavlink_endpoint` fuzz target
+/// (`cargo test -p firmware --lib link::tests::write_fuzz_seed_corpus -- --ignored`).
+#[test]
+#[ignore = "regenerates fuzz/corpus/mavlink_endpoint"]
+fn write_fuzz_seed_corpus() {
+    let dir =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/corpus/mavlink_endpoint");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut seeds: Vec<(&str, Vec<u8>)> = Vec::new();
+    for (i, frame) in sample_frames().into_iter().enumerate() {
+        let name = [
+            "heartbeat",
+            "param_request_list",
+            "hil_sensor",
+            "range_scan",
+            "depth",
+            "heartbeat_v1",
+        ][i];
+        seeds.push((name, frame));
+    }
+    let mut upload = crate_frame(&count(1), 0, GCS);
+    upload.extend(crate_frame(&item(0, [1.0, 2.0, 3.0]), 1, GCS));
+    seeds.push(("mission_upload", upload));
+    seeds.push((
+        "arm",
+        command_long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM as u16, 1.0, 0.0),
+    ));
+    let set = PARAM_SET_DATA {
+        param_value: 3.0,
+        target_system: 1,
+        target_component: 1,
+        param_id: CharArray::from("GAIN_A"),
+        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+    };
+    seeds.push(("param_set", crate_frame(&set, 2, GCS)));
+    for (name, frame) in seeds {
+        // First byte: the fuzz target's chunk size.
+        let mut seed = std::vec![64u8];
+        seed.extend(frame);
+        std::fs::write(dir.join(name), seed).unwrap();
+    }
+}
