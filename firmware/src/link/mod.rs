@@ -44,7 +44,7 @@ pub const AUTOPILOT_COMPONENT_ID: u8 = 1;
 pub const PARAMS_PER_TICK: usize = 4;
 
 /// Messages the endpoint decodes; any other id is counted as unknown.
-pub const ACCEPTED_MESSAGES: [MessageSpec; 16] = [
+pub static ACCEPTED_MESSAGES: [MessageSpec; 16] = [
     MessageSpec::of::<HEARTBEAT_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_LIST_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_READ_DATA>(),
@@ -62,8 +62,6 @@ pub const ACCEPTED_MESSAGES: [MessageSpec; 16] = [
     MessageSpec::of::<AQWUA_RANGE_SCAN_DATA>(),
     MessageSpec::of::<AQWUA_DEPTH_DATA>(),
 ];
-
-static ACCEPTED: [MessageSpec; 16] = ACCEPTED_MESSAGES;
 
 /// A decoded message of [`ACCEPTED_MESSAGES`].
 #[derive(Debug, Clone, PartialEq)]
@@ -194,7 +192,7 @@ impl Endpoint {
         Self {
             system_id,
             component_id,
-            parser: FrameParser::new(&ACCEPTED),
+            parser: FrameParser::new(&ACCEPTED_MESSAGES),
             encoder: FrameEncoder::new(system_id, component_id),
             params: ParameterServer::default(),
             missions: MissionServer::default(),
@@ -395,7 +393,7 @@ impl Endpoint {
 
     /// Queues one set of telemetry (HEARTBEAT, SYS_STATUS, ATTITUDE_QUATERNION,
     /// LOCAL_POSITION_NED, BATTERY_STATUS, and AQWUA_PLANNER_STATUS when given); the caller
-    /// picks the rate of each group.
+    /// picks the rate. Stops at the first message that does not fit the transmit buffer.
     pub fn send_telemetry(
         &mut self,
         snapshot: &TelemetrySnapshot,

@@ -193,7 +193,7 @@ fn crate_frames_v1_and_v2_decode_to_the_same_messages() {
     bytes.extend(crate_frame(&scan, 4, (2, 3)));
     bytes.extend(crate_frame_v1(&sensor, 5, (2, 3)));
     bytes.extend(crate_frame(&depth, 6, (2, 3)));
-    let mut parser = FrameParser::new(&ACCEPTED_MESSAGES_STATIC);
+    let mut parser = FrameParser::new(&ACCEPTED_MESSAGES);
     let mut input = bytes.as_slice();
     let mut decoded = Vec::new();
     while let Some(frame) = parser.next_frame(&mut input) {
@@ -214,8 +214,6 @@ fn crate_frames_v1_and_v2_decode_to_the_same_messages() {
         (6, 2, 3)
     );
 }
-
-static ACCEPTED_MESSAGES_STATIC: [MessageSpec; 16] = ACCEPTED_MESSAGES;
 
 #[test]
 fn full_transmit_buffer_is_counted_not_fatal() {
@@ -346,7 +344,7 @@ fn command_long(command: u16, p1: f32, p2: f32) -> Vec<u8> {
 fn acks(link: &mut Endpoint) -> Vec<(u16, u8, u8, u8)> {
     let bytes = link.pending_tx().to_vec();
     link.consume_tx(bytes.len());
-    let mut parser = FrameParser::new(&ACCEPTED_MESSAGES_STATIC);
+    let mut parser = FrameParser::new(&ACCEPTED_MESSAGES);
     let mut input = bytes.as_slice();
     let mut out = Vec::new();
     while let Some(frame) = parser.next_frame(&mut input) {
@@ -882,7 +880,7 @@ proptest! {
             stream.extend(&frames[f]);
             expected.push(payload_of(&frames[f]));
         }
-        let mut parser = FrameParser::new(&ACCEPTED_MESSAGES_STATIC);
+        let mut parser = FrameParser::new(&ACCEPTED_MESSAGES);
         let got = parse_all(&mut parser, &stream);
         prop_assert_eq!(&got, &expected);
         prop_assert_eq!(parser.stats().bytes_discarded as usize, garbage_len);
@@ -913,7 +911,7 @@ proptest! {
         // A truncated candidate waits for as many bytes as its header claims, possibly
         // holding the frames after it; a frame's worth of filler decides it.
         stream.extend([0u8; frame::MAX_FRAME_LEN]);
-        let mut parser = FrameParser::new(&ACCEPTED_MESSAGES_STATIC);
+        let mut parser = FrameParser::new(&ACCEPTED_MESSAGES);
         let got = parse_all(&mut parser, &stream);
         prop_assert_eq!(accounted(&parser) as usize, stream.len());
         // Every intact frame comes out, in order, as a subsequence of what was decoded. Extra
