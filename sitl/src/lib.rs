@@ -10,6 +10,7 @@ pub mod crossing;
 pub mod energy;
 pub mod figures;
 pub mod maneuver;
+pub mod mission;
 pub mod physics;
 pub mod plot;
 pub mod range_sensor;
