@@ -9,6 +9,7 @@
 //! `[0, 0, -1]`; quaternions Hamilton, scalar first, body to inertial.
 #![no_std]
 
+pub mod energy_table;
 pub mod frames;
 pub mod medium;
 pub mod motor;

@@ -1,0 +1,406 @@
+//! The stop-stop energy table as the planner's edge cost (paper Sections II-E and III-B).
+//!
+//! The table's bytes (format: [`shared::energy_table`]) stay where they are, in flash for the
+//! embedded table; entries are decoded on demand. Parsing validates the bytes once and
+//! computes the least and greatest energy per metre over every finite entry: the D* Lite
+//! heuristic and `C_large` of the cost modification.
+
+use shared::Medium;
+use shared::energy_table::{Crossing, Entry, FormatError, ParameterHasher, TableView};
+
+use super::graph::EdgeCostModel;
+use super::voxel::{VOXEL_SIZE_M, Voxel, WaterLevel};
+use crate::flight::FlightConfig;
+use crate::params::{FlightParams, MediumGains, VehicleModel};
+
+/// Why a table cannot price the planner's edges.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EnergyTableError {
+    /// The bytes are not a valid table.
+    Format(FormatError),
+    /// The table was built for another voxel size than [`VOXEL_SIZE_M`].
+    VoxelSize {
+        /// Voxel size in the table, m.
+        table_m: f32,
+    },
+    /// An entry is negative or infinite (energies are finite and positive, or NaN).
+    InvalidEntry {
+        /// Index of the entry.
+        index: usize,
+    },
+    /// No edge of non-zero length has a finite energy.
+    NoFiniteEntry,
+}
+
+impl From<FormatError> for EnergyTableError {
+    fn from(e: FormatError) -> Self {
+        EnergyTableError::Format(e)
+    }
+}
+
+impl core::fmt::Display for EnergyTableError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            EnergyTableError::Format(e) => write!(f, "{e}"),
+            EnergyTableError::VoxelSize { table_m } => write!(
+                f,
+                "energy table voxel size {table_m} m, the planner uses {VOXEL_SIZE_M} m"
+            ),
+            EnergyTableError::InvalidEntry { index } => {
+                write!(f, "energy table entry {index} is negative or infinite")
+            }
+            EnergyTableError::NoFiniteEntry => write!(f, "energy table has no finite entry"),
+        }
+    }
+}
+
+/// Hash of everything a stop-stop energy depends on: the flight parameters, the loop rates,
+/// the estimator and pre-filter settings of `config` (not its water level, a property of
+/// the world) and the physical constants of `shared`. A table whose header carries another
+/// hash is stale.
+pub fn flight_parameter_hash(params: &FlightParams, config: &FlightConfig) -> u64 {
+    let mut h = ParameterHasher::new();
+    let gains = |h: &mut ParameterHasher, g: &MediumGains| {
+        for x in g
+            .position
+            .kp
+            .iter()
+            .chain(&g.position.kd)
+            .chain(core::iter::once(&g.attitude.kp))
+            .chain(&g.attitude.kd)
+            .chain([&g.cruise_speed, &g.max_tilt])
+        {
+            h.write_f32(*x);
+        }
+    };
+    gains(&mut h, &params.air);
+    gains(&mut h, &params.water);
+    h.write_f32(params.force_rate_filter);
+    h.write_f32(params.max_body_rate);
+    let r = config.rates;
+    for rate in [
+        r.base_hz,
+        r.attitude_hz,
+        r.position_hz,
+        r.navigation_hz,
+        r.planning_hz,
+    ] {
+        h.write_u32(rate);
+    }
+    let e = config.estimator;
+    for x in [
+        e.attitude_kp,
+        e.attitude_ki,
+        e.acceleration_filter,
+        e.accel_gate,
+        e.process_acceleration,
+        e.odometry_position_sigma,
+        e.odometry_velocity_sigma,
+        e.depth_sigma,
+        e.depth_min,
+    ] {
+        h.write_f32(x);
+    }
+    h.write_u32(u32::from(config.prefilter));
+    let m = VehicleModel::aqwua();
+    h.write_f32(m.torque_per_thrust);
+    h.write_physical_constants();
+    h.finish()
+}
+
+/// The stop-stop energy table over borrowed bytes: the planner's [`EdgeCostModel`].
+#[derive(Debug, Clone, Copy)]
+pub struct EnergyTable<'a> {
+    view: TableView<'a>,
+    least_energy_per_metre: f32,
+    greatest_energy_per_metre: f32,
+}
+
+impl<'a> EnergyTable<'a> {
+    /// Validates `bytes` and scans the entries once for the energy-per-metre bounds.
+    pub fn parse(bytes: &'a [u8]) -> Result<Self, EnergyTableError> {
+        let view = TableView::parse(bytes)?;
+        let table_m = view.header().voxel_size_m;
+        if table_m != VOXEL_SIZE_M {
+            return Err(EnergyTableError::VoxelSize { table_m });
+        }
+        let mut bounds: Option<(f32, f32)> = None;
+        for (index, (entry, energy)) in view.entries().enumerate() {
+            if energy.is_nan() {
+                continue;
+            }
+            if energy < 0.0 || energy.is_infinite() {
+                return Err(EnergyTableError::InvalidEntry { index });
+            }
+            let length_m = entry.length_voxels() as f32 * table_m;
+            if length_m <= 0.0 {
+                continue;
+            }
+            let per_metre = energy / length_m;
+            bounds = Some(match bounds {
+                None => (per_metre, per_metre),
+                Some((lo, hi)) => (lo.min(per_metre), hi.max(per_metre)),
+            });
+        }
+        let (least, greatest) = bounds.ok_or(EnergyTableError::NoFiniteEntry)?;
+        Ok(Self {
+            view,
+            least_energy_per_metre: least,
+            greatest_energy_per_metre: greatest,
+        })
+    }
+
+    /// The validated bytes.
+    pub fn view(&self) -> &TableView<'a> {
+        &self.view
+    }
+
+    /// Largest displacement per axis the table prices, voxels.
+    pub fn extent(&self) -> i32 {
+        self.view.layout().extent()
+    }
+
+    /// The parameter hash the table was built with.
+    pub fn parameter_hash(&self) -> u64 {
+        self.view.header().parameter_hash
+    }
+
+    /// True when the table was flown with `params` and `config` (not stale).
+    pub fn is_built_for(&self, params: &FlightParams, config: &FlightConfig) -> bool {
+        self.parameter_hash() == flight_parameter_hash(params, config)
+    }
+
+    /// The transition entry of the vertical edge `from -> to` across the surface at `level`.
+    fn transition_entry(from: Voxel, to: Voxel, level: WaterLevel) -> Option<Entry> {
+        if from.i != to.i || from.j != to.j {
+            return None;
+        }
+        let last_air = level.last_air_layer();
+        let layers = |air: Voxel, water: Voxel| -> Option<(i32, i32)> {
+            let a = last_air.checked_sub(air.k)?.checked_add(1)?;
+            let w = water.k.checked_sub(last_air)?;
+            Some((a, w))
+        };
+        let (air_layers, water_layers, direction) =
+            match (level.medium_of(from), level.medium_of(to)) {
+                (Medium::Air, Medium::Water) => {
+                    let (a, w) = layers(from, to)?;
+                    (a, w, Crossing::Down)
+                }
+                (Medium::Water, Medium::Air) => {
+                    let (a, w) = layers(to, from)?;
+                    (a, w, Crossing::Up)
+                }
+                _ => return None,
+            };
+        Some(Entry::Transition {
+            air_layers,
+            water_layers,
+            direction,
+        })
+    }
+}
+
+impl EdgeCostModel for EnergyTable<'_> {
+    fn stop_stop_energy(&self, displacement: [i32; 3], medium: Medium) -> Option<f32> {
+        self.view.stop_stop(displacement, medium)
+    }
+
+    fn transition_energy(&self, from: Voxel, to: Voxel, level: WaterLevel) -> Option<f32> {
+        let entry = Self::transition_entry(from, to, level)?;
+        self.view.energy(self.view.layout().index_of(entry)?)
+    }
+
+    fn least_energy_per_metre(&self) -> f32 {
+        self.least_energy_per_metre
+    }
+
+    fn greatest_energy_per_metre(&self) -> f32 {
+        self.greatest_energy_per_metre
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use shared::energy_table::{Layout, TableHeader, encode};
+    use std::vec;
+    use std::vec::Vec;
+
+    /// Energy of the synthetic test table: 100 J + 50 J/m in air, 20 J + 10 J/m in water,
+    /// 200 J + 30 J/m across the surface down, 300 J + 30 J/m up; NaN for entries `unsettled`.
+    fn synthetic_energy(entry: Entry) -> f32 {
+        let length = entry.length_voxels() as f32;
+        match entry {
+            Entry::StopStop { displacement, .. } if displacement == [0; 3] => 0.0,
+            Entry::StopStop {
+                medium: Medium::Air,
+                ..
+            } => 100.0 + 50.0 * length,
+            Entry::StopStop { .. } => 20.0 + 10.0 * length,
+            Entry::Transition {
+                direction: Crossing::Down,
+                ..
+            } => 200.0 + 30.0 * length,
+            Entry::Transition { .. } => 300.0 + 30.0 * length,
+        }
+    }
+
+    fn table_bytes(extent: u16, voxel_size_m: f32, value: impl Fn(Entry) -> f32) -> Vec<u8> {
+        let layout = Layout::new(extent).unwrap();
+        let entries: Vec<f32> = (0..layout.entry_count())
+            .map(|i| value(layout.entry(i).unwrap()))
+            .collect();
+        let mut bytes = vec![0u8; layout.byte_len()];
+        let header = TableHeader {
+            extent,
+            voxel_size_m,
+            parameter_hash: flight_parameter_hash(
+                &FlightParams::default(),
+                &FlightConfig::default(),
+            ),
+        };
+        encode(&header, &entries, &mut bytes).unwrap();
+        bytes
+    }
+
+    #[test]
+    fn stop_stop_lookups_at_the_corners_and_outside() {
+        let bytes = table_bytes(4, 1.0, synthetic_energy);
+        let t = EnergyTable::parse(&bytes).unwrap();
+        assert_eq!(t.extent(), 4);
+        assert_eq!(t.stop_stop_energy([0, 0, 0], Medium::Air), Some(0.0));
+        let corner_m = libm::sqrtf(48.0);
+        for corner in [[4, 4, 4], [-4, -4, -4], [4, -4, 4], [-4, 4, -4]] {
+            let air = t.stop_stop_energy(corner, Medium::Air).unwrap();
+            let water = t.stop_stop_energy(corner, Medium::Water).unwrap();
+            assert!((air - (100.0 + 50.0 * corner_m)).abs() < 1e-3, "{air}");
+            assert!((water - (20.0 + 10.0 * corner_m)).abs() < 1e-3, "{water}");
+        }
+        for outside in [
+            [5, 0, 0],
+            [0, -5, 0],
+            [0, 0, 5],
+            [i32::MAX, 0, 0],
+            [0, i32::MIN, 0],
+        ] {
+            assert_eq!(t.stop_stop_energy(outside, Medium::Air), None);
+            assert_eq!(t.stop_stop_energy(outside, Medium::Water), None);
+        }
+    }
+
+    #[test]
+    fn transitions_are_indexed_by_layers_from_the_surface() {
+        let bytes = table_bytes(4, 1.0, synthetic_energy);
+        let t = EnergyTable::parse(&bytes).unwrap();
+        // Surface between layers 2 (air) and 3 (water).
+        let level = WaterLevel::below_layer(2);
+        let air = Voxel::new(1, 1, 2);
+        let water = Voxel::new(1, 1, 3);
+        assert_eq!(t.transition_energy(air, water, level), Some(200.0 + 30.0));
+        assert_eq!(t.transition_energy(water, air, level), Some(300.0 + 30.0));
+        // Two air layers and two water layers: 3 m.
+        let (high, deep) = (Voxel::new(1, 1, 1), Voxel::new(1, 1, 4));
+        assert_eq!(t.transition_energy(high, deep, level), Some(200.0 + 90.0));
+        assert_eq!(t.transition_energy(deep, high, level), Some(300.0 + 90.0));
+        // Beyond reach: a + w > E.
+        assert_eq!(t.transition_energy(Voxel::new(1, 1, 0), deep, level), None);
+        // Not vertical, or not across the surface.
+        assert_eq!(t.transition_energy(Voxel::new(0, 1, 2), water, level), None);
+        assert_eq!(t.transition_energy(Voxel::new(1, 1, 1), air, level), None);
+        assert_eq!(t.transition_energy(water, deep, level), None);
+        // Extreme coordinates never overflow.
+        let far = Voxel::new(1, 1, i32::MIN);
+        assert_eq!(
+            t.transition_energy(far, Voxel::new(1, 1, i32::MAX), level),
+            None
+        );
+    }
+
+    #[test]
+    fn energy_per_metre_bounds_cover_every_finite_entry() {
+        let bytes = table_bytes(3, 1.0, |e| {
+            if matches!(
+                e,
+                Entry::StopStop {
+                    displacement: [3, 0, 0],
+                    medium: Medium::Air
+                }
+            ) {
+                f32::NAN
+            } else {
+                synthetic_energy(e)
+            }
+        });
+        let t = EnergyTable::parse(&bytes).unwrap();
+        assert_eq!(t.stop_stop_energy([3, 0, 0], Medium::Air), None);
+        // Oracle: brute force over every stored finite entry of non-zero length.
+        let layout = t.view().layout();
+        let mut lo = f32::INFINITY;
+        let mut hi = 0.0f32;
+        for i in 0..layout.entry_count() {
+            let entry = layout.entry(i).unwrap();
+            if let Some(e) = t.view().energy(i).filter(|_| entry.length_voxels() > 0.0) {
+                let per_metre = e / entry.length_voxels() as f32;
+                lo = lo.min(per_metre);
+                hi = hi.max(per_metre);
+            }
+        }
+        assert_eq!(t.least_energy_per_metre(), lo);
+        assert_eq!(t.greatest_energy_per_metre(), hi);
+        // Least: the longest water move (10 + 20 / sqrt 27); greatest: 1 m up (330).
+        assert!(
+            (lo - (10.0 + 20.0 / libm::sqrtf(27.0))).abs() < 1e-4,
+            "{lo}"
+        );
+        assert_eq!(hi, 330.0);
+    }
+
+    #[test]
+    fn tables_that_cannot_price_edges_are_rejected() {
+        let other_voxel = table_bytes(1, 0.5, synthetic_energy);
+        assert_eq!(
+            EnergyTable::parse(&other_voxel).unwrap_err(),
+            EnergyTableError::VoxelSize { table_m: 0.5 }
+        );
+        let all_nan = table_bytes(1, 1.0, |_| f32::NAN);
+        assert_eq!(
+            EnergyTable::parse(&all_nan).unwrap_err(),
+            EnergyTableError::NoFiniteEntry
+        );
+        let negative = table_bytes(1, 1.0, |e| -synthetic_energy(e) - 1.0);
+        assert_eq!(
+            EnergyTable::parse(&negative).unwrap_err(),
+            EnergyTableError::InvalidEntry { index: 0 }
+        );
+        let mut corrupt = table_bytes(1, 1.0, synthetic_energy);
+        corrupt[40] ^= 4;
+        assert!(matches!(
+            EnergyTable::parse(&corrupt).unwrap_err(),
+            EnergyTableError::Format(FormatError::Checksum { .. })
+        ));
+    }
+
+    #[test]
+    fn parameter_hash_changes_with_any_gain() {
+        let params = FlightParams::default();
+        let config = FlightConfig::default();
+        let base = flight_parameter_hash(&params, &config);
+        let mut tuned = params;
+        tuned.water.attitude.kd[2] += 0.01;
+        assert_ne!(flight_parameter_hash(&tuned, &config), base);
+        let mut faster = config;
+        faster.rates.position_hz = 500;
+        assert_ne!(flight_parameter_hash(&params, &faster), base);
+        let moved = FlightConfig {
+            water_level: 3.0,
+            ..config
+        };
+        assert_eq!(flight_parameter_hash(&params, &moved), base);
+        let bytes = table_bytes(1, 1.0, synthetic_energy);
+        let t = EnergyTable::parse(&bytes).unwrap();
+        assert!(t.is_built_for(&params, &config));
+        assert!(!t.is_built_for(&tuned, &config));
+    }
+}
