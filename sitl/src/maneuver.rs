@@ -1,17 +1,20 @@
-//! Stop-stop maneuvers in open air or open water (paper Section II-E and the appendix).
+//! Stop-stop maneuvers in open air, open water or across a water surface (paper Section II-E
+//! and the appendix).
 //!
 //! The vehicle starts level and at rest, is aligned on a stand (the estimator converges),
 //! armed, hovers, and then flies the 3-node trajectory to the target. The maneuver is complete
 //! when the paper's 2 % settling criterion holds in x, y and h; its energy is the electrical
-//! energy of the four motors from the start of the move to the settling time.
+//! energy of the four motors from the start of the move to the settling time. The same runner
+//! flies the entries of the stop-stop energy table ([`ManeuverSpec::for_table_entry`]).
 
-use crate::physics::{PhysicsConfig, RigidBodyState};
+use crate::physics::{OPEN_MEDIUM_SURFACE_DISTANCE, PhysicsConfig, RigidBodyState};
 use crate::sensors::SensorConfig;
 use crate::sim::{SimConfig, SimError, Simulation};
 use firmware::flight::{FlightConfig, FlightMode};
 use firmware::params::FlightParams;
 use nalgebra::Vector3;
 use shared::Medium;
+use shared::energy_table::{Crossing, Entry};
 use shared::rotor::RotorConstants;
 
 /// Settling band as a fraction of the step (the paper's 2 % criterion).
@@ -29,11 +32,53 @@ pub const SETTLING_TIMEOUT: f64 = 20.0;
 /// Largest coordinate of a maneuver target, m (the energy table spans +-8 m).
 pub const MAX_COORDINATE: f64 = 100.0;
 
+/// h of the water surface in the energy table's transition maneuvers, m.
+pub const TABLE_SURFACE_H: f64 = 0.0;
+
+/// The water around a maneuver.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum World {
+    /// Air everywhere (the surface far below).
+    OpenAir,
+    /// Water everywhere (the surface far above).
+    OpenWater,
+    /// A horizontal surface at h = `h_s` (m); below it (h > h_s) is water.
+    Surface(f64),
+}
+
+impl World {
+    /// The open world of `medium`.
+    pub fn open(medium: Medium) -> Self {
+        match medium {
+            Medium::Air => World::OpenAir,
+            Medium::Water => World::OpenWater,
+        }
+    }
+
+    /// h of the water surface, m (far away in the open worlds).
+    pub fn water_surface(self) -> f64 {
+        match self {
+            World::OpenAir => OPEN_MEDIUM_SURFACE_DISTANCE,
+            World::OpenWater => -OPEN_MEDIUM_SURFACE_DISTANCE,
+            World::Surface(h_s) => h_s,
+        }
+    }
+
+    /// The medium at height `h` (m, down).
+    pub fn medium_at(self, h: f64) -> Medium {
+        if h > self.water_surface() {
+            Medium::Water
+        } else {
+            Medium::Air
+        }
+    }
+}
+
 /// One maneuver to fly.
 #[derive(Debug, Clone, Copy)]
 pub struct ManeuverSpec {
-    /// Open air or open water.
-    pub medium: Medium,
+    /// Open air, open water or a surface.
+    pub world: World,
     /// Start position, m.
     pub from: [f64; 3],
     /// Target position, m.
@@ -46,21 +91,102 @@ pub struct ManeuverSpec {
     pub params: FlightParams,
     /// Record a trace for plots and CSV (every `trace_every` ticks; 0 = none).
     pub trace_every: u32,
+    /// Alignment, pre-move hover and settling hold.
+    pub timing: ManeuverTiming,
+}
+
+/// The phases of a maneuver around the move itself.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ManeuverTiming {
+    /// Alignment on the stand before arming, s.
+    pub alignment_s: f64,
+    /// Hover after arming before the move starts, s.
+    pub pre_move_hover_s: f64,
+    /// How long the response must stay inside the band to count as settled, s.
+    pub settling_hold_s: f64,
+}
+
+impl ManeuverTiming {
+    /// The appendix maneuver's phases.
+    pub const DEFAULT: ManeuverTiming = ManeuverTiming {
+        alignment_s: ALIGNMENT_TIME,
+        pre_move_hover_s: PRE_MOVE_HOVER,
+        settling_hold_s: SETTLING_HOLD,
+    };
+}
+
+impl Default for ManeuverTiming {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
 }
 
 impl ManeuverSpec {
     /// The appendix maneuver shape with ideal sensors and the default parameters.
     pub fn new(medium: Medium, from: [f64; 3], to: [f64; 3]) -> Self {
         ManeuverSpec {
-            medium,
+            world: World::open(medium),
             from,
             to,
             sensors: SensorConfig::default(),
             seed: 1,
             params: FlightParams::default(),
             trace_every: 0,
+            timing: ManeuverTiming::DEFAULT,
         }
     }
+
+    /// The maneuver that prices `entry` of the energy table (paper Section II-E): from rest
+    /// at the origin with ideal sensors and the default parameters; a transition flies the
+    /// vertical edge across a surface at [`TABLE_SURFACE_H`].
+    pub fn for_table_entry(entry: Entry, voxel_size_m: f64) -> Self {
+        let (world, from, to) = match entry {
+            Entry::StopStop {
+                medium,
+                displacement,
+            } => (
+                World::open(medium),
+                [0.0; 3],
+                displacement.map(|c| f64::from(c) * voxel_size_m),
+            ),
+            Entry::Transition {
+                air_layers,
+                water_layers,
+                direction,
+            } => {
+                let air = TABLE_SURFACE_H - (f64::from(air_layers) - 0.5) * voxel_size_m;
+                let water = TABLE_SURFACE_H + (f64::from(water_layers) - 0.5) * voxel_size_m;
+                let (from_h, to_h) = match direction {
+                    Crossing::Down => (air, water),
+                    Crossing::Up => (water, air),
+                };
+                (
+                    World::Surface(TABLE_SURFACE_H),
+                    [0.0, 0.0, from_h],
+                    [0.0, 0.0, to_h],
+                )
+            }
+        };
+        ManeuverSpec {
+            world,
+            sensors: SensorConfig::ideal(),
+            ..ManeuverSpec::new(Medium::Air, from, to)
+        }
+    }
+}
+
+/// Energy of the energy-table entry `entry`, J, flown by [`ManeuverSpec::for_table_entry`];
+/// NaN when the maneuver did not settle. The null displacement costs 0.
+pub fn table_entry_energy(entry: Entry, voxel_size_m: f64) -> Result<f32, ManeuverError> {
+    if entry.length_voxels() == 0.0 {
+        return Ok(0.0);
+    }
+    let result = fly(&ManeuverSpec::for_table_entry(entry, voxel_size_m))?;
+    Ok(if result.settled {
+        result.energy_j as f32
+    } else {
+        f32::NAN
+    })
 }
 
 /// Invalid maneuver input.
@@ -128,7 +254,7 @@ pub struct TraceSample {
 /// What a maneuver produced.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ManeuverResult {
-    /// Medium flown in.
+    /// Medium of the start.
     pub medium: Medium,
     /// Start, m.
     pub from: [f64; 3],
@@ -190,10 +316,24 @@ fn check_point(name: &str, p: [f64; 3]) -> Result<(), ManeuverError> {
 pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     check_point("start", spec.from)?;
     check_point("target", spec.to)?;
-    let physics = match spec.medium {
-        Medium::Air => PhysicsConfig::open_air(),
-        Medium::Water => PhysicsConfig::open_water(),
-    };
+    if let World::Surface(h_s) = spec.world {
+        check_point("water surface", [0.0, 0.0, h_s])?;
+    }
+    let timing = spec.timing;
+    for (name, t) in [
+        ("alignment", timing.alignment_s),
+        ("pre-move hover", timing.pre_move_hover_s),
+        ("settling hold", timing.settling_hold_s),
+    ] {
+        if !(0.0..=SETTLING_TIMEOUT).contains(&t) {
+            return Err(ManeuverError::OutOfLimits(format!(
+                "{name} {t} s is outside 0..={SETTLING_TIMEOUT} s"
+            )));
+        }
+    }
+    let medium = spec.world.medium_at(spec.from[2]);
+    // The firmware's water level is the physics surface.
+    let physics = PhysicsConfig::with_surface(spec.world.water_surface());
     let flight = FlightConfig {
         water_level: physics.water_surface as f32,
         ..FlightConfig::default()
@@ -205,7 +345,7 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
         flight,
         params: spec.params,
     };
-    let hover = RotorConstants::hover_speed(spec.medium);
+    let hover = RotorConstants::hover_speed(medium);
     let initial = RigidBodyState {
         position: Vector3::from(spec.from),
         rotor_speeds: [hover; 4],
@@ -215,7 +355,7 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     let wall = std::time::Instant::now();
     let ticks_per_s = f64::from(flight.rates.base_hz);
 
-    for _ in 0..(ALIGNMENT_TIME * ticks_per_s) as u32 {
+    for _ in 0..(timing.alignment_s * ticks_per_s) as u32 {
         sim.step_clamped();
     }
     sim.firmware
@@ -228,13 +368,13 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     let record = |sim: &Simulation, t: f64, e0: f64, trace: &mut Vec<TraceSample>| {
         trace.push(sample(sim, t, e0));
     };
-    let hover_ticks = (PRE_MOVE_HOVER * ticks_per_s) as u32;
+    let hover_ticks = (timing.pre_move_hover_s * ticks_per_s) as u32;
     for tick in 0..hover_ticks {
         sim.step();
         if spec.trace_every > 0 && tick % spec.trace_every == 0 {
             record(
                 &sim,
-                -PRE_MOVE_HOVER + f64::from(tick) / ticks_per_s,
+                -timing.pre_move_hover_s + f64::from(tick) / ticks_per_s,
                 sim.hardware.energy.energy(),
                 &mut trace,
             );
@@ -243,7 +383,7 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     sim.firmware
         .fly_to(spec.to.map(|c| c as f32))
         .map_err(|e| ManeuverError::Refused(format!("fly_to: {e:?}")))?;
-    let trajectory_duration = trajectory_duration(&spec.from, &spec.to, &spec.params, spec.medium);
+    let trajectory_duration = trajectory_duration(spec);
     let energy_at_start = sim.hardware.energy.energy();
     let start_time = sim.time();
     let delta = [
@@ -307,7 +447,7 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
         }
         if let Some((since, e)) = inside_since
             && status.mode == FlightMode::Hold
-            && t - since >= SETTLING_HOLD
+            && t - since >= timing.settling_hold_s
             && t >= trajectory_duration
         {
             settled_at = Some((since, e));
@@ -321,7 +461,7 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     let sim_time_s = sim.time();
     let wall_s = wall.elapsed().as_secs_f64().max(1e-9);
     Ok(ManeuverResult {
-        medium: spec.medium,
+        medium,
         from: spec.from,
         target: spec.to,
         settled: settled_at.is_some() && !non_finite,
@@ -341,20 +481,24 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     })
 }
 
-/// Duration of the stop-stop trajectory the firmware flies from `from` to `to`.
-fn trajectory_duration(
-    from: &[f64; 3],
-    to: &[f64; 3],
-    params: &FlightParams,
-    medium: Medium,
-) -> f64 {
+/// Duration of the stop-stop trajectory the firmware flies for `spec`: at the cruise speed
+/// of the start medium, or the slower of the two when the move crosses the surface (the
+/// rule of `FlightStack::fly_to`).
+fn trajectory_duration(spec: &ManeuverSpec) -> f64 {
+    let (from, to, params) = (&spec.from, &spec.to, &spec.params);
+    let surface = spec.world.water_surface();
+    let cruise = if (from[2] - surface) * (to[2] - surface) <= 0.0 {
+        params.air.cruise_speed.min(params.water.cruise_speed)
+    } else {
+        params.gains(spec.world.medium_at(from[2])).cruise_speed
+    };
     let mid = [
         (from[0] + to[0]) / 2.0,
         (from[1] + to[1]) / 2.0,
         (from[2] + to[2]) / 2.0,
     ];
     let start = firmware::trajectory::KinematicState::at_rest(*from);
-    let cruise = f64::from(params.gains(medium).cruise_speed);
+    let cruise = f64::from(cruise);
     firmware::trajectory::Trajectory::through_nodes(&start, mid, *to, cruise, true)
         .map_or(0.0, |t| t.duration())
 }

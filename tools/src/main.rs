@@ -1,6 +1,7 @@
 //! `tools`: the paper's experiments and helpers around the flight stack.
 
 mod cave;
+mod energy_table;
 mod supercover;
 mod trajectory;
 
@@ -23,6 +24,8 @@ enum Command {
     Trajectory(trajectory::TrajectoryArgs),
     /// Generate one procedural cave; describe it and export a PLY mesh and slice pictures.
     Cave(cave::CaveArgs),
+    /// Build the stop-stop energy table by flying every maneuver of the cube (Section II-E).
+    EnergyTable(energy_table::EnergyTableArgs),
     /// Voxels a segment between two voxel centres touches (paper collision rule).
     Supercover(supercover::SupercoverArgs),
 }
@@ -32,6 +35,7 @@ fn main() {
     let outcome = match &cli.command {
         Command::Trajectory(args) => trajectory::run(args),
         Command::Cave(args) => cave::run(args),
+        Command::EnergyTable(args) => energy_table::run(args),
         Command::Supercover(args) => {
             supercover::run(args);
             Ok(())

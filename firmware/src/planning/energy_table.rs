@@ -54,6 +54,10 @@ impl core::fmt::Display for EnergyTableError {
     }
 }
 
+/// The table checked in at `firmware/data/energy-table.bin`, built by
+/// `cargo run --release -p tools -- energy-table`.
+pub static EMBEDDED_TABLE: &[u8] = include_bytes!("../../data/energy-table.bin");
+
 /// Hash of everything a stop-stop energy depends on: the flight parameters, the loop rates,
 /// the estimator and pre-filter settings of `config` (not its water level, a property of
 /// the world) and the physical constants of `shared`. A table whose header carries another
@@ -148,6 +152,11 @@ impl<'a> EnergyTable<'a> {
             least_energy_per_metre: least,
             greatest_energy_per_metre: greatest,
         })
+    }
+
+    /// The table embedded in the firmware image ([`EMBEDDED_TABLE`]).
+    pub fn embedded() -> Result<EnergyTable<'static>, EnergyTableError> {
+        EnergyTable::parse(EMBEDDED_TABLE)
     }
 
     /// The validated bytes.
@@ -380,6 +389,15 @@ mod tests {
             EnergyTable::parse(&corrupt).unwrap_err(),
             EnergyTableError::Format(FormatError::Checksum { .. })
         ));
+    }
+
+    #[test]
+    fn embedded_table_parses_and_spans_the_paper_cube() {
+        let t = EnergyTable::embedded().unwrap();
+        assert_eq!(t.extent(), i32::from(shared::energy_table::PAPER_EXTENT));
+        assert!(t.least_energy_per_metre() > 0.0);
+        assert!(t.greatest_energy_per_metre() >= t.least_energy_per_metre());
+        assert_eq!(t.stop_stop_energy([0, 0, 0], Medium::Water), Some(0.0));
     }
 
     #[test]

@@ -1,0 +1,199 @@
+//! `tools energy-table`: builds the stop-stop energy table (paper Section II-E) by flying,
+//! with the flight core in closed loop, every integer displacement of the cube `-E..=E` in
+//! air and in water and the vertical transition edges, each from rest to the 2 % settling
+//! criterion. Writes the format of `shared::energy_table`; entries that did not settle are
+//! stored as NaN and counted. `--check N` re-flies N entries of an existing table instead.
+
+use anyhow::{Context, bail};
+use firmware::flight::FlightConfig;
+use firmware::params::FlightParams;
+use firmware::planning::energy_table::{EnergyTable, flight_parameter_hash};
+use firmware::planning::graph::EdgeCostModel;
+use firmware::planning::voxel::VOXEL_SIZE_M;
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use shared::energy_table::{Entry, Layout, MAX_EXTENT, PAPER_EXTENT, TableHeader, encode};
+use sitl::maneuver::table_entry_energy;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Where the firmware embeds the table from.
+pub const DEFAULT_OUT: &str = "firmware/data/energy-table.bin";
+
+/// Relative difference tolerated by `--check` (the maneuvers are deterministic).
+pub const CHECK_TOLERANCE: f64 = 1e-3;
+
+/// Arguments of `tools energy-table`.
+#[derive(Debug, clap::Args)]
+pub struct EnergyTableArgs {
+    /// Output file (with --check: the table to check).
+    #[arg(long, default_value = DEFAULT_OUT)]
+    pub out: PathBuf,
+    /// Largest displacement per axis, m: the table spans -E..=E (paper: 8).
+    #[arg(long, default_value_t = PAPER_EXTENT,
+          value_parser = clap::value_parser!(u16).range(1..=i64::from(MAX_EXTENT)))]
+    pub extent: u16,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    pub jobs: Option<u16>,
+    /// Instead of building, re-fly N evenly spread entries of the table at --out and
+    /// compare them with the stored values.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    pub check: Option<u32>,
+}
+
+/// Flies `indices` of `layout` on the current thread pool, in parallel, with a progress bar;
+/// the energies come back in the order of `indices` whatever the number of threads.
+fn fly_entries(layout: Layout, indices: &[usize], bar: &ProgressBar) -> anyhow::Result<Vec<f32>> {
+    let voxel = f64::from(VOXEL_SIZE_M);
+    indices
+        .par_iter()
+        .map(|&i| {
+            let entry = layout
+                .entry(i)
+                .with_context(|| format!("entry {i} beyond the table"))?;
+            let energy = table_entry_energy(entry, voxel)
+                .with_context(|| format!("entry {i} ({entry:?})"))?;
+            bar.inc(1);
+            Ok(energy)
+        })
+        .collect()
+}
+
+fn progress_bar(len: usize) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len as u64);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{elapsed_precise} [{bar:40}] {pos}/{len} maneuvers, ETA {eta}",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
+}
+
+fn describe(entry: &Entry) -> String {
+    match entry {
+        Entry::StopStop {
+            medium,
+            displacement: [i, j, k],
+        } => format!("{} ({i},{j},{k})", medium.name()),
+        Entry::Transition {
+            air_layers,
+            water_layers,
+            direction,
+        } => format!("{direction:?} air {air_layers} / water {water_layers}"),
+    }
+}
+
+/// Runs the command.
+pub fn run(args: &EnergyTableArgs) -> anyhow::Result<()> {
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(jobs) = args.jobs {
+        pool = pool.num_threads(usize::from(jobs));
+    }
+    let pool = pool.build().context("thread pool")?;
+    match args.check {
+        Some(n) => pool.install(|| check(args, n as usize)),
+        None => pool.install(|| build(args)),
+    }
+}
+
+fn build(args: &EnergyTableArgs) -> anyhow::Result<()> {
+    let layout = Layout::new(args.extent).context("extent")?;
+    let indices: Vec<usize> = (0..layout.entry_count()).collect();
+    eprintln!(
+        "flying {} maneuvers (extent {}) on {} threads",
+        indices.len(),
+        args.extent,
+        rayon::current_num_threads()
+    );
+    let started = Instant::now();
+    let bar = progress_bar(indices.len());
+    let entries = fly_entries(layout, &indices, &bar)?;
+    bar.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+
+    let header = TableHeader {
+        extent: args.extent,
+        voxel_size_m: VOXEL_SIZE_M,
+        parameter_hash: flight_parameter_hash(&FlightParams::default(), &FlightConfig::default()),
+    };
+    let mut bytes = vec![0u8; layout.byte_len()];
+    encode(&header, &entries, &mut bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let table = EnergyTable::parse(&bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(&args.out, &bytes).with_context(|| format!("writing {}", args.out.display()))?;
+
+    let unsettled: Vec<usize> = (0..entries.len())
+        .filter(|&i| entries.get(i).is_some_and(|e| e.is_nan()))
+        .collect();
+    println!(
+        "wrote {} ({} bytes, {} entries) in {elapsed:.1} s on {} threads",
+        args.out.display(),
+        bytes.len(),
+        entries.len(),
+        rayon::current_num_threads()
+    );
+    println!("unsettled entries (stored as NaN): {}", unsettled.len());
+    for &i in unsettled.iter().take(20) {
+        if let Some(entry) = layout.entry(i) {
+            println!("  unsettled: {}", describe(&entry));
+        }
+    }
+    println!(
+        "energy per metre: least {:.2} J/m, greatest {:.2} J/m",
+        table.least_energy_per_metre(),
+        table.greatest_energy_per_metre()
+    );
+    Ok(())
+}
+
+/// `n` indices spread evenly over a table of `count` entries (the middles of `n` strides).
+fn spread_indices(count: usize, n: usize) -> Vec<usize> {
+    let n = n.clamp(1, count);
+    let mut out: Vec<usize> = (0..n).map(|k| k * count / n + count / (2 * n)).collect();
+    out.dedup();
+    out
+}
+
+fn check(args: &EnergyTableArgs, n: usize) -> anyhow::Result<()> {
+    let bytes =
+        std::fs::read(&args.out).with_context(|| format!("reading {}", args.out.display()))?;
+    let table =
+        EnergyTable::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.out.display()))?;
+    let layout = table.view().layout();
+    if !table.is_built_for(&FlightParams::default(), &FlightConfig::default()) {
+        eprintln!("warning: the table was built with other flight parameters (stale)");
+    }
+    let indices = spread_indices(layout.entry_count(), n);
+    let bar = progress_bar(indices.len());
+    let flown = fly_entries(layout, &indices, &bar)?;
+    bar.finish_and_clear();
+    let mut mismatches = 0;
+    for (&i, &now) in indices.iter().zip(&flown) {
+        let stored = table.view().raw(i).unwrap_or(f32::NAN);
+        let same = (stored.is_nan() && now.is_nan())
+            || (f64::from(now - stored).abs() <= CHECK_TOLERANCE * f64::from(stored.abs()));
+        if !same {
+            mismatches += 1;
+        }
+        let entry = layout.entry(i).map_or_else(String::new, |e| describe(&e));
+        println!(
+            "{} {entry}: stored {stored:.3} J, flown {now:.3} J",
+            if same { "ok  " } else { "DIFF" }
+        );
+    }
+    if mismatches > 0 {
+        bail!(
+            "{mismatches} of {} entries differ; rebuild with `cargo run --release -p tools -- energy-table`",
+            indices.len()
+        );
+    }
+    println!("{} entries match", indices.len());
+    Ok(())
+}
