@@ -559,3 +559,53 @@ pub fn sample(sim: &Simulation, time: f64, energy_at_start: f64) -> TraceSample 
         attitude_error_deg: est.angle_to(&state.attitude).to_degrees(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn worlds_put_the_surface_where_they_say() {
+        assert_eq!(World::OpenAir.medium_at(50.0), Medium::Air);
+        assert_eq!(World::OpenWater.medium_at(-50.0), Medium::Water);
+        assert_eq!(World::Surface(2.0).medium_at(1.9), Medium::Air);
+        assert_eq!(World::Surface(2.0).medium_at(2.1), Medium::Water);
+    }
+
+    #[test]
+    fn table_transitions_start_and_end_half_a_voxel_off_the_surface() {
+        let entry = Entry::Transition {
+            air_layers: 2,
+            water_layers: 1,
+            direction: Crossing::Up,
+        };
+        let spec = ManeuverSpec::for_table_entry(entry, 1.0);
+        assert_eq!(spec.world, World::Surface(TABLE_SURFACE_H));
+        assert_eq!(spec.from, [0.0, 0.0, TABLE_SURFACE_H + 0.5]);
+        assert_eq!(spec.to, [0.0, 0.0, TABLE_SURFACE_H - 1.5]);
+        assert_eq!(spec.sensors, SensorConfig::ideal());
+    }
+
+    #[test]
+    fn a_down_transition_crosses_the_surface_and_settles_in_water() {
+        let entry = Entry::Transition {
+            air_layers: 1,
+            water_layers: 2,
+            direction: Crossing::Down,
+        };
+        let result = fly(&ManeuverSpec::for_table_entry(entry, 1.0)).unwrap();
+        assert_eq!(result.medium, Medium::Air);
+        assert!(result.settled, "{result:?}");
+        assert!((result.final_position[2] - (TABLE_SURFACE_H + 1.5)).abs() < 0.03);
+        assert!(result.energy_j > 0.0);
+        let energy = table_entry_energy(entry, 1.0).unwrap();
+        assert_eq!(energy, result.energy_j as f32);
+    }
+
+    #[test]
+    fn bad_timing_is_refused() {
+        let mut spec = ManeuverSpec::new(Medium::Air, [0.0; 3], [1.0, 0.0, 0.0]);
+        spec.timing.settling_hold_s = -1.0;
+        assert!(matches!(fly(&spec), Err(ManeuverError::OutOfLimits(_))));
+    }
+}
