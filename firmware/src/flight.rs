@@ -244,24 +244,13 @@ impl FlightStack {
             velocity: [0.0; 3],
             acceleration: [0.0; 3],
         };
-        // A move that crosses the surface flies at the slower of the two cruise speeds.
-        let crosses =
-            (start.z - self.config.water_level) * (goal.z - self.config.water_level) <= 0.0;
-        let cruise = if crosses {
-            f64::from(
-                self.params
-                    .air
-                    .cruise_speed
-                    .min(self.params.water.cruise_speed),
-            )
-        } else {
-            f64::from(self.current_gains().cruise_speed)
-        };
-        let trajectory = Trajectory::through_nodes(
+        let (cruise, max_acceleration) = self.leg_limits(&start, &goal);
+        let trajectory = Trajectory::through_nodes_limited(
             &state,
             to_f64(&mid),
             to_f64(&goal),
             cruise,
+            max_acceleration,
             self.config.prefilter,
         )
         .map_err(|_| CommandError::TrajectoryFailed)?;
@@ -270,6 +259,27 @@ impl FlightStack {
         self.hold_position = goal;
         self.mode = FlightMode::Trajectory;
         Ok(())
+    }
+
+    /// Cruise speed and acceleration limit of a leg from `from` to `to`: those of the medium
+    /// the vehicle is in, or the slower of the two media's when the leg crosses the surface.
+    fn leg_limits(&self, from: &Vec3, to: &Vec3) -> (f64, f64) {
+        let level = self.config.water_level;
+        let (air, water) = (&self.params.air, &self.params.water);
+        if (from.z - level) * (to.z - level) <= 0.0 {
+            (
+                f64::from(air.cruise_speed.min(water.cruise_speed)),
+                f64::from(air.max_acceleration.min(water.max_acceleration)),
+            )
+        } else {
+            let gains = self.current_gains();
+            (f64::from(gains.cruise_speed), f64::from(gains.max_acceleration))
+        }
+    }
+
+    /// The trajectory being flown, if any.
+    pub fn trajectory(&self) -> Option<&Trajectory> {
+        self.trajectory.as_ref().map(|(t, _)| t)
     }
 
     /// Status for logs and telemetry.

@@ -120,6 +120,8 @@ pub struct MediumGains {
     pub attitude: AttitudeGains,
     /// Cruise speed `v_c` of the trajectory generator, m/s.
     pub cruise_speed: f32,
+    /// Largest trajectory acceleration; shorter edges are flown slower than `v_c`, m/s^2.
+    pub max_acceleration: f32,
     /// Largest tilt the position controller may command, rad.
     pub max_tilt: f32,
 }
@@ -140,6 +142,7 @@ impl MediumGains {
                 kd: mix3(a.attitude.kd, b.attitude.kd),
             },
             cruise_speed: mix(a.cruise_speed, b.cruise_speed),
+            max_acceleration: mix(a.max_acceleration, b.max_acceleration),
             max_tilt: mix(a.max_tilt, b.max_tilt),
         }
     }
@@ -176,6 +179,7 @@ impl Default for FlightParams {
                     kd: [1.3, 1.8, 2.0],
                 },
                 cruise_speed: 1.0,
+                max_acceleration: 3.0,
                 max_tilt: 0.6,
             },
             water: MediumGains {
@@ -188,6 +192,7 @@ impl Default for FlightParams {
                     kd: [1.2, 1.7, 1.9],
                 },
                 cruise_speed: 0.5,
+                max_acceleration: 1.0,
                 max_tilt: 0.6,
             },
             force_rate_filter: 0.02,

@@ -29,6 +29,13 @@ use nalgebra::{SMatrix, SVector};
 /// a short manoeuvre that brings the vehicle back to `n0`.
 pub const MIN_SEGMENT_DURATION_S: f64 = 0.1;
 
+/// Samples over the whole trajectory used to find its peak acceleration.
+const PEAK_SAMPLES: usize = 64;
+/// Re-solves allowed to bring the peak acceleration under its limit.
+const ACCELERATION_LIMIT_ITERATIONS: usize = 4;
+/// Relative slack on the acceleration limit.
+const ACCELERATION_LIMIT_TOLERANCE: f64 = 0.02;
+
 /// Number of polynomial coefficients per segment and axis (7th order).
 const COEFFICIENTS: usize = 8;
 /// Coefficients left free after the fixed ones (`a0, a1, a2` and `b0, b1`): `a3..a7, b2..b7`.
@@ -137,6 +144,48 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// As [`Self::through_nodes`], slowed down until the peak acceleration is at most
+    /// `max_acceleration` (m/s^2).
+    ///
+    /// The paper times segments by the cruise speed alone, which makes short edges violent
+    /// (a 1 m move in 1 s needs about 9 m/s^2, a 43 degree tilt). With zero node velocities
+    /// the accelerations scale with the square of the speed, so the speed is divided by
+    /// `sqrt(peak / max)` and the trajectory re-solved, a few times at most.
+    pub fn through_nodes_limited(
+        start: &KinematicState,
+        n1: [f64; 3],
+        n2: [f64; 3],
+        cruise_speed: f64,
+        max_acceleration: f64,
+        prefilter: bool,
+    ) -> Result<Self, TrajectoryError> {
+        let mut speed = cruise_speed;
+        let mut trajectory = Self::through_nodes(start, n1, n2, speed, prefilter)?;
+        if !(max_acceleration.is_finite() && max_acceleration > 0.0) {
+            return Ok(trajectory);
+        }
+        for _ in 0..ACCELERATION_LIMIT_ITERATIONS {
+            let peak = trajectory.peak_acceleration();
+            if peak <= max_acceleration * (1.0 + ACCELERATION_LIMIT_TOLERANCE) {
+                break;
+            }
+            speed /= libm::sqrt(peak / max_acceleration) * (1.0 + ACCELERATION_LIMIT_TOLERANCE);
+            trajectory = Self::through_nodes(start, n1, n2, speed, prefilter)?;
+        }
+        Ok(trajectory)
+    }
+
+    /// Largest acceleration magnitude along the trajectory (sampled), m/s^2.
+    pub fn peak_acceleration(&self) -> f64 {
+        let mut peak = 0.0f64;
+        let duration = self.duration();
+        for i in 0..=PEAK_SAMPLES {
+            let a = self.sample(duration * i as f64 / PEAK_SAMPLES as f64).acceleration;
+            peak = peak.max(libm::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]));
+        }
+        peak
+    }
+
     /// Plans from `start` (at `n0`) through `n1` to rest at `n2` at `cruise_speed` (m/s).
     /// `prefilter` applies the paper's overshoot pre-filter to the velocity at `n1`.
     pub fn through_nodes(
@@ -412,6 +461,23 @@ fn kkt_rhs(b: &AxisBoundary, t1: f64, t2: f64) -> (FixedCoefficients, SVector<f6
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn acceleration_limit_slows_short_moves_and_keeps_boundary_conditions() {
+        let start = KinematicState::at_rest([0.0; 3]);
+        let fast = Trajectory::through_nodes(&start, [0.5, 0.0, 0.0], [1.0, 0.0, 0.0], 1.0, true).unwrap();
+        assert!(fast.peak_acceleration() > 6.0, "{}", fast.peak_acceleration());
+        let limited =
+            Trajectory::through_nodes_limited(&start, [0.5, 0.0, 0.0], [1.0, 0.0, 0.0], 1.0, 3.0, true).unwrap();
+        assert!(limited.peak_acceleration() <= 3.0 * 1.03, "{}", limited.peak_acceleration());
+        assert!(limited.duration() > fast.duration());
+        let end = limited.sample(limited.duration());
+        assert!((end.position[0] - 1.0).abs() < 1e-9 && end.velocity[0].abs() < 1e-9);
+        // A long move already within the limit is left alone.
+        let long = Trajectory::through_nodes(&start, [4.0, 0.0, 0.0], [8.0, 0.0, 0.0], 1.0, true).unwrap();
+        let same = Trajectory::through_nodes_limited(&start, [4.0, 0.0, 0.0], [8.0, 0.0, 0.0], 1.0, 3.0, true).unwrap();
+        assert_eq!(long, same);
+    }
     extern crate std;
 
     use super::*;

@@ -383,7 +383,8 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     sim.firmware
         .fly_to(spec.to.map(|c| c as f32))
         .map_err(|e| ManeuverError::Refused(format!("fly_to: {e:?}")))?;
-    let trajectory_duration = trajectory_duration(spec);
+    // The firmware planned the trajectory; the runner only reads how long it is.
+    let trajectory_duration = sim.firmware.trajectory().map_or(0.0, |t| t.duration());
     let energy_at_start = sim.hardware.energy.energy();
     let start_time = sim.time();
     let delta = [
@@ -479,28 +480,6 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
         non_finite,
         trace,
     })
-}
-
-/// Duration of the stop-stop trajectory the firmware flies for `spec`: at the cruise speed
-/// of the start medium, or the slower of the two when the move crosses the surface (the
-/// rule of `FlightStack::fly_to`).
-fn trajectory_duration(spec: &ManeuverSpec) -> f64 {
-    let (from, to, params) = (&spec.from, &spec.to, &spec.params);
-    let surface = spec.world.water_surface();
-    let cruise = if (from[2] - surface) * (to[2] - surface) <= 0.0 {
-        params.air.cruise_speed.min(params.water.cruise_speed)
-    } else {
-        params.gains(spec.world.medium_at(from[2])).cruise_speed
-    };
-    let mid = [
-        (from[0] + to[0]) / 2.0,
-        (from[1] + to[1]) / 2.0,
-        (from[2] + to[2]) / 2.0,
-    ];
-    let start = firmware::trajectory::KinematicState::at_rest(*from);
-    let cruise = f64::from(cruise);
-    firmware::trajectory::Trajectory::through_nodes(&start, mid, *to, cruise, true)
-        .map_or(0.0, |t| t.duration())
 }
 
 /// Tilt of the thrust axis from the vertical, deg.
