@@ -7,3 +7,7 @@ pub mod prm;
 pub mod rays;
 pub mod supercover;
 pub mod voxel;
+
+#[cfg(test)]
+#[allow(clippy::expect_used)] // a test reports failure by panicking
+pub(crate) mod test_support;

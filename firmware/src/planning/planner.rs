@@ -170,6 +170,7 @@ impl<M: EdgeCostModel> Planner<M> {
         } else {
             self.voxels_changed(&scan_update.changed)?
         };
+        let before = self.roadmap.node_count();
         let added = add_sensed_nodes::<ON_THE_GO_NODES>(
             &mut self.roadmap,
             &self.map,
@@ -178,15 +179,10 @@ impl<M: EdgeCostModel> Planner<M> {
             ON_THE_GO_NODES,
             &mut self.rng,
         );
-        match added {
-            Ok(nodes) => {
-                update.nodes_added = nodes.len();
-                for node in nodes {
-                    self.announce_new_node(node)?;
-                }
-            }
-            Err(e) => update.insert_error = Some(e),
-        }
+        update.insert_error = added.err();
+        // Node ids are handed out in order, so the new nodes are `before..node_count`; a
+        // node whose edges hit a full container is announced with the edges it got.
+        update.nodes_added = self.announce_nodes_from(before)?;
         Ok((update, scan_update))
     }
 
@@ -286,6 +282,15 @@ impl<M: EdgeCostModel> Planner<M> {
         Ok(())
     }
 
+    /// Announces every node with an id from `first` on; returns how many there were.
+    fn announce_nodes_from(&mut self, first: usize) -> Result<usize, PlannerError> {
+        let last = self.roadmap.node_count();
+        for node in first..last {
+            self.announce_new_node(node as NodeId)?; // node < MAX_NODES <= u16::MAX
+        }
+        Ok(last.saturating_sub(first))
+    }
+
     /// Tells D* Lite about every edge of a node just inserted (each was infinite before).
     fn announce_new_node(&mut self, node: NodeId) -> Result<(), PlannerError> {
         let graph = CostedRoadmap {
@@ -309,7 +314,9 @@ impl<M: EdgeCostModel> Planner<M> {
 
     /// One step of the edge-case procedure (paper Section III-C): while no finite path
     /// exists, adds up to `max_new_nodes` confirmed-free voxels of the vehicle's media that
-    /// are not nodes yet, then searches with `max_expansions`. A full container is an error.
+    /// are not nodes yet, then searches with `max_expansions`. A full container is an error;
+    /// a node whose edges did not all fit is kept (and announced) and the next call goes on
+    /// with the following voxel.
     pub fn edge_case_step(
         &mut self,
         max_new_nodes: usize,
@@ -330,8 +337,10 @@ impl<M: EdgeCostModel> Planner<M> {
                 && self.roadmap.mode().allows(level.medium_of(v))
                 && self.roadmap.node_at(v).is_none();
             if eligible {
-                let node = self.roadmap.insert_node(&self.map, &self.model, v)?;
-                self.announce_new_node(node)?;
+                let before = self.roadmap.node_count();
+                let inserted = self.roadmap.insert_node(&self.map, &self.model, v);
+                self.announce_nodes_from(before)?;
+                inserted?;
                 added += 1;
             }
         }
@@ -354,65 +363,12 @@ mod tests {
     use crate::planning::dstar::PlanningGraph;
     use crate::planning::graph::{CapacityExceeded, CostPolicy, VehicleMode};
     use crate::planning::prm::{build_roadmap, equal_density_node_count};
+    use crate::planning::test_support::{LinearModel, close, dijkstra, map_with};
     use crate::planning::voxel::WaterLevel;
     use proptest::prelude::*;
     use shared::Medium;
     use std::boxed::Box;
     use std::vec;
-
-    /// Stand-in energy model: a fixed start-stop overhead plus a per-metre energy per
-    /// medium, transitions dearer; reach of the paper's 16 m table (|d| <= 8 per axis).
-    #[derive(Debug)]
-    struct LinearModel;
-
-    impl EdgeCostModel for LinearModel {
-        fn stop_stop_energy(&self, d: [i32; 3], medium: Medium) -> Option<f32> {
-            let metres = libm::sqrtf(d.iter().map(|x| (x * x) as f32).sum());
-            let per_metre = if medium == Medium::Air { 10.0 } else { 6.0 };
-            d.iter()
-                .all(|x| x.abs() <= 8)
-                .then_some(2.0 + per_metre * metres)
-        }
-        fn transition_energy(&self, from: Voxel, to: Voxel, _level: WaterLevel) -> Option<f32> {
-            Some(30.0 + 8.0 * from.distance_m(to))
-        }
-        fn least_energy_per_metre(&self) -> f32 {
-            6.0
-        }
-        fn greatest_energy_per_metre(&self) -> f32 {
-            38.0
-        }
-    }
-
-    fn dijkstra(graph: &impl PlanningGraph, nodes: usize, start: NodeId, goal: NodeId) -> f32 {
-        let mut dist = vec![f32::INFINITY; nodes];
-        let mut done = vec![false; nodes];
-        dist[usize::from(start)] = 0.0;
-        loop {
-            let next = (0..nodes)
-                .filter(|&n| !done[n] && dist[n].is_finite())
-                .min_by(|&a, &b| dist[a].total_cmp(&dist[b]));
-            let Some(u) = next else { break };
-            done[u] = true;
-            graph.for_each_successor(u as NodeId, |v, c| {
-                let v = usize::from(v);
-                dist[v] = dist[v].min(dist[u] + c);
-            });
-        }
-        dist[usize::from(goal)]
-    }
-
-    fn close(a: f32, b: f32) -> bool {
-        a == b || (a - b).abs() <= 1e-4 * a.abs().max(b.abs())
-    }
-
-    fn map_with(dims: [u32; 3], last_air: i32, assumed: &[Voxel]) -> VoxelMap {
-        let mut m = VoxelMap::new(dims, [0.0; 3], WaterLevel::below_layer(last_air)).expect("fits");
-        for &v in assumed {
-            m.set_state(v, VoxelState::AssumedObstacle);
-        }
-        m
-    }
 
     fn mode_of(n: u8) -> VehicleMode {
         [
