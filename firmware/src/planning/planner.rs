@@ -360,13 +360,10 @@ impl<M: EdgeCostModel> Planner<M> {
 mod tests {
     extern crate std;
     use super::*;
-    use crate::planning::dstar::PlanningGraph;
     use crate::planning::graph::{CapacityExceeded, CostPolicy, VehicleMode};
     use crate::planning::prm::{build_roadmap, equal_density_node_count};
     use crate::planning::test_support::{LinearModel, close, dijkstra, map_with};
-    use crate::planning::voxel::WaterLevel;
     use proptest::prelude::*;
-    use shared::Medium;
     use std::boxed::Box;
     use std::vec;
 
