@@ -17,6 +17,7 @@
 //! | state estimation (not in the paper) | [`estimator`] |
 //! | fixed-rate loops | [`scheduler`], [`flight`] |
 //! | III planning | [`planning`] |
+//! | III online loop, III-D hand-over to the trajectory generator | [`mission`] |
 #![no_std]
 // Flight code never panics: a full buffer or bad input is a returned error or a reported state.
 #![cfg_attr(
@@ -36,6 +37,7 @@ pub mod estimator;
 pub mod flight;
 pub mod hal;
 pub mod math;
+pub mod mission;
 pub mod params;
 pub mod planning;
 pub mod scheduler;
