@@ -337,9 +337,8 @@ impl<M: EdgeCostModel> Mission<M> {
             self.finish(done);
             return Ok(());
         }
-        let changed = update.edges_repriced > 0
-            || update.nodes_added > 0
-            || update.replanned_from_scratch;
+        let changed =
+            update.edges_repriced > 0 || update.nodes_added > 0 || update.replanned_from_scratch;
         self.begin_search(if changed {
             SearchKind::Replan
         } else {
@@ -366,10 +365,15 @@ impl<M: EdgeCostModel> Mission<M> {
         }
     }
 
+    /// Starts booking a search; an update before the initial search finished (e.g. the
+    /// scan at the start) stays part of the initial search.
     fn begin_search(&mut self, kind: SearchKind) {
+        self.phase = Phase::Search;
+        if matches!(self.search, Some((SearchKind::Initial, _))) {
+            return;
+        }
         self.end_search();
         self.search = Some((kind, self.planner.dstar().expansions()));
-        self.phase = Phase::Search;
     }
 
     /// Books the expansions of the search that just ended.
@@ -424,7 +428,9 @@ impl<M: EdgeCostModel> Mission<M> {
             Ok(EdgeCaseStatus::Continue) => Ok(MissionStatus::Planning),
             Ok(EdgeCaseStatus::NoPath) => self.turn_back(),
             // The node is in the graph with the edges that fitted; go on with the next voxel.
-            Err(PlannerError::Insert(InsertError::Capacity(c @ CapacityExceeded::Degree { .. }))) => {
+            Err(PlannerError::Insert(InsertError::Capacity(
+                c @ CapacityExceeded::Degree { .. },
+            ))) => {
                 self.note_capacity(c);
                 Ok(MissionStatus::Planning)
             }
@@ -496,5 +502,331 @@ impl<M: EdgeCostModel> Mission<M> {
             dstar.next_node(&graph, first).ok_or(stalled)?
         };
         Ok([waypoint(first)?, waypoint(second)?])
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::expect_used, clippy::unwrap_used)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::planning::dstar::{INFINITE_COST, PlanningGraph};
+    use crate::planning::graph::{CostPolicy, MAX_NODES, Roadmap, VehicleMode};
+    use crate::planning::prm::build_roadmap;
+    use crate::planning::supercover::Supercover;
+    use crate::planning::test_support::{LinearModel, close, dijkstra, map_with, scan_truth};
+    use crate::planning::voxel::{Occupancy, VoxelMap};
+    use proptest::prelude::*;
+    use rand::SeedableRng;
+    use rand_pcg::Pcg32;
+    use std::boxed::Box;
+    use std::vec::Vec as StdVec;
+
+    /// A roadmap with a node on every voxel of `map` the mode allows.
+    fn full_roadmap(map: &VoxelMap, r: f32, mode: VehicleMode) -> Box<Roadmap> {
+        let mut roadmap = Box::new(Roadmap::new(
+            map,
+            r,
+            mode,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        for index in 0..map.voxel_count() {
+            let v = map.voxel_at_index(index).expect("in map");
+            if mode.allows(map.water_level().medium_of(v)) {
+                roadmap.insert_node(map, &LinearModel, v).expect("fits");
+            }
+        }
+        roadmap
+    }
+
+    fn mission(
+        map: VoxelMap,
+        roadmap: Box<Roadmap>,
+        start: Voxel,
+        goal: Voxel,
+        config: MissionConfig,
+    ) -> Box<Mission<LinearModel>> {
+        let planner = Planner::new(map, *roadmap, LinearModel, 1);
+        Box::new(Mission::new(planner, start, goal, config).expect("fits"))
+    }
+
+    /// What a kinematic run did.
+    struct Run {
+        status: MissionStatus,
+        flown: StdVec<Voxel>,
+        ticks: usize,
+    }
+
+    /// Flies `mission` through `truth` node to node: scans at every node reached, reports
+    /// the first obstacle of an edge that meets one instead of flying it, and calls
+    /// `check` after every plan handed out.
+    fn fly(
+        mission: &mut Mission<LinearModel>,
+        truth: &VoxelMap,
+        budget: u32,
+        mut check: impl FnMut(&Mission<LinearModel>, u64),
+    ) -> Run {
+        let range = mission.config().sensor_range_m;
+        let origin = mission.origin();
+        mission.reached(origin.node, &scan_truth(truth, origin.voxel, range));
+        let mut flown = std::vec![origin.voxel];
+        let mut ticks = 0;
+        loop {
+            ticks += 1;
+            assert!(ticks < 200_000, "mission does not end");
+            let before = mission.planner().dstar().expansions();
+            let status = mission.tick(budget);
+            let spent = mission.planner().dstar().expansions() - before;
+            match status {
+                MissionStatus::Planning => check(mission, spent),
+                MissionStatus::Ready { next } | MissionStatus::Returning { next } => {
+                    check(mission, spent);
+                    let from = mission.current().voxel;
+                    let to = next[0].voxel;
+                    match Supercover::new(from, to).find(|c| truth.is_obstacle(c.voxel)) {
+                        Some(rock) => mission.obstacle_seen(rock.voxel),
+                        None => {
+                            flown.push(to);
+                            mission.reached(next[0].node, &scan_truth(truth, to, range));
+                        }
+                    }
+                }
+                status => {
+                    return Run {
+                        status,
+                        flown,
+                        ticks,
+                    };
+                }
+            }
+        }
+    }
+
+    /// Truth: a wall at `i = wall` over the whole map except the voxels in `gaps`.
+    fn walled(dims: [u32; 3], last_air: i32, wall: i32, gaps: &[Voxel]) -> VoxelMap {
+        let mut rock = StdVec::new();
+        for k in 0..dims[2] as i32 {
+            for j in 0..dims[1] as i32 {
+                let v = Voxel::new(wall, j, k);
+                if !gaps.contains(&v) {
+                    rock.push(v);
+                }
+            }
+        }
+        map_with(dims, last_air, &rock)
+    }
+
+    #[test]
+    fn reaches_the_goal_in_open_space() {
+        let map = map_with([10, 6, 1], 0, &[]);
+        let roadmap = full_roadmap(&map, 2.0, VehicleMode::AirOnly);
+        let (start, goal) = (Voxel::new(0, 2, 0), Voxel::new(9, 3, 0));
+        let mut m = mission(map.clone(), roadmap, start, goal, MissionConfig::default());
+        let run = fly(&mut m, &map, u32::MAX, |_, _| {});
+        assert_eq!(run.status, MissionStatus::Arrived);
+        assert_eq!(run.flown.first(), Some(&start));
+        assert_eq!(run.flown.last(), Some(&goal));
+        assert_eq!(m.current().voxel, goal);
+        let stats = m.stats();
+        assert_eq!(stats.medium_changes, 0);
+        assert_eq!(stats.nodes_visited as usize, run.flown.len());
+        assert!(stats.expansions_initial > 0);
+        assert!(stats.expansions_total >= stats.expansions_initial);
+        assert_eq!(stats.nodes_initial, 60);
+        // Once arrived the mission keeps saying so.
+        assert_eq!(m.tick(10), MissionStatus::Arrived);
+    }
+
+    #[test]
+    fn replans_around_a_sensed_obstacle() {
+        // The prior map is empty; the truth has a wall at i = 6 with one gap at j = 0.
+        let dims = [12, 7, 1];
+        let truth = walled(dims, 0, 6, &[Voxel::new(6, 0, 0)]);
+        let map = map_with(dims, 0, &[]);
+        let roadmap = full_roadmap(&map, 1.5, VehicleMode::AirOnly);
+        let (start, goal) = (Voxel::new(0, 6, 0), Voxel::new(11, 6, 0));
+        let mut m = mission(map, roadmap, start, goal, MissionConfig::default());
+        // The initial plan crosses where the wall is.
+        let first = loop {
+            if let MissionStatus::Ready { next } = m.tick(u32::MAX) {
+                break next;
+            }
+        };
+        assert_ne!(first[0].voxel.j, 0);
+        let run = fly(&mut m, &truth, u32::MAX, |_, _| {});
+        assert_eq!(run.status, MissionStatus::Arrived);
+        assert!(run.flown.contains(&Voxel::new(6, 0, 0)), "through the gap");
+        assert!(run.flown.iter().all(|&v| !truth.is_obstacle(v)));
+        let stats = m.stats();
+        assert!(stats.replans > 0 && stats.path_changes > 0, "{stats:?}");
+        assert!(stats.expansions_max_replan > 0);
+        assert!(stats.nodes_final >= stats.nodes_initial);
+    }
+
+    #[test]
+    fn no_path_returns_to_the_start() {
+        for procedure in [EdgeCaseProcedure::Complete, EdgeCaseProcedure::Practical] {
+            let dims = [12, 5, 1];
+            let truth = walled(dims, 0, 7, &[]);
+            let map = map_with(dims, 0, &[]);
+            let roadmap = full_roadmap(&map, 1.5, VehicleMode::AirOnly);
+            let (start, goal) = (Voxel::new(1, 2, 0), Voxel::new(11, 2, 0));
+            let config = MissionConfig {
+                edge_case: procedure,
+                ..MissionConfig::default()
+            };
+            let mut m = mission(map, roadmap, start, goal, config);
+            let mut returned = false;
+            let run = fly(&mut m, &truth, 50, |m, _| {
+                returned |= m.leg() == Leg::Returning;
+            });
+            assert_eq!(
+                run.status,
+                MissionStatus::NoPath { at_start: true },
+                "{procedure:?}"
+            );
+            assert!(returned, "{procedure:?}: flew back");
+            assert_eq!(run.flown.last(), Some(&start));
+            assert!(run.flown.iter().all(|v| v.i < 7));
+            let edge_ticks = m.stats().edge_case_ticks;
+            match procedure {
+                EdgeCaseProcedure::Complete => assert!(edge_ticks > 0),
+                EdgeCaseProcedure::Practical => assert_eq!(edge_ticks, 0),
+            }
+        }
+    }
+
+    #[test]
+    fn full_roadmap_stops_the_edge_case_with_a_capacity_failure() {
+        // Behind a wall at i = 8, every voxel holds a node: the roadmap is full, so
+        // neither PRM on the go nor the edge case can add the nodes the start side needs.
+        let dims = [64, 32, 1];
+        let truth = walled(dims, 0, 8, &[]);
+        let map = map_with(dims, 0, &[]);
+        let mut roadmap = Box::new(Roadmap::new(
+            &map,
+            1.5,
+            VehicleMode::AirOnly,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        let mut index = 0;
+        while roadmap.node_count() < MAX_NODES - 2 {
+            let v = map.voxel_at_index(index).expect("in map");
+            if v.i > 9 {
+                roadmap.insert_node(&map, &LinearModel, v).expect("fits");
+            }
+            index += 1;
+        }
+        let (start, goal) = (Voxel::new(1, 16, 0), Voxel::new(60, 16, 0));
+        let mut m = mission(map, roadmap, start, goal, MissionConfig::default());
+        let run = fly(&mut m, &truth, 1000, |_, _| {});
+        assert_eq!(
+            run.status,
+            MissionStatus::Failed(MissionError::Capacity(CapacityExceeded::Nodes))
+        );
+        assert_eq!(
+            m.stats().capacity_exceeded,
+            Some(CapacityExceeded::Nodes),
+            "PRM on the go met the full roadmap first"
+        );
+        assert_eq!(m.planner().roadmap().node_count(), MAX_NODES);
+    }
+
+    #[test]
+    fn each_tick_is_bounded_and_the_result_does_not_depend_on_the_budget() {
+        let dims = [14, 9, 1];
+        let truth = walled(dims, 0, 7, &[Voxel::new(7, 8, 0)]);
+        let map = map_with(dims, 0, &[]);
+        let runs: StdVec<(Run, MissionStats)> = [u32::MAX, 3, 1]
+            .into_iter()
+            .map(|budget| {
+                let roadmap = full_roadmap(&map, 2.0, VehicleMode::AirOnly);
+                let mut m = mission(
+                    map.clone(),
+                    roadmap,
+                    Voxel::new(0, 0, 0),
+                    Voxel::new(13, 0, 0),
+                    MissionConfig::default(),
+                );
+                let run = fly(&mut m, &truth, budget, |_, spent| {
+                    assert!(spent <= u64::from(budget) + 1, "{spent} > {budget}");
+                });
+                (run, m.stats())
+            })
+            .collect();
+        for (run, stats) in &runs {
+            assert_eq!(run.status, MissionStatus::Arrived);
+            assert_eq!(run.flown, runs[0].0.flown);
+            assert_eq!(stats.expansions_total, runs[0].1.expansions_total);
+        }
+        assert!(
+            runs[2].0.ticks > runs[0].0.ticks,
+            "small budgets take more ticks"
+        );
+    }
+
+    /// Truth obstacles, prior obstacles (some of them false) and a hybrid roadmap.
+    fn hybrid_world(rock: &[[i32; 3]], false_prior: &[[i32; 3]]) -> (VoxelMap, VoxelMap) {
+        let dims = [10, 8, 6];
+        let rock: StdVec<Voxel> = rock.iter().map(|&c| Voxel::from_array(c)).collect();
+        let truth = map_with(dims, 2, &rock);
+        // The prior knows half the rock and imagines some that is not there.
+        let mut prior: StdVec<Voxel> = rock.iter().step_by(2).copied().collect();
+        prior.extend(false_prior.iter().map(|&c| Voxel::from_array(c)));
+        (map_with(dims, 2, &prior), truth)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        #[test]
+        fn every_plan_equals_dijkstra_and_transitions_are_vertical(
+            rock in proptest::collection::vec(proptest::array::uniform3(1i32..9), 0..80),
+            false_prior in proptest::collection::vec(proptest::array::uniform3(1i32..9), 0..20),
+            seed in any::<u64>(),
+            budget in prop_oneof![Just(u32::MAX), 5u32..40],
+        ) {
+            let fit = |c: [i32; 3]| [c[0], c[1] % 8, c[2] % 6];
+            let rock: StdVec<[i32; 3]> = rock.into_iter().map(fit).collect();
+            let false_prior: StdVec<[i32; 3]> = false_prior.into_iter().map(fit).collect();
+            let (map, truth) = hybrid_world(&rock, &false_prior);
+            let mut roadmap = Box::new(Roadmap::new(&map, 2.0, VehicleMode::Hybrid, CostPolicy::Modified, &LinearModel));
+            let mut rng = Pcg32::seed_from_u64(seed);
+            // A node left with fewer edges by a full neighbour is kept; go on sampling.
+            while let Err(e) = build_roadmap(&mut roadmap, &map, &LinearModel, 150, &mut rng) {
+                let degree = matches!(e, InsertError::Capacity(CapacityExceeded::Degree { .. }));
+                prop_assert!(degree, "{:?}", e);
+            }
+            let (start, goal) = (Voxel::new(0, 0, 1), Voxel::new(9, 7, 4));
+            prop_assume!(!truth.is_obstacle(start) && !truth.is_obstacle(goal));
+            let mut m = mission(map, roadmap, start, goal, MissionConfig::default());
+            let mut checked = 0;
+            let run = fly(&mut m, &truth, budget, |m, _| {
+                let Phase::Follow(_) = m.phase else { return };
+                let graph = m.planner().graph();
+                let expected = dijkstra(&graph, m.planner().roadmap().node_count(), m.current().node, m.leg_goal().node);
+                assert!(close(m.planner().path_cost(), expected), "{} vs {expected}", m.planner().path_cost());
+                checked += 1;
+            });
+            prop_assert!(checked > 0 || run.status != MissionStatus::Arrived);
+            let level = truth.water_level();
+            let graph = m.planner().graph();
+            let roadmap = m.planner().roadmap();
+            let mut changes = 0;
+            for pair in run.flown.windows(2) {
+                let (a, b) = (pair[0], pair[1]);
+                let (na, nb) = (roadmap.node_at(a).expect("node"), roadmap.node_at(b).expect("node"));
+                let mut cost = INFINITE_COST;
+                graph.for_each_successor(na, |v, c| if v == nb { cost = c });
+                prop_assert!(cost.is_finite(), "flown along an edge of the roadmap");
+                if level.medium_of(a) != level.medium_of(b) {
+                    changes += 1;
+                    prop_assert!(a.i == b.i && a.j == b.j, "transition {a:?} -> {b:?} not vertical");
+                }
+            }
+            prop_assert_eq!(changes, m.stats().medium_changes);
+            prop_assert!(matches!(run.status, MissionStatus::Arrived | MissionStatus::NoPath { .. }), "{:?}", run.status);
+        }
     }
 }
