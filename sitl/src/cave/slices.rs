@@ -23,6 +23,8 @@ const PHANTOM_FREE: RGBColor = RGBColor(220, 40, 40);
 /// Free in the truth but rock in the prior map (unknown passage).
 const HIDDEN_FREE: RGBColor = RGBColor(255, 165, 0);
 const WATER_LINE: RGBColor = RGBColor(0, 50, 200);
+/// A route drawn over the slices.
+const ROUTE: RGBColor = RGBColor(210, 0, 210);
 
 /// Slices per column.
 const ROWS: usize = 5;
@@ -48,6 +50,8 @@ struct Slice {
     rows: usize,
     voxel: Box<dyn Fn(usize, usize) -> [usize; 3]>,
     water_line: Option<f64>,
+    /// Voxel axes a route is projected on: (column, row).
+    route_axes: [usize; 2],
 }
 
 impl Cave {
@@ -57,6 +61,17 @@ impl Cave {
     /// differs from the truth in red (prior free, truly rock) or orange (prior rock, truly
     /// free). Writes a PNG to `path`.
     pub fn write_slices_png(&self, path: &Path) -> anyhow::Result<()> {
+        self.write_slices_png_with_route(path, &[])
+    }
+
+    /// [`Self::write_slices_png`] with `route` (voxel coordinates `[i, j, k]`, in order)
+    /// drawn over every slice: projected on x-y in the horizontal slices and on x-h in the
+    /// vertical ones. A route of fewer than two points draws the plain slices.
+    pub fn write_slices_png_with_route(
+        &self,
+        path: &Path,
+        route: &[[f64; 3]],
+    ) -> anyhow::Result<()> {
         font_registered()?;
         let [nx, ny, nh] = self.dims;
         let cell = (300 / nx).clamp(2, 8) as i32;
@@ -88,6 +103,7 @@ impl Cave {
                 rows: ny,
                 voxel: Box::new(move |i, j| [i, j, k]),
                 water_line: None,
+                route_axes: [0, 1],
             })
             .collect();
         let right: Vec<Slice> = (1..=ROWS)
@@ -99,6 +115,7 @@ impl Cave {
                     rows: nh,
                     voxel: Box::new(move |i, k| [i, j, k]),
                     water_line: Some(self.water_level),
+                    route_axes: [0, 2],
                 }
             })
             .collect();
@@ -133,6 +150,16 @@ impl Cave {
                         WATER_LINE.stroke_width(2),
                     ))
                     .map_err(draw_err)?;
+                }
+                if route.len() >= 2 {
+                    let [c, r] = slice.route_axes;
+                    let centre = |x: f64| (x * f64::from(cell) + f64::from(cell) / 2.0).round();
+                    let points: Vec<(i32, i32)> = route
+                        .iter()
+                        .map(|p| (x0 + centre(p[c]) as i32, top + centre(p[r]) as i32))
+                        .collect();
+                    root.draw(&PathElement::new(points, ROUTE.stroke_width(2)))
+                        .map_err(draw_err)?;
                 }
             }
         }
