@@ -5,6 +5,7 @@ mod supercover;
 mod trajectory;
 
 use clap::{Parser, Subcommand};
+use tools::plan;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -25,6 +26,8 @@ enum Command {
     Cave(cave::CaveArgs),
     /// Voxels a segment between two voxel centres touches (paper collision rule).
     Supercover(supercover::SupercoverArgs),
+    /// Fly one planning problem of a cave kinematically with the firmware's mission logic.
+    Plan(plan::PlanArgs),
 }
 
 fn main() {
@@ -32,6 +35,7 @@ fn main() {
     let outcome = match &cli.command {
         Command::Trajectory(args) => trajectory::run(args),
         Command::Cave(args) => cave::run(args),
+        Command::Plan(args) => plan::run(args),
         Command::Supercover(args) => {
             supercover::run(args);
             Ok(())

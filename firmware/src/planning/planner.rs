@@ -7,7 +7,9 @@ use rand::SeedableRng;
 use rand_pcg::Pcg32;
 
 use super::dstar::{DStarError, DStarLite, INFINITE_COST, NodeId, PathError, SearchStatus};
-use super::graph::{CostedRoadmap, EdgeClass, EdgeCostModel, InsertError, MAX_NODES, Roadmap};
+use super::graph::{
+    CapacityExceeded, CostedRoadmap, EdgeClass, EdgeCostModel, InsertError, MAX_NODES, Roadmap,
+};
 use super::prm::{ON_THE_GO_NODES, add_sensed_nodes};
 use super::rays::{ScanUpdate, apply_scan};
 use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState};
@@ -117,8 +119,8 @@ impl<M: EdgeCostModel> Planner<M> {
         start: Voxel,
         goal: Voxel,
     ) -> Result<(NodeId, NodeId), PlannerError> {
-        let s = self.roadmap.insert_node(&self.map, &self.model, start)?;
-        let g = self.roadmap.insert_node(&self.map, &self.model, goal)?;
+        let s = self.insert_endpoint(start)?;
+        let g = self.insert_endpoint(goal)?;
         let graph = CostedRoadmap {
             roadmap: &self.roadmap,
             model: &self.model,
@@ -126,6 +128,18 @@ impl<M: EdgeCostModel> Planner<M> {
         self.dstar.initialise(&graph, s, g)?;
         self.edge_case_cursor = 0;
         Ok((s, g))
+    }
+
+    /// The node at `v`, inserted when missing; a node whose edges did not all fit (a full
+    /// neighbour) is kept with the edges it got.
+    fn insert_endpoint(&mut self, v: Voxel) -> Result<NodeId, PlannerError> {
+        match self.roadmap.insert_node(&self.map, &self.model, v) {
+            Err(InsertError::Capacity(CapacityExceeded::Degree { .. })) => self
+                .roadmap
+                .node_at(v)
+                .ok_or(PlannerError::Insert(InsertError::OutsideMap)),
+            inserted => Ok(inserted?),
+        }
     }
 
     /// One bounded D* Lite search (at most `max_expansions` queue pops).
@@ -360,7 +374,7 @@ impl<M: EdgeCostModel> Planner<M> {
 mod tests {
     extern crate std;
     use super::*;
-    use crate::planning::graph::{CapacityExceeded, CostPolicy, VehicleMode};
+    use crate::planning::graph::{CostPolicy, VehicleMode};
     use crate::planning::prm::{build_roadmap, equal_density_node_count};
     use crate::planning::test_support::{LinearModel, close, dijkstra, map_with};
     use proptest::prelude::*;

@@ -1,0 +1,3 @@
+//! `tools` library: the parts of the tools that benchmarks and tests call in-process.
+
+pub mod plan;
