@@ -228,7 +228,11 @@ pub fn prepare(
         .map_err(|e| PlanInputError::Cave(format!("cave {seed}: {e}")))?;
     let to_voxel = |v: [usize; 3]| Voxel::new(v[0] as i32, v[1] as i32, v[2] as i32);
     let prior = cave_map(&cave, Cave::is_obstacle_prior, VoxelState::AssumedObstacle)?;
-    let truth = cave_map(&cave, Cave::is_obstacle_truth, VoxelState::ConfirmedObstacle)?;
+    let truth = cave_map(
+        &cave,
+        Cave::is_obstacle_truth,
+        VoxelState::ConfirmedObstacle,
+    )?;
     Ok(PlanProblem {
         start: to_voxel(start),
         goal: to_voxel(goal),
@@ -417,6 +421,7 @@ pub struct PlanReport {
 }
 
 /// Flies `problem` with `planner` node to node against the truth (see the module doc).
+#[allow(clippy::boxed_local)] // the planner is ~150 KB: it stays on the heap
 pub fn fly<M: EdgeCostModel + Clone>(
     problem: &PlanProblem,
     planner: Box<Planner<M>>,
@@ -434,7 +439,10 @@ pub fn fly<M: EdgeCostModel + Clone>(
     let (mut graph_cost_j, mut path_length_m) = (0.0f64, 0.0f64);
     let (mut ticks, mut max_replan_us, mut initial_plan_us) = (0u64, 0u64, None);
     let mut clock = Instant::now();
-    mission.reached(origin.node, &sitl::range_sensor::scan(truth, origin.voxel, range));
+    mission.reached(
+        origin.node,
+        &sitl::range_sensor::scan(truth, origin.voxel, range),
+    );
     let status = loop {
         ticks += 1;
         if ticks > TICK_LIMIT {
@@ -571,7 +579,11 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
             report.seed,
             report.problem,
             report.vehicle,
-            if report.solved { "solved" } else { "not solved" },
+            if report.solved {
+                "solved"
+            } else {
+                "not solved"
+            },
             report.reason,
             report.nodes_visited,
             report.path_length_m,

@@ -100,7 +100,10 @@ fn hybrid_vehicle_solves_an_air_problem_and_exports_its_initial_graph() {
     let nodes = initial["nodes"].as_array().expect("nodes");
     assert_eq!(Some(nodes.len() as u64), json["nodes_initial"].as_u64());
     assert_eq!(initial["water_level_h"], 7.5);
-    let (start, goal) = (initial["start"].as_u64().unwrap(), initial["goal"].as_u64().unwrap());
+    let (start, goal) = (
+        initial["start"].as_u64().unwrap(),
+        initial["goal"].as_u64().unwrap(),
+    );
     assert_eq!(nodes[start as usize], json["start"]);
     assert_eq!(nodes[goal as usize], json["goal"]);
     let mut edges = HashMap::new();
@@ -128,7 +131,7 @@ fn hybrid_vehicle_solves_an_air_problem_and_exports_its_initial_graph() {
     assert_eq!(json["initial_cost_j"].as_f64(), Some(cost));
     // Transitions between air and water are vertical: every edge joining the media.
     let level = initial["water_level_h"].as_f64().unwrap();
-    for (&(a, b), _) in &edges {
+    for &(a, b) in edges.keys() {
         let (va, vb) = (&nodes[a as usize], &nodes[b as usize]);
         let water = |v: &Value| v[2].as_f64().unwrap() > level;
         if water(va) != water(vb) {
@@ -161,7 +164,14 @@ fn water_vehicle_solves_a_water_problem() {
 #[test]
 fn same_seed_same_result_except_timing() {
     let args = [
-        "plan", "--seed", "3", "--problem", "air", "--vehicle", "air", "--json",
+        "plan",
+        "--seed",
+        "3",
+        "--problem",
+        "air",
+        "--vehicle",
+        "air",
+        "--json",
     ];
     let strip = |mut json: Value| {
         let object = json.as_object_mut().expect("object");
@@ -176,10 +186,42 @@ fn same_seed_same_result_except_timing() {
 #[test]
 fn bad_input_exits_2_with_one_line() {
     for args in [
-        &["plan", "--seed", "2", "--problem", "air", "--vehicle", "boat"][..],
-        &["plan", "--seed", "2", "--problem", "lava", "--vehicle", "hybrid"],
-        &["plan", "--seed", "2", "--problem", "air", "--vehicle", "water"],
-        &["plan", "--seed", "2", "--problem", "water", "--vehicle", "air"],
+        &[
+            "plan",
+            "--seed",
+            "2",
+            "--problem",
+            "air",
+            "--vehicle",
+            "boat",
+        ][..],
+        &[
+            "plan",
+            "--seed",
+            "2",
+            "--problem",
+            "lava",
+            "--vehicle",
+            "hybrid",
+        ],
+        &[
+            "plan",
+            "--seed",
+            "2",
+            "--problem",
+            "air",
+            "--vehicle",
+            "water",
+        ],
+        &[
+            "plan",
+            "--seed",
+            "2",
+            "--problem",
+            "water",
+            "--vehicle",
+            "air",
+        ],
         &["plan", "--problem", "air", "--vehicle", "air"],
         &[
             "plan",
