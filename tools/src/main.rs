@@ -6,6 +6,7 @@ mod supercover;
 mod trajectory;
 
 use clap::{Parser, Subcommand};
+use tools::plan;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -28,6 +29,8 @@ enum Command {
     EnergyTable(energy_table::EnergyTableArgs),
     /// Voxels a segment between two voxel centres touches (paper collision rule).
     Supercover(supercover::SupercoverArgs),
+    /// Fly one planning problem of a cave kinematically with the firmware's mission logic.
+    Plan(plan::PlanArgs),
 }
 
 fn main() {
@@ -36,6 +39,7 @@ fn main() {
         Command::Trajectory(args) => trajectory::run(args),
         Command::Cave(args) => cave::run(args),
         Command::EnergyTable(args) => energy_table::run(args),
+        Command::Plan(args) => plan::run(args),
         Command::Supercover(args) => {
             supercover::run(args);
             Ok(())
