@@ -273,7 +273,10 @@ impl FlightStack {
             )
         } else {
             let gains = self.current_gains();
-            (f64::from(gains.cruise_speed), f64::from(gains.max_acceleration))
+            (
+                f64::from(gains.cruise_speed),
+                f64::from(gains.max_acceleration),
+            )
         }
     }
 

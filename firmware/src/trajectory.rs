@@ -180,7 +180,9 @@ impl Trajectory {
         let mut peak = 0.0f64;
         let duration = self.duration();
         for i in 0..=PEAK_SAMPLES {
-            let a = self.sample(duration * i as f64 / PEAK_SAMPLES as f64).acceleration;
+            let a = self
+                .sample(duration * i as f64 / PEAK_SAMPLES as f64)
+                .acceleration;
             peak = peak.max(libm::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]));
         }
         peak
@@ -465,17 +467,42 @@ mod tests {
     #[test]
     fn acceleration_limit_slows_short_moves_and_keeps_boundary_conditions() {
         let start = KinematicState::at_rest([0.0; 3]);
-        let fast = Trajectory::through_nodes(&start, [0.5, 0.0, 0.0], [1.0, 0.0, 0.0], 1.0, true).unwrap();
-        assert!(fast.peak_acceleration() > 6.0, "{}", fast.peak_acceleration());
-        let limited =
-            Trajectory::through_nodes_limited(&start, [0.5, 0.0, 0.0], [1.0, 0.0, 0.0], 1.0, 3.0, true).unwrap();
-        assert!(limited.peak_acceleration() <= 3.0 * 1.03, "{}", limited.peak_acceleration());
+        let fast =
+            Trajectory::through_nodes(&start, [0.5, 0.0, 0.0], [1.0, 0.0, 0.0], 1.0, true).unwrap();
+        assert!(
+            fast.peak_acceleration() > 6.0,
+            "{}",
+            fast.peak_acceleration()
+        );
+        let limited = Trajectory::through_nodes_limited(
+            &start,
+            [0.5, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            1.0,
+            3.0,
+            true,
+        )
+        .unwrap();
+        assert!(
+            limited.peak_acceleration() <= 3.0 * 1.03,
+            "{}",
+            limited.peak_acceleration()
+        );
         assert!(limited.duration() > fast.duration());
         let end = limited.sample(limited.duration());
         assert!((end.position[0] - 1.0).abs() < 1e-9 && end.velocity[0].abs() < 1e-9);
         // A long move already within the limit is left alone.
-        let long = Trajectory::through_nodes(&start, [4.0, 0.0, 0.0], [8.0, 0.0, 0.0], 1.0, true).unwrap();
-        let same = Trajectory::through_nodes_limited(&start, [4.0, 0.0, 0.0], [8.0, 0.0, 0.0], 1.0, 3.0, true).unwrap();
+        let long =
+            Trajectory::through_nodes(&start, [4.0, 0.0, 0.0], [8.0, 0.0, 0.0], 1.0, true).unwrap();
+        let same = Trajectory::through_nodes_limited(
+            &start,
+            [4.0, 0.0, 0.0],
+            [8.0, 0.0, 0.0],
+            1.0,
+            3.0,
+            true,
+        )
+        .unwrap();
         assert_eq!(long, same);
     }
     extern crate std;

@@ -14,5 +14,6 @@ pub mod mission;
 pub mod physics;
 pub mod plot;
 pub mod range_sensor;
+pub mod scenario;
 pub mod sensors;
 pub mod sim;

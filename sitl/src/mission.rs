@@ -32,6 +32,16 @@ impl Vehicle {
         Vehicle::ALL.into_iter().find(|v| v.name() == name)
     }
 
+    /// The firmware roadmap's mode for this vehicle.
+    pub fn mode(self) -> firmware::planning::graph::VehicleMode {
+        use firmware::planning::graph::VehicleMode;
+        match self {
+            Vehicle::Hybrid => VehicleMode::Hybrid,
+            Vehicle::Air => VehicleMode::AirOnly,
+            Vehicle::Water => VehicleMode::WaterOnly,
+        }
+    }
+
     /// Whether this vehicle can fly a problem whose endpoints are in `medium`.
     pub fn can_fly(self, medium: Medium) -> bool {
         match self {

@@ -16,7 +16,10 @@ use firmware::planning::planner::Planner;
 use firmware::planning::rays::DEFAULT_MAX_RANGE_M;
 use firmware::planning::supercover::Supercover;
 use firmware::planning::voxel::Occupancy;
-use tools::plan::{PlanSettings, Problem, Vehicle, build_planner, fly, prepare};
+use shared::Medium;
+use sitl::mission::Vehicle;
+use sitl::scenario::{ScenarioSettings, build_planner, prepare};
+use tools::plan::fly;
 
 /// Dijkstra from scratch over successors, stopping at the goal; returns the cost and the
 /// number of nodes settled (its expansions).
@@ -104,8 +107,8 @@ fn sensing_updates<M: EdgeCostModel + Clone>(
 
 fn bench(c: &mut Criterion) {
     let model = EnergyTable::embedded().unwrap_or_else(|e| panic!("{e}"));
-    let problem = prepare(2, Problem::Air, Vehicle::Hybrid).unwrap_or_else(|e| panic!("{e}"));
-    let settings = PlanSettings::default();
+    let problem = prepare(2, Medium::Air, Vehicle::Hybrid).unwrap_or_else(|e| panic!("{e}"));
+    let settings = ScenarioSettings::default();
 
     let mut group = c.benchmark_group("default_cave");
     group.sample_size(10);

@@ -9,7 +9,6 @@
 //! as an obstacle seen en route (the vehicle stops and re-plans), so no flown edge crosses
 //! rock.
 
-use std::fmt;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -21,71 +20,31 @@ use firmware::mission::{
     EdgeCaseProcedure, Mission, MissionConfig, MissionError, MissionStats, MissionStatus,
 };
 use firmware::planning::dstar::{NodeId, PlanningGraph};
-use firmware::planning::graph::{
-    CapacityExceeded, CostPolicy, EdgeCostModel, InsertError, Roadmap, VehicleMode,
-};
+use firmware::planning::graph::{CapacityExceeded, EdgeCostModel};
 use firmware::planning::planner::{PATH_CAPACITY, Planner};
-use firmware::planning::prm::{build_roadmap, equal_density_node_count};
 use firmware::planning::rays::DEFAULT_MAX_RANGE_M;
 use firmware::planning::supercover::Supercover;
-use firmware::planning::voxel::{Occupancy, Voxel, VoxelMap, VoxelState, WaterLevel};
-use rand::SeedableRng;
-use rand_pcg::Pcg32;
+use firmware::planning::voxel::{Occupancy, Voxel};
 use serde::Serialize;
 use shared::Medium;
-use sitl::cave::{Cave, CaveParams};
+use sitl::mission::Vehicle;
+use sitl::scenario::{
+    DEFAULT_HYBRID_NODES, DEFAULT_R_MAX_EDGE_M, DEFAULT_TICK_BUDGET, Scenario, ScenarioSettings,
+    build_planner, prepare,
+};
 
-/// Nodes of a hybrid roadmap over the whole default cave; single-medium roadmaps get the
-/// same density over their medium. Leaves room in the firmware's 1024-node roadmap for
-/// PRM on the go and the edge case.
-pub const DEFAULT_HYBRID_NODES: usize = 640;
-/// Default `r_MaxEdge`, m.
-pub const DEFAULT_R_MAX_EDGE_M: f32 = 4.0;
-/// Default D* Lite queue pops per planning tick.
-pub const DEFAULT_TICK_BUDGET: u32 = 2_000;
+fn parse_problem(text: &str) -> Result<Medium, String> {
+    Medium::from_name(text)
+        .ok_or_else(|| format!("unknown problem '{text}' (expected air or water)"))
+}
+
+fn parse_vehicle(text: &str) -> Result<Vehicle, String> {
+    Vehicle::from_name(text)
+        .ok_or_else(|| format!("unknown vehicle '{text}' (expected hybrid, air or water)"))
+}
+
 /// Ticks after which a run is abandoned (a bug guard; real runs end far earlier).
 pub const TICK_LIMIT: u64 = 10_000_000;
-
-/// Which endpoints of the cave.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Problem {
-    /// Both endpoints in air.
-    Air,
-    /// Both endpoints in water.
-    Water,
-}
-
-impl Problem {
-    /// The problem's medium.
-    pub fn medium(self) -> Medium {
-        match self {
-            Problem::Air => Medium::Air,
-            Problem::Water => Medium::Water,
-        }
-    }
-}
-
-/// Which planner (paper Section IV).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Vehicle {
-    /// Air and water.
-    Hybrid,
-    /// Air only.
-    Air,
-    /// Water only.
-    Water,
-}
-
-impl Vehicle {
-    /// The roadmap mode.
-    pub fn mode(self) -> VehicleMode {
-        match self {
-            Vehicle::Hybrid => VehicleMode::Hybrid,
-            Vehicle::Air => VehicleMode::AirOnly,
-            Vehicle::Water => VehicleMode::WaterOnly,
-        }
-    }
-}
 
 /// Edge-case procedure on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -103,10 +62,10 @@ pub struct PlanArgs {
     #[arg(long)]
     seed: u64,
     /// Endpoints: the air or the water problem of the cave.
-    #[arg(long, value_enum)]
-    problem: Problem,
-    /// Planner: hybrid, air-only or water-only.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = parse_problem)]
+    problem: Medium,
+    /// Planner: hybrid, air (air-only) or water (water-only).
+    #[arg(long, value_parser = parse_vehicle)]
     vehicle: Vehicle,
     /// Print the result as one JSON line (the last line on stdout).
     #[arg(long)]
@@ -129,179 +88,6 @@ pub struct PlanArgs {
     /// Edge-case procedure when no finite path exists.
     #[arg(long, value_enum, default_value_t = EdgeCase::Complete)]
     edge_case: EdgeCase,
-}
-
-/// Settings of one run.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlanSettings {
-    /// Nodes of a hybrid roadmap.
-    pub hybrid_nodes: usize,
-    /// r_MaxEdge, m.
-    pub r_max_edge_m: f32,
-    /// D* Lite queue pops per tick.
-    pub tick_budget: u32,
-    /// The mission's settings.
-    pub mission: MissionConfig,
-}
-
-impl Default for PlanSettings {
-    fn default() -> Self {
-        Self {
-            hybrid_nodes: DEFAULT_HYBRID_NODES,
-            r_max_edge_m: DEFAULT_R_MAX_EDGE_M,
-            tick_budget: DEFAULT_TICK_BUDGET,
-            mission: MissionConfig::default(),
-        }
-    }
-}
-
-/// Input a run refuses (bad input, exit 2).
-#[derive(Debug, Clone, PartialEq)]
-pub enum PlanInputError {
-    /// The vehicle cannot use the problem's medium.
-    VehicleCannotUseMedium {
-        /// The vehicle.
-        vehicle: Vehicle,
-        /// The problem.
-        problem: Problem,
-    },
-    /// The cave cannot host the problem (generation or endpoints failed).
-    Cave(String),
-}
-
-impl fmt::Display for PlanInputError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            PlanInputError::VehicleCannotUseMedium { vehicle, problem } => write!(
-                f,
-                "a {} vehicle cannot fly the {} problem",
-                vehicle_name(*vehicle),
-                problem.medium().name()
-            ),
-            PlanInputError::Cave(why) => write!(f, "{why}"),
-        }
-    }
-}
-
-impl std::error::Error for PlanInputError {}
-
-fn vehicle_name(vehicle: Vehicle) -> &'static str {
-    match vehicle {
-        Vehicle::Hybrid => "hybrid",
-        Vehicle::Air => "air-only",
-        Vehicle::Water => "water-only",
-    }
-}
-
-/// A cave and one of its problems, ready to plan.
-#[derive(Debug)]
-pub struct PlanProblem {
-    /// The cave.
-    pub cave: Cave,
-    /// The problem.
-    pub problem: Problem,
-    /// The vehicle.
-    pub vehicle: Vehicle,
-    /// Start voxel.
-    pub start: Voxel,
-    /// Goal voxel.
-    pub goal: Voxel,
-    /// The firmware map made from the cave's prior.
-    pub prior: Box<VoxelMap>,
-    /// The cave's truth as a map (rock = obstacle) for the simulated sensor.
-    pub truth: Box<VoxelMap>,
-}
-
-/// Generates the cave of `seed` (default parameters) and picks the problem's endpoints.
-pub fn prepare(
-    seed: u64,
-    problem: Problem,
-    vehicle: Vehicle,
-) -> Result<PlanProblem, PlanInputError> {
-    if !vehicle.mode().allows(problem.medium()) {
-        return Err(PlanInputError::VehicleCannotUseMedium { vehicle, problem });
-    }
-    let cave = Cave::generate(seed, &CaveParams::default())
-        .map_err(|e| PlanInputError::Cave(format!("cave {seed}: {e}")))?;
-    let (start, goal) = cave
-        .endpoints(problem.medium())
-        .map_err(|e| PlanInputError::Cave(format!("cave {seed}: {e}")))?;
-    let to_voxel = |v: [usize; 3]| Voxel::new(v[0] as i32, v[1] as i32, v[2] as i32);
-    let prior = cave_map(&cave, Cave::is_obstacle_prior, VoxelState::AssumedObstacle)?;
-    let truth = cave_map(
-        &cave,
-        Cave::is_obstacle_truth,
-        VoxelState::ConfirmedObstacle,
-    )?;
-    Ok(PlanProblem {
-        start: to_voxel(start),
-        goal: to_voxel(goal),
-        cave,
-        problem,
-        vehicle,
-        prior,
-        truth,
-    })
-}
-
-/// A firmware map of the cave's grid whose rock (by `is_rock`) has `state`.
-fn cave_map(
-    cave: &Cave,
-    is_rock: fn(&Cave, usize, usize, usize) -> bool,
-    state: VoxelState,
-) -> Result<Box<VoxelMap>, PlanInputError> {
-    let dims = cave.dims.map(|d| d as u32);
-    // The surface h = water_level is a half-integer: the last air layer is its floor.
-    let level = WaterLevel::below_layer(cave.water_level.floor() as i32);
-    let mut map = Box::new(
-        VoxelMap::new(dims, [0.0; 3], level)
-            .map_err(|e| PlanInputError::Cave(format!("cave does not fit the map: {e:?}")))?,
-    );
-    let [nx, ny, nh] = cave.dims;
-    for k in 0..nh {
-        for j in 0..ny {
-            for i in 0..nx {
-                if is_rock(cave, i, j, k) {
-                    map.set_state(Voxel::new(i as i32, j as i32, k as i32), state);
-                }
-            }
-        }
-    }
-    Ok(map)
-}
-
-/// The planner with its pre-processed roadmap (paper Section III-B): a PRM of
-/// [`equal_density_node_count`] nodes for the vehicle's mode, seeded from the cave.
-pub fn build_planner<M: EdgeCostModel + Clone>(
-    problem: &PlanProblem,
-    settings: &PlanSettings,
-    model: &M,
-) -> anyhow::Result<Box<Planner<M>>> {
-    let map = &problem.prior;
-    let mode = problem.vehicle.mode();
-    let mut roadmap = Box::new(Roadmap::new(
-        map,
-        settings.r_max_edge_m,
-        mode,
-        CostPolicy::Modified,
-        model,
-    ));
-    let nodes = equal_density_node_count(map, mode, settings.hybrid_nodes);
-    let mut rng = Pcg32::seed_from_u64(problem.cave.seed);
-    // A node left with fewer edges by a full neighbour stays in the roadmap: sample on.
-    loop {
-        match build_roadmap(&mut roadmap, map, model, nodes, &mut rng) {
-            Ok(_) => break,
-            Err(InsertError::Capacity(CapacityExceeded::Degree { .. })) => {}
-            Err(e) => anyhow::bail!("building the roadmap: {e:?}"),
-        }
-    }
-    Ok(Box::new(Planner::new(
-        (**map).clone(),
-        *roadmap,
-        model.clone(),
-        problem.cave.seed,
-    )))
 }
 
 /// The initial graph and plan, before the vehicle senses anything.
@@ -423,10 +209,10 @@ pub struct PlanReport {
 /// Flies `problem` with `planner` node to node against the truth (see the module doc).
 #[allow(clippy::boxed_local)] // the planner is ~150 KB: it stays on the heap
 pub fn fly<M: EdgeCostModel + Clone>(
-    problem: &PlanProblem,
+    problem: &Scenario,
     planner: Box<Planner<M>>,
     model: &M,
-    settings: &PlanSettings,
+    settings: &ScenarioSettings,
 ) -> anyhow::Result<PlanReport> {
     let mut mission = Box::new(
         Mission::new(*planner, problem.start, problem.goal, settings.mission)
@@ -491,8 +277,8 @@ pub fn fly<M: EdgeCostModel + Clone>(
     };
     Ok(PlanReport {
         seed: problem.cave.seed,
-        problem: problem.problem.medium().name(),
-        vehicle: vehicle_name(problem.vehicle),
+        problem: problem.problem.name(),
+        vehicle: problem.vehicle.name(),
         start: problem.start.to_array(),
         goal: problem.goal.to_array(),
         solved: status == Some(MissionStatus::Arrived),
@@ -544,7 +330,7 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
     }
     let problem = prepare(args.seed, args.problem, args.vehicle)
         .unwrap_or_else(|e| sitl::cli::exit_bad_input(&e.to_string()));
-    let settings = PlanSettings {
+    let settings = ScenarioSettings {
         hybrid_nodes: args.hybrid_nodes,
         r_max_edge_m: args.r_max_edge,
         tick_budget: args.budget,
