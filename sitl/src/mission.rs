@@ -81,3 +81,15 @@ pub struct MissionResult {
     /// Simulated seconds per wall second.
     pub real_time_factor: f64,
 }
+
+/// Flies missions for the Monte Carlo campaign (paper Section IV); `tools campaign` is generic
+/// over it so that it can run the closed-loop simulator or a test double.
+pub trait MissionRunner: Sync {
+    /// Flies one mission. `Err` when the mission could not be flown at all (a cave that cannot
+    /// host the problem, a simulator failure); the campaign records it and goes on.
+    fn run(&self, spec: &MissionSpec) -> Result<MissionResult, String>;
+    /// Version of the code that flies, recorded with every run.
+    fn code_version(&self) -> String;
+    /// Every parameter that shapes a result, as JSON; one campaign database holds one set.
+    fn parameters_json(&self) -> String;
+}
