@@ -25,6 +25,8 @@ enum Command {
     Cave(cave::CaveArgs),
     /// Voxels a segment between two voxel centres touches (paper collision rule).
     Supercover(supercover::SupercoverArgs),
+    /// The paper's Monte Carlo campaign (Sections IV-V): fly, merge shards, report.
+    Campaign(tools::campaign::CampaignArgs),
 }
 
 fn main() {
@@ -36,6 +38,7 @@ fn main() {
             supercover::run(args);
             Ok(())
         }
+        Command::Campaign(args) => tools::campaign::run(args, None),
     };
     if let Err(error) = outcome {
         sitl::cli::exit_failure(&error);

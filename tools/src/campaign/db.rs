@@ -1,0 +1,450 @@
+//! The campaign database (SQLite): one row per mission, a schema version and the identity
+//! (parameters and code version) every row was produced with.
+//!
+//! A database is only ever written by a campaign with the same schema version, parameters and
+//! code version; anything else is refused before a byte is written.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use anyhow::{Context, bail};
+use rusqlite::{Connection, OpenFlags, OptionalExtension, Row, params};
+use shared::Medium;
+use sitl::mission::{MissionResult, MissionSpec, Vehicle};
+
+/// `PRAGMA user_version` of the current schema.
+pub const SCHEMA_VERSION: i64 = 1;
+/// `PRAGMA application_id` marking an AQWUA campaign database ("AQWC").
+pub const APPLICATION_ID: i64 = 0x4151_5743;
+
+const SCHEMA: &str = "
+CREATE TABLE meta (
+    key TEXT PRIMARY KEY NOT NULL,
+    value TEXT NOT NULL
+);
+CREATE TABLE runs (
+    id INTEGER PRIMARY KEY,
+    cave_seed INTEGER NOT NULL,
+    problem TEXT NOT NULL CHECK (problem IN ('air', 'water')),
+    vehicle TEXT NOT NULL CHECK (vehicle IN ('hybrid', 'air', 'water')),
+    solved INTEGER NOT NULL CHECK (solved IN (0, 1)),
+    reason TEXT,
+    graph_cost_j REAL,
+    actual_energy_j REAL,
+    duration_s REAL,
+    path_length_m REAL,
+    graph_length_m REAL,
+    mean_speed_mps REAL,
+    replans INTEGER,
+    medium_changes INTEGER,
+    nodes_final INTEGER,
+    real_time_factor REAL,
+    error TEXT,
+    parameters_json TEXT NOT NULL,
+    code_version TEXT NOT NULL,
+    shard TEXT NOT NULL,
+    wall_time_s REAL NOT NULL,
+    finished_at_ms INTEGER NOT NULL,
+    UNIQUE (cave_seed, problem, vehicle),
+    CHECK ((error IS NULL) <> (reason IS NULL))
+);
+";
+
+const COLUMNS: &str = "id, cave_seed, problem, vehicle, solved, reason, graph_cost_j, \
+    actual_energy_j, duration_s, path_length_m, graph_length_m, mean_speed_mps, replans, \
+    medium_changes, nodes_final, real_time_factor, error, parameters_json, code_version, shard, \
+    wall_time_s, finished_at_ms";
+
+/// What every row of one database was produced with.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Identity {
+    /// The runner's parameters JSON.
+    pub parameters_json: String,
+    /// The runner's code version.
+    pub code_version: String,
+}
+
+/// One mission of the campaign as stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunRecord {
+    /// Cave, problem and vehicle.
+    pub spec: MissionSpec,
+    /// The result, or the runner's error text.
+    pub outcome: Result<MissionResult, String>,
+    /// Identity it was produced with.
+    pub identity: Identity,
+    /// Shard that ran it, `K/N`.
+    pub shard: String,
+    /// Wall time of the run, s.
+    pub wall_time_s: f64,
+    /// When it was committed, ms since the Unix epoch.
+    pub finished_at_ms: i64,
+}
+
+impl RunRecord {
+    /// Whether the mission reached its goal (false for an error).
+    pub fn solved(&self) -> bool {
+        self.outcome.as_ref().is_ok_and(|r| r.solved)
+    }
+
+    /// Whether two records hold the same mission outcome (ignoring shard and timing).
+    pub fn same_content(&self, other: &RunRecord) -> bool {
+        let bits = |r: &MissionResult| {
+            [
+                r.graph_cost_j,
+                r.actual_energy_j,
+                r.duration_s,
+                r.path_length_m,
+                r.graph_length_m,
+                r.mean_speed_mps,
+                r.real_time_factor,
+            ]
+            .map(f64::to_bits)
+        };
+        let same_outcome = match (&self.outcome, &other.outcome) {
+            (Ok(a), Ok(b)) => {
+                bits(a) == bits(b)
+                    && (
+                        a.solved,
+                        &a.reason,
+                        a.replans,
+                        a.medium_changes,
+                        a.nodes_final,
+                    ) == (
+                        b.solved,
+                        &b.reason,
+                        b.replans,
+                        b.medium_changes,
+                        b.nodes_final,
+                    )
+            }
+            (Err(a), Err(b)) => a == b,
+            _ => false,
+        };
+        self.spec == other.spec && self.identity == other.identity && same_outcome
+    }
+}
+
+/// Unique key of a run.
+pub type RunKey = (u64, &'static str, &'static str);
+
+/// Key of a spec: `(cave_seed, problem, vehicle)`.
+pub fn key_of(spec: &MissionSpec) -> RunKey {
+    (spec.seed, spec.problem.name(), spec.vehicle.name())
+}
+
+/// A row with its rowid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredRun {
+    /// SQLite rowid.
+    pub rowid: i64,
+    /// The row.
+    pub record: RunRecord,
+}
+
+/// An open campaign database.
+#[derive(Debug)]
+pub struct CampaignDb {
+    connection: Connection,
+    identity: Identity,
+}
+
+fn pragma(connection: &Connection, name: &str) -> rusqlite::Result<i64> {
+    connection.query_row(&format!("PRAGMA {name}"), [], |row| row.get(0))
+}
+
+fn read_identity(connection: &Connection, path: &Path) -> anyhow::Result<Identity> {
+    let meta = |key: &str| -> anyhow::Result<String> {
+        connection
+            .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
+            .optional()?
+            .with_context(|| format!("{}: meta table lacks '{key}'", path.display()))
+    };
+    Ok(Identity {
+        parameters_json: meta("parameters_json")?,
+        code_version: meta("code_version")?,
+    })
+}
+
+/// Checks that `connection` holds a campaign database of the current schema.
+fn check_schema(connection: &Connection, path: &Path) -> anyhow::Result<()> {
+    let application_id = pragma(connection, "application_id")
+        .with_context(|| format!("{} is not an SQLite database", path.display()))?;
+    if application_id != APPLICATION_ID {
+        bail!(
+            "{} is not an AQWUA campaign database (application_id {application_id:#x})",
+            path.display()
+        );
+    }
+    let version = pragma(connection, "user_version")?;
+    if version != SCHEMA_VERSION {
+        bail!(
+            "{} has campaign schema version {version}, this build reads version {SCHEMA_VERSION}; \
+             use another database file",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
+}
+
+fn seed_to_sql(seed: u64) -> anyhow::Result<i64> {
+    i64::try_from(seed).with_context(|| format!("cave seed {seed} exceeds SQLite's i64"))
+}
+
+fn record_from_row(row: &Row<'_>) -> rusqlite::Result<StoredRun> {
+    let text_error = |index: usize, what: &str| {
+        rusqlite::Error::FromSqlConversionFailure(
+            index,
+            rusqlite::types::Type::Text,
+            format!("unknown {what}").into(),
+        )
+    };
+    let seed: i64 = row.get(1)?;
+    let problem: String = row.get(2)?;
+    let vehicle: String = row.get(3)?;
+    let spec = MissionSpec {
+        seed: u64::try_from(seed).map_err(|e| {
+            rusqlite::Error::FromSqlConversionFailure(1, rusqlite::types::Type::Integer, e.into())
+        })?,
+        problem: Medium::from_name(&problem).ok_or_else(|| text_error(2, "problem"))?,
+        vehicle: Vehicle::from_name(&vehicle).ok_or_else(|| text_error(3, "vehicle"))?,
+    };
+    // SQLite stores NaN as NULL: read every REAL as optional.
+    let real = |i: usize| -> rusqlite::Result<f64> {
+        Ok(row.get::<_, Option<f64>>(i)?.unwrap_or(f64::NAN))
+    };
+    let error: Option<String> = row.get(16)?;
+    let outcome = match error {
+        Some(text) => Err(text),
+        None => Ok(MissionResult {
+            solved: row.get(4)?,
+            reason: row.get(5)?,
+            graph_cost_j: real(6)?,
+            actual_energy_j: real(7)?,
+            duration_s: real(8)?,
+            path_length_m: real(9)?,
+            graph_length_m: real(10)?,
+            mean_speed_mps: real(11)?,
+            replans: row.get(12)?,
+            medium_changes: row.get(13)?,
+            nodes_final: row.get(14)?,
+            real_time_factor: real(15)?,
+        }),
+    };
+    Ok(StoredRun {
+        rowid: row.get(0)?,
+        record: RunRecord {
+            spec,
+            outcome,
+            identity: Identity {
+                parameters_json: row.get(17)?,
+                code_version: row.get(18)?,
+            },
+            shard: row.get(19)?,
+            wall_time_s: row.get(20)?,
+            finished_at_ms: row.get(21)?,
+        },
+    })
+}
+
+fn insert_row(connection: &Connection, record: &RunRecord) -> anyhow::Result<()> {
+    let spec = &record.spec;
+    let result = record.outcome.as_ref().ok();
+    connection.execute(
+        &format!(
+            "INSERT INTO runs ({}) VALUES (NULL, ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, \
+             ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21)",
+            COLUMNS
+        ),
+        params![
+            seed_to_sql(spec.seed)?,
+            spec.problem.name(),
+            spec.vehicle.name(),
+            record.solved(),
+            result.map(|r| r.reason.as_str()),
+            result.map(|r| r.graph_cost_j),
+            result.map(|r| r.actual_energy_j),
+            result.map(|r| r.duration_s),
+            result.map(|r| r.path_length_m),
+            result.map(|r| r.graph_length_m),
+            result.map(|r| r.mean_speed_mps),
+            result.map(|r| r.replans),
+            result.map(|r| r.medium_changes),
+            result.map(|r| r.nodes_final),
+            result.map(|r| r.real_time_factor),
+            record.outcome.as_ref().err(),
+            record.identity.parameters_json,
+            record.identity.code_version,
+            record.shard,
+            record.wall_time_s,
+            record.finished_at_ms,
+        ],
+    )?;
+    Ok(())
+}
+
+impl CampaignDb {
+    /// Opens the database at `path` for a campaign with `identity`, creating it if the file
+    /// does not exist. An existing file must be a campaign database of this schema version
+    /// with the same identity; otherwise this fails and the file is left untouched.
+    pub fn open_or_create(path: &Path, identity: &Identity) -> anyhow::Result<CampaignDb> {
+        if path.exists() {
+            let db = CampaignDb::open_existing(path, OpenFlags::SQLITE_OPEN_READ_WRITE)?;
+            if db.identity.parameters_json != identity.parameters_json {
+                bail!(
+                    "{} was produced with other parameters ({}), not ({}); use another database file",
+                    path.display(),
+                    db.identity.parameters_json,
+                    identity.parameters_json
+                );
+            }
+            if db.identity.code_version != identity.code_version {
+                bail!(
+                    "{} was produced by code version '{}', this is '{}'; use another database file",
+                    path.display(),
+                    db.identity.code_version,
+                    identity.code_version
+                );
+            }
+            return Ok(db);
+        }
+        let mut connection = Connection::open(path)
+            .with_context(|| format!("creating database {}", path.display()))?;
+        let transaction = connection.transaction()?;
+        transaction.execute_batch(SCHEMA)?;
+        transaction.execute(
+            "INSERT INTO meta (key, value) VALUES ('parameters_json', ?1), ('code_version', ?2)",
+            params![identity.parameters_json, identity.code_version],
+        )?;
+        transaction.execute_batch(&format!(
+            "PRAGMA application_id = {APPLICATION_ID}; PRAGMA user_version = {SCHEMA_VERSION};"
+        ))?;
+        transaction.commit()?;
+        Ok(CampaignDb {
+            connection,
+            identity: identity.clone(),
+        })
+    }
+
+    /// Opens an existing campaign database read-only (for reports and merges).
+    pub fn open_read_only(path: &Path) -> anyhow::Result<CampaignDb> {
+        CampaignDb::open_existing(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
+    }
+
+    fn open_existing(path: &Path, mode: OpenFlags) -> anyhow::Result<CampaignDb> {
+        if !path.is_file() {
+            bail!("{} does not exist", path.display());
+        }
+        let connection = Connection::open_with_flags(path, mode | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+            .with_context(|| format!("opening {}", path.display()))?;
+        check_schema(&connection, path)?;
+        let identity = read_identity(&connection, path)?;
+        Ok(CampaignDb {
+            connection,
+            identity,
+        })
+    }
+
+    /// Identity of every row.
+    pub fn identity(&self) -> &Identity {
+        &self.identity
+    }
+
+    /// Keys of the runs already recorded.
+    pub fn finished_keys(&self) -> anyhow::Result<Vec<RunKey>> {
+        Ok(self
+            .stored_runs()?
+            .iter()
+            .map(|s| key_of(&s.record.spec))
+            .collect())
+    }
+
+    /// Records one finished run in its own transaction, stamped with the current time.
+    pub fn record(&mut self, mut record: RunRecord) -> anyhow::Result<()> {
+        if record.identity != self.identity {
+            bail!("run of another identity offered to the database");
+        }
+        record.finished_at_ms = now_ms();
+        let transaction = self.connection.transaction()?;
+        insert_row(&transaction, &record)?;
+        transaction.commit()?;
+        Ok(())
+    }
+
+    /// Every row in rowid order.
+    pub fn stored_runs(&self) -> anyhow::Result<Vec<StoredRun>> {
+        let mut statement = self
+            .connection
+            .prepare(&format!("SELECT {COLUMNS} FROM runs ORDER BY id"))?;
+        let rows = statement.query_map([], record_from_row)?;
+        Ok(rows.collect::<rusqlite::Result<Vec<_>>>()?)
+    }
+
+    /// Every record in rowid order.
+    pub fn records(&self) -> anyhow::Result<Vec<RunRecord>> {
+        Ok(self.stored_runs()?.into_iter().map(|s| s.record).collect())
+    }
+
+    /// Merges the campaign databases `inputs` into `out` (created if missing) in one
+    /// transaction. All must share schema version and identity. A run present twice must have
+    /// the same content (shard and timing may differ); a conflict fails the merge and writes
+    /// nothing. Returns the number of rows added.
+    pub fn merge(out: &Path, inputs: &[&Path]) -> anyhow::Result<usize> {
+        let Some(first) = inputs.first() else {
+            bail!("merge needs at least one input database");
+        };
+        let sources = inputs
+            .iter()
+            .map(|p| CampaignDb::open_read_only(p))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let identity = sources
+            .first()
+            .map(|db| db.identity.clone())
+            .with_context(|| format!("reading {}", first.display()))?;
+        for (db, path) in sources.iter().zip(inputs) {
+            if db.identity != identity {
+                bail!(
+                    "{} and {} were produced with different parameters or code versions",
+                    first.display(),
+                    path.display()
+                );
+            }
+        }
+        let mut target = CampaignDb::open_or_create(out, &identity)?;
+        let mut present: HashMap<RunKey, RunRecord> = target
+            .records()?
+            .into_iter()
+            .map(|r| (key_of(&r.spec), r))
+            .collect();
+        let transaction = target.connection.transaction()?;
+        let mut added = 0;
+        for (db, path) in sources.iter().zip(inputs) {
+            for record in db.records()? {
+                let key = key_of(&record.spec);
+                match present.get(&key) {
+                    Some(existing) if existing.same_content(&record) => {}
+                    Some(_) => bail!(
+                        "{}: run (cave {}, {} problem, {} vehicle) conflicts with another input",
+                        path.display(),
+                        key.0,
+                        key.1,
+                        key.2
+                    ),
+                    None => {
+                        insert_row(&transaction, &record)?;
+                        present.insert(key, record);
+                        added += 1;
+                    }
+                }
+            }
+        }
+        transaction.commit()?;
+        Ok(added)
+    }
+}

@@ -1,0 +1,368 @@
+//! `tools campaign`: the paper's Monte Carlo experiment (Sections IV-V). For every cave seed
+//! the air problem is flown by the hybrid and the air-only vehicle and the water problem by the
+//! hybrid and the water-only vehicle; every run is committed to an SQLite database as it
+//! finishes, so a killed campaign resumes where it stopped, and shards of one campaign merge.
+
+pub mod db;
+pub mod report;
+pub mod stats;
+
+use std::collections::HashSet;
+use std::fmt;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use shared::Medium;
+use sitl::mission::{MissionRunner, MissionSpec, Vehicle};
+
+use db::{CampaignDb, Identity, RunRecord};
+
+/// The four runs of one cave: (problem, vehicle), paper Section IV.
+pub const RUNS_PER_CAVE: [(Medium, Vehicle); 4] = [
+    (Medium::Air, Vehicle::Hybrid),
+    (Medium::Air, Vehicle::Air),
+    (Medium::Water, Vehicle::Hybrid),
+    (Medium::Water, Vehicle::Water),
+];
+
+/// The paper's failure energy: a failed run counts as the whole battery, J (Section V).
+pub const PAPER_FAILURE_ENERGY_J: f64 = 1.2e6;
+
+/// One of `count` disjoint shards: seed index `i` belongs to shard `i % count == index`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// This shard, `0..count`.
+    pub index: u64,
+    /// Number of shards.
+    pub count: u64,
+}
+
+impl Shard {
+    /// The whole campaign.
+    pub const ALL: Shard = Shard { index: 0, count: 1 };
+}
+
+impl fmt::Display for Shard {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+impl FromStr for Shard {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Shard, String> {
+        let (k, n) = text
+            .split_once('/')
+            .ok_or_else(|| format!("shard '{text}' is not K/N"))?;
+        let parse = |s: &str| {
+            s.trim()
+                .parse::<u64>()
+                .map_err(|_| format!("shard '{text}': '{s}' is not a whole number"))
+        };
+        let (index, count) = (parse(k)?, parse(n)?);
+        if count == 0 || index >= count {
+            return Err(format!("shard '{text}' needs 0 <= K < N"));
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+/// Which missions a campaign flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CampaignPlan {
+    /// Number of caves of the whole campaign.
+    pub caves: u64,
+    /// Seed of the first cave; cave `i` has seed `first_seed + i`.
+    pub first_seed: u64,
+    /// The part of the seeds this process flies.
+    pub shard: Shard,
+}
+
+impl CampaignPlan {
+    /// The missions of this shard in seed order, four per cave ([`RUNS_PER_CAVE`]).
+    pub fn specs(&self) -> anyhow::Result<Vec<MissionSpec>> {
+        let mut specs = Vec::new();
+        for index in (0..self.caves).filter(|i| i % self.shard.count == self.shard.index) {
+            let seed = self
+                .first_seed
+                .checked_add(index)
+                .context("cave seeds overflow u64")?;
+            specs.extend(RUNS_PER_CAVE.map(|(problem, vehicle)| MissionSpec {
+                seed,
+                problem,
+                vehicle,
+            }));
+        }
+        Ok(specs)
+    }
+}
+
+/// What one campaign invocation did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CampaignProgress {
+    /// Missions of the plan.
+    pub planned: usize,
+    /// Missions already in the database, not flown again.
+    pub skipped: usize,
+    /// Missions flown and recorded now.
+    pub flown: usize,
+    /// Of those, the ones the runner could not fly (recorded with their error).
+    pub errors: usize,
+}
+
+/// Flies the runner on one spec; a panic in the runner is recorded as an error.
+fn fly(
+    runner: &dyn MissionRunner,
+    spec: &MissionSpec,
+) -> Result<sitl::mission::MissionResult, String> {
+    match catch_unwind(AssertUnwindSafe(|| runner.run(spec))) {
+        Ok(outcome) => outcome,
+        Err(payload) => {
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".to_string());
+            Err(format!("runner panicked: {message}"))
+        }
+    }
+}
+
+/// Runs the missions of `plan` that `db_path` does not hold yet, `jobs` at a time (all cores
+/// when `None`), committing each as it finishes from this thread. With `progress` a bar with
+/// ETA is drawn on stderr.
+pub fn run_campaign(
+    db_path: &Path,
+    plan: &CampaignPlan,
+    runner: &dyn MissionRunner,
+    jobs: Option<usize>,
+    progress: bool,
+) -> anyhow::Result<CampaignProgress> {
+    let identity = Identity {
+        parameters_json: runner.parameters_json(),
+        code_version: runner.code_version(),
+    };
+    let mut db = CampaignDb::open_or_create(db_path, &identity)?;
+    let specs = plan.specs()?;
+    let finished: HashSet<db::RunKey> = db.finished_keys()?.into_iter().collect();
+    let pending: Vec<MissionSpec> = specs
+        .iter()
+        .filter(|s| !finished.contains(&db::key_of(s)))
+        .copied()
+        .collect();
+    let mut outcome = CampaignProgress {
+        planned: specs.len(),
+        skipped: specs.len() - pending.len(),
+        flown: 0,
+        errors: 0,
+    };
+    let bar = if progress {
+        ProgressBar::new(pending.len() as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} missions, ETA {eta_precise} {msg}",
+        )
+        .context("progress bar template")?
+        .progress_chars("=> "),
+    );
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(jobs) = jobs {
+        pool = pool.num_threads(jobs.max(1));
+    }
+    let pool = pool.build().context("starting the worker threads")?;
+    let stop = AtomicBool::new(false);
+    let shard = plan.shard.to_string();
+    let (sender, receiver) = mpsc::channel::<RunRecord>();
+    let recorded = std::thread::scope(|scope| -> anyhow::Result<()> {
+        let workers = scope.spawn(|| {
+            pool.install(|| {
+                pending.par_iter().for_each_with(sender, |sender, spec| {
+                    if stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let started = Instant::now();
+                    let run_outcome = fly(runner, spec);
+                    let record = RunRecord {
+                        spec: *spec,
+                        outcome: run_outcome,
+                        identity: identity.clone(),
+                        shard: shard.clone(),
+                        wall_time_s: started.elapsed().as_secs_f64(),
+                        finished_at_ms: 0,
+                    };
+                    if sender.send(record).is_err() {
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                });
+            });
+        });
+        let mut result = Ok(());
+        for record in receiver {
+            let failed = record.outcome.is_err();
+            if let Err(e) = db.record(record) {
+                stop.store(true, Ordering::Relaxed);
+                result = Err(e.context("recording a run"));
+                break;
+            }
+            outcome.flown += 1;
+            outcome.errors += usize::from(failed);
+            bar.inc(1);
+        }
+        // On an early stop the receiver is dropped here, so pending sends fail and end the
+        // workers.
+        if workers.join().is_err() {
+            bail!("a worker thread panicked");
+        }
+        result
+    });
+    bar.finish_and_clear();
+    recorded?;
+    Ok(outcome)
+}
+
+/// Arguments of `tools campaign`.
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct CampaignArgs {
+    /// `merge` or `report`; without one, fly the campaign.
+    #[command(subcommand)]
+    pub action: Option<CampaignAction>,
+    /// Options of a campaign run.
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+/// Subcommands of `tools campaign`.
+#[derive(Debug, Subcommand)]
+pub enum CampaignAction {
+    /// Combine shard databases into one.
+    Merge(MergeArgs),
+    /// Write the report of a campaign database.
+    Report(ReportArgs),
+}
+
+/// Options of a campaign run.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Number of caves.
+    #[arg(long, default_value_t = 200)]
+    pub caves: u64,
+    /// Seed of the first cave.
+    #[arg(long, default_value_t = 1)]
+    pub first_seed: u64,
+    /// Missions flown in parallel (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Campaign database; an existing one is resumed.
+    #[arg(long, value_name = "FILE.sqlite", default_value = "campaign.sqlite")]
+    pub db: PathBuf,
+    /// Write the report (report.md and figures) into this directory at the end.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// Fly only the seeds of shard K of N (seed index % N == K).
+    #[arg(long, value_name = "K/N", default_value = "0/1")]
+    pub shard: Shard,
+    /// Energy a failed mission counts as in the "all scenarios" means, J.
+    #[arg(long, value_name = "J", default_value_t = PAPER_FAILURE_ENERGY_J)]
+    pub failure_energy: f64,
+}
+
+/// Arguments of `tools campaign merge`.
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// Output database (created, or extended when it has the same parameters).
+    #[arg(long, value_name = "OUT.sqlite")]
+    pub db: PathBuf,
+    /// Shard databases to combine.
+    #[arg(required = true, value_name = "DB")]
+    pub inputs: Vec<PathBuf>,
+}
+
+/// Arguments of `tools campaign report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// Campaign database.
+    #[arg(long, value_name = "FILE.sqlite")]
+    pub db: PathBuf,
+    /// Directory for report.md and the figures.
+    #[arg(long, value_name = "DIR")]
+    pub report: PathBuf,
+    /// Energy a failed mission counts as in the "all scenarios" means, J.
+    #[arg(long, value_name = "J", default_value_t = PAPER_FAILURE_ENERGY_J)]
+    pub failure_energy: f64,
+}
+
+fn check_failure_energy(joules: f64) -> anyhow::Result<()> {
+    if !(joules.is_finite() && joules > 0.0) {
+        bail!("--failure-energy must be a positive number of joules, got {joules}");
+    }
+    Ok(())
+}
+
+fn write_report_of(db_path: &Path, dir: &Path, failure_energy_j: f64) -> anyhow::Result<()> {
+    let records = CampaignDb::open_read_only(db_path)?.records()?;
+    let path = report::write_report(&records, dir, failure_energy_j)?;
+    println!("report: {}", path.display());
+    Ok(())
+}
+
+/// Runs `tools campaign` (and its `merge` and `report` subcommands). Flying needs `runner`;
+/// merging and reporting do not.
+pub fn run(args: &CampaignArgs, runner: Option<&dyn MissionRunner>) -> anyhow::Result<()> {
+    match &args.action {
+        Some(CampaignAction::Merge(merge)) => {
+            let inputs: Vec<&Path> = merge.inputs.iter().map(PathBuf::as_path).collect();
+            let added = CampaignDb::merge(&merge.db, &inputs)?;
+            println!(
+                "merged {} databases into {}: {added} runs added",
+                inputs.len(),
+                merge.db.display()
+            );
+            Ok(())
+        }
+        Some(CampaignAction::Report(report_args)) => {
+            check_failure_energy(report_args.failure_energy)?;
+            write_report_of(
+                &report_args.db,
+                &report_args.report,
+                report_args.failure_energy,
+            )
+        }
+        None => {
+            let run_args = &args.run;
+            check_failure_energy(run_args.failure_energy)?;
+            let runner = runner.context("this build has no closed-loop mission runner linked")?;
+            let plan = CampaignPlan {
+                caves: run_args.caves,
+                first_seed: run_args.first_seed,
+                shard: run_args.shard,
+            };
+            let done = run_campaign(&run_args.db, &plan, runner, run_args.jobs, true)?;
+            println!(
+                "campaign {}: {} missions planned, {} already recorded, {} flown ({} errors), db {}",
+                plan.shard,
+                done.planned,
+                done.skipped,
+                done.flown,
+                done.errors,
+                run_args.db.display()
+            );
+            match &run_args.report {
+                Some(dir) => write_report_of(&run_args.db, dir, run_args.failure_energy),
+                None => Ok(()),
+            }
+        }
+    }
+}
