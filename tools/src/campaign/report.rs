@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use shared::Medium;
 use sitl::mission::{MissionResult, Vehicle};
 use sitl::plot::{FONT_FAMILY, PALETTE, ensure_font};
@@ -793,7 +794,7 @@ fn draw_energy_bars(path: &Path, table: &EnergyTable) -> anyhow::Result<()> {
         }
     }
     let top = if top.is_finite() && top > 0.0 {
-        top * 1.2
+        top * 1.45
     } else {
         1.0
     };
@@ -809,7 +810,7 @@ fn draw_energy_bars(path: &Path, table: &EnergyTable) -> anyhow::Result<()> {
             (FONT_FAMILY, 22),
         )
         .margin(12)
-        .x_label_area_size(20)
+        .x_label_area_size(34)
         .y_label_area_size(80)
         .build_cartesian_2d(0.0..group_width * SCENARIOS.len() as f64, 0.0..top)?;
     chart
@@ -817,6 +818,7 @@ fn draw_energy_bars(path: &Path, table: &EnergyTable) -> anyhow::Result<()> {
         .disable_x_mesh()
         .x_label_formatter(&|_| String::new())
         .y_desc("energy, J")
+        .y_label_formatter(&|v| format!("{v:.2e}"))
         .label_style((FONT_FAMILY, 13))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
@@ -857,20 +859,19 @@ fn draw_energy_bars(path: &Path, table: &EnergyTable) -> anyhow::Result<()> {
             .collect();
         chart.draw_series(whiskers)?;
     }
-    chart.draw_series(SCENARIOS.iter().enumerate().map(|(i, name)| {
-        Text::new(
-            (*name).to_string(),
-            (i as f64 * group_width + 0.6, top * 0.97),
-            (FONT_FAMILY, 16),
-        )
-    }))?;
+    // Group names under the axis, centred on their groups.
+    let label_style =
+        TextStyle::from((FONT_FAMILY, 16).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
+    for (i, name) in SCENARIOS.iter().enumerate() {
+        let (x, y) = chart.backend_coord(&((i as f64 + 0.5) * group_width, 0.0));
+        root.draw(&Text::new(*name, (x, y + 8), label_style.clone()))?;
+    }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(SeriesLabelPosition::UpperMiddle)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font((FONT_FAMILY, 12))
-        .margin(24)
         .draw()?;
     root.present()?;
     Ok(())
