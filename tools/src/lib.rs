@@ -1,3 +1,4 @@
 //! `tools` library: the parts of the tools that benchmarks and tests call in-process.
 
+pub mod campaign;
 pub mod plan;

@@ -31,6 +31,8 @@ enum Command {
     Supercover(supercover::SupercoverArgs),
     /// Fly one planning problem of a cave kinematically with the firmware's mission logic.
     Plan(plan::PlanArgs),
+    /// The paper's Monte Carlo campaign (Sections IV-V): fly, merge shards, report.
+    Campaign(tools::campaign::CampaignArgs),
 }
 
 fn main() {
@@ -44,6 +46,7 @@ fn main() {
             supercover::run(args);
             Ok(())
         }
+        Command::Campaign(args) => tools::campaign::run(args, None),
     };
     if let Err(error) = outcome {
         sitl::cli::exit_failure(&error);
