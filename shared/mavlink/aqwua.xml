@@ -61,5 +61,11 @@
       <field type="float" name="remaining_energy" units="J">Estimated energy of the remaining planned path (the planner's cost), NaN when unknown.</field>
       <field type="float" name="remaining_length" units="m">Length of the remaining planned path, NaN when unknown.</field>
     </message>
+    <message id="42003" name="AQWUA_POWER">
+      <description>Battery power monitor reading for hardware/software-in-the-loop (HIL_SENSOR has no battery fields). Sent by the simulator before the HIL_SENSOR of the same tick.</description>
+      <field type="uint64_t" name="time_usec" units="us">Timestamp (time since system boot).</field>
+      <field type="float" name="voltage" units="V">Bus voltage.</field>
+      <field type="float" name="current" units="A">Total current of the four motors.</field>
+    </message>
   </messages>
 </mavlink>

@@ -4,8 +4,9 @@
 //! upstream `common` message set plus the project messages
 //! [`AQWUA_RANGE_SCAN`](aqwua::AQWUA_RANGE_SCAN_DATA) (42000, one sweep of the 26-ray range
 //! array), [`AQWUA_DEPTH`](aqwua::AQWUA_DEPTH_DATA) (42001, water depth from the pressure
-//! sensor) and [`AQWUA_PLANNER_STATUS`](aqwua::AQWUA_PLANNER_STATUS_DATA) (42002, medium and
-//! planner state). Extension fields are included.
+//! sensor), [`AQWUA_PLANNER_STATUS`](aqwua::AQWUA_PLANNER_STATUS_DATA) (42002, medium and
+//! planner state) and [`AQWUA_POWER`](aqwua::AQWUA_POWER_DATA) (42003, the battery power
+//! monitor in the loop: HIL_SENSOR has no battery fields). Extension fields are included.
 //!
 //! Depth travels in its own message rather than in `HIL_SENSOR.abs_pressure`: the vehicle
 //! carries an air barometer and a separate water pressure sensor, and sending depth in metres

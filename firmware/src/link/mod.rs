@@ -5,7 +5,12 @@
 //! - [`frame`]: resynchronising byte-stream parser and bounded frame encoder;
 //! - [`params`], [`command`], [`mission`]: the parameter, command and mission protocols;
 //! - [`telemetry`]: HEARTBEAT, SYS_STATUS, ATTITUDE_QUATERNION, LOCAL_POSITION_NED,
-//!   BATTERY_STATUS, STATUSTEXT and AQWUA_PLANNER_STATUS from a [`TelemetrySnapshot`].
+//!   BATTERY_STATUS, STATUSTEXT and AQWUA_PLANNER_STATUS from a [`TelemetrySnapshot`];
+//! - [`hil`]: HIL_SENSOR (+ AQWUA_DEPTH, ODOMETRY, AQWUA_POWER, AQWUA_RANGE_SCAN) to a
+//!   sensor frame and rotor commands to HIL_ACTUATOR_CONTROLS, in lockstep;
+//! - [`flight_params`]: the flight stack's gains as a [`ParameterTable`];
+//! - [`vehicle`]: [`Vehicle`], the flight stack behind the endpoint, which a board binary
+//!   (or the simulator) runs over any byte stream.
 //!
 //! [`Endpoint`] ties them together: the board shell (or the simulator) feeds received bytes
 //! and the time, acts on the returned [`LinkEvent`]s and drains [`Endpoint::pending_tx`].
@@ -14,25 +19,32 @@
 //! message types used here are linked into flash.
 
 pub mod command;
+pub mod flight_params;
 pub mod frame;
+pub mod hil;
 pub mod mission;
 pub mod params;
 pub mod telemetry;
+pub mod vehicle;
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod vehicle_tests;
 
 pub use command::{CommandAck, CommandDecision, CommandRequest, PendingCommand, VehicleCommand};
 pub use frame::{Frame, FrameEncoder, FrameParser, MessageSpec, ParserStats, TxFull};
 pub use mission::{LocalWaypoint, MISSION_CAPACITY, MissionReply, MissionServer};
 pub use params::{ParamError, ParameterServer, ParameterTable};
 pub use telemetry::{FlightState, PlannerTelemetry, StatusQueueFull, TelemetrySnapshot};
+pub use vehicle::Vehicle;
 
 use shared::mavlink::aqwua::{
-    AQWUA_DEPTH_DATA, AQWUA_RANGE_SCAN_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
-    HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA, MISSION_CLEAR_ALL_DATA,
-    MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
-    MavSeverity, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
+    AQWUA_DEPTH_DATA, AQWUA_POWER_DATA, AQWUA_RANGE_SCAN_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
+    HEARTBEAT_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA,
+    MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
+    MISSION_REQUEST_LIST_DATA, MavSeverity, ODOMETRY_DATA, PARAM_REQUEST_LIST_DATA,
+    PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
 };
 use shared::mavlink::{MavlinkVersion, MessageData};
 
@@ -44,7 +56,7 @@ pub const AUTOPILOT_COMPONENT_ID: u8 = 1;
 pub const PARAMS_PER_TICK: usize = 4;
 
 /// Messages the endpoint decodes; any other id is counted as unknown.
-pub static ACCEPTED_MESSAGES: [MessageSpec; 16] = [
+pub static ACCEPTED_MESSAGES: [MessageSpec; 18] = [
     MessageSpec::of::<HEARTBEAT_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_LIST_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_READ_DATA>(),
@@ -61,6 +73,8 @@ pub static ACCEPTED_MESSAGES: [MessageSpec; 16] = [
     MessageSpec::of::<HIL_STATE_QUATERNION_DATA>(),
     MessageSpec::of::<AQWUA_RANGE_SCAN_DATA>(),
     MessageSpec::of::<AQWUA_DEPTH_DATA>(),
+    MessageSpec::of::<ODOMETRY_DATA>(),
+    MessageSpec::of::<AQWUA_POWER_DATA>(),
 ];
 
 /// A decoded message of [`ACCEPTED_MESSAGES`].
@@ -99,6 +113,10 @@ pub enum Inbound {
     RangeScan(AQWUA_RANGE_SCAN_DATA),
     /// AQWUA_DEPTH from the simulator.
     Depth(AQWUA_DEPTH_DATA),
+    /// ODOMETRY from the simulator.
+    Odometry(ODOMETRY_DATA),
+    /// AQWUA_POWER from the simulator.
+    Power(AQWUA_POWER_DATA),
 }
 
 /// A valid frame whose payload does not decode (e.g. an enum value outside the dialect).
@@ -136,12 +154,15 @@ pub fn decode(frame: &Frame<'_>) -> Result<Inbound, DecodeError> {
         HIL_STATE_QUATERNION_DATA::ID => deser(version, payload, Inbound::HilStateQuaternion),
         AQWUA_RANGE_SCAN_DATA::ID => deser(version, payload, Inbound::RangeScan),
         AQWUA_DEPTH_DATA::ID => deser(version, payload, Inbound::Depth),
+        ODOMETRY_DATA::ID => deser(version, payload, Inbound::Odometry),
+        AQWUA_POWER_DATA::ID => deser(version, payload, Inbound::Power),
         _ => Err(DecodeError),
     }
 }
 
 /// What the flight stack must act on.
 #[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)]
 pub enum LinkEvent {
     /// A supported command; answer it with [`Endpoint::acknowledge`].
     Command(PendingCommand),
@@ -325,7 +346,9 @@ impl Endpoint {
             | Inbound::HilSensor(_)
             | Inbound::HilStateQuaternion(_)
             | Inbound::RangeScan(_)
-            | Inbound::Depth(_)) => {
+            | Inbound::Depth(_)
+            | Inbound::Odometry(_)
+            | Inbound::Power(_)) => {
                 return Some(LinkEvent::Message {
                     system_id: sender.0,
                     component_id: sender.1,
@@ -361,6 +384,22 @@ impl Endpoint {
     ) -> Result<(), TxFull> {
         let ack = pending.resolve(decision);
         self.send_ack(&ack)
+    }
+
+    /// Queues one message (e.g. telemetry at a rate the caller picks).
+    pub fn send<M: MessageData>(&mut self, message: &M) -> Result<(), TxFull> {
+        self.encoder.send(message)
+    }
+
+    /// Received frames rejected so far (bad checksum, oversize, unsupported flags,
+    /// undecodable payload): the `errors_comm` of SYS_STATUS.
+    pub fn comm_errors(&self) -> u32 {
+        let stats = self.parser.stats();
+        stats
+            .bad_crc
+            .saturating_add(stats.oversize_length)
+            .saturating_add(stats.incompatible_flags)
+            .saturating_add(self.decode_errors)
     }
 
     /// Queues a STATUSTEXT event.
@@ -399,12 +438,7 @@ impl Endpoint {
         snapshot: &TelemetrySnapshot,
         planner: Option<&PlannerTelemetry>,
     ) -> Result<(), TxFull> {
-        let stats = self.parser.stats();
-        let comm_errors = stats
-            .bad_crc
-            .saturating_add(stats.oversize_length)
-            .saturating_add(stats.incompatible_flags)
-            .saturating_add(self.decode_errors);
+        let comm_errors = self.comm_errors();
         self.encoder.send(&telemetry::heartbeat(snapshot))?;
         self.encoder
             .send(&telemetry::sys_status(snapshot, comm_errors))?;

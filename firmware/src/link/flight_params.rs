@@ -1,0 +1,239 @@
+//! [`ParameterTable`] over the flight stack's [`FlightParams`]: every tunable gain under a
+//! MAVLink name of at most 16 characters, with bounds.
+//!
+//! Names: `AIR_` / `WAT_` prefix for the medium, then `POS_KP_X` .. `POS_KD_Z` (position
+//! loop, paper eq. 2), `ATT_KP` and `ATT_KD_X` .. `ATT_KD_Z` (attitude loop, eq. C1), `VC`
+//! (cruise speed of the trajectory generator, Section II-A) and `MAX_TILT`; then the
+//! medium-independent `MAX_BODY_RATE` and `FRC_RATE_TAU`. `FRC_RATE_TAU` (time constant of
+//! the thrust-vector derivative filter) is read-only: the position controller takes it once
+//! at start-up.
+
+use super::params::{ParamError, ParameterTable};
+use crate::params::{FlightParams, MediumGains};
+
+/// Description of one parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParamSpec {
+    /// MAVLink name.
+    pub name: &'static str,
+    /// Smallest accepted value.
+    pub min: f32,
+    /// Largest accepted value.
+    pub max: f32,
+    /// Whether PARAM_SET may change it.
+    pub writable: bool,
+}
+
+const fn spec(name: &'static str, min: f32, max: f32) -> ParamSpec {
+    ParamSpec {
+        name,
+        min,
+        max,
+        writable: true,
+    }
+}
+
+/// Position gain bounds: `K_p` in 1/s^2, `K_d` in 1/s.
+const POSITION_GAIN_MAX: f32 = 50.0;
+/// Attitude `k_p` bound, N m.
+const ATTITUDE_KP_MAX: f32 = 200.0;
+/// Attitude `K_d` bound, N m s/rad.
+const ATTITUDE_KD_MAX: f32 = 20.0;
+/// Cruise speed bounds, m/s.
+const CRUISE_SPEED_RANGE: (f32, f32) = (0.05, 5.0);
+/// Tilt bounds, rad (below 90 degrees: the thrust must keep an upward component).
+const MAX_TILT_RANGE: (f32, f32) = (0.05, 1.4);
+
+/// Parameters per medium, in table order.
+const PER_MEDIUM: usize = 12;
+/// Number of parameters.
+pub const FLIGHT_PARAM_COUNT: usize = 2 * PER_MEDIUM + 2;
+
+macro_rules! medium_specs {
+    ($p:literal) => {
+        [
+            spec(concat!($p, "POS_KP_X"), 0.0, POSITION_GAIN_MAX),
+            spec(concat!($p, "POS_KP_Y"), 0.0, POSITION_GAIN_MAX),
+            spec(concat!($p, "POS_KP_Z"), 0.0, POSITION_GAIN_MAX),
+            spec(concat!($p, "POS_KD_X"), 0.0, POSITION_GAIN_MAX),
+            spec(concat!($p, "POS_KD_Y"), 0.0, POSITION_GAIN_MAX),
+            spec(concat!($p, "POS_KD_Z"), 0.0, POSITION_GAIN_MAX),
+            spec(concat!($p, "ATT_KP"), 0.0, ATTITUDE_KP_MAX),
+            spec(concat!($p, "ATT_KD_X"), 0.0, ATTITUDE_KD_MAX),
+            spec(concat!($p, "ATT_KD_Y"), 0.0, ATTITUDE_KD_MAX),
+            spec(concat!($p, "ATT_KD_Z"), 0.0, ATTITUDE_KD_MAX),
+            spec(
+                concat!($p, "VC"),
+                CRUISE_SPEED_RANGE.0,
+                CRUISE_SPEED_RANGE.1,
+            ),
+            spec(concat!($p, "MAX_TILT"), MAX_TILT_RANGE.0, MAX_TILT_RANGE.1),
+        ]
+    };
+}
+
+const AIR_SPECS: [ParamSpec; PER_MEDIUM] = medium_specs!("AIR_");
+const WATER_SPECS: [ParamSpec; PER_MEDIUM] = medium_specs!("WAT_");
+
+/// Every parameter, in index order.
+pub static FLIGHT_PARAM_SPECS: [ParamSpec; FLIGHT_PARAM_COUNT] = {
+    let mut all = [spec("", 0.0, 0.0); FLIGHT_PARAM_COUNT];
+    let mut i = 0;
+    while i < PER_MEDIUM {
+        all[i] = AIR_SPECS[i];
+        all[PER_MEDIUM + i] = WATER_SPECS[i];
+        i += 1;
+    }
+    all[2 * PER_MEDIUM] = spec("MAX_BODY_RATE", 0.1, 20.0);
+    all[2 * PER_MEDIUM + 1] = ParamSpec {
+        name: "FRC_RATE_TAU",
+        min: 0.0,
+        max: 1.0,
+        writable: false,
+    };
+    all
+};
+
+/// The field of medium parameter `index` (`0..PER_MEDIUM`).
+fn medium_field(gains: &mut MediumGains, index: usize) -> Option<&mut f32> {
+    let position = &mut gains.position;
+    let attitude = &mut gains.attitude;
+    match index {
+        0..=2 => position.kp.get_mut(index),
+        3..=5 => position.kd.get_mut(index - 3),
+        6 => Some(&mut attitude.kp),
+        7..=9 => attitude.kd.get_mut(index - 7),
+        10 => Some(&mut gains.cruise_speed),
+        11 => Some(&mut gains.max_tilt),
+        _ => None,
+    }
+}
+
+/// The field of parameter `index` (the same order as [`FLIGHT_PARAM_SPECS`]).
+fn field(params: &mut FlightParams, index: usize) -> Option<&mut f32> {
+    match index {
+        i if i < PER_MEDIUM => medium_field(&mut params.air, i),
+        i if i < 2 * PER_MEDIUM => medium_field(&mut params.water, i - PER_MEDIUM),
+        i if i == 2 * PER_MEDIUM => Some(&mut params.max_body_rate),
+        i if i == 2 * PER_MEDIUM + 1 => Some(&mut params.force_rate_filter),
+        _ => None,
+    }
+}
+
+impl ParameterTable for FlightParams {
+    fn count(&self) -> u16 {
+        FLIGHT_PARAM_COUNT as u16
+    }
+
+    fn name(&self, index: u16) -> Option<&str> {
+        FLIGHT_PARAM_SPECS.get(usize::from(index)).map(|s| s.name)
+    }
+
+    fn get(&self, index: u16) -> Option<f32> {
+        let mut copy = *self;
+        field(&mut copy, usize::from(index)).map(|value| *value)
+    }
+
+    fn index_of(&self, name: &str) -> Option<u16> {
+        FLIGHT_PARAM_SPECS
+            .iter()
+            .position(|s| s.name == name)
+            .and_then(|i| u16::try_from(i).ok())
+    }
+
+    fn set(&mut self, index: u16, value: f32) -> Result<f32, ParamError> {
+        let spec = FLIGHT_PARAM_SPECS
+            .get(usize::from(index))
+            .ok_or(ParamError::UnknownIndex)?;
+        if !spec.writable {
+            return Err(ParamError::ReadOnly);
+        }
+        if !(spec.min..=spec.max).contains(&value) {
+            return Err(ParamError::OutOfRange);
+        }
+        let slot = field(self, usize::from(index)).ok_or(ParamError::UnknownIndex)?;
+        *slot = value;
+        Ok(value)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::params::PARAM_ID_LEN;
+
+    #[test]
+    fn names_are_unique_short_and_index_back() {
+        let p = FlightParams::default();
+        assert_eq!(usize::from(p.count()), FLIGHT_PARAM_COUNT);
+        for i in 0..p.count() {
+            let name = p.name(i).unwrap();
+            assert!(!name.is_empty() && name.len() <= PARAM_ID_LEN, "{name}");
+            assert!(name.is_ascii());
+            assert_eq!(p.index_of(name), Some(i), "{name}");
+            assert!(p.get(i).unwrap().is_finite());
+        }
+        assert_eq!(p.name(p.count()), None);
+        assert_eq!(p.get(p.count()), None);
+        assert_eq!(p.index_of("NO_SUCH_PARAM"), None);
+    }
+
+    #[test]
+    fn every_parameter_is_its_own_field_and_defaults_are_in_bounds() {
+        let defaults = FlightParams::default();
+        for i in 0..defaults.count() {
+            let s = FLIGHT_PARAM_SPECS[usize::from(i)];
+            let value = defaults.get(i).unwrap();
+            assert!((s.min..=s.max).contains(&value), "{} = {value}", s.name);
+            // Writing one field through the table changes that field and no other.
+            let mut p = defaults;
+            let mut copy = p;
+            *field(&mut copy, usize::from(i)).unwrap() = -123.0;
+            assert_ne!(copy, defaults, "{} reaches no field", s.name);
+            for j in 0..p.count() {
+                let expected = if j == i {
+                    -123.0
+                } else {
+                    defaults.get(j).unwrap()
+                };
+                assert_eq!(copy.get(j), Some(expected), "{} vs {}", s.name, j);
+            }
+            if s.writable {
+                let new = 0.5 * (s.min + s.max);
+                assert_eq!(p.set(i, new), Ok(new));
+                assert_eq!(p.get(i), Some(new));
+            } else {
+                assert_eq!(p.set(i, value), Err(ParamError::ReadOnly));
+            }
+        }
+    }
+
+    #[test]
+    fn names_map_to_the_documented_fields() {
+        let mut p = FlightParams::default();
+        let idx = |p: &FlightParams, n: &str| p.index_of(n).unwrap();
+        let i = idx(&p, "AIR_POS_KP_X");
+        p.set(i, 4.5).unwrap();
+        assert_eq!(p.air.position.kp[0], 4.5);
+        let i = idx(&p, "WAT_ATT_KD_Z");
+        p.set(i, 1.25).unwrap();
+        assert_eq!(p.water.attitude.kd[2], 1.25);
+        let i = idx(&p, "WAT_VC");
+        p.set(i, 0.75).unwrap();
+        assert_eq!(p.water.cruise_speed, 0.75);
+        let i = idx(&p, "MAX_BODY_RATE");
+        p.set(i, 2.5).unwrap();
+        assert_eq!(p.max_body_rate, 2.5);
+    }
+
+    #[test]
+    fn out_of_range_and_non_finite_writes_are_refused() {
+        let mut p = FlightParams::default();
+        let i = p.index_of("AIR_VC").unwrap();
+        for bad in [f32::NAN, f32::INFINITY, -1.0, 100.0] {
+            assert_eq!(p.set(i, bad), Err(ParamError::OutOfRange));
+        }
+        assert_eq!(p, FlightParams::default());
+        assert_eq!(p.set(999, 1.0), Err(ParamError::UnknownIndex));
+    }
+}

@@ -1,0 +1,498 @@
+//! The vehicle: the flight stack behind its MAVLink endpoint. This is what a board binary
+//! (or the simulator, in process) runs; it only moves data between the stack and the link.
+//!
+//! - Commands: arm, disarm, start mission (fly to each uploaded goal in turn with
+//!   [`FlightStack::fly_to`]), return to start (fly to the position where the vehicle was
+//!   armed). Each is answered with COMMAND_ACK from the stack's decision (see
+//!   [`Vehicle::execute`]).
+//! - Telemetry, paced by the sensor time: HEARTBEAT at [`HEARTBEAT_HZ`] and on every flight
+//!   state change; ATTITUDE_QUATERNION and LOCAL_POSITION_NED at [`STATE_HZ`]; SYS_STATUS
+//!   and BATTERY_STATUS at [`SYSTEM_HZ`]; STATUSTEXT on arming, disarming, mission start
+//!   and completion, return to start and medium change.
+//! - HIL: every HIL_SENSOR steps the stack once and is answered by one
+//!   HIL_ACTUATOR_CONTROLS with its time ([`hil`](super::hil)); a repeated HIL_SENSOR (the
+//!   simulator retrying after a lost answer) is answered again without stepping.
+
+use super::hil::{self, HilAdapter, HilStats};
+use super::telemetry::{self, BatteryTelemetry, FlightState, SensorHealth, TelemetrySnapshot};
+use super::{
+    AUTOPILOT_COMPONENT_ID, CommandDecision, Endpoint, LinkEvent, LinkStats, LocalWaypoint,
+    PendingCommand, VEHICLE_SYSTEM_ID, VehicleCommand,
+};
+use crate::flight::{CommandError, FlightMode, FlightStack};
+use crate::hal::{ActuatorFrame, SensorFrame};
+use shared::Medium;
+use shared::mavlink::aqwua::MavSeverity;
+
+/// HEARTBEAT rate, Hz.
+pub const HEARTBEAT_HZ: u64 = 1;
+/// ATTITUDE_QUATERNION and LOCAL_POSITION_NED rate, Hz.
+pub const STATE_HZ: u64 = 50;
+/// SYS_STATUS and BATTERY_STATUS rate, Hz.
+pub const SYSTEM_HZ: u64 = 2;
+/// A sensor with no finite sample for this long is reported unhealthy, microseconds.
+pub const SENSOR_TIMEOUT_US: u64 = 500_000;
+
+/// A periodic stream due at multiples of its period in sensor time.
+#[derive(Debug, Clone, Copy)]
+struct Stream {
+    period_us: u64,
+    next_us: u64,
+}
+
+impl Stream {
+    const fn new(rate_hz: u64) -> Self {
+        Self {
+            period_us: 1_000_000 / rate_hz,
+            next_us: 0,
+        }
+    }
+
+    /// True when due at `now_us`; schedules the next time (skipping missed periods).
+    fn due(&mut self, now_us: u64) -> bool {
+        if now_us < self.next_us {
+            return false;
+        }
+        let periods = (now_us - self.next_us) / self.period_us + 1;
+        self.next_us += periods * self.period_us;
+        true
+    }
+}
+
+/// Last time each sensor delivered a finite sample.
+#[derive(Debug, Clone, Copy, Default)]
+struct SensorTimes {
+    imu: Option<u64>,
+    depth: Option<u64>,
+    odometry: Option<u64>,
+    range: Option<u64>,
+    battery: Option<u64>,
+}
+
+fn fresh(last: Option<u64>, now_us: u64) -> bool {
+    last.is_some_and(|t| now_us.saturating_sub(t) <= SENSOR_TIMEOUT_US)
+}
+
+/// Counters of the lockstep exchange.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LockstepStats {
+    /// HIL_SENSOR ticks stepped.
+    pub steps: u32,
+    /// Repeated HIL_SENSOR answered again without stepping.
+    pub repeated: u32,
+    /// HIL_SENSOR older than the last step, answered with the last command.
+    pub stale: u32,
+}
+
+/// Progress through the uploaded mission.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct MissionProgress {
+    current: usize,
+    last: usize,
+}
+
+/// The flight stack and its MAVLink endpoint.
+#[derive(Debug)]
+pub struct Vehicle {
+    stack: FlightStack,
+    endpoint: Endpoint,
+    hil: HilAdapter,
+    state: FlightState,
+    start_position: Option<[f32; 3]>,
+    mission: Option<MissionProgress>,
+    medium: Medium,
+    now_us: u64,
+    last_step: Option<(u64, ActuatorFrame)>,
+    heartbeat: Stream,
+    state_stream: Stream,
+    system_stream: Stream,
+    sensors: SensorTimes,
+    battery: BatteryTelemetry,
+    lockstep: LockstepStats,
+}
+
+impl Vehicle {
+    /// A disarmed vehicle speaking as system [`VEHICLE_SYSTEM_ID`], the autopilot component.
+    pub fn new(stack: FlightStack) -> Self {
+        Self {
+            stack,
+            endpoint: Endpoint::new(VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID),
+            hil: HilAdapter::default(),
+            state: FlightState::Boot,
+            start_position: None,
+            mission: None,
+            medium: Medium::Air,
+            now_us: 0,
+            last_step: None,
+            heartbeat: Stream::new(HEARTBEAT_HZ),
+            state_stream: Stream::new(STATE_HZ),
+            system_stream: Stream::new(SYSTEM_HZ),
+            sensors: SensorTimes::default(),
+            battery: BatteryTelemetry::default(),
+            lockstep: LockstepStats::default(),
+        }
+    }
+
+    /// The flight stack.
+    pub fn stack(&self) -> &FlightStack {
+        &self.stack
+    }
+
+    /// The flight state reported to the ground station.
+    pub fn state(&self) -> FlightState {
+        self.state
+    }
+
+    /// The position where the vehicle was armed (the return-to-start goal).
+    pub fn start_position(&self) -> Option<[f32; 3]> {
+        self.start_position
+    }
+
+    /// The stored mission.
+    pub fn mission(&self) -> &[LocalWaypoint] {
+        self.endpoint.mission()
+    }
+
+    /// Link counters.
+    pub fn link_stats(&self) -> LinkStats {
+        self.endpoint.stats()
+    }
+
+    /// HIL input counters.
+    pub fn hil_stats(&self) -> HilStats {
+        self.hil.stats()
+    }
+
+    /// Lockstep counters.
+    pub fn lockstep_stats(&self) -> LockstepStats {
+        self.lockstep
+    }
+
+    /// Bytes waiting to be transmitted.
+    pub fn pending_tx(&self) -> &[u8] {
+        self.endpoint.pending_tx()
+    }
+
+    /// Removes `count` transmitted bytes from the front of the transmit buffer.
+    pub fn consume_tx(&mut self, count: usize) {
+        self.endpoint.consume_tx(count);
+    }
+
+    /// Consumes received bytes: protocol requests are answered, commands executed, and
+    /// each HIL_SENSOR steps the stack and is answered (see the module documentation).
+    pub fn receive(&mut self, mut input: &[u8]) {
+        while let Some(event) =
+            self.endpoint
+                .receive(&mut input, self.now_us, self.stack.params_mut())
+        {
+            match event {
+                LinkEvent::Command(pending) => self.command(pending),
+                LinkEvent::MissionUploaded => {
+                    let _dropped = self
+                        .endpoint
+                        .report(MavSeverity::MAV_SEVERITY_INFO, "mission uploaded");
+                }
+                LinkEvent::Message { message, .. } => {
+                    if let Some(frame) = self.hil.accept(&message) {
+                        self.hil_tick(&frame);
+                    }
+                }
+            }
+        }
+    }
+
+    /// One tick from sensors read on the board itself: steps the stack, runs the link's
+    /// periodic work, and returns the rotor commands.
+    pub fn step(&mut self, frame: &SensorFrame) -> ActuatorFrame {
+        let command = self.stack.step(frame);
+        self.after_step(frame, command);
+        command
+    }
+
+    fn hil_tick(&mut self, frame: &SensorFrame) {
+        let command = match self.last_step {
+            Some((time, command)) if time == frame.time_us => {
+                self.lockstep.repeated = self.lockstep.repeated.wrapping_add(1);
+                command
+            }
+            Some((time, command)) if time > frame.time_us => {
+                self.lockstep.stale = self.lockstep.stale.wrapping_add(1);
+                command
+            }
+            _ => {
+                self.lockstep.steps = self.lockstep.steps.wrapping_add(1);
+                let command = self.stack.step(frame);
+                let _dropped = self
+                    .endpoint
+                    .send(&hil::actuator_controls(&command, frame.time_us));
+                self.after_step(frame, command);
+                return;
+            }
+        };
+        let _dropped = self
+            .endpoint
+            .send(&hil::actuator_controls(&command, frame.time_us));
+    }
+
+    fn after_step(&mut self, frame: &SensorFrame, command: ActuatorFrame) {
+        self.now_us = frame.time_us;
+        self.last_step = Some((frame.time_us, command));
+        self.note_sensors(frame);
+        if self.state == FlightState::Boot {
+            self.set_state(FlightState::Standby);
+        }
+        self.follow_mission();
+        let medium = self.stack.status().medium;
+        if medium != self.medium {
+            self.medium = medium;
+            self.report(match medium {
+                Medium::Water => "entered the water",
+                Medium::Air => "surfaced into the air",
+            });
+        }
+        self.send_telemetry();
+        self.endpoint.tick(self.now_us, self.stack.params());
+    }
+
+    fn note_sensors(&mut self, frame: &SensorFrame) {
+        let now = frame.time_us;
+        let finite = |values: &[f32]| values.iter().all(|v| v.is_finite());
+        if let Some(imu) = &frame.imu
+            && finite(&imu.gyro)
+            && finite(&imu.accel)
+        {
+            self.sensors.imu = Some(now);
+        }
+        if frame.depth.is_some_and(f32::is_finite) {
+            self.sensors.depth = Some(now);
+        }
+        if let Some(o) = &frame.odometry
+            && finite(&o.position)
+            && finite(&o.velocity)
+        {
+            self.sensors.odometry = Some(now);
+        }
+        if let Some(scan) = &frame.range
+            && scan.rays.iter().all(|r| r.distance.is_finite())
+        {
+            self.sensors.range = Some(now);
+        }
+        if let Some(b) = &frame.battery
+            && finite(&[b.voltage, b.current])
+        {
+            if let Some(last) = self.sensors.battery {
+                let hours = now.saturating_sub(last) as f32 / 3.6e9;
+                self.battery.charge_consumed_ah += b.current.max(0.0) * hours;
+            }
+            self.sensors.battery = Some(now);
+            self.battery.voltage = b.voltage;
+            self.battery.current = b.current;
+        }
+    }
+
+    fn report(&mut self, text: &str) {
+        // A full queue counts the drop (LinkStats::status_dropped).
+        let _dropped = self.endpoint.report(MavSeverity::MAV_SEVERITY_INFO, text);
+    }
+
+    fn set_state(&mut self, state: FlightState) {
+        if state != self.state {
+            self.state = state;
+            // Ground stations follow mode changes without waiting a heartbeat period.
+            let _dropped = self.endpoint.send(&telemetry::heartbeat(&self.snapshot()));
+        }
+    }
+
+    /// Advances through the mission when a leg ends; reports completion.
+    fn follow_mission(&mut self) {
+        let status = self.stack.status();
+        if !(status.trajectory_complete && status.mode == FlightMode::Hold) {
+            return;
+        }
+        match (self.state, self.mission) {
+            (FlightState::Mission, Some(progress)) if progress.current < progress.last => {
+                let next = progress.current + 1;
+                let goal = self.endpoint.mission().get(next).map(|w| w.position);
+                match goal.map(|g| self.stack.fly_to(g)) {
+                    Some(Ok(())) => {
+                        self.mission = Some(MissionProgress {
+                            current: next,
+                            last: progress.last,
+                        });
+                    }
+                    _ => {
+                        self.mission = None;
+                        self.set_state(FlightState::Hold);
+                        self.report("mission aborted");
+                    }
+                }
+            }
+            (FlightState::Mission, _) => {
+                self.mission = None;
+                self.set_state(FlightState::Hold);
+                self.report("mission complete");
+            }
+            (FlightState::ReturnToStart, _) => {
+                self.set_state(FlightState::Hold);
+                self.report("returned to start");
+            }
+            _ => {}
+        }
+    }
+
+    fn command(&mut self, pending: PendingCommand) {
+        let decision = self.execute(pending.command());
+        // A full transmit buffer drops the ack (counted); the sender retries the command.
+        let _dropped = self.endpoint.acknowledge(pending, decision);
+    }
+
+    /// Executes a ground station command. Refusals of the stack map to: estimator not ready
+    /// -> temporarily rejected (retry after alignment); not armed or an invalid goal ->
+    /// denied; no trajectory -> failed. Disarming without force is denied while flying a
+    /// mission or returning (no landing detection); arming ignores the force flag (the only
+    /// pre-arm check is the estimator, which cannot be skipped).
+    pub fn execute(&mut self, command: VehicleCommand) -> CommandDecision {
+        match command {
+            VehicleCommand::Arm { .. } => {
+                let was_armed = self.state.is_armed();
+                if let Err(error) = self.stack.arm() {
+                    return refusal(error);
+                }
+                if !was_armed {
+                    let p = self.stack.status().estimate.position;
+                    self.start_position = Some([p.x, p.y, p.z]);
+                    self.set_state(FlightState::Hold);
+                    self.report("armed");
+                }
+                CommandDecision::Accepted
+            }
+            VehicleCommand::Disarm { force } => {
+                let flying = matches!(
+                    self.state,
+                    FlightState::Mission | FlightState::ReturnToStart
+                );
+                if flying && !force {
+                    return CommandDecision::Denied;
+                }
+                self.stack.disarm();
+                self.mission = None;
+                self.set_state(FlightState::Standby);
+                self.report("disarmed");
+                CommandDecision::Accepted
+            }
+            VehicleCommand::StartMission {
+                first_item,
+                last_item,
+            } => {
+                let count = self.endpoint.mission().len();
+                let first = usize::from(first_item);
+                let last = if last_item == 0 {
+                    count.saturating_sub(1)
+                } else {
+                    usize::from(last_item)
+                };
+                let Some(goal) = self.endpoint.mission().get(first).map(|w| w.position) else {
+                    return CommandDecision::Denied;
+                };
+                if last < first || last >= count {
+                    return CommandDecision::Denied;
+                }
+                if let Err(error) = self.stack.fly_to(goal) {
+                    return refusal(error);
+                }
+                self.mission = Some(MissionProgress {
+                    current: first,
+                    last,
+                });
+                self.set_state(FlightState::Mission);
+                self.report("mission started");
+                CommandDecision::Accepted
+            }
+            VehicleCommand::ReturnToStart => {
+                let Some(start) = self.start_position.filter(|_| self.state.is_armed()) else {
+                    return CommandDecision::Denied;
+                };
+                if let Err(error) = self.stack.fly_to(start) {
+                    return refusal(error);
+                }
+                self.mission = None;
+                self.set_state(FlightState::ReturnToStart);
+                self.report("returning to start");
+                CommandDecision::Accepted
+            }
+        }
+    }
+
+    /// The telemetry view of the current state.
+    pub fn snapshot(&self) -> TelemetrySnapshot {
+        let status = self.stack.status();
+        let estimate = status.estimate;
+        let q = estimate.attitude;
+        let now = self.now_us;
+        TelemetrySnapshot {
+            time_boot_ms: (now / 1000) as u32,
+            state: self.state,
+            attitude: [q.w, q.i, q.j, q.k],
+            body_rate: [
+                estimate.body_rates.x,
+                estimate.body_rates.y,
+                estimate.body_rates.z,
+            ],
+            position: [
+                estimate.position.x,
+                estimate.position.y,
+                estimate.position.z,
+            ],
+            velocity: [
+                estimate.velocity.x,
+                estimate.velocity.y,
+                estimate.velocity.z,
+            ],
+            battery: BatteryTelemetry {
+                energy_consumed_j: status.energy_consumed,
+                ..self.battery
+            },
+            sensors: SensorHealth {
+                imu: fresh(self.sensors.imu, now),
+                depth: fresh(self.sensors.depth, now),
+                odometry: fresh(self.sensors.odometry, now),
+                range: fresh(self.sensors.range, now),
+                battery: fresh(self.sensors.battery, now),
+            },
+            load: 0.0,
+        }
+    }
+
+    fn send_telemetry(&mut self) {
+        let now = self.now_us;
+        let snapshot = self.snapshot();
+        // A full transmit buffer drops the rest of this round (counted); the next is due soon.
+        if self.heartbeat.due(now) {
+            let _dropped = self.endpoint.send(&telemetry::heartbeat(&snapshot));
+        }
+        if self.state_stream.due(now) {
+            let _dropped = self
+                .endpoint
+                .send(&telemetry::attitude_quaternion(&snapshot))
+                .and_then(|()| {
+                    self.endpoint
+                        .send(&telemetry::local_position_ned(&snapshot))
+                });
+        }
+        if self.system_stream.due(now) {
+            let comm_errors = self.endpoint.comm_errors();
+            let _dropped = self
+                .endpoint
+                .send(&telemetry::sys_status(&snapshot, comm_errors))
+                .and_then(|()| self.endpoint.send(&telemetry::battery_status(&snapshot)));
+        }
+    }
+}
+
+fn refusal(error: CommandError) -> CommandDecision {
+    match error {
+        CommandError::EstimatorNotReady => CommandDecision::TemporarilyRejected,
+        CommandError::NotArmed | CommandError::InvalidTarget => CommandDecision::Denied,
+        CommandError::TrajectoryFailed => CommandDecision::Failed,
+    }
+}

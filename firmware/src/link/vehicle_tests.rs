@@ -1,0 +1,465 @@
+//! Tests of the HIL mapping and the [`Vehicle`] against the `mavlink` crate's encoder and
+//! reader (the oracle).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+extern crate std;
+
+use std::vec::Vec;
+
+use shared::mavlink::aqwua::*;
+use shared::mavlink::mavlink_core::{MAVLinkV2MessageRaw, MavlinkReader};
+use shared::mavlink::{MavHeader, MavMessage, MessageData};
+
+use super::hil::{self, HilAdapter, ROTOR_SPEED_FULL_SCALE};
+use super::*;
+use crate::flight::{FlightConfig, FlightStack};
+use crate::hal::{
+    ActuatorFrame, BatterySample, ImuSample, OdometrySample, RANGE_RAYS, RangeReading, RangeScan,
+    SensorFrame,
+};
+use crate::params::FlightParams;
+
+const SIM: (u8, u8) = (1, 51);
+const GCS: (u8, u8) = (255, 190);
+
+fn frame_bytes<M: MessageData>(message: &M, sender: (u8, u8)) -> Vec<u8> {
+    let header = MavHeader {
+        system_id: u32::from(sender.0),
+        component_id: sender.1,
+        sequence: 0,
+    };
+    let mut raw = MAVLinkV2MessageRaw::new();
+    raw.serialize_message_data(header, message);
+    raw.raw_bytes().to_vec()
+}
+
+fn read_all(bytes: &[u8]) -> Vec<MavMessage> {
+    let mut reader = MavlinkReader::new(bytes);
+    let mut out = Vec::new();
+    while let Ok((_, message)) = reader.read_any_message::<MavMessage>() {
+        out.push(message);
+    }
+    out
+}
+
+fn drain(vehicle: &mut Vehicle) -> Vec<MavMessage> {
+    let bytes = vehicle.pending_tx().to_vec();
+    vehicle.consume_tx(bytes.len());
+    read_all(&bytes)
+}
+
+/// The wire bytes of one simulator tick.
+fn tick_bytes(frame: &SensorFrame) -> Vec<u8> {
+    let m = hil::sensor_messages(frame);
+    let mut bytes = Vec::new();
+    if let Some(d) = &m.depth {
+        bytes.extend(frame_bytes(d, SIM));
+    }
+    if let Some(o) = &m.odometry {
+        bytes.extend(frame_bytes(o, SIM));
+    }
+    if let Some(p) = &m.power {
+        bytes.extend(frame_bytes(p, SIM));
+    }
+    if let Some(r) = &m.range {
+        bytes.extend(frame_bytes(r, SIM));
+    }
+    bytes.extend(frame_bytes(&m.sensor, SIM));
+    bytes
+}
+
+fn full_frame(time_us: u64) -> SensorFrame {
+    let mut rays = [RangeReading::default(); RANGE_RAYS];
+    for (i, ray) in rays.iter_mut().enumerate() {
+        *ray = RangeReading {
+            distance: 0.5 + i as f32 * 0.1,
+            hit: i % 3 == 0,
+        };
+    }
+    SensorFrame {
+        time_us,
+        imu: Some(ImuSample {
+            gyro: [0.01, -0.02, 0.03],
+            accel: [0.1, -0.2, -9.81],
+        }),
+        depth: Some(1.25),
+        odometry: Some(OdometrySample {
+            position: [1.0, -2.0, 0.5],
+            velocity: [0.1, 0.2, -0.3],
+        }),
+        battery: Some(BatterySample {
+            voltage: 22.2,
+            current: 12.5,
+        }),
+        range: Some(RangeScan { rays }),
+    }
+}
+
+/// The frame at rest at `position` that a stationary vehicle's sensors produce.
+fn resting_frame(time_us: u64, position: [f32; 3]) -> SensorFrame {
+    SensorFrame {
+        time_us,
+        imu: Some(ImuSample {
+            gyro: [0.0; 3],
+            accel: [0.0, 0.0, -9.81],
+        }),
+        depth: None,
+        odometry: time_us.is_multiple_of(20_000).then_some(OdometrySample {
+            position,
+            velocity: [0.0; 3],
+        }),
+        battery: time_us.is_multiple_of(10_000).then_some(BatterySample {
+            voltage: 22.2,
+            current: 10.0,
+        }),
+        range: None,
+    }
+}
+
+fn adapt(bytes: &[u8], adapter: &mut HilAdapter) -> Vec<SensorFrame> {
+    let mut reader = MavlinkReader::new(bytes);
+    let mut frames = Vec::new();
+    let mut parser = frame::FrameParser::new(&ACCEPTED_MESSAGES);
+    let mut input = bytes;
+    while let Some(frame) = parser.next_frame(&mut input) {
+        if let Some(sensor_frame) = adapter.accept(&decode(&frame).unwrap()) {
+            frames.push(sensor_frame);
+        }
+    }
+    // The oracle reads the same number of frames the parser accepted.
+    let mut count = 0;
+    while reader.read_any_message::<MavMessage>().is_ok() {
+        count += 1;
+    }
+    assert_eq!(count, parser.stats().frames);
+    frames
+}
+
+#[test]
+fn sensor_frames_survive_the_link_unchanged() {
+    let mut adapter = HilAdapter::default();
+    let full = full_frame(123_456);
+    let imu_only = SensorFrame {
+        time_us: 124_456,
+        imu: full.imu,
+        ..SensorFrame::default()
+    };
+    let nothing = SensorFrame {
+        time_us: 125_456,
+        ..SensorFrame::default()
+    };
+    let mut bytes = tick_bytes(&full);
+    bytes.extend(tick_bytes(&imu_only));
+    bytes.extend(tick_bytes(&nothing));
+    assert_eq!(adapt(&bytes, &mut adapter), [full, imu_only, nothing]);
+    assert_eq!(adapter.stats().sensor_frames, 3);
+    assert_eq!(adapter.stats().non_finite_values, 0);
+    assert_eq!(adapter.stats().rejected_messages, 0);
+}
+
+#[test]
+fn non_finite_values_pass_through_and_are_counted() {
+    let mut adapter = HilAdapter::default();
+    let mut frame = full_frame(1000);
+    frame.imu = Some(ImuSample {
+        gyro: [f32::NAN, 0.0, 0.0],
+        accel: [0.0, f32::INFINITY, -9.81],
+    });
+    frame.depth = Some(f32::NAN);
+    let out = adapt(&tick_bytes(&frame), &mut adapter);
+    let imu = out[0].imu.unwrap();
+    assert!(imu.gyro[0].is_nan() && imu.accel[1] == f32::INFINITY);
+    assert!(out[0].depth.unwrap().is_nan());
+    assert_eq!(adapter.stats().non_finite_values, 3);
+}
+
+#[test]
+fn auxiliary_messages_of_another_tick_are_rejected() {
+    let mut adapter = HilAdapter::default();
+    let mut bytes = tick_bytes(&full_frame(1000));
+    // Drop the HIL_SENSOR of tick 1000: its depth etc. must not reach tick 2000.
+    let sensor_len = frame_bytes(&hil::sensor_messages(&full_frame(1000)).sensor, SIM).len();
+    bytes.truncate(bytes.len() - sensor_len);
+    bytes.extend(frame_bytes(
+        &hil::sensor_messages(&SensorFrame {
+            time_us: 2000,
+            ..SensorFrame::default()
+        })
+        .sensor,
+        SIM,
+    ));
+    let out = adapt(&bytes, &mut adapter);
+    assert_eq!(out.len(), 1);
+    assert_eq!(out[0].depth, None);
+    assert_eq!(out[0].odometry, None);
+    assert_eq!(adapter.stats().rejected_messages, 1);
+}
+
+#[test]
+fn actuator_controls_scale_exactly_and_carry_armed() {
+    let max_air = shared::motor::max_rotor_speed(
+        shared::rotor::RotorConstants::for_medium(shared::Medium::Air).k_q,
+    );
+    assert!(f64::from(ROTOR_SPEED_FULL_SCALE) > max_air);
+    let command = ActuatorFrame {
+        rotor_speed: [812.345, 0.0, 1234.5678, 99.99],
+        armed: true,
+    };
+    let message = hil::actuator_controls(&command, 42);
+    assert_eq!(message.time_usec, 42);
+    assert!(message.controls.iter().all(|c| (0.0..=1.0).contains(c)));
+    assert_eq!(hil::actuator_frame(&message), command);
+    let disarmed = ActuatorFrame::default();
+    assert_eq!(
+        hil::actuator_frame(&hil::actuator_controls(&disarmed, 0)),
+        disarmed
+    );
+}
+
+fn vehicle() -> Vehicle {
+    Vehicle::new(FlightStack::new(FlightConfig::default(), FlightParams::default()).unwrap())
+}
+
+fn actuator_times(messages: &[MavMessage]) -> Vec<u64> {
+    messages
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::HIL_ACTUATOR_CONTROLS(c) => Some(c.time_usec),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Runs `ticks` lockstep ticks at rest from `start_us`; returns every message sent.
+fn run(vehicle: &mut Vehicle, start_us: u64, ticks: u64) -> Vec<MavMessage> {
+    let mut out = Vec::new();
+    for k in 0..ticks {
+        let t = start_us + k * 1000;
+        vehicle.receive(&tick_bytes(&resting_frame(t, [0.0, 0.0, -1.0])));
+        let replies = drain(vehicle);
+        assert_eq!(actuator_times(&replies), [t], "one answer per HIL_SENSOR");
+        out.extend(replies);
+    }
+    out
+}
+
+#[test]
+fn every_hil_sensor_gets_one_answer_and_repeats_do_not_step() {
+    let mut v = vehicle();
+    run(&mut v, 0, 10);
+    assert_eq!(v.lockstep_stats().steps, 10);
+    let time = v.stack().time();
+    // The simulator retries tick 9000: answered again, the stack does not advance.
+    v.receive(&tick_bytes(&resting_frame(9000, [0.0; 3])));
+    assert_eq!(actuator_times(&drain(&mut v)), [9000]);
+    assert_eq!(v.stack().time(), time);
+    assert_eq!(v.lockstep_stats().repeated, 1);
+}
+
+fn command(id: MavCmd, p1: f32, p2: f32) -> Vec<u8> {
+    frame_bytes(
+        &COMMAND_LONG_DATA {
+            param1: p1,
+            param2: p2,
+            command: id,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            ..COMMAND_LONG_DATA::DEFAULT
+        },
+        GCS,
+    )
+}
+
+fn acks(messages: &[MavMessage]) -> Vec<(MavCmd, MavResult)> {
+    messages
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::COMMAND_ACK(a) => Some((a.command, a.result)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn heartbeats(messages: &[MavMessage]) -> Vec<&HEARTBEAT_DATA> {
+    messages
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::HEARTBEAT(h) => Some(h),
+            _ => None,
+        })
+        .collect()
+}
+
+fn texts(messages: &[MavMessage]) -> Vec<std::string::String> {
+    messages
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap().into()),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn commands_are_acked_per_the_stacks_answer_and_the_mission_is_flown() {
+    let mut v = vehicle();
+    let arm = command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0);
+    let start = command(MavCmd::MAV_CMD_MISSION_START, 0.0, 0.0);
+    // Before any sensor data the estimator cannot hold a position.
+    v.receive(&arm);
+    let m = drain(&mut v);
+    assert_eq!(
+        acks(&m),
+        [(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+        )]
+    );
+    run(&mut v, 0, 500);
+    v.receive(&start);
+    assert_eq!(
+        acks(&drain(&mut v)),
+        [(MavCmd::MAV_CMD_MISSION_START, MavResult::MAV_RESULT_DENIED)],
+        "no mission uploaded"
+    );
+    v.receive(&arm);
+    let m = drain(&mut v);
+    assert_eq!(
+        acks(&m),
+        [(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
+    );
+    let beat = heartbeats(&m)[0];
+    assert!(
+        beat.base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
+    );
+    assert_eq!(beat.custom_mode, FlightState::Hold as u32);
+    // Status texts go out with the next tick's periodic work.
+    assert_eq!(texts(&run(&mut v, 500_000, 1)), ["armed"]);
+    let home = v.start_position().unwrap();
+    assert!((home[2] + 1.0).abs() < 0.05, "{home:?}");
+
+    // Upload one goal 0.3 m forward.
+    v.receive(&frame_bytes(
+        &MISSION_COUNT_DATA {
+            count: 1,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            ..MISSION_COUNT_DATA::DEFAULT
+        },
+        GCS,
+    ));
+    drain(&mut v);
+    v.receive(&frame_bytes(
+        &MISSION_ITEM_INT_DATA {
+            x: 3000,
+            y: 0,
+            z: -1.0,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            ..MISSION_ITEM_INT_DATA::DEFAULT
+        },
+        GCS,
+    ));
+    drain(&mut v);
+    v.receive(&start);
+    let m = drain(&mut v);
+    assert_eq!(
+        acks(&m),
+        [(
+            MavCmd::MAV_CMD_MISSION_START,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
+    );
+    assert_eq!(v.state(), FlightState::Mission);
+    v.receive(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0));
+    assert_eq!(
+        acks(&drain(&mut v)),
+        [(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_DENIED
+        )],
+        "no disarm during a mission without force"
+    );
+    // The resting frames never move, but the trajectory ends on time: the mission completes.
+    let m = run(&mut v, 501_000, 3000);
+    assert_eq!(v.state(), FlightState::Hold);
+    assert!(
+        texts(&m).iter().any(|t| t == "mission complete"),
+        "{:?}",
+        texts(&m)
+    );
+    v.receive(&command(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0, 0.0));
+    assert_eq!(
+        acks(&drain(&mut v)),
+        [(
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
+    );
+    assert_eq!(v.state(), FlightState::ReturnToStart);
+}
+
+#[test]
+fn telemetry_streams_at_the_documented_rates() {
+    let mut v = vehicle();
+    run(&mut v, 0, 1000);
+    // Two full seconds after the first.
+    let m = run(&mut v, 1_000_000, 2000);
+    let count = |f: fn(&MavMessage) -> bool| m.iter().filter(|x| f(x)).count();
+    assert_eq!(count(|x| matches!(x, MavMessage::HEARTBEAT(_))), 2);
+    assert_eq!(
+        count(|x| matches!(x, MavMessage::ATTITUDE_QUATERNION(_))),
+        100
+    );
+    assert_eq!(
+        count(|x| matches!(x, MavMessage::LOCAL_POSITION_NED(_))),
+        100
+    );
+    assert_eq!(count(|x| matches!(x, MavMessage::SYS_STATUS(_))), 4);
+    assert_eq!(count(|x| matches!(x, MavMessage::BATTERY_STATUS(_))), 4);
+    let energy: Vec<i32> = m
+        .iter()
+        .filter_map(|x| match x {
+            MavMessage::BATTERY_STATUS(b) => Some(b.energy_consumed),
+            _ => None,
+        })
+        .collect();
+    // 22.2 V x 10 A = 222 W; BATTERY_STATUS counts hJ.
+    let expected = (v.stack().status().energy_consumed / 100.0) as i32;
+    assert!(
+        (energy[3] - expected).abs() <= 3,
+        "{energy:?} vs {expected}"
+    );
+    assert!(energy.windows(2).all(|w| w[0] <= w[1]));
+}
+
+#[test]
+fn parameters_are_listed_and_set_through_the_stack() {
+    let mut v = vehicle();
+    v.receive(&frame_bytes(
+        &PARAM_SET_DATA {
+            param_value: 2.5,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            param_id: "AIR_POS_KP_Z".into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        },
+        GCS,
+    ));
+    let m = drain(&mut v);
+    let MavMessage::PARAM_VALUE(value) = &m[0] else {
+        panic!("{m:?}");
+    };
+    assert_eq!(value.param_value, 2.5);
+    assert_eq!(
+        usize::from(value.param_count),
+        flight_params::FLIGHT_PARAM_COUNT
+    );
+    assert_eq!(v.stack().params().air.position.kp[2], 2.5);
+}
