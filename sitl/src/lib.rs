@@ -9,6 +9,8 @@ pub mod cli;
 pub mod crossing;
 pub mod energy;
 pub mod figures;
+pub mod link;
+pub mod linked;
 pub mod maneuver;
 pub mod physics;
 pub mod plot;

@@ -6,7 +6,9 @@ use shared::Medium;
 use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
 use sitl::crossing::{CrossingReport, LegReport, fly_crossing};
 use sitl::figures::{appendix_figure, write_trace_csv};
-use sitl::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, fly};
+use sitl::link::{DEFAULT_GCS, LinkSpec};
+use sitl::linked::LinkOptions;
+use sitl::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked};
 use sitl::sensors::SensorConfig;
 use std::path::{Path, PathBuf};
 
@@ -38,6 +40,58 @@ struct Common {
     /// Write the trace as CSV to this file.
     #[arg(long, value_name = "FILE")]
     csv: Option<PathBuf>,
+    /// Where the firmware runs: direct (plain function calls, no MAVLink), inproc (the
+    /// firmware Vehicle in this process behind full MAVLink encode/decode; the default:
+    /// fastest while exercising the link), udp:ADDR, tcp:ADDR or serial:PATH[:BAUD].
+    #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
+    link: LinkSpec,
+    /// Ground station UDP address the telemetry goes to, or `none`.
+    #[arg(long, default_value = DEFAULT_GCS, value_name = "ADDR|none")]
+    gcs: String,
+    /// Simulated seconds per wall-clock second, or `max`.
+    #[arg(long, value_parser = parse_speed, default_value = "max", value_name = "FACTOR|max")]
+    speed: Speed,
+    /// MAVLink log of the run (both directions); default `run.tlog` in the run's output
+    /// folder `out/<run>/`.
+    #[arg(long, value_name = "FILE")]
+    tlog: Option<PathBuf>,
+}
+
+/// Pacing of a linked run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Speed(Option<f64>);
+
+fn parse_speed(text: &str) -> Result<Speed, String> {
+    if text == "max" {
+        return Ok(Speed(None));
+    }
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(Speed(Some(v))),
+        _ => Err(format!("speed '{text}' is not a positive number or 'max'")),
+    }
+}
+
+/// The link options of a run whose output folder is `out/<run>`.
+fn link_options(common: &Common, run: &str) -> Option<LinkOptions> {
+    if common.link == LinkSpec::Direct {
+        return None;
+    }
+    let folder = Path::new("out").join(run);
+    let tlog = common
+        .tlog
+        .clone()
+        .unwrap_or_else(|| folder.join("run.tlog"));
+    ensure_dir(&folder);
+    if let Some(dir) = tlog.parent().filter(|d| !d.as_os_str().is_empty()) {
+        ensure_dir(dir);
+    }
+    Some(LinkOptions {
+        link: common.link.clone(),
+        gcs: (common.gcs != "none").then(|| common.gcs.clone()),
+        state_csv: Some(folder.join("state.csv")),
+        tlog: Some(tlog),
+        speed: common.speed.0,
+    })
 }
 
 #[derive(Debug, Subcommand)]
@@ -53,6 +107,10 @@ enum Command {
         /// Target position X,Y,Z in m (h down).
         #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
         to: [f64; 3],
+        /// Stay disarmed on the stand until a ground station arms the vehicle and starts the
+        /// mission (its uploaded goal, else --to). Needs a MAVLink link.
+        #[arg(long)]
+        wait_for_gcs: bool,
         #[command(flatten)]
         common: Common,
     },
@@ -103,7 +161,13 @@ fn maneuver_json(r: &ManeuverResult) -> serde_json::Value {
     })
 }
 
-fn run_maneuver(medium: Medium, from: [f64; 3], to: [f64; 3], common: &Common) -> ManeuverResult {
+fn run_maneuver(
+    medium: Medium,
+    from: [f64; 3],
+    to: [f64; 3],
+    wait_for_gcs: bool,
+    common: &Common,
+) -> ManeuverResult {
     let mut spec = ManeuverSpec::new(medium, from, to);
     spec.sensors = sensors(common);
     spec.seed = common.seed;
@@ -112,7 +176,17 @@ fn run_maneuver(medium: Medium, from: [f64; 3], to: [f64; 3], common: &Common) -
     } else {
         0
     };
-    let result = match fly(&spec) {
+    let start = if wait_for_gcs {
+        ManeuverStart::WaitForGcs
+    } else {
+        ManeuverStart::Scripted
+    };
+    let flown = match link_options(common, &format!("maneuver-{}", medium.name())) {
+        Some(options) => fly_linked(&spec, &options, start),
+        None if wait_for_gcs => exit_bad_input("--wait-for-gcs needs a MAVLink link, not direct"),
+        None => fly(&spec),
+    };
+    let result = match flown {
         Ok(r) => r,
         Err(ManeuverError::OutOfLimits(why)) => exit_bad_input(&why),
         Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
@@ -244,9 +318,10 @@ fn main() {
             medium,
             from,
             to,
+            wait_for_gcs,
             common,
         }) => {
-            let r = run_maneuver(medium, from, to, &common);
+            let r = run_maneuver(medium, from, to, wait_for_gcs, &common);
             print_maneuver(&r);
             if common.json {
                 println!("{}", maneuver_json(&r));
@@ -280,9 +355,13 @@ fn main() {
                 json: false,
                 plot: Some(PathBuf::from("out/appendix")),
                 csv: None,
+                link: LinkSpec::InProcess,
+                gcs: DEFAULT_GCS.to_string(),
+                speed: Speed(None),
+                tlog: None,
             };
             for medium in Medium::ALL {
-                let r = run_maneuver(medium, [0.0; 3], [1.0, 2.0, 3.0], &common);
+                let r = run_maneuver(medium, [0.0; 3], [1.0, 2.0, 3.0], false, &common);
                 print_maneuver(&r);
             }
         }

@@ -5,10 +5,11 @@
 //! when the paper's 2 % settling criterion holds in x, y and h; its energy is the electrical
 //! energy of the four motors from the start of the move to the settling time.
 
+use crate::linked::{LinkOptions, LinkedSimulation};
 use crate::physics::{PhysicsConfig, RigidBodyState};
 use crate::sensors::SensorConfig;
-use crate::sim::{SimConfig, SimError, Simulation};
-use firmware::flight::{FlightConfig, FlightMode};
+use crate::sim::{Pilot, SimConfig, SimError, Simulation};
+use firmware::flight::FlightConfig;
 use firmware::params::FlightParams;
 use nalgebra::Vector3;
 use shared::Medium;
@@ -190,6 +191,57 @@ fn check_point(name: &str, p: [f64; 3]) -> Result<(), ManeuverError> {
 pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     check_point("start", spec.from)?;
     check_point("target", spec.to)?;
+    let (config, initial) = setup(spec);
+    let mut sim = Simulation::new(&config, initial).map_err(ManeuverError::Setup)?;
+    let wall = std::time::Instant::now();
+    let trace = scripted_start(spec, &mut sim)?;
+    settle(spec, &mut sim, trace, wall)
+}
+
+/// How a maneuver over a MAVLink link begins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ManeuverStart {
+    /// The scenario aligns, arms, hovers and starts the move itself.
+    Scripted,
+    /// The vehicle stays on its stand, disarmed, until a ground station arms it and starts
+    /// the mission; the goal is the mission's first item if the ground station uploaded one,
+    /// else `spec.to` (uploaded beforehand).
+    WaitForGcs,
+}
+
+/// Longest wait for a ground station to start the mission, simulated s.
+pub const GCS_WAIT_LIMIT: f64 = 600.0;
+
+/// Flies one maneuver with the firmware behind a MAVLink link.
+pub fn fly_linked(
+    spec: &ManeuverSpec,
+    options: &LinkOptions,
+    start: ManeuverStart,
+) -> Result<ManeuverResult, ManeuverError> {
+    check_point("start", spec.from)?;
+    check_point("target", spec.to)?;
+    let (config, initial) = setup(spec);
+    let mut sim =
+        LinkedSimulation::open(&config, initial, options).map_err(ManeuverError::Setup)?;
+    let wall = std::time::Instant::now();
+    let mut spec = spec.clone();
+    let trace = match start {
+        ManeuverStart::Scripted => scripted_start(&spec, &mut sim)?,
+        ManeuverStart::WaitForGcs => {
+            sim.upload_mission(&[spec.to])
+                .map_err(ManeuverError::Setup)?;
+            spec.to = sim
+                .wait_for_mission_start(spec.to, GCS_WAIT_LIMIT)
+                .map_err(ManeuverError::Setup)?;
+            Vec::new()
+        }
+    };
+    let result = settle(&spec, &mut sim, trace, wall);
+    sim.finish().map_err(ManeuverError::Setup)?;
+    result
+}
+
+fn setup(spec: &ManeuverSpec) -> (SimConfig, RigidBodyState) {
     let physics = match spec.medium {
         Medium::Air => PhysicsConfig::open_air(),
         Medium::Water => PhysicsConfig::open_water(),
@@ -211,40 +263,54 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
         rotor_speeds: [hover; 4],
         ..RigidBodyState::default()
     };
-    let mut sim = Simulation::new(&config, initial).map_err(ManeuverError::Setup)?;
-    let wall = std::time::Instant::now();
-    let ticks_per_s = f64::from(flight.rates.base_hz);
+    (config, initial)
+}
 
-    for _ in 0..(ALIGNMENT_TIME * ticks_per_s) as u32 {
-        sim.step_clamped();
+fn refused(e: SimError) -> ManeuverError {
+    match e {
+        SimError::Refused(why) => ManeuverError::Refused(why),
+        other => ManeuverError::Setup(other),
     }
-    sim.firmware
-        .arm()
-        .map_err(|e| ManeuverError::Refused(format!("arm: {e:?}")))?;
-    sim.firmware
-        .hold(spec.from.map(|c| c as f32))
-        .map_err(|e| ManeuverError::Refused(format!("{e:?}")))?;
+}
+
+/// Alignment on the stand, arming, the pre-move hover and the start of the move; returns
+/// the trace of the hover.
+fn scripted_start<P: Pilot>(
+    spec: &ManeuverSpec,
+    sim: &mut P,
+) -> Result<Vec<TraceSample>, ManeuverError> {
+    let ticks_per_s = 1e6 / sim.hardware().step_us() as f64;
+    for _ in 0..(ALIGNMENT_TIME * ticks_per_s) as u32 {
+        sim.advance_clamped().map_err(refused)?;
+    }
+    sim.arm().map_err(refused)?;
+    sim.hold(spec.from).map_err(refused)?;
     let mut trace = Vec::new();
-    let record = |sim: &Simulation, t: f64, e0: f64, trace: &mut Vec<TraceSample>| {
-        trace.push(sample(sim, t, e0));
-    };
     let hover_ticks = (PRE_MOVE_HOVER * ticks_per_s) as u32;
     for tick in 0..hover_ticks {
-        sim.step();
+        sim.advance().map_err(refused)?;
         if spec.trace_every > 0 && tick % spec.trace_every == 0 {
-            record(
-                &sim,
+            trace.push(sample(
+                sim,
                 -PRE_MOVE_HOVER + f64::from(tick) / ticks_per_s,
-                sim.hardware.energy.energy(),
-                &mut trace,
-            );
+                sim.hardware().energy.energy(),
+            ));
         }
     }
-    sim.firmware
-        .fly_to(spec.to.map(|c| c as f32))
-        .map_err(|e| ManeuverError::Refused(format!("fly_to: {e:?}")))?;
+    sim.fly_to(spec.to).map_err(refused)?;
+    Ok(trace)
+}
+
+/// Flies from the start of the move until the 2 % criterion holds or time runs out.
+fn settle<P: Pilot>(
+    spec: &ManeuverSpec,
+    sim: &mut P,
+    mut trace: Vec<TraceSample>,
+    wall: std::time::Instant,
+) -> Result<ManeuverResult, ManeuverError> {
+    let ticks_per_s = 1e6 / sim.hardware().step_us() as f64;
     let trajectory_duration = trajectory_duration(&spec.from, &spec.to, &spec.params, spec.medium);
-    let energy_at_start = sim.hardware.energy.energy();
+    let energy_at_start = sim.hardware().energy.energy();
     let start_time = sim.time();
     let delta = [
         spec.to[0] - spec.from[0],
@@ -262,9 +328,9 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     let mut max_pos_err = 0.0f64;
     let mut non_finite = false;
     for tick in 0..max_ticks {
-        sim.step();
+        sim.advance().map_err(refused)?;
         let t = sim.time() - start_time;
-        let state = *sim.hardware.physics.state();
+        let state = *sim.hardware().physics.state();
         if !(state
             .position
             .iter()
@@ -275,19 +341,10 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
             non_finite = true;
             break;
         }
-        let status = sim.firmware.status();
+        let view = sim.view();
         max_tilt = max_tilt.max(tilt_deg(&state));
-        let est_q = status.estimate.attitude;
-        let est = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            f64::from(est_q.w),
-            f64::from(est_q.i),
-            f64::from(est_q.j),
-            f64::from(est_q.k),
-        ));
-        max_att_err = max_att_err.max(est.angle_to(&state.attitude).to_degrees());
-        let est_p = status.estimate.position;
-        let err = Vector3::new(f64::from(est_p.x), f64::from(est_p.y), f64::from(est_p.z))
-            - state.position;
+        max_att_err = max_att_err.max(view.attitude.angle_to(&state.attitude).to_degrees());
+        let err = Vector3::from(view.position) - state.position;
         max_pos_err = max_pos_err.max(err.norm());
         for axis in 0..3 {
             if delta[axis].abs() > 1e-9 {
@@ -296,17 +353,17 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
             }
         }
         if spec.trace_every > 0 && tick % u64::from(spec.trace_every) == 0 {
-            record(&sim, t, energy_at_start, &mut trace);
+            trace.push(sample(sim, t, energy_at_start));
         }
         let inside = (0..3).all(|a| (state.position[a] - spec.to[a]).abs() <= bands[a]);
-        let energy = sim.hardware.energy.energy() - energy_at_start;
+        let energy = sim.hardware().energy.energy() - energy_at_start;
         match (inside, inside_since) {
             (true, None) => inside_since = Some((t, energy)),
             (false, Some(_)) => inside_since = None,
             _ => {}
         }
         if let Some((since, e)) = inside_since
-            && status.mode == FlightMode::Hold
+            && view.holding
             && t - since >= SETTLING_HOLD
             && t >= trajectory_duration
         {
@@ -314,10 +371,10 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
             break;
         }
     }
-    let state = *sim.hardware.physics.state();
+    let state = *sim.hardware().physics.state();
     let end = sim.time() - start_time;
     let (settling_time_s, energy_j) =
-        settled_at.unwrap_or((end, sim.hardware.energy.energy() - energy_at_start));
+        settled_at.unwrap_or((end, sim.hardware().energy.energy() - energy_at_start));
     let sim_time_s = sim.time();
     let wall_s = wall.elapsed().as_secs_f64().max(1e-9);
     Ok(ManeuverResult {
@@ -373,45 +430,37 @@ fn euler_deg(q: &nalgebra::UnitQuaternion<f64>) -> [f64; 3] {
 }
 
 /// One trace sample of the running simulation; energy counted from `energy_at_start`.
-pub fn sample(sim: &Simulation, time: f64, energy_at_start: f64) -> TraceSample {
-    let state = sim.hardware.physics.state();
-    let forces = sim.hardware.physics.forces();
-    let status = sim.firmware.status();
-    let f = |v: firmware::math::Vec3| [f64::from(v.x), f64::from(v.y), f64::from(v.z)];
-    let q = status.attitude_target.attitude;
-    let target_q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-        f64::from(q.w),
-        f64::from(q.i),
-        f64::from(q.j),
-        f64::from(q.k),
-    ));
-    let est_q = status.estimate.attitude;
-    let est = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-        f64::from(est_q.w),
-        f64::from(est_q.i),
-        f64::from(est_q.j),
-        f64::from(est_q.k),
-    ));
+/// Quantities the firmware does not report over the link are NaN.
+pub fn sample<P: Pilot + ?Sized>(sim: &P, time: f64, energy_at_start: f64) -> TraceSample {
+    let hardware = sim.hardware();
+    let state = hardware.physics.state();
+    let forces = hardware.physics.forces();
+    let view = sim.view();
+    let unknown = [f64::NAN; 3];
+    let [position_target, velocity_target, acceleration_target] =
+        view.setpoint.unwrap_or([unknown; 3]);
+    let (euler_target_deg, body_rates_target_deg) = view
+        .attitude_target
+        .map_or((unknown, unknown), |(q, rates)| {
+            (euler_deg(&q), rates.map(f64::to_degrees))
+        });
     TraceSample {
         time,
         position: state.position.into(),
-        position_target: f(status.setpoint.position),
+        position_target,
         velocity: state.velocity.into(),
-        velocity_target: f(status.setpoint.velocity),
+        velocity_target,
         acceleration: forces.acceleration.into(),
-        acceleration_target: f(status.setpoint.acceleration),
+        acceleration_target,
         euler_deg: euler_deg(&state.attitude),
-        euler_target_deg: euler_deg(&target_q),
+        euler_target_deg,
         body_rates_deg: state.body_rates.map(f64::to_degrees).into(),
-        body_rates_target_deg: f(status.attitude_target.body_rates).map(f64::to_degrees),
+        body_rates_target_deg,
         rotor_rpm: state.rotor_speeds.map(shared::frames::rad_s_to_rpm),
-        rotor_rpm_target: status
-            .mixer
-            .rotor_speed
-            .map(|w| shared::frames::rad_s_to_rpm(f64::from(w))),
-        energy: sim.hardware.energy.energy() - energy_at_start,
-        power: sim.hardware.energy.power(),
-        position_estimate: f(status.estimate.position),
-        attitude_error_deg: est.angle_to(&state.attitude).to_degrees(),
+        rotor_rpm_target: hardware.commands.map(shared::frames::rad_s_to_rpm),
+        energy: hardware.energy.energy() - energy_at_start,
+        power: hardware.energy.power(),
+        position_estimate: view.position,
+        attitude_error_deg: view.attitude.angle_to(&state.attitude).to_degrees(),
     }
 }

@@ -37,6 +37,13 @@ impl SensorBus for SimulatedHardware {
     }
 }
 
+impl SimulatedHardware {
+    /// Microseconds per lockstep tick (the physics step).
+    pub fn step_us(&self) -> u64 {
+        (self.physics.config().time_step * 1e6).round() as u64
+    }
+}
+
 impl MotorOutputs for SimulatedHardware {
     fn write(&mut self, command: &ActuatorFrame) {
         self.armed = command.armed;
@@ -70,6 +77,8 @@ pub enum SimError {
     Rates(String),
     /// The firmware refused a command of the scenario.
     Refused(String),
+    /// The link to the firmware failed.
+    Link(String),
     /// The physics step does not match the firmware tick.
     StepMismatch {
         /// Physics time step, s.
@@ -85,6 +94,7 @@ impl core::fmt::Display for SimError {
             SimError::Physics(why) => write!(f, "physics settings: {why}"),
             SimError::Rates(why) => write!(f, "loop rates: {why}"),
             SimError::Refused(why) => write!(f, "firmware refused: {why}"),
+            SimError::Link(why) => write!(f, "link: {why}"),
             SimError::StepMismatch { physics, firmware } => {
                 write!(
                     f,
@@ -158,5 +168,109 @@ impl Simulation {
     pub fn step_clamped(&mut self) {
         self.firmware.run_tick(&mut self.hardware);
         self.hardware.time_us += self.step_us;
+    }
+}
+
+/// What a scenario sees of the firmware: from its status (direct call) or its telemetry
+/// (over MAVLink).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FirmwareView {
+    /// Holding a position (not following a trajectory, not disarmed).
+    pub holding: bool,
+    /// Estimated position, m.
+    pub position: [f64; 3],
+    /// Estimated attitude, body to inertial.
+    pub attitude: nalgebra::UnitQuaternion<f64>,
+    /// Position setpoint (position, velocity, acceleration), if known.
+    pub setpoint: Option<[[f64; 3]; 3]>,
+    /// Attitude target and desired body rates, if known (not in the telemetry).
+    pub attitude_target: Option<(nalgebra::UnitQuaternion<f64>, [f64; 3])>,
+}
+
+/// A closed loop a scenario can fly: the firmware called directly ([`Simulation`]) or over
+/// a MAVLink link (`crate::linked::LinkedSimulation`).
+pub trait Pilot {
+    /// The simulated hardware.
+    fn hardware(&self) -> &SimulatedHardware;
+    /// One lockstep tick.
+    fn advance(&mut self) -> Result<(), SimError>;
+    /// One tick on the stand: the firmware runs, the physics does not move.
+    fn advance_clamped(&mut self) -> Result<(), SimError>;
+    /// Arms (holding the estimated position).
+    fn arm(&mut self) -> Result<(), SimError>;
+    /// Holds `target` exactly where the firmware allows it; over MAVLink arming already holds.
+    fn hold(&mut self, target: [f64; 3]) -> Result<(), SimError>;
+    /// Starts the stop-stop maneuver to `target`.
+    fn fly_to(&mut self, target: [f64; 3]) -> Result<(), SimError>;
+    /// The firmware's state.
+    fn view(&self) -> FirmwareView;
+    /// Simulated time, s.
+    fn time(&self) -> f64 {
+        self.hardware().time_us as f64 * 1e-6
+    }
+}
+
+fn quat64(q: &firmware::math::Quat) -> nalgebra::UnitQuaternion<f64> {
+    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        f64::from(q.w),
+        f64::from(q.i),
+        f64::from(q.j),
+        f64::from(q.k),
+    ))
+}
+
+fn vec64(v: &firmware::math::Vec3) -> [f64; 3] {
+    [f64::from(v.x), f64::from(v.y), f64::from(v.z)]
+}
+
+impl Pilot for Simulation {
+    fn hardware(&self) -> &SimulatedHardware {
+        &self.hardware
+    }
+
+    fn advance(&mut self) -> Result<(), SimError> {
+        self.step();
+        Ok(())
+    }
+
+    fn advance_clamped(&mut self) -> Result<(), SimError> {
+        self.step_clamped();
+        Ok(())
+    }
+
+    fn arm(&mut self) -> Result<(), SimError> {
+        self.firmware
+            .arm()
+            .map_err(|e| SimError::Refused(format!("arm: {e:?}")))
+    }
+
+    fn hold(&mut self, target: [f64; 3]) -> Result<(), SimError> {
+        self.firmware
+            .hold(target.map(|c| c as f32))
+            .map_err(|e| SimError::Refused(format!("hold: {e:?}")))
+    }
+
+    fn fly_to(&mut self, target: [f64; 3]) -> Result<(), SimError> {
+        self.firmware
+            .fly_to(target.map(|c| c as f32))
+            .map_err(|e| SimError::Refused(format!("fly_to: {e:?}")))
+    }
+
+    fn view(&self) -> FirmwareView {
+        let status = self.firmware.status();
+        FirmwareView {
+            holding: status.mode == firmware::flight::FlightMode::Hold,
+            position: vec64(&status.estimate.position),
+            attitude: quat64(&status.estimate.attitude),
+            setpoint: Some([
+                vec64(&status.setpoint.position),
+                vec64(&status.setpoint.velocity),
+                vec64(&status.setpoint.acceleration),
+            ]),
+            attitude_target: Some((
+                quat64(&status.attitude_target.attitude),
+                vec64(&status.attitude_target.body_rates),
+            )),
+        }
     }
 }

@@ -6,7 +6,8 @@
 //!   armed). Each is answered with COMMAND_ACK from the stack's decision (see
 //!   [`Vehicle::execute`]).
 //! - Telemetry, paced by the sensor time: HEARTBEAT at [`HEARTBEAT_HZ`] and on every flight
-//!   state change; ATTITUDE_QUATERNION and LOCAL_POSITION_NED at [`STATE_HZ`]; SYS_STATUS
+//!   state change; ATTITUDE_QUATERNION, LOCAL_POSITION_NED and POSITION_TARGET_LOCAL_NED
+//!   (the position controller's setpoint) at [`STATE_HZ`]; SYS_STATUS
 //!   and BATTERY_STATUS at [`SYSTEM_HZ`]; STATUSTEXT on arming, disarming, mission start
 //!   and completion, return to start and medium change.
 //! - HIL: every HIL_SENSOR steps the stack once and is answered by one
@@ -22,7 +23,9 @@ use super::{
 use crate::flight::{CommandError, FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, SensorFrame};
 use shared::Medium;
-use shared::mavlink::aqwua::MavSeverity;
+use shared::mavlink::aqwua::{
+    MavFrame, MavSeverity, POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
+};
 
 /// HEARTBEAT rate, Hz.
 pub const HEARTBEAT_HZ: u64 = 1;
@@ -463,6 +466,27 @@ impl Vehicle {
         }
     }
 
+    /// The current position setpoint (position, velocity and acceleration, NED).
+    fn position_target(&self) -> POSITION_TARGET_LOCAL_NED_DATA {
+        let setpoint = self.stack.status().setpoint;
+        POSITION_TARGET_LOCAL_NED_DATA {
+            time_boot_ms: (self.now_us / 1000) as u32,
+            x: setpoint.position.x,
+            y: setpoint.position.y,
+            z: setpoint.position.z,
+            vx: setpoint.velocity.x,
+            vy: setpoint.velocity.y,
+            vz: setpoint.velocity.z,
+            afx: setpoint.acceleration.x,
+            afy: setpoint.acceleration.y,
+            afz: setpoint.acceleration.z,
+            yaw: setpoint.yaw,
+            yaw_rate: 0.0,
+            type_mask: PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        }
+    }
+
     fn send_telemetry(&mut self) {
         let now = self.now_us;
         let snapshot = self.snapshot();
@@ -477,7 +501,8 @@ impl Vehicle {
                 .and_then(|()| {
                     self.endpoint
                         .send(&telemetry::local_position_ned(&snapshot))
-                });
+                })
+                .and_then(|()| self.endpoint.send(&self.position_target()));
         }
         if self.system_stream.due(now) {
             let comm_errors = self.endpoint.comm_errors();

@@ -1,0 +1,802 @@
+//! Links between the simulated world and the firmware: byte transports, MAVLink framing,
+//! the lockstep HIL exchange, ground station forwarding and `.tlog` recording.
+//!
+//! The firmware side is [`firmware::link::Vehicle`] behind any byte stream: in this process
+//! ([`InProcess`], the fastest), or behind UDP, TCP or a serial port, where a board binary
+//! (QEMU or real) or [`serve_vehicle`] in a thread runs it.
+//!
+//! Each tick the simulator sends the sensor messages of [`firmware::link::hil`] plus
+//! HIL_STATE_QUATERNION (ground truth, for logs and scoring; the firmware ignores it) and
+//! waits for the HIL_ACTUATOR_CONTROLS of the same `time_usec`; a timeout resends the tick
+//! (counted lost); answers to older ticks are counted late, second answers duplicated.
+
+use anyhow::{Context, anyhow, bail};
+use firmware::hal::{ActuatorFrame, SensorFrame};
+use firmware::link::Vehicle;
+use firmware::link::frame::{Checksum, FrameEncoder};
+use firmware::link::hil;
+use shared::mavlink::aqwua::{HIL_STATE_QUATERNION_DATA, MavMessage};
+use shared::mavlink::{MAGIC_V1, MAGIC_V2, MavlinkVersion, Message, MessageData};
+use std::collections::VecDeque;
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// System id the simulator sends HIL messages as: the vehicle's own system (the simulator
+/// stands in for its sensors), a separate component.
+pub const SIMULATOR_SYSTEM_ID: u8 = 1;
+/// Component id of the simulator (MAV_COMP_ID_USER1).
+pub const SIMULATOR_COMPONENT_ID: u8 = 25;
+/// Default wait for one HIL_ACTUATOR_CONTROLS answer before the tick is resent.
+pub const DEFAULT_ANSWER_TIMEOUT: Duration = Duration::from_millis(500);
+/// Resends of one tick before the link is declared dead.
+pub const MAX_RESENDS: u32 = 10;
+/// Default ground station address (QGroundControl and MAVProxy listen here).
+pub const DEFAULT_GCS: &str = "127.0.0.1:14550";
+/// Epoch of `.tlog` timestamps: 2024-01-01T00:00:00Z, microseconds since the Unix epoch.
+/// Frames are stamped with this plus the simulated time, so identical runs give identical
+/// logs.
+pub const TLOG_EPOCH_US: u64 = 1_704_067_200_000_000;
+/// Degrees (x 1e7) per metre of the flat-earth mapping of the local frame onto latitude and
+/// longitude in HIL_STATE_QUATERNION (origin at 0 N 0 E, WGS-84 equatorial radius).
+pub const DEGE7_PER_METRE: f64 = 1.0e7 * 180.0 / (std::f64::consts::PI * 6_378_137.0);
+
+/// A bidirectional byte stream to the firmware.
+pub trait Transport: Send {
+    /// Sends all of `bytes`.
+    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()>;
+    /// Appends received bytes to `buffer`, waiting up to `timeout` for the first; returns how
+    /// many arrived (0 after a timeout). A closed peer is an error.
+    fn receive(&mut self, buffer: &mut Vec<u8>, timeout: Duration) -> anyhow::Result<usize>;
+}
+
+/// The firmware [`Vehicle`] in this process: sending runs it on the bytes at once.
+#[derive(Debug)]
+pub struct InProcess {
+    vehicle: Vehicle,
+    received: Vec<u8>,
+}
+
+impl InProcess {
+    /// A link to `vehicle`.
+    pub fn new(vehicle: Vehicle) -> Self {
+        Self {
+            vehicle,
+            received: Vec::new(),
+        }
+    }
+
+    /// The firmware.
+    pub fn vehicle(&self) -> &Vehicle {
+        &self.vehicle
+    }
+}
+
+impl Transport for InProcess {
+    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        self.vehicle.receive(bytes);
+        let pending = self.vehicle.pending_tx();
+        self.received.extend_from_slice(pending);
+        let sent = pending.len();
+        self.vehicle.consume_tx(sent);
+        Ok(())
+    }
+
+    fn receive(&mut self, buffer: &mut Vec<u8>, _timeout: Duration) -> anyhow::Result<usize> {
+        let n = self.received.len();
+        buffer.append(&mut self.received);
+        Ok(n)
+    }
+}
+
+fn timed_out(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+    )
+}
+
+/// Read timeouts of zero mean "block forever" to the socket API; the smallest wait instead.
+fn socket_timeout(timeout: Duration) -> Option<Duration> {
+    Some(timeout.max(Duration::from_micros(1)))
+}
+
+/// MAVLink over UDP datagrams.
+#[derive(Debug)]
+pub struct Udp {
+    socket: UdpSocket,
+    peer: Option<SocketAddr>,
+    timeout: Option<Duration>,
+}
+
+impl Udp {
+    /// The simulator's end: binds `addr`; the peer is whoever sends the first datagram.
+    pub fn bind(addr: &str) -> anyhow::Result<Self> {
+        let socket = UdpSocket::bind(addr).with_context(|| format!("binding UDP {addr}"))?;
+        Ok(Self {
+            socket,
+            peer: None,
+            timeout: None,
+        })
+    }
+
+    /// The firmware's end: sends an empty datagram to `addr` so the simulator learns it.
+    pub fn connect(addr: &str) -> anyhow::Result<Self> {
+        let socket = UdpSocket::bind("127.0.0.1:0").context("binding a UDP port")?;
+        socket
+            .connect(addr)
+            .with_context(|| format!("connecting UDP {addr}"))?;
+        let peer = socket.peer_addr()?;
+        socket.send(&[])?;
+        Ok(Self {
+            socket,
+            peer: Some(peer),
+            timeout: None,
+        })
+    }
+
+    /// Local address.
+    pub fn local_addr(&self) -> anyhow::Result<SocketAddr> {
+        Ok(self.socket.local_addr()?)
+    }
+
+    /// Waits up to `timeout` for the peer's first datagram.
+    pub fn wait_for_peer(&mut self, timeout: Duration) -> anyhow::Result<SocketAddr> {
+        let mut buffer = Vec::new();
+        let deadline = Instant::now() + timeout;
+        while self.peer.is_none() {
+            if Instant::now() > deadline {
+                bail!("no datagram from the firmware within {timeout:?}");
+            }
+            self.receive(&mut buffer, Duration::from_millis(100))?;
+        }
+        self.peer.ok_or_else(|| anyhow!("no peer"))
+    }
+}
+
+impl Transport for Udp {
+    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        let peer = self
+            .peer
+            .ok_or_else(|| anyhow!("UDP: the firmware has not sent a datagram yet"))?;
+        // One frame per datagram at most MAX_FRAME_LEN; split on frame boundaries is not
+        // needed by MAVLink receivers, which parse byte streams.
+        for chunk in bytes.chunks(8192) {
+            self.socket.send_to(chunk, peer).context("UDP send")?;
+        }
+        Ok(())
+    }
+
+    fn receive(&mut self, buffer: &mut Vec<u8>, timeout: Duration) -> anyhow::Result<usize> {
+        let wanted = socket_timeout(timeout);
+        if self.timeout != wanted {
+            self.socket.set_read_timeout(wanted)?;
+            self.timeout = wanted;
+        }
+        let mut datagram = [0u8; 65_536];
+        let mut total = 0;
+        loop {
+            match self.socket.recv_from(&mut datagram) {
+                Ok((n, from)) => {
+                    if self.peer.is_none() {
+                        self.peer = Some(from);
+                    }
+                    if Some(from) == self.peer {
+                        buffer.extend_from_slice(datagram.get(..n).unwrap_or(&[]));
+                        total += n;
+                    }
+                    if total > 0 {
+                        return Ok(total);
+                    }
+                }
+                Err(e) if timed_out(&e) => return Ok(total),
+                Err(e) => return Err(e).context("UDP receive"),
+            }
+        }
+    }
+}
+
+/// MAVLink over one TCP connection.
+#[derive(Debug)]
+pub struct Tcp {
+    stream: TcpStream,
+    timeout: Option<Duration>,
+}
+
+impl Tcp {
+    /// The simulator's end: listens on `addr` and accepts one connection within `timeout`.
+    pub fn accept(listener: &TcpListener, timeout: Duration) -> anyhow::Result<Self> {
+        listener.set_nonblocking(true)?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            match listener.accept() {
+                Ok((stream, _)) => {
+                    stream.set_nonblocking(false)?;
+                    return Self::from_stream(stream);
+                }
+                Err(e) if timed_out(&e) && Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                Err(e) => return Err(e).context("waiting for the firmware's TCP connection"),
+            }
+        }
+    }
+
+    /// The firmware's end: connects to `addr`.
+    pub fn connect(addr: &str) -> anyhow::Result<Self> {
+        Self::from_stream(TcpStream::connect(addr).with_context(|| format!("connecting {addr}"))?)
+    }
+
+    fn from_stream(stream: TcpStream) -> anyhow::Result<Self> {
+        stream.set_nodelay(true)?;
+        Ok(Self {
+            stream,
+            timeout: None,
+        })
+    }
+}
+
+fn read_some(reader: &mut dyn Read, buffer: &mut Vec<u8>, what: &str) -> anyhow::Result<usize> {
+    let mut chunk = [0u8; 4096];
+    match reader.read(&mut chunk) {
+        Ok(0) => bail!("{what}: the firmware closed the link"),
+        Ok(n) => {
+            buffer.extend_from_slice(chunk.get(..n).unwrap_or(&[]));
+            Ok(n)
+        }
+        Err(e) if timed_out(&e) => Ok(0),
+        Err(e) => Err(e).context(format!("{what} receive")),
+    }
+}
+
+impl Transport for Tcp {
+    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        self.stream.write_all(bytes).context("TCP send")
+    }
+
+    fn receive(&mut self, buffer: &mut Vec<u8>, timeout: Duration) -> anyhow::Result<usize> {
+        let wanted = socket_timeout(timeout);
+        if self.timeout != wanted {
+            self.stream.set_read_timeout(wanted)?;
+            self.timeout = wanted;
+        }
+        read_some(&mut self.stream, buffer, "TCP")
+    }
+}
+
+/// MAVLink over a serial port (or a pseudo-terminal).
+pub struct Serial {
+    port: Box<dyn serialport::SerialPort>,
+    timeout: Duration,
+}
+
+impl std::fmt::Debug for Serial {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Serial")
+            .field("port", &self.port.name())
+            .finish()
+    }
+}
+
+/// Default serial baud rate.
+pub const DEFAULT_BAUD: u32 = 921_600;
+
+impl Serial {
+    /// Opens `path` at `baud` (8N1, no flow control).
+    pub fn open(path: &str, baud: u32) -> anyhow::Result<Self> {
+        let timeout = Duration::from_millis(100);
+        let port = serialport::new(path, baud)
+            .timeout(timeout)
+            .open()
+            .with_context(|| format!("opening serial port {path}"))?;
+        Ok(Self { port, timeout })
+    }
+}
+
+impl Transport for Serial {
+    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        self.port.write_all(bytes).context("serial send")?;
+        self.port.flush().context("serial flush")
+    }
+
+    fn receive(&mut self, buffer: &mut Vec<u8>, timeout: Duration) -> anyhow::Result<usize> {
+        if self.timeout != timeout {
+            self.port.set_timeout(timeout)?;
+            self.timeout = timeout;
+        }
+        read_some(&mut self.port, buffer, "serial")
+    }
+}
+
+/// Where the firmware is, from `--link`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LinkSpec {
+    /// The firmware called directly, no MAVLink (the reference path).
+    Direct,
+    /// The firmware [`Vehicle`] in this process behind full MAVLink encode/decode.
+    InProcess,
+    /// `udp:ADDR`: the simulator binds ADDR, the firmware sends to it.
+    Udp(String),
+    /// `tcp:ADDR`: the simulator listens on ADDR, the firmware connects.
+    Tcp(String),
+    /// `serial:PATH[:BAUD]`.
+    Serial {
+        /// Device path.
+        path: String,
+        /// Baud rate.
+        baud: u32,
+    },
+}
+
+impl LinkSpec {
+    /// Parses `direct`, `inproc`, `udp:ADDR`, `tcp:ADDR` or `serial:PATH[:BAUD]`.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let (kind, rest) = text.split_once(':').unwrap_or((text, ""));
+        match (kind, rest) {
+            ("direct", "") => Ok(Self::Direct),
+            ("inproc", "") => Ok(Self::InProcess),
+            ("udp", addr) if !addr.is_empty() => Ok(Self::Udp(addr.to_string())),
+            ("tcp", addr) if !addr.is_empty() => Ok(Self::Tcp(addr.to_string())),
+            ("serial", rest) if !rest.is_empty() => {
+                let (path, baud) = match rest.rsplit_once(':') {
+                    Some((path, baud)) if !path.is_empty() => (
+                        path,
+                        baud.parse()
+                            .map_err(|_| format!("baud rate '{baud}' is not a number"))?,
+                    ),
+                    _ => (rest, DEFAULT_BAUD),
+                };
+                Ok(Self::Serial {
+                    path: path.to_string(),
+                    baud,
+                })
+            }
+            _ => Err(format!(
+                "unknown link '{text}' (expected direct, inproc, udp:ADDR, tcp:ADDR or serial:PATH[:BAUD])"
+            )),
+        }
+    }
+
+    /// Opens the simulator's end for a firmware outside this process, waiting up to
+    /// `timeout` for it to appear (UDP, TCP). `None` for the in-process kinds.
+    pub fn open_remote(&self, timeout: Duration) -> anyhow::Result<Option<Box<dyn Transport>>> {
+        Ok(match self {
+            Self::Direct | Self::InProcess => None,
+            Self::Udp(addr) => {
+                let mut udp = Udp::bind(addr)?;
+                udp.wait_for_peer(timeout)?;
+                Some(Box::new(udp))
+            }
+            Self::Tcp(addr) => {
+                let listener =
+                    TcpListener::bind(addr).with_context(|| format!("listening on {addr}"))?;
+                Some(Box::new(Tcp::accept(&listener, timeout)?))
+            }
+            Self::Serial { path, baud } => Some(Box::new(Serial::open(path, *baud)?)),
+        })
+    }
+}
+
+/// Splits a byte stream into whole MAVLink frames whose checksum matches the dialect; other
+/// bytes are skipped (counted).
+#[derive(Debug, Default)]
+pub struct FrameSplitter {
+    buffer: VecDeque<u8>,
+    /// Bytes skipped while searching for frames.
+    pub skipped: u64,
+}
+
+impl FrameSplitter {
+    /// Adds received bytes.
+    pub fn push(&mut self, bytes: &[u8]) {
+        self.buffer.extend(bytes);
+    }
+
+    /// The next whole frame, if buffered.
+    pub fn next_frame(&mut self) -> Option<Vec<u8>> {
+        loop {
+            let start = self
+                .buffer
+                .iter()
+                .position(|&b| b == MAGIC_V2 || b == MAGIC_V1)?;
+            self.skipped += start as u64;
+            self.buffer.drain(..start);
+            let magic = *self.buffer.front()?;
+            let len = usize::from(*self.buffer.get(1)?);
+            let (header, id) = if magic == MAGIC_V2 {
+                let flags = *self.buffer.get(2)?;
+                let signature = if flags & 1 != 0 { 13 } else { 0 };
+                let id = u32::from_le_bytes([
+                    *self.buffer.get(7)?,
+                    *self.buffer.get(8)?,
+                    *self.buffer.get(9)?,
+                    0,
+                ]);
+                ((10, signature), id)
+            } else {
+                ((6, 0), u32::from(*self.buffer.get(5)?))
+            };
+            let total = header.0 + len + 2 + header.1;
+            if self.buffer.len() < total {
+                return None;
+            }
+            let frame: Vec<u8> = self.buffer.iter().take(total).copied().collect();
+            let crc_end = header.0 + len;
+            let covered = frame.get(1..crc_end).unwrap_or(&[]);
+            let sent = frame
+                .get(crc_end..crc_end + 2)
+                .map(|c| u16::from_le_bytes([c[0], c[1]]));
+            let extra = MavMessage::extra_crc(id);
+            if Some(Checksum::of_frame(covered, extra)) == sent {
+                self.buffer.drain(..total);
+                return Some(frame);
+            }
+            self.skipped += 1;
+            self.buffer.pop_front();
+        }
+    }
+}
+
+/// The message id and payload of a whole frame.
+pub fn frame_message(frame: &[u8]) -> Option<MavMessage> {
+    let (version, id, payload) = match frame.first()? {
+        &MAGIC_V2 => {
+            let len = usize::from(*frame.get(1)?);
+            let id = u32::from_le_bytes([*frame.get(7)?, *frame.get(8)?, *frame.get(9)?, 0]);
+            (MavlinkVersion::V2, id, frame.get(10..10 + len)?)
+        }
+        _ => {
+            let len = usize::from(*frame.get(1)?);
+            (
+                MavlinkVersion::V1,
+                u32::from(*frame.get(5)?),
+                frame.get(6..6 + len)?,
+            )
+        }
+    };
+    MavMessage::parse(version, id, payload).ok()
+}
+
+/// Writes a MAVProxy-style `.tlog`: per frame, 8 bytes big-endian microseconds since the
+/// Unix epoch, then the raw frame.
+#[derive(Debug)]
+pub struct TlogWriter {
+    out: std::io::BufWriter<std::fs::File>,
+}
+
+impl TlogWriter {
+    /// Creates (truncates) `path`, making its folder.
+    pub fn create(path: &Path) -> anyhow::Result<Self> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        let file =
+            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        Ok(Self {
+            out: std::io::BufWriter::new(file),
+        })
+    }
+
+    /// Records one frame at simulated time `sim_us`.
+    pub fn record(&mut self, sim_us: u64, frame: &[u8]) -> anyhow::Result<()> {
+        self.out
+            .write_all(&(TLOG_EPOCH_US + sim_us).to_be_bytes())?;
+        self.out.write_all(frame)?;
+        Ok(())
+    }
+
+    /// Flushes to disk.
+    pub fn flush(&mut self) -> anyhow::Result<()> {
+        Ok(self.out.flush()?)
+    }
+}
+
+/// The ground station side: a UDP socket that sends telemetry to the GCS address and
+/// receives what the GCS sends back.
+#[derive(Debug)]
+pub struct GcsLink {
+    socket: UdpSocket,
+    gcs: SocketAddr,
+}
+
+impl GcsLink {
+    /// Sends to `gcs` from an ephemeral local port.
+    pub fn new(gcs: &str) -> anyhow::Result<Self> {
+        let gcs: SocketAddr = gcs
+            .parse()
+            .with_context(|| format!("ground station address '{gcs}'"))?;
+        let socket = UdpSocket::bind("127.0.0.1:0").context("binding the GCS socket")?;
+        socket.set_nonblocking(true)?;
+        Ok(Self { socket, gcs })
+    }
+
+    fn forward(&self, frame: &[u8]) {
+        // Nobody listening is normal (ICMP port unreachable); telemetry is best effort.
+        let _ = self.socket.send_to(frame, self.gcs);
+    }
+
+    fn poll(&self, buffer: &mut Vec<u8>) {
+        let mut datagram = [0u8; 65_536];
+        while let Ok((n, _)) = self.socket.recv_from(&mut datagram) {
+            buffer.extend_from_slice(datagram.get(..n).unwrap_or(&[]));
+        }
+    }
+}
+
+/// Counters of the lockstep exchange, simulator side.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LockstepCounters {
+    /// Ticks exchanged.
+    pub ticks: u64,
+    /// Ticks resent after no answer within the timeout.
+    pub lost: u64,
+    /// Answers for a tick already past.
+    pub late: u64,
+    /// Second answers for the current tick.
+    pub duplicated: u64,
+    /// Frames from the firmware other than HIL_ACTUATOR_CONTROLS.
+    pub telemetry_frames: u64,
+    /// Frames from the ground station passed to the firmware.
+    pub gcs_frames: u64,
+}
+
+/// The simulator's end of the HIL link.
+pub struct HilLink {
+    transport: Box<dyn Transport>,
+    encoder: FrameEncoder,
+    splitter: FrameSplitter,
+    gcs_splitter: FrameSplitter,
+    rx: Vec<u8>,
+    gcs_rx: Vec<u8>,
+    outgoing: Vec<u8>,
+    tlog: Option<TlogWriter>,
+    gcs: Option<GcsLink>,
+    answer_timeout: Duration,
+    counters: LockstepCounters,
+    inbox: Vec<MavMessage>,
+    gcs_first_goal: Option<firmware::link::mission::LocalWaypoint>,
+}
+
+impl std::fmt::Debug for HilLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HilLink")
+            .field("counters", &self.counters)
+            .finish()
+    }
+}
+
+/// HIL_STATE_QUATERNION of the true state; `acceleration` is the inertial acceleration.
+fn truth_message(
+    time_usec: u64,
+    state: &crate::physics::RigidBodyState,
+    acceleration: [f64; 3],
+) -> HIL_STATE_QUATERNION_DATA {
+    let q = state.attitude.quaternion();
+    let cm = |v: f64| (v * 100.0).clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
+    let acceleration_mg = |a: f64| {
+        (a / shared::frames::GRAVITY * 1000.0).clamp(f64::from(i16::MIN), f64::from(i16::MAX))
+            as i16
+    };
+    HIL_STATE_QUATERNION_DATA {
+        time_usec,
+        attitude_quaternion: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
+        rollspeed: state.body_rates.x as f32,
+        pitchspeed: state.body_rates.y as f32,
+        yawspeed: state.body_rates.z as f32,
+        lat: (state.position.x * DEGE7_PER_METRE).round() as i32,
+        lon: (state.position.y * DEGE7_PER_METRE).round() as i32,
+        alt: (-state.position.z * 1000.0).round() as i32,
+        vx: cm(state.velocity.x),
+        vy: cm(state.velocity.y),
+        vz: cm(state.velocity.z),
+        ind_airspeed: 0,
+        true_airspeed: 0,
+        xacc: acceleration_mg(acceleration[0]),
+        yacc: acceleration_mg(acceleration[1]),
+        zacc: acceleration_mg(acceleration[2]),
+    }
+}
+
+impl HilLink {
+    /// A link over `transport`; telemetry goes to `gcs` if given, every frame to `tlog`.
+    pub fn new(
+        transport: Box<dyn Transport>,
+        gcs: Option<GcsLink>,
+        tlog: Option<TlogWriter>,
+    ) -> Self {
+        Self {
+            transport,
+            encoder: FrameEncoder::new(SIMULATOR_SYSTEM_ID, SIMULATOR_COMPONENT_ID),
+            splitter: FrameSplitter::default(),
+            gcs_splitter: FrameSplitter::default(),
+            rx: Vec::new(),
+            gcs_rx: Vec::new(),
+            outgoing: Vec::new(),
+            tlog,
+            gcs,
+            answer_timeout: DEFAULT_ANSWER_TIMEOUT,
+            counters: LockstepCounters::default(),
+            inbox: Vec::new(),
+            gcs_first_goal: None,
+        }
+    }
+
+    /// Counters so far.
+    pub fn counters(&self) -> LockstepCounters {
+        self.counters
+    }
+
+    /// Messages from the firmware since the last call (HIL_ACTUATOR_CONTROLS excluded).
+    pub fn take_received(&mut self) -> Vec<MavMessage> {
+        std::mem::take(&mut self.inbox)
+    }
+
+    /// The first goal of the last mission a ground station uploaded through this link.
+    pub fn gcs_first_goal(&self) -> Option<[f64; 3]> {
+        self.gcs_first_goal.map(|w| w.position.map(f64::from))
+    }
+
+    /// Queues raw frames (e.g. from an onboard script acting as a ground station) to go to
+    /// the firmware with the next tick.
+    pub fn queue_to_firmware(&mut self, frames: &[u8]) {
+        self.outgoing.extend_from_slice(frames);
+    }
+
+    /// Flushes the `.tlog`.
+    pub fn flush(&mut self) -> anyhow::Result<()> {
+        match &mut self.tlog {
+            Some(tlog) => tlog.flush(),
+            None => Ok(()),
+        }
+    }
+
+    fn record(&mut self, sim_us: u64, frame: &[u8]) -> anyhow::Result<()> {
+        match &mut self.tlog {
+            Some(tlog) => tlog.record(sim_us, frame),
+            None => Ok(()),
+        }
+    }
+
+    fn encode<M: MessageData>(&mut self, message: &M) -> anyhow::Result<()> {
+        self.encoder
+            .send(message)
+            .map_err(|_| anyhow!("simulator transmit buffer full"))?;
+        Ok(())
+    }
+
+    /// One lockstep exchange: sends `frame` (+ the ground truth) and returns the firmware's
+    /// rotor commands for it.
+    pub fn exchange(
+        &mut self,
+        frame: &SensorFrame,
+        truth: &crate::physics::RigidBodyState,
+        acceleration: [f64; 3],
+    ) -> anyhow::Result<ActuatorFrame> {
+        let now = frame.time_us;
+        if let Some(gcs) = &self.gcs {
+            gcs.poll(&mut self.gcs_rx);
+        }
+        self.gcs_splitter.push(&self.gcs_rx);
+        self.gcs_rx.clear();
+        let mut to_firmware = std::mem::take(&mut self.outgoing);
+        while let Some(f) = self.gcs_splitter.next_frame() {
+            self.counters.gcs_frames += 1;
+            if let Some(MavMessage::MISSION_ITEM_INT(item)) = frame_message(&f)
+                && item.seq == 0
+            {
+                self.gcs_first_goal = Some(firmware::link::mission::LocalWaypoint {
+                    position: [
+                        item.x as f32 / firmware::link::mission::LOCAL_POSITION_SCALE,
+                        item.y as f32 / firmware::link::mission::LOCAL_POSITION_SCALE,
+                        item.z,
+                    ],
+                });
+            }
+            to_firmware.extend_from_slice(&f);
+        }
+        let messages = hil::sensor_messages(frame);
+        if let Some(m) = &messages.depth {
+            self.encode(m)?;
+        }
+        if let Some(m) = &messages.odometry {
+            self.encode(m)?;
+        }
+        if let Some(m) = &messages.power {
+            self.encode(m)?;
+        }
+        if let Some(m) = &messages.range {
+            self.encode(m)?;
+        }
+        self.encode(&truth_message(now, truth, acceleration))?;
+        self.encode(&messages.sensor)?;
+        let tick_bytes = self.encoder.pending().to_vec();
+        self.encoder.consume(tick_bytes.len());
+        to_firmware.extend_from_slice(&tick_bytes);
+        let mut splitter = FrameSplitter::default();
+        splitter.push(&to_firmware);
+        while let Some(f) = splitter.next_frame() {
+            self.record(now, &f)?;
+        }
+        self.transport.send(&to_firmware)?;
+        self.counters.ticks += 1;
+
+        let mut answer = None;
+        let mut resends = 0;
+        let mut deadline = Instant::now() + self.answer_timeout;
+        loop {
+            let wait = deadline.saturating_duration_since(Instant::now());
+            let answered = answer.is_some();
+            self.transport
+                .receive(&mut self.rx, if answered { Duration::ZERO } else { wait })?;
+            self.splitter.push(&self.rx);
+            self.rx.clear();
+            while let Some(f) = self.splitter.next_frame() {
+                self.record(now, &f)?;
+                match frame_message(&f) {
+                    Some(MavMessage::HIL_ACTUATOR_CONTROLS(controls)) => {
+                        if controls.time_usec == now {
+                            if answer.is_some() {
+                                self.counters.duplicated += 1;
+                            } else {
+                                answer = Some(hil::actuator_frame(&controls));
+                            }
+                        } else {
+                            self.counters.late += 1;
+                        }
+                    }
+                    Some(message) => {
+                        self.counters.telemetry_frames += 1;
+                        if let Some(gcs) = &self.gcs {
+                            gcs.forward(&f);
+                        }
+                        self.inbox.push(message);
+                    }
+                    None => {}
+                }
+            }
+            if let Some(answer) = answer {
+                return Ok(answer);
+            }
+            if Instant::now() >= deadline {
+                resends += 1;
+                if resends > MAX_RESENDS {
+                    bail!(
+                        "no answer from the firmware for tick {now} us after {MAX_RESENDS} resends"
+                    );
+                }
+                self.counters.lost += 1;
+                let mut splitter = FrameSplitter::default();
+                splitter.push(&tick_bytes);
+                while let Some(f) = splitter.next_frame() {
+                    self.record(now, &f)?;
+                }
+                self.transport.send(&tick_bytes)?;
+                deadline = Instant::now() + self.answer_timeout;
+            }
+        }
+    }
+}
+
+/// Runs the firmware side over `transport` until `stop` is set or the link closes.
+pub fn serve_vehicle(
+    vehicle: &mut Vehicle,
+    transport: &mut dyn Transport,
+    stop: &Arc<AtomicBool>,
+) -> anyhow::Result<()> {
+    let mut buffer = Vec::new();
+    while !stop.load(Ordering::Relaxed) {
+        buffer.clear();
+        if transport.receive(&mut buffer, Duration::from_millis(20))? > 0 {
+            vehicle.receive(&buffer);
+            let pending = vehicle.pending_tx().to_vec();
+            if !pending.is_empty() {
+                transport.send(&pending)?;
+                vehicle.consume_tx(pending.len());
+            }
+        }
+    }
+    Ok(())
+}

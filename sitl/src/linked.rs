@@ -1,0 +1,464 @@
+//! The closed loop over MAVLink: the simulated hardware talks to the firmware [`Vehicle`]
+//! only through a [`HilLink`] (in process, UDP, TCP or serial), in lockstep. Scenario
+//! commands go the way a ground station's would: COMMAND_LONG and the mission protocol,
+//! from their own system id ([`SCRIPT_SYSTEM_ID`]).
+
+use crate::energy::EnergyMeter;
+use crate::link::{GcsLink, HilLink, InProcess, LinkSpec, TlogWriter, Transport};
+use crate::physics::{Physics, RigidBodyState};
+use crate::sensors::Sensors;
+use crate::sim::{FirmwareView, Pilot, SimConfig, SimError, SimulatedHardware};
+use firmware::flight::FlightStack;
+use firmware::hal::{MotorOutputs, SensorBus, SensorFrame};
+use firmware::link::frame::FrameEncoder;
+use firmware::link::mission::LOCAL_POSITION_SCALE;
+use firmware::link::{AUTOPILOT_COMPONENT_ID, FlightState, VEHICLE_SYSTEM_ID, Vehicle};
+use nalgebra::{Quaternion, UnitQuaternion};
+use shared::mavlink::aqwua::{
+    COMMAND_LONG_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavCmd, MavFrame, MavMessage,
+    MavMissionResult, MavMissionType, MavResult,
+};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// System id of the scenario's own commands (a ground station id distinct from the usual
+/// 255 of a real GCS).
+pub const SCRIPT_SYSTEM_ID: u8 = 254;
+/// Component id of the scenario's commands (MAV_COMP_ID_MISSIONPLANNER).
+pub const SCRIPT_COMPONENT_ID: u8 = 190;
+/// Ticks a scenario waits for an answer to one of its commands.
+pub const COMMAND_WAIT_TICKS: u32 = 200;
+/// How long a firmware outside this process has to connect.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+/// True and estimated state are written to the CSV every this many ticks (50 Hz).
+pub const CSV_EVERY_TICKS: u64 = 20;
+
+/// How to reach the firmware and what to log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkOptions {
+    /// Transport (not [`LinkSpec::Direct`]).
+    pub link: LinkSpec,
+    /// Ground station UDP address, or none.
+    pub gcs: Option<String>,
+    /// `.tlog` path, or none.
+    pub tlog: Option<PathBuf>,
+    /// CSV of true and estimated state, or none.
+    pub state_csv: Option<PathBuf>,
+    /// Simulated seconds per wall-clock second; `None` runs as fast as possible.
+    pub speed: Option<f64>,
+}
+
+/// What the telemetry said last.
+#[derive(Debug, Clone, Copy, Default)]
+struct Telemetry {
+    custom_mode: Option<u32>,
+    position: Option<[f64; 3]>,
+    attitude: Option<UnitQuaternion<f64>>,
+    setpoint: Option<[[f64; 3]; 3]>,
+}
+
+/// Firmware behind a MAVLink link plus the simulated hardware.
+pub struct LinkedSimulation {
+    /// The world around the firmware.
+    pub hardware: SimulatedHardware,
+    link: HilLink,
+    step_us: u64,
+    telemetry: Telemetry,
+    acks: Vec<(u16, MavResult)>,
+    mission_requests: Vec<u16>,
+    mission_acks: Vec<MavMissionResult>,
+    script: FrameEncoder,
+    pace: Option<(Instant, f64)>,
+    csv: Option<std::io::BufWriter<std::fs::File>>,
+    ticks: u64,
+}
+
+impl std::fmt::Debug for LinkedSimulation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LinkedSimulation")
+            .field("link", &self.link)
+            .finish()
+    }
+}
+
+fn link_error(e: anyhow::Error) -> SimError {
+    SimError::Link(format!("{e:#}"))
+}
+
+impl LinkedSimulation {
+    /// Sets up the world and the link; an in-process link builds the firmware from
+    /// `config`, a remote one waits up to [`CONNECT_TIMEOUT`] for it.
+    pub fn open(
+        config: &SimConfig,
+        initial: RigidBodyState,
+        options: &LinkOptions,
+    ) -> Result<Self, SimError> {
+        let transport: Box<dyn Transport> = match options
+            .link
+            .open_remote(CONNECT_TIMEOUT)
+            .map_err(link_error)?
+        {
+            Some(remote) => remote,
+            None => {
+                let stack = FlightStack::new(config.flight, config.params)
+                    .map_err(|e| SimError::Rates(format!("{e:?}")))?;
+                Box::new(InProcess::new(Vehicle::new(stack)))
+            }
+        };
+        Self::new(config, initial, transport, options)
+    }
+
+    /// Sets up the world around the firmware at the other end of `transport`.
+    pub fn new(
+        config: &SimConfig,
+        initial: RigidBodyState,
+        transport: Box<dyn Transport>,
+        options: &LinkOptions,
+    ) -> Result<Self, SimError> {
+        config.physics.validate().map_err(SimError::Physics)?;
+        let tick = 1.0 / f64::from(config.flight.rates.base_hz);
+        if (config.physics.time_step - tick).abs() > 1e-12 {
+            return Err(SimError::StepMismatch {
+                physics: config.physics.time_step,
+                firmware: tick,
+            });
+        }
+        let gcs = options
+            .gcs
+            .as_deref()
+            .map(GcsLink::new)
+            .transpose()
+            .map_err(link_error)?;
+        let tlog = options
+            .tlog
+            .as_deref()
+            .map(TlogWriter::create)
+            .transpose()
+            .map_err(link_error)?;
+        let csv = match &options.state_csv {
+            Some(path) => {
+                let mut out = std::io::BufWriter::new(
+                    std::fs::File::create(path)
+                        .map_err(|e| SimError::Link(format!("{}: {e}", path.display())))?,
+                );
+                writeln!(
+                    out,
+                    "time_s,x,y,h,vx,vy,vh,qw,qx,qy,qz,x_est,y_est,h_est,qw_est,qx_est,qy_est,qz_est"
+                )
+                .map_err(|e| SimError::Link(e.to_string()))?;
+                Some(out)
+            }
+            None => None,
+        };
+        let mut physics = Physics::new(config.physics);
+        physics.set_state(initial);
+        let energy = EnergyMeter::new(&physics);
+        Ok(Self {
+            hardware: SimulatedHardware {
+                physics,
+                sensors: Sensors::new(config.sensors, config.seed),
+                energy,
+                commands: initial.rotor_speeds,
+                armed: false,
+                time_us: 0,
+                last_frame: SensorFrame::default(),
+            },
+            link: HilLink::new(transport, gcs, tlog),
+            step_us: (tick * 1e6).round() as u64,
+            telemetry: Telemetry::default(),
+            acks: Vec::new(),
+            mission_requests: Vec::new(),
+            mission_acks: Vec::new(),
+            script: FrameEncoder::new(SCRIPT_SYSTEM_ID, SCRIPT_COMPONENT_ID),
+            pace: options.speed.map(|speed| (Instant::now(), speed)),
+            csv,
+            ticks: 0,
+        })
+    }
+
+    /// The link's counters.
+    pub fn link(&self) -> &HilLink {
+        &self.link
+    }
+
+    /// Flushes the logs.
+    pub fn finish(&mut self) -> Result<(), SimError> {
+        self.link.flush().map_err(link_error)?;
+        if let Some(csv) = &mut self.csv {
+            csv.flush().map_err(|e| SimError::Link(e.to_string()))?;
+        }
+        Ok(())
+    }
+
+    fn tick(&mut self, move_physics: bool) -> Result<(), SimError> {
+        if let Some((start, speed)) = self.pace {
+            let due = start + Duration::from_secs_f64(self.time() / speed);
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+        let frame = self.hardware.read();
+        let state = *self.hardware.physics.state();
+        let acceleration = self.hardware.physics.forces().acceleration.into();
+        let command = self
+            .link
+            .exchange(&frame, &state, acceleration)
+            .map_err(link_error)?;
+        self.hardware.write(&command);
+        if move_physics {
+            let dt = self.hardware.physics.config().time_step;
+            self.hardware.physics.step(&self.hardware.commands);
+            self.hardware.energy.update(&self.hardware.physics, dt);
+        }
+        self.hardware.time_us += self.step_us;
+        self.ticks += 1;
+        self.absorb();
+        if self.ticks.is_multiple_of(CSV_EVERY_TICKS) {
+            self.write_csv()?;
+        }
+        Ok(())
+    }
+
+    fn write_csv(&mut self) -> Result<(), SimError> {
+        let Some(csv) = &mut self.csv else {
+            return Ok(());
+        };
+        let s = self.hardware.physics.state();
+        let q = s.attitude.quaternion();
+        let p = self.telemetry.position.unwrap_or([f64::NAN; 3]);
+        let e = self
+            .telemetry
+            .attitude
+            .map_or([f64::NAN; 4], |a| [a.w, a.i, a.j, a.k]);
+        writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            self.hardware.time_us as f64 * 1e-6,
+            s.position.x,
+            s.position.y,
+            s.position.z,
+            s.velocity.x,
+            s.velocity.y,
+            s.velocity.z,
+            q.w,
+            q.i,
+            q.j,
+            q.k,
+            p[0],
+            p[1],
+            p[2],
+            e[0],
+            e[1],
+            e[2],
+            e[3]
+        )
+        .map_err(|e| SimError::Link(e.to_string()))
+    }
+
+    fn absorb(&mut self) {
+        for message in self.link.take_received() {
+            match message {
+                MavMessage::HEARTBEAT(h) => self.telemetry.custom_mode = Some(h.custom_mode),
+                MavMessage::LOCAL_POSITION_NED(p) => {
+                    self.telemetry.position =
+                        Some([f64::from(p.x), f64::from(p.y), f64::from(p.z)]);
+                }
+                MavMessage::ATTITUDE_QUATERNION(a) => {
+                    self.telemetry.attitude =
+                        Some(UnitQuaternion::from_quaternion(Quaternion::new(
+                            f64::from(a.q1),
+                            f64::from(a.q2),
+                            f64::from(a.q3),
+                            f64::from(a.q4),
+                        )));
+                }
+                MavMessage::POSITION_TARGET_LOCAL_NED(t) => {
+                    let f = |x: f32, y: f32, z: f32| [f64::from(x), f64::from(y), f64::from(z)];
+                    self.telemetry.setpoint = Some([
+                        f(t.x, t.y, t.z),
+                        f(t.vx, t.vy, t.vz),
+                        f(t.afx, t.afy, t.afz),
+                    ]);
+                }
+                MavMessage::COMMAND_ACK(a) if a.target_system == SCRIPT_SYSTEM_ID => {
+                    self.acks.push((a.command as u16, a.result));
+                }
+                MavMessage::MISSION_REQUEST_INT(r) if r.target_system == SCRIPT_SYSTEM_ID => {
+                    self.mission_requests.push(r.seq);
+                }
+                MavMessage::MISSION_ACK(a) if a.target_system == SCRIPT_SYSTEM_ID => {
+                    self.mission_acks.push(a.mavtype);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// The flight state from the last HEARTBEAT.
+    pub fn flight_state(&self) -> Option<u32> {
+        self.telemetry.custom_mode
+    }
+
+    fn script_send<M: shared::mavlink::MessageData>(
+        &mut self,
+        message: &M,
+    ) -> Result<(), SimError> {
+        self.script
+            .send(message)
+            .map_err(|_| SimError::Link("script transmit buffer full".into()))?;
+        let bytes = self.script.pending().to_vec();
+        self.script.consume(bytes.len());
+        self.link.queue_to_firmware(&bytes);
+        Ok(())
+    }
+
+    /// Steps (on the stand while disarmed) until `done` holds, at most
+    /// [`COMMAND_WAIT_TICKS`].
+    fn wait_until(
+        &mut self,
+        what: &str,
+        mut done: impl FnMut(&mut Self) -> Option<Result<(), SimError>>,
+    ) -> Result<(), SimError> {
+        for _ in 0..COMMAND_WAIT_TICKS {
+            let armed = self.hardware.armed;
+            self.tick(armed)?;
+            if let Some(result) = done(self) {
+                return result;
+            }
+        }
+        Err(SimError::Link(format!("no answer to {what}")))
+    }
+
+    fn command(&mut self, command: MavCmd, param1: f32) -> Result<(), SimError> {
+        self.acks.clear();
+        self.script_send(&COMMAND_LONG_DATA {
+            param1,
+            command,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            ..COMMAND_LONG_DATA::DEFAULT
+        })?;
+        let id = command as u16;
+        self.wait_until(&format!("{command:?}"), move |sim| {
+            let (_, result) = *sim.acks.iter().find(|(c, _)| *c == id)?;
+            Some(if result == MavResult::MAV_RESULT_ACCEPTED {
+                Ok(())
+            } else {
+                Err(SimError::Refused(format!("{command:?}: {result:?}")))
+            })
+        })
+    }
+
+    /// Uploads a mission of goals through the mission protocol.
+    pub fn upload_mission(&mut self, goals: &[[f64; 3]]) -> Result<(), SimError> {
+        self.mission_requests.clear();
+        self.mission_acks.clear();
+        self.script_send(&MISSION_COUNT_DATA {
+            count: goals.len() as u16,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            ..MISSION_COUNT_DATA::DEFAULT
+        })?;
+        let mut sent = 0usize;
+        loop {
+            let mut next = None;
+            let mut finished = None;
+            self.wait_until("the mission upload", |sim| {
+                if let Some(&result) = sim.mission_acks.first() {
+                    finished = Some(result);
+                    return Some(Ok(()));
+                }
+                let &seq = sim.mission_requests.first()?;
+                sim.mission_requests.clear();
+                next = Some(seq);
+                Some(Ok(()))
+            })?;
+            if let Some(result) = finished {
+                return if result == MavMissionResult::MAV_MISSION_ACCEPTED && sent == goals.len() {
+                    Ok(())
+                } else {
+                    Err(SimError::Refused(format!("mission upload: {result:?}")))
+                };
+            }
+            let Some(seq) = next else { continue };
+            let goal = goals
+                .get(usize::from(seq))
+                .ok_or_else(|| SimError::Link(format!("mission item {seq} requested")))?;
+            self.script_send(&MISSION_ITEM_INT_DATA {
+                x: (goal[0] * f64::from(LOCAL_POSITION_SCALE)).round() as i32,
+                y: (goal[1] * f64::from(LOCAL_POSITION_SCALE)).round() as i32,
+                z: goal[2] as f32,
+                seq,
+                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+                target_system: VEHICLE_SYSTEM_ID,
+                target_component: AUTOPILOT_COMPONENT_ID,
+                frame: MavFrame::MAV_FRAME_LOCAL_NED,
+                autocontinue: 1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+                ..MISSION_ITEM_INT_DATA::DEFAULT
+            })?;
+            sent = sent.max(usize::from(seq) + 1);
+        }
+    }
+
+    /// Steps (on the stand while disarmed) until a ground station has armed the vehicle and
+    /// started the mission, at most `limit_s` simulated seconds; returns the mission's first
+    /// goal if a ground station uploaded one, else `default_goal` (uploaded beforehand).
+    pub fn wait_for_mission_start(
+        &mut self,
+        default_goal: [f64; 3],
+        limit_s: f64,
+    ) -> Result<[f64; 3], SimError> {
+        let end = self.time() + limit_s;
+        while self.time() < end {
+            let armed = self.hardware.armed;
+            self.tick(armed)?;
+            if self.telemetry.custom_mode == Some(FlightState::Mission as u32) {
+                return Ok(self.link.gcs_first_goal().unwrap_or(default_goal));
+            }
+        }
+        Err(SimError::Link(format!(
+            "no ground station started the mission within {limit_s} s"
+        )))
+    }
+}
+
+impl Pilot for LinkedSimulation {
+    fn hardware(&self) -> &SimulatedHardware {
+        &self.hardware
+    }
+
+    fn advance(&mut self) -> Result<(), SimError> {
+        self.tick(true)
+    }
+
+    fn advance_clamped(&mut self) -> Result<(), SimError> {
+        self.tick(false)
+    }
+
+    fn arm(&mut self) -> Result<(), SimError> {
+        self.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    }
+
+    /// Arming over MAVLink holds the estimated position; there is no hold command.
+    fn hold(&mut self, _target: [f64; 3]) -> Result<(), SimError> {
+        Ok(())
+    }
+
+    fn fly_to(&mut self, target: [f64; 3]) -> Result<(), SimError> {
+        self.upload_mission(&[target])?;
+        self.command(MavCmd::MAV_CMD_MISSION_START, 0.0)
+    }
+
+    fn view(&self) -> FirmwareView {
+        FirmwareView {
+            holding: self.telemetry.custom_mode == Some(FlightState::Hold as u32),
+            position: self.telemetry.position.unwrap_or([f64::NAN; 3]),
+            attitude: self.telemetry.attitude.unwrap_or_default(),
+            setpoint: self.telemetry.setpoint,
+            attitude_target: None,
+        }
+    }
+}
