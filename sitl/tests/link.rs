@@ -1,0 +1,168 @@
+//! The firmware over MAVLink: lockstep determinism and every transport flying a maneuver.
+
+use firmware::flight::{FlightConfig, FlightStack};
+use firmware::link::Vehicle;
+use firmware::params::FlightParams;
+use shared::Medium;
+use sitl::link::{LinkSpec, Serial, Tcp, Transport, Udp, serve_vehicle};
+use sitl::linked::LinkOptions;
+use sitl::maneuver::{ManeuverSpec, ManeuverStart, fly, fly_linked};
+use sitl::physics::PhysicsConfig;
+use sitl::sensors::SensorConfig;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("aqwua-link-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn short_spec() -> ManeuverSpec {
+    let mut spec = ManeuverSpec::new(Medium::Air, [0.0; 3], [0.3, 0.0, 0.0]);
+    spec.sensors = SensorConfig::ideal();
+    spec
+}
+
+fn options(link: LinkSpec, tlog: Option<PathBuf>) -> LinkOptions {
+    LinkOptions {
+        link,
+        gcs: None,
+        tlog,
+        state_csv: None,
+        speed: None,
+    }
+}
+
+/// The air firmware as the maneuver configures it.
+fn air_vehicle() -> Vehicle {
+    let flight = FlightConfig {
+        water_level: PhysicsConfig::open_air().water_surface as f32,
+        ..FlightConfig::default()
+    };
+    Vehicle::new(FlightStack::new(flight, FlightParams::default()).unwrap())
+}
+
+#[test]
+fn identical_runs_give_byte_identical_tlogs_and_match_the_direct_call() {
+    let mut spec = short_spec();
+    spec.sensors = SensorConfig::default();
+    let a = temp("a.tlog");
+    let b = temp("b.tlog");
+    let ra = fly_linked(
+        &spec,
+        &options(LinkSpec::InProcess, Some(a.clone())),
+        ManeuverStart::Scripted,
+    )
+    .unwrap();
+    let rb = fly_linked(
+        &spec,
+        &options(LinkSpec::InProcess, Some(b.clone())),
+        ManeuverStart::Scripted,
+    )
+    .unwrap();
+    let (ta, tb) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert!(ta.len() > 100_000, "{} bytes", ta.len());
+    assert!(ta == tb, "tlogs differ");
+    assert_eq!(ra.final_position, rb.final_position);
+    assert!(ra.settled);
+    // The link changes no value: the linked flight lands where the direct one does (the
+    // scenario's commands take a few extra ticks over MAVLink).
+    let direct = fly(&spec).unwrap();
+    let gap: f64 = (0..3)
+        .map(|i| (direct.final_position[i] - ra.final_position[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        gap < 0.02,
+        "{:?} vs {:?}",
+        direct.final_position,
+        ra.final_position
+    );
+}
+
+/// Flies the short maneuver with the firmware in a thread at the far end of `connect`.
+fn fly_remote(link: LinkSpec, connect: impl FnOnce() -> Box<dyn Transport> + Send + 'static) {
+    let stop = Arc::new(AtomicBool::new(false));
+    let firmware = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut transport = connect();
+            let mut vehicle = air_vehicle();
+            let served = serve_vehicle(&mut vehicle, transport.as_mut(), &stop);
+            (served.is_ok(), vehicle.lockstep_stats())
+        })
+    };
+    let result = fly_linked(&short_spec(), &options(link, None), ManeuverStart::Scripted);
+    stop.store(true, Ordering::Relaxed);
+    let (_, stats) = firmware.join().unwrap();
+    let result = result.unwrap();
+    assert!(result.settled, "{result:?}");
+    assert!((result.final_position[0] - 0.3).abs() < 0.02);
+    assert!(u64::from(stats.steps) * 1000 >= (result.sim_time_s * 1e6) as u64 - 1000);
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn udp_loopback_flies_a_maneuver() {
+    let addr = format!("127.0.0.1:{}", free_port());
+    let target = addr.clone();
+    fly_remote(LinkSpec::Udp(addr), move || {
+        // The simulator binds first; resend the hello until it is up.
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        Box::new(Udp::connect(&target).unwrap())
+    });
+}
+
+#[test]
+fn tcp_loopback_flies_a_maneuver() {
+    let addr = format!("127.0.0.1:{}", free_port());
+    let target = addr.clone();
+    fly_remote(LinkSpec::Tcp(addr), move || {
+        for _ in 0..100 {
+            if let Ok(tcp) = Tcp::connect(&target) {
+                return Box::new(tcp) as Box<dyn Transport>;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        panic!("cannot connect to {target}");
+    });
+}
+
+#[test]
+fn serial_over_a_socat_pty_pair_flies_a_maneuver() {
+    let dir = temp("pty");
+    std::fs::create_dir_all(&dir).unwrap();
+    let (sim_end, fw_end) = (dir.join("sim"), dir.join("fw"));
+    let socat = std::process::Command::new("socat")
+        .arg(format!("pty,raw,echo=0,link={}", sim_end.display()))
+        .arg(format!("pty,raw,echo=0,link={}", fw_end.display()))
+        .spawn();
+    let mut socat = socat.unwrap_or_else(|e| {
+        panic!("socat is required for the serial transport test (apt-get install socat): {e}")
+    });
+    for _ in 0..100 {
+        if sim_end.exists() && fw_end.exists() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let fw = fw_end.to_str().unwrap().to_string();
+    fly_remote(
+        LinkSpec::Serial {
+            path: sim_end.to_str().unwrap().to_string(),
+            baud: 921_600,
+        },
+        move || Box::new(Serial::open(&fw, 921_600).unwrap()),
+    );
+    socat.kill().ok();
+    socat.wait().ok();
+}
