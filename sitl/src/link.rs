@@ -747,14 +747,15 @@ impl HilLink {
                             self.counters.late += 1;
                         }
                     }
-                    Some(message) => {
+                    // Frames this dialect cannot decode (e.g. an ack echoing an unknown
+                    // command id) still go to the ground station.
+                    decoded => {
                         self.counters.telemetry_frames += 1;
                         if let Some(gcs) = &self.gcs {
                             gcs.forward(&f);
                         }
-                        self.inbox.push(message);
+                        self.inbox.extend(decoded);
                     }
-                    None => {}
                 }
             }
             if let Some(answer) = answer {

@@ -1,0 +1,207 @@
+//! Interoperability with pymavlink: the `.tlog` reads back with `mavutil`, and a pymavlink
+//! ground station (tests/python/gcs_session.py) flies a session against `sitl maneuver`.
+//! The Python environment is made under `target/pyenv` on first use (pymavlink from PyPI).
+
+use shared::mavlink::Message;
+use sitl::link::{FrameSplitter, TLOG_EPOCH_US, frame_message};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The venv's python, created once per test binary.
+fn python() -> PathBuf {
+    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
+    PYTHON
+        .get_or_init(|| {
+            let env = workspace().join("target/pyenv");
+            let python = env.join("bin/python");
+            if !python.exists() {
+                let made = Command::new("python3")
+                    .args(["-m", "venv"])
+                    .arg(&env)
+                    .status()
+                    .unwrap_or_else(|e| panic!("python3 is required for the pymavlink tests: {e}"));
+                assert!(made.success(), "python3 -m venv {} failed", env.display());
+            }
+            let check = Command::new(&python)
+                .args(["-c", "import pymavlink"])
+                .status()
+                .unwrap();
+            if !check.success() {
+                let pip = Command::new(env.join("bin/pip"))
+                    .args(["install", "-q", "pymavlink==2.4.50"])
+                    .status()
+                    .unwrap();
+                assert!(pip.success(), "pip install pymavlink==2.4.50 failed");
+            }
+            python
+        })
+        .clone()
+}
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("aqwua-pymav-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// Message names in a tlog, read by this crate: (timestamps, names).
+fn read_tlog(bytes: &[u8]) -> (Vec<u64>, Vec<String>) {
+    let mut rest = bytes;
+    let mut stamps = Vec::new();
+    let mut names = Vec::new();
+    while rest.len() > 8 {
+        let (stamp, tail) = rest.split_at(8);
+        stamps.push(u64::from_be_bytes(stamp.try_into().unwrap()));
+        let mut splitter = FrameSplitter::default();
+        let len = usize::from(tail[1]) + if tail[0] == 0xFD { 12 } else { 8 };
+        splitter.push(&tail[..len]);
+        let frame = splitter
+            .next_frame()
+            .expect("a valid frame after each stamp");
+        let message = frame_message(&frame).unwrap();
+        // pymavlink's common set names the project's own messages by id.
+        names.push(if message.message_name().starts_with("AQWUA_") {
+            format!("UNKNOWN_{}", message.message_id())
+        } else {
+            message.message_name().to_string()
+        });
+        rest = &tail[len..];
+    }
+    (stamps, names)
+}
+
+#[test]
+fn tlog_reads_back_with_pymavlink() {
+    let tlog = temp("run.tlog");
+    let out = Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args([
+            "maneuver", "--medium", "air", "--to", "0.3,0,0", "--gcs", "none", "--tlog",
+        ])
+        .arg(&tlog)
+        .current_dir(temp(""))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bytes = std::fs::read(&tlog).unwrap();
+    let (stamps, names) = read_tlog(&bytes);
+    assert!(stamps.windows(2).all(|w| w[0] <= w[1]));
+    assert!(stamps[0] >= TLOG_EPOCH_US);
+    let mut expected: Vec<&str> = names.iter().map(String::as_str).collect();
+    expected.sort_unstable();
+    expected.dedup();
+    for must in [
+        "HIL_SENSOR",
+        "HIL_ACTUATOR_CONTROLS",
+        "HIL_STATE_QUATERNION",
+        "HEARTBEAT",
+        "COMMAND_ACK",
+        "MISSION_ACK",
+    ] {
+        assert!(expected.contains(&must), "{must} missing from {expected:?}");
+    }
+    // pymavlink reads with the common set; the AQWUA messages come back as UNKNOWN_<id>.
+    let script = r#"
+import sys
+from pymavlink import mavutil
+log = mavutil.mavlink_connection(sys.argv[1], dialect='common')
+last, types, n = 0.0, set(), 0
+while True:
+    m = log.recv_match()
+    if m is None:
+        break
+    t = m._timestamp
+    assert t >= last, (t, last)
+    last = t
+    types.add(m.get_type())
+    n += 1
+print(n)
+print(' '.join(sorted(types)))
+"#;
+    let out = Command::new(python())
+        .args(["-c", script])
+        .arg(&tlog)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut lines = text.lines();
+    let count: usize = lines.next().unwrap().parse().unwrap();
+    let types: Vec<&str> = lines.next().unwrap().split(' ').collect();
+    assert_eq!(types, expected);
+    assert_eq!(count, names.len());
+}
+
+#[test]
+fn pymavlink_ground_station_session() {
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let gcs = format!("127.0.0.1:{port}");
+    let python = python();
+    let mut sitl = Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args([
+            "maneuver",
+            "--medium",
+            "air",
+            "--to",
+            "0.2,0,0",
+            "--speed",
+            "1",
+            "--wait-for-gcs",
+            "--gcs",
+            &gcs,
+            "--tlog",
+        ])
+        .arg(temp("gcs.tlog"))
+        .current_dir(temp(""))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let script = workspace().join("tests/python/gcs_session.py");
+    let mut session = Command::new(python)
+        .arg(script)
+        .arg(port.to_string())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let status = loop {
+        if let Some(status) = session.try_wait().unwrap() {
+            break status;
+        }
+        if Instant::now() > deadline {
+            session.kill().ok();
+            sitl.kill().ok();
+            panic!("the GCS session did not finish within 120 s");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let out = session.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    sitl.kill().ok();
+    let sim = sitl.wait_with_output().unwrap();
+    assert!(
+        status.success() && text.contains("OK"),
+        "session: {text} {} / sitl: {}",
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&sim.stderr)
+    );
+}
