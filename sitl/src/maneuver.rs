@@ -224,7 +224,7 @@ pub fn fly_linked(
     let mut sim =
         LinkedSimulation::open(&config, initial, options).map_err(ManeuverError::Setup)?;
     let wall = std::time::Instant::now();
-    let mut spec = spec.clone();
+    let mut spec = *spec;
     let trace = match start {
         ManeuverStart::Scripted => scripted_start(&spec, &mut sim)?,
         ManeuverStart::WaitForGcs => {
