@@ -7,10 +7,11 @@
 //! energy of the four motors from the start of the move to the settling time. The same runner
 //! flies the entries of the stop-stop energy table ([`ManeuverSpec::for_table_entry`]).
 
+use crate::linked::{LinkOptions, LinkedSimulation};
 use crate::physics::{OPEN_MEDIUM_SURFACE_DISTANCE, PhysicsConfig, RigidBodyState};
 use crate::sensors::SensorConfig;
-use crate::sim::{SimConfig, SimError, Simulation};
-use firmware::flight::{FlightConfig, FlightMode};
+use crate::sim::{Pilot, SimConfig, SimError, Simulation};
+use firmware::flight::FlightConfig;
 use firmware::params::FlightParams;
 use nalgebra::Vector3;
 use shared::Medium;
@@ -316,6 +317,16 @@ fn check_point(name: &str, p: [f64; 3]) -> Result<(), ManeuverError> {
 pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     check_point("start", spec.from)?;
     check_point("target", spec.to)?;
+    validate(spec)?;
+    let (config, initial) = setup(spec);
+    let mut sim = Simulation::new(&config, initial).map_err(ManeuverError::Setup)?;
+    let wall = std::time::Instant::now();
+    let trace = scripted_start(spec, &mut sim)?;
+    settle(spec, &mut sim, trace, wall)
+}
+
+/// Checks the parts of a spec the coordinates check does not cover.
+fn validate(spec: &ManeuverSpec) -> Result<(), ManeuverError> {
     if let World::Surface(h_s) = spec.world {
         check_point("water surface", [0.0, 0.0, h_s])?;
     }
@@ -331,6 +342,54 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
             )));
         }
     }
+    Ok(())
+}
+
+/// How a maneuver over a MAVLink link begins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ManeuverStart {
+    /// The scenario aligns, arms, hovers and starts the move itself.
+    Scripted,
+    /// The vehicle stays on its stand, disarmed, until a ground station arms it and starts
+    /// the mission; the goal is the mission's first item if the ground station uploaded one,
+    /// else `spec.to` (uploaded beforehand).
+    WaitForGcs,
+}
+
+/// Longest wait for a ground station to start the mission, simulated s.
+pub const GCS_WAIT_LIMIT: f64 = 600.0;
+
+/// Flies one maneuver with the firmware behind a MAVLink link.
+pub fn fly_linked(
+    spec: &ManeuverSpec,
+    options: &LinkOptions,
+    start: ManeuverStart,
+) -> Result<ManeuverResult, ManeuverError> {
+    check_point("start", spec.from)?;
+    check_point("target", spec.to)?;
+    validate(spec)?;
+    let (config, initial) = setup(spec);
+    let mut sim =
+        LinkedSimulation::open(&config, initial, options).map_err(ManeuverError::Setup)?;
+    let wall = std::time::Instant::now();
+    let mut spec = *spec;
+    let trace = match start {
+        ManeuverStart::Scripted => scripted_start(&spec, &mut sim)?,
+        ManeuverStart::WaitForGcs => {
+            sim.upload_mission(&[spec.to])
+                .map_err(ManeuverError::Setup)?;
+            spec.to = sim
+                .wait_for_mission_start(spec.to, GCS_WAIT_LIMIT)
+                .map_err(ManeuverError::Setup)?;
+            Vec::new()
+        }
+    };
+    let result = settle(&spec, &mut sim, trace, wall);
+    sim.finish().map_err(ManeuverError::Setup)?;
+    result
+}
+
+fn setup(spec: &ManeuverSpec) -> (SimConfig, RigidBodyState) {
     let medium = spec.world.medium_at(spec.from[2]);
     // The firmware's water level is the physics surface.
     let physics = PhysicsConfig::with_surface(spec.world.water_surface());
@@ -351,41 +410,57 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
         rotor_speeds: [hover; 4],
         ..RigidBodyState::default()
     };
-    let mut sim = Simulation::new(&config, initial).map_err(ManeuverError::Setup)?;
-    let wall = std::time::Instant::now();
-    let ticks_per_s = f64::from(flight.rates.base_hz);
+    (config, initial)
+}
 
-    for _ in 0..(timing.alignment_s * ticks_per_s) as u32 {
-        sim.step_clamped();
+fn refused(e: SimError) -> ManeuverError {
+    match e {
+        SimError::Refused(why) => ManeuverError::Refused(why),
+        other => ManeuverError::Setup(other),
     }
-    sim.firmware
-        .arm()
-        .map_err(|e| ManeuverError::Refused(format!("arm: {e:?}")))?;
-    sim.firmware
-        .hold(spec.from.map(|c| c as f32))
-        .map_err(|e| ManeuverError::Refused(format!("{e:?}")))?;
+}
+
+/// Alignment on the stand, arming, the pre-move hover and the start of the move; returns
+/// the trace of the hover.
+fn scripted_start<P: Pilot>(
+    spec: &ManeuverSpec,
+    sim: &mut P,
+) -> Result<Vec<TraceSample>, ManeuverError> {
+    let ticks_per_s = 1e6 / sim.hardware().step_us() as f64;
+    for _ in 0..(spec.timing.alignment_s * ticks_per_s) as u32 {
+        sim.advance_clamped().map_err(refused)?;
+    }
+    sim.arm().map_err(refused)?;
+    sim.hold(spec.from).map_err(refused)?;
     let mut trace = Vec::new();
-    let record = |sim: &Simulation, t: f64, e0: f64, trace: &mut Vec<TraceSample>| {
-        trace.push(sample(sim, t, e0));
-    };
-    let hover_ticks = (timing.pre_move_hover_s * ticks_per_s) as u32;
+    let hover_ticks = (spec.timing.pre_move_hover_s * ticks_per_s) as u32;
     for tick in 0..hover_ticks {
-        sim.step();
+        sim.advance().map_err(refused)?;
         if spec.trace_every > 0 && tick % spec.trace_every == 0 {
-            record(
-                &sim,
-                -timing.pre_move_hover_s + f64::from(tick) / ticks_per_s,
-                sim.hardware.energy.energy(),
-                &mut trace,
-            );
+            trace.push(sample(
+                sim,
+                -spec.timing.pre_move_hover_s + f64::from(tick) / ticks_per_s,
+                sim.hardware().energy.energy(),
+            ));
         }
     }
-    sim.firmware
-        .fly_to(spec.to.map(|c| c as f32))
-        .map_err(|e| ManeuverError::Refused(format!("fly_to: {e:?}")))?;
-    // The firmware planned the trajectory; the runner only reads how long it is.
-    let trajectory_duration = sim.firmware.trajectory().map_or(0.0, |t| t.duration());
-    let energy_at_start = sim.hardware.energy.energy();
+    sim.fly_to(spec.to).map_err(refused)?;
+    Ok(trace)
+}
+
+/// Flies from the start of the move until the 2 % criterion holds or time runs out.
+///
+/// The trajectory is the firmware's: the runner learns its end from the firmware reporting
+/// that it holds again, and gives up `SETTLING_TIMEOUT` after the slowest cruise could have
+/// covered the move four times.
+fn settle<P: Pilot>(
+    spec: &ManeuverSpec,
+    sim: &mut P,
+    mut trace: Vec<TraceSample>,
+    wall: std::time::Instant,
+) -> Result<ManeuverResult, ManeuverError> {
+    let ticks_per_s = 1e6 / sim.hardware().step_us() as f64;
+    let energy_at_start = sim.hardware().energy.energy();
     let start_time = sim.time();
     let delta = [
         spec.to[0] - spec.from[0],
@@ -393,7 +468,16 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
         spec.to[2] - spec.from[2],
     ];
     let bands = settling_bands(delta);
-    let max_ticks = ((trajectory_duration + SETTLING_TIMEOUT) * ticks_per_s) as u64;
+    let distance = (delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]).sqrt();
+    let slowest = f64::from(
+        spec.params
+            .air
+            .cruise_speed
+            .min(spec.params.water.cruise_speed),
+    )
+    .max(0.01);
+    let max_ticks = ((4.0 * distance / slowest + SETTLING_TIMEOUT) * ticks_per_s) as u64;
+    let mut trajectory_end: Option<f64> = None;
 
     let mut inside_since: Option<(f64, f64)> = None;
     let mut settled_at: Option<(f64, f64)> = None;
@@ -403,9 +487,9 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     let mut max_pos_err = 0.0f64;
     let mut non_finite = false;
     for tick in 0..max_ticks {
-        sim.step();
+        sim.advance().map_err(refused)?;
         let t = sim.time() - start_time;
-        let state = *sim.hardware.physics.state();
+        let state = *sim.hardware().physics.state();
         if !(state
             .position
             .iter()
@@ -416,19 +500,13 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
             non_finite = true;
             break;
         }
-        let status = sim.firmware.status();
+        let view = sim.view();
+        if view.holding && trajectory_end.is_none() {
+            trajectory_end = Some(t);
+        }
         max_tilt = max_tilt.max(tilt_deg(&state));
-        let est_q = status.estimate.attitude;
-        let est = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            f64::from(est_q.w),
-            f64::from(est_q.i),
-            f64::from(est_q.j),
-            f64::from(est_q.k),
-        ));
-        max_att_err = max_att_err.max(est.angle_to(&state.attitude).to_degrees());
-        let est_p = status.estimate.position;
-        let err = Vector3::new(f64::from(est_p.x), f64::from(est_p.y), f64::from(est_p.z))
-            - state.position;
+        max_att_err = max_att_err.max(view.attitude.angle_to(&state.attitude).to_degrees());
+        let err = Vector3::from(view.position) - state.position;
         max_pos_err = max_pos_err.max(err.norm());
         for axis in 0..3 {
             if delta[axis].abs() > 1e-9 {
@@ -437,32 +515,31 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
             }
         }
         if spec.trace_every > 0 && tick % u64::from(spec.trace_every) == 0 {
-            record(&sim, t, energy_at_start, &mut trace);
+            trace.push(sample(sim, t, energy_at_start));
         }
         let inside = (0..3).all(|a| (state.position[a] - spec.to[a]).abs() <= bands[a]);
-        let energy = sim.hardware.energy.energy() - energy_at_start;
+        let energy = sim.hardware().energy.energy() - energy_at_start;
         match (inside, inside_since) {
             (true, None) => inside_since = Some((t, energy)),
             (false, Some(_)) => inside_since = None,
             _ => {}
         }
         if let Some((since, e)) = inside_since
-            && status.mode == FlightMode::Hold
-            && t - since >= timing.settling_hold_s
-            && t >= trajectory_duration
+            && trajectory_end.is_some()
+            && t - since >= spec.timing.settling_hold_s
         {
             settled_at = Some((since, e));
             break;
         }
     }
-    let state = *sim.hardware.physics.state();
+    let state = *sim.hardware().physics.state();
     let end = sim.time() - start_time;
     let (settling_time_s, energy_j) =
-        settled_at.unwrap_or((end, sim.hardware.energy.energy() - energy_at_start));
+        settled_at.unwrap_or((end, sim.hardware().energy.energy() - energy_at_start));
     let sim_time_s = sim.time();
     let wall_s = wall.elapsed().as_secs_f64().max(1e-9);
     Ok(ManeuverResult {
-        medium,
+        medium: spec.world.medium_at(spec.from[2]),
         from: spec.from,
         target: spec.to,
         settled: settled_at.is_some() && !non_finite,
@@ -474,7 +551,7 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
         max_tilt_deg: max_tilt,
         max_attitude_error_deg: max_att_err,
         max_position_error_m: max_pos_err,
-        trajectory_duration_s: trajectory_duration,
+        trajectory_duration_s: trajectory_end.unwrap_or(end),
         sim_time_s,
         real_time_factor: sim_time_s / wall_s,
         non_finite,
@@ -496,46 +573,38 @@ fn euler_deg(q: &nalgebra::UnitQuaternion<f64>) -> [f64; 3] {
 }
 
 /// One trace sample of the running simulation; energy counted from `energy_at_start`.
-pub fn sample(sim: &Simulation, time: f64, energy_at_start: f64) -> TraceSample {
-    let state = sim.hardware.physics.state();
-    let forces = sim.hardware.physics.forces();
-    let status = sim.firmware.status();
-    let f = |v: firmware::math::Vec3| [f64::from(v.x), f64::from(v.y), f64::from(v.z)];
-    let q = status.attitude_target.attitude;
-    let target_q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-        f64::from(q.w),
-        f64::from(q.i),
-        f64::from(q.j),
-        f64::from(q.k),
-    ));
-    let est_q = status.estimate.attitude;
-    let est = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-        f64::from(est_q.w),
-        f64::from(est_q.i),
-        f64::from(est_q.j),
-        f64::from(est_q.k),
-    ));
+/// Quantities the firmware does not report over the link are NaN.
+pub fn sample<P: Pilot + ?Sized>(sim: &P, time: f64, energy_at_start: f64) -> TraceSample {
+    let hardware = sim.hardware();
+    let state = hardware.physics.state();
+    let forces = hardware.physics.forces();
+    let view = sim.view();
+    let unknown = [f64::NAN; 3];
+    let [position_target, velocity_target, acceleration_target] =
+        view.setpoint.unwrap_or([unknown; 3]);
+    let (euler_target_deg, body_rates_target_deg) = view
+        .attitude_target
+        .map_or((unknown, unknown), |(q, rates)| {
+            (euler_deg(&q), rates.map(f64::to_degrees))
+        });
     TraceSample {
         time,
         position: state.position.into(),
-        position_target: f(status.setpoint.position),
+        position_target,
         velocity: state.velocity.into(),
-        velocity_target: f(status.setpoint.velocity),
+        velocity_target,
         acceleration: forces.acceleration.into(),
-        acceleration_target: f(status.setpoint.acceleration),
+        acceleration_target,
         euler_deg: euler_deg(&state.attitude),
-        euler_target_deg: euler_deg(&target_q),
+        euler_target_deg,
         body_rates_deg: state.body_rates.map(f64::to_degrees).into(),
-        body_rates_target_deg: f(status.attitude_target.body_rates).map(f64::to_degrees),
+        body_rates_target_deg,
         rotor_rpm: state.rotor_speeds.map(shared::frames::rad_s_to_rpm),
-        rotor_rpm_target: status
-            .mixer
-            .rotor_speed
-            .map(|w| shared::frames::rad_s_to_rpm(f64::from(w))),
-        energy: sim.hardware.energy.energy() - energy_at_start,
-        power: sim.hardware.energy.power(),
-        position_estimate: f(status.estimate.position),
-        attitude_error_deg: est.angle_to(&state.attitude).to_degrees(),
+        rotor_rpm_target: hardware.commands.map(shared::frames::rad_s_to_rpm),
+        energy: hardware.energy.energy() - energy_at_start,
+        power: hardware.energy.power(),
+        position_estimate: view.position,
+        attitude_error_deg: view.attitude.angle_to(&state.attitude).to_degrees(),
     }
 }
 
