@@ -40,6 +40,63 @@
         <description>The goal was reached.</description>
       </entry>
     </enum>
+    <enum name="AQWUA_HIL_FRESH" bitmask="true">
+      <description>Which samples of an AQWUA_HIL_COMPACT frame are fresh (sampled at its tick); the others are to be ignored.</description>
+      <entry value="1" name="AQWUA_HIL_FRESH_IMU">
+        <description>gyro and accel.</description>
+      </entry>
+      <entry value="2" name="AQWUA_HIL_FRESH_ODOMETRY">
+        <description>position and velocity.</description>
+      </entry>
+      <entry value="4" name="AQWUA_HIL_FRESH_DEPTH">
+        <description>depth.</description>
+      </entry>
+      <entry value="8" name="AQWUA_HIL_FRESH_BATTERY">
+        <description>voltage and current.</description>
+      </entry>
+    </enum>
+    <enum name="AQWUA_HIL_COMMAND_KIND">
+      <description>Commands of the processor-in-the-loop link (AQWUA_HIL_COMMAND).</description>
+      <entry value="1" name="AQWUA_HIL_COMMAND_START">
+        <description>Start a fresh, disarmed flight stack with the water surface at water_level.</description>
+      </entry>
+      <entry value="2" name="AQWUA_HIL_COMMAND_ARM">
+        <description>Arm and hold the estimated position.</description>
+      </entry>
+      <entry value="3" name="AQWUA_HIL_COMMAND_DISARM">
+        <description>Stop the rotors.</description>
+      </entry>
+      <entry value="4" name="AQWUA_HIL_COMMAND_HOLD">
+        <description>Hold position target.</description>
+      </entry>
+      <entry value="5" name="AQWUA_HIL_COMMAND_FLY_TO">
+        <description>Fly the stop-stop maneuver from the hold position to target.</description>
+      </entry>
+    </enum>
+    <enum name="AQWUA_HIL_COMMAND_RESULT">
+      <description>Outcome of an AQWUA_HIL_COMMAND, reported in the next AQWUA_HIL_ACTUATORS.</description>
+      <entry value="0" name="AQWUA_HIL_COMMAND_RESULT_NONE">
+        <description>No command since the previous AQWUA_HIL_ACTUATORS.</description>
+      </entry>
+      <entry value="1" name="AQWUA_HIL_COMMAND_RESULT_ACCEPTED">
+        <description>Executed.</description>
+      </entry>
+      <entry value="2" name="AQWUA_HIL_COMMAND_RESULT_ESTIMATOR_NOT_READY">
+        <description>Refused: the estimator has no valid state yet.</description>
+      </entry>
+      <entry value="3" name="AQWUA_HIL_COMMAND_RESULT_NOT_ARMED">
+        <description>Refused: the vehicle must be armed first.</description>
+      </entry>
+      <entry value="4" name="AQWUA_HIL_COMMAND_RESULT_INVALID">
+        <description>Refused: a coordinate was not finite, or the command is unknown.</description>
+      </entry>
+      <entry value="5" name="AQWUA_HIL_COMMAND_RESULT_FAILED">
+        <description>Refused: the stack could not be started or the trajectory not generated.</description>
+      </entry>
+      <entry value="6" name="AQWUA_HIL_COMMAND_RESULT_NOT_STARTED">
+        <description>Refused: no AQWUA_HIL_COMMAND_START was received yet.</description>
+      </entry>
+    </enum>
   </enums>
   <messages>
     <message id="42000" name="AQWUA_RANGE_SCAN">
@@ -60,6 +117,36 @@
       <field type="uint8_t" name="planner_state" enum="AQWUA_PLANNER_STATE">Planner state.</field>
       <field type="float" name="remaining_energy" units="J">Estimated energy of the remaining planned path (the planner's cost), NaN when unknown.</field>
       <field type="float" name="remaining_length" units="m">Length of the remaining planned path, NaN when unknown.</field>
+    </message>
+    <message id="42003" name="AQWUA_HIL_COMPACT">
+      <description>Processor-in-the-loop sensor sample, simulator to firmware, sized for a slow UART (about 50 bytes on the wire). The firmware runs `ticks` base ticks on it: the IMU sample is held for every one of them, the other fresh samples are delivered on the first. Integer fields saturate at their range.</description>
+      <field type="uint32_t" name="tick">Index of the first base tick this sample is for (lockstep check; time = tick / base rate).</field>
+      <field type="float" name="depth" units="m">Depth below the water surface, positive down.</field>
+      <field type="int16_t[3]" name="gyro">Body angular rate, FRD, in units of 0.5 mrad/s (range +-16.4 rad/s).</field>
+      <field type="int16_t[3]" name="accel">Body specific force, FRD, in units of 2 mm/s^2 (range +-65.5 m/s^2).</field>
+      <field type="int16_t[3]" name="position" units="mm">Odometry position, inertial frame (range +-32.767 m).</field>
+      <field type="int16_t[3]" name="velocity" units="mm/s">Odometry velocity, inertial frame.</field>
+      <field type="uint16_t" name="voltage" units="mV">Battery bus voltage.</field>
+      <field type="uint16_t" name="current" units="cA">Total motor current.</field>
+      <field type="uint8_t" name="fresh" enum="AQWUA_HIL_FRESH" display="bitmask">Which samples are fresh.</field>
+      <field type="uint8_t" name="ticks">Base ticks to run on this sample (1 to 20).</field>
+    </message>
+    <message id="42004" name="AQWUA_HIL_COMMAND">
+      <description>Processor-in-the-loop command, simulator to firmware, applied before the next AQWUA_HIL_COMPACT; answered in the next AQWUA_HIL_ACTUATORS.</description>
+      <field type="float[3]" name="target" units="m">Target position for HOLD and FLY_TO.</field>
+      <field type="float" name="water_level" units="m">h of the water surface for START.</field>
+      <field type="uint8_t" name="command" enum="AQWUA_HIL_COMMAND_KIND">Command.</field>
+    </message>
+    <message id="42005" name="AQWUA_HIL_ACTUATORS">
+      <description>Processor-in-the-loop answer, firmware to simulator, to one AQWUA_HIL_COMPACT: the rotor commands of every base tick run on it and the stack's state after the last one.</description>
+      <field type="uint32_t" name="tick">Index of the first base tick of the batch.</field>
+      <field type="float[4]" name="attitude">Estimated attitude quaternion, body to inertial (w, x, y, z).</field>
+      <field type="float[3]" name="position" units="m">Estimated position, inertial frame.</field>
+      <field type="uint16_t[80]" name="rotor_speed">Commanded rotor speeds in units of 0.02 rad/s, four per tick in the rotor order of the vehicle, `ticks` ticks; 0 while disarmed.</field>
+      <field type="uint8_t" name="ticks">Base ticks run.</field>
+      <field type="uint8_t" name="mode">Flight mode after the batch: 0 disarmed, 1 hold, 2 trajectory.</field>
+      <field type="uint8_t" name="trajectory_complete">1 once the current trajectory has reached its end.</field>
+      <field type="uint8_t" name="command_result" enum="AQWUA_HIL_COMMAND_RESULT">Outcome of the command received since the previous answer.</field>
     </message>
   </messages>
 </mavlink>

@@ -4,6 +4,7 @@
 //! Layers, each a pure state machine with no IO:
 //! - [`frame`]: resynchronising byte-stream parser and bounded frame encoder;
 //! - [`params`], [`command`], [`mission`]: the parameter, command and mission protocols;
+//! - [`pil`]: the compact lockstep frames of processor-in-the-loop over a slow UART;
 //! - [`telemetry`]: HEARTBEAT, SYS_STATUS, ATTITUDE_QUATERNION, LOCAL_POSITION_NED,
 //!   BATTERY_STATUS, STATUSTEXT and AQWUA_PLANNER_STATUS from a [`TelemetrySnapshot`].
 //!
@@ -17,6 +18,7 @@ pub mod command;
 pub mod frame;
 pub mod mission;
 pub mod params;
+pub mod pil;
 pub mod telemetry;
 
 #[cfg(test)]
