@@ -1,0 +1,69 @@
+//! The AQWUA flight stack on an emulated STM32F405 (QEMU `netduinoplus2`), flown by the
+//! simulator through USART1 in lockstep (processor-in-the-loop, `docs/qemu.md`).
+//!
+//! A thin shell: bytes from the UART go to the library's [`PilLink`]; every sample it
+//! decodes becomes a [`Batch`](firmware::link::pil::Batch) of base ticks on which the main
+//! loop calls [`FlightStack::run_tick`] exactly as the simulator does; the answer goes back
+//! out of the UART.
+#![no_std]
+#![no_main]
+
+mod usart;
+
+use cortex_m_rt::entry;
+use firmware::flight::FlightStack;
+use firmware::link::pil::{PilLink, PilRequest, apply_command};
+use firmware::link::{AUTOPILOT_COMPONENT_ID, VEHICLE_SYSTEM_ID};
+use firmware::scheduler::LoopRates;
+use panic_semihosting as _;
+
+/// One line to the host over semihosting (nothing without the `semihosting-log` feature).
+macro_rules! log {
+    ($($arg:tt)*) => {
+        #[cfg(feature = "semihosting-log")]
+        cortex_m_semihosting::hprintln!($($arg)*);
+    };
+}
+
+// cortex-m-rt places the entry point under a fixed symbol name.
+#[allow(unsafe_code)]
+#[entry]
+fn main() -> ! {
+    let mut serial = usart::Usart1::init();
+    let base_hz = LoopRates::default().base_hz;
+    let mut link = PilLink::new(base_hz, VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID);
+    let mut stack: Option<FlightStack> = None;
+    let mut tx_dropped: u32 = 0;
+    log!("board-qemu: flight stack at {} Hz, waiting on USART1", base_hz);
+    loop {
+        let Some(byte) = serial.try_read() else {
+            continue;
+        };
+        let mut input: &[u8] = &[byte];
+        while let Some(request) = link.receive(&mut input) {
+            match request {
+                PilRequest::Command(command) => {
+                    let result = apply_command(&mut stack, &command);
+                    link.set_command_result(result);
+                }
+                PilRequest::Batch(mut batch) => {
+                    if let Some(stack) = stack.as_mut() {
+                        while !batch.is_done() {
+                            stack.run_tick(&mut batch);
+                        }
+                    }
+                    let status = stack.as_ref().map(FlightStack::status);
+                    if link.answer(&batch, status.as_ref()).is_err() {
+                        tx_dropped = tx_dropped.wrapping_add(1);
+                        log!("board-qemu: answer dropped ({} so far)", tx_dropped);
+                    }
+                }
+            }
+        }
+        let pending = link.pending_tx().len();
+        if pending > 0 {
+            serial.write_all(link.pending_tx());
+            link.consume_tx(pending);
+        }
+    }
+}
