@@ -12,6 +12,7 @@ pub mod figures;
 pub mod maneuver;
 pub mod physics;
 pub mod plot;
+pub mod qemu;
 pub mod range_sensor;
 pub mod sensors;
 pub mod sim;

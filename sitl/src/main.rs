@@ -7,6 +7,7 @@ use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
 use sitl::crossing::{CrossingReport, LegReport, fly_crossing};
 use sitl::figures::{appendix_figure, write_trace_csv};
 use sitl::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, fly};
+use sitl::qemu::{QemuConfig, QemuError, fly_qemu};
 use sitl::sensors::SensorConfig;
 use std::path::{Path, PathBuf};
 
@@ -53,6 +54,11 @@ enum Command {
         /// Target position X,Y,Z in m (h down).
         #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
         to: [f64; 3],
+        /// Where the firmware runs: in this process, or on an emulated STM32F405 under QEMU.
+        #[arg(long, value_enum, default_value_t = Link::Inproc)]
+        link: Link,
+        #[command(flatten)]
+        qemu: QemuConfig,
         #[command(flatten)]
         common: Common,
     },
@@ -61,6 +67,15 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+}
+
+/// Where the firmware of a maneuver runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Link {
+    /// The firmware library in this process.
+    Inproc,
+    /// The board-qemu ELF under qemu-system-arm, over its USART1 (processor in the loop).
+    Qemu,
 }
 
 fn parse_medium(text: &str) -> Result<Medium, String> {
@@ -142,6 +157,48 @@ fn run_maneuver(medium: Medium, from: [f64; 3], to: [f64; 3], common: &Common) -
         println!("trace: {}", csv.display());
     }
     result
+}
+
+/// A maneuver flown by the firmware under QEMU; the JSON adds the link's traffic.
+fn run_qemu_maneuver(
+    medium: Medium,
+    from: [f64; 3],
+    to: [f64; 3],
+    qemu: &QemuConfig,
+    common: &Common,
+) -> (ManeuverResult, serde_json::Value) {
+    if common.plot.is_some() || common.csv.is_some() {
+        exit_bad_input("--plot and --csv need the in-process link (the QEMU link records no trace)");
+    }
+    let mut spec = ManeuverSpec::new(medium, from, to);
+    spec.sensors = sensors(common);
+    spec.seed = common.seed;
+    let (r, stats) = match fly_qemu(&spec, qemu) {
+        Ok(done) => done,
+        Err(QemuError::Maneuver(ManeuverError::OutOfLimits(why))) => exit_bad_input(&why),
+        Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
+    };
+    println!(
+        "  QEMU link: {} exchanges of {} ticks ({:.0} Hz simulated, {:.0} per wall second), {:.0} B/s to the firmware, {} B to / {} B from it",
+        stats.exchanges,
+        qemu.ticks_per_exchange,
+        1000.0 / f64::from(qemu.ticks_per_exchange),
+        stats.exchange_rate(),
+        stats.to_firmware_rate(),
+        stats.bytes_to_firmware,
+        stats.bytes_from_firmware
+    );
+    let mut json = maneuver_json(&r);
+    json["link"] = json!({
+        "kind": "qemu",
+        "ticks_per_exchange": qemu.ticks_per_exchange,
+        "exchanges": stats.exchanges,
+        "exchanges_per_wall_s": stats.exchange_rate(),
+        "bytes_to_firmware": stats.bytes_to_firmware,
+        "bytes_from_firmware": stats.bytes_from_firmware,
+        "to_firmware_bytes_per_s": stats.to_firmware_rate(),
+    });
+    (r, json)
 }
 
 fn print_maneuver(r: &ManeuverResult) {
@@ -244,12 +301,21 @@ fn main() {
             medium,
             from,
             to,
+            link,
+            qemu,
             common,
         }) => {
-            let r = run_maneuver(medium, from, to, &common);
+            let (r, json) = match link {
+                Link::Inproc => {
+                    let r = run_maneuver(medium, from, to, &common);
+                    let json = maneuver_json(&r);
+                    (r, json)
+                }
+                Link::Qemu => run_qemu_maneuver(medium, from, to, &qemu, &common),
+            };
             print_maneuver(&r);
             if common.json {
-                println!("{}", maneuver_json(&r));
+                println!("{json}");
             }
             if !r.settled {
                 std::process::exit(1);

@@ -11,6 +11,9 @@
 //! the same ticks in lockstep. Commands ([`AQWUA_HIL_COMMAND`](AQWUA_HIL_COMMAND_DATA)) go
 //! between exchanges, exactly where the in-process simulator calls the stack's methods.
 //!
+//! The firmware opens the link with one HEARTBEAT once its UART receives ([`PilLink::announce`]):
+//! bytes sent to an emulated UART before the firmware has enabled it are lost.
+//!
 //! Pure and IO-free: the board shell moves bytes between the UART and [`PilLink`], and calls
 //! [`FlightStack::run_tick`] on the [`Batch`] it returns; the simulator side uses
 //! [`encode_sample`] and [`Answer::decode`].
@@ -25,7 +28,8 @@ use crate::params::FlightParams;
 use shared::mavlink::MessageData;
 use shared::mavlink::aqwua::{
     AQWUA_HIL_ACTUATORS_DATA, AQWUA_HIL_COMMAND_DATA, AQWUA_HIL_COMPACT_DATA,
-    AqwuaHilCommandKind, AqwuaHilCommandResult, AqwuaHilFresh,
+    AqwuaHilCommandKind, AqwuaHilCommandResult, AqwuaHilFresh, HEARTBEAT_DATA, MavAutopilot,
+    MavModeFlag, MavState, MavType,
 };
 
 /// Most base ticks one sample may cover (the rotor command slots of AQWUA_HIL_ACTUATORS).
@@ -55,7 +59,12 @@ pub static FIRMWARE_INBOUND: [MessageSpec; 2] = [
     MessageSpec::of::<AQWUA_HIL_COMMAND_DATA>(),
 ];
 /// Messages the simulator side accepts.
-pub static SIMULATOR_INBOUND: [MessageSpec; 1] = [MessageSpec::of::<AQWUA_HIL_ACTUATORS_DATA>()];
+pub static SIMULATOR_INBOUND: [MessageSpec; 2] = [
+    MessageSpec::of::<HEARTBEAT_DATA>(),
+    MessageSpec::of::<AQWUA_HIL_ACTUATORS_DATA>(),
+];
+/// MAVLink protocol version field of HEARTBEAT.
+const MAVLINK_VERSION: u8 = 3;
 
 /// `x / lsb` rounded and saturated to i16 (NaN maps to 0; callers mark such samples stale).
 fn to_i16(x: f32, lsb: f32) -> i16 {
@@ -247,6 +256,18 @@ impl PilLink {
         }
     }
 
+    /// Queues the HEARTBEAT that tells the simulator the firmware is listening.
+    pub fn announce(&mut self) -> Result<(), TxFull> {
+        self.encoder.send(&HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_HIL_ENABLED,
+            system_status: MavState::MAV_STATE_STANDBY,
+            mavlink_version: MAVLINK_VERSION,
+        })
+    }
+
     /// Valid frames whose payload did not decode.
     pub fn decode_errors(&self) -> u32 {
         self.decode_errors
@@ -274,9 +295,17 @@ impl PilLink {
         }
     }
 
-    /// Records the outcome of a command for the next answer.
+    /// Records the outcome of a command for the next answer, which reports ACCEPTED only if
+    /// every command since the previous answer was, else the first refusal.
     pub fn set_command_result(&mut self, result: AqwuaHilCommandResult) {
-        self.command_result = result;
+        let all_accepted_so_far = matches!(
+            self.command_result,
+            AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_NONE
+                | AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_ACCEPTED
+        );
+        if all_accepted_so_far {
+            self.command_result = result;
+        }
     }
 
     /// Queues the answer to a finished batch, with the stack's status after it (`None`

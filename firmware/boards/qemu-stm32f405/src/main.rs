@@ -10,7 +10,7 @@
 
 mod usart;
 
-use cortex_m_rt::entry;
+use cortex_m_rt::{entry, exception};
 use firmware::flight::FlightStack;
 use firmware::link::pil::{PilLink, PilRequest, apply_command};
 use firmware::link::{AUTOPILOT_COMPONENT_ID, VEHICLE_SYSTEM_ID};
@@ -34,9 +34,15 @@ fn main() -> ! {
     let mut link = PilLink::new(base_hz, VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID);
     let mut stack: Option<FlightStack> = None;
     let mut tx_dropped: u32 = 0;
+    let mut rx_dropped: u32 = 0;
     log!("board-qemu: flight stack at {} Hz, waiting on USART1", base_hz);
+    if link.announce().is_ok() {
+        serial.write_all(link.pending_tx());
+        let sent = link.pending_tx().len();
+        link.consume_tx(sent);
+    }
     loop {
-        let Some(byte) = serial.try_read() else {
+        let Some(byte) = serial.next_byte_or_sleep() else {
             continue;
         };
         let mut input: &[u8] = &[byte];
@@ -57,6 +63,10 @@ fn main() -> ! {
                         tx_dropped = tx_dropped.wrapping_add(1);
                         log!("board-qemu: answer dropped ({} so far)", tx_dropped);
                     }
+                    if serial.dropped() != rx_dropped {
+                        rx_dropped = serial.dropped();
+                        log!("board-qemu: {} received bytes dropped", rx_dropped);
+                    }
                 }
             }
         }
@@ -65,5 +75,15 @@ fn main() -> ! {
             serial.write_all(link.pending_tx());
             link.consume_tx(pending);
         }
+    }
+}
+
+/// Every device interrupt lands here (cortex-m-rt's table without a device crate); only
+/// USART1's is enabled.
+#[allow(unsafe_code)]
+#[exception]
+unsafe fn DefaultHandler(irqn: i16) {
+    if irqn == usart::USART1_IRQ {
+        usart::on_interrupt();
     }
 }

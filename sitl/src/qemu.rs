@@ -1,0 +1,663 @@
+//! Processor-in-the-loop: the firmware runs on an emulated Cortex-M4F (QEMU `netduinoplus2`,
+//! STM32F405, the `board-qemu` crate) and flies the simulated vehicle through USART1.
+//!
+//! QEMU's UART carries only a few kB/s toward the firmware, so the link exchanges compact
+//! frames (`firmware::link::pil`): one 50-byte AQWUA_HIL_COMPACT sample per exchange, on
+//! which the firmware runs [`QemuConfig::ticks_per_exchange`] base ticks with the sample held,
+//! answering with the rotor command of every tick. The physics then steps the same ticks in
+//! lockstep. Compared with the in-process simulator, the firmware sees the IMU at the
+//! exchange rate (zero-order hold) instead of every tick, the sensor values quantised to the
+//! compact frame's resolution, and its default parameters; everything else, loop rates and
+//! code included, is the same. `docs/qemu.md` has the details and the measured rates.
+
+use crate::energy::EnergyMeter;
+use crate::maneuver::{
+    ALIGNMENT_TIME, ManeuverError, ManeuverResult, ManeuverSpec, PRE_MOVE_HOVER, SETTLING_HOLD,
+    SETTLING_TIMEOUT, settling_bands, tilt_deg,
+};
+use crate::physics::{Physics, PhysicsConfig, RigidBodyState};
+use crate::sensors::Sensors;
+use crate::sim::SimulatedHardware;
+use firmware::flight::{FlightConfig, FlightMode};
+use firmware::hal::{ActuatorFrame, MotorOutputs, SensorBus, SensorFrame};
+use firmware::link::frame::{FrameEncoder, FrameParser};
+use firmware::link::pil::{
+    Answer, MAX_TICKS_PER_SAMPLE, POSITION_RANGE, SIMULATOR_INBOUND, encode_sample,
+};
+use firmware::params::FlightParams;
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use shared::Medium;
+use shared::mavlink::MessageData;
+use shared::mavlink::aqwua::{
+    AQWUA_HIL_ACTUATORS_DATA, AQWUA_HIL_COMMAND_DATA, AqwuaHilCommandKind, AqwuaHilCommandResult,
+    HEARTBEAT_DATA,
+};
+use shared::rotor::RotorConstants;
+use std::io::{Read, Write};
+use std::net::{Ipv4Addr, TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Base ticks per exchange by default: 10 ticks of 1 ms, a 100 Hz exchange.
+pub const DEFAULT_TICKS_PER_EXCHANGE: u8 = 10;
+/// The board ELF, relative to the workspace root, as `cargo build -p board-qemu --release
+/// --target thumbv7em-none-eabihf --target-dir target/board` writes it.
+pub const BOARD_ELF: &str = "target/board/thumbv7em-none-eabihf/release/board-qemu";
+/// The emulator executable (Debian/Ubuntu package `qemu-system-arm`).
+pub const QEMU_PROGRAM: &str = "qemu-system-arm";
+/// Longest wait for QEMU to open its serial socket, or for one answer of the firmware.
+pub const LINK_TIMEOUT: Duration = Duration::from_secs(20);
+/// System and component id of the simulator on the link.
+const SIMULATOR_ID: (u8, u8) = (255, 0);
+
+/// The board ELF in this workspace ([`BOARD_ELF`] under the workspace root).
+pub fn default_elf() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(BOARD_ELF)
+}
+
+/// True when `qemu-system-arm` can be started.
+pub fn qemu_available() -> bool {
+    Command::new(QEMU_PROGRAM)
+        .arg("--version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// How to run the firmware under QEMU.
+#[derive(Debug, Clone, clap::Args)]
+pub struct QemuConfig {
+    /// Board ELF for `--link qemu` (default: the workspace's target/board build).
+    #[arg(long = "qemu-elf", value_name = "ELF", default_value_os_t = default_elf())]
+    pub elf: PathBuf,
+    /// Base ticks (1 ms each) the firmware runs per exchange with `--link qemu`, 1 to 20.
+    #[arg(long = "exchange-ticks", value_name = "N", default_value_t = DEFAULT_TICKS_PER_EXCHANGE,
+          value_parser = clap::value_parser!(u8).range(1..=MAX_TICKS_PER_SAMPLE as i64))]
+    pub ticks_per_exchange: u8,
+}
+
+impl Default for QemuConfig {
+    fn default() -> Self {
+        QemuConfig {
+            elf: default_elf(),
+            ticks_per_exchange: DEFAULT_TICKS_PER_EXCHANGE,
+        }
+    }
+}
+
+/// A processor-in-the-loop run that failed.
+#[derive(Debug)]
+pub enum QemuError {
+    /// The maneuver itself was invalid or refused.
+    Maneuver(ManeuverError),
+    /// QEMU or the ELF could not be started.
+    Launch(String),
+    /// The link broke or the firmware answered out of step; the text ends with QEMU's output.
+    Link(String),
+}
+
+impl core::fmt::Display for QemuError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            QemuError::Maneuver(e) => write!(f, "{e}"),
+            QemuError::Launch(why) => write!(f, "starting QEMU: {why}"),
+            QemuError::Link(why) => write!(f, "QEMU link: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for QemuError {}
+
+/// Traffic of one run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LinkStats {
+    /// Samples exchanged.
+    pub exchanges: u64,
+    /// Bytes sent to the firmware.
+    pub bytes_to_firmware: u64,
+    /// Bytes received from the firmware.
+    pub bytes_from_firmware: u64,
+    /// Wall-clock time spent in exchanges (sending to answer received), s.
+    pub exchange_wall_s: f64,
+}
+
+impl LinkStats {
+    /// Bytes per second toward the firmware while exchanging.
+    pub fn to_firmware_rate(&self) -> f64 {
+        self.bytes_to_firmware as f64 / self.exchange_wall_s.max(1e-9)
+    }
+
+    /// Exchanges per wall-clock second.
+    pub fn exchange_rate(&self) -> f64 {
+        self.exchanges as f64 / self.exchange_wall_s.max(1e-9)
+    }
+}
+
+/// A running QEMU with the board firmware, connected through its USART1. Killed on drop.
+#[derive(Debug)]
+pub struct QemuBoard {
+    child: Child,
+    stream: TcpStream,
+    parser: FrameParser,
+    encoder: FrameEncoder,
+    output: Arc<Mutex<String>>,
+    stats: LinkStats,
+}
+
+impl Drop for QemuBoard {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Collects what QEMU prints (the firmware's semihosting lines, a panic message).
+fn drain_into(mut source: impl Read + Send + 'static, sink: Arc<Mutex<String>>) {
+    std::thread::spawn(move || {
+        let mut chunk = [0u8; 512];
+        while let Ok(n) = source.read(&mut chunk) {
+            if n == 0 {
+                break;
+            }
+            if let Ok(mut text) = sink.lock() {
+                text.push_str(&String::from_utf8_lossy(chunk.get(..n).unwrap_or(&[])));
+            }
+        }
+    });
+}
+
+impl QemuBoard {
+    /// Starts QEMU on `elf` with USART1 on a local TCP socket and connects to it.
+    pub fn launch(elf: &Path) -> Result<Self, QemuError> {
+        if !elf.is_file() {
+            return Err(QemuError::Launch(format!(
+                "no board ELF at {} (build it with `cargo build -p board-qemu --release \
+                 --target thumbv7em-none-eabihf --target-dir target/board`)",
+                elf.display()
+            )));
+        }
+        let port = TcpListener::bind((Ipv4Addr::LOCALHOST, 0))
+            .and_then(|l| l.local_addr())
+            .map_err(|e| QemuError::Launch(format!("no free local port: {e}")))?
+            .port();
+        let mut child = Command::new(QEMU_PROGRAM)
+            .args(["-machine", "netduinoplus2", "-nographic", "-monitor", "none"])
+            .args(std::env::var("AQWUA_QEMU_EXTRA").map(|v| v.split_whitespace().map(String::from).collect::<Vec<_>>()).unwrap_or_default())
+            .arg("-serial")
+            .arg(format!("tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"))
+            .args(["-semihosting-config", "enable=on,target=native"])
+            .arg("-kernel")
+            .arg(elf)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| {
+                QemuError::Launch(format!(
+                    "{QEMU_PROGRAM}: {e} (install it: apt-get install qemu-system-arm)"
+                ))
+            })?;
+        let output = Arc::new(Mutex::new(String::new()));
+        if let Some(stdout) = child.stdout.take() {
+            drain_into(stdout, Arc::clone(&output));
+        }
+        if let Some(stderr) = child.stderr.take() {
+            drain_into(stderr, Arc::clone(&output));
+        }
+        let deadline = Instant::now() + LINK_TIMEOUT;
+        let stream = loop {
+            match TcpStream::connect((Ipv4Addr::LOCALHOST, port)) {
+                Ok(stream) => break stream,
+                Err(e) => {
+                    let exited = child.try_wait().ok().flatten();
+                    if exited.is_some() || Instant::now() > deadline {
+                        let _ = child.kill();
+                        let _ = child.wait();
+                        let log = output.lock().map(|t| t.clone()).unwrap_or_default();
+                        return Err(QemuError::Launch(format!(
+                            "no serial socket on port {port} ({e}); QEMU said: {}",
+                            log.trim()
+                        )));
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+            }
+        };
+        let mut board = QemuBoard {
+            child,
+            stream,
+            parser: FrameParser::new(&SIMULATOR_INBOUND),
+            encoder: FrameEncoder::new(SIMULATOR_ID.0, SIMULATOR_ID.1),
+            output,
+            stats: LinkStats::default(),
+        };
+        board
+            .stream
+            .set_nodelay(true)
+            .and_then(|()| board.stream.set_read_timeout(Some(LINK_TIMEOUT)))
+            .map_err(|e| QemuError::Launch(format!("socket set-up: {e}")))?;
+        board.wait_for_heartbeat()?;
+        Ok(board)
+    }
+
+    /// Traffic so far.
+    pub fn stats(&self) -> LinkStats {
+        self.stats
+    }
+
+    /// What QEMU has printed so far (semihosting output of the firmware).
+    pub fn output(&self) -> String {
+        self.output.lock().map(|t| t.clone()).unwrap_or_default()
+    }
+
+    fn link_error(&mut self, why: impl core::fmt::Display) -> QemuError {
+        // Give the emulator a moment to print a panic message before it is quoted.
+        std::thread::sleep(Duration::from_millis(100));
+        let status = match self.child.try_wait() {
+            Ok(Some(status)) => format!("QEMU exited ({status})"),
+            _ => "QEMU still running".to_string(),
+        };
+        QemuError::Link(format!(
+            "{why}; {status}; QEMU said: {}",
+            self.output().trim()
+        ))
+    }
+
+    /// Waits for the firmware's HEARTBEAT: its UART receives from then on.
+    fn wait_for_heartbeat(&mut self) -> Result<(), QemuError> {
+        let mut chunk = [0u8; 64];
+        loop {
+            let n = match self.stream.read(&mut chunk) {
+                Ok(0) => return Err(self.link_error("the firmware closed the serial link")),
+                Ok(n) => n,
+                Err(e) => return Err(self.link_error(format!("waiting for HEARTBEAT: {e}"))),
+            };
+            self.stats.bytes_from_firmware += n as u64;
+            let mut input = chunk.get(..n).unwrap_or(&[]);
+            while let Some(frame) = self.parser.next_frame(&mut input) {
+                if frame.header.message_id == HEARTBEAT_DATA::ID {
+                    return Ok(());
+                }
+            }
+        }
+    }
+
+    /// Queues a command; it is sent with, and applied before, the next sample.
+    pub fn command(&mut self, command: AqwuaHilCommandKind, target: [f32; 3], water_level: f32) {
+        let message = AQWUA_HIL_COMMAND_DATA {
+            target,
+            water_level,
+            command,
+        };
+        // The encoder's buffer holds many frames; it is emptied at every exchange.
+        let _queued = self.encoder.send(&message);
+    }
+
+    /// Sends `frame` as the sample of base ticks `tick..tick + ticks` and waits for the
+    /// firmware's answer.
+    pub fn exchange(
+        &mut self,
+        frame: &SensorFrame,
+        tick: u32,
+        ticks: u8,
+    ) -> Result<Answer, QemuError> {
+        let started = Instant::now();
+        if self.encoder.send(&encode_sample(frame, tick, ticks)).is_err() {
+            return Err(self.link_error("transmit buffer full"));
+        }
+        let pending = self.encoder.pending().len();
+        if let Err(e) = self.stream.write_all(self.encoder.pending()) {
+            return Err(self.link_error(format!("sending: {e}")));
+        }
+        self.encoder.consume(pending);
+        self.stats.bytes_to_firmware += pending as u64;
+        let mut chunk = [0u8; 512];
+        let answer = 'frames: loop {
+            let n = match self.stream.read(&mut chunk) {
+                Ok(0) => return Err(self.link_error("the firmware closed the serial link")),
+                Ok(n) => n,
+                Err(e) => return Err(self.link_error(format!("waiting for tick {tick}: {e}"))),
+            };
+            self.stats.bytes_from_firmware += n as u64;
+            let mut input = chunk.get(..n).unwrap_or(&[]);
+            while let Some(frame) = self.parser.next_frame(&mut input) {
+                let decoded =
+                    AQWUA_HIL_ACTUATORS_DATA::deser(frame.header.version, frame.payload)
+                        .ok()
+                        .and_then(|m| Answer::decode(&m));
+                if let Some(answer) = decoded {
+                    if !input.is_empty() {
+                        return Err(self.link_error("bytes after the answer"));
+                    }
+                    break 'frames answer;
+                }
+            }
+        };
+        self.stats.exchanges += 1;
+        self.stats.exchange_wall_s += started.elapsed().as_secs_f64();
+        if answer.tick != tick || answer.rotor_speed.len() != usize::from(ticks) {
+            return Err(self.link_error(format!(
+                "answer for ticks {}+{} to the sample of ticks {tick}+{ticks}",
+                answer.tick,
+                answer.rotor_speed.len()
+            )));
+        }
+        Ok(answer)
+    }
+}
+
+/// The simulated world around the firmware in QEMU, stepped in lockstep batches.
+#[derive(Debug)]
+pub struct PilSimulation {
+    /// The emulated board.
+    pub board: QemuBoard,
+    /// Physics, sensors and energy meter.
+    pub hardware: SimulatedHardware,
+    /// The firmware's last answer.
+    pub last: Option<Answer>,
+    ticks_per_exchange: u8,
+    tick: u32,
+    step_us: u64,
+}
+
+impl PilSimulation {
+    /// Starts QEMU and a fresh flight stack on it, the vehicle in `initial` state.
+    pub fn new(
+        config: &QemuConfig,
+        physics: PhysicsConfig,
+        sensors: Sensors,
+        initial: RigidBodyState,
+    ) -> Result<Self, QemuError> {
+        let mut board = QemuBoard::launch(&config.elf)?;
+        let mut world = Physics::new(physics);
+        world.set_state(initial);
+        let energy = EnergyMeter::new(&world);
+        let rates = FlightConfig::default().rates;
+        board.command(
+            AqwuaHilCommandKind::AQWUA_HIL_COMMAND_START,
+            [0.0; 3],
+            physics.water_surface as f32,
+        );
+        let sim = PilSimulation {
+            board,
+            hardware: SimulatedHardware {
+                physics: world,
+                sensors,
+                energy,
+                commands: initial.rotor_speeds,
+                armed: false,
+                time_us: 0,
+                last_frame: SensorFrame::default(),
+            },
+            last: None,
+            ticks_per_exchange: config.ticks_per_exchange.clamp(1, MAX_TICKS_PER_SAMPLE as u8),
+            tick: 0,
+            step_us: 1_000_000 / u64::from(rates.base_hz),
+        };
+        Ok(sim)
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.hardware.time_us as f64 * 1e-6
+    }
+
+    /// One exchange: sample the sensors, let the firmware run its ticks, then step the
+    /// physics through them with its commands (`clamped`: on the stand, the physics holds).
+    /// `each_tick` sees the world after every physics tick.
+    pub fn exchange(
+        &mut self,
+        clamped: bool,
+        mut each_tick: impl FnMut(&SimulatedHardware, &Answer),
+    ) -> Result<(), QemuError> {
+        let frame = self.hardware.read();
+        let answer = self
+            .board
+            .exchange(&frame, self.tick, self.ticks_per_exchange)?;
+        let armed = answer.mode != FlightMode::Disarmed;
+        let dt = self.hardware.physics.config().time_step;
+        for row in &answer.rotor_speed {
+            self.hardware.write(&ActuatorFrame {
+                rotor_speed: *row,
+                armed,
+            });
+            if !clamped {
+                self.hardware.physics.step(&self.hardware.commands);
+                self.hardware.energy.update(&self.hardware.physics, dt);
+            }
+            self.hardware.time_us += self.step_us;
+            self.tick += 1;
+            each_tick(&self.hardware, &answer);
+        }
+        self.last = Some(answer);
+        Ok(())
+    }
+
+    /// Queues a command for the next exchange.
+    pub fn command(&mut self, command: AqwuaHilCommandKind, target: [f64; 3]) {
+        self.board.command(command, target.map(|c| c as f32), 0.0);
+    }
+
+    /// Fails unless the firmware accepted every command sent with the last exchange.
+    fn check_accepted(&self, what: &str) -> Result<(), QemuError> {
+        match self.last.as_ref().map(|a| a.command_result) {
+            Some(AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_ACCEPTED) => Ok(()),
+            other => Err(QemuError::Maneuver(ManeuverError::Refused(format!(
+                "{what}: {other:?}"
+            )))),
+        }
+    }
+}
+
+fn check_point(name: &str, p: [f64; 3]) -> Result<(), QemuError> {
+    if p.iter().any(|c| !(c.abs() < f64::from(POSITION_RANGE))) {
+        return Err(QemuError::Maneuver(ManeuverError::OutOfLimits(format!(
+            "{name} ({}, {}, {}) is outside the +-{POSITION_RANGE} m the compact link carries",
+            p[0], p[1], p[2]
+        ))));
+    }
+    Ok(())
+}
+
+/// The settling and error bookkeeping of a maneuver, per physics tick.
+#[derive(Debug)]
+struct SettlingMonitor {
+    target: [f64; 3],
+    delta: [f64; 3],
+    bands: [f64; 3],
+    trajectory_duration: f64,
+    start_time: f64,
+    energy_at_start: f64,
+    inside_since: Option<(f64, f64)>,
+    settled_at: Option<(f64, f64)>,
+    peak: [f64; 3],
+    max_tilt: f64,
+    max_attitude_error: f64,
+    max_position_error: f64,
+    non_finite: bool,
+}
+
+impl SettlingMonitor {
+    fn new(spec: &ManeuverSpec, trajectory_duration: f64, start_time: f64, energy: f64) -> Self {
+        let delta = [0, 1, 2].map(|a| spec.to[a] - spec.from[a]);
+        SettlingMonitor {
+            target: spec.to,
+            delta,
+            bands: settling_bands(delta),
+            trajectory_duration,
+            start_time,
+            energy_at_start: energy,
+            inside_since: None,
+            settled_at: None,
+            peak: [0.0; 3],
+            max_tilt: 0.0,
+            max_attitude_error: 0.0,
+            max_position_error: 0.0,
+            non_finite: false,
+        }
+    }
+
+    fn finished(&self) -> bool {
+        self.settled_at.is_some() || self.non_finite
+    }
+
+    /// The world after one physics tick, with the firmware's mode from its last answer.
+    fn observe(&mut self, hardware: &SimulatedHardware, answer: &Answer) {
+        if self.finished() {
+            return;
+        }
+        let t = hardware.time_us as f64 * 1e-6 - self.start_time;
+        let state = hardware.physics.state();
+        if !(state.position.iter().chain(state.velocity.iter()))
+            .chain(state.attitude.coords.iter())
+            .all(|c| c.is_finite())
+        {
+            self.non_finite = true;
+            return;
+        }
+        self.max_tilt = self.max_tilt.max(tilt_deg(state));
+        for axis in 0..3 {
+            if self.delta[axis].abs() > 1e-9 {
+                let beyond = (state.position[axis] - self.target[axis]) * self.delta[axis].signum();
+                self.peak[axis] = self.peak[axis].max(beyond / self.delta[axis].abs());
+            }
+        }
+        let inside =
+            (0..3).all(|a| (state.position[a] - self.target[a]).abs() <= self.bands[a]);
+        let energy = hardware.energy.energy() - self.energy_at_start;
+        match (inside, self.inside_since) {
+            (true, None) => self.inside_since = Some((t, energy)),
+            (false, Some(_)) => self.inside_since = None,
+            _ => {}
+        }
+        if let Some((since, e)) = self.inside_since
+            && answer.mode == FlightMode::Hold
+            && t - since >= SETTLING_HOLD
+            && t >= self.trajectory_duration
+        {
+            self.settled_at = Some((since, e));
+        }
+    }
+
+    /// The firmware's estimate at the end of a batch against the world at that tick.
+    fn observe_estimate(&mut self, hardware: &SimulatedHardware, answer: &Answer) {
+        let state = hardware.physics.state();
+        let [w, x, y, z] = answer.attitude.map(f64::from);
+        let estimate = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+        let [px, py, pz] = answer.position.map(f64::from);
+        self.max_attitude_error = self
+            .max_attitude_error
+            .max(estimate.angle_to(&state.attitude).to_degrees());
+        self.max_position_error = self
+            .max_position_error
+            .max((Vector3::new(px, py, pz) - state.position).norm());
+    }
+}
+
+/// Flies one maneuver with the firmware under QEMU, with the protocol of
+/// [`crate::maneuver::fly`] (stand alignment, arm, hover, move, the 2 % settling criterion).
+/// The firmware flies its default parameters, so `spec.params` must be the default; no trace
+/// is recorded.
+pub fn fly_qemu(
+    spec: &ManeuverSpec,
+    config: &QemuConfig,
+) -> Result<(ManeuverResult, LinkStats), QemuError> {
+    check_point("start", spec.from)?;
+    check_point("target", spec.to)?;
+    if spec.params != FlightParams::default() {
+        return Err(QemuError::Maneuver(ManeuverError::OutOfLimits(
+            "the QEMU link flies the firmware's default parameters".to_string(),
+        )));
+    }
+    let physics = match spec.medium {
+        Medium::Air => PhysicsConfig::open_air(),
+        Medium::Water => PhysicsConfig::open_water(),
+    };
+    let initial = RigidBodyState {
+        position: Vector3::from(spec.from),
+        rotor_speeds: [RotorConstants::hover_speed(spec.medium); 4],
+        ..RigidBodyState::default()
+    };
+    let wall = Instant::now();
+    let mut sim = PilSimulation::new(
+        config,
+        physics,
+        Sensors::new(spec.sensors, spec.seed),
+        initial,
+    )?;
+    let ticks_per_s = f64::from(FlightConfig::default().rates.base_hz);
+    let per_exchange = u32::from(sim.ticks_per_exchange);
+    let exchanges = |seconds: f64| ((seconds * ticks_per_s) as u32).div_ceil(per_exchange);
+    for exchange in 0..exchanges(ALIGNMENT_TIME) {
+        sim.exchange(true, |_, _| ())?;
+        if exchange == 0 {
+            sim.check_accepted("start")?;
+        }
+    }
+    sim.command(AqwuaHilCommandKind::AQWUA_HIL_COMMAND_ARM, [0.0; 3]);
+    sim.command(AqwuaHilCommandKind::AQWUA_HIL_COMMAND_HOLD, spec.from);
+    for exchange in 0..exchanges(PRE_MOVE_HOVER) {
+        sim.exchange(false, |_, _| ())?;
+        if exchange == 0 {
+            sim.check_accepted("arm and hold")?;
+        }
+    }
+    let trajectory_duration = {
+        let mid = [0, 1, 2].map(|a| (spec.from[a] + spec.to[a]) / 2.0);
+        let start = firmware::trajectory::KinematicState::at_rest(spec.from);
+        let cruise = f64::from(spec.params.gains(spec.medium).cruise_speed);
+        firmware::trajectory::Trajectory::through_nodes(&start, mid, spec.to, cruise, true)
+            .map_or(0.0, |t| t.duration())
+    };
+    let mut monitor = SettlingMonitor::new(
+        spec,
+        trajectory_duration,
+        sim.time(),
+        sim.hardware.energy.energy(),
+    );
+    sim.command(AqwuaHilCommandKind::AQWUA_HIL_COMMAND_FLY_TO, spec.to);
+    let max_time = trajectory_duration + SETTLING_TIMEOUT;
+    let mut first = true;
+    while sim.time() - monitor.start_time < max_time && !monitor.finished() {
+        sim.exchange(false, |hardware, answer| monitor.observe(hardware, answer))?;
+        if first {
+            sim.check_accepted("fly_to")?;
+            first = false;
+        }
+        if let Some(answer) = &sim.last {
+            monitor.observe_estimate(&sim.hardware, answer);
+        }
+    }
+    let state = *sim.hardware.physics.state();
+    let end = sim.time() - monitor.start_time;
+    let (settling_time_s, energy_j) = monitor.settled_at.unwrap_or((
+        end,
+        sim.hardware.energy.energy() - monitor.energy_at_start,
+    ));
+    let sim_time_s = sim.time();
+    let result = ManeuverResult {
+        medium: spec.medium,
+        from: spec.from,
+        target: spec.to,
+        settled: monitor.settled_at.is_some() && !monitor.non_finite,
+        settling_time_s,
+        overshoot_pct: 100.0 * monitor.peak.iter().copied().fold(0.0, f64::max),
+        final_position: state.position.into(),
+        energy_j,
+        rotor_rpm: state.rotor_speeds.map(shared::frames::rad_s_to_rpm),
+        max_tilt_deg: monitor.max_tilt,
+        max_attitude_error_deg: monitor.max_attitude_error,
+        max_position_error_m: monitor.max_position_error,
+        trajectory_duration_s: trajectory_duration,
+        sim_time_s,
+        real_time_factor: sim_time_s / wall.elapsed().as_secs_f64().max(1e-9),
+        non_finite: monitor.non_finite,
+        trace: Vec::new(),
+    };
+    Ok((result, sim.board.stats()))
+}
