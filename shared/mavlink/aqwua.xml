@@ -146,7 +146,7 @@
       <field type="uint8_t" name="ticks">Base ticks run.</field>
       <field type="uint8_t" name="mode">Flight mode after the batch: 0 disarmed, 1 hold, 2 trajectory.</field>
       <field type="uint8_t" name="trajectory_complete">1 once the current trajectory has reached its end.</field>
-      <field type="uint8_t" name="command_result" enum="AQWUA_HIL_COMMAND_RESULT">Outcome of the command received since the previous answer.</field>
+      <field type="uint8_t" name="command_result" enum="AQWUA_HIL_COMMAND_RESULT">Outcome of the commands received since the previous answer: ACCEPTED if every one was, else the first refusal.</field>
     </message>
   </messages>
 </mavlink>

@@ -168,7 +168,9 @@ fn run_qemu_maneuver(
     common: &Common,
 ) -> (ManeuverResult, serde_json::Value) {
     if common.plot.is_some() || common.csv.is_some() {
-        exit_bad_input("--plot and --csv need the in-process link (the QEMU link records no trace)");
+        exit_bad_input(
+            "--plot and --csv need the in-process link (the QEMU link records no trace)",
+        );
     }
     let mut spec = ManeuverSpec::new(medium, from, to);
     spec.sensors = sensors(common);

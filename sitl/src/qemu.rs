@@ -186,8 +186,13 @@ impl QemuBoard {
             .map_err(|e| QemuError::Launch(format!("no free local port: {e}")))?
             .port();
         let mut child = Command::new(QEMU_PROGRAM)
-            .args(["-machine", "netduinoplus2", "-nographic", "-monitor", "none"])
-            .args(std::env::var("AQWUA_QEMU_EXTRA").map(|v| v.split_whitespace().map(String::from).collect::<Vec<_>>()).unwrap_or_default())
+            .args([
+                "-machine",
+                "netduinoplus2",
+                "-nographic",
+                "-monitor",
+                "none",
+            ])
             .arg("-serial")
             .arg(format!("tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"))
             .args(["-semihosting-config", "enable=on,target=native"])
@@ -307,7 +312,11 @@ impl QemuBoard {
         ticks: u8,
     ) -> Result<Answer, QemuError> {
         let started = Instant::now();
-        if self.encoder.send(&encode_sample(frame, tick, ticks)).is_err() {
+        if self
+            .encoder
+            .send(&encode_sample(frame, tick, ticks))
+            .is_err()
+        {
             return Err(self.link_error("transmit buffer full"));
         }
         let pending = self.encoder.pending().len();
@@ -326,10 +335,9 @@ impl QemuBoard {
             self.stats.bytes_from_firmware += n as u64;
             let mut input = chunk.get(..n).unwrap_or(&[]);
             while let Some(frame) = self.parser.next_frame(&mut input) {
-                let decoded =
-                    AQWUA_HIL_ACTUATORS_DATA::deser(frame.header.version, frame.payload)
-                        .ok()
-                        .and_then(|m| Answer::decode(&m));
+                let decoded = AQWUA_HIL_ACTUATORS_DATA::deser(frame.header.version, frame.payload)
+                    .ok()
+                    .and_then(|m| Answer::decode(&m));
                 if let Some(answer) = decoded {
                     if !input.is_empty() {
                         return Err(self.link_error("bytes after the answer"));
@@ -395,7 +403,9 @@ impl PilSimulation {
                 last_frame: SensorFrame::default(),
             },
             last: None,
-            ticks_per_exchange: config.ticks_per_exchange.clamp(1, MAX_TICKS_PER_SAMPLE as u8),
+            ticks_per_exchange: config
+                .ticks_per_exchange
+                .clamp(1, MAX_TICKS_PER_SAMPLE as u8),
             tick: 0,
             step_us: 1_000_000 / u64::from(rates.base_hz),
         };
@@ -455,7 +465,9 @@ impl PilSimulation {
 }
 
 fn check_point(name: &str, p: [f64; 3]) -> Result<(), QemuError> {
-    if p.iter().any(|c| !(c.abs() < f64::from(POSITION_RANGE))) {
+    if p.iter()
+        .any(|c| !c.is_finite() || c.abs() >= f64::from(POSITION_RANGE))
+    {
         return Err(QemuError::Maneuver(ManeuverError::OutOfLimits(format!(
             "{name} ({}, {}, {}) is outside the +-{POSITION_RANGE} m the compact link carries",
             p[0], p[1], p[2]
@@ -527,8 +539,7 @@ impl SettlingMonitor {
                 self.peak[axis] = self.peak[axis].max(beyond / self.delta[axis].abs());
             }
         }
-        let inside =
-            (0..3).all(|a| (state.position[a] - self.target[a]).abs() <= self.bands[a]);
+        let inside = (0..3).all(|a| (state.position[a] - self.target[a]).abs() <= self.bands[a]);
         let energy = hardware.energy.energy() - self.energy_at_start;
         match (inside, self.inside_since) {
             (true, None) => self.inside_since = Some((t, energy)),
@@ -635,10 +646,9 @@ pub fn fly_qemu(
     }
     let state = *sim.hardware.physics.state();
     let end = sim.time() - monitor.start_time;
-    let (settling_time_s, energy_j) = monitor.settled_at.unwrap_or((
-        end,
-        sim.hardware.energy.energy() - monitor.energy_at_start,
-    ));
+    let (settling_time_s, energy_j) = monitor
+        .settled_at
+        .unwrap_or((end, sim.hardware.energy.energy() - monitor.energy_at_start));
     let sim_time_s = sim.time();
     let result = ManeuverResult {
         medium: spec.medium,

@@ -20,16 +20,15 @@
 
 use crate::flight::{CommandError, FlightConfig, FlightMode, FlightStack, FlightStatus};
 use crate::hal::{
-    ActuatorFrame, BatterySample, ImuSample, MotorOutputs, OdometrySample, SensorBus,
-    SensorFrame,
+    ActuatorFrame, BatterySample, ImuSample, MotorOutputs, OdometrySample, SensorBus, SensorFrame,
 };
 use crate::link::frame::{FrameEncoder, FrameParser, MessageSpec, TxFull};
 use crate::params::FlightParams;
 use shared::mavlink::MessageData;
 use shared::mavlink::aqwua::{
-    AQWUA_HIL_ACTUATORS_DATA, AQWUA_HIL_COMMAND_DATA, AQWUA_HIL_COMPACT_DATA,
-    AqwuaHilCommandKind, AqwuaHilCommandResult, AqwuaHilFresh, HEARTBEAT_DATA, MavAutopilot,
-    MavModeFlag, MavState, MavType,
+    AQWUA_HIL_ACTUATORS_DATA, AQWUA_HIL_COMMAND_DATA, AQWUA_HIL_COMPACT_DATA, AqwuaHilCommandKind,
+    AqwuaHilCommandResult, AqwuaHilFresh, HEARTBEAT_DATA, MavAutopilot, MavModeFlag, MavState,
+    MavType,
 };
 
 /// Most base ticks one sample may cover (the rotor command slots of AQWUA_HIL_ACTUATORS).
@@ -226,6 +225,8 @@ impl MotorOutputs for Batch {
 }
 
 /// What the firmware must act on.
+// No heap to box the batch into; the request lives on the stack for one loop iteration.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum PilRequest {
     /// Run the stack's base ticks on this batch, then [`PilLink::answer`] it.

@@ -25,8 +25,6 @@ macro_rules! log {
     };
 }
 
-// cortex-m-rt places the entry point under a fixed symbol name.
-#[allow(unsafe_code)]
 #[entry]
 fn main() -> ! {
     let mut serial = usart::Usart1::init();
@@ -35,7 +33,10 @@ fn main() -> ! {
     let mut stack: Option<FlightStack> = None;
     let mut tx_dropped: u32 = 0;
     let mut rx_dropped: u32 = 0;
-    log!("board-qemu: flight stack at {} Hz, waiting on USART1", base_hz);
+    log!(
+        "board-qemu: flight stack at {} Hz, waiting on USART1",
+        base_hz
+    );
     if link.announce().is_ok() {
         serial.write_all(link.pending_tx());
         let sent = link.pending_tx().len();

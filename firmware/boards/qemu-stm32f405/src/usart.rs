@@ -81,7 +81,8 @@ static RX_DROPPED: AtomicU32 = AtomicU32::new(0);
 pub fn on_interrupt() {
     while read(SR) & SR_RXNE != 0 {
         let byte = read(DR) as u8;
-        let queued = cortex_m::interrupt::free(|cs| RX_QUEUE.borrow(cs).borrow_mut().push_back(byte));
+        let queued =
+            cortex_m::interrupt::free(|cs| RX_QUEUE.borrow(cs).borrow_mut().push_back(byte));
         if queued.is_err() {
             RX_DROPPED.fetch_add(1, Ordering::Relaxed);
         }
