@@ -3,7 +3,11 @@
 #
 # It installs what the tests need through the project's own files:
 #   - the thumbv7em-none-eabihf target, named in rust-toolchain.toml;
-# then builds the firmware for the Cortex-M4F and runs every host test.
+#   - qemu-system-arm and socat from Debian's packages (when root or in CI);
+#   - pymavlink in a venv under target/pyenv (created by the tests that use it);
+#   - qemu-system-arm for the processor-in-the-loop tests, through apt-get, when it is missing
+#     and this runs as root or in CI (CI=true); otherwise those tests fail with the hint;
+# then builds the firmware for the Cortex-M4F, the QEMU board binary, and runs every host test.
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -15,8 +19,29 @@ if ! rustup target list --installed 2>/dev/null | grep -qx thumbv7em-none-eabihf
 fi
 rustc --version
 
+step "system tools the tests use (qemu-system-arm for processor-in-the-loop, socat for the serial link)"
+missing=()
+command -v qemu-system-arm >/dev/null 2>&1 || missing+=(qemu-system-arm)
+command -v socat >/dev/null 2>&1 || missing+=(socat)
+if [ "${#missing[@]}" -gt 0 ]; then
+  if [ "$(id -u)" = 0 ]; then
+    apt-get update
+    apt-get install -y "${missing[@]}"
+  elif [ "${CI:-}" = true ]; then
+    sudo apt-get update
+    sudo apt-get install -y "${missing[@]}"
+  else
+    echo "missing ${missing[*]}: the tests that need them will fail (apt-get install -y ${missing[*]})"
+  fi
+fi
+if command -v qemu-system-arm >/dev/null 2>&1; then qemu-system-arm --version | head -1; fi
+
 step "firmware for the Cortex-M4F (thumbv7em-none-eabihf)"
 cargo build -p firmware --release --target thumbv7em-none-eabihf
 
-step "host tests (every crate of the workspace)"
-cargo test --workspace
+step "QEMU board binary (firmware/boards/qemu-stm32f405, docs/qemu.md)"
+cargo build -p board-qemu --release --target thumbv7em-none-eabihf --target-dir target/board
+
+step "host tests (every host crate of the workspace)"
+# board-qemu is bare metal only; it was built above.
+cargo test --workspace --exclude board-qemu

@@ -15,6 +15,7 @@ pub mod maneuver;
 pub mod mission;
 pub mod physics;
 pub mod plot;
+pub mod qemu;
 pub mod range_sensor;
 pub mod scenario;
 pub mod sensors;

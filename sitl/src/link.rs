@@ -322,6 +322,8 @@ pub enum LinkSpec {
     Udp(String),
     /// `tcp:ADDR`: the simulator listens on ADDR, the firmware connects.
     Tcp(String),
+    /// `qemu`: the board ELF under qemu-system-arm over its emulated UART (`sitl::qemu`).
+    Qemu,
     /// `serial:PATH[:BAUD]`.
     Serial {
         /// Device path.
@@ -332,12 +334,13 @@ pub enum LinkSpec {
 }
 
 impl LinkSpec {
-    /// Parses `direct`, `inproc`, `udp:ADDR`, `tcp:ADDR` or `serial:PATH[:BAUD]`.
+    /// Parses `direct`, `inproc`, `qemu`, `udp:ADDR`, `tcp:ADDR` or `serial:PATH[:BAUD]`.
     pub fn parse(text: &str) -> Result<Self, String> {
         let (kind, rest) = text.split_once(':').unwrap_or((text, ""));
         match (kind, rest) {
             ("direct", "") => Ok(Self::Direct),
             ("inproc", "") => Ok(Self::InProcess),
+            ("qemu", "") => Ok(Self::Qemu),
             ("udp", addr) if !addr.is_empty() => Ok(Self::Udp(addr.to_string())),
             ("tcp", addr) if !addr.is_empty() => Ok(Self::Tcp(addr.to_string())),
             ("serial", rest) if !rest.is_empty() => {
@@ -355,7 +358,7 @@ impl LinkSpec {
                 })
             }
             _ => Err(format!(
-                "unknown link '{text}' (expected direct, inproc, udp:ADDR, tcp:ADDR or serial:PATH[:BAUD])"
+                "unknown link '{text}' (expected direct, inproc, qemu, udp:ADDR, tcp:ADDR or serial:PATH[:BAUD])"
             )),
         }
     }
@@ -364,7 +367,7 @@ impl LinkSpec {
     /// `timeout` for it to appear (UDP, TCP). `None` for the in-process kinds.
     pub fn open_remote(&self, timeout: Duration) -> anyhow::Result<Option<Box<dyn Transport>>> {
         Ok(match self {
-            Self::Direct | Self::InProcess => None,
+            Self::Direct | Self::InProcess | Self::Qemu => None,
             Self::Udp(addr) => {
                 let mut udp = Udp::bind(addr)?;
                 udp.wait_for_peer(timeout)?;

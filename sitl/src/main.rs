@@ -9,6 +9,7 @@ use sitl::figures::{appendix_figure, write_trace_csv};
 use sitl::link::{DEFAULT_GCS, LinkSpec};
 use sitl::linked::LinkOptions;
 use sitl::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked};
+use sitl::qemu::{QemuConfig, QemuError, fly_qemu};
 use sitl::sensors::SensorConfig;
 use std::path::{Path, PathBuf};
 
@@ -42,7 +43,8 @@ struct Common {
     csv: Option<PathBuf>,
     /// Where the firmware runs: direct (plain function calls, no MAVLink), inproc (the
     /// firmware Vehicle in this process behind full MAVLink encode/decode; the default:
-    /// fastest while exercising the link), udp:ADDR, tcp:ADDR or serial:PATH[:BAUD].
+    /// fastest while exercising the link), qemu (the board ELF on an emulated STM32F405),
+    /// udp:ADDR, tcp:ADDR or serial:PATH[:BAUD].
     #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
     link: LinkSpec,
     /// Ground station UDP address the telemetry goes to, or `none`.
@@ -111,6 +113,9 @@ enum Command {
         /// mission (its uploaded goal, else --to). Needs a MAVLink link.
         #[arg(long)]
         wait_for_gcs: bool,
+        /// Settings of `--link qemu` (processor in the loop on an emulated STM32F405).
+        #[command(flatten)]
+        qemu: QemuConfig,
         #[command(flatten)]
         common: Common,
     },
@@ -218,6 +223,50 @@ fn run_maneuver(
     result
 }
 
+/// A maneuver flown by the firmware under QEMU; the JSON adds the link's traffic.
+fn run_qemu_maneuver(
+    medium: Medium,
+    from: [f64; 3],
+    to: [f64; 3],
+    qemu: &QemuConfig,
+    common: &Common,
+) -> (ManeuverResult, serde_json::Value) {
+    if common.plot.is_some() || common.csv.is_some() {
+        exit_bad_input(
+            "--plot and --csv need the in-process link (the QEMU link records no trace)",
+        );
+    }
+    let mut spec = ManeuverSpec::new(medium, from, to);
+    spec.sensors = sensors(common);
+    spec.seed = common.seed;
+    let (r, stats) = match fly_qemu(&spec, qemu) {
+        Ok(done) => done,
+        Err(QemuError::Maneuver(ManeuverError::OutOfLimits(why))) => exit_bad_input(&why),
+        Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
+    };
+    println!(
+        "  QEMU link: {} exchanges of {} ticks ({:.0} Hz simulated, {:.0} per wall second), {:.0} B/s to the firmware, {} B to / {} B from it",
+        stats.exchanges,
+        qemu.ticks_per_exchange,
+        1000.0 / f64::from(qemu.ticks_per_exchange),
+        stats.exchange_rate(),
+        stats.to_firmware_rate(),
+        stats.bytes_to_firmware,
+        stats.bytes_from_firmware
+    );
+    let mut json = maneuver_json(&r);
+    json["link"] = json!({
+        "kind": "qemu",
+        "ticks_per_exchange": qemu.ticks_per_exchange,
+        "exchanges": stats.exchanges,
+        "exchanges_per_wall_s": stats.exchange_rate(),
+        "bytes_to_firmware": stats.bytes_to_firmware,
+        "bytes_from_firmware": stats.bytes_from_firmware,
+        "to_firmware_bytes_per_s": stats.to_firmware_rate(),
+    });
+    (r, json)
+}
+
 fn print_maneuver(r: &ManeuverResult) {
     println!(
         "{} maneuver ({:.2}, {:.2}, {:.2}) -> ({:.2}, {:.2}, {:.2}): {} in {:.2} s, overshoot {:.2} %, energy {:.1} J, max tilt {:.1} deg",
@@ -319,12 +368,19 @@ fn main() {
             from,
             to,
             wait_for_gcs,
+            qemu,
             common,
         }) => {
-            let r = run_maneuver(medium, from, to, wait_for_gcs, &common);
+            let (r, json) = if common.link == LinkSpec::Qemu {
+                run_qemu_maneuver(medium, from, to, &qemu, &common)
+            } else {
+                let r = run_maneuver(medium, from, to, wait_for_gcs, &common);
+                let json = maneuver_json(&r);
+                (r, json)
+            };
             print_maneuver(&r);
             if common.json {
-                println!("{}", maneuver_json(&r));
+                println!("{json}");
             }
             if !r.settled {
                 std::process::exit(1);
