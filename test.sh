@@ -5,8 +5,6 @@
 #   - the thumbv7em-none-eabihf target, named in rust-toolchain.toml;
 #   - qemu-system-arm and socat from Debian's packages (when root or in CI);
 #   - pymavlink in a venv under target/pyenv (created by the tests that use it);
-#   - qemu-system-arm for the processor-in-the-loop tests, through apt-get, when it is missing
-#     and this runs as root or in CI (CI=true); otherwise those tests fail with the hint;
 # then builds the firmware for the Cortex-M4F, the QEMU board binary, and runs every host test.
 set -euo pipefail
 cd "$(dirname "$0")"
