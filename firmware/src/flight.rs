@@ -261,6 +261,49 @@ impl FlightStack {
         Ok(())
     }
 
+    /// The receding-horizon step of paper Section III-D: a trajectory from the current
+    /// setpoint state (position, velocity and acceleration of the trajectory being flown, or
+    /// rest at the hold position) through `n1` to rest at `n2`. Returns the time until `n1`,
+    /// s, where the caller hands over the next nodes.
+    pub fn follow(&mut self, n1: [f32; 3], n2: [f32; 3]) -> Result<f64, CommandError> {
+        let (n1, n2) = (vec3(n1), vec3(n2));
+        if !(n1.iter().chain(n2.iter()).all(|c| c.is_finite())) {
+            return Err(CommandError::InvalidTarget);
+        }
+        if self.mode == FlightMode::Disarmed {
+            return Err(CommandError::NotArmed);
+        }
+        let now = self.time();
+        let state = match &self.trajectory {
+            Some((trajectory, start)) => {
+                let s = trajectory.sample(now - start);
+                KinematicState {
+                    position: s.position,
+                    velocity: s.velocity,
+                    acceleration: s.acceleration,
+                }
+            }
+            None => KinematicState::at_rest(to_f64(&self.hold_position)),
+        };
+        let from = from_f64(state.position);
+        let (cruise, max_acceleration) = self.leg_limits(&from, &n1);
+        let trajectory = Trajectory::through_nodes_limited(
+            &state,
+            to_f64(&n1),
+            to_f64(&n2),
+            cruise,
+            max_acceleration,
+            self.config.prefilter,
+        )
+        .map_err(|_| CommandError::TrajectoryFailed)?;
+        let node_time = trajectory.node_time();
+        self.trajectory = Some((trajectory, now));
+        self.trajectory_complete = false;
+        self.hold_position = n2;
+        self.mode = FlightMode::Trajectory;
+        Ok(node_time)
+    }
+
     /// Cruise speed and acceleration limit of a leg from `from` to `to`: those of the medium
     /// the vehicle is in, or the slower of the two media's when the leg crosses the surface.
     fn leg_limits(&self, from: &Vec3, to: &Vec3) -> (f64, f64) {

@@ -32,6 +32,7 @@
     )
 )]
 
+pub mod autopilot;
 pub mod control;
 pub mod estimator;
 pub mod flight;

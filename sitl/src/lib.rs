@@ -13,6 +13,7 @@ pub mod link;
 pub mod linked;
 pub mod maneuver;
 pub mod mission;
+pub mod mission_output;
 pub mod physics;
 pub mod plot;
 pub mod qemu;

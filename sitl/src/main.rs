@@ -9,6 +9,7 @@ use sitl::figures::{appendix_figure, write_trace_csv};
 use sitl::link::{DEFAULT_GCS, LinkSpec};
 use sitl::linked::LinkOptions;
 use sitl::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked};
+use sitl::mission::{MissionOptions, MissionSetupError, MissionSpec, Vehicle};
 use sitl::qemu::{QemuConfig, QemuError, fly_qemu};
 use sitl::sensors::SensorConfig;
 use std::path::{Path, PathBuf};
@@ -119,11 +120,116 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// A cave mission (paper Sections III-IV): the firmware plans and flies from start to goal
+    /// through a cave it only partly knows. `sitl` without a command flies seed 1, air problem,
+    /// hybrid vehicle.
+    Mission(MissionArgs),
     /// From 2 m above the surface to 2 m below and back up.
     Crossing {
         #[command(flatten)]
         common: Common,
     },
+}
+
+/// Arguments of `sitl mission`.
+#[derive(Debug, Clone, clap::Args)]
+struct MissionArgs {
+    /// Cave seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Endpoints: the air or the water problem of the cave.
+    #[arg(long, value_parser = parse_medium, default_value = "air")]
+    problem: Medium,
+    /// Vehicle: hybrid, air (air-only) or water (water-only).
+    #[arg(long, value_parser = parse_vehicle, default_value = "hybrid")]
+    vehicle: Vehicle,
+    /// Turn sensor noise and bias off.
+    #[arg(long)]
+    ideal_sensors: bool,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+    /// Output folder (state CSV, trajectory picture, cave PLY); default
+    /// out/mission-<seed>-<problem>-<vehicle>/.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+impl Default for MissionArgs {
+    fn default() -> Self {
+        MissionArgs {
+            seed: 1,
+            problem: Medium::Air,
+            vehicle: Vehicle::Hybrid,
+            ideal_sensors: false,
+            json: false,
+            out: None,
+        }
+    }
+}
+
+fn parse_vehicle(text: &str) -> Result<Vehicle, String> {
+    Vehicle::from_name(text)
+        .ok_or_else(|| format!("unknown vehicle '{text}' (expected hybrid, air or water)"))
+}
+
+fn run_mission(args: &MissionArgs) {
+    let spec = MissionSpec {
+        seed: args.seed,
+        problem: args.problem,
+        vehicle: args.vehicle,
+    };
+    let options = MissionOptions {
+        sensors: if args.ideal_sensors {
+            SensorConfig::ideal()
+        } else {
+            SensorConfig::default()
+        },
+        trace: true,
+        ..MissionOptions::default()
+    };
+    println!(
+        "mission: cave {} , {} problem, {} vehicle",
+        args.seed,
+        args.problem.name(),
+        args.vehicle.name()
+    );
+    let run = match sitl::mission::run(&spec, &options) {
+        Ok(run) => run,
+        Err(MissionSetupError::Scenario(e)) => exit_bad_input(&e.to_string()),
+        Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
+    };
+    let dir = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "out/mission-{}-{}-{}",
+            args.seed,
+            args.problem.name(),
+            args.vehicle.name()
+        ))
+    });
+    ensure_dir(&dir);
+    if let Err(e) = sitl::mission_output::write_all(&dir, &run) {
+        exit_failure(&e.context(format!("writing {}", dir.display())));
+    }
+    let r = &run.result;
+    println!(
+        "{}: {} in {:.1} s, flown {:.1} m at {:.2} m/s, energy {:.0} J (graph prediction {:.0} J), {} re-plans, {} medium changes, {} nodes, {:.0}x real time",
+        if r.solved { "solved" } else { "NOT solved" },
+        r.reason,
+        r.duration_s,
+        r.path_length_m,
+        r.mean_speed_mps,
+        r.actual_energy_j,
+        r.graph_cost_j,
+        r.replans,
+        r.medium_changes,
+        r.nodes_final,
+        r.real_time_factor
+    );
+    println!("output: {}", dir.display());
+    if args.json {
+        println!("{}", serde_json::to_string(r).unwrap_or_default());
+    }
 }
 
 fn parse_medium(text: &str) -> Result<Medium, String> {
@@ -403,23 +509,7 @@ fn main() {
                 std::process::exit(1);
             }
         }
-        None => {
-            // Until cave missions land, the main job is the paper's appendix maneuver in both media.
-            let common = Common {
-                ideal_sensors: false,
-                seed: 1,
-                json: false,
-                plot: Some(PathBuf::from("out/appendix")),
-                csv: None,
-                link: LinkSpec::InProcess,
-                gcs: DEFAULT_GCS.to_string(),
-                speed: Speed(None),
-                tlog: None,
-            };
-            for medium in Medium::ALL {
-                let r = run_maneuver(medium, [0.0; 3], [1.0, 2.0, 3.0], false, &common);
-                print_maneuver(&r);
-            }
-        }
+        Some(Command::Mission(args)) => run_mission(&args),
+        None => run_mission(&MissionArgs::default()),
     }
 }

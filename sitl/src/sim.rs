@@ -38,9 +38,52 @@ impl SensorBus for SimulatedHardware {
 }
 
 impl SimulatedHardware {
+    /// The world of `config` with the vehicle in `initial` state; checks that the physics
+    /// step equals the firmware's tick.
+    pub fn new(config: &SimConfig, initial: RigidBodyState) -> Result<Self, SimError> {
+        config.physics.validate().map_err(SimError::Physics)?;
+        let tick = 1.0 / f64::from(config.flight.rates.base_hz);
+        if (config.physics.time_step - tick).abs() > 1e-12 {
+            return Err(SimError::StepMismatch {
+                physics: config.physics.time_step,
+                firmware: tick,
+            });
+        }
+        let mut physics = Physics::new(config.physics);
+        physics.set_state(initial);
+        let energy = EnergyMeter::new(&physics);
+        Ok(SimulatedHardware {
+            physics,
+            sensors: Sensors::new(config.sensors, config.seed),
+            energy,
+            commands: initial.rotor_speeds,
+            armed: false,
+            time_us: 0,
+            last_frame: SensorFrame::default(),
+        })
+    }
+
     /// Microseconds per lockstep tick (the physics step).
     pub fn step_us(&self) -> u64 {
         (self.physics.config().time_step * 1e6).round() as u64
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.time_us as f64 * 1e-6
+    }
+
+    /// Advances the world one tick with the last rotor commands (after the firmware's answer).
+    pub fn advance(&mut self) {
+        let dt = self.physics.config().time_step;
+        self.physics.step(&self.commands);
+        self.energy.update(&self.physics, dt);
+        self.time_us += self.step_us();
+    }
+
+    /// Advances the clock one tick with the vehicle held on its stand.
+    pub fn advance_clamped(&mut self) {
+        self.time_us += self.step_us();
     }
 }
 
@@ -114,39 +157,15 @@ pub struct Simulation {
     pub firmware: FlightStack,
     /// The world around it.
     pub hardware: SimulatedHardware,
-    step_us: u64,
 }
 
 impl Simulation {
     /// A simulation with the vehicle in `initial` state.
     pub fn new(config: &SimConfig, initial: RigidBodyState) -> Result<Self, SimError> {
-        config.physics.validate().map_err(SimError::Physics)?;
+        let hardware = SimulatedHardware::new(config, initial)?;
         let firmware = FlightStack::new(config.flight, config.params)
             .map_err(|e| SimError::Rates(format!("{e:?}")))?;
-        let tick = 1.0 / f64::from(config.flight.rates.base_hz);
-        if (config.physics.time_step - tick).abs() > 1e-12 {
-            return Err(SimError::StepMismatch {
-                physics: config.physics.time_step,
-                firmware: tick,
-            });
-        }
-        let mut physics = Physics::new(config.physics);
-        physics.set_state(initial);
-        let energy = EnergyMeter::new(&physics);
-        let hardware = SimulatedHardware {
-            physics,
-            sensors: Sensors::new(config.sensors, config.seed),
-            energy,
-            commands: initial.rotor_speeds,
-            armed: false,
-            time_us: 0,
-            last_frame: SensorFrame::default(),
-        };
-        Ok(Simulation {
-            firmware,
-            hardware,
-            step_us: (tick * 1e6).round() as u64,
-        })
+        Ok(Simulation { firmware, hardware })
     }
 
     /// Simulated time, s.
@@ -157,17 +176,14 @@ impl Simulation {
     /// One lockstep tick: firmware reads, commands; then physics and meter advance.
     pub fn step(&mut self) {
         self.firmware.run_tick(&mut self.hardware);
-        let dt = self.hardware.physics.config().time_step;
-        self.hardware.physics.step(&self.hardware.commands);
-        self.hardware.energy.update(&self.hardware.physics, dt);
-        self.hardware.time_us += self.step_us;
+        self.hardware.advance();
     }
 
     /// One tick with the vehicle held still (on a stand: alignment before take-off). The
     /// firmware runs and reads sensors; the physics does not move.
     pub fn step_clamped(&mut self) {
         self.firmware.run_tick(&mut self.hardware);
-        self.hardware.time_us += self.step_us;
+        self.hardware.advance_clamped();
     }
 }
 

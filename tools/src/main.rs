@@ -46,7 +46,10 @@ fn main() {
             supercover::run(args);
             Ok(())
         }
-        Command::Campaign(args) => tools::campaign::run(args, None),
+        Command::Campaign(args) => {
+            let runner = sitl::mission::ClosedLoopRunner::default();
+            tools::campaign::run(args, Some(&runner))
+        }
     };
     if let Err(error) = outcome {
         sitl::cli::exit_failure(&error);

@@ -1,0 +1,214 @@
+//! The autopilot: the flight stack flying the mission logic's path (paper Sections III-C
+//! and III-D, Fig. 2a's top layer).
+//!
+//! At the planning rate the mission logic runs a bounded amount of D* Lite work. When it
+//! hands out the next two nodes, the pointed range sensor checks the edge about to be flown
+//! (an obstacle there is reported and the mission re-plans), and the flight stack plans the
+//! receding three-node trajectory from its current setpoint state. When the trajectory
+//! reaches the first node the range array is read there and the mission re-plans, while the
+//! vehicle flies on along the second segment: it never stops at intermediate nodes. A
+//! re-plan replaces the third node.
+
+use crate::flight::{CommandError, FlightStack};
+use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
+use crate::mission::{Mission, MissionError, MissionStatus, Waypoint};
+use crate::planning::graph::EdgeCostModel;
+use crate::planning::voxel::{Occupancy, Voxel};
+
+/// D* Lite queue pops per planning tick (bounded work: the 1 kHz loops never wait).
+pub const DEFAULT_PLANNING_BUDGET: u32 = 2_000;
+
+/// The range sensors the autopilot reads on demand.
+pub trait RangeSensors {
+    /// A sweep of the 26-ray array from where the vehicle is (paper Section III-C).
+    fn sweep(&mut self) -> RangeScan;
+    /// The first obstacle voxel a pointed rangefinder sees along the straight line between
+    /// the centres of `from` and `to` (a stretch of the planned path ahead, within sensor
+    /// range of the vehicle), if any.
+    fn probe(&mut self, from: Voxel, to: Voxel) -> Option<Voxel>;
+}
+
+/// How a mission ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissionOutcome {
+    /// At the goal.
+    Arrived,
+    /// No path exists; `at_start` tells whether the vehicle made it back to the start.
+    NoPath {
+        /// Back at the start.
+        at_start: bool,
+    },
+    /// The mission logic stopped on an error (a full container, an unknown node).
+    Failed(MissionError),
+    /// The flight stack refused a leg.
+    FlightRefused(CommandError),
+}
+
+/// The leg being flown: toward `target`, whose arrival time is known.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Leg {
+    from: Voxel,
+    target: Waypoint,
+    following: Waypoint,
+    arrival: f64,
+}
+
+/// Running totals of the flown path, priced by the stop-stop table (the graph's prediction).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FlownPath {
+    /// Sum of the stop-stop energies of the edges flown, J.
+    pub graph_cost_j: f64,
+    /// Sum of the edge lengths, m.
+    pub graph_length_m: f64,
+    /// Nodes reached.
+    pub nodes: u32,
+}
+
+/// The flight stack and the mission logic, composed.
+#[derive(Debug)]
+pub struct Autopilot<M> {
+    flight: FlightStack,
+    mission: Mission<M>,
+    model: M,
+    budget: u32,
+    planning_divider: u64,
+    ticks: u64,
+    started: bool,
+    leg: Option<Leg>,
+    flown: FlownPath,
+    outcome: Option<MissionOutcome>,
+}
+
+impl<M: EdgeCostModel> Autopilot<M> {
+    /// An autopilot flying `mission` with `flight`; `model` prices the flown edges.
+    pub fn new(flight: FlightStack, mission: Mission<M>, model: M) -> Self {
+        let rates = flight.config().rates;
+        let planning_divider = u64::from((rates.base_hz / rates.planning_hz.max(1)).max(1));
+        Autopilot {
+            flight,
+            mission,
+            model,
+            budget: DEFAULT_PLANNING_BUDGET,
+            planning_divider,
+            ticks: 0,
+            started: false,
+            leg: None,
+            flown: FlownPath::default(),
+            outcome: None,
+        }
+    }
+
+    /// The flight stack.
+    pub fn flight(&self) -> &FlightStack {
+        &self.flight
+    }
+
+    /// The flight stack, mutable (arming, parameters).
+    pub fn flight_mut(&mut self) -> &mut FlightStack {
+        &mut self.flight
+    }
+
+    /// The mission logic.
+    pub fn mission(&self) -> &Mission<M> {
+        &self.mission
+    }
+
+    /// How the mission ended, once it has.
+    pub fn outcome(&self) -> Option<MissionOutcome> {
+        self.outcome
+    }
+
+    /// The flown path so far.
+    pub fn flown(&self) -> FlownPath {
+        self.flown
+    }
+
+    /// Starts the mission: the start node's scan, then planning (the vehicle must be armed).
+    pub fn start<R: RangeSensors>(&mut self, ranges: &mut R) {
+        if !self.started {
+            self.started = true;
+            let origin = self.mission.origin();
+            self.mission.reached(origin.node, &ranges.sweep());
+        }
+    }
+
+    /// One base tick.
+    pub fn step<R: RangeSensors>(&mut self, frame: &SensorFrame, ranges: &mut R) -> ActuatorFrame {
+        let command = self.flight.step(frame);
+        self.ticks = self.ticks.wrapping_add(1);
+        if !self.started || self.outcome.is_some() || !command.armed {
+            return command;
+        }
+        if let Some(leg) = self.leg
+            && self.flight.time() >= leg.arrival
+        {
+            self.arrive(leg, ranges);
+        }
+        if self.ticks % self.planning_divider == 0 && self.leg.is_none() && self.outcome.is_none() {
+            self.plan(ranges);
+        }
+        command
+    }
+
+    fn arrive<R: RangeSensors>(&mut self, leg: Leg, ranges: &mut R) {
+        self.leg = None;
+        let to = leg.target.voxel;
+        let d = leg.from.displacement_to(to);
+        let level = self.mission.planner().map().water_level();
+        let energy = if level.medium_of(leg.from) == level.medium_of(to) {
+            self.model.stop_stop_energy(d, level.medium_of(to))
+        } else {
+            self.model.transition_energy(leg.from, to, level)
+        };
+        self.flown.graph_cost_j += energy.map_or(0.0, f64::from);
+        self.flown.graph_length_m += f64::from(leg.from.distance_m(to));
+        self.flown.nodes += 1;
+        self.mission.reached(leg.target.node, &ranges.sweep());
+        // The vehicle flies on toward the following node while the mission re-plans, unless
+        // that stretch is blocked: then it stops here.
+        if let Some(rock) = ranges.probe(to, leg.following.voxel) {
+            let here = self.mission.position_m(leg.target);
+            let _ = self.flight.hold(here);
+            self.mission.obstacle_seen(rock);
+        }
+    }
+
+    fn plan<R: RangeSensors>(&mut self, ranges: &mut R) {
+        match self.mission.tick(self.budget) {
+            MissionStatus::Planning => {}
+            MissionStatus::Ready { next } | MissionStatus::Returning { next } => {
+                let here = self.mission.current().voxel;
+                let blocked = ranges
+                    .probe(here, next[0].voxel)
+                    .or_else(|| ranges.probe(next[0].voxel, next[1].voxel));
+                if let Some(rock) = blocked {
+                    self.mission.obstacle_seen(rock);
+                    return;
+                }
+                let n1 = self.mission.position_m(next[0]);
+                let n2 = self.mission.position_m(next[1]);
+                match self.flight.follow(n1, n2) {
+                    Ok(node_time) => {
+                        self.leg = Some(Leg {
+                            from: self.mission.current().voxel,
+                            target: next[0],
+                            following: next[1],
+                            arrival: self.flight.time() + node_time,
+                        });
+                    }
+                    Err(e) => self.finish(MissionOutcome::FlightRefused(e)),
+                }
+            }
+            MissionStatus::Arrived => self.finish(MissionOutcome::Arrived),
+            MissionStatus::NoPath { at_start } => self.finish(MissionOutcome::NoPath { at_start }),
+            MissionStatus::Failed(e) => self.finish(MissionOutcome::Failed(e)),
+        }
+    }
+
+    fn finish(&mut self, outcome: MissionOutcome) {
+        self.outcome = Some(outcome);
+        let here = self.mission.position_m(self.mission.current());
+        // Hold where the mission ended; a refused hold leaves the current hold in place.
+        let _ = self.flight.hold(here);
+    }
+}
