@@ -6,8 +6,9 @@
 //! (an obstacle there is reported and the mission re-plans), and the flight stack plans the
 //! receding three-node trajectory from its current setpoint state. When the trajectory
 //! reaches the first node the range array is read there and the mission re-plans, while the
-//! vehicle flies on along the second segment: it never stops at intermediate nodes. A
-//! re-plan replaces the third node.
+//! vehicle flies on along the second segment: it never stops at intermediate nodes, except
+//! around the vertical air-water transition edges, which it flies from rest to rest. A re-plan
+//! replaces the third node.
 
 use crate::flight::{CommandError, FlightStack};
 use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
@@ -185,8 +186,18 @@ impl<M: EdgeCostModel> Autopilot<M> {
                     self.mission.obstacle_seen(rock);
                     return;
                 }
+                // Surface transitions are flown from rest to rest: the vehicle stops above (or
+                // below) the transition edge and at its end, so it crosses straight up or down.
+                let level = self.mission.planner().map().water_level();
+                let crossing = |a: Voxel, b: Voxel| level.medium_of(a) != level.medium_of(b);
+                let stop_at_next =
+                    crossing(here, next[0].voxel) || crossing(next[0].voxel, next[1].voxel);
                 let n1 = self.mission.position_m(next[0]);
-                let n2 = self.mission.position_m(next[1]);
+                let n2 = if stop_at_next {
+                    n1
+                } else {
+                    self.mission.position_m(next[1])
+                };
                 match self.flight.follow(n1, n2) {
                     Ok(node_time) => {
                         self.leg = Some(Leg {

@@ -112,3 +112,74 @@ fn bad_input_exits_2_with_one_line() {
         assert!(out.stdout.is_empty(), "{args:?} printed to stdout");
     }
 }
+
+#[test]
+fn bad_mission_input_exits_2_with_one_line() {
+    for args in [
+        &["mission", "--vehicle", "submarine"][..],
+        &["mission", "--problem", "lava"],
+        &["mission", "--problem", "air", "--vehicle", "water"],
+        &["mission", "--problem", "water", "--vehicle", "air"],
+    ] {
+        let out = sitl(args);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(
+            String::from_utf8_lossy(&out.stderr).trim().lines().count(),
+            1,
+            "{args:?}"
+        );
+    }
+}
+
+#[test]
+fn mission_prints_the_documented_json_and_writes_its_folder() {
+    let dir = std::env::temp_dir().join(format!("aqwua-sitl-mission-{}", std::process::id()));
+    let out = sitl(&[
+        "mission",
+        "--seed",
+        "2",
+        "--problem",
+        "air",
+        "--vehicle",
+        "air",
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j = last_json(&out);
+    for key in [
+        "solved",
+        "reason",
+        "graph_cost_j",
+        "actual_energy_j",
+        "duration_s",
+        "path_length_m",
+        "graph_length_m",
+        "mean_speed_mps",
+        "replans",
+        "medium_changes",
+        "nodes_final",
+        "real_time_factor",
+    ] {
+        assert!(j.get(key).is_some(), "missing {key} in {j}");
+    }
+    for file in [
+        "state.csv",
+        "cave.ply",
+        "route-slices.png",
+        "trajectory-3d.png",
+    ] {
+        assert!(dir.join(file).exists(), "{file} not written");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

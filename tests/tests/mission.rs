@@ -1,0 +1,115 @@
+//! Issue 5: cave missions flown in closed loop by the firmware's autopilot.
+
+use shared::Medium;
+use sitl::mission::{MissionOptions, MissionSpec, Vehicle, run};
+
+fn fly(seed: u64, problem: Medium, vehicle: Vehicle) -> sitl::mission::MissionRun {
+    let options = MissionOptions {
+        trace: true,
+        ..MissionOptions::default()
+    };
+    run(
+        &MissionSpec {
+            seed,
+            problem,
+            vehicle,
+        },
+        &options,
+    )
+    .expect("mission set up")
+}
+
+/// Seeds whose problems these vehicles solve with the default settings (found by running
+/// `sitl mission`; the test checks they still do, and what the solution looks like).
+#[test]
+fn fixed_seeds_solve_in_air_and_in_water() {
+    for (seed, problem, vehicle) in [
+        (2, Medium::Air, Vehicle::Air),
+        (5, Medium::Water, Vehicle::Water),
+    ] {
+        let run = fly(seed, problem, vehicle);
+        let r = &run.result;
+        assert!(r.solved, "seed {seed} {problem:?} {vehicle:?}: {r:?}");
+        assert_eq!(r.reason, "goal reached");
+        // The vehicle ends in the goal voxel.
+        let end = run.trace.last().expect("trace").position;
+        let goal = run.scenario.goal.to_array();
+        for axis in 0..3 {
+            assert!(
+                (end[axis] - f64::from(goal[axis])).abs() < 0.5,
+                "ended at {end:?}, goal {goal:?}"
+            );
+        }
+        // Single-medium vehicles never leave their medium.
+        assert_eq!(r.medium_changes, 0);
+        assert!(
+            run.trace
+                .iter()
+                .all(|s| s.in_water == (problem == Medium::Water))
+        );
+        assert!(r.graph_cost_j > 0.0 && r.actual_energy_j > 0.0);
+        assert!(r.path_length_m >= r.graph_length_m * 0.9, "{r:?}");
+        assert!(r.mean_speed_mps > 0.0 && r.mean_speed_mps < 1.5);
+    }
+}
+
+/// The metered energy equals the integral of the logged power.
+#[test]
+fn metered_energy_is_the_integral_of_the_logged_power() {
+    let run = fly(5, Medium::Water, Vehicle::Water);
+    let t = &run.trace;
+    let integral: f64 = t
+        .windows(2)
+        .map(|w| 0.5 * (w[0].power + w[1].power) * (w[1].time - w[0].time))
+        .sum();
+    let logged = t.last().expect("trace").energy - t.first().expect("trace").energy;
+    assert!(
+        (integral - logged).abs() / logged < 0.01,
+        "{integral} J vs {logged} J"
+    );
+}
+
+/// A hybrid vehicle crosses the surface only along vertical edges: consecutive nodes in
+/// different media share their column (i, j), and the hull crosses the surface within
+/// 0.3 m of such a column (the smooth trajectory bends a little around the nodes).
+#[test]
+fn hybrid_vehicle_crosses_the_surface_vertically() {
+    let mut crossings = 0;
+    for seed in [1, 2, 3] {
+        let run = fly(seed, Medium::Air, Vehicle::Hybrid);
+        let level = run.scenario.cave.water_level;
+        for pair in run.nodes.windows(2) {
+            let (a, b) = (pair[0], pair[1]);
+            if (f64::from(a[2]) > level) != (f64::from(b[2]) > level) {
+                assert_eq!(
+                    (a[0], a[1]),
+                    (b[0], b[1]),
+                    "seed {seed}: non-vertical transition edge {a:?} -> {b:?}"
+                );
+            }
+        }
+        for w in run.trace.windows(2) {
+            if w[0].in_water != w[1].in_water {
+                crossings += 1;
+                let p = w[1].position;
+                let off = ((p[0] - p[0].round()).powi(2) + (p[1] - p[1].round()).powi(2)).sqrt();
+                assert!(
+                    off < 0.3,
+                    "seed {seed}: crossed the surface at {p:?}, {off} m from a vertical edge"
+                );
+            }
+        }
+    }
+    assert!(crossings > 0, "no surface crossing flown in seeds 1-3");
+}
+
+#[test]
+fn same_seed_same_mission() {
+    let a = fly(2, Medium::Air, Vehicle::Air).result;
+    let b = fly(2, Medium::Air, Vehicle::Air).result;
+    let strip = |r: &sitl::mission::MissionResult| sitl::mission::MissionResult {
+        real_time_factor: 0.0,
+        ..r.clone()
+    };
+    assert_eq!(strip(&a), strip(&b));
+}
