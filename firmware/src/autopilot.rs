@@ -21,8 +21,9 @@ pub const DEFAULT_PLANNING_BUDGET: u32 = 2_000;
 
 /// The range sensors the autopilot reads on demand.
 pub trait RangeSensors {
-    /// A sweep of the 26-ray array from where the vehicle is (paper Section III-C).
-    fn sweep(&mut self) -> RangeScan;
+    /// A sweep of the 26-ray array taken as the vehicle passes the centre of voxel `at`, the
+    /// node it has reached (paper Section III-C: the readings at node n_i).
+    fn sweep(&mut self, at: Voxel) -> RangeScan;
     /// The first obstacle voxel a pointed rangefinder sees along the straight line between
     /// the centres of `from` and `to` (a stretch of the planned path ahead, within sensor
     /// range of the vehicle), if any.
@@ -129,7 +130,8 @@ impl<M: EdgeCostModel> Autopilot<M> {
         if !self.started {
             self.started = true;
             let origin = self.mission.origin();
-            self.mission.reached(origin.node, &ranges.sweep());
+            self.mission
+                .reached(origin.node, &ranges.sweep(origin.voxel));
         }
     }
 
@@ -145,7 +147,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
         {
             self.arrive(leg, ranges);
         }
-        if self.ticks % self.planning_divider == 0 && self.leg.is_none() && self.outcome.is_none() {
+        if self.ticks.is_multiple_of(self.planning_divider) && self.leg.is_none() && self.outcome.is_none() {
             self.plan(ranges);
         }
         command
@@ -164,13 +166,13 @@ impl<M: EdgeCostModel> Autopilot<M> {
         self.flown.graph_cost_j += energy.map_or(0.0, f64::from);
         self.flown.graph_length_m += f64::from(leg.from.distance_m(to));
         self.flown.nodes += 1;
-        self.mission.reached(leg.target.node, &ranges.sweep());
+        self.mission.reached(leg.target.node, &ranges.sweep(to));
         // The vehicle flies on toward the following node while the mission re-plans, unless
-        // that stretch is blocked: then it stops here.
-        if let Some(rock) = ranges.probe(to, leg.following.voxel) {
+        // that stretch is blocked: then it stops here (the mission learns of the rock when it
+        // hands out that edge and the leg's probe finds it).
+        if ranges.probe(to, leg.following.voxel).is_some() {
             let here = self.mission.position_m(leg.target);
             let _ = self.flight.hold(here);
-            self.mission.obstacle_seen(rock);
         }
     }
 
@@ -179,10 +181,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
             MissionStatus::Planning => {}
             MissionStatus::Ready { next } | MissionStatus::Returning { next } => {
                 let here = self.mission.current().voxel;
-                let blocked = ranges
-                    .probe(here, next[0].voxel)
-                    .or_else(|| ranges.probe(next[0].voxel, next[1].voxel));
-                if let Some(rock) = blocked {
+                if let Some(rock) = ranges.probe(here, next[0].voxel) {
                     self.mission.obstacle_seen(rock);
                     return;
                 }

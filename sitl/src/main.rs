@@ -226,6 +226,27 @@ fn run_mission(args: &MissionArgs) {
         r.nodes_final,
         r.real_time_factor
     );
+    let cave = &run.scenario.cave;
+    let to_cave = |v: firmware::planning::voxel::Voxel| [v.i as usize, v.j as usize, v.k as usize];
+    let domain = match args.vehicle {
+        Vehicle::Hybrid => sitl::cave::Domain::Hybrid,
+        Vehicle::Air => sitl::cave::Domain::Only(Medium::Air),
+        Vehicle::Water => sitl::cave::Domain::Only(Medium::Water),
+    };
+    let connected = cave.connects(
+        to_cave(run.scenario.start),
+        to_cave(run.scenario.goal),
+        domain,
+        sitl::cave::Neighbourhood::Face,
+    );
+    println!(
+        "cave truth (flood fill, for the record; the vehicle only knows the prior map): start and goal are {}",
+        if connected {
+            "connected"
+        } else {
+            "NOT connected, so 'no path' is the right answer"
+        }
+    );
     println!("output: {}", dir.display());
     if args.json {
         println!("{}", serde_json::to_string(r).unwrap_or_default());

@@ -201,14 +201,14 @@ pub struct MissionRun {
 /// the vehicle really is in.
 struct TruthSensors<'a> {
     truth: &'a firmware::planning::voxel::VoxelMap,
-    /// The voxel the vehicle is in (where the array sweeps from).
-    at: firmware::planning::voxel::Voxel,
     range_m: f32,
 }
 
 impl firmware::autopilot::RangeSensors for TruthSensors<'_> {
-    fn sweep(&mut self) -> firmware::hal::RangeScan {
-        crate::range_sensor::scan(self.truth, self.at, self.range_m)
+    fn sweep(&mut self, at: firmware::planning::voxel::Voxel) -> firmware::hal::RangeScan {
+        // Cast from the node the vehicle is passing: it is within a voxel of its centre
+        // (tracking errors are centimetres), and the firmware reads the sweep from there.
+        crate::range_sensor::scan(self.truth, at, self.range_m)
     }
 
     fn probe(
@@ -279,16 +279,11 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
     let voxel_of = |p: &nalgebra::Vector3<f64>| {
         Voxel::new(p.x.round() as i32, p.y.round() as i32, p.z.round() as i32)
     };
-    let sensors_at = |p: &nalgebra::Vector3<f64>| TruthSensors {
-        truth,
-        at: voxel_of(p),
-        range_m,
-    };
+    let mut ranges = TruthSensors { truth, range_m };
 
     let wall = std::time::Instant::now();
     for _ in 0..ALIGNMENT_TICKS {
         let frame = hardware.read();
-        let mut ranges = sensors_at(&hardware.physics.state().position);
         let command = autopilot.step(&frame, &mut ranges);
         hardware.write(&command);
         hardware.advance_clamped();
@@ -297,7 +292,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
         .flight_mut()
         .arm()
         .map_err(|e| MissionSetupError::Setup(format!("arming refused: {e:?}")))?;
-    autopilot.start(&mut sensors_at(&hardware.physics.state().position));
+    autopilot.start(&mut ranges);
 
     let t0 = hardware.time();
     let e0 = hardware.energy.energy();
@@ -311,7 +306,6 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
     let mut tick = 0u64;
     let reason = loop {
         let frame = hardware.read();
-        let mut ranges = sensors_at(&hardware.physics.state().position);
         let command = autopilot.step(&frame, &mut ranges);
         hardware.write(&command);
         hardware.advance();
@@ -337,7 +331,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
             reached_count = flown.nodes;
             nodes.push(autopilot.mission().current().voxel.to_array());
         }
-        if options.trace && tick % TRACE_EVERY == 0 {
+        if options.trace && tick.is_multiple_of(TRACE_EVERY) {
             let status = autopilot.flight().status();
             let f = |v: firmware::math::Vec3| [f64::from(v.x), f64::from(v.y), f64::from(v.z)];
             trace.push(MissionSample {
