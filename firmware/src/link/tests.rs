@@ -1,5 +1,5 @@
 //! Tests of the endpoint against the `mavlink` crate's own (std) encoder and reader.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+//! Test code only: the parent declares this module under #[cfg(test)].
 
 extern crate std;
 

@@ -1,6 +1,6 @@
 //! Tests of the HIL mapping and the [`Vehicle`] against the `mavlink` crate's encoder and
 //! reader (the oracle).
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+//! Test code only: the parent declares this module under #[cfg(test)].
 
 extern crate std;
 

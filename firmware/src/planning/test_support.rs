@@ -1,5 +1,6 @@
 //! Test doubles and oracles shared by the planning tests: a stand-in energy model, Dijkstra
 //! from scratch and a range-scan caster against a truth map.
+//! Test code only: the parent declares this module under #[cfg(test)].
 
 extern crate std;
 
