@@ -147,7 +147,10 @@ impl<M: EdgeCostModel> Autopilot<M> {
         {
             self.arrive(leg, ranges);
         }
-        if self.ticks.is_multiple_of(self.planning_divider) && self.leg.is_none() && self.outcome.is_none() {
+        if self.ticks.is_multiple_of(self.planning_divider)
+            && self.leg.is_none()
+            && self.outcome.is_none()
+        {
             self.plan(ranges);
         }
         command
