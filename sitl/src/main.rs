@@ -186,6 +186,7 @@ fn run_mission(args: &MissionArgs) {
             SensorConfig::default()
         },
         trace: true,
+        progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         ..MissionOptions::default()
     };
     println!(

@@ -113,6 +113,8 @@ pub const MISSION_TIME_LIMIT_S: f64 = 7200.0;
 /// III-A), so the outer part of a rock voxel is clearance, not rock: a collision is the centre
 /// reaching the inner half of a rock voxel (within 0.25 m of its centre on every axis).
 pub const COLLISION_DEPTH_M: f64 = 0.25;
+/// Period of the live progress line, ticks (10 simulated seconds).
+pub const PROGRESS_EVERY: u64 = 10_000;
 /// Trace sampling period of a mission, ticks.
 pub const TRACE_EVERY: u64 = 50;
 
@@ -129,6 +131,8 @@ pub struct MissionOptions {
     pub battery_j: f64,
     /// Record a trace.
     pub trace: bool,
+    /// Print a live progress line on stderr (every 10 simulated seconds).
+    pub progress: bool,
 }
 
 impl Default for MissionOptions {
@@ -139,6 +143,7 @@ impl Default for MissionOptions {
             params: firmware::params::FlightParams::default(),
             battery_j: shared::motor::BATTERY_ENERGY,
             trace: false,
+            progress: false,
         }
     }
 }
@@ -345,6 +350,18 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
                 in_water: wet,
             });
         }
+        if options.progress && tick.is_multiple_of(PROGRESS_EVERY) {
+            eprint!(
+                "\r  t {:6.0} s  position ({:5.1}, {:5.1}, {:5.1}) m  {:5}  energy {:8.0} J  re-plans {:4}",
+                hardware.time() - t0,
+                state.position.x,
+                state.position.y,
+                state.position.z,
+                if wet { "water" } else { "air" },
+                hardware.energy.energy() - e0,
+                autopilot.mission().stats().replans
+            );
+        }
         let inner = (state.position
             - nalgebra::Vector3::from(voxel_of(&state.position).to_array().map(f64::from)))
         .amax()
@@ -374,6 +391,9 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
             }
         }
     };
+    if options.progress {
+        eprintln!();
+    }
     let solved = reason == "goal reached";
     let duration_s = hardware.time() - t0;
     let stats = autopilot.mission().stats();
