@@ -4,11 +4,12 @@
 //! and attitude excursion, and the largest change of each environmental force between two
 //! consecutive physics steps: with the continuous transition zone no force jumps.
 
+use crate::linked::{LinkOptions, LinkedSimulation};
 use crate::maneuver::{ALIGNMENT_TIME, PRE_MOVE_HOVER, TraceSample, sample, tilt_deg};
 use crate::physics::{PhysicsConfig, RigidBodyState};
 use crate::sensors::SensorConfig;
-use crate::sim::{SimConfig, SimError, Simulation};
-use firmware::flight::{FlightConfig, FlightMode};
+use crate::sim::{Pilot, SimConfig, SimError, Simulation};
+use firmware::flight::FlightConfig;
 use firmware::params::FlightParams;
 use nalgebra::Vector3;
 use shared::Medium;
@@ -61,12 +62,8 @@ pub struct CrossingReport {
     pub trace: Vec<TraceSample>,
 }
 
-/// Flies down through the surface at h = 0 and back up.
-pub fn fly_crossing(
-    sensors: SensorConfig,
-    seed: u64,
-    params: FlightParams,
-) -> Result<CrossingReport, SimError> {
+/// The world of a crossing: the surface at h = 0, the vehicle hovering 2 m above it.
+fn setup(sensors: SensorConfig, seed: u64, params: FlightParams) -> (SimConfig, RigidBodyState) {
     let physics = PhysicsConfig::with_surface(0.0);
     let flight = FlightConfig {
         water_level: 0.0,
@@ -79,33 +76,61 @@ pub fn fly_crossing(
         flight,
         params,
     };
-    let start = [0.0, 0.0, -CROSSING_DEPTH];
     let initial = RigidBodyState {
-        position: Vector3::from(start),
+        position: Vector3::from(START),
         rotor_speeds: [RotorConstants::hover_speed(Medium::Air); 4],
         ..RigidBodyState::default()
     };
+    (config, initial)
+}
+
+/// Where a crossing starts and ends: 2 m above the surface.
+const START: [f64; 3] = [0.0, 0.0, -CROSSING_DEPTH];
+
+/// Flies down through the surface at h = 0 and back up, the firmware called directly.
+pub fn fly_crossing(
+    sensors: SensorConfig,
+    seed: u64,
+    params: FlightParams,
+) -> Result<CrossingReport, SimError> {
+    let (config, initial) = setup(sensors, seed, params);
     let mut sim = Simulation::new(&config, initial)?;
+    cross(&mut sim)
+}
+
+/// The same crossing with the firmware behind a MAVLink link.
+pub fn fly_crossing_linked(
+    sensors: SensorConfig,
+    seed: u64,
+    params: FlightParams,
+    options: &LinkOptions,
+) -> Result<CrossingReport, SimError> {
+    let (config, initial) = setup(sensors, seed, params);
+    let mut sim = LinkedSimulation::open(&config, initial, options)?;
+    let report = cross(&mut sim)?;
+    sim.finish()?;
+    Ok(report)
+}
+
+fn cross<P: Pilot>(sim: &mut P) -> Result<CrossingReport, SimError> {
+    let start = START;
     let wall = std::time::Instant::now();
-    let hz = f64::from(flight.rates.base_hz);
+    let hz = 1e6 / sim.hardware().step_us() as f64;
     for _ in 0..(ALIGNMENT_TIME * hz) as u32 {
-        sim.step_clamped();
+        sim.advance_clamped()?;
     }
-    let refused = |e| SimError::Refused(format!("{e:?}"));
-    sim.firmware.arm().map_err(refused)?;
+    sim.arm()?;
     for _ in 0..(PRE_MOVE_HOVER * hz) as u32 {
-        sim.step();
+        sim.advance()?;
     }
     let mut trace = Vec::new();
     let t0 = sim.time();
     let mut non_finite = false;
     let mut legs = Vec::new();
     for (direction, target) in [("down", [0.0, 0.0, CROSSING_DEPTH]), ("up", start)] {
-        sim.firmware
-            .fly_to(target.map(|c| c as f32))
-            .map_err(refused)?;
+        sim.fly_to(target)?;
         let leg_start = sim.time();
-        let energy_start = sim.hardware.energy.energy();
+        let energy_start = sim.hardware().energy.energy();
         let mut report = LegReport {
             direction,
             max_height_error_m: 0.0,
@@ -118,13 +143,13 @@ pub fn fly_crossing(
             duration_s: 0.0,
             energy_j: 0.0,
         };
-        let mut previous = *sim.hardware.physics.forces();
+        let mut previous = *sim.hardware().physics.forces();
         let mut hold_since: Option<f64> = None;
         let limit = ((2.0 * CROSSING_DEPTH + LEG_TIMEOUT) * hz) as u64;
         for tick in 0..limit {
-            sim.step();
-            let state = *sim.hardware.physics.state();
-            let forces = *sim.hardware.physics.forces();
+            sim.advance()?;
+            let state = *sim.hardware().physics.state();
+            let forces = *sim.hardware().physics.forces();
             if !state
                 .position
                 .iter()
@@ -134,10 +159,12 @@ pub fn fly_crossing(
                 non_finite = true;
                 break;
             }
-            let status = sim.firmware.status();
-            report.max_height_error_m = report
-                .max_height_error_m
-                .max((state.position.z - f64::from(status.setpoint.position.z)).abs());
+            let view = sim.view();
+            if let Some([setpoint, _, _]) = view.setpoint {
+                report.max_height_error_m = report
+                    .max_height_error_m
+                    .max((state.position.z - setpoint[2]).abs());
+            }
             report.max_tilt_deg = report.max_tilt_deg.max(tilt_deg(&state));
             report.max_horizontal_error_m = report
                 .max_horizontal_error_m
@@ -153,10 +180,10 @@ pub fn fly_crossing(
                 .max((forces.thrust - previous.thrust).norm());
             previous = forces;
             if tick % 10 == 0 {
-                trace.push(sample(&sim, sim.time() - t0, 0.0));
+                trace.push(sample(sim, sim.time() - t0, 0.0));
             }
             let close = (state.position - Vector3::from(target)).norm() < 0.05;
-            match (status.mode == FlightMode::Hold && close, hold_since) {
+            match (view.holding && close, hold_since) {
                 (true, None) => hold_since = Some(sim.time()),
                 (false, _) => hold_since = None,
                 _ => {}
@@ -167,7 +194,7 @@ pub fn fly_crossing(
             }
         }
         report.duration_s = sim.time() - leg_start;
-        report.energy_j = sim.hardware.energy.energy() - energy_start;
+        report.energy_j = sim.hardware().energy.energy() - energy_start;
         legs.push(report);
         if non_finite {
             break;

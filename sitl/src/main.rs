@@ -4,7 +4,7 @@ use clap::{Parser, Subcommand};
 use serde_json::json;
 use shared::Medium;
 use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
-use sitl::crossing::{CrossingReport, LegReport, fly_crossing};
+use sitl::crossing::{CrossingReport, LegReport, fly_crossing, fly_crossing_linked};
 use sitl::figures::{appendix_figure, write_trace_csv};
 use sitl::link::{DEFAULT_GCS, LinkSpec};
 use sitl::linked::LinkOptions;
@@ -446,11 +446,12 @@ fn leg_json(l: &LegReport) -> serde_json::Value {
 }
 
 fn run_crossing(common: &Common) -> CrossingReport {
-    let report = match fly_crossing(
-        sensors(common),
-        common.seed,
-        firmware::params::FlightParams::default(),
-    ) {
+    let params = firmware::params::FlightParams::default();
+    let flown = match link_options(common, "crossing") {
+        Some(options) => fly_crossing_linked(sensors(common), common.seed, params, &options),
+        None => fly_crossing(sensors(common), common.seed, params),
+    };
+    let report = match flown {
         Ok(r) => r,
         Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
     };
