@@ -839,3 +839,62 @@ fn regression_and_f_test_match_closed_forms() {
     assert!((f.statistic - 0.25).abs() < 1e-12);
     assert!(close(f.p_value, 2.0 * (1.0 - 1.0 / 1.25), 1e-9));
 }
+
+/// A small campaign with the real closed-loop runner through the binary: two caves, eight
+/// missions flown by the firmware's autopilot, recorded, resumed and reported.
+#[test]
+fn small_real_campaign_flies_records_resumes_and_reports() {
+    let dir = scratch("real");
+    let db = dir.join("campaign.sqlite");
+    let report = dir.join("report");
+    let run = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_tools"))
+            .args([
+                "campaign",
+                "--caves",
+                "2",
+                "--first-seed",
+                "2",
+                "--jobs",
+                "2",
+                "--db",
+            ])
+            .arg(&db)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let first = run(&["--report", report.to_str().unwrap()]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let rows = stored(&db);
+    assert_eq!(rows.len(), 8);
+    // Seed 2's air problem is solved by the air-only vehicle (tests/tests/mission.rs).
+    let conn = Connection::open(&db).unwrap();
+    let solved: i64 = conn
+        .query_row(
+            "SELECT solved FROM runs WHERE cave_seed = 2 AND problem = 'air' AND vehicle = 'air'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!(solved, 1);
+    assert!(report.join("report.md").exists());
+    assert_png(&report.join("fig8_energy.png"));
+    // Run again: everything is already recorded, nothing is flown twice.
+    let again = run(&[]);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    assert_eq!(stored(&db).len(), 8);
+    assert!(
+        String::from_utf8_lossy(&again.stdout).contains("8 already recorded"),
+        "{}",
+        String::from_utf8_lossy(&again.stdout)
+    );
+}
