@@ -17,7 +17,6 @@ use firmware::link::frame::{Checksum, FrameEncoder};
 use firmware::link::hil;
 use shared::mavlink::aqwua::{HIL_STATE_QUATERNION_DATA, MavMessage};
 use shared::mavlink::{MAGIC_V1, MAGIC_V2, MavlinkVersion, Message, MessageData};
-use std::collections::VecDeque;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::path::Path;
@@ -383,11 +382,95 @@ impl LinkSpec {
     }
 }
 
+/// What a candidate frame starting with a magic byte amounts to.
+enum Candidate {
+    /// A whole frame of this many bytes whose checksum matches the dialect.
+    Valid(usize),
+    /// The checksum does not match: not a frame.
+    Invalid,
+    /// More bytes are needed to decide.
+    Incomplete,
+}
+
+/// Examines the candidate frame at the start of `bytes` (which starts with a magic byte).
+fn examine_candidate(bytes: &[u8]) -> Candidate {
+    let Some(parsed) = candidate_layout(bytes) else {
+        return Candidate::Incomplete;
+    };
+    let (header_len, signature_len, payload_len, id) = parsed;
+    let crc_end = header_len + payload_len;
+    let total = crc_end + 2 + signature_len;
+    let (Some(covered), Some(&[crc_lo, crc_hi])) =
+        (bytes.get(1..crc_end), bytes.get(crc_end..crc_end + 2))
+    else {
+        return Candidate::Incomplete;
+    };
+    if bytes.len() < total {
+        return Candidate::Incomplete;
+    }
+    if Checksum::of_frame(covered, MavMessage::extra_crc(id))
+        == u16::from_le_bytes([crc_lo, crc_hi])
+    {
+        Candidate::Valid(total)
+    } else {
+        Candidate::Invalid
+    }
+}
+
+/// Header length, signature length, payload length and message id of the candidate frame at
+/// the start of `bytes`; `None` while its header is incomplete.
+fn candidate_layout(bytes: &[u8]) -> Option<(usize, usize, usize, u32)> {
+    let magic = *bytes.first()?;
+    let len = usize::from(*bytes.get(1)?);
+    if magic == MAGIC_V2 {
+        let flags = *bytes.get(2)?;
+        let signature = if flags & 1 != 0 { 13 } else { 0 };
+        let id = u32::from_le_bytes([*bytes.get(7)?, *bytes.get(8)?, *bytes.get(9)?, 0]);
+        Some((10, signature, len, id))
+    } else {
+        Some((6, 0, len, u32::from(*bytes.get(5)?)))
+    }
+}
+
+/// Scans `bytes` for the first whole valid frame: returns the bytes to skip before it (or
+/// before the incomplete candidate that ends the input) and the frame's length, if whole.
+/// Bytes after the last candidate that hold no magic byte are not counted as skipped yet:
+/// more input may follow.
+fn scan_frame(bytes: &[u8]) -> (usize, Option<usize>) {
+    let mut skipped = 0;
+    loop {
+        let rest = bytes.get(skipped..).unwrap_or(&[]);
+        let Some(start) = rest.iter().position(|&b| b == MAGIC_V2 || b == MAGIC_V1) else {
+            return (skipped, None);
+        };
+        skipped += start;
+        match examine_candidate(rest.get(start..).unwrap_or(&[])) {
+            Candidate::Valid(len) => return (skipped, Some(len)),
+            Candidate::Incomplete => return (skipped, None),
+            Candidate::Invalid => skipped += 1,
+        }
+    }
+}
+
+/// The whole valid frames of `bytes`, in order; other bytes and a trailing partial frame
+/// are skipped.
+pub fn frames(mut bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
+    std::iter::from_fn(move || {
+        let (skipped, len) = scan_frame(bytes);
+        let rest = bytes.get(skipped..).unwrap_or(&[]);
+        let (frame, after) = rest.split_at_checked(len?)?;
+        bytes = after;
+        Some(frame)
+    })
+}
+
 /// Splits a byte stream into whole MAVLink frames whose checksum matches the dialect; other
 /// bytes are skipped (counted).
 #[derive(Debug, Default)]
 pub struct FrameSplitter {
-    buffer: VecDeque<u8>,
+    buffer: Vec<u8>,
+    /// Bytes of `buffer` already returned or skipped.
+    consumed: usize,
     /// Bytes skipped while searching for frames.
     pub skipped: u64,
 }
@@ -395,51 +478,25 @@ pub struct FrameSplitter {
 impl FrameSplitter {
     /// Adds received bytes.
     pub fn push(&mut self, bytes: &[u8]) {
-        self.buffer.extend(bytes);
+        self.buffer.drain(..self.consumed);
+        self.consumed = 0;
+        self.buffer.extend_from_slice(bytes);
+    }
+
+    /// The next whole frame, if buffered, borrowed from the splitter.
+    pub fn next_frame_bytes(&mut self) -> Option<&[u8]> {
+        let unread = self.buffer.get(self.consumed..).unwrap_or(&[]);
+        let (skipped, len) = scan_frame(unread);
+        self.skipped += skipped as u64;
+        self.consumed += skipped;
+        let start = self.consumed;
+        self.consumed += len?;
+        self.buffer.get(start..self.consumed)
     }
 
     /// The next whole frame, if buffered.
     pub fn next_frame(&mut self) -> Option<Vec<u8>> {
-        loop {
-            let start = self
-                .buffer
-                .iter()
-                .position(|&b| b == MAGIC_V2 || b == MAGIC_V1)?;
-            self.skipped += start as u64;
-            self.buffer.drain(..start);
-            let magic = *self.buffer.front()?;
-            let len = usize::from(*self.buffer.get(1)?);
-            let (header, id) = if magic == MAGIC_V2 {
-                let flags = *self.buffer.get(2)?;
-                let signature = if flags & 1 != 0 { 13 } else { 0 };
-                let id = u32::from_le_bytes([
-                    *self.buffer.get(7)?,
-                    *self.buffer.get(8)?,
-                    *self.buffer.get(9)?,
-                    0,
-                ]);
-                ((10, signature), id)
-            } else {
-                ((6, 0), u32::from(*self.buffer.get(5)?))
-            };
-            let total = header.0 + len + 2 + header.1;
-            if self.buffer.len() < total {
-                return None;
-            }
-            let frame: Vec<u8> = self.buffer.iter().take(total).copied().collect();
-            let crc_end = header.0 + len;
-            let covered = frame.get(1..crc_end).unwrap_or(&[]);
-            let sent = frame
-                .get(crc_end..crc_end + 2)
-                .map(|c| u16::from_le_bytes([c[0], c[1]]));
-            let extra = MavMessage::extra_crc(id);
-            if Some(Checksum::of_frame(covered, extra)) == sent {
-                self.buffer.drain(..total);
-                return Some(frame);
-            }
-            self.skipped += 1;
-            self.buffer.pop_front();
-        }
+        self.next_frame_bytes().map(<[u8]>::to_vec)
     }
 }
 
@@ -555,6 +612,10 @@ pub struct HilLink {
     rx: Vec<u8>,
     gcs_rx: Vec<u8>,
     outgoing: Vec<u8>,
+    /// This tick's bytes to the firmware: queued and ground station frames, then the tick's.
+    to_firmware: Vec<u8>,
+    /// This tick's HIL frames, kept for a resend.
+    tick_bytes: Vec<u8>,
     tlog: Option<TlogWriter>,
     gcs: Option<GcsLink>,
     answer_timeout: Duration,
@@ -618,6 +679,8 @@ impl HilLink {
             rx: Vec::new(),
             gcs_rx: Vec::new(),
             outgoing: Vec::new(),
+            to_firmware: Vec::new(),
+            tick_bytes: Vec::new(),
             tlog,
             gcs,
             answer_timeout: DEFAULT_ANSWER_TIMEOUT,
@@ -656,13 +719,6 @@ impl HilLink {
         }
     }
 
-    fn record(&mut self, sim_us: u64, frame: &[u8]) -> anyhow::Result<()> {
-        match &mut self.tlog {
-            Some(tlog) => tlog.record(sim_us, frame),
-            None => Ok(()),
-        }
-    }
-
     fn encode<M: MessageData>(&mut self, message: &M) -> anyhow::Result<()> {
         self.encoder
             .send(message)
@@ -682,12 +738,15 @@ impl HilLink {
         if let Some(gcs) = &self.gcs {
             gcs.poll(&mut self.gcs_rx);
         }
-        self.gcs_splitter.push(&self.gcs_rx);
-        self.gcs_rx.clear();
-        let mut to_firmware = std::mem::take(&mut self.outgoing);
-        while let Some(f) = self.gcs_splitter.next_frame() {
+        if !self.gcs_rx.is_empty() {
+            self.gcs_splitter.push(&self.gcs_rx);
+            self.gcs_rx.clear();
+        }
+        self.to_firmware.clear();
+        self.to_firmware.append(&mut self.outgoing);
+        while let Some(f) = self.gcs_splitter.next_frame_bytes() {
             self.counters.gcs_frames += 1;
-            if let Some(MavMessage::MISSION_ITEM_INT(item)) = frame_message(&f)
+            if let Some(MavMessage::MISSION_ITEM_INT(item)) = frame_message(f)
                 && item.seq == 0
             {
                 self.gcs_first_goal = Some(firmware::link::mission::LocalWaypoint {
@@ -698,7 +757,7 @@ impl HilLink {
                     ],
                 });
             }
-            to_firmware.extend_from_slice(&f);
+            self.to_firmware.extend_from_slice(f);
         }
         let messages = hil::sensor_messages(frame);
         if let Some(m) = &messages.depth {
@@ -715,15 +774,16 @@ impl HilLink {
         }
         self.encode(&truth_message(now, truth, acceleration))?;
         self.encode(&messages.sensor)?;
-        let tick_bytes = self.encoder.pending().to_vec();
-        self.encoder.consume(tick_bytes.len());
-        to_firmware.extend_from_slice(&tick_bytes);
-        let mut splitter = FrameSplitter::default();
-        splitter.push(&to_firmware);
-        while let Some(f) = splitter.next_frame() {
-            self.record(now, &f)?;
+        self.tick_bytes.clear();
+        self.tick_bytes.extend_from_slice(self.encoder.pending());
+        self.encoder.consume(self.tick_bytes.len());
+        self.to_firmware.extend_from_slice(&self.tick_bytes);
+        if let Some(tlog) = &mut self.tlog {
+            for f in frames(&self.to_firmware) {
+                tlog.record(now, f)?;
+            }
         }
-        self.transport.send(&to_firmware)?;
+        self.transport.send(&self.to_firmware)?;
         self.counters.ticks += 1;
 
         let mut answer = None;
@@ -734,11 +794,15 @@ impl HilLink {
             let answered = answer.is_some();
             self.transport
                 .receive(&mut self.rx, if answered { Duration::ZERO } else { wait })?;
-            self.splitter.push(&self.rx);
-            self.rx.clear();
-            while let Some(f) = self.splitter.next_frame() {
-                self.record(now, &f)?;
-                match frame_message(&f) {
+            if !self.rx.is_empty() {
+                self.splitter.push(&self.rx);
+                self.rx.clear();
+            }
+            while let Some(f) = self.splitter.next_frame_bytes() {
+                if let Some(tlog) = &mut self.tlog {
+                    tlog.record(now, f)?;
+                }
+                match frame_message(f) {
                     Some(MavMessage::HIL_ACTUATOR_CONTROLS(controls)) => {
                         if controls.time_usec == now {
                             if answer.is_some() {
@@ -755,7 +819,7 @@ impl HilLink {
                     decoded => {
                         self.counters.telemetry_frames += 1;
                         if let Some(gcs) = &self.gcs {
-                            gcs.forward(&f);
+                            gcs.forward(f);
                         }
                         self.inbox.extend(decoded);
                     }
@@ -772,12 +836,12 @@ impl HilLink {
                     );
                 }
                 self.counters.lost += 1;
-                let mut splitter = FrameSplitter::default();
-                splitter.push(&tick_bytes);
-                while let Some(f) = splitter.next_frame() {
-                    self.record(now, &f)?;
+                if let Some(tlog) = &mut self.tlog {
+                    for f in frames(&self.tick_bytes) {
+                        tlog.record(now, f)?;
+                    }
                 }
-                self.transport.send(&tick_bytes)?;
+                self.transport.send(&self.tick_bytes)?;
                 deadline = Instant::now() + self.answer_timeout;
             }
         }

@@ -24,6 +24,23 @@ pub const INCOMPAT_FLAG_SIGNED: u8 = 0x01;
 /// Capacity of the transmit buffer, bytes (a few telemetry frames per tick).
 pub const TX_CAPACITY: usize = 1024;
 
+/// Entries of the byte-wise checksum table: one per byte value.
+const CHECKSUM_TABLE_LEN: usize = 256;
+
+/// `CHECKSUM_TABLE[i]` is the checksum step of byte `i` from a register of zero. The step
+/// depends on the byte only through `b ^ (crc & 0xFF)`, so
+/// `step(crc, b) == (crc >> 8) ^ CHECKSUM_TABLE[b ^ (crc & 0xFF)]`. Built at compile time;
+/// `index < CHECKSUM_TABLE_LEN` by the loop condition.
+const CHECKSUM_TABLE: [u16; CHECKSUM_TABLE_LEN] = {
+    let mut table = [0u16; CHECKSUM_TABLE_LEN];
+    let mut index = 0;
+    while index < CHECKSUM_TABLE_LEN {
+        table[index] = Checksum::step(0, index as u8);
+        index += 1;
+    }
+    table
+};
+
 /// Accumulates the MAVLink checksum (CRC-16/MCRF4XX, "X.25" in the MAVLink docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Checksum(u16);
@@ -35,13 +52,19 @@ impl Default for Checksum {
 }
 
 impl Checksum {
-    /// Adds bytes to the checksum.
+    /// The MCRF4XX byte step: the checksum after adding `byte` to `crc`.
+    const fn step(crc: u16, byte: u8) -> u16 {
+        let mut tmp = byte ^ (crc as u8);
+        tmp ^= tmp << 4;
+        let tmp = tmp as u16;
+        (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
+    }
+
+    /// Adds bytes to the checksum, one table look-up per byte.
     pub fn update(&mut self, bytes: &[u8]) {
         for &byte in bytes {
-            let mut tmp = byte ^ (self.0 as u8);
-            tmp ^= tmp << 4;
-            let tmp = u16::from(tmp);
-            self.0 = (self.0 >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4);
+            // The index is a `u8`, in range of the 256-entry table by construction.
+            self.0 = (self.0 >> 8) ^ CHECKSUM_TABLE[usize::from(byte ^ (self.0 as u8))];
         }
     }
 
@@ -128,8 +151,8 @@ enum Examination {
     Frame(FrameHeader, usize),
     /// The candidate at the start of the buffer cannot be a valid frame.
     Reject,
-    /// More bytes are needed to decide.
-    NeedMore,
+    /// More bytes are needed to decide: nothing is decided before the buffer holds this many.
+    NeedMore(usize),
 }
 
 /// Byte-stream MAVLink parser. A candidate frame that turns out invalid (bad checksum, unknown
@@ -194,15 +217,27 @@ impl FrameParser {
                     return Some(Frame { header, payload });
                 }
                 Examination::Reject => self.discard(1),
-                Examination::NeedMore => {
-                    let (&byte, rest) = input.split_first()?;
+                Examination::NeedMore(wanted) => {
+                    if input.is_empty() {
+                        return None;
+                    }
+                    // No decision changes before the buffer holds `wanted` bytes, so they are
+                    // taken at once rather than examined byte by byte. By construction the
+                    // buffer holds fewer bytes than the candidate frame needs (at most
+                    // MAX_FRAME_LEN), so there is room; the clamp to the free capacity keeps
+                    // the copy in bounds regardless.
+                    let free = self.buffer.capacity() - self.buffer.len();
+                    let count = wanted
+                        .saturating_sub(self.buffer.len())
+                        .min(free)
+                        .max(1)
+                        .min(input.len());
+                    let (taken, rest) = input.split_at_checked(count)?;
                     *input = rest;
-                    // By construction the buffer holds fewer bytes than the candidate frame
-                    // needs (at most MAX_FRAME_LEN), so there is always room; a push failure
-                    // would only drop the oldest byte.
-                    if self.buffer.push(byte).is_err() {
+                    if self.buffer.extend_from_slice(taken).is_err() {
+                        // Only reachable with a full buffer: drop the oldest byte, keep one.
                         self.discard(1);
-                        let _ = self.buffer.push(byte);
+                        let _ = self.buffer.extend_from_slice(taken.get(..1).unwrap_or(&[]));
                     }
                 }
             }
@@ -212,6 +247,9 @@ impl FrameParser {
     fn drop_front(&mut self, count: usize) {
         let len = self.buffer.len();
         let count = count.min(len);
+        if count == 0 {
+            return;
+        }
         self.buffer.copy_within(count.., 0);
         self.buffer.truncate(len - count);
     }
@@ -280,7 +318,9 @@ impl FrameParser {
                 };
                 (header, usize::from(*len), V1_HEADER_LEN, CHECKSUM_LEN)
             }
-            _ => return Examination::NeedMore,
+            [MAGIC_V2, ..] => return Examination::NeedMore(V2_HEADER_LEN),
+            [MAGIC_V1, ..] => return Examination::NeedMore(V1_HEADER_LEN),
+            _ => return Examination::NeedMore(1),
         };
         let Some(spec) = self.spec(header.message_id) else {
             self.stats.unknown_message = self.stats.unknown_message.wrapping_add(1);
@@ -293,13 +333,13 @@ impl FrameParser {
         let crc_end = header_len + payload_len;
         let frame_len = crc_end + trailer_len;
         if buffered < frame_len {
-            return Examination::NeedMore;
+            return Examination::NeedMore(frame_len);
         }
         let (Some(covered), Some(&[crc_lo, crc_hi])) = (
             self.buffer.get(1..crc_end),
             self.buffer.get(crc_end..crc_end + CHECKSUM_LEN),
         ) else {
-            return Examination::NeedMore;
+            return Examination::NeedMore(frame_len);
         };
         if Checksum::of_frame(covered, spec.crc_extra) == u16::from_le_bytes([crc_lo, crc_hi]) {
             Examination::Frame(header, frame_len)
