@@ -24,21 +24,33 @@ pub const INCOMPAT_FLAG_SIGNED: u8 = 0x01;
 /// Capacity of the transmit buffer, bytes (a few telemetry frames per tick).
 pub const TX_CAPACITY: usize = 1024;
 
-/// Entries of the byte-wise checksum table: one per byte value.
+/// Entries of one checksum table: one per byte value.
 const CHECKSUM_TABLE_LEN: usize = 256;
+/// Bytes the checksum consumes per step of its sliced loop (slicing-by-4).
+const CHECKSUM_SLICE: usize = 4;
 
-/// `CHECKSUM_TABLE[i]` is the checksum step of byte `i` from a register of zero. The step
-/// depends on the byte only through `b ^ (crc & 0xFF)`, so
-/// `step(crc, b) == (crc >> 8) ^ CHECKSUM_TABLE[b ^ (crc & 0xFF)]`. Built at compile time;
-/// `index < CHECKSUM_TABLE_LEN` by the loop condition.
-const CHECKSUM_TABLE: [u16; CHECKSUM_TABLE_LEN] = {
-    let mut table = [0u16; CHECKSUM_TABLE_LEN];
+/// `CHECKSUM_TABLES[k][i]` is the checksum register after byte `i` and then `k` zero bytes,
+/// from a register of zero. The byte step depends on the byte only through
+/// `b ^ (crc & 0xFF)`, and the register is linear (XOR) in its inputs, so four bytes combine
+/// from four look-ups. Built at compile time; every index is below its length by the loop
+/// conditions.
+const CHECKSUM_TABLES: [[u16; CHECKSUM_TABLE_LEN]; CHECKSUM_SLICE] = {
+    let mut tables = [[0u16; CHECKSUM_TABLE_LEN]; CHECKSUM_SLICE];
     let mut index = 0;
     while index < CHECKSUM_TABLE_LEN {
-        table[index] = Checksum::step(0, index as u8);
+        tables[0][index] = Checksum::step(0, index as u8);
         index += 1;
     }
-    table
+    let mut slice = 1;
+    while slice < CHECKSUM_SLICE {
+        let mut index = 0;
+        while index < CHECKSUM_TABLE_LEN {
+            tables[slice][index] = Checksum::step(tables[slice - 1][index], 0);
+            index += 1;
+        }
+        slice += 1;
+    }
+    tables
 };
 
 /// Accumulates the MAVLink checksum (CRC-16/MCRF4XX, "X.25" in the MAVLink docs).
@@ -60,11 +72,24 @@ impl Checksum {
         (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
     }
 
-    /// Adds bytes to the checksum, one table look-up per byte.
+    /// Adds bytes to the checksum, four bytes per step (slicing-by-4), the rest byte-wise.
     pub fn update(&mut self, bytes: &[u8]) {
-        for &byte in bytes {
+        let [t0, t1, t2, t3] = &CHECKSUM_TABLES;
+        let mut chunks = bytes.chunks_exact(CHECKSUM_SLICE);
+        for chunk in &mut chunks {
+            let &[b0, b1, b2, b3] = chunk else {
+                continue;
+            };
+            let [low, high] = (self.0 ^ u16::from_le_bytes([b0, b1])).to_le_bytes();
+            // Every index is a `u8`, in range of the 256-entry tables by construction.
+            self.0 = t3[usize::from(low)]
+                ^ t2[usize::from(high)]
+                ^ t1[usize::from(b2)]
+                ^ t0[usize::from(b3)];
+        }
+        for &byte in chunks.remainder() {
             // The index is a `u8`, in range of the 256-entry table by construction.
-            self.0 = (self.0 >> 8) ^ CHECKSUM_TABLE[usize::from(byte ^ (self.0 as u8))];
+            self.0 = (self.0 >> 8) ^ t0[usize::from(byte ^ (self.0 as u8))];
         }
     }
 
