@@ -2,12 +2,11 @@
 //! map, and D* Lite re-planning after a local cost change against Dijkstra from scratch.
 #![allow(clippy::panic)] // a failed set-up aborts the benchmark
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use firmware::planning::dstar::{NodeId, PlanningGraph};
+use firmware::planning::dstar::{Dijkstra, NodeId, PlanningGraph};
+use firmware::planning::graph::MAX_NODES;
 use firmware::planning::graph::{CostPolicy, EdgeCostModel, Roadmap, VehicleMode};
 use firmware::planning::planner::Planner;
 use firmware::planning::prm::build_roadmap;
@@ -71,41 +70,13 @@ fn roadmap(map: &VoxelMap) -> Box<Roadmap> {
     roadmap
 }
 
-/// Dijkstra from scratch over successors; returns the cost and the number of pops.
-fn dijkstra(graph: &impl PlanningGraph, nodes: usize, start: NodeId, goal: NodeId) -> (f32, usize) {
-    #[derive(PartialEq)]
-    struct Item(f32, NodeId);
-    impl Eq for Item {}
-    impl PartialOrd for Item {
-        fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-            Some(self.cmp(o))
-        }
-    }
-    impl Ord for Item {
-        fn cmp(&self, o: &Self) -> Ordering {
-            o.0.total_cmp(&self.0)
-        }
-    }
-    let mut dist = vec![f32::INFINITY; nodes];
-    dist[usize::from(start)] = 0.0;
-    let mut heap = BinaryHeap::from([Item(0.0, start)]);
-    let mut pops = 0;
-    while let Some(Item(d, u)) = heap.pop() {
-        pops += 1;
-        if u == goal {
-            break;
-        }
-        if d > dist[usize::from(u)] {
-            continue;
-        }
-        graph.for_each_successor(u, |v, c| {
-            if d + c < dist[usize::from(v)] {
-                dist[usize::from(v)] = d + c;
-                heap.push(Item(d + c, v));
-            }
-        });
-    }
-    (dist[usize::from(goal)], pops)
+/// Dijkstra from scratch (the firmware's bounded search): cost and nodes settled.
+fn dijkstra(graph: &impl PlanningGraph, start: NodeId, goal: NodeId) -> (f32, u64) {
+    let mut search = Box::new(Dijkstra::<MAX_NODES>::new());
+    let found = search
+        .search(graph, start, goal)
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    (found.cost, found.settled)
 }
 
 fn bench(c: &mut Criterion) {
@@ -175,15 +146,14 @@ fn bench(c: &mut Criterion) {
     let block_expansions = planner.dstar().expansions() - before;
     let blocked_cost = planner.path_cost();
     toggle(&mut planner, VoxelState::ConfirmedFree);
-    let (d_cost, d_pops) = dijkstra(
+    let (d_cost, d_settled) = dijkstra(
         &planner.graph(),
-        planner.roadmap().node_count(),
         planner.dstar().start(),
         planner.dstar().goal(),
     );
     eprintln!(
         "D* Lite: initial search {initial_expansions} expansions, re-plan after blocking {blocker:?}: {block_expansions} expansions \
-         (cost {blocked_cost}); Dijkstra from scratch: {d_pops} pops (cost {d_cost}, D* {})",
+         (cost {blocked_cost}); Dijkstra from scratch: {d_settled} nodes settled (cost {d_cost}, D* {})",
         planner.path_cost()
     );
     c.bench_function("dstar_replan_block_and_unblock", |b| {
@@ -196,7 +166,6 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             black_box(dijkstra(
                 &planner.graph(),
-                planner.roadmap().node_count(),
                 planner.dstar().start(),
                 planner.dstar().goal(),
             ))

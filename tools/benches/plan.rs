@@ -3,15 +3,14 @@
 //! on the same graph, and a whole `tools plan` run.
 #![allow(clippy::panic)] // a failed set-up aborts the benchmark
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use firmware::planning::dstar::{NodeId, PlanningGraph};
+use firmware::planning::dstar::{Dijkstra, NodeId, PlanningGraph};
 use firmware::planning::energy_table::EnergyTable;
 use firmware::planning::graph::EdgeCostModel;
+use firmware::planning::graph::MAX_NODES;
 use firmware::planning::planner::Planner;
 use firmware::planning::rays::DEFAULT_MAX_RANGE_M;
 use firmware::planning::supercover::Supercover;
@@ -21,42 +20,13 @@ use sitl::mission::Vehicle;
 use sitl::scenario::{ScenarioSettings, build_planner, prepare};
 use tools::plan::fly;
 
-/// Dijkstra from scratch over successors, stopping at the goal; returns the cost and the
-/// number of nodes settled (its expansions).
-fn dijkstra(graph: &impl PlanningGraph, nodes: usize, start: NodeId, goal: NodeId) -> (f32, u64) {
-    #[derive(PartialEq)]
-    struct Item(f32, NodeId);
-    impl Eq for Item {}
-    impl PartialOrd for Item {
-        fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-            Some(self.cmp(o))
-        }
-    }
-    impl Ord for Item {
-        fn cmp(&self, o: &Self) -> Ordering {
-            o.0.total_cmp(&self.0)
-        }
-    }
-    let mut dist = vec![f32::INFINITY; nodes];
-    dist[usize::from(start)] = 0.0;
-    let mut heap = BinaryHeap::from([Item(0.0, start)]);
-    let mut settled = 0;
-    while let Some(Item(d, u)) = heap.pop() {
-        if d > dist[usize::from(u)] {
-            continue;
-        }
-        settled += 1;
-        if u == goal {
-            break;
-        }
-        graph.for_each_successor(u, |v, c| {
-            if d + c < dist[usize::from(v)] {
-                dist[usize::from(v)] = d + c;
-                heap.push(Item(d + c, v));
-            }
-        });
-    }
-    (dist[usize::from(goal)], settled)
+/// Dijkstra from scratch (the firmware's bounded search): cost and nodes settled.
+fn dijkstra(graph: &impl PlanningGraph, start: NodeId, goal: NodeId) -> (f32, u64) {
+    let mut search = Box::new(Dijkstra::<MAX_NODES>::new());
+    let found = search
+        .search(graph, start, goal)
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    (found.cost, found.settled)
 }
 
 /// Median and mean.
@@ -133,12 +103,7 @@ fn bench(c: &mut Criterion) {
         dstar_exp.push((p.dstar().expansions() - before) as f64);
         let graph = p.graph();
         let t = Instant::now();
-        let (cost, settled) = dijkstra(
-            &graph,
-            p.roadmap().node_count(),
-            p.dstar().start(),
-            p.dstar().goal(),
-        );
+        let (cost, settled) = dijkstra(&graph, p.dstar().start(), p.dstar().goal());
         dij_us.push(t.elapsed().as_secs_f64() * 1e6);
         dij_exp.push(settled as f64);
         let d = p.path_cost();
@@ -173,7 +138,6 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             black_box(dijkstra(
                 &replanned.graph(),
-                replanned.roadmap().node_count(),
                 replanned.dstar().start(),
                 replanned.dstar().goal(),
             ))

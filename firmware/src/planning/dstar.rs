@@ -209,6 +209,89 @@ impl<const N: usize> IndexedHeap<N> {
     }
 }
 
+/// Dijkstra from scratch over node ids below `N`, in bounded memory: the baseline D* Lite's
+/// incremental re-plans are measured against, and a planner a board can fall back on.
+#[derive(Debug, Clone)]
+pub struct Dijkstra<const N: usize> {
+    distance: [f32; N],
+    queue: IndexedHeap<N>,
+}
+
+/// What one [`Dijkstra::search`] found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DijkstraResult {
+    /// Cost of the cheapest path, [`INFINITE_COST`] when there is none.
+    pub cost: f32,
+    /// Nodes settled before the goal was (its expansions).
+    pub settled: u64,
+}
+
+impl<const N: usize> Default for Dijkstra<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const N: usize> Dijkstra<N> {
+    /// Empty storage for graphs of up to `N` nodes.
+    pub fn new() -> Self {
+        Self {
+            distance: [INFINITE_COST; N],
+            queue: IndexedHeap::new(),
+        }
+    }
+
+    /// The cheapest path cost from `start` to `goal` over successors, stopping when the goal
+    /// is settled.
+    pub fn search<G: PlanningGraph>(
+        &mut self,
+        graph: &G,
+        start: NodeId,
+        goal: NodeId,
+    ) -> Result<DijkstraResult, DStarError> {
+        self.distance = [INFINITE_COST; N];
+        self.queue.clear();
+        *self
+            .distance
+            .get_mut(usize::from(start))
+            .ok_or(DStarError::NodeOutOfCapacity { node: start })? = 0.0;
+        self.queue.upsert(start, Key(0.0, 0.0))?;
+        let mut settled = 0u64;
+        let mut overflow = None;
+        while let Some(top) = self.queue.top() {
+            self.queue.remove(top.node);
+            settled += 1;
+            if top.node == goal {
+                break;
+            }
+            let d = top.key.0;
+            let (distance, queue) = (&mut self.distance, &mut self.queue);
+            graph.for_each_successor(top.node, |v, c| {
+                let through = d + c;
+                match distance.get_mut(usize::from(v)) {
+                    Some(dv) if through < *dv => {
+                        *dv = through;
+                        if let Err(e) = queue.upsert(v, Key(through, 0.0)) {
+                            overflow = Some(e);
+                        }
+                    }
+                    Some(_) => {}
+                    None => overflow = Some(DStarError::NodeOutOfCapacity { node: v }),
+                }
+            });
+            if let Some(e) = overflow {
+                return Err(e);
+            }
+        }
+        let cost = self
+            .distance
+            .get(usize::from(goal))
+            .copied()
+            .unwrap_or(INFINITE_COST);
+        Ok(DijkstraResult { cost, settled })
+    }
+}
+
 /// D* Lite over node ids below `N`, in bounded memory.
 #[derive(Debug, Clone)]
 pub struct DStarLite<const N: usize> {
@@ -620,6 +703,51 @@ mod tests {
             }
         }
         Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(500))]
+        /// The bounded [`Dijkstra`] agrees with the test oracle on random graphs and never
+        /// settles more nodes than there are.
+        #[test]
+        fn bounded_dijkstra_equals_the_oracle(
+            positions in proptest::collection::vec((0i32..8, 0i32..8), MAX_TEST_NODES),
+            density in 1u8..6,
+            edges_seed in proptest::collection::vec(any::<u8>(), MAX_TEST_NODES * MAX_TEST_NODES),
+            start in 0usize..MAX_TEST_NODES,
+            goal in 0usize..MAX_TEST_NODES,
+        ) {
+            let n = MAX_TEST_NODES;
+            let mut graph = TestGraph { position: positions, cost: vec![vec![f32::INFINITY; n]; n], active: n };
+            for u in 0..n {
+                for v in 0..n {
+                    let r = edges_seed[u * n + v];
+                    if u != v && r % 8 < density {
+                        graph.cost[u][v] = random_cost(&graph, u, v, r);
+                    }
+                }
+            }
+            let mut search: Dijkstra<32> = Dijkstra::new();
+            let found = search.search(&graph, start as NodeId, goal as NodeId).expect("in capacity");
+            prop_assert_eq!(found.cost, dijkstra(&graph, start, goal));
+            prop_assert!(found.settled >= 1 && found.settled <= n as u64);
+        }
+    }
+
+    #[test]
+    fn bounded_dijkstra_reports_a_graph_beyond_its_capacity() {
+        let n = 8;
+        let mut graph = TestGraph {
+            position: vec![(0, 0); n],
+            cost: vec![vec![f32::INFINITY; n]; n],
+            active: n,
+        };
+        graph.cost[0][7] = 1.0;
+        let mut search: Dijkstra<4> = Dijkstra::new();
+        assert_eq!(
+            search.search(&graph, 0, 7),
+            Err(DStarError::NodeOutOfCapacity { node: 7 })
+        );
     }
 
     proptest! {
