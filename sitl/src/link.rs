@@ -5,10 +5,11 @@
 //! ([`InProcess`], the fastest), or behind UDP, TCP or a serial port, where a board binary
 //! (QEMU or real) or [`serve_vehicle`] in a thread runs it.
 //!
-//! Each tick the simulator sends the sensor messages of [`firmware::link::hil`] plus
-//! HIL_STATE_QUATERNION (ground truth, for logs and scoring; the firmware ignores it) and
-//! waits for the HIL_ACTUATOR_CONTROLS of the same `time_usec`; a timeout resends the tick
-//! (counted lost); answers to older ticks are counted late, second answers duplicated.
+//! Each tick the simulator sends the sensor messages of [`firmware::link::hil`] and waits for
+//! the HIL_ACTUATOR_CONTROLS of the same `time_usec`; a timeout resends the tick (counted
+//! lost); answers to older ticks are counted late, second answers duplicated. Ground truth
+//! (HIL_STATE_QUATERNION, for logs and scoring; the firmware ignores it) goes with the ticks
+//! at [`TRUTH_HZ`], the rate of the firmware's estimate telemetry it is scored against.
 
 use anyhow::{Context, anyhow, bail};
 use firmware::hal::{ActuatorFrame, SensorFrame};
@@ -31,6 +32,10 @@ pub const SIMULATOR_SYSTEM_ID: u8 = 1;
 pub const SIMULATOR_COMPONENT_ID: u8 = 25;
 /// Default wait for one HIL_ACTUATOR_CONTROLS answer before the tick is resent.
 pub const DEFAULT_ANSWER_TIMEOUT: Duration = Duration::from_millis(500);
+/// Rate of the ground truth HIL_STATE_QUATERNION, Hz: that of the firmware's
+/// LOCAL_POSITION_NED and ATTITUDE_QUATERNION, so that every estimate sample in a log has the
+/// truth of the same `time_usec` beside it.
+pub const TRUTH_HZ: u64 = firmware::link::vehicle::STATE_HZ;
 /// Resends of one tick before the link is declared dead.
 pub const MAX_RESENDS: u32 = 10;
 /// Default ground station address (QGroundControl and MAVProxy listen here).
@@ -452,14 +457,20 @@ fn scan_frame(bytes: &[u8]) -> (usize, Option<usize>) {
     }
 }
 
-/// The whole valid frames of `bytes`, in order; other bytes and a trailing partial frame
-/// are skipped.
-pub fn frames(mut bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
+/// The frames of `bytes` that this process encoded itself, split by their length fields
+/// alone (no checksum to re-check); a truncated tail is dropped.
+fn own_frames(mut bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
     std::iter::from_fn(move || {
-        let (skipped, len) = scan_frame(bytes);
-        let rest = bytes.get(skipped..).unwrap_or(&[]);
-        let (frame, after) = rest.split_at_checked(len?)?;
-        bytes = after;
+        let len = match bytes {
+            [MAGIC_V2, payload, incompat, ..] => {
+                let signature = if incompat & 0x01 != 0 { 13 } else { 0 };
+                12 + usize::from(*payload) + signature
+            }
+            [MAGIC_V1, payload, ..] => 8 + usize::from(*payload),
+            _ => return None,
+        };
+        let (frame, rest) = bytes.split_at_checked(len)?;
+        bytes = rest;
         Some(frame)
     })
 }
@@ -622,6 +633,8 @@ pub struct HilLink {
     counters: LockstepCounters,
     inbox: Vec<MavMessage>,
     gcs_first_goal: Option<firmware::link::mission::LocalWaypoint>,
+    /// Sensor time of the next ground truth frame, us.
+    next_truth_us: u64,
 }
 
 impl std::fmt::Debug for HilLink {
@@ -687,6 +700,7 @@ impl HilLink {
             counters: LockstepCounters::default(),
             inbox: Vec::new(),
             gcs_first_goal: None,
+            next_truth_us: 0,
         }
     }
 
@@ -743,6 +757,11 @@ impl HilLink {
             self.gcs_rx.clear();
         }
         self.to_firmware.clear();
+        if let Some(tlog) = &mut self.tlog {
+            for f in own_frames(&self.outgoing) {
+                tlog.record(now, f)?;
+            }
+        }
         self.to_firmware.append(&mut self.outgoing);
         while let Some(f) = self.gcs_splitter.next_frame_bytes() {
             self.counters.gcs_frames += 1;
@@ -756,6 +775,9 @@ impl HilLink {
                         item.z,
                     ],
                 });
+            }
+            if let Some(tlog) = &mut self.tlog {
+                tlog.record(now, f)?;
             }
             self.to_firmware.extend_from_slice(f);
         }
@@ -772,14 +794,18 @@ impl HilLink {
         if let Some(m) = &messages.range {
             self.encode(m)?;
         }
-        self.encode(&truth_message(now, truth, acceleration))?;
+        if now >= self.next_truth_us {
+            self.encode(&truth_message(now, truth, acceleration))?;
+            let period = 1_000_000 / TRUTH_HZ;
+            self.next_truth_us = (now / period + 1) * period;
+        }
         self.encode(&messages.sensor)?;
         self.tick_bytes.clear();
         self.tick_bytes.extend_from_slice(self.encoder.pending());
         self.encoder.consume(self.tick_bytes.len());
         self.to_firmware.extend_from_slice(&self.tick_bytes);
         if let Some(tlog) = &mut self.tlog {
-            for f in frames(&self.to_firmware) {
+            for f in own_frames(&self.tick_bytes) {
                 tlog.record(now, f)?;
             }
         }
@@ -837,7 +863,7 @@ impl HilLink {
                 }
                 self.counters.lost += 1;
                 if let Some(tlog) = &mut self.tlog {
-                    for f in frames(&self.tick_bytes) {
+                    for f in own_frames(&self.tick_bytes) {
                         tlog.record(now, f)?;
                     }
                 }
