@@ -5,7 +5,9 @@
 #   - the thumbv7em-none-eabihf target, named in rust-toolchain.toml;
 #   - qemu-system-arm and socat from Debian's packages (when root or in CI);
 #   - pymavlink in a venv under target/pyenv (created by the tests that use it);
-# then builds the firmware for the Cortex-M4F, the QEMU board binary, and runs every host test.
+#   - cargo-fuzz (cargo install) for the bounded fuzz runs;
+# then builds the firmware for the Cortex-M4F, the QEMU board binary, runs every host test and
+# a short run of each fuzz target (cargo-fuzz, installed when missing).
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -43,3 +45,18 @@ cargo build -p board-qemu --release --target thumbv7em-none-eabihf --target-dir 
 step "host tests (every host crate of the workspace)"
 # board-qemu is bare metal only; it was built above.
 cargo test --workspace --exclude board-qemu
+
+step "fuzz targets (fuzz/, docs/reliability.md): a short bounded run of each from its seed corpus"
+# cargo-fuzz drives libFuzzer; `--sanitizer none` lets the pinned stable toolchain build the
+# targets (the firmware has no unsafe code for AddressSanitizer to watch). New inputs go to a
+# scratch folder under target/, the committed seed corpora stay as they are.
+if ! cargo fuzz --version >/dev/null 2>&1; then
+  cargo install cargo-fuzz --locked
+fi
+fuzz_seconds="${AQWUA_FUZZ_SECONDS:-15}"
+for target in mavlink_endpoint mission_upload planner_inputs; do
+  scratch="target/fuzz-corpus/$target"
+  mkdir -p "$scratch"
+  (cd fuzz && cargo fuzz run --sanitizer none -O "$target" "../$scratch" "corpus/$target" -- \
+    -max_total_time="$fuzz_seconds" -print_final_stats=1 2>&1 | grep -E "^(Done|stat::number_of_executed_units)|SUMMARY|panicked")
+done

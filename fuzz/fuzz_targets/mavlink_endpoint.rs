@@ -19,10 +19,16 @@ impl ParameterTable for Table {
         self.0.get(usize::from(index)).copied()
     }
     fn index_of(&self, name: &str) -> Option<u16> {
-        ["GAIN_A", "GAIN_B"].iter().position(|n| *n == name).map(|i| i as u16)
+        ["GAIN_A", "GAIN_B"]
+            .iter()
+            .position(|n| *n == name)
+            .map(|i| i as u16)
     }
     fn set(&mut self, index: u16, value: f32) -> Result<f32, ParamError> {
-        let slot = self.0.get_mut(usize::from(index)).ok_or(ParamError::UnknownIndex)?;
+        let slot = self
+            .0
+            .get_mut(usize::from(index))
+            .ok_or(ParamError::UnknownIndex)?;
         if !(0.0..=10.0).contains(&value) {
             return Err(ParamError::OutOfRange);
         }
@@ -32,7 +38,9 @@ impl ParameterTable for Table {
 }
 
 fuzz_target!(|data: &[u8]| {
-    let Some((&chunk, bytes)) = data.split_first() else { return };
+    let Some((&chunk, bytes)) = data.split_first() else {
+        return;
+    };
     let chunk = usize::from(chunk).max(1);
     let mut endpoint = Endpoint::new(1, 1);
     let mut table = Table([1.0, 2.0]);

@@ -11,10 +11,10 @@ use firmware::flight::FlightConfig;
 use firmware::params::FlightParams;
 use shared::Medium;
 use shared::rotor::RotorConstants;
+use sitl::link::LinkSpec;
+use sitl::linked::{LinkOptions, LinkedSimulation};
 use sitl::physics::{PhysicsConfig, RigidBodyState};
 use sitl::sensors::SensorConfig;
-use sitl::linked::{LinkOptions, LinkedSimulation};
-use sitl::link::LinkSpec;
 use sitl::sim::{Pilot, SimConfig, Simulation};
 
 fn config(medium: Medium) -> (SimConfig, RigidBodyState) {
@@ -68,7 +68,10 @@ fn closed_loop(c: &mut Criterion) {
         let linked = LinkedSimulation::open(&config, initial, &options).expect("linked simulation");
         let mut linked = flying(linked);
         c.bench_function(
-            &format!("MAVLink lockstep tick, in process, {} (1 ms simulated)", medium.name()),
+            &format!(
+                "MAVLink lockstep tick, in process, {} (1 ms simulated)",
+                medium.name()
+            ),
             |b| b.iter(|| linked.advance().expect("lockstep tick")),
         );
     }

@@ -507,6 +507,103 @@ fn requested_seq(message: &MavMessage) -> u16 {
     }
 }
 
+/// One step of a ground station talking to the mission server.
+#[derive(Debug, Clone)]
+enum MissionStep {
+    Count {
+        sender: usize,
+        count: u16,
+    },
+    Item {
+        sender: usize,
+        seq: u16,
+        xyz: [f32; 3],
+        nan: bool,
+    },
+    Tick {
+        seconds: u8,
+    },
+    Clear {
+        sender: usize,
+    },
+}
+
+fn mission_step() -> impl Strategy<Value = MissionStep> {
+    prop_oneof![
+        1 => (0..2usize, 0..5u16).prop_map(|(sender, count)| MissionStep::Count { sender, count }),
+        4 => (0..2usize, 0..5u16, proptest::array::uniform3(-50.0f32..50.0), proptest::bool::weighted(0.05))
+            .prop_map(|(sender, seq, xyz, nan)| MissionStep::Item { sender, seq, xyz, nan }),
+        1 => (0..4u8).prop_map(|seconds| MissionStep::Tick { seconds }),
+        1 => (0..2usize).prop_map(|sender| MissionStep::Clear { sender }),
+    ]
+}
+
+proptest! {
+    /// Any interleaving of uploads from two ground stations, repeated or skipped items,
+    /// non-finite heights, timeouts and clears: the stored mission is always the complete
+    /// upload that was last accepted (oracle: the items each sender had delivered in order),
+    /// never more than MISSION_CAPACITY goals, and never a non-finite one.
+    #[test]
+    fn stored_mission_is_always_the_last_complete_upload(steps in proptest::collection::vec(mission_step(), 0..80)) {
+        use mission::{MISSION_CAPACITY, MissionReply, MissionServer};
+        const SENDERS: [(u8, u8); 2] = [GCS, (254, 1)];
+        let mut server = MissionServer::default();
+        // Per sender: the upload the server is running for it (count, items it stored).
+        let mut uploads: [Option<(u16, Vec<[f32; 3]>)>; 2] = [None, None];
+        let mut expected: Vec<[f32; 3]> = Vec::new();
+        let mut now_us = 0u64;
+        for step in steps {
+            match step {
+                MissionStep::Count { sender, count: n } => {
+                    let reply = server.count(&count(n), SENDERS[sender], now_us);
+                    let started = matches!(reply, MissionReply::Request(_));
+                    // One upload at a time: a new count replaces any other.
+                    uploads = [None, None];
+                    if started {
+                        uploads[sender] = Some((n, Vec::new()));
+                    } else if n == 0 && matches!(&reply, MissionReply::Ack(a) if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED) {
+                        expected.clear();
+                    }
+                }
+                MissionStep::Item { sender, seq, xyz, nan } => {
+                    let z = if nan { f32::NAN } else { xyz[2] };
+                    let message = item(seq, [xyz[0], xyz[1], z]);
+                    let (_, complete) = server.item(&message, SENDERS[sender], now_us);
+                    if let Some((n, stored)) = &mut uploads[sender] {
+                        let next = stored.len() as u16;
+                        if seq == next && z.is_finite() {
+                            stored.push([message.x as f32 / 1e4, message.y as f32 / 1e4, z]);
+                            if stored.len() as u16 == *n {
+                                expected = stored.clone();
+                                uploads[sender] = None;
+                            }
+                        } else if seq > next || !z.is_finite() {
+                            uploads[sender] = None;
+                        }
+                    }
+                    prop_assert_eq!(complete, server.mission().len() == expected.len() && complete);
+                }
+                MissionStep::Tick { seconds } => {
+                    now_us += u64::from(seconds) * 1_000_000;
+                    server.tick(now_us);
+                    if !server.is_receiving() {
+                        uploads = [None, None];
+                    }
+                }
+                MissionStep::Clear { sender } => {
+                    server.clear(MavMissionType::MAV_MISSION_TYPE_MISSION, SENDERS[sender]);
+                    uploads = [None, None];
+                    expected.clear();
+                }
+            }
+            let stored: Vec<[f32; 3]> = server.mission().iter().map(|w| w.position).collect();
+            prop_assert!(stored.len() <= MISSION_CAPACITY);
+            prop_assert!(stored.iter().all(|p| p[2].is_finite()));
+            prop_assert_eq!(&stored, &expected);
+        }
+    }
+}
+
 #[test]
 fn mission_upload_and_download_round_trip() {
     let mut table = TestTable::new();

@@ -455,6 +455,41 @@ mod tests {
                 planner.set_voxel(Voxel::new(c[0], c[1], c[2] % 4), state).expect("updates");
             }
         }
+        /// Range scans as a faulty sensor may deliver them (negative, NaN, infinite or huge
+        /// distances, hits anywhere), taken anywhere (outside the map too): sensing returns a
+        /// result or a reported error, never panics, and afterwards the planner still finds
+        /// exactly the cheapest path of its own graph (the Dijkstra oracle).
+        #[test]
+        fn hostile_range_scans_leave_a_consistent_planner(
+            seed in any::<u64>(),
+            scans in proptest::collection::vec(
+                (proptest::array::uniform3(-2i32..12), proptest::collection::vec((prop_oneof![
+                    Just(f32::NAN), Just(f32::INFINITY), Just(f32::NEG_INFINITY), Just(-1.0f32),
+                    Just(1.0e30f32), 0.0f32..8.0,
+                ], any::<bool>()), crate::hal::RANGE_RAYS)),
+                1..6),
+        ) {
+            let map = map_with([10, 10, 4], 1, &[]);
+            let mut roadmap = Box::new(Roadmap::new(&map, 2.0, VehicleMode::Hybrid, CostPolicy::Modified, &LinearModel));
+            let mut rng = Pcg32::seed_from_u64(seed);
+            build_roadmap(&mut roadmap, &map, &LinearModel, 40, &mut rng).expect("fits");
+            let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, seed));
+            planner.set_mission(Voxel::new(0, 0, 0), Voxel::new(9, 9, 3)).expect("fits");
+            for (at, rays) in scans {
+                let mut scan = RangeScan::default();
+                for (reading, (distance, hit)) in scan.rays.iter_mut().zip(rays) {
+                    *reading = crate::hal::RangeReading { distance, hit };
+                }
+                let _ = planner.sense(Voxel::new(at[0], at[1], at[2]), &scan, 6.0);
+                prop_assert!(planner.roadmap().node_count() <= MAX_NODES);
+                planner.plan(u32::MAX).expect("plans");
+                prop_assert!(!planner.path_cost().is_nan());
+                let graph = planner.graph();
+                let d = planner.dstar();
+                let expected = dijkstra(&graph, planner.roadmap().node_count(), d.start(), d.goal());
+                prop_assert!(close(planner.path_cost(), expected), "{} vs {}", planner.path_cost(), expected);
+            }
+        }
     }
 
     /// Paper Fig. 5 in 2D: the prior map's only passage through a wall is in truth blocked,
