@@ -9,12 +9,17 @@
 //! HIL_STATE_QUATERNION (ground truth, for logs and scoring; the firmware ignores it) and
 //! waits for the HIL_ACTUATOR_CONTROLS of the same `time_usec`; a timeout resends the tick
 //! (counted lost); answers to older ticks are counted late, second answers duplicated.
+//!
+//! With a signing key ([`HilLink::sign_with`]) every HIL frame is signed on
+//! [`SIMULATOR_LINK_ID`] with wall-clock timestamps, as a firmware with the same key requires
+//! (`firmware::link::signing`).
 
 use anyhow::{Context, anyhow, bail};
 use firmware::hal::{ActuatorFrame, SensorFrame};
 use firmware::link::Vehicle;
 use firmware::link::frame::{Checksum, FrameEncoder};
 use firmware::link::hil;
+use firmware::link::signing::{SECRET_KEY_LEN, SecretKey, Signer, timestamp_from_unix_us};
 use shared::mavlink::aqwua::{HIL_STATE_QUATERNION_DATA, MavMessage};
 use shared::mavlink::{MAGIC_V1, MAGIC_V2, MavlinkVersion, Message, MessageData};
 use std::io::{Read, Write};
@@ -29,6 +34,8 @@ use std::time::{Duration, Instant};
 pub const SIMULATOR_SYSTEM_ID: u8 = 1;
 /// Component id of the simulator (MAV_COMP_ID_USER1).
 pub const SIMULATOR_COMPONENT_ID: u8 = 25;
+/// Signing link id of the simulator's HIL frames.
+pub const SIMULATOR_LINK_ID: u8 = 1;
 /// Default wait for one HIL_ACTUATOR_CONTROLS answer before the tick is resent.
 pub const DEFAULT_ANSWER_TIMEOUT: Duration = Duration::from_millis(500);
 /// Resends of one tick before the link is declared dead.
@@ -603,6 +610,35 @@ pub struct LockstepCounters {
     pub gcs_frames: u64,
 }
 
+/// The MAVLink signing timestamp of the wall clock now.
+pub fn wall_clock_timestamp() -> u64 {
+    let unix_us = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX));
+    timestamp_from_unix_us(unix_us)
+}
+
+/// A signing key from 64 hexadecimal digits (e.g. `sha256(passphrase)` as MAVProxy and
+/// QGroundControl derive it).
+pub fn parse_signing_key(text: &str) -> Result<SecretKey, String> {
+    let text = text.trim();
+    let digits = text.as_bytes();
+    if digits.len() != 2 * SECRET_KEY_LEN {
+        return Err(format!(
+            "signing key must be {} hexadecimal digits, got {}",
+            2 * SECRET_KEY_LEN,
+            digits.len()
+        ));
+    }
+    let mut key = [0u8; SECRET_KEY_LEN];
+    for (byte, pair) in key.iter_mut().zip(digits.chunks_exact(2)) {
+        let pair = std::str::from_utf8(pair).map_err(|_| "signing key is not ASCII".to_string())?;
+        *byte = u8::from_str_radix(pair, 16)
+            .map_err(|_| format!("'{pair}' in the signing key is not hexadecimal"))?;
+    }
+    Ok(SecretKey::new(key))
+}
+
 /// The simulator's end of the HIL link.
 pub struct HilLink {
     transport: Box<dyn Transport>,
@@ -695,6 +731,15 @@ impl HilLink {
         self.counters
     }
 
+    /// Signs every HIL frame from now on with `key`.
+    pub fn sign_with(&mut self, key: SecretKey) {
+        self.encoder.set_signer(Some(Signer::new(
+            key,
+            SIMULATOR_LINK_ID,
+            wall_clock_timestamp(),
+        )));
+    }
+
     /// Messages from the firmware since the last call (HIL_ACTUATOR_CONTROLS excluded).
     pub fn take_received(&mut self) -> Vec<MavMessage> {
         std::mem::take(&mut self.inbox)
@@ -760,6 +805,7 @@ impl HilLink {
             self.to_firmware.extend_from_slice(f);
         }
         let messages = hil::sensor_messages(frame);
+        self.encoder.observe_signing_clock(wall_clock_timestamp());
         if let Some(m) = &messages.depth {
             self.encode(m)?;
         }

@@ -4,7 +4,9 @@
 //! from their own system id ([`SCRIPT_SYSTEM_ID`]).
 
 use crate::energy::EnergyMeter;
-use crate::link::{GcsLink, HilLink, InProcess, LinkSpec, TlogWriter, Transport};
+use crate::link::{
+    GcsLink, HilLink, InProcess, LinkSpec, TlogWriter, Transport, wall_clock_timestamp,
+};
 use crate::physics::{Physics, RigidBodyState};
 use crate::sensors::Sensors;
 use crate::sim::{FirmwareView, Pilot, SimConfig, SimError, SimulatedHardware};
@@ -12,7 +14,9 @@ use firmware::flight::FlightStack;
 use firmware::hal::{MotorOutputs, SensorBus, SensorFrame};
 use firmware::link::frame::FrameEncoder;
 use firmware::link::mission::LOCAL_POSITION_SCALE;
-use firmware::link::{AUTOPILOT_COMPONENT_ID, FlightState, VEHICLE_SYSTEM_ID, Vehicle};
+use firmware::link::{
+    AUTOPILOT_COMPONENT_ID, FlightState, SecretKey, Signer, VEHICLE_SYSTEM_ID, Vehicle,
+};
 use nalgebra::{Quaternion, UnitQuaternion};
 use shared::mavlink::aqwua::{
     COMMAND_LONG_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavCmd, MavFrame, MavMessage,
@@ -27,6 +31,8 @@ use std::time::{Duration, Instant};
 pub const SCRIPT_SYSTEM_ID: u8 = 254;
 /// Component id of the scenario's commands (MAV_COMP_ID_MISSIONPLANNER).
 pub const SCRIPT_COMPONENT_ID: u8 = 190;
+/// Signing link id of the onboard script's commands.
+pub const SCRIPT_LINK_ID: u8 = 2;
 /// Ticks a scenario waits for an answer to one of its commands.
 pub const COMMAND_WAIT_TICKS: u32 = 200;
 /// How long a firmware outside this process has to connect.
@@ -47,6 +53,9 @@ pub struct LinkOptions {
     pub state_csv: Option<PathBuf>,
     /// Simulated seconds per wall-clock second; `None` runs as fast as possible.
     pub speed: Option<f64>,
+    /// MAVLink 2 signing key: the in-process firmware gets it at start, and the simulator's
+    /// HIL frames and script commands are signed with it (`firmware::link::signing`).
+    pub signing_key: Option<SecretKey>,
 }
 
 /// What the telemetry said last.
@@ -103,7 +112,11 @@ impl LinkedSimulation {
             None => {
                 let stack = FlightStack::new(config.flight, config.params)
                     .map_err(|e| SimError::Rates(format!("{e:?}")))?;
-                Box::new(InProcess::new(Vehicle::new(stack)))
+                let mut vehicle = Vehicle::new(stack);
+                if let Some(key) = &options.signing_key {
+                    vehicle.set_signing_key(Some(key.clone()), wall_clock_timestamp());
+                }
+                Box::new(InProcess::new(vehicle))
             }
         };
         Self::new(config, initial, transport, options)
@@ -154,6 +167,16 @@ impl LinkedSimulation {
         let mut physics = Physics::new(config.physics);
         physics.set_state(initial);
         let energy = EnergyMeter::new(&physics);
+        let mut link = HilLink::new(transport, gcs, tlog);
+        let mut script = FrameEncoder::new(SCRIPT_SYSTEM_ID, SCRIPT_COMPONENT_ID);
+        if let Some(key) = &options.signing_key {
+            link.sign_with(key.clone());
+            script.set_signer(Some(Signer::new(
+                key.clone(),
+                SCRIPT_LINK_ID,
+                wall_clock_timestamp(),
+            )));
+        }
         Ok(Self {
             hardware: SimulatedHardware {
                 physics,
@@ -164,13 +187,13 @@ impl LinkedSimulation {
                 time_us: 0,
                 last_frame: SensorFrame::default(),
             },
-            link: HilLink::new(transport, gcs, tlog),
+            link,
             step_us: (tick * 1e6).round() as u64,
             telemetry: Telemetry::default(),
             acks: Vec::new(),
             mission_requests: Vec::new(),
             mission_acks: Vec::new(),
-            script: FrameEncoder::new(SCRIPT_SYSTEM_ID, SCRIPT_COMPONENT_ID),
+            script,
             pace: options.speed.map(|speed| (Instant::now(), speed)),
             csv,
             ticks: 0,
@@ -304,6 +327,7 @@ impl LinkedSimulation {
         &mut self,
         message: &M,
     ) -> Result<(), SimError> {
+        self.script.observe_signing_clock(wall_clock_timestamp());
         self.script
             .send(message)
             .map_err(|_| SimError::Link("script transmit buffer full".into()))?;

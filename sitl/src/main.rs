@@ -1,12 +1,13 @@
 //! `sitl`: fly the AQWUA firmware in the simulated world.
 
 use clap::{Parser, Subcommand};
+use firmware::link::SecretKey;
 use serde_json::json;
 use shared::Medium;
 use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
 use sitl::crossing::{CrossingReport, LegReport, fly_crossing, fly_crossing_linked};
 use sitl::figures::{appendix_figure, write_trace_csv};
-use sitl::link::{DEFAULT_GCS, LinkSpec};
+use sitl::link::{DEFAULT_GCS, LinkSpec, parse_signing_key};
 use sitl::linked::LinkOptions;
 use sitl::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked};
 use sitl::mission::{MissionOptions, MissionSetupError, MissionSpec, Vehicle};
@@ -54,6 +55,11 @@ struct Common {
     /// Simulated seconds per wall-clock second, or `max`.
     #[arg(long, value_parser = parse_speed, default_value = "max", value_name = "FACTOR|max")]
     speed: Speed,
+    /// MAVLink 2 signing key, 64 hexadecimal digits (e.g. sha256 of a passphrase): the
+    /// in-process firmware requires signed frames from the start, the simulator signs its
+    /// own, and a ground station must sign with the same key.
+    #[arg(long, value_parser = parse_signing_key, value_name = "HEX")]
+    signing_key: Option<SecretKey>,
     /// MAVLink log of the run (both directions); default `run.tlog` in the run's output
     /// folder `out/<run>/`.
     #[arg(long, value_name = "FILE")]
@@ -77,6 +83,9 @@ fn parse_speed(text: &str) -> Result<Speed, String> {
 /// The link options of a run whose output folder is `out/<run>`.
 fn link_options(common: &Common, run: &str) -> Option<LinkOptions> {
     if common.link == LinkSpec::Direct {
+        if common.signing_key.is_some() {
+            exit_bad_input("--signing-key needs a MAVLink link, not direct");
+        }
         return None;
     }
     let folder = Path::new("out").join(run);
@@ -94,6 +103,7 @@ fn link_options(common: &Common, run: &str) -> Option<LinkOptions> {
         state_csv: Some(folder.join("state.csv")),
         tlog: Some(tlog),
         speed: common.speed.0,
+        signing_key: common.signing_key.clone(),
     })
 }
 
@@ -501,6 +511,11 @@ fn main() {
             common,
         }) => {
             let (r, json) = if common.link == LinkSpec::Qemu {
+                if common.signing_key.is_some() {
+                    exit_bad_input(
+                        "--signing-key needs a MAVLink link; qemu exchanges compact lockstep frames",
+                    );
+                }
                 run_qemu_maneuver(medium, from, to, &qemu, &common)
             } else {
                 let r = run_maneuver(medium, from, to, wait_for_gcs, &common);

@@ -32,6 +32,7 @@ fn options(link: LinkSpec, tlog: Option<PathBuf>) -> LinkOptions {
         tlog,
         state_csv: None,
         speed: None,
+        signing_key: None,
     }
 }
 

@@ -6,6 +6,7 @@
 //! crc[2]` for v1; the checksum is CRC-16/MCRF4XX over everything after the magic byte, then
 //! the message's CRC_EXTRA.
 
+use super::signing::Signer;
 use heapless::Vec;
 use shared::mavlink::{MAGIC_V1, MAGIC_V2, MAX_PAYLOAD_LEN, MavlinkVersion, MessageData};
 
@@ -16,7 +17,7 @@ pub const V1_HEADER_LEN: usize = 6;
 /// Checksum bytes.
 pub const CHECKSUM_LEN: usize = 2;
 /// Signature bytes appended to a signed MAVLink 2 frame.
-pub const SIGNATURE_LEN: usize = 13;
+pub const SIGNATURE_LEN: usize = super::signing::SIGNATURE_LEN;
 /// Largest frame on the wire: a signed MAVLink 2 frame with a full payload.
 pub const MAX_FRAME_LEN: usize = V2_HEADER_LEN + MAX_PAYLOAD_LEN + CHECKSUM_LEN + SIGNATURE_LEN;
 /// Incompatibility flag: the frame carries a signature.
@@ -148,6 +149,8 @@ pub struct Frame<'a> {
     pub header: FrameHeader,
     /// Payload bytes as received (MAVLink 2 payloads may be truncated).
     pub payload: &'a [u8],
+    /// The whole frame, magic byte through checksum and signature (for its verification).
+    pub bytes: &'a [u8],
 }
 
 /// Counters of the receive path. Every byte fed to the parser ends up in exactly one of
@@ -239,7 +242,12 @@ impl FrameParser {
                     let signature = if header.signed { SIGNATURE_LEN } else { 0 };
                     let payload_end = len.saturating_sub(CHECKSUM_LEN + signature);
                     let payload = self.buffer.get(payload_start..payload_end).unwrap_or(&[]);
-                    return Some(Frame { header, payload });
+                    let bytes = self.buffer.get(..len).unwrap_or(&[]);
+                    return Some(Frame {
+                        header,
+                        payload,
+                        bytes,
+                    });
                 }
                 Examination::Reject => self.discard(1),
                 Examination::NeedMore(wanted) => {
@@ -389,7 +397,7 @@ pub struct EncoderStats {
 }
 
 /// Encodes MAVLink 2 frames, one message type at a time, into a bounded transmit buffer that
-/// the board shell drains to its UART or socket.
+/// the board shell drains to its UART or socket; with a [`Signer`] every frame is signed.
 #[derive(Debug)]
 pub struct FrameEncoder {
     system_id: u8,
@@ -397,6 +405,7 @@ pub struct FrameEncoder {
     sequence: u8,
     buffer: Vec<u8, TX_CAPACITY>,
     stats: EncoderStats,
+    signer: Option<Signer>,
 }
 
 impl FrameEncoder {
@@ -411,6 +420,19 @@ impl FrameEncoder {
                 frames: 0,
                 dropped: 0,
             },
+            signer: None,
+        }
+    }
+
+    /// Signs every frame from now on with `signer` (`None`: frames go unsigned).
+    pub fn set_signer(&mut self, signer: Option<Signer>) {
+        self.signer = signer;
+    }
+
+    /// Moves the signer's clock forward to `timestamp` (no effect without a signer).
+    pub fn observe_signing_clock(&mut self, timestamp: u64) {
+        if let Some(signer) = &mut self.signer {
+            signer.observe(timestamp);
         }
     }
 
@@ -443,7 +465,12 @@ impl FrameEncoder {
             self.stats.dropped = self.stats.dropped.wrapping_add(1);
             return Err(TxFull);
         };
-        let frame_len = V2_HEADER_LEN + payload.len() + CHECKSUM_LEN;
+        let signature_len = if self.signer.is_some() {
+            SIGNATURE_LEN
+        } else {
+            0
+        };
+        let frame_len = V2_HEADER_LEN + payload.len() + CHECKSUM_LEN + signature_len;
         if self.buffer.capacity() - self.buffer.len() < frame_len {
             self.stats.dropped = self.stats.dropped.wrapping_add(1);
             return Err(TxFull);
@@ -452,7 +479,11 @@ impl FrameEncoder {
         let header = [
             MAGIC_V2,
             payload_len,
-            0,
+            if self.signer.is_some() {
+                INCOMPAT_FLAG_SIGNED
+            } else {
+                0
+            },
             0,
             self.sequence,
             self.system_id,
@@ -470,7 +501,14 @@ impl FrameEncoder {
             .buffer
             .extend_from_slice(&header)
             .and_then(|()| self.buffer.extend_from_slice(payload))
-            .and_then(|()| self.buffer.extend_from_slice(&checksum.0.to_le_bytes()));
+            .and_then(|()| self.buffer.extend_from_slice(&checksum.0.to_le_bytes()))
+            .and_then(|()| match &mut self.signer {
+                Some(signer) => {
+                    let trailer = signer.sign(self.buffer.get(start..).unwrap_or(&[]));
+                    self.buffer.extend_from_slice(&trailer)
+                }
+                None => Ok(()),
+            });
         if queued.is_err() {
             // Unreachable after the room check above; keep the buffer frame-aligned anyway.
             self.buffer.truncate(start);

@@ -10,6 +10,7 @@
 //! - [`hil`]: HIL_SENSOR (+ AQWUA_DEPTH, ODOMETRY, AQWUA_POWER, AQWUA_RANGE_SCAN) to a
 //!   sensor frame and rotor commands to HIL_ACTUATOR_CONTROLS, in lockstep;
 //! - [`flight_params`]: the flight stack's gains as a [`ParameterTable`];
+//! - [`signing`]: MAVLink 2 message signing (see "Signing" below);
 //! - [`vehicle`]: [`Vehicle`], the flight stack behind the endpoint, which a board binary
 //!   (or the simulator) runs over any byte stream.
 //!
@@ -18,6 +19,19 @@
 //! Only the messages in [`ACCEPTED_MESSAGES`] are decoded; frames of other ids are counted as
 //! unknown and skipped, and each message is encoded on its own, so only the handful of
 //! message types used here are linked into flash.
+//!
+//! # Signing
+//!
+//! With no key every frame is accepted, as without signing. SETUP_SIGNING installs a key:
+//! the first one is trusted on first use (accepted, signed or not, only while no key is set:
+//! install it on a trusted link, or at start-up with [`Endpoint::set_signing_key`]). Once a
+//! key is set, every received frame must carry a valid signature with a fresh timestamp
+//! ([`signing::Verifier`]): unsigned, wrongly signed and replayed frames of every message
+//! (commands, parameter sets, mission uploads, SETUP_SIGNING itself, and also the HIL input,
+//! which the simulator signs with the same key) are dropped before decoding and counted in
+//! [`LinkStats::signing`]. A signed SETUP_SIGNING replaces the key; an all-zero key removes
+//! it (the spec's "disable signing"). Every frame sent while a key is set is signed on
+//! [`VEHICLE_LINK_ID`].
 
 pub mod command;
 pub mod flight_params;
@@ -26,9 +40,12 @@ pub mod hil;
 pub mod mission;
 pub mod params;
 pub mod pil;
+pub mod signing;
 pub mod telemetry;
 pub mod vehicle;
 
+#[cfg(test)]
+mod signing_tests;
 #[cfg(test)]
 mod tests;
 #[cfg(test)]
@@ -38,6 +55,7 @@ pub use command::{CommandAck, CommandDecision, CommandRequest, PendingCommand, V
 pub use frame::{Frame, FrameEncoder, FrameParser, MessageSpec, ParserStats, TxFull};
 pub use mission::{LocalWaypoint, MISSION_CAPACITY, MissionReply, MissionServer};
 pub use params::{ParamError, ParameterServer, ParameterTable};
+pub use signing::{Refusal, SecretKey, Signer, SigningStats, Verifier};
 pub use telemetry::{FlightState, PlannerTelemetry, StatusQueueFull, TelemetrySnapshot};
 pub use vehicle::Vehicle;
 
@@ -46,7 +64,7 @@ use shared::mavlink::aqwua::{
     HEARTBEAT_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA,
     MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
     MISSION_REQUEST_LIST_DATA, MavSeverity, ODOMETRY_DATA, PARAM_REQUEST_LIST_DATA,
-    PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
+    PARAM_REQUEST_READ_DATA, PARAM_SET_DATA, SETUP_SIGNING_DATA,
 };
 use shared::mavlink::{MavlinkVersion, MessageData};
 
@@ -54,11 +72,13 @@ use shared::mavlink::{MavlinkVersion, MessageData};
 pub const VEHICLE_SYSTEM_ID: u8 = 1;
 /// Component id of the autopilot (MAV_COMP_ID_AUTOPILOT1).
 pub const AUTOPILOT_COMPONENT_ID: u8 = 1;
+/// Link id of the vehicle's signed frames.
+pub const VEHICLE_LINK_ID: u8 = 0;
 /// PARAM_VALUE messages streamed per [`Endpoint::tick`] while a list is requested.
 pub const PARAMS_PER_TICK: usize = 4;
 
 /// Messages the endpoint decodes; any other id is counted as unknown.
-pub static ACCEPTED_MESSAGES: [MessageSpec; 18] = [
+pub static ACCEPTED_MESSAGES: [MessageSpec; 19] = [
     MessageSpec::of::<HEARTBEAT_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_LIST_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_READ_DATA>(),
@@ -77,6 +97,7 @@ pub static ACCEPTED_MESSAGES: [MessageSpec; 18] = [
     MessageSpec::of::<AQWUA_DEPTH_DATA>(),
     MessageSpec::of::<ODOMETRY_DATA>(),
     MessageSpec::of::<AQWUA_POWER_DATA>(),
+    MessageSpec::of::<SETUP_SIGNING_DATA>(),
 ];
 
 /// A decoded message of [`ACCEPTED_MESSAGES`].
@@ -119,6 +140,8 @@ pub enum Inbound {
     Odometry(ODOMETRY_DATA),
     /// AQWUA_POWER from the simulator.
     Power(AQWUA_POWER_DATA),
+    /// SETUP_SIGNING (handled by the endpoint, see [`signing`]).
+    SetupSigning(SETUP_SIGNING_DATA),
 }
 
 /// A valid frame whose payload does not decode (e.g. an enum value outside the dialect).
@@ -158,6 +181,7 @@ pub fn decode(frame: &Frame<'_>) -> Result<Inbound, DecodeError> {
         AQWUA_DEPTH_DATA::ID => deser(version, payload, Inbound::Depth),
         ODOMETRY_DATA::ID => deser(version, payload, Inbound::Odometry),
         AQWUA_POWER_DATA::ID => deser(version, payload, Inbound::Power),
+        SETUP_SIGNING_DATA::ID => deser(version, payload, Inbound::SetupSigning),
         _ => Err(DecodeError),
     }
 }
@@ -194,6 +218,8 @@ pub struct LinkStats {
     pub tx_dropped: u32,
     /// Status events dropped because their queue was full.
     pub status_dropped: u32,
+    /// Signature checks: accepted and refused frames by reason.
+    pub signing: SigningStats,
 }
 
 /// The vehicle's MAVLink endpoint.
@@ -207,6 +233,7 @@ pub struct Endpoint {
     missions: MissionServer,
     status: telemetry::StatusQueue,
     decode_errors: u32,
+    verifier: Verifier,
 }
 
 impl Endpoint {
@@ -221,7 +248,29 @@ impl Endpoint {
             missions: MissionServer::default(),
             status: telemetry::StatusQueue::default(),
             decode_errors: 0,
+            verifier: Verifier::new(),
         }
+    }
+
+    /// Installs `key` (or removes it with `None`) with the signing clock at least at
+    /// `timestamp` (10 us units since 2015, see [`signing::timestamp_from_unix_us`]): from now
+    /// on received frames must be signed with it and sent frames are signed.
+    pub fn set_signing_key(&mut self, key: Option<SecretKey>, timestamp: u64) {
+        self.verifier.set_key(key.clone(), timestamp);
+        let clock = self.verifier.timestamp();
+        self.encoder
+            .set_signer(key.map(|key| Signer::new(key, VEHICLE_LINK_ID, clock)));
+    }
+
+    /// True once a signing key is set.
+    pub fn signing_enabled(&self) -> bool {
+        self.verifier.key().is_some()
+    }
+
+    fn advance_signing_clock(&mut self, now_us: u64) {
+        self.verifier.advance(now_us);
+        self.encoder
+            .observe_signing_clock(self.verifier.timestamp());
     }
 
     /// Counters so far.
@@ -233,6 +282,7 @@ impl Endpoint {
             tx_frames: tx.frames,
             tx_dropped: tx.dropped,
             status_dropped: self.status.dropped(),
+            signing: self.verifier.stats(),
         }
     }
 
@@ -265,9 +315,20 @@ impl Endpoint {
         now_us: u64,
         params: &mut P,
     ) -> Option<LinkEvent> {
+        self.advance_signing_clock(now_us);
         loop {
             let frame = self.parser.next_frame(input)?;
             let sender = (frame.header.system_id, frame.header.component_id);
+            if self
+                .verifier
+                .check(frame.bytes, frame.header.signed, sender.0, sender.1)
+                .is_err()
+            {
+                // Counted by reason in the verifier's statistics.
+                continue;
+            }
+            self.encoder
+                .observe_signing_clock(self.verifier.timestamp());
             let Ok(message) = decode(&frame) else {
                 self.decode_errors = self.decode_errors.wrapping_add(1);
                 continue;
@@ -332,7 +393,11 @@ impl Endpoint {
                 let reply = self.missions.clear(m.mission_type, sender);
                 self.send_mission(&reply);
             }
+            Inbound::SetupSigning(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+                self.setup_signing(&m);
+            }
             Inbound::ParamRequestList(_)
+            | Inbound::SetupSigning(_)
             | Inbound::ParamRequestRead(_)
             | Inbound::ParamSet(_)
             | Inbound::CommandLong(_)
@@ -359,6 +424,20 @@ impl Endpoint {
             }
         }
         None
+    }
+
+    /// SETUP_SIGNING that passed the signature check (see [`signing`] for the policy).
+    fn setup_signing(&mut self, m: &SETUP_SIGNING_DATA) {
+        let key = SecretKey::new(m.secret_key);
+        let text = if key.is_zero() {
+            self.set_signing_key(None, 0);
+            "signing disabled"
+        } else {
+            self.set_signing_key(Some(key), m.initial_timestamp);
+            "signing key installed"
+        };
+        // A full queue counts the drop (LinkStats::status_dropped).
+        let _dropped = self.status.push(MavSeverity::MAV_SEVERITY_NOTICE, text);
     }
 
     fn send_ack(&mut self, ack: &CommandAck) -> Result<(), TxFull> {
@@ -412,6 +491,7 @@ impl Endpoint {
     /// Periodic work: streams up to [`PARAMS_PER_TICK`] parameters, repeats or cancels timed
     /// out mission requests, and sends queued status texts while there is room.
     pub fn tick<P: ParameterTable>(&mut self, now_us: u64, params: &P) {
+        self.advance_signing_clock(now_us);
         for _ in 0..PARAMS_PER_TICK {
             let Some(value) = self.params.peek_streamed(params) else {
                 break;

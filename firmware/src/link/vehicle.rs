@@ -18,7 +18,7 @@ use super::hil::{self, HilAdapter, HilStats};
 use super::telemetry::{self, BatteryTelemetry, FlightState, SensorHealth, TelemetrySnapshot};
 use super::{
     AUTOPILOT_COMPONENT_ID, CommandDecision, Endpoint, LinkEvent, LinkStats, LocalWaypoint,
-    PendingCommand, VEHICLE_SYSTEM_ID, VehicleCommand,
+    PendingCommand, SecretKey, VEHICLE_SYSTEM_ID, VehicleCommand,
 };
 use crate::flight::{CommandError, FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, SensorFrame};
@@ -159,6 +159,12 @@ impl Vehicle {
     /// Link counters.
     pub fn link_stats(&self) -> LinkStats {
         self.endpoint.stats()
+    }
+
+    /// Installs a signing key (or removes it with `None`) with the signing clock at least at
+    /// `timestamp`, as a SETUP_SIGNING on a trusted link would (see [`super::signing`]).
+    pub fn set_signing_key(&mut self, key: Option<SecretKey>, timestamp: u64) {
+        self.endpoint.set_signing_key(key, timestamp);
     }
 
     /// HIL input counters.
