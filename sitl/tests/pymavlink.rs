@@ -145,8 +145,9 @@ print(' '.join(sorted(types)))
     assert_eq!(count, names.len());
 }
 
-#[test]
-fn pymavlink_ground_station_session() {
+/// Runs `tests/python/<script> PORT <script_args>` against `sitl maneuver --wait-for-gcs`
+/// (plus `sitl_args`) and asserts that it ends with `OK`; returns its output.
+fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]) -> String {
     let port = std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
@@ -168,16 +169,17 @@ fn pymavlink_ground_station_session() {
             &gcs,
             "--tlog",
         ])
-        .arg(temp("gcs.tlog"))
+        .arg(temp(&format!("{script}.tlog")))
+        .args(sitl_args)
         .current_dir(temp(""))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let script = workspace().join("tests/python/gcs_session.py");
     let mut session = Command::new(python)
-        .arg(script)
+        .arg(workspace().join("tests/python").join(script))
         .arg(port.to_string())
+        .args(script_args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -204,4 +206,23 @@ fn pymavlink_ground_station_session() {
         String::from_utf8_lossy(&out.stderr),
         String::from_utf8_lossy(&sim.stderr)
     );
+    text
+}
+
+#[test]
+fn pymavlink_ground_station_session() {
+    ground_station_session("gcs_session.py", &[], &[]);
+}
+
+/// MAVLink 2 signing end to end (docs/reliability.md, "Signing"): unsigned and wrongly
+/// signed requests are refused and counted, signed ones obeyed, a replay refused, and
+/// pymavlink verifies the vehicle's signed telemetry.
+#[test]
+fn pymavlink_signed_session() {
+    let key = "5f1d3a0c9b2e4f6a8c7d1e0b3a5c7e9f00112233445566778899aabbccddeeff";
+    let text = ground_station_session("signed_session.py", &["--signing-key", key], &[key]);
+    println!("{text}");
+    for line in ["unsigned: refused", "wrong key: refused", "replay: refused"] {
+        assert!(text.contains(line), "{line} missing from {text}");
+    }
 }

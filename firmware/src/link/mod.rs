@@ -473,7 +473,7 @@ impl Endpoint {
     }
 
     /// Received frames rejected so far (bad checksum, oversize, unsupported flags,
-    /// undecodable payload): the `errors_comm` of SYS_STATUS.
+    /// undecodable payload, refused by the signature check): the `errors_comm` of SYS_STATUS.
     pub fn comm_errors(&self) -> u32 {
         let stats = self.parser.stats();
         stats
@@ -481,6 +481,7 @@ impl Endpoint {
             .saturating_add(stats.oversize_length)
             .saturating_add(stats.incompatible_flags)
             .saturating_add(self.decode_errors)
+            .saturating_add(self.verifier.stats().refused())
     }
 
     /// Queues a STATUSTEXT event.
