@@ -1,10 +1,12 @@
 //! The firmware over MAVLink: lockstep determinism and every transport flying a maneuver.
 
 use firmware::flight::{FlightConfig, FlightStack};
-use firmware::link::Vehicle;
+use firmware::link::{SecretKey, SigningStats, Vehicle};
 use firmware::params::FlightParams;
 use shared::Medium;
-use sitl::link::{LinkSpec, Serial, Tcp, Transport, Udp, serve_vehicle};
+use sitl::link::{
+    LinkSpec, Serial, Tcp, Transport, Udp, parse_signing_key, serve_vehicle, wall_clock_timestamp,
+};
 use sitl::linked::LinkOptions;
 use sitl::maneuver::{ManeuverSpec, ManeuverStart, fly, fly_linked};
 use sitl::physics::PhysicsConfig;
@@ -166,4 +168,66 @@ fn serial_over_a_socat_pty_pair_flies_a_maneuver() {
     );
     socat.kill().ok();
     socat.wait().ok();
+}
+
+/// Flies the short maneuver over TCP to a firmware keyed with `vehicle_key` while the
+/// simulator signs with `simulator_key`; returns whether it settled and the firmware's
+/// signature counters (`None`: the flight failed).
+fn fly_signed(
+    vehicle_key: [u8; 32],
+    simulator_key: Option<[u8; 32]>,
+) -> (Option<bool>, SigningStats) {
+    let addr = format!("127.0.0.1:{}", free_port());
+    let target = addr.clone();
+    let stop = Arc::new(AtomicBool::new(false));
+    let firmware = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut transport = (0..100)
+                .find_map(|_| {
+                    std::thread::sleep(std::time::Duration::from_millis(50));
+                    Tcp::connect(&target).ok()
+                })
+                .unwrap_or_else(|| panic!("cannot connect to {target}"));
+            let mut vehicle = air_vehicle();
+            vehicle.set_signing_key(Some(SecretKey::new(vehicle_key)), wall_clock_timestamp());
+            let _served = serve_vehicle(&mut vehicle, &mut transport, &stop);
+            vehicle.link_stats().signing
+        })
+    };
+    let mut options = options(LinkSpec::Tcp(addr), None);
+    options.signing_key = simulator_key.map(SecretKey::new);
+    let result = fly_linked(&short_spec(), &options, ManeuverStart::Scripted);
+    stop.store(true, Ordering::Relaxed);
+    let stats = firmware.join().unwrap();
+    (result.ok().map(|r| r.settled), stats)
+}
+
+#[test]
+fn a_keyed_firmware_flies_with_a_signing_simulator_and_refuses_a_wrong_key() {
+    let key = *b"hil-link-signing-key-for-a-test!";
+    let (settled, stats) = fly_signed(key, Some(key));
+    assert_eq!(settled, Some(true));
+    // Every HIL tick and script command was signed and verified.
+    assert!(stats.accepted > 1000, "{stats:?}");
+    assert_eq!(stats.refused(), 0, "{stats:?}");
+    // The HIL input under another key is refused: the lockstep gets no answer.
+    let (flown, stats) = fly_signed(key, Some(*b"not-the-key-the-firmware-holds!!"));
+    assert_eq!(flown, None);
+    assert_eq!(stats.accepted, 0);
+    assert!(stats.bad_signature > 0, "{stats:?}");
+}
+
+#[test]
+fn signing_keys_parse_from_64_hex_digits() {
+    let bytes: [u8; 32] = std::array::from_fn(|i| (i * 8 + 1) as u8);
+    let text: String = bytes.iter().map(|b| format!("{b:02X}")).collect();
+    assert_eq!(parse_signing_key(&text), Ok(SecretKey::new(bytes)));
+    assert_eq!(
+        parse_signing_key(&text.to_lowercase()),
+        Ok(SecretKey::new(bytes))
+    );
+    assert!(parse_signing_key(&text[..62]).is_err());
+    assert!(parse_signing_key(&format!("{}zz", &text[..62])).is_err());
+    assert!(parse_signing_key(&format!("{}é", &text[..62])).is_err());
 }
