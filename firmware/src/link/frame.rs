@@ -424,9 +424,17 @@ impl FrameEncoder {
         }
     }
 
-    /// Signs every frame from now on with `signer` (`None`: frames go unsigned).
+    /// Signs every frame from now on with `signer` (`None`: frames go unsigned). A signer
+    /// replacing another goes on above the last timestamp sent, so that a receiver's stream
+    /// stays increasing across a key change.
     pub fn set_signer(&mut self, signer: Option<Signer>) {
-        self.signer = signer;
+        let last_sent = self.signer.as_ref().and_then(Signer::last_sent);
+        self.signer = signer.map(|mut signer| {
+            if let Some(last) = last_sent {
+                signer.observe(last.saturating_add(1));
+            }
+            signer
+        });
     }
 
     /// Moves the signer's clock forward to `timestamp` (no effect without a signer).

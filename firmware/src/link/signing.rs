@@ -128,6 +128,11 @@ impl Signer {
         }
     }
 
+    /// The timestamp of the last frame signed.
+    pub fn last_sent(&self) -> Option<u64> {
+        self.last_sent
+    }
+
     /// Moves the clock forward to `timestamp` (never back).
     pub fn observe(&mut self, timestamp: u64) {
         self.clock = self.clock.max(timestamp);
@@ -143,6 +148,7 @@ impl Signer {
         .min(MAX_TIMESTAMP);
         self.last_sent = Some(timestamp);
         let mut trailer = [0u8; SIGNATURE_LEN];
+        // In bounds: 1 + TIMESTAMP_LEN < SIGNATURE_LEN by the constants' definitions.
         let (head, hash_slot) = trailer.split_at_mut(1 + TIMESTAMP_LEN);
         let stamp = timestamp.to_le_bytes();
         for (slot, &byte) in head

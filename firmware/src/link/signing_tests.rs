@@ -520,3 +520,31 @@ fn the_vehicle_refuses_unsigned_commands_once_keyed() {
     let replies = vehicle.pending_tx().to_vec();
     assert!(replies.is_empty(), "refused commands were answered");
 }
+
+#[test]
+fn a_new_key_goes_on_above_the_last_timestamp_sent() {
+    let mut encoder = FrameEncoder::new(VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID);
+    let heartbeat = telemetry::heartbeat(&TelemetrySnapshot::default());
+    encoder.set_signer(Some(Signer::new(SecretKey::new(KEY), 0, START_TIMESTAMP)));
+    for _ in 0..5 {
+        encoder.send(&heartbeat).unwrap();
+    }
+    let before = encoder.pending().len();
+    // The new signer's clock is where the old one started: behind what was sent.
+    encoder.set_signer(Some(Signer::new(
+        SecretKey::new(OTHER_KEY),
+        0,
+        START_TIMESTAMP,
+    )));
+    encoder.send(&heartbeat).unwrap();
+    let bytes = encoder.pending().to_vec();
+    // Six heartbeats of one length.
+    let frame_len = before / 5;
+    let split =
+        |bytes: &[u8]| -> Vec<Vec<u8>> { bytes.chunks(frame_len).map(<[u8]>::to_vec).collect() };
+    let old = oracle_verify(&KEY, &split(&bytes[..before]));
+    let new = oracle_verify(&OTHER_KEY, &split(&bytes[before..]));
+    assert!(old.iter().all(|v| v.2) && new.iter().all(|v| v.2));
+    assert_eq!(old.len(), 5);
+    assert_eq!(new[0].1, old[4].1 + 1);
+}
