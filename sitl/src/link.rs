@@ -11,15 +11,18 @@
 //! (counted lost); answers to older ticks are counted late, second answers duplicated.
 //!
 //! With a signing key ([`HilLink::sign_with`]) every HIL frame is signed on
-//! [`SIMULATOR_LINK_ID`] with wall-clock timestamps, as a firmware with the same key requires
-//! (`firmware::link::signing`).
+//! [`SIMULATOR_LINK_ID`] with timestamps from the wall clock or, when ahead of it, from the
+//! firmware's signed frames (as every MAVLink signer follows its peers' clocks), as a firmware
+//! with the same key requires (`firmware::link::signing`).
 
 use anyhow::{Context, anyhow, bail};
 use firmware::hal::{ActuatorFrame, SensorFrame};
 use firmware::link::Vehicle;
-use firmware::link::frame::{Checksum, FrameEncoder};
+use firmware::link::frame::{Checksum, FrameEncoder, INCOMPAT_FLAG_SIGNED};
 use firmware::link::hil;
-use firmware::link::signing::{SECRET_KEY_LEN, SecretKey, Signer, timestamp_from_unix_us};
+use firmware::link::signing::{
+    SECRET_KEY_LEN, SecretKey, Signature, Signer, timestamp_from_unix_us,
+};
 use shared::mavlink::aqwua::{HIL_STATE_QUATERNION_DATA, MavMessage};
 use shared::mavlink::{MAGIC_V1, MAGIC_V2, MavlinkVersion, Message, MessageData};
 use std::io::{Read, Write};
@@ -657,6 +660,8 @@ pub struct HilLink {
     answer_timeout: Duration,
     counters: LockstepCounters,
     inbox: Vec<MavMessage>,
+    /// Latest signing timestamp seen on the firmware's frames.
+    peer_timestamp: u64,
     gcs_first_goal: Option<firmware::link::mission::LocalWaypoint>,
 }
 
@@ -722,6 +727,7 @@ impl HilLink {
             answer_timeout: DEFAULT_ANSWER_TIMEOUT,
             counters: LockstepCounters::default(),
             inbox: Vec::new(),
+            peer_timestamp: 0,
             gcs_first_goal: None,
         }
     }
@@ -729,6 +735,12 @@ impl HilLink {
     /// Counters so far.
     pub fn counters(&self) -> LockstepCounters {
         self.counters
+    }
+
+    /// The signing timestamp to send with now: the wall clock's, or the latest one of the
+    /// firmware's signed frames if that is ahead.
+    pub fn signing_timestamp(&self) -> u64 {
+        wall_clock_timestamp().max(self.peer_timestamp)
     }
 
     /// Signs every HIL frame from now on with `key`.
@@ -805,7 +817,7 @@ impl HilLink {
             self.to_firmware.extend_from_slice(f);
         }
         let messages = hil::sensor_messages(frame);
-        self.encoder.observe_signing_clock(wall_clock_timestamp());
+        self.encoder.observe_signing_clock(self.signing_timestamp());
         if let Some(m) = &messages.depth {
             self.encode(m)?;
         }
@@ -847,6 +859,12 @@ impl HilLink {
             while let Some(f) = self.splitter.next_frame_bytes() {
                 if let Some(tlog) = &mut self.tlog {
                     tlog.record(now, f)?;
+                }
+                if f.get(2)
+                    .is_some_and(|flags| flags & INCOMPAT_FLAG_SIGNED != 0)
+                    && let Some(signature) = Signature::of_frame(f)
+                {
+                    self.peer_timestamp = self.peer_timestamp.max(signature.timestamp);
                 }
                 match frame_message(f) {
                     Some(MavMessage::HIL_ACTUATOR_CONTROLS(controls)) => {

@@ -327,7 +327,8 @@ impl LinkedSimulation {
         &mut self,
         message: &M,
     ) -> Result<(), SimError> {
-        self.script.observe_signing_clock(wall_clock_timestamp());
+        self.script
+            .observe_signing_clock(self.link.signing_timestamp());
         self.script
             .send(message)
             .map_err(|_| SimError::Link("script transmit buffer full".into()))?;
