@@ -10,12 +10,20 @@
 //! lost); answers to older ticks are counted late, second answers duplicated. Ground truth
 //! (HIL_STATE_QUATERNION, for logs and scoring; the firmware ignores it) goes with the ticks
 //! at [`TRUTH_HZ`], the rate of the firmware's estimate telemetry it is scored against.
+//!
+//! With a signing key ([`HilLink::sign_with`]) every HIL frame is signed on
+//! [`SIMULATOR_LINK_ID`] with timestamps from the wall clock or, when ahead of it, from the
+//! firmware's signed frames (as every MAVLink signer follows its peers' clocks), as a firmware
+//! with the same key requires (`firmware::link::signing`).
 
 use anyhow::{Context, anyhow, bail};
 use firmware::hal::{ActuatorFrame, SensorFrame};
 use firmware::link::Vehicle;
-use firmware::link::frame::{Checksum, FrameEncoder};
+use firmware::link::frame::{Checksum, FrameEncoder, INCOMPAT_FLAG_SIGNED};
 use firmware::link::hil;
+use firmware::link::signing::{
+    SECRET_KEY_LEN, SecretKey, Signature, Signer, timestamp_from_unix_us,
+};
 use shared::mavlink::aqwua::{HIL_STATE_QUATERNION_DATA, MavMessage};
 use shared::mavlink::{MAGIC_V1, MAGIC_V2, MavlinkVersion, Message, MessageData};
 use std::io::{Read, Write};
@@ -30,6 +38,8 @@ use std::time::{Duration, Instant};
 pub const SIMULATOR_SYSTEM_ID: u8 = 1;
 /// Component id of the simulator (MAV_COMP_ID_USER1).
 pub const SIMULATOR_COMPONENT_ID: u8 = 25;
+/// Signing link id of the simulator's HIL frames.
+pub const SIMULATOR_LINK_ID: u8 = 1;
 /// Default wait for one HIL_ACTUATOR_CONTROLS answer before the tick is resent.
 pub const DEFAULT_ANSWER_TIMEOUT: Duration = Duration::from_millis(500);
 /// Rate of the ground truth HIL_STATE_QUATERNION, Hz: that of the firmware's
@@ -461,12 +471,17 @@ fn scan_frame(bytes: &[u8]) -> (usize, Option<usize>) {
 /// alone (no checksum to re-check); a truncated tail is dropped.
 fn own_frames(mut bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
     std::iter::from_fn(move || {
+        use firmware::link::frame::{CHECKSUM_LEN, SIGNATURE_LEN, V1_HEADER_LEN, V2_HEADER_LEN};
         let len = match bytes {
             [MAGIC_V2, payload, incompat, ..] => {
-                let signature = if incompat & 0x01 != 0 { 13 } else { 0 };
-                12 + usize::from(*payload) + signature
+                let signature = if incompat & INCOMPAT_FLAG_SIGNED != 0 {
+                    SIGNATURE_LEN
+                } else {
+                    0
+                };
+                V2_HEADER_LEN + usize::from(*payload) + CHECKSUM_LEN + signature
             }
-            [MAGIC_V1, payload, ..] => 8 + usize::from(*payload),
+            [MAGIC_V1, payload, ..] => V1_HEADER_LEN + usize::from(*payload) + CHECKSUM_LEN,
             _ => return None,
         };
         let (frame, rest) = bytes.split_at_checked(len)?;
@@ -614,6 +629,35 @@ pub struct LockstepCounters {
     pub gcs_frames: u64,
 }
 
+/// The MAVLink signing timestamp of the wall clock now.
+pub fn wall_clock_timestamp() -> u64 {
+    let unix_us = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX));
+    timestamp_from_unix_us(unix_us)
+}
+
+/// A signing key from 64 hexadecimal digits (e.g. `sha256(passphrase)` as MAVProxy and
+/// QGroundControl derive it).
+pub fn parse_signing_key(text: &str) -> Result<SecretKey, String> {
+    let text = text.trim();
+    let digits = text.as_bytes();
+    if digits.len() != 2 * SECRET_KEY_LEN {
+        return Err(format!(
+            "signing key must be {} hexadecimal digits, got {}",
+            2 * SECRET_KEY_LEN,
+            digits.len()
+        ));
+    }
+    let mut key = [0u8; SECRET_KEY_LEN];
+    for (byte, pair) in key.iter_mut().zip(digits.chunks_exact(2)) {
+        let pair = std::str::from_utf8(pair).map_err(|_| "signing key is not ASCII".to_string())?;
+        *byte = u8::from_str_radix(pair, 16)
+            .map_err(|_| format!("'{pair}' in the signing key is not hexadecimal"))?;
+    }
+    Ok(SecretKey::new(key))
+}
+
 /// The simulator's end of the HIL link.
 pub struct HilLink {
     transport: Box<dyn Transport>,
@@ -632,6 +676,8 @@ pub struct HilLink {
     answer_timeout: Duration,
     counters: LockstepCounters,
     inbox: Vec<MavMessage>,
+    /// Latest signing timestamp seen on the firmware's frames.
+    peer_timestamp: u64,
     gcs_first_goal: Option<firmware::link::mission::LocalWaypoint>,
     /// Sensor time of the next ground truth frame, us.
     next_truth_us: u64,
@@ -699,6 +745,7 @@ impl HilLink {
             answer_timeout: DEFAULT_ANSWER_TIMEOUT,
             counters: LockstepCounters::default(),
             inbox: Vec::new(),
+            peer_timestamp: 0,
             gcs_first_goal: None,
             next_truth_us: 0,
         }
@@ -707,6 +754,21 @@ impl HilLink {
     /// Counters so far.
     pub fn counters(&self) -> LockstepCounters {
         self.counters
+    }
+
+    /// The signing timestamp to send with now: the wall clock's, or the latest one of the
+    /// firmware's signed frames if that is ahead.
+    pub fn signing_timestamp(&self) -> u64 {
+        wall_clock_timestamp().max(self.peer_timestamp)
+    }
+
+    /// Signs every HIL frame from now on with `key`.
+    pub fn sign_with(&mut self, key: SecretKey) {
+        self.encoder.set_signer(Some(Signer::new(
+            key,
+            SIMULATOR_LINK_ID,
+            wall_clock_timestamp(),
+        )));
     }
 
     /// Messages from the firmware since the last call (HIL_ACTUATOR_CONTROLS excluded).
@@ -782,6 +844,7 @@ impl HilLink {
             self.to_firmware.extend_from_slice(f);
         }
         let messages = hil::sensor_messages(frame);
+        self.encoder.observe_signing_clock(self.signing_timestamp());
         if let Some(m) = &messages.depth {
             self.encode(m)?;
         }
@@ -827,6 +890,12 @@ impl HilLink {
             while let Some(f) = self.splitter.next_frame_bytes() {
                 if let Some(tlog) = &mut self.tlog {
                     tlog.record(now, f)?;
+                }
+                if f.get(2)
+                    .is_some_and(|flags| flags & INCOMPAT_FLAG_SIGNED != 0)
+                    && let Some(signature) = Signature::of_frame(f)
+                {
+                    self.peer_timestamp = self.peer_timestamp.max(signature.timestamp);
                 }
                 match frame_message(f) {
                     Some(MavMessage::HIL_ACTUATOR_CONTROLS(controls)) => {
