@@ -8,6 +8,7 @@ pub mod cave;
 pub mod cli;
 pub mod crossing;
 pub mod energy;
+pub mod faults;
 pub mod figures;
 pub mod link;
 pub mod linked;

@@ -10,6 +10,7 @@
 //! waits for the HIL_ACTUATOR_CONTROLS of the same `time_usec`; a timeout resends the tick
 //! (counted lost); answers to older ticks are counted late, second answers duplicated.
 
+use crate::faults::{LinkFaults, PacketFate};
 use anyhow::{Context, anyhow, bail};
 use firmware::hal::{ActuatorFrame, SensorFrame};
 use firmware::link::Vehicle;
@@ -690,6 +691,12 @@ impl HilLink {
         }
     }
 
+    /// Sets how long the link waits for an answer before resending a tick (default
+    /// [`DEFAULT_ANSWER_TIMEOUT`]; a faulty link with latency needs more than its round trip).
+    pub fn set_answer_timeout(&mut self, timeout: Duration) {
+        self.answer_timeout = timeout;
+    }
+
     /// Counters so far.
     pub fn counters(&self) -> LockstepCounters {
         self.counters
@@ -867,4 +874,211 @@ pub fn serve_vehicle(
         }
     }
     Ok(())
+}
+
+/// What a [`FaultyTransport`] did to the packets it carried.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FaultCounters {
+    /// Packets from the simulator to the firmware (send calls).
+    pub packets_out: u64,
+    /// Packets from the firmware to the simulator (received chunks).
+    pub packets_in: u64,
+    /// Packets dropped.
+    pub lost: u64,
+    /// Packets delivered twice.
+    pub duplicated: u64,
+    /// Packets held back behind the next one.
+    pub reordered: u64,
+    /// Packets with a corrupted byte.
+    pub corrupted: u64,
+    /// Packets delivered late.
+    pub delayed: u64,
+}
+
+/// A packet waiting for its delivery time.
+#[derive(Debug)]
+struct DelayedPacket {
+    due: Instant,
+    bytes: Vec<u8>,
+}
+
+/// One direction of a [`FaultyTransport`]: packets in flight and the one held back.
+#[derive(Debug, Default)]
+struct FaultyLane {
+    in_flight: std::collections::VecDeque<DelayedPacket>,
+    held: Option<DelayedPacket>,
+}
+
+impl FaultyLane {
+    /// Puts `bytes` on the lane with the fate drawn for it.
+    fn carry(&mut self, mut bytes: Vec<u8>, fate: PacketFate, counters: &mut FaultCounters) {
+        if fate.lost || bytes.is_empty() {
+            counters.lost += u64::from(fate.lost);
+            return;
+        }
+        if let Some((index, mask)) = fate.corruption {
+            let len = bytes.len();
+            if let Some(b) = bytes.get_mut(index % len) {
+                *b ^= mask;
+                counters.corrupted += 1;
+            }
+        }
+        if fate.delay_s > 0.0 {
+            counters.delayed += 1;
+        }
+        let due = Instant::now() + Duration::from_secs_f64(fate.delay_s);
+        let copies = if fate.duplicated {
+            counters.duplicated += 1;
+            2
+        } else {
+            1
+        };
+        let packets = std::iter::repeat_n(bytes, copies).map(|bytes| DelayedPacket { due, bytes });
+        if fate.reordered && self.held.is_none() {
+            counters.reordered += 1;
+            let mut packets = packets;
+            self.held = packets.next();
+            self.in_flight.extend(packets);
+            return;
+        }
+        self.in_flight.extend(packets);
+        if let Some(mut held) = self.held.take() {
+            held.due = held.due.max(due);
+            self.in_flight.push_back(held);
+        }
+    }
+
+    /// Removes the packets due now, in order (a packet not yet due blocks those behind it).
+    fn take_due(&mut self, now: Instant) -> Vec<Vec<u8>> {
+        let mut due = Vec::new();
+        while self.in_flight.front().is_some_and(|p| p.due <= now) {
+            due.extend(self.in_flight.pop_front().map(|p| p.bytes));
+        }
+        due
+    }
+
+    fn next_due(&self) -> Option<Instant> {
+        self.in_flight.front().map(|p| p.due)
+    }
+}
+
+/// A [`Transport`] wrapper that loses, delays, duplicates, reorders and corrupts packets
+/// (issue 6 link faults). It stands at the simulator's end and acts in both directions: a
+/// packet is one `send` (simulator to firmware) or one received chunk (firmware to
+/// simulator). The fate of each packet comes from [`LinkFaults`] (seeded); the fault windows
+/// use the simulated time of the last HIL_SENSOR sent. Latency is wall-clock time: the
+/// lockstep waits for delayed packets.
+pub struct FaultyTransport {
+    inner: Box<dyn Transport>,
+    faults: LinkFaults,
+    clock_us: u64,
+    to_firmware: FaultyLane,
+    from_firmware: FaultyLane,
+    counters: FaultCounters,
+    published: SharedFaultCounters,
+    scratch: Vec<u8>,
+}
+
+impl std::fmt::Debug for FaultyTransport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FaultyTransport")
+            .field("counters", &self.counters)
+            .finish()
+    }
+}
+
+impl FaultyTransport {
+    /// Wraps `inner` with `faults`.
+    pub fn new(inner: Box<dyn Transport>, faults: LinkFaults) -> Self {
+        Self {
+            inner,
+            faults,
+            clock_us: 0,
+            to_firmware: FaultyLane::default(),
+            from_firmware: FaultyLane::default(),
+            counters: FaultCounters::default(),
+            published: SharedFaultCounters::default(),
+            scratch: Vec::new(),
+        }
+    }
+
+    /// The counters so far.
+    pub fn counters(&self) -> FaultCounters {
+        self.counters
+    }
+
+    /// A handle to the counters that stays readable once the transport is boxed away.
+    pub fn shared_counters(&self) -> SharedFaultCounters {
+        self.published.clone()
+    }
+
+    fn publish(&self) {
+        if let Ok(mut c) = self.published.lock() {
+            *c = self.counters;
+        }
+    }
+
+    fn forward_due(&mut self) -> anyhow::Result<()> {
+        for packet in self.to_firmware.take_due(Instant::now()) {
+            self.inner.send(&packet)?;
+        }
+        Ok(())
+    }
+}
+
+/// The counters of a [`FaultyTransport`], readable while a [`HilLink`] owns the transport.
+pub type SharedFaultCounters = Arc<std::sync::Mutex<FaultCounters>>;
+
+impl Transport for FaultyTransport {
+    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        for f in frames(bytes) {
+            if let Some(MavMessage::HIL_SENSOR(s)) = frame_message(f) {
+                self.clock_us = s.time_usec;
+            }
+        }
+        self.counters.packets_out += 1;
+        let fate = self.faults.fate(self.clock_us);
+        self.to_firmware
+            .carry(bytes.to_vec(), fate, &mut self.counters);
+        self.publish();
+        self.forward_due()
+    }
+
+    fn receive(&mut self, buffer: &mut Vec<u8>, timeout: Duration) -> anyhow::Result<usize> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            self.forward_due()?;
+            let now = Instant::now();
+            let next_event = [self.to_firmware.next_due(), self.from_firmware.next_due()]
+                .into_iter()
+                .flatten()
+                .fold(deadline, Instant::min);
+            let wait = next_event.saturating_duration_since(now);
+            self.scratch.clear();
+            let asked = Instant::now();
+            if self.inner.receive(&mut self.scratch, wait)? > 0 {
+                self.counters.packets_in += 1;
+                let fate = self.faults.fate(self.clock_us);
+                let packet = std::mem::take(&mut self.scratch);
+                self.from_firmware.carry(packet, fate, &mut self.counters);
+                self.publish();
+            }
+            let mut delivered = 0;
+            for packet in self.from_firmware.take_due(Instant::now()) {
+                delivered += packet.len();
+                buffer.extend_from_slice(&packet);
+            }
+            if delivered > 0 {
+                return Ok(delivered);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(0);
+            }
+            // A transport that does not block (in process) would spin: wait for the event.
+            if now.duration_since(asked) < wait {
+                std::thread::sleep(next_event.saturating_duration_since(now));
+            }
+        }
+    }
 }

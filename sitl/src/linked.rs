@@ -34,6 +34,31 @@ pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// True and estimated state are written to the CSV every this many ticks (50 Hz).
 pub const CSV_EVERY_TICKS: u64 = 20;
 
+/// Wait beyond the round-trip latency before a tick over a faulty link is resent.
+pub const FAULTY_LINK_ANSWER_MARGIN: Duration = Duration::from_millis(25);
+
+/// The simulator's end of the link of `options`: a remote firmware (waiting up to
+/// [`CONNECT_TIMEOUT`] for it) or one built from `config` in this process.
+fn open_transport(
+    config: &SimConfig,
+    options: &LinkOptions,
+) -> Result<Box<dyn Transport>, SimError> {
+    Ok(
+        match options
+            .link
+            .open_remote(CONNECT_TIMEOUT)
+            .map_err(link_error)?
+        {
+            Some(remote) => remote,
+            None => {
+                let stack = FlightStack::new(config.flight, config.params)
+                    .map_err(|e| SimError::Rates(format!("{e:?}")))?;
+                Box::new(InProcess::new(Vehicle::new(stack)))
+            }
+        },
+    )
+}
+
 /// How to reach the firmware and what to log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinkOptions {
@@ -94,19 +119,36 @@ impl LinkedSimulation {
         initial: RigidBodyState,
         options: &LinkOptions,
     ) -> Result<Self, SimError> {
-        let transport: Box<dyn Transport> = match options
-            .link
-            .open_remote(CONNECT_TIMEOUT)
-            .map_err(link_error)?
-        {
-            Some(remote) => remote,
-            None => {
-                let stack = FlightStack::new(config.flight, config.params)
-                    .map_err(|e| SimError::Rates(format!("{e:?}")))?;
-                Box::new(InProcess::new(Vehicle::new(stack)))
-            }
-        };
-        Self::new(config, initial, transport, options)
+        Self::new(config, initial, open_transport(config, options)?, options)
+    }
+
+    /// [`LinkedSimulation::open`] with the faults of `plan` (realised from `config.seed`):
+    /// sensor and physical faults in the hardware, link faults in a
+    /// [`crate::link::FaultyTransport`] whose counters are returned. Over a faulty link a
+    /// tick is resent after twice the plan's latency plus [`FAULTY_LINK_ANSWER_MARGIN`].
+    pub fn open_with_faults(
+        config: &SimConfig,
+        initial: RigidBodyState,
+        options: &LinkOptions,
+        plan: &crate::faults::FaultPlan,
+    ) -> Result<(Self, Option<crate::link::SharedFaultCounters>), SimError> {
+        let mut transport = open_transport(config, options)?;
+        let mut counters = None;
+        let link_faults = plan.link_faults(config.seed);
+        let latency = link_faults.max_latency_s();
+        if !link_faults.is_empty() {
+            let faulty = crate::link::FaultyTransport::new(transport, link_faults);
+            counters = Some(faulty.shared_counters());
+            transport = Box::new(faulty);
+        }
+        let mut sim = Self::new(config, initial, transport, options)?;
+        sim.hardware.inject_faults(plan, config.seed);
+        if counters.is_some() {
+            sim.link.set_answer_timeout(
+                Duration::from_secs_f64(2.0 * latency) + FAULTY_LINK_ANSWER_MARGIN,
+            );
+        }
+        Ok((sim, counters))
     }
 
     /// Sets up the world around the firmware at the other end of `transport`.

@@ -94,6 +94,8 @@ pub struct ManeuverSpec {
     pub trace_every: u32,
     /// Alignment, pre-move hover and settling hold.
     pub timing: ManeuverTiming,
+    /// Injected faults (none by default), realised from `seed`.
+    pub faults: crate::faults::FaultPlan,
 }
 
 /// The phases of a maneuver around the move itself.
@@ -134,6 +136,7 @@ impl ManeuverSpec {
             params: FlightParams::default(),
             trace_every: 0,
             timing: ManeuverTiming::DEFAULT,
+            faults: crate::faults::FaultPlan::NONE,
         }
     }
 
@@ -318,8 +321,14 @@ pub fn fly(spec: &ManeuverSpec) -> Result<ManeuverResult, ManeuverError> {
     check_point("start", spec.from)?;
     check_point("target", spec.to)?;
     validate(spec)?;
+    if spec.faults.has(crate::faults::FaultLayer::Link) {
+        return Err(ManeuverError::OutOfLimits(
+            "link faults need a MAVLink link (--link inproc, udp:ADDR, ...), not direct".into(),
+        ));
+    }
     let (config, initial) = setup(spec);
     let mut sim = Simulation::new(&config, initial).map_err(ManeuverError::Setup)?;
+    sim.hardware.inject_faults(&spec.faults, spec.seed);
     let wall = std::time::Instant::now();
     let trace = scripted_start(spec, &mut sim)?;
     settle(spec, &mut sim, trace, wall)
@@ -365,12 +374,33 @@ pub fn fly_linked(
     options: &LinkOptions,
     start: ManeuverStart,
 ) -> Result<ManeuverResult, ManeuverError> {
+    fly_linked_report(spec, options, start).map(|flown| flown.result)
+}
+
+/// A maneuver flown over a MAVLink link and what the link went through.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkedManeuver {
+    /// The maneuver's figures.
+    pub result: ManeuverResult,
+    /// The lockstep exchange's counters (simulator side).
+    pub lockstep: crate::link::LockstepCounters,
+    /// What the injected link faults did (zero without link faults).
+    pub faults: crate::link::FaultCounters,
+}
+
+/// [`fly_linked`], also returning the link's counters.
+pub fn fly_linked_report(
+    spec: &ManeuverSpec,
+    options: &LinkOptions,
+    start: ManeuverStart,
+) -> Result<LinkedManeuver, ManeuverError> {
     check_point("start", spec.from)?;
     check_point("target", spec.to)?;
     validate(spec)?;
     let (config, initial) = setup(spec);
-    let mut sim =
-        LinkedSimulation::open(&config, initial, options).map_err(ManeuverError::Setup)?;
+    let (mut sim, fault_counters) =
+        LinkedSimulation::open_with_faults(&config, initial, options, &spec.faults)
+            .map_err(ManeuverError::Setup)?;
     let wall = std::time::Instant::now();
     let mut spec = *spec;
     let trace = match start {
@@ -386,7 +416,14 @@ pub fn fly_linked(
     };
     let result = settle(&spec, &mut sim, trace, wall);
     sim.finish().map_err(ManeuverError::Setup)?;
-    result
+    let faults = fault_counters
+        .and_then(|c| c.lock().ok().map(|c| *c))
+        .unwrap_or_default();
+    Ok(LinkedManeuver {
+        result: result?,
+        lockstep: sim.link().counters(),
+        faults,
+    })
 }
 
 fn setup(spec: &ManeuverSpec) -> (SimConfig, RigidBodyState) {

@@ -133,6 +133,8 @@ pub struct MissionOptions {
     pub trace: bool,
     /// Print a live progress line on stderr (every 10 simulated seconds).
     pub progress: bool,
+    /// Injected faults (none by default), realised from the cave seed.
+    pub faults: crate::faults::FaultPlan,
 }
 
 impl Default for MissionOptions {
@@ -144,6 +146,7 @@ impl Default for MissionOptions {
             battery_j: shared::motor::BATTERY_ENERGY,
             trace: false,
             progress: false,
+            faults: crate::faults::FaultPlan::NONE,
         }
     }
 }
@@ -207,13 +210,20 @@ pub struct MissionRun {
 struct TruthSensors<'a> {
     truth: &'a firmware::planning::voxel::VoxelMap,
     range_m: f32,
+    /// Injected ray faults.
+    faults: crate::faults::RangeFaults,
+    /// Simulated time of the current tick, microseconds since boot (for the fault windows).
+    time_us: u64,
 }
 
 impl firmware::autopilot::RangeSensors for TruthSensors<'_> {
     fn sweep(&mut self, at: firmware::planning::voxel::Voxel) -> firmware::hal::RangeScan {
         // Cast from the node the vehicle is passing: it is within a voxel of its centre
         // (tracking errors are centimetres), and the firmware reads the sweep from there.
-        crate::range_sensor::scan(self.truth, at, self.range_m)
+        let mut scan = crate::range_sensor::scan(self.truth, at, self.range_m);
+        self.faults
+            .corrupt_scan(&mut scan, self.time_us, self.range_m);
+        scan
     }
 
     fn probe(
@@ -222,9 +232,11 @@ impl firmware::autopilot::RangeSensors for TruthSensors<'_> {
         to: firmware::planning::voxel::Voxel,
     ) -> Option<firmware::planning::voxel::Voxel> {
         use firmware::planning::voxel::Occupancy;
-        firmware::planning::supercover::Supercover::new(from, to)
-            .find(|c| self.truth.is_obstacle(c.voxel))
+        let edge: Vec<_> = firmware::planning::supercover::Supercover::new(from, to)
             .map(|c| c.voxel)
+            .collect();
+        let found = edge.iter().copied().find(|&v| self.truth.is_obstacle(v));
+        self.faults.corrupt_probe(found, &edge, self.time_us)
     }
 }
 
@@ -240,6 +252,11 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
     use firmware::planning::energy_table::EnergyTable;
     use firmware::planning::voxel::{Occupancy, Voxel};
 
+    if options.faults.has(crate::faults::FaultLayer::Link) {
+        return Err(MissionSetupError::Setup(
+            "link faults need a MAVLink link; missions fly the firmware directly".into(),
+        ));
+    }
     let scenario = crate::scenario::prepare(spec.seed, spec.problem, spec.vehicle)
         .map_err(MissionSetupError::Scenario)?;
     let table = EnergyTable::embedded()
@@ -276,6 +293,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
     };
     let mut hardware = SimulatedHardware::new(&config, initial)
         .map_err(|e| MissionSetupError::Setup(e.to_string()))?;
+    hardware.inject_faults(&options.faults, spec.seed);
     let flight = FlightStack::new(flight_config, options.params)
         .map_err(|e| MissionSetupError::Setup(format!("{e:?}")))?;
     let mut autopilot = Box::new(Autopilot::new(flight, mission, table));
@@ -284,11 +302,17 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
     let voxel_of = |p: &nalgebra::Vector3<f64>| {
         Voxel::new(p.x.round() as i32, p.y.round() as i32, p.z.round() as i32)
     };
-    let mut ranges = TruthSensors { truth, range_m };
+    let mut ranges = TruthSensors {
+        truth,
+        range_m,
+        faults: options.faults.range_faults(spec.seed),
+        time_us: 0,
+    };
 
     let wall = std::time::Instant::now();
     for _ in 0..ALIGNMENT_TICKS {
         let frame = hardware.read();
+        ranges.time_us = frame.time_us;
         let command = autopilot.step(&frame, &mut ranges);
         hardware.write(&command);
         hardware.advance_clamped();
@@ -311,6 +335,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
     let mut tick = 0u64;
     let reason = loop {
         let frame = hardware.read();
+        ranges.time_us = frame.time_us;
         let command = autopilot.step(&frame, &mut ranges);
         hardware.write(&command);
         hardware.advance();
@@ -444,14 +469,20 @@ impl MissionRunner for ClosedLoopRunner {
 
     fn parameters_json(&self) -> String {
         let s = &self.options.scenario;
-        serde_json::json!({
+        let mut parameters = serde_json::json!({
             "hybrid_nodes": s.hybrid_nodes,
             "r_max_edge_m": s.r_max_edge_m,
             "tick_budget": s.tick_budget,
             "battery_j": self.options.battery_j,
             "sensors": if self.options.sensors == crate::sensors::SensorConfig::ideal() { "ideal" } else { "default" },
             "flight_parameter_hash": firmware::planning::energy_table::flight_parameter_hash(&self.options.params, &firmware::flight::FlightConfig::default()),
-        })
-        .to_string()
+        });
+        // Recorded only when there are faults, so fault-free databases keep their identity.
+        if !self.options.faults.is_empty()
+            && let Some(map) = parameters.as_object_mut()
+        {
+            map.insert("faults".into(), self.options.faults.to_string().into());
+        }
+        parameters.to_string()
     }
 }

@@ -18,6 +18,10 @@
 //! the step; a rotor that plunges at an air speed above the water limit spins down with the
 //! same lag.
 //!
+//! A [`Disturbance`] (fault injection, `crate::faults`) adds a buoyancy error on the submerged
+//! hull, scales each rotor's thrust and torque, and moves the water and the air: drag acts on
+//! the velocity relative to the fluid, `v - (f v_water + (1 - f) v_air)`.
+//!
 //! As in the paper, buoyancy acts through the centre of mass (a reduced gravity, no
 //! hydrostatic righting moment), and rotor inertia, blade flapping, ground and surface
 //! effects and added mass are not modelled.
@@ -110,6 +114,37 @@ impl Default for PhysicsConfig {
     }
 }
 
+/// What faults change in the forces (fault injection, `crate::faults::PhysicalFaults`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Disturbance {
+    /// Buoyancy error: extra upward force on the fully submerged hull, N (scaled by the
+    /// submerged fraction; positive is up).
+    pub buoyancy_error_n: f64,
+    /// Fraction of its nominal thrust and torque each rotor delivers, in [0, 1].
+    pub rotor_effectiveness: [f64; 4],
+    /// Velocity of the water, inertial frame, m/s.
+    pub water_velocity: Vector3<f64>,
+    /// Velocity of the air, inertial frame, m/s.
+    pub air_velocity: Vector3<f64>,
+}
+
+impl Disturbance {
+    /// Nothing disturbs the nominal model.
+    pub const NONE: Disturbance = Disturbance {
+        buoyancy_error_n: 0.0,
+        rotor_effectiveness: [1.0; 4],
+        water_velocity: Vector3::new(0.0, 0.0, 0.0),
+        air_velocity: Vector3::new(0.0, 0.0, 0.0),
+    };
+}
+
+impl Default for Disturbance {
+    /// [`Disturbance::NONE`].
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
 /// The true state of the vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigidBodyState {
@@ -149,9 +184,11 @@ pub struct ForceBreakdown {
     pub gravity: Vector3<f64>,
     /// Buoyancy as it acts on the vehicle, `-F_buoy = -(1 - b) m g` (points up).
     pub buoyancy: Vector3<f64>,
-    /// Body drag `R F_D^B`.
+    /// Body drag `R F_D^B` on the velocity relative to the fluid.
     pub drag: Vector3<f64>,
-    /// Sum of the four forces above.
+    /// Buoyancy error of the [`Disturbance`] (zero without faults).
+    pub buoyancy_error: Vector3<f64>,
+    /// Sum of the five forces above.
     pub total: Vector3<f64>,
     /// Roll and pitch moment of the rotor thrusts about the centre of mass.
     pub thrust_moment: Vector3<f64>,
@@ -189,6 +226,10 @@ pub struct Physics {
     config: PhysicsConfig,
     state: RigidBodyState,
     forces: ForceBreakdown,
+    /// Faults acting now.
+    disturbance: Disturbance,
+    /// Where the disturbance comes from.
+    faults: crate::faults::PhysicalFaults,
     /// `exp(-dt / (2 tau))`: rotor lag decay over half a step.
     half_step_decay: f64,
     /// `exp(-dt / tau)`: rotor lag decay over a whole step.
@@ -253,9 +294,12 @@ impl Physics {
             state,
             forces: evaluate(
                 &config,
+                &Disturbance::NONE,
                 &Kinematics::from_state(&state),
                 &state.rotor_speeds,
             ),
+            disturbance: Disturbance::NONE,
+            faults: crate::faults::PhysicalFaults::default(),
             half_step_decay: (-0.5 * ratio).exp(),
             full_step_decay: (-ratio).exp(),
             dry_and_wet_speed_limits: [0.0, 1.0]
@@ -279,9 +323,39 @@ impl Physics {
         self.state = state;
         self.forces = evaluate(
             &self.config,
+            &self.disturbance,
             &Kinematics::from_state(&state),
             &state.rotor_speeds,
         );
+    }
+
+    /// Installs the vehicle and environment faults of a run; [`Physics::update_faults`]
+    /// applies them.
+    pub fn inject_faults(&mut self, faults: crate::faults::PhysicalFaults) {
+        self.faults = faults;
+    }
+
+    /// Sets the disturbance of the faults at `time_us` (simulated microseconds since boot;
+    /// the simulated hardware calls this every tick) and re-evaluates the forces if it changed.
+    pub fn update_faults(&mut self, time_us: u64) {
+        if self.faults.is_empty() {
+            return;
+        }
+        let disturbance = self.faults.disturbance_at(time_us);
+        if disturbance != self.disturbance {
+            self.set_disturbance(disturbance);
+        }
+    }
+
+    /// Replaces the disturbance and re-evaluates the forces.
+    pub fn set_disturbance(&mut self, disturbance: Disturbance) {
+        self.disturbance = disturbance;
+        self.set_state(self.state);
+    }
+
+    /// The disturbance acting now.
+    pub fn disturbance(&self) -> &Disturbance {
+        &self.disturbance
     }
 
     /// Forces, moments and accelerations at the current state.
@@ -337,11 +411,11 @@ impl Physics {
         let y0 = Kinematics::from_state(&self.state);
         let k1 = y0.rate(&self.forces);
         let y2 = y0.advanced(&k1, 0.5 * dt);
-        let k2 = y2.rate(&evaluate(&self.config, &y2, &mid_speeds));
+        let k2 = y2.rate(&evaluate(&self.config, &self.disturbance, &y2, &mid_speeds));
         let y3 = y0.advanced(&k2, 0.5 * dt);
-        let k3 = y3.rate(&evaluate(&self.config, &y3, &mid_speeds));
+        let k3 = y3.rate(&evaluate(&self.config, &self.disturbance, &y3, &mid_speeds));
         let y4 = y0.advanced(&k3, dt);
-        let k4 = y4.rate(&evaluate(&self.config, &y4, &end_speeds));
+        let k4 = y4.rate(&evaluate(&self.config, &self.disturbance, &y4, &end_speeds));
 
         let sixth = dt / 6.0;
         let combine = |a: Vector3<f64>, b, c, d| (a + (b + c) * 2.0 + d) * sixth;
@@ -389,7 +463,12 @@ fn rotation_matrix(q: &Quaternion<f64>) -> Matrix3<f64> {
 }
 
 /// Forces and accelerations at kinematic state `y` with rotor speeds `rotor_speeds`.
-fn evaluate(config: &PhysicsConfig, y: &Kinematics, rotor_speeds: &[f64; 4]) -> ForceBreakdown {
+fn evaluate(
+    config: &PhysicsConfig,
+    disturbance: &Disturbance,
+    y: &Kinematics,
+    rotor_speeds: &[f64; 4],
+) -> ForceBreakdown {
     let rotation = rotation_matrix(&y.attitude);
     let depth = y.position.z - config.water_surface;
 
@@ -411,7 +490,8 @@ fn evaluate(config: &PhysicsConfig, y: &Kinematics, rotor_speeds: &[f64; 4]) -> 
             depth + depth_row[0] * x + depth_row[1] * y_pos + depth_row[2] * -ROTOR_PLANE_HEIGHT;
         let fraction = rotor_fraction(hub_depth);
         let rho = Medium::blended_density(fraction);
-        let omega_squared = rotor_speeds[i] * rotor_speeds[i];
+        let omega_squared =
+            rotor_speeds[i] * rotor_speeds[i] * disturbance.rotor_effectiveness[i];
         let thrust = thrust_constant(rho) * omega_squared;
         let torque = torque_constant(rho) * omega_squared;
         // r x F with r = [x, y, -H] and F = [0, 0, -T]: [-y T, x T, 0].
@@ -428,7 +508,9 @@ fn evaluate(config: &PhysicsConfig, y: &Kinematics, rotor_speeds: &[f64; 4]) -> 
     let gravity = weight;
     let buoyancy = -weight * (1.0 - buoyancy_factor);
     let thrust = rotation.column(2) * -total_thrust;
-    let body_velocity = rotation.transpose() * y.velocity;
+    let fluid_velocity = disturbance.water_velocity * body_water_fraction
+        + disturbance.air_velocity * (1.0 - body_water_fraction);
+    let body_velocity = rotation.transpose() * (y.velocity - fluid_velocity);
     let drag_area = Vector3::from(DRAG_AREA);
     let body_drag = -0.5
         * body_density
@@ -436,7 +518,12 @@ fn evaluate(config: &PhysicsConfig, y: &Kinematics, rotor_speeds: &[f64; 4]) -> 
             .component_mul(&body_velocity.abs())
             .component_mul(&body_velocity);
     let drag = rotation * body_drag;
-    let total = thrust + gravity + buoyancy + drag;
+    let buoyancy_error = Vector3::new(
+        0.0,
+        0.0,
+        -disturbance.buoyancy_error_n * body_water_fraction,
+    );
+    let total = thrust + gravity + buoyancy + drag + buoyancy_error;
 
     let inertia = Vector3::from(INERTIA);
     let w = y.body_rates;
@@ -455,6 +542,7 @@ fn evaluate(config: &PhysicsConfig, y: &Kinematics, rotor_speeds: &[f64; 4]) -> 
         gravity,
         buoyancy,
         drag,
+        buoyancy_error,
         total,
         thrust_moment,
         reaction_moment,

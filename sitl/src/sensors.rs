@@ -3,7 +3,8 @@
 //! Each sensor samples the true state of [`Physics`] at its own rate and adds white Gaussian
 //! noise (and, for the IMU, a constant bias drawn once per run). The random stream is a
 //! seeded PCG, so a run is reproducible from its seed. Non-finite truth is passed through
-//! unchanged: hiding it is the firmware's job, and fault injection builds on it.
+//! unchanged: hiding it is the firmware's job, and fault injection builds on it: the faults
+//! of `crate::faults::SensorFaults` act on each frame after the sensor model.
 
 use crate::energy::total_power;
 use crate::physics::Physics;
@@ -179,6 +180,8 @@ pub struct Sensors {
     depth: Schedule,
     odometry: Schedule,
     battery: Schedule,
+    /// Injected sensor faults (none by default).
+    faults: crate::faults::SensorFaults,
 }
 
 impl Sensors {
@@ -196,7 +199,14 @@ impl Sensors {
             depth: Schedule::new(config.depth_rate_hz),
             odometry: Schedule::new(config.odometry_rate_hz),
             battery: Schedule::new(config.battery_rate_hz),
+            faults: crate::faults::SensorFaults::default(),
         }
+    }
+
+    /// Installs the sensor faults of a run: they act on every frame [`Sensors::sample`]
+    /// returns from now on.
+    pub fn inject_faults(&mut self, faults: crate::faults::SensorFaults) {
+        self.faults = faults;
     }
 
     /// The settings.
@@ -258,6 +268,9 @@ impl Sensors {
                 voltage: (BATTERY_VOLTAGE + self.noise(self.config.voltage_noise_std)) as f32,
                 current: (current + self.noise(self.config.current_noise_std)) as f32,
             });
+        }
+        if !self.faults.is_empty() {
+            self.faults.apply(&mut frame);
         }
         frame
     }

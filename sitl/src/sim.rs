@@ -32,6 +32,7 @@ pub struct SimulatedHardware {
 
 impl SensorBus for SimulatedHardware {
     fn read(&mut self) -> SensorFrame {
+        self.physics.update_faults(self.time_us);
         self.last_frame = self.sensors.sample(&self.physics, self.time_us);
         self.last_frame
     }
@@ -61,6 +62,13 @@ impl SimulatedHardware {
             time_us: 0,
             last_frame: SensorFrame::default(),
         })
+    }
+
+    /// Installs the sensor and physical faults of `plan`, realised from `seed` (the range and
+    /// link faults act in the mission's range sensors and the link).
+    pub fn inject_faults(&mut self, plan: &crate::faults::FaultPlan, seed: u64) {
+        self.sensors.inject_faults(plan.sensor_faults(seed));
+        self.physics.inject_faults(plan.physical_faults(seed));
     }
 
     /// Microseconds per lockstep tick (the physics step).

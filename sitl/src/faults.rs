@@ -1,0 +1,985 @@
+//! Fault injection: what goes wrong in a run, parsed from `KIND[:PARAMS][@START[+DURATION]]`
+//! and realised deterministically from the run's seed (issue 6, docs/reliability.md).
+//!
+//! A [`FaultPlan`] is a list of [`ScheduledFault`]s. Each acts where it physically acts:
+//! the sensor faults in [`SensorFaults`] (applied by `crate::sensors::Sensors`), the vehicle
+//! and environment faults in [`PhysicalFaults`] (a [`Disturbance`] of `crate::physics`), the
+//! range-ray faults in [`RangeFaults`] (the cave mission's range sensors) and the link
+//! faults in `crate::link::FaultyTransport`. Every random draw comes from a PCG seeded with
+//! the run's seed and a stream of its own per layer, so the same seed gives the same faults.
+//!
+//! Times are simulated seconds since boot (the `SensorFrame` clock); a fault without a window
+//! acts for the whole run.
+
+use crate::physics::Disturbance;
+use firmware::hal::{RangeScan, SensorFrame};
+use firmware::planning::rays::{RAY_DIRECTIONS, RayExtent, ray_steps};
+use firmware::planning::voxel::Voxel;
+use nalgebra::Vector3;
+use rand::{RngExt, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+
+/// Most faults one plan holds (the plan is a fixed array so that run options stay `Copy`).
+pub const MAX_FAULTS: usize = 16;
+/// Correlation time of the turbulence of a gust, s (first-order Gauss-Markov process, the
+/// time scale of the low-altitude Dryden model's lateral gusts at a few m/s airspeed).
+pub const GUST_CORRELATION_TIME_S: f64 = 1.0;
+/// Longest one-way link latency a plan accepts, ms.
+pub const MAX_LATENCY_MS: f64 = 10_000.0;
+/// Random-stream ids of the fault layers, mixed into the run's seed.
+const SENSOR_STREAM: u64 = 0x5e45_0f17;
+const PHYSICS_STREAM: u64 = 0x9b15_0f17;
+const RANGE_STREAM: u64 = 0x4a7e_0f17;
+const LINK_STREAM: u64 = 0x11c4_0f17;
+
+/// The one-line list of fault kinds printed by `--fault help`.
+pub const FAULT_HELP: &str = "\
+fault grammar: KIND[:PARAMS][@START[+DURATION]]  (times in simulated s since boot; no window = whole run)
+  imu-noise:SCALE          extra white IMU noise, SCALE x the ICM-42688-P datasheet density
+  imu-bias:CH=VALUE        bias step on one IMU channel: gx|gy|gz rad/s, ax|ay|az m/s^2 (body FRD)
+  dropout:SENSOR           no samples from SENSOR (imu|depth|odometry|battery|all)
+  stale:SENSOR             SENSOR repeats its last sample from before the window
+  non-finite:SENSOR        SENSOR delivers NaN
+  ray-miss:P               each range ray that hits an obstacle reports clear with probability P
+  ray-false-hit:P          each clear range ray reports an obstacle with probability P
+  buoyancy:N               extra upward force N newtons on the submerged hull (ArduSub tests +-10)
+  rotor:INDEX=LOSS         rotor INDEX (0..3, order of shared::vehicle::ROTORS) loses fraction LOSS of thrust and torque
+  current:VX,VY,VH         water current, m/s, inertial frame (h down)
+  gust:VX,VY,VH[,STD]      wind, m/s, inertial frame, plus Gauss-Markov turbulence of STD m/s
+  loss:P                   each link packet (either direction) is dropped with probability P
+  latency:MS               each link packet is delivered MS milliseconds (wall time) late
+  duplicate:P              each link packet is delivered twice with probability P
+  reorder:P                each link packet is held back behind the next one with probability P
+  corrupt:P                each link packet has one byte flipped with probability P";
+
+/// A sensor of the `SensorFrame`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sensor {
+    /// Gyro and accelerometer.
+    Imu,
+    /// Pressure depth.
+    Depth,
+    /// Odometry position and velocity.
+    Odometry,
+    /// Battery power monitor.
+    Battery,
+    /// Every sensor above.
+    All,
+}
+
+impl Sensor {
+    fn parse(text: &str) -> Result<Self, String> {
+        Ok(match text {
+            "imu" => Sensor::Imu,
+            "depth" => Sensor::Depth,
+            "odometry" => Sensor::Odometry,
+            "battery" => Sensor::Battery,
+            "all" => Sensor::All,
+            _ => {
+                return Err(format!(
+                    "unknown sensor '{text}' (expected imu, depth, odometry, battery or all)"
+                ));
+            }
+        })
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Sensor::Imu => "imu",
+            Sensor::Depth => "depth",
+            Sensor::Odometry => "odometry",
+            Sensor::Battery => "battery",
+            Sensor::All => "all",
+        }
+    }
+
+    /// Whether this names `one` (a single sensor).
+    fn covers(self, one: Sensor) -> bool {
+        self == Sensor::All || self == one
+    }
+}
+
+/// One IMU channel: a sensor and an axis of the body frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ImuChannel {
+    /// Gyro (rad/s) when true, accelerometer (m/s^2) when false.
+    pub gyro: bool,
+    /// Body axis 0 (x, forward), 1 (y, right) or 2 (z, down).
+    pub axis: usize,
+}
+
+impl ImuChannel {
+    fn parse(text: &str) -> Result<Self, String> {
+        let (gyro, axis) = match text {
+            "gx" => (true, 0),
+            "gy" => (true, 1),
+            "gz" => (true, 2),
+            "ax" => (false, 0),
+            "ay" => (false, 1),
+            "az" => (false, 2),
+            _ => {
+                return Err(format!(
+                    "unknown IMU channel '{text}' (expected gx, gy, gz, ax, ay or az)"
+                ));
+            }
+        };
+        Ok(ImuChannel { gyro, axis })
+    }
+
+    fn name(self) -> String {
+        format!(
+            "{}{}",
+            if self.gyro { 'g' } else { 'a' },
+            ['x', 'y', 'z'].get(self.axis).copied().unwrap_or('?')
+        )
+    }
+}
+
+/// One kind of fault and its parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Fault {
+    /// Extra white noise on gyro and accelerometer, in multiples of the datasheet noise
+    /// (`crate::sensors::GYRO_NOISE_DENSITY`, `ACCEL_NOISE_DENSITY`) at the IMU rate.
+    ImuNoise {
+        /// Multiple of the datasheet noise, >= 0.
+        scale: f64,
+    },
+    /// A bias on one IMU channel (a step at the window's start).
+    ImuBias {
+        /// Channel.
+        channel: ImuChannel,
+        /// Bias, rad/s (gyro) or m/s^2 (accelerometer).
+        value: f64,
+    },
+    /// The sensor delivers no samples (`None` in the `SensorFrame`).
+    Dropout {
+        /// Sensor.
+        sensor: Sensor,
+    },
+    /// The sensor repeats the last sample it gave before the window, at its own rate.
+    Stale {
+        /// Sensor.
+        sensor: Sensor,
+    },
+    /// The sensor delivers NaN in every value.
+    NonFinite {
+        /// Sensor.
+        sensor: Sensor,
+    },
+    /// A ray that hits reports clear to its maximum range (no echo).
+    RayMiss {
+        /// Probability per ray, in [0, 1].
+        probability: f64,
+    },
+    /// A clear ray reports an obstacle at a uniformly drawn group along it (a spurious echo).
+    RayFalseHit {
+        /// Probability per ray, in [0, 1].
+        probability: f64,
+    },
+    /// Buoyancy error: an extra upward force on the hull, scaled by its submerged fraction.
+    Buoyancy {
+        /// Force, N; positive is up (more buoyant than the model).
+        newtons: f64,
+    },
+    /// A damaged rotor: it delivers `1 - loss` of its thrust and reaction torque.
+    Rotor {
+        /// Rotor index in `shared::vehicle::ROTORS`.
+        index: usize,
+        /// Fraction lost, in [0, 1].
+        loss: f64,
+    },
+    /// Water current: the water moves at this velocity; drag acts on the relative velocity.
+    Current {
+        /// Water velocity, inertial frame, m/s.
+        velocity: [f64; 3],
+    },
+    /// Wind with turbulence: the air moves at this velocity plus a Gauss-Markov gust.
+    Gust {
+        /// Mean wind velocity, inertial frame, m/s.
+        velocity: [f64; 3],
+        /// Standard deviation of the turbulence per axis, m/s.
+        turbulence_std: f64,
+    },
+    /// Each link packet is dropped.
+    Loss {
+        /// Probability per packet, in [0, 1].
+        probability: f64,
+    },
+    /// Each link packet arrives late (wall-clock time: the lockstep waits for it).
+    Latency {
+        /// One-way delay, ms.
+        milliseconds: f64,
+    },
+    /// Each link packet is delivered twice.
+    Duplicate {
+        /// Probability per packet, in [0, 1].
+        probability: f64,
+    },
+    /// Each link packet is held back and delivered after the next one.
+    Reorder {
+        /// Probability per packet, in [0, 1].
+        probability: f64,
+    },
+    /// Each link packet has one byte replaced by a different value.
+    Corrupt {
+        /// Probability per packet, in [0, 1].
+        probability: f64,
+    },
+}
+
+/// Where a fault acts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FaultLayer {
+    /// The `SensorFrame` (IMU, depth, odometry, battery).
+    Sensors,
+    /// Forces on the vehicle.
+    Physics,
+    /// The range rays and the pointed rangefinder.
+    Range,
+    /// The bytes between the simulator and the firmware.
+    Link,
+}
+
+impl Fault {
+    /// The layer this fault acts in.
+    pub fn layer(&self) -> FaultLayer {
+        match self {
+            Fault::ImuNoise { .. }
+            | Fault::ImuBias { .. }
+            | Fault::Dropout { .. }
+            | Fault::Stale { .. }
+            | Fault::NonFinite { .. } => FaultLayer::Sensors,
+            Fault::RayMiss { .. } | Fault::RayFalseHit { .. } => FaultLayer::Range,
+            Fault::Buoyancy { .. }
+            | Fault::Rotor { .. }
+            | Fault::Current { .. }
+            | Fault::Gust { .. } => FaultLayer::Physics,
+            Fault::Loss { .. }
+            | Fault::Latency { .. }
+            | Fault::Duplicate { .. }
+            | Fault::Reorder { .. }
+            | Fault::Corrupt { .. } => FaultLayer::Link,
+        }
+    }
+
+    /// Parses `KIND[:PARAMS]` (no window).
+    fn parse(kind: &str, params: Option<&str>) -> Result<Self, String> {
+        let need = |what: &str| params.ok_or_else(|| format!("{kind} needs :{what}"));
+        let fault = match kind {
+            "imu-noise" => Fault::ImuNoise {
+                scale: non_negative(need("SCALE")?, "noise scale")?,
+            },
+            "imu-bias" => {
+                let (channel, value) = split_pair(need("CH=VALUE")?, '=', "CH=VALUE")?;
+                Fault::ImuBias {
+                    channel: ImuChannel::parse(channel)?,
+                    value: number(value, "bias")?,
+                }
+            }
+            "dropout" => Fault::Dropout {
+                sensor: Sensor::parse(need("SENSOR")?)?,
+            },
+            "stale" => Fault::Stale {
+                sensor: Sensor::parse(need("SENSOR")?)?,
+            },
+            "non-finite" => Fault::NonFinite {
+                sensor: Sensor::parse(need("SENSOR")?)?,
+            },
+            "ray-miss" => Fault::RayMiss {
+                probability: probability(need("P")?)?,
+            },
+            "ray-false-hit" => Fault::RayFalseHit {
+                probability: probability(need("P")?)?,
+            },
+            "buoyancy" => Fault::Buoyancy {
+                newtons: number(need("N")?, "buoyancy force")?,
+            },
+            "rotor" => {
+                let (index, loss) = split_pair(need("INDEX=LOSS")?, '=', "INDEX=LOSS")?;
+                let index = match index.parse::<usize>() {
+                    Ok(i) if i < shared::vehicle::ROTORS.len() => i,
+                    _ => return Err(format!("rotor index '{index}' is not 0, 1, 2 or 3")),
+                };
+                let loss = probability(loss).map_err(|_| {
+                    format!("rotor thrust loss '{loss}' is not a fraction in [0, 1]")
+                })?;
+                Fault::Rotor { index, loss }
+            }
+            "current" => Fault::Current {
+                velocity: vector(need("VX,VY,VH")?, "current")?,
+            },
+            "gust" => {
+                let text = need("VX,VY,VH[,STD]")?;
+                let parts: Vec<&str> = text.split(',').collect();
+                let (wind, std) = match parts.as_slice() {
+                    [x, y, h] => ([*x, *y, *h], 0.0),
+                    [x, y, h, std] => ([*x, *y, *h], non_negative(std, "turbulence")?),
+                    _ => return Err(format!("gust '{text}' is not VX,VY,VH[,STD]")),
+                };
+                Fault::Gust {
+                    velocity: vector(&wind.join(","), "gust")?,
+                    turbulence_std: std,
+                }
+            }
+            "loss" => Fault::Loss {
+                probability: probability(need("P")?)?,
+            },
+            "latency" => {
+                let ms = non_negative(need("MS")?, "latency")?;
+                if ms > MAX_LATENCY_MS {
+                    return Err(format!("latency {ms} ms exceeds {MAX_LATENCY_MS} ms"));
+                }
+                Fault::Latency { milliseconds: ms }
+            }
+            "duplicate" => Fault::Duplicate {
+                probability: probability(need("P")?)?,
+            },
+            "reorder" => Fault::Reorder {
+                probability: probability(need("P")?)?,
+            },
+            "corrupt" => Fault::Corrupt {
+                probability: probability(need("P")?)?,
+            },
+            _ => {
+                return Err(format!(
+                    "unknown fault kind '{kind}' (see --fault help: imu-noise, imu-bias, dropout, stale, non-finite, ray-miss, ray-false-hit, buoyancy, rotor, current, gust, loss, latency, duplicate, reorder, corrupt)"
+                ));
+            }
+        };
+        Ok(fault)
+    }
+}
+
+impl core::fmt::Display for Fault {
+    /// The canonical `KIND:PARAMS` text ([`ScheduledFault::parse`] reads it back).
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let v = |v: &[f64; 3]| format!("{},{},{}", v[0], v[1], v[2]);
+        match self {
+            Fault::ImuNoise { scale } => write!(f, "imu-noise:{scale}"),
+            Fault::ImuBias { channel, value } => write!(f, "imu-bias:{}={value}", channel.name()),
+            Fault::Dropout { sensor } => write!(f, "dropout:{}", sensor.name()),
+            Fault::Stale { sensor } => write!(f, "stale:{}", sensor.name()),
+            Fault::NonFinite { sensor } => write!(f, "non-finite:{}", sensor.name()),
+            Fault::RayMiss { probability } => write!(f, "ray-miss:{probability}"),
+            Fault::RayFalseHit { probability } => write!(f, "ray-false-hit:{probability}"),
+            Fault::Buoyancy { newtons } => write!(f, "buoyancy:{newtons}"),
+            Fault::Rotor { index, loss } => write!(f, "rotor:{index}={loss}"),
+            Fault::Current { velocity } => write!(f, "current:{}", v(velocity)),
+            Fault::Gust {
+                velocity,
+                turbulence_std,
+            } => write!(f, "gust:{},{turbulence_std}", v(velocity)),
+            Fault::Loss { probability } => write!(f, "loss:{probability}"),
+            Fault::Latency { milliseconds } => write!(f, "latency:{milliseconds}"),
+            Fault::Duplicate { probability } => write!(f, "duplicate:{probability}"),
+            Fault::Reorder { probability } => write!(f, "reorder:{probability}"),
+            Fault::Corrupt { probability } => write!(f, "corrupt:{probability}"),
+        }
+    }
+}
+
+fn number(text: &str, what: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(format!("{what} '{text}' is not a finite number")),
+    }
+}
+
+fn non_negative(text: &str, what: &str) -> Result<f64, String> {
+    let v = number(text, what)?;
+    if v < 0.0 {
+        return Err(format!("{what} '{text}' is negative"));
+    }
+    Ok(v)
+}
+
+fn probability(text: &str) -> Result<f64, String> {
+    let p = number(text, "probability")?;
+    if !(0.0..=1.0).contains(&p) {
+        return Err(format!("probability '{text}' is not in [0, 1]"));
+    }
+    Ok(p)
+}
+
+fn vector(text: &str, what: &str) -> Result<[f64; 3], String> {
+    crate::cli::parse_vec3(text).map_err(|e| format!("{what}: {e}"))
+}
+
+fn split_pair<'a>(text: &'a str, at: char, shape: &str) -> Result<(&'a str, &'a str), String> {
+    text.split_once(at)
+        .filter(|(a, b)| !a.is_empty() && !b.is_empty())
+        .ok_or_else(|| format!("'{text}' is not {shape}"))
+}
+
+/// When a fault acts: from `start_s` for `duration_s` (infinite: to the end of the run).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Window {
+    /// Start, simulated s since boot.
+    pub start_s: f64,
+    /// Duration, s (`f64::INFINITY`: the rest of the run).
+    pub duration_s: f64,
+}
+
+impl Window {
+    /// The whole run.
+    pub const ALWAYS: Window = Window {
+        start_s: 0.0,
+        duration_s: f64::INFINITY,
+    };
+
+    /// Whether the window holds the time `time_us` (microseconds since boot).
+    pub fn contains(&self, time_us: u64) -> bool {
+        let t = time_us as f64 * 1e-6;
+        t >= self.start_s && t - self.start_s < self.duration_s
+    }
+
+    fn parse(text: &str) -> Result<Self, String> {
+        let (start, duration) = match text.split_once('+') {
+            Some((s, d)) => (s, Some(d)),
+            None => (text, None),
+        };
+        let start_s = non_negative(start, "window start")?;
+        let duration_s = match duration {
+            Some(d) => {
+                let d = non_negative(d, "window duration")?;
+                if d == 0.0 {
+                    return Err("window duration is zero".to_string());
+                }
+                d
+            }
+            None => f64::INFINITY,
+        };
+        Ok(Window {
+            start_s,
+            duration_s,
+        })
+    }
+}
+
+/// A fault and when it acts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScheduledFault {
+    /// What goes wrong.
+    pub fault: Fault,
+    /// When.
+    pub window: Window,
+}
+
+impl ScheduledFault {
+    /// Parses `KIND[:PARAMS][@START[+DURATION]]`; the error is one line naming the cause.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let text = text.trim();
+        let inner = || -> Result<Self, String> {
+            let (body, window) = match text.split_once('@') {
+                Some((body, window)) => (body, Window::parse(window)?),
+                None => (text, Window::ALWAYS),
+            };
+            let (kind, params) = match body.split_once(':') {
+                Some((kind, params)) => (kind, Some(params)),
+                None => (body, None),
+            };
+            Ok(ScheduledFault {
+                fault: Fault::parse(kind, params)?,
+                window,
+            })
+        };
+        inner().map_err(|e| format!("fault '{text}': {e}"))
+    }
+
+    fn active(&self, time_us: u64) -> bool {
+        self.window.contains(time_us)
+    }
+}
+
+impl core::fmt::Display for ScheduledFault {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{}", self.fault)?;
+        let w = self.window;
+        if w != Window::ALWAYS {
+            write!(f, "@{}", w.start_s)?;
+            if w.duration_s.is_finite() {
+                write!(f, "+{}", w.duration_s)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The faults of one run (at most [`MAX_FAULTS`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FaultPlan {
+    slots: [Option<ScheduledFault>; MAX_FAULTS],
+}
+
+impl FaultPlan {
+    /// No faults.
+    pub const NONE: FaultPlan = FaultPlan {
+        slots: [None; MAX_FAULTS],
+    };
+
+    /// Parses one fault per item (the repeated `--fault` values).
+    pub fn parse<S: AsRef<str>>(items: &[S]) -> Result<Self, String> {
+        let mut plan = FaultPlan::NONE;
+        for item in items {
+            plan.push(ScheduledFault::parse(item.as_ref())?)?;
+        }
+        Ok(plan)
+    }
+
+    /// Parses a fault file: one fault per line; blank lines and `#` comments are skipped.
+    /// An error names the line.
+    pub fn parse_file_text(text: &str) -> Result<Self, String> {
+        let mut plan = FaultPlan::NONE;
+        for (number, line) in text.lines().enumerate() {
+            let line = line.split('#').next().unwrap_or("").trim();
+            if line.is_empty() {
+                continue;
+            }
+            let fault = ScheduledFault::parse(line).map_err(|e| format!("line {}: {e}", number + 1))?;
+            plan.push(fault)
+                .map_err(|e| format!("line {}: {e}", number + 1))?;
+        }
+        Ok(plan)
+    }
+
+    /// Adds a fault; a full plan is an error.
+    pub fn push(&mut self, fault: ScheduledFault) -> Result<(), String> {
+        let slot = self
+            .slots
+            .iter_mut()
+            .find(|s| s.is_none())
+            .ok_or_else(|| format!("more than {MAX_FAULTS} faults"))?;
+        *slot = Some(fault);
+        Ok(())
+    }
+
+    /// The faults, in the order given.
+    pub fn iter(&self) -> impl Iterator<Item = &ScheduledFault> {
+        self.slots.iter().flatten()
+    }
+
+    /// Whether the plan holds no fault.
+    pub fn is_empty(&self) -> bool {
+        self.iter().next().is_none()
+    }
+
+    /// Whether any fault acts in `layer`.
+    pub fn has(&self, layer: FaultLayer) -> bool {
+        self.iter().any(|f| f.fault.layer() == layer)
+    }
+
+    fn of_layer(&self, layer: FaultLayer) -> Vec<ScheduledFault> {
+        self.iter()
+            .filter(|f| f.fault.layer() == layer)
+            .copied()
+            .collect()
+    }
+
+    /// The sensor faults, realised from `seed`.
+    pub fn sensor_faults(&self, seed: u64) -> SensorFaults {
+        SensorFaults {
+            faults: self.of_layer(FaultLayer::Sensors),
+            rng: Pcg64Mcg::seed_from_u64(seed ^ SENSOR_STREAM),
+            held: HeldSamples::default(),
+        }
+    }
+
+    /// The vehicle and environment faults, realised from `seed`.
+    pub fn physical_faults(&self, seed: u64) -> PhysicalFaults {
+        PhysicalFaults {
+            faults: self.of_layer(FaultLayer::Physics),
+            rng: Pcg64Mcg::seed_from_u64(seed ^ PHYSICS_STREAM),
+            turbulence: Vector3::zeros(),
+            last_time_us: None,
+        }
+    }
+
+    /// The range-ray faults, realised from `seed`.
+    pub fn range_faults(&self, seed: u64) -> RangeFaults {
+        RangeFaults {
+            faults: self.of_layer(FaultLayer::Range),
+            rng: Pcg64Mcg::seed_from_u64(seed ^ RANGE_STREAM),
+        }
+    }
+
+    /// The link faults, realised from `seed`.
+    pub fn link_faults(&self, seed: u64) -> LinkFaults {
+        LinkFaults {
+            faults: self.of_layer(FaultLayer::Link),
+            rng: Pcg64Mcg::seed_from_u64(seed ^ LINK_STREAM),
+        }
+    }
+}
+
+impl core::fmt::Display for FaultPlan {
+    /// The faults' canonical texts separated by spaces (empty for no faults).
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        for (i, fault) in self.iter().enumerate() {
+            if i > 0 {
+                write!(f, " ")?;
+            }
+            write!(f, "{fault}")?;
+        }
+        Ok(())
+    }
+}
+
+fn gaussian(rng: &mut Pcg64Mcg, std: f64) -> f64 {
+    let unit: f64 = StandardNormal.sample(rng);
+    unit * std
+}
+
+/// The last fresh sample of each sensor, for `stale`.
+#[derive(Debug, Clone, Copy, Default)]
+struct HeldSamples {
+    imu: Option<firmware::hal::ImuSample>,
+    depth: Option<f32>,
+    odometry: Option<firmware::hal::OdometrySample>,
+    battery: Option<firmware::hal::BatterySample>,
+}
+
+/// The sensor faults of a run, applied to each `SensorFrame` after the sensor model.
+#[derive(Debug, Clone)]
+pub struct SensorFaults {
+    faults: Vec<ScheduledFault>,
+    rng: Pcg64Mcg,
+    held: HeldSamples,
+}
+
+impl Default for SensorFaults {
+    fn default() -> Self {
+        FaultPlan::NONE.sensor_faults(0)
+    }
+}
+
+/// Replaces a due sample by the held one (stale), `None` (dropout) or NaN (non-finite).
+fn degrade<T: Copy>(
+    sample: &mut Option<T>,
+    held: &mut Option<T>,
+    effect: SampleEffect,
+    nan: impl Fn(T) -> T,
+) {
+    match effect {
+        SampleEffect::Fresh => {
+            if sample.is_some() {
+                *held = *sample;
+            }
+        }
+        SampleEffect::Stale => {
+            if sample.is_some() {
+                *sample = *held;
+            }
+        }
+        SampleEffect::NonFinite => *sample = sample.map(nan),
+        SampleEffect::Dropout => *sample = None,
+    }
+}
+
+/// What happens to one sensor's sample this tick; later variants win.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum SampleEffect {
+    Fresh,
+    Stale,
+    NonFinite,
+    Dropout,
+}
+
+impl SensorFaults {
+    /// Whether there is no sensor fault.
+    pub fn is_empty(&self) -> bool {
+        self.faults.is_empty()
+    }
+
+    fn effect(&self, sensor: Sensor, time_us: u64) -> SampleEffect {
+        let mut effect = SampleEffect::Fresh;
+        for f in self.faults.iter().filter(|f| f.active(time_us)) {
+            let this = match f.fault {
+                Fault::Stale { sensor: s } if s.covers(sensor) => SampleEffect::Stale,
+                Fault::NonFinite { sensor: s } if s.covers(sensor) => SampleEffect::NonFinite,
+                Fault::Dropout { sensor: s } if s.covers(sensor) => SampleEffect::Dropout,
+                _ => SampleEffect::Fresh,
+            };
+            effect = effect.max(this);
+        }
+        effect
+    }
+
+    /// Applies the faults active at `frame.time_us` to the samples of `frame`.
+    pub fn apply(&mut self, frame: &mut SensorFrame) {
+        let t = frame.time_us;
+        if let Some(imu) = &mut frame.imu {
+            for f in self.faults.iter().filter(|f| f.active(t)) {
+                match f.fault {
+                    Fault::ImuNoise { scale } => {
+                        let rate = crate::sensors::IMU_RATE_HZ.sqrt();
+                        let gyro_std = scale * crate::sensors::GYRO_NOISE_DENSITY * rate;
+                        let accel_std = scale * crate::sensors::ACCEL_NOISE_DENSITY * rate;
+                        for g in &mut imu.gyro {
+                            *g += gaussian(&mut self.rng, gyro_std) as f32;
+                        }
+                        for a in &mut imu.accel {
+                            *a += gaussian(&mut self.rng, accel_std) as f32;
+                        }
+                    }
+                    Fault::ImuBias { channel, value } => {
+                        let values = if channel.gyro {
+                            &mut imu.gyro
+                        } else {
+                            &mut imu.accel
+                        };
+                        if let Some(v) = values.get_mut(channel.axis) {
+                            *v += value as f32;
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let nan3 = [f32::NAN; 3];
+        let effect = self.effect(Sensor::Imu, t);
+        degrade(&mut frame.imu, &mut self.held.imu, effect, |_| {
+            firmware::hal::ImuSample {
+                gyro: nan3,
+                accel: nan3,
+            }
+        });
+        let effect = self.effect(Sensor::Depth, t);
+        degrade(&mut frame.depth, &mut self.held.depth, effect, |_| f32::NAN);
+        let effect = self.effect(Sensor::Odometry, t);
+        degrade(&mut frame.odometry, &mut self.held.odometry, effect, |_| {
+            firmware::hal::OdometrySample {
+                position: nan3,
+                velocity: nan3,
+            }
+        });
+        let effect = self.effect(Sensor::Battery, t);
+        degrade(&mut frame.battery, &mut self.held.battery, effect, |_| {
+            firmware::hal::BatterySample {
+                voltage: f32::NAN,
+                current: f32::NAN,
+            }
+        });
+    }
+}
+
+/// The vehicle and environment faults of a run: the [`Disturbance`] at each tick.
+#[derive(Debug, Clone)]
+pub struct PhysicalFaults {
+    faults: Vec<ScheduledFault>,
+    rng: Pcg64Mcg,
+    /// Turbulence of the gusts, inertial, m/s (one Gauss-Markov state for all gusts).
+    turbulence: Vector3<f64>,
+    last_time_us: Option<u64>,
+}
+
+impl Default for PhysicalFaults {
+    fn default() -> Self {
+        FaultPlan::NONE.physical_faults(0)
+    }
+}
+
+impl PhysicalFaults {
+    /// Whether there is no physical fault.
+    pub fn is_empty(&self) -> bool {
+        self.faults.is_empty()
+    }
+
+    /// The disturbance at `time_us`, advancing the gust turbulence from the previous call
+    /// (exact discretisation of `dx = -x/tau dt + sigma sqrt(2/tau) dW`).
+    pub fn disturbance_at(&mut self, time_us: u64) -> Disturbance {
+        let dt = self
+            .last_time_us
+            .map_or(0.0, |last| time_us.saturating_sub(last) as f64 * 1e-6);
+        self.last_time_us = Some(time_us);
+        let mut d = Disturbance::NONE;
+        let mut turbulence_std: f64 = 0.0;
+        for f in self.faults.iter().filter(|f| f.active(time_us)) {
+            match f.fault {
+                Fault::Buoyancy { newtons } => d.buoyancy_error_n += newtons,
+                Fault::Rotor { index, loss } => {
+                    if let Some(factor) = d.rotor_effectiveness.get_mut(index) {
+                        *factor *= 1.0 - loss;
+                    }
+                }
+                Fault::Current { velocity } => d.water_velocity += Vector3::from(velocity),
+                Fault::Gust {
+                    velocity,
+                    turbulence_std: std,
+                } => {
+                    d.air_velocity += Vector3::from(velocity);
+                    turbulence_std = turbulence_std.max(std);
+                }
+                _ => {}
+            }
+        }
+        if turbulence_std > 0.0 {
+            let decay = (-dt / GUST_CORRELATION_TIME_S).exp();
+            let kick = turbulence_std * (1.0 - decay * decay).sqrt();
+            if self.turbulence == Vector3::zeros() {
+                // The first gusty tick starts from the stationary distribution.
+                self.turbulence = Vector3::from_fn(|_, _| gaussian(&mut self.rng, turbulence_std));
+            } else {
+                for c in self.turbulence.iter_mut() {
+                    *c = decay * *c + gaussian(&mut self.rng, kick);
+                }
+            }
+            d.air_velocity += self.turbulence;
+        } else {
+            self.turbulence = Vector3::zeros();
+        }
+        d
+    }
+}
+
+/// The range-ray faults of a run.
+#[derive(Debug, Clone)]
+pub struct RangeFaults {
+    faults: Vec<ScheduledFault>,
+    rng: Pcg64Mcg,
+}
+
+impl Default for RangeFaults {
+    fn default() -> Self {
+        FaultPlan::NONE.range_faults(0)
+    }
+}
+
+impl RangeFaults {
+    /// Whether there is no range fault.
+    pub fn is_empty(&self) -> bool {
+        self.faults.is_empty()
+    }
+
+    /// Probabilities of a miss and of a false hit at `time_us` (the largest of each kind).
+    fn probabilities(&self, time_us: u64) -> (f64, f64) {
+        let (mut miss, mut false_hit) = (0.0f64, 0.0f64);
+        for f in self.faults.iter().filter(|f| f.active(time_us)) {
+            match f.fault {
+                Fault::RayMiss { probability } => miss = miss.max(probability),
+                Fault::RayFalseHit { probability } => false_hit = false_hit.max(probability),
+                _ => {}
+            }
+        }
+        (miss, false_hit)
+    }
+
+    /// Applies the faults to a sweep of the 26 rays of `max_range_m`: a hit becomes clear to
+    /// the maximum range; a clear ray that saw at least one group becomes a hit on one of
+    /// its groups, drawn uniformly.
+    pub fn corrupt_scan(&mut self, scan: &mut RangeScan, time_us: u64, max_range_m: f32) {
+        let (miss, false_hit) = self.probabilities(time_us);
+        if miss == 0.0 && false_hit == 0.0 {
+            return;
+        }
+        for (reading, direction) in scan.rays.iter_mut().zip(RAY_DIRECTIONS) {
+            let steps = ray_steps(direction, max_range_m);
+            match RayExtent::from_reading(*reading, direction, steps) {
+                Some(RayExtent::Hit { .. }) if self.rng.random_bool(miss) => {
+                    *reading = RayExtent::Clear { last_group: steps }.to_reading(direction);
+                }
+                Some(RayExtent::Clear { last_group })
+                    if last_group >= 1 && self.rng.random_bool(false_hit) =>
+                {
+                    let group = self.rng.random_range(1..=last_group);
+                    *reading = RayExtent::Hit { group }.to_reading(direction);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// Applies the faults to the pointed rangefinder's probe of an edge whose voxels, from
+    /// the start, are `path`: an obstacle found is missed; a clear edge reports one of its
+    /// voxels after the start, drawn uniformly.
+    pub fn corrupt_probe(
+        &mut self,
+        found: Option<Voxel>,
+        path: &[Voxel],
+        time_us: u64,
+    ) -> Option<Voxel> {
+        let (miss, false_hit) = self.probabilities(time_us);
+        match found {
+            Some(_) if miss > 0.0 && self.rng.random_bool(miss) => None,
+            None if path.len() > 1 && false_hit > 0.0 && self.rng.random_bool(false_hit) => {
+                let k = self.rng.random_range(1..path.len());
+                path.get(k).copied()
+            }
+            other => other,
+        }
+    }
+}
+
+/// What happens to one link packet.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PacketFate {
+    /// Dropped.
+    pub lost: bool,
+    /// Delivered twice.
+    pub duplicated: bool,
+    /// Held back behind the next packet.
+    pub reordered: bool,
+    /// Index (modulo the length) and XOR mask (non-zero) of a corrupted byte.
+    pub corruption: Option<(usize, u8)>,
+    /// Wall-clock delay, s.
+    pub delay_s: f64,
+}
+
+/// The link faults of a run: the fate of each packet.
+#[derive(Debug, Clone)]
+pub struct LinkFaults {
+    faults: Vec<ScheduledFault>,
+    rng: Pcg64Mcg,
+}
+
+impl Default for LinkFaults {
+    fn default() -> Self {
+        FaultPlan::NONE.link_faults(0)
+    }
+}
+
+impl LinkFaults {
+    /// Whether there is no link fault.
+    pub fn is_empty(&self) -> bool {
+        self.faults.is_empty()
+    }
+
+    /// The longest latency any window of the plan holds, s.
+    pub fn max_latency_s(&self) -> f64 {
+        self.faults
+            .iter()
+            .filter_map(|f| match f.fault {
+                Fault::Latency { milliseconds } => Some(milliseconds * 1e-3),
+                _ => None,
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Draws the fate of one packet sent at simulated time `time_us`. Each kind draws once
+    /// per packet whether or not it is active, so the stream of fates depends only on the
+    /// seed and the packet count.
+    pub fn fate(&mut self, time_us: u64) -> PacketFate {
+        let mut fate = PacketFate::default();
+        for f in &self.faults {
+            let active = f.active(time_us);
+            let draw: f64 = self.rng.random();
+            let mask: u8 = self.rng.random_range(1..=u8::MAX);
+            let index: usize = self.rng.random_range(0..usize::from(u16::MAX));
+            match f.fault {
+                Fault::Loss { probability } if active => fate.lost |= draw < probability,
+                Fault::Duplicate { probability } if active => {
+                    fate.duplicated |= draw < probability;
+                }
+                Fault::Reorder { probability } if active => fate.reordered |= draw < probability,
+                Fault::Corrupt { probability } if active && draw < probability => {
+                    fate.corruption = Some((index, mask));
+                }
+                Fault::Latency { milliseconds } if active => {
+                    fate.delay_s = fate.delay_s.max(milliseconds * 1e-3);
+                }
+                _ => {}
+            }
+        }
+        fate
+    }
+}
