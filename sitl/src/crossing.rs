@@ -112,6 +112,34 @@ pub fn fly_crossing_linked(
     Ok(report)
 }
 
+/// The crossing with the faults of `plan` (realised from `seed`), the firmware called
+/// directly (`link` `None`) or behind a MAVLink link; link faults need a link.
+pub fn fly_crossing_with_faults(
+    sensors: SensorConfig,
+    seed: u64,
+    params: FlightParams,
+    link: Option<&LinkOptions>,
+    plan: &crate::faults::FaultPlan,
+) -> Result<CrossingReport, SimError> {
+    let (config, initial) = setup(sensors, seed, params);
+    match link {
+        Some(options) => {
+            let (mut sim, _) = LinkedSimulation::open_with_faults(&config, initial, options, plan)?;
+            let report = cross(&mut sim)?;
+            sim.finish()?;
+            Ok(report)
+        }
+        None if plan.has(crate::faults::FaultLayer::Link) => Err(SimError::Link(
+            "link faults need a MAVLink link, not direct".into(),
+        )),
+        None => {
+            let mut sim = Simulation::new(&config, initial)?;
+            sim.hardware.inject_faults(plan, seed);
+            cross(&mut sim)
+        }
+    }
+}
+
 fn cross<P: Pilot>(sim: &mut P) -> Result<CrossingReport, SimError> {
     let start = START;
     let wall = std::time::Instant::now();

@@ -34,8 +34,12 @@ pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// True and estimated state are written to the CSV every this many ticks (50 Hz).
 pub const CSV_EVERY_TICKS: u64 = 20;
 
-/// Wait beyond the round-trip latency before a tick over a faulty link is resent.
+/// Wait beyond the round-trip latency before a tick over a faulty link to a firmware
+/// outside this process is resent (a loopback round trip plus a firmware tick take well
+/// under a millisecond; a scheduler hiccup on a loaded host can take tens).
 pub const FAULTY_LINK_ANSWER_MARGIN: Duration = Duration::from_millis(25);
+/// The same margin for the in-process firmware, which answers within the send call.
+pub const FAULTY_IN_PROCESS_ANSWER_MARGIN: Duration = Duration::from_millis(1);
 
 /// The simulator's end of the link of `options`: a remote firmware (waiting up to
 /// [`CONNECT_TIMEOUT`] for it) or one built from `config` in this process.
@@ -125,7 +129,8 @@ impl LinkedSimulation {
     /// [`LinkedSimulation::open`] with the faults of `plan` (realised from `config.seed`):
     /// sensor and physical faults in the hardware, link faults in a
     /// [`crate::link::FaultyTransport`] whose counters are returned. Over a faulty link a
-    /// tick is resent after twice the plan's latency plus [`FAULTY_LINK_ANSWER_MARGIN`].
+    /// tick is resent after twice the plan's latency plus [`FAULTY_LINK_ANSWER_MARGIN`]
+    /// ([`FAULTY_IN_PROCESS_ANSWER_MARGIN`] in process).
     pub fn open_with_faults(
         config: &SimConfig,
         initial: RigidBodyState,
@@ -144,9 +149,13 @@ impl LinkedSimulation {
         let mut sim = Self::new(config, initial, transport, options)?;
         sim.hardware.inject_faults(plan, config.seed);
         if counters.is_some() {
-            sim.link.set_answer_timeout(
-                Duration::from_secs_f64(2.0 * latency) + FAULTY_LINK_ANSWER_MARGIN,
-            );
+            let margin = if options.link == LinkSpec::InProcess {
+                FAULTY_IN_PROCESS_ANSWER_MARGIN
+            } else {
+                FAULTY_LINK_ANSWER_MARGIN
+            };
+            sim.link
+                .set_answer_timeout(Duration::from_secs_f64(2.0 * latency) + margin);
         }
         Ok((sim, counters))
     }

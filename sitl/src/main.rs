@@ -4,14 +4,18 @@ use clap::{Parser, Subcommand};
 use serde_json::json;
 use shared::Medium;
 use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
-use sitl::crossing::{CrossingReport, LegReport, fly_crossing, fly_crossing_linked};
+use sitl::crossing::{CrossingReport, LegReport, fly_crossing_with_faults};
+use sitl::faults::{FAULT_HELP, FaultPlan};
 use sitl::figures::{appendix_figure, write_trace_csv};
 use sitl::link::{DEFAULT_GCS, LinkSpec};
 use sitl::linked::LinkOptions;
-use sitl::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked};
+use sitl::maneuver::{
+    ManeuverError, ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked_report,
+};
 use sitl::mission::{MissionOptions, MissionSetupError, MissionSpec, Vehicle};
 use sitl::qemu::{QemuConfig, QemuError, fly_qemu};
 use sitl::sensors::SensorConfig;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Parser)]
@@ -58,6 +62,10 @@ struct Common {
     /// folder `out/<run>/`.
     #[arg(long, value_name = "FILE")]
     tlog: Option<PathBuf>,
+    /// Inject a fault, KIND[:PARAMS][@START[+DURATION]] (repeatable); `--fault help` lists
+    /// the kinds (docs/reliability.md).
+    #[arg(long = "fault", value_name = "FAULT")]
+    faults: Vec<String>,
 }
 
 /// Pacing of a linked run.
@@ -153,6 +161,10 @@ struct MissionArgs {
     /// out/mission-<seed>-<problem>-<vehicle>/.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Inject a fault, KIND[:PARAMS][@START[+DURATION]] (repeatable); `--fault help` lists
+    /// the kinds (docs/reliability.md).
+    #[arg(long = "fault", value_name = "FAULT")]
+    faults: Vec<String>,
 }
 
 impl Default for MissionArgs {
@@ -164,8 +176,20 @@ impl Default for MissionArgs {
             ideal_sensors: false,
             json: false,
             out: None,
+            faults: Vec::new(),
         }
     }
+}
+
+/// The plan of the `--fault` values; `help` prints the kinds and exits 0, a bad fault exits
+/// 2 with one line naming it.
+fn fault_plan(items: &[String]) -> FaultPlan {
+    if items.iter().any(|f| f == "help") {
+        // A closed pipe (`| head`) is not an error worth a panic.
+        let _ = writeln!(std::io::stdout(), "{FAULT_HELP}");
+        std::process::exit(0);
+    }
+    FaultPlan::parse(items).unwrap_or_else(|e| exit_bad_input(&e))
 }
 
 fn parse_vehicle(text: &str) -> Result<Vehicle, String> {
@@ -187,6 +211,7 @@ fn run_mission(args: &MissionArgs) {
         },
         trace: true,
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        faults: fault_plan(&args.faults),
         ..MissionOptions::default()
     };
     println!(
@@ -249,6 +274,9 @@ fn run_mission(args: &MissionArgs) {
         }
     );
     println!("output: {}", dir.display());
+    if !options.faults.is_empty() {
+        println!("faults: {}", options.faults);
+    }
     if args.json {
         println!("{}", serde_json::to_string(r).unwrap_or_default());
     }
@@ -294,16 +322,20 @@ fn maneuver_json(r: &ManeuverResult) -> serde_json::Value {
     })
 }
 
+/// The lockstep and link-fault counters of a linked run.
+type LinkReport = (sitl::link::LockstepCounters, sitl::link::FaultCounters);
+
 fn run_maneuver(
     medium: Medium,
     from: [f64; 3],
     to: [f64; 3],
     wait_for_gcs: bool,
     common: &Common,
-) -> ManeuverResult {
+) -> (ManeuverResult, Option<LinkReport>) {
     let mut spec = ManeuverSpec::new(medium, from, to);
     spec.sensors = sensors(common);
     spec.seed = common.seed;
+    spec.faults = fault_plan(&common.faults);
     spec.trace_every = if common.plot.is_some() || common.csv.is_some() {
         10
     } else {
@@ -314,8 +346,12 @@ fn run_maneuver(
     } else {
         ManeuverStart::Scripted
     };
+    let mut link_report = None;
     let flown = match link_options(common, &format!("maneuver-{}", medium.name())) {
-        Some(options) => fly_linked(&spec, &options, start),
+        Some(options) => fly_linked_report(&spec, &options, start).map(|flown| {
+            link_report = Some((flown.lockstep, flown.faults));
+            flown.result
+        }),
         None if wait_for_gcs => exit_bad_input("--wait-for-gcs needs a MAVLink link, not direct"),
         None => fly(&spec),
     };
@@ -348,7 +384,10 @@ fn run_maneuver(
         }
         println!("trace: {}", csv.display());
     }
-    result
+    if !spec.faults.is_empty() {
+        println!("faults: {}", spec.faults);
+    }
+    (result, link_report)
 }
 
 /// A maneuver flown by the firmware under QEMU; the JSON adds the link's traffic.
@@ -363,6 +402,9 @@ fn run_qemu_maneuver(
         exit_bad_input(
             "--plot and --csv need the in-process link (the QEMU link records no trace)",
         );
+    }
+    if !common.faults.is_empty() {
+        exit_bad_input("--fault is not available with --link qemu");
     }
     let mut spec = ManeuverSpec::new(medium, from, to);
     spec.sensors = sensors(common);
@@ -393,6 +435,42 @@ fn run_qemu_maneuver(
         "to_firmware_bytes_per_s": stats.to_firmware_rate(),
     });
     (r, json)
+}
+
+fn print_link_report(l: &sitl::link::LockstepCounters, f: &sitl::link::FaultCounters) {
+    println!(
+        "  link: {} ticks, {} resent, {} late, {} duplicated answers; faults: {} of {} + {} packets lost, {} duplicated, {} reordered, {} corrupted, {} delayed",
+        l.ticks,
+        l.lost,
+        l.late,
+        l.duplicated,
+        f.lost,
+        f.packets_out,
+        f.packets_in,
+        f.duplicated,
+        f.reordered,
+        f.corrupted,
+        f.delayed
+    );
+}
+
+fn link_json(l: &sitl::link::LockstepCounters, f: &sitl::link::FaultCounters) -> serde_json::Value {
+    json!({
+        "ticks": l.ticks,
+        "resent": l.lost,
+        "late": l.late,
+        "duplicated_answers": l.duplicated,
+        "telemetry_frames": l.telemetry_frames,
+        "faults": {
+            "packets_out": f.packets_out,
+            "packets_in": f.packets_in,
+            "lost": f.lost,
+            "duplicated": f.duplicated,
+            "reordered": f.reordered,
+            "corrupted": f.corrupted,
+            "delayed": f.delayed,
+        },
+    })
 }
 
 fn print_maneuver(r: &ManeuverResult) {
@@ -447,10 +525,15 @@ fn leg_json(l: &LegReport) -> serde_json::Value {
 
 fn run_crossing(common: &Common) -> CrossingReport {
     let params = firmware::params::FlightParams::default();
-    let flown = match link_options(common, "crossing") {
-        Some(options) => fly_crossing_linked(sensors(common), common.seed, params, &options),
-        None => fly_crossing(sensors(common), common.seed, params),
-    };
+    let faults = fault_plan(&common.faults);
+    let options = link_options(common, "crossing");
+    let flown = fly_crossing_with_faults(
+        sensors(common),
+        common.seed,
+        params,
+        options.as_ref(),
+        &faults,
+    );
     let report = match flown {
         Ok(r) => r,
         Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
@@ -503,8 +586,12 @@ fn main() {
             let (r, json) = if common.link == LinkSpec::Qemu {
                 run_qemu_maneuver(medium, from, to, &qemu, &common)
             } else {
-                let r = run_maneuver(medium, from, to, wait_for_gcs, &common);
-                let json = maneuver_json(&r);
+                let (r, link) = run_maneuver(medium, from, to, wait_for_gcs, &common);
+                let mut json = maneuver_json(&r);
+                if let Some((lockstep, faults)) = link {
+                    print_link_report(&lockstep, &faults);
+                    json["link"] = link_json(&lockstep, &faults);
+                }
                 (r, json)
             };
             print_maneuver(&r);
