@@ -1082,3 +1082,89 @@ impl Transport for FaultyTransport {
         }
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::panic)]
+mod fault_tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// A transport that records what it is sent and answers nothing.
+    #[derive(Default)]
+    struct Recorder {
+        sent: Arc<Mutex<Vec<Vec<u8>>>>,
+    }
+
+    impl Transport for Recorder {
+        fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+            self.sent.lock().map_err(|_| anyhow!("poisoned"))?.push(bytes.to_vec());
+            Ok(())
+        }
+
+        fn receive(&mut self, _: &mut Vec<u8>, _: Duration) -> anyhow::Result<usize> {
+            Ok(0)
+        }
+    }
+
+    /// Sends packets 0..n (each `[k, k, k, k]`) through `faults` and returns what arrived.
+    fn carry(faults: &[&str], n: u8) -> (Vec<Vec<u8>>, FaultCounters) {
+        let plan = crate::faults::FaultPlan::parse(faults).unwrap_or_else(|e| panic!("{e}"));
+        let recorder = Recorder::default();
+        let sent = recorder.sent.clone();
+        let mut faulty = FaultyTransport::new(Box::new(recorder), plan.link_faults(4));
+        for k in 0..n {
+            faulty.send(&[k; 4]).unwrap_or_else(|e| panic!("{e}"));
+        }
+        let mut nothing = Vec::new();
+        faulty
+            .receive(&mut nothing, Duration::from_millis(1))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let arrived = sent.lock().map(|s| s.clone()).unwrap_or_default();
+        (arrived, faulty.counters())
+    }
+
+    #[test]
+    fn a_clean_faulty_transport_passes_everything_in_order() {
+        let (arrived, counters) = carry(&[], 5);
+        assert_eq!(arrived, (0..5).map(|k| vec![k; 4]).collect::<Vec<_>>());
+        assert_eq!(counters.packets_out, 5);
+    }
+
+    #[test]
+    fn loss_duplication_reordering_and_corruption_act_and_are_counted() {
+        let (arrived, c) = carry(&["loss:0.3"], 200);
+        assert_eq!(arrived.len() as u64, 200 - c.lost);
+        assert!((40..80).contains(&c.lost), "{}", c.lost);
+        let (arrived, c) = carry(&["duplicate:1"], 3);
+        assert_eq!(arrived, vec![vec![0; 4], vec![0; 4], vec![1; 4], vec![1; 4], vec![2; 4], vec![2; 4]]);
+        assert_eq!(c.duplicated, 3);
+        // Each packet is held back behind the next: pairs swap.
+        let (arrived, c) = carry(&["reorder:1"], 4);
+        assert_eq!(arrived, vec![vec![1; 4], vec![0; 4], vec![3; 4], vec![2; 4]]);
+        assert_eq!(c.reordered, 2);
+        let (arrived, c) = carry(&["corrupt:1"], 50);
+        assert_eq!(c.corrupted, 50);
+        for (k, packet) in arrived.iter().enumerate() {
+            let changed = packet.iter().filter(|&&b| usize::from(b) != k).count();
+            assert_eq!(changed, 1, "{packet:?}");
+        }
+    }
+
+    #[test]
+    fn latency_holds_packets_for_their_delay_in_wall_time() {
+        let plan = crate::faults::FaultPlan::parse(&["latency:40"]).unwrap_or_else(|e| panic!("{e}"));
+        let recorder = Recorder::default();
+        let sent = recorder.sent.clone();
+        let mut faulty = FaultyTransport::new(Box::new(recorder), plan.link_faults(1));
+        let start = Instant::now();
+        faulty.send(&[7; 3]).unwrap_or_else(|e| panic!("{e}"));
+        let count = || sent.lock().map(|s| s.len()).unwrap_or_default();
+        assert_eq!(count(), 0);
+        let mut nothing = Vec::new();
+        let received = faulty.receive(&mut nothing, Duration::from_millis(100));
+        assert!(received.is_ok_and(|n| n == 0));
+        assert_eq!(count(), 1);
+        assert!(start.elapsed() >= Duration::from_millis(40));
+        assert_eq!(faulty.counters().delayed, 1);
+    }
+}

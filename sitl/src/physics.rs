@@ -567,6 +567,7 @@ mod tests {
     use shared::frames::GRAVITY;
     use shared::rotor::RotorConstants;
     use shared::vehicle::{ARM_LENGTH, BODY_HEIGHT, ROTOR_TRANSITION_HEIGHT, Spin, weight};
+    use shared::medium::{AIR_DENSITY, WATER_DENSITY};
 
     fn physics_at(config: PhysicsConfig, state: RigidBodyState) -> Physics {
         let mut physics = Physics::new(config);
@@ -950,5 +951,96 @@ mod tests {
             limits.push(limit);
         }
         assert!(limits[1] < limits[0] / 5.0, "{limits:?}");
+    }
+
+    fn disturbed(config: PhysicsConfig, disturbance: Disturbance) -> Physics {
+        let mut physics = Physics::new(config);
+        physics.set_disturbance(disturbance);
+        physics
+    }
+
+    #[test]
+    fn a_buoyancy_error_pushes_the_submerged_hull_up_and_vanishes_in_air() {
+        let extra = Disturbance {
+            buoyancy_error_n: 10.0,
+            ..Disturbance::NONE
+        };
+        let nominal = Physics::new(PhysicsConfig::open_water());
+        let water = disturbed(PhysicsConfig::open_water(), extra);
+        let lift = nominal.forces().total - water.forces().total;
+        assert!((lift - Vector3::new(0.0, 0.0, 10.0)).norm() < 1e-9, "{lift}");
+        // Half the hull under water: half the error.
+        let mut half = disturbed(PhysicsConfig::with_surface(0.0), extra);
+        half.set_state(RigidBodyState::default());
+        let f = half.forces();
+        assert!((f.buoyancy_error.z + 10.0 * f.body_water_fraction).abs() < 1e-12);
+        assert!((f.body_water_fraction - 0.5).abs() < 1e-9);
+        let air = disturbed(PhysicsConfig::open_air(), extra);
+        assert_eq!(air.forces().buoyancy_error, Vector3::zeros());
+    }
+
+    #[test]
+    fn a_damaged_rotor_delivers_its_fraction_of_thrust_and_torque() {
+        let mut physics = disturbed(
+            PhysicsConfig::open_air(),
+            Disturbance {
+                rotor_effectiveness: [1.0, 0.7, 1.0, 1.0],
+                ..Disturbance::NONE
+            },
+        );
+        physics.set_state(RigidBodyState {
+            rotor_speeds: [500.0; 4],
+            ..RigidBodyState::default()
+        });
+        let f = physics.forces();
+        let k_t = RotorConstants::for_medium(Medium::Air).k_t;
+        assert!((f.rotor_thrust[0] - k_t * 500.0 * 500.0).abs() < 1e-9);
+        assert!((f.rotor_thrust[1] - 0.7 * f.rotor_thrust[0]).abs() < 1e-9);
+        assert!((f.rotor_torque[1] - 0.7 * f.rotor_torque[2]).abs() < 1e-12);
+        // The weaker rotor leaves a roll/pitch moment and a net yaw moment.
+        assert!(f.thrust_moment.xy().norm() > 0.1);
+        assert!(f.reaction_moment.z.abs() > 1e-3);
+    }
+
+    #[test]
+    fn a_water_current_carries_a_passive_body_along() {
+        let current = 0.5;
+        let mut physics = disturbed(
+            PhysicsConfig::open_water(),
+            Disturbance {
+                water_velocity: Vector3::new(current, 0.0, 0.0),
+                ..Disturbance::NONE
+            },
+        );
+        // Rotors off: the hull sinks and is swept downstream, never faster than the water.
+        let mut vx = Vec::new();
+        for _ in 0..60_000 {
+            physics.step(&[0.0; 4]);
+            vx.push(physics.state().velocity.x);
+        }
+        assert!(vx.windows(2).all(|w| w[1] >= w[0] - 1e-12 && w[1] <= current));
+        // m dv/dt = 1/2 rho A (u - v)^2 integrates to u - v = u / (1 + k u t), k = rho A / 2m.
+        let k = 0.5 * WATER_DENSITY * DRAG_AREA[0] / MASS;
+        let expected = current - current / (1.0 + k * current * 60.0);
+        let last = vx.last().copied().unwrap_or_default();
+        assert!((last - expected).abs() < 1e-3, "{last} vs {expected}");
+        assert!(physics.state().position.x > 20.0);
+    }
+
+    #[test]
+    fn wind_drags_a_body_at_rest_along_the_wind() {
+        let physics = disturbed(
+            PhysicsConfig::open_air(),
+            Disturbance {
+                air_velocity: Vector3::new(0.0, 4.0, 0.0),
+                ..Disturbance::NONE
+            },
+        );
+        let drag = physics.forces().drag;
+        let expected = 0.5 * AIR_DENSITY * DRAG_AREA[1] * 16.0;
+        assert!((drag - Vector3::new(0.0, expected, 0.0)).norm() < 1e-12, "{drag}");
+        // The same wind does nothing under water.
+        let water = disturbed(PhysicsConfig::open_water(), *physics.disturbance());
+        assert_eq!(water.forces().drag, Vector3::zeros());
     }
 }
