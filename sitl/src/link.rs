@@ -620,6 +620,7 @@ pub struct HilLink {
     tlog: Option<TlogWriter>,
     gcs: Option<GcsLink>,
     answer_timeout: Duration,
+    max_resends: u32,
     counters: LockstepCounters,
     inbox: Vec<MavMessage>,
     gcs_first_goal: Option<firmware::link::mission::LocalWaypoint>,
@@ -685,6 +686,7 @@ impl HilLink {
             tlog,
             gcs,
             answer_timeout: DEFAULT_ANSWER_TIMEOUT,
+            max_resends: MAX_RESENDS,
             counters: LockstepCounters::default(),
             inbox: Vec::new(),
             gcs_first_goal: None,
@@ -695,6 +697,12 @@ impl HilLink {
     /// [`DEFAULT_ANSWER_TIMEOUT`]; a faulty link with latency needs more than its round trip).
     pub fn set_answer_timeout(&mut self, timeout: Duration) {
         self.answer_timeout = timeout;
+    }
+
+    /// Sets how many resends of one tick go unanswered before the link is declared dead
+    /// (default [`MAX_RESENDS`]).
+    pub fn set_max_resends(&mut self, resends: u32) {
+        self.max_resends = resends;
     }
 
     /// Counters so far.
@@ -837,9 +845,10 @@ impl HilLink {
             }
             if Instant::now() >= deadline {
                 resends += 1;
-                if resends > MAX_RESENDS {
+                if resends > self.max_resends {
                     bail!(
-                        "no answer from the firmware for tick {now} us after {MAX_RESENDS} resends"
+                        "no answer from the firmware for tick {now} us after {} resends",
+                        self.max_resends
                     );
                 }
                 self.counters.lost += 1;

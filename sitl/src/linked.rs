@@ -40,6 +40,10 @@ pub const CSV_EVERY_TICKS: u64 = 20;
 pub const FAULTY_LINK_ANSWER_MARGIN: Duration = Duration::from_millis(25);
 /// The same margin for the in-process firmware, which answers within the send call.
 pub const FAULTY_IN_PROCESS_ANSWER_MARGIN: Duration = Duration::from_millis(1);
+/// Resends of one tick over a faulty link before it is declared dead: at 20 % loss each way
+/// plus duplication, reordering and corruption an attempt fails with probability about 0.45,
+/// and 0.45^51 is far below one in a billion billion ticks.
+pub const FAULTY_LINK_MAX_RESENDS: u32 = 50;
 
 /// The simulator's end of the link of `options`: a remote firmware (waiting up to
 /// [`CONNECT_TIMEOUT`] for it) or one built from `config` in this process.
@@ -156,6 +160,7 @@ impl LinkedSimulation {
             };
             sim.link
                 .set_answer_timeout(Duration::from_secs_f64(2.0 * latency) + margin);
+            sim.link.set_max_resends(FAULTY_LINK_MAX_RESENDS);
         }
         Ok((sim, counters))
     }
