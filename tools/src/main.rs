@@ -47,7 +47,9 @@ fn main() {
             Ok(())
         }
         Command::Campaign(args) => {
-            let runner = sitl::mission::ClosedLoopRunner::default();
+            let mut runner = sitl::mission::ClosedLoopRunner::default();
+            runner.options.faults = tools::campaign::fault_plan(&args.run)
+                .unwrap_or_else(|e| sitl::cli::exit_bad_input(&format!("{e:#}")));
             tools::campaign::run(args, Some(&runner))
         }
     };

@@ -277,6 +277,22 @@ pub struct RunArgs {
     /// Energy a failed mission counts as in the "all scenarios" means, J.
     #[arg(long, value_name = "J", default_value_t = PAPER_FAILURE_ENERGY_J)]
     pub failure_energy: f64,
+    /// Inject the faults of this file into every mission: one fault per line,
+    /// KIND[:PARAMS][@START[+DURATION]], `#` comments (docs/reliability.md). They are
+    /// recorded in the campaign's parameters.
+    #[arg(long, value_name = "FILE")]
+    pub faults: Option<PathBuf>,
+}
+
+/// The fault plan of `--faults FILE` (none without the flag).
+pub fn fault_plan(args: &RunArgs) -> anyhow::Result<sitl::faults::FaultPlan> {
+    let Some(path) = &args.faults else {
+        return Ok(sitl::faults::FaultPlan::NONE);
+    };
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the fault file {}", path.display()))?;
+    sitl::faults::FaultPlan::parse_file_text(&text)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
 /// Arguments of `tools campaign merge`.
