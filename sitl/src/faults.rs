@@ -539,7 +539,8 @@ impl FaultPlan {
             if line.is_empty() {
                 continue;
             }
-            let fault = ScheduledFault::parse(line).map_err(|e| format!("line {}: {e}", number + 1))?;
+            let fault =
+                ScheduledFault::parse(line).map_err(|e| format!("line {}: {e}", number + 1))?;
             plan.push(fault)
                 .map_err(|e| format!("line {}: {e}", number + 1))?;
         }
@@ -1140,12 +1141,22 @@ mod tests {
     #[test]
     fn an_imu_bias_step_shifts_the_reading_by_the_bias_from_its_start() {
         let clean = frames(&FaultPlan::NONE, 1, 100);
-        let biased = frames(&plan(&["imu-bias:az=0.5@0.05", "imu-bias:gy=0.02@0.05"]), 1, 100);
+        let biased = frames(
+            &plan(&["imu-bias:az=0.5@0.05", "imu-bias:gy=0.02@0.05"]),
+            1,
+            100,
+        );
         for (k, (c, b)) in clean.iter().zip(&biased).enumerate() {
             let (c, b) = (c.imu.unwrap_or_default(), b.imu.unwrap_or_default());
             let (accel_shift, gyro_shift) = if k >= 50 { (0.5, 0.02) } else { (0.0, 0.0) };
-            assert!((b.accel[2] - c.accel[2] - accel_shift).abs() < 1e-5, "tick {k}");
-            assert!((b.gyro[1] - c.gyro[1] - gyro_shift).abs() < 1e-6, "tick {k}");
+            assert!(
+                (b.accel[2] - c.accel[2] - accel_shift).abs() < 1e-5,
+                "tick {k}"
+            );
+            assert!(
+                (b.gyro[1] - c.gyro[1] - gyro_shift).abs() < 1e-6,
+                "tick {k}"
+            );
             assert_eq!((b.accel[0], b.gyro[2]), (c.accel[0], c.gyro[2]));
         }
     }
@@ -1161,7 +1172,10 @@ mod tests {
             .collect();
         let std = (gyro.iter().map(|g| g * g).sum::<f64>() / gyro.len() as f64).sqrt();
         let expected = 3.0 * SensorConfig::default().gyro_noise_std();
-        assert!((std - expected).abs() < 0.03 * expected, "{std} vs {expected}");
+        assert!(
+            (std - expected).abs() < 0.03 * expected,
+            "{std} vs {expected}"
+        );
         drop(physics);
     }
 
@@ -1189,9 +1203,16 @@ mod tests {
             assert_eq!(f.odometry.is_some(), due && !inside(&f), "{}", f.time_us);
             assert!(f.imu.is_some());
         }
-        for f in run(&["stale:odometry@0.1+0.06"]).iter().filter(|f| f.odometry.is_some()) {
+        for f in run(&["stale:odometry@0.1+0.06"])
+            .iter()
+            .filter(|f| f.odometry.is_some())
+        {
             let x = f.odometry.unwrap_or_default().position[0];
-            let expected = if inside(f) { 0.08 } else { f.time_us as f32 * 1e-6 };
+            let expected = if inside(f) {
+                0.08
+            } else {
+                f.time_us as f32 * 1e-6
+            };
             assert!((x - expected).abs() < 1e-6, "{} {x}", f.time_us);
         }
         for f in run(&["non-finite:all@0.1+0.06"]) {
@@ -1210,12 +1231,20 @@ mod tests {
 
     #[test]
     fn the_same_seed_realises_the_same_faults_and_another_seed_does_not() {
-        let p = plan(&["imu-noise:2", "gust:1,0,0,0.5", "ray-miss:0.5", "loss:0.3", "corrupt:0.3"]);
+        let p = plan(&[
+            "imu-noise:2",
+            "gust:1,0,0,0.5",
+            "ray-miss:0.5",
+            "loss:0.3",
+            "corrupt:0.3",
+        ]);
         assert_eq!(frames(&p, 7, 200), frames(&p, 7, 200));
         assert_ne!(frames(&p, 7, 200), frames(&p, 8, 200));
         let winds = |seed| {
             let mut f = p.physical_faults(seed);
-            (0..200).map(|k| f.disturbance_at(k * 1000)).collect::<Vec<_>>()
+            (0..200)
+                .map(|k| f.disturbance_at(k * 1000))
+                .collect::<Vec<_>>()
         };
         assert_eq!(winds(7), winds(7));
         assert_ne!(winds(7), winds(8));
@@ -1333,7 +1362,8 @@ mod tests {
 
     #[test]
     fn packet_fates_follow_their_probabilities_and_latency() {
-        let mut f = plan(&["loss:0.2", "duplicate:0.1", "latency:50@1", "corrupt:0.05"]).link_faults(9);
+        let mut f =
+            plan(&["loss:0.2", "duplicate:0.1", "latency:50@1", "corrupt:0.05"]).link_faults(9);
         assert!((f.max_latency_s() - 0.05).abs() < 1e-12);
         let n = 20_000;
         let fates: Vec<PacketFate> = (0..n).map(|k| f.fate(k * 100)).collect();
@@ -1344,7 +1374,11 @@ mod tests {
         assert!((rate(|x| x.duplicated) - 0.1).abs() < 0.01);
         assert!((rate(|x| x.corruption.is_some()) - 0.05).abs() < 0.008);
         assert_eq!(rate(|x| x.reordered), 0.0);
-        assert!(fates.iter().all(|x| x.corruption.is_none_or(|(_, mask)| mask != 0)));
+        assert!(
+            fates
+                .iter()
+                .all(|x| x.corruption.is_none_or(|(_, mask)| mask != 0))
+        );
         // Latency only from 1 s on.
         assert_eq!(f.fate(999_999).delay_s, 0.0);
         assert!((f.fate(1_000_000).delay_s - 0.05).abs() < 1e-12);

@@ -1106,7 +1106,10 @@ mod fault_tests {
 
     impl Transport for Recorder {
         fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
-            self.sent.lock().map_err(|_| anyhow!("poisoned"))?.push(bytes.to_vec());
+            self.sent
+                .lock()
+                .map_err(|_| anyhow!("poisoned"))?
+                .push(bytes.to_vec());
             Ok(())
         }
 
@@ -1145,11 +1148,24 @@ mod fault_tests {
         assert_eq!(arrived.len() as u64, 200 - c.lost);
         assert!((40..80).contains(&c.lost), "{}", c.lost);
         let (arrived, c) = carry(&["duplicate:1"], 3);
-        assert_eq!(arrived, vec![vec![0; 4], vec![0; 4], vec![1; 4], vec![1; 4], vec![2; 4], vec![2; 4]]);
+        assert_eq!(
+            arrived,
+            vec![
+                vec![0; 4],
+                vec![0; 4],
+                vec![1; 4],
+                vec![1; 4],
+                vec![2; 4],
+                vec![2; 4]
+            ]
+        );
         assert_eq!(c.duplicated, 3);
         // Each packet is held back behind the next: pairs swap.
         let (arrived, c) = carry(&["reorder:1"], 4);
-        assert_eq!(arrived, vec![vec![1; 4], vec![0; 4], vec![3; 4], vec![2; 4]]);
+        assert_eq!(
+            arrived,
+            vec![vec![1; 4], vec![0; 4], vec![3; 4], vec![2; 4]]
+        );
         assert_eq!(c.reordered, 2);
         let (arrived, c) = carry(&["corrupt:1"], 50);
         assert_eq!(c.corrupted, 50);
@@ -1161,7 +1177,8 @@ mod fault_tests {
 
     #[test]
     fn latency_holds_packets_for_their_delay_in_wall_time() {
-        let plan = crate::faults::FaultPlan::parse(&["latency:40"]).unwrap_or_else(|e| panic!("{e}"));
+        let plan =
+            crate::faults::FaultPlan::parse(&["latency:40"]).unwrap_or_else(|e| panic!("{e}"));
         let recorder = Recorder::default();
         let sent = recorder.sent.clone();
         let mut faulty = FaultyTransport::new(Box::new(recorder), plan.link_faults(1));

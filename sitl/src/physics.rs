@@ -490,8 +490,7 @@ fn evaluate(
             depth + depth_row[0] * x + depth_row[1] * y_pos + depth_row[2] * -ROTOR_PLANE_HEIGHT;
         let fraction = rotor_fraction(hub_depth);
         let rho = Medium::blended_density(fraction);
-        let omega_squared =
-            rotor_speeds[i] * rotor_speeds[i] * disturbance.rotor_effectiveness[i];
+        let omega_squared = rotor_speeds[i] * rotor_speeds[i] * disturbance.rotor_effectiveness[i];
         let thrust = thrust_constant(rho) * omega_squared;
         let torque = torque_constant(rho) * omega_squared;
         // r x F with r = [x, y, -H] and F = [0, 0, -T]: [-y T, x T, 0].
@@ -565,9 +564,9 @@ fn evaluate(
 mod tests {
     use super::*;
     use shared::frames::GRAVITY;
+    use shared::medium::{AIR_DENSITY, WATER_DENSITY};
     use shared::rotor::RotorConstants;
     use shared::vehicle::{ARM_LENGTH, BODY_HEIGHT, ROTOR_TRANSITION_HEIGHT, Spin, weight};
-    use shared::medium::{AIR_DENSITY, WATER_DENSITY};
 
     fn physics_at(config: PhysicsConfig, state: RigidBodyState) -> Physics {
         let mut physics = Physics::new(config);
@@ -968,7 +967,10 @@ mod tests {
         let nominal = Physics::new(PhysicsConfig::open_water());
         let water = disturbed(PhysicsConfig::open_water(), extra);
         let lift = nominal.forces().total - water.forces().total;
-        assert!((lift - Vector3::new(0.0, 0.0, 10.0)).norm() < 1e-9, "{lift}");
+        assert!(
+            (lift - Vector3::new(0.0, 0.0, 10.0)).norm() < 1e-9,
+            "{lift}"
+        );
         // Half the hull under water: half the error.
         let mut half = disturbed(PhysicsConfig::with_surface(0.0), extra);
         half.set_state(RigidBodyState::default());
@@ -1018,7 +1020,10 @@ mod tests {
             physics.step(&[0.0; 4]);
             vx.push(physics.state().velocity.x);
         }
-        assert!(vx.windows(2).all(|w| w[1] >= w[0] - 1e-12 && w[1] <= current));
+        assert!(
+            vx.windows(2)
+                .all(|w| w[1] >= w[0] - 1e-12 && w[1] <= current)
+        );
         // m dv/dt = 1/2 rho A (u - v)^2 integrates to u - v = u / (1 + k u t), k = rho A / 2m.
         let k = 0.5 * WATER_DENSITY * DRAG_AREA[0] / MASS;
         let expected = current - current / (1.0 + k * current * 60.0);
@@ -1038,7 +1043,10 @@ mod tests {
         );
         let drag = physics.forces().drag;
         let expected = 0.5 * AIR_DENSITY * DRAG_AREA[1] * 16.0;
-        assert!((drag - Vector3::new(0.0, expected, 0.0)).norm() < 1e-12, "{drag}");
+        assert!(
+            (drag - Vector3::new(0.0, expected, 0.0)).norm() < 1e-12,
+            "{drag}"
+        );
         // The same wind does nothing under water.
         let water = disturbed(PhysicsConfig::open_water(), *physics.disturbance());
         assert_eq!(water.forces().drag, Vector3::zeros());

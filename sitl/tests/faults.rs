@@ -56,11 +56,18 @@ fn ten_newtons_of_extra_buoyancy_take_ten_newtons_off_the_hover_thrust_in_water(
     // target, up when too buoyant and down when too heavy, by the same amount.
     let up_offset = to[2] - buoyant.final_position[2];
     let down_offset = heavy.final_position[2] - to[2];
-    assert!(up_offset > 0.1 && down_offset > 0.1, "{up_offset} {down_offset}");
+    assert!(
+        up_offset > 0.1 && down_offset > 0.1,
+        "{up_offset} {down_offset}"
+    );
     assert!((up_offset - down_offset).abs() < 0.1 * up_offset);
     for r in [&buoyant, &heavy] {
         assert!(!r.non_finite);
-        assert!(distance(r.final_position, to) < 2.0, "{:?}", r.final_position);
+        assert!(
+            distance(r.final_position, to) < 2.0,
+            "{:?}",
+            r.final_position
+        );
         assert!(r.max_tilt_deg < 30.0);
     }
 }
@@ -74,9 +81,16 @@ fn a_weak_rotor_spins_faster_by_one_over_the_root_of_its_remaining_thrust() {
     let others = (r.rotor_rpm[0] + r.rotor_rpm[2] + r.rotor_rpm[3]) / 3.0;
     let ratio = r.rotor_rpm[1] / others;
     let expected = 1.0 / 0.8f64.sqrt();
-    assert!((ratio - expected).abs() < 0.01 * expected, "{ratio} vs {expected}");
+    assert!(
+        (ratio - expected).abs() < 0.01 * expected,
+        "{ratio} vs {expected}"
+    );
     assert!(!r.non_finite && r.max_tilt_deg < 30.0);
-    assert!(distance(r.final_position, to) < 0.5, "{:?}", r.final_position);
+    assert!(
+        distance(r.final_position, to) < 0.5,
+        "{:?}",
+        r.final_position
+    );
 }
 
 #[test]
@@ -86,9 +100,18 @@ fn a_water_current_pushes_the_holding_vehicle_downstream_and_costs_energy() {
     let current = fly(&spec(Medium::Water, to, &["current:0.4,0,0"])).unwrap();
     // Holding against the current costs energy; without integral action the vehicle holds
     // downstream of its target, close to it.
-    assert!(current.energy_j > calm.energy_j, "{} {}", current.energy_j, calm.energy_j);
+    assert!(
+        current.energy_j > calm.energy_j,
+        "{} {}",
+        current.energy_j,
+        calm.energy_j
+    );
     let downstream = current.final_position[0] - to[0];
-    assert!(downstream > calm.final_position[0] - to[0], "{:?}", current.final_position);
+    assert!(
+        downstream > calm.final_position[0] - to[0],
+        "{:?}",
+        current.final_position
+    );
     assert!(distance(current.final_position, to) < 0.5);
     assert!(!current.non_finite);
 }
@@ -118,7 +141,10 @@ fn a_linked_maneuver_completes_through_loss_duplication_reordering_and_corruptio
     assert!(flown.result.settled, "{:?}", flown.result);
     assert!(!flown.result.non_finite);
     // Every tick that lost its packet or its answer was resent until answered.
-    assert!(f.lost > 0 && f.duplicated > 0 && f.reordered > 0 && f.corrupted > 0, "{f:?}");
+    assert!(
+        f.lost > 0 && f.duplicated > 0 && f.reordered > 0 && f.corrupted > 0,
+        "{f:?}"
+    );
     assert!(l.lost >= f.lost / 2, "{l:?} {f:?}");
     assert!(l.duplicated > 0, "{l:?}");
     assert_eq!(f.packets_out, l.ticks + l.lost, "one packet per send");
@@ -183,7 +209,11 @@ fn over_udp_twenty_percent_loss_and_fifty_ms_latency_the_lockstep_recovers() {
     // sent once each, are through by 2.5 s); 50 ms each way makes every tick of the window
     // last over 100 ms of wall time, so the window is kept short.
     let to = [0.3, 0.0, 0.0];
-    let spec = spec(Medium::Air, to, &["loss:0.2@2.5+0.15", "latency:50@2.5+0.15"]);
+    let spec = spec(
+        Medium::Air,
+        to,
+        &["loss:0.2@2.5+0.15", "latency:50@2.5+0.15"],
+    );
     let wall = std::time::Instant::now();
     let (flown, firmware, _) = fly_udp(&spec);
     let (l, f) = (flown.lockstep, flown.faults);
@@ -194,9 +224,15 @@ fn over_udp_twenty_percent_loss_and_fifty_ms_latency_the_lockstep_recovers() {
     // Answers lost on the way back make the firmware answer a tick again without stepping:
     // it stepped each tick exactly once.
     let ticks = (flown.result.sim_time_s * 1000.0).round() as u64;
-    assert!(u64::from(firmware.steps).abs_diff(ticks) <= 2, "{firmware:?} vs {ticks}");
+    assert!(
+        u64::from(firmware.steps).abs_diff(ticks) <= 2,
+        "{firmware:?} vs {ticks}"
+    );
     assert!(firmware.repeated > 0, "{firmware:?}");
-    assert!(wall.elapsed().as_secs_f64() > 150.0 * 0.1, "latency is wall time");
+    assert!(
+        wall.elapsed().as_secs_f64() > 150.0 * 0.1,
+        "latency is wall time"
+    );
     eprintln!(
         "udp 20% loss + 50 ms: {l:?} {f:?} firmware {firmware:?}, {:.1} s wall",
         wall.elapsed().as_secs_f64()
@@ -213,12 +249,21 @@ fn over_udp_corrupted_and_duplicated_packets_are_counted_by_the_firmware() {
     let (flown, firmware, link) = fly_udp(&spec);
     assert!(flown.result.settled, "{:?}", flown.result);
     let f = flown.faults;
-    assert!(f.corrupted > 0 && f.duplicated > 0 && f.reordered > 0, "{f:?}");
+    assert!(
+        f.corrupted > 0 && f.duplicated > 0 && f.reordered > 0,
+        "{f:?}"
+    );
     // Corrupted frames fail the firmware's checksum; duplicated ticks are answered again
     // without stepping.
-    assert!(link.parser.bad_crc > 0 || link.parser.bytes_discarded > 0, "{link:?}");
+    assert!(
+        link.parser.bad_crc > 0 || link.parser.bytes_discarded > 0,
+        "{link:?}"
+    );
     assert!(firmware.repeated + firmware.stale > 0, "{firmware:?}");
-    eprintln!("udp corrupt/duplicate/reorder: {f:?} firmware {firmware:?} {:?}", link.parser);
+    eprintln!(
+        "udp corrupt/duplicate/reorder: {f:?} firmware {firmware:?} {:?}",
+        link.parser
+    );
 }
 
 #[test]
@@ -235,4 +280,31 @@ fn the_campaign_records_its_faults_and_fault_free_runs_keep_their_parameters() {
     assert_eq!(parsed["faults"], "buoyancy:10 ray-miss:0.1@30+10");
     let clean: serde_json::Value = serde_json::from_str(&clean.parameters_json()).unwrap();
     assert!(clean.get("faults").is_none());
+}
+
+#[test]
+fn missed_rays_lead_a_cave_mission_into_a_wall_the_clean_mission_never_touches() {
+    use sitl::mission::{MissionSpec, Vehicle, run};
+    let spec = MissionSpec {
+        seed: 1,
+        problem: Medium::Air,
+        vehicle: Vehicle::Hybrid,
+    };
+    let with = |faults: &[&str]| MissionOptions {
+        faults: FaultPlan::parse(faults).unwrap(),
+        ..MissionOptions::default()
+    };
+    let clean = run(&spec, &with(&[])).unwrap().result;
+    assert_ne!(clean.reason, "collision with the cave wall", "{clean:?}");
+    // A missed ray reports free space through the rock; the planner believes it.
+    let blind = with(&["ray-miss:0.2"]);
+    let first = run(&spec, &blind).unwrap().result;
+    let second = run(&spec, &blind).unwrap().result;
+    assert_eq!(first.reason, "collision with the cave wall", "{first:?}");
+    assert_eq!(
+        (first.duration_s, first.path_length_m, first.replans),
+        (second.duration_s, second.path_length_m, second.replans),
+        "the same seed flies the same faulty mission"
+    );
+    assert!(first.duration_s < clean.duration_s);
 }
