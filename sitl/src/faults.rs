@@ -33,7 +33,7 @@ const PHYSICS_STREAM: u64 = 0x9b15_0f17;
 const RANGE_STREAM: u64 = 0x4a7e_0f17;
 const LINK_STREAM: u64 = 0x11c4_0f17;
 
-/// The one-line list of fault kinds printed by `--fault help`.
+/// The grammar and the fault kinds, one line each, printed by `--fault help`.
 pub const FAULT_HELP: &str = "\
 fault grammar: KIND[:PARAMS][@START[+DURATION]]  (times in simulated s since boot; no window = whole run)
   imu-noise:SCALE          extra white IMU noise, SCALE x the ICM-42688-P datasheet density
@@ -594,7 +594,7 @@ impl FaultPlan {
         PhysicalFaults {
             faults: self.of_layer(FaultLayer::Physics),
             rng: Pcg64Mcg::seed_from_u64(seed ^ PHYSICS_STREAM),
-            turbulence: Vector3::zeros(),
+            turbulence: None,
             last_time_us: None,
         }
     }
@@ -772,8 +772,9 @@ impl SensorFaults {
 pub struct PhysicalFaults {
     faults: Vec<ScheduledFault>,
     rng: Pcg64Mcg,
-    /// Turbulence of the gusts, inertial, m/s (one Gauss-Markov state for all gusts).
-    turbulence: Vector3<f64>,
+    /// Turbulence of the gusts, inertial, m/s (one Gauss-Markov state for all gusts; `None`
+    /// while no gust with turbulence acts).
+    turbulence: Option<Vector3<f64>>,
     last_time_us: Option<u64>,
 }
 
@@ -820,17 +821,15 @@ impl PhysicalFaults {
         if turbulence_std > 0.0 {
             let decay = (-dt / GUST_CORRELATION_TIME_S).exp();
             let kick = turbulence_std * (1.0 - decay * decay).sqrt();
-            if self.turbulence == Vector3::zeros() {
+            let turbulence = match self.turbulence {
+                Some(previous) => previous.map(|c| decay * c + gaussian(&mut self.rng, kick)),
                 // The first gusty tick starts from the stationary distribution.
-                self.turbulence = Vector3::from_fn(|_, _| gaussian(&mut self.rng, turbulence_std));
-            } else {
-                for c in self.turbulence.iter_mut() {
-                    *c = decay * *c + gaussian(&mut self.rng, kick);
-                }
-            }
-            d.air_velocity += self.turbulence;
+                None => Vector3::from_fn(|_, _| gaussian(&mut self.rng, turbulence_std)),
+            };
+            self.turbulence = Some(turbulence);
+            d.air_velocity += turbulence;
         } else {
-            self.turbulence = Vector3::zeros();
+            self.turbulence = None;
         }
         d
     }
@@ -1163,7 +1162,6 @@ mod tests {
 
     #[test]
     fn imu_noise_adds_the_scaled_datasheet_noise() {
-        let physics = hovering();
         let truth = frames(&FaultPlan::NONE, 2, 1)[0].imu.unwrap_or_default();
         let noisy = frames(&plan(&["imu-noise:3"]), 2, 20_000);
         let gyro: Vec<f64> = noisy
@@ -1176,7 +1174,6 @@ mod tests {
             (std - expected).abs() < 0.03 * expected,
             "{std} vs {expected}"
         );
-        drop(physics);
     }
 
     #[test]

@@ -308,3 +308,41 @@ fn missed_rays_lead_a_cave_mission_into_a_wall_the_clean_mission_never_touches()
     );
     assert!(first.duration_s < clean.duration_s);
 }
+
+#[test]
+fn the_cli_lists_the_fault_kinds_and_refuses_a_bad_fault_in_one_line() {
+    let sitl = env!("CARGO_BIN_EXE_sitl");
+    let help = std::process::Command::new(sitl)
+        .args(["mission", "--fault", "help"])
+        .output()
+        .unwrap();
+    assert!(help.status.success());
+    let text = String::from_utf8_lossy(&help.stdout);
+    for kind in [
+        "imu-bias:CH=VALUE",
+        "rotor:INDEX=LOSS",
+        "latency:MS",
+        "corrupt:P",
+    ] {
+        assert!(text.contains(kind), "{kind} missing from:\n{text}");
+    }
+    let bad = std::process::Command::new(sitl)
+        .args([
+            "maneuver", "--medium", "air", "--to", "1,0,0", "--fault", "loss:2",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("fault 'loss:2'") && stderr.contains("not in [0, 1]"));
+    let direct = std::process::Command::new(sitl)
+        .args([
+            "maneuver", "--medium", "air", "--to", "1,0,0", "--link", "direct",
+        ])
+        .args(["--fault", "loss:0.1"])
+        .output()
+        .unwrap();
+    assert_eq!(direct.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&direct.stderr).contains("need a MAVLink link"));
+}
