@@ -40,6 +40,43 @@ pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// True and estimated state are written to the CSV every this many ticks (50 Hz).
 pub const CSV_EVERY_TICKS: u64 = 20;
 
+/// Wait beyond the round-trip latency before a tick over a faulty link to a firmware
+/// outside this process is resent (a loopback round trip plus a firmware tick take well
+/// under a millisecond; a scheduler hiccup on a loaded host can take tens).
+pub const FAULTY_LINK_ANSWER_MARGIN: Duration = Duration::from_millis(25);
+/// The same margin for the in-process firmware, which answers within the send call.
+pub const FAULTY_IN_PROCESS_ANSWER_MARGIN: Duration = Duration::from_millis(1);
+/// Resends of one tick over a faulty link before it is declared dead: at 20 % loss each way
+/// plus duplication, reordering and corruption an attempt fails with probability about 0.45,
+/// and 0.45^51 is far below one in a billion billion ticks.
+pub const FAULTY_LINK_MAX_RESENDS: u32 = 50;
+
+/// The simulator's end of the link of `options`: a remote firmware (waiting up to
+/// [`CONNECT_TIMEOUT`] for it) or one built from `config` in this process.
+fn open_transport(
+    config: &SimConfig,
+    options: &LinkOptions,
+) -> Result<Box<dyn Transport>, SimError> {
+    Ok(
+        match options
+            .link
+            .open_remote(CONNECT_TIMEOUT)
+            .map_err(link_error)?
+        {
+            Some(remote) => remote,
+            None => {
+                let stack = FlightStack::new(config.flight, config.params)
+                    .map_err(|e| SimError::Rates(format!("{e:?}")))?;
+                let mut vehicle = Vehicle::new(stack);
+                if let Some(key) = &options.signing_key {
+                    vehicle.set_signing_key(Some(key.clone()), wall_clock_timestamp());
+                }
+                Box::new(InProcess::new(vehicle))
+            }
+        },
+    )
+}
+
 /// How to reach the firmware and what to log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinkOptions {
@@ -103,23 +140,42 @@ impl LinkedSimulation {
         initial: RigidBodyState,
         options: &LinkOptions,
     ) -> Result<Self, SimError> {
-        let transport: Box<dyn Transport> = match options
-            .link
-            .open_remote(CONNECT_TIMEOUT)
-            .map_err(link_error)?
-        {
-            Some(remote) => remote,
-            None => {
-                let stack = FlightStack::new(config.flight, config.params)
-                    .map_err(|e| SimError::Rates(format!("{e:?}")))?;
-                let mut vehicle = Vehicle::new(stack);
-                if let Some(key) = &options.signing_key {
-                    vehicle.set_signing_key(Some(key.clone()), wall_clock_timestamp());
-                }
-                Box::new(InProcess::new(vehicle))
-            }
-        };
-        Self::new(config, initial, transport, options)
+        Self::new(config, initial, open_transport(config, options)?, options)
+    }
+
+    /// [`LinkedSimulation::open`] with the faults of `plan` (realised from `config.seed`):
+    /// sensor and physical faults in the hardware, link faults in a
+    /// [`crate::link::FaultyTransport`] whose counters are returned. Over a faulty link a
+    /// tick is resent after twice the plan's latency plus [`FAULTY_LINK_ANSWER_MARGIN`]
+    /// ([`FAULTY_IN_PROCESS_ANSWER_MARGIN`] in process).
+    pub fn open_with_faults(
+        config: &SimConfig,
+        initial: RigidBodyState,
+        options: &LinkOptions,
+        plan: &crate::faults::FaultPlan,
+    ) -> Result<(Self, Option<crate::link::SharedFaultCounters>), SimError> {
+        let mut transport = open_transport(config, options)?;
+        let mut counters = None;
+        let link_faults = plan.link_faults(config.seed);
+        let latency = link_faults.max_latency_s();
+        if !link_faults.is_empty() {
+            let faulty = crate::link::FaultyTransport::new(transport, link_faults);
+            counters = Some(faulty.shared_counters());
+            transport = Box::new(faulty);
+        }
+        let mut sim = Self::new(config, initial, transport, options)?;
+        sim.hardware.inject_faults(plan, config.seed);
+        if counters.is_some() {
+            let margin = if options.link == LinkSpec::InProcess {
+                FAULTY_IN_PROCESS_ANSWER_MARGIN
+            } else {
+                FAULTY_LINK_ANSWER_MARGIN
+            };
+            sim.link
+                .set_answer_timeout(Duration::from_secs_f64(2.0 * latency) + margin);
+            sim.link.set_max_resends(FAULTY_LINK_MAX_RESENDS);
+        }
+        Ok((sim, counters))
     }
 
     /// Sets up the world around the firmware at the other end of `transport`.
