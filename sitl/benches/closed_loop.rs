@@ -64,6 +64,7 @@ fn closed_loop(c: &mut Criterion) {
             tlog: Some(tlog.clone()),
             state_csv: None,
             speed: None,
+            signing_key: None,
         };
         let linked = LinkedSimulation::open(&config, initial, &options).expect("linked simulation");
         let mut linked = flying(linked);

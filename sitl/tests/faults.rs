@@ -135,6 +135,7 @@ fn a_linked_maneuver_completes_through_loss_duplication_reordering_and_corruptio
         tlog: None,
         state_csv: None,
         speed: None,
+        signing_key: None,
     };
     let flown = fly_linked_report(&spec, &options, ManeuverStart::Scripted).unwrap();
     let (l, f) = (flown.lockstep, flown.faults);
@@ -196,6 +197,7 @@ fn fly_udp(
         tlog: None,
         state_csv: None,
         speed: None,
+        signing_key: None,
     };
     let flown = fly_linked_report(spec, &options, ManeuverStart::Scripted);
     stop.store(true, Ordering::Relaxed);
