@@ -280,6 +280,27 @@ impl Estimator {
         }
     }
 
+    /// Re-initialises position and velocity (and their covariance) to an odometry sample,
+    /// keeping the attitude: after an odometry loss or a declared divergence
+    /// (`crate::failsafe`).
+    pub fn reset_translation(&mut self, odometry: &OdometrySample) {
+        self.axes = None;
+        self.last_odometry_velocity = None;
+        self.fuse_odometry(odometry, 0.0);
+    }
+
+    /// Largest position standard deviation of the per-axis filters, m (`None` before the
+    /// first odometry sample).
+    pub fn position_sigma(&self) -> Option<f32> {
+        self.axes.as_ref().map(|axes| {
+            let variance = axes
+                .iter()
+                .map(|a| a.p[0][0])
+                .fold(0.0, |m: f32, v| if v > m || v.is_nan() { v } else { m });
+            libm::sqrtf(variance)
+        })
+    }
+
     /// Corrects h with a pressure depth (m below the surface at `water_level` h).
     pub fn fuse_depth(&mut self, depth: f32, water_level: f32) {
         if !(depth.is_finite() && depth > self.config.depth_min) {

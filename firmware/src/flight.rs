@@ -8,6 +8,9 @@ use crate::control::position::{
     AttitudeTarget, Formulation, PositionController, PositionSetpoint, ThrustLimits,
 };
 use crate::estimator::{Estimator, EstimatorConfig, EstimatorState, NavigationEstimate};
+use crate::failsafe::{
+    FailsafeMonitor, FailsafeSet, MonitorInputs, OdometryUse, Reaction, estimate_sound,
+};
 use crate::hal::{ActuatorFrame, MotorOutputs, SensorBus, SensorFrame};
 use crate::math::{Quat, Vec3, rotate, vec3};
 use crate::params::{FlightParams, MediumGains, RotorLimits, VehicleModel};
@@ -69,6 +72,8 @@ pub enum CommandError {
     InvalidTarget,
     /// The trajectory generator could not join the nodes.
     TrajectoryFailed,
+    /// A failsafe holds the vehicle (`crate::failsafe`): no new leg until it clears.
+    FailsafeHold,
 }
 
 /// Everything a log or a telemetry stream wants from one tick.
@@ -94,6 +99,8 @@ pub struct FlightStatus {
     pub time: f64,
     /// True once the current trajectory has reached its end.
     pub trajectory_complete: bool,
+    /// Active failsafes.
+    pub failsafe: FailsafeSet,
 }
 
 /// The flight software of the AQWUA.
@@ -119,6 +126,8 @@ pub struct FlightStack {
     last_odometry_us: Option<u64>,
     last_battery_us: Option<u64>,
     energy_consumed: f32,
+    failsafe: FailsafeMonitor,
+    failsafe_hold: bool,
 }
 
 impl FlightStack {
@@ -160,6 +169,8 @@ impl FlightStack {
             last_odometry_us: None,
             last_battery_us: None,
             energy_consumed: 0.0,
+            failsafe: FailsafeMonitor::new(),
+            failsafe_hold: false,
         })
     }
 
@@ -176,6 +187,21 @@ impl FlightStack {
     /// Mutable access to the tunable parameters (the parameter protocol writes here).
     pub fn params_mut(&mut self) -> &mut FlightParams {
         &mut self.params
+    }
+
+    /// The failsafe monitor.
+    pub fn failsafe(&self) -> &FailsafeMonitor {
+        &self.failsafe
+    }
+
+    /// The failsafe monitor, for the conditions the mission and link layers report.
+    pub fn failsafe_mut(&mut self) -> &mut FailsafeMonitor {
+        &mut self.failsafe
+    }
+
+    /// True while a failsafe holds the vehicle.
+    pub fn failsafe_holding(&self) -> bool {
+        self.failsafe_hold
     }
 
     /// Static configuration.
@@ -237,6 +263,9 @@ impl FlightStack {
         if self.mode == FlightMode::Disarmed {
             return Err(CommandError::NotArmed);
         }
+        if self.failsafe_hold {
+            return Err(CommandError::FailsafeHold);
+        }
         let start = self.hold_position;
         let mid = (start + goal) * 0.5;
         let state = KinematicState {
@@ -272,6 +301,9 @@ impl FlightStack {
         }
         if self.mode == FlightMode::Disarmed {
             return Err(CommandError::NotArmed);
+        }
+        if self.failsafe_hold {
+            return Err(CommandError::FailsafeHold);
         }
         let now = self.time();
         let state = match &self.trajectory {
@@ -341,6 +373,7 @@ impl FlightStack {
             energy_consumed: self.energy_consumed,
             time: self.time(),
             trajectory_complete: self.trajectory_complete,
+            failsafe: self.failsafe.active(),
         }
     }
 
@@ -363,8 +396,10 @@ impl FlightStack {
     pub fn step(&mut self, frame: &SensorFrame) -> ActuatorFrame {
         let due = self.scheduler.advance();
         let dt = self.scheduler.base_period();
-        self.fuse_sensors(frame, dt);
+        let frame = self.failsafe.screen(frame);
+        self.fuse_sensors(&frame, dt);
         self.update_medium();
+        self.monitor_failsafes();
 
         if self.mode == FlightMode::Disarmed {
             return ActuatorFrame {
@@ -429,22 +464,31 @@ impl FlightStack {
         }
     }
 
+    /// Fuses a frame the failsafe monitor has screened (implausible samples removed).
     fn fuse_sensors(&mut self, frame: &SensorFrame, dt: f32) {
-        if let Some(imu) = &frame.imu
-            && imu
-                .gyro
-                .iter()
-                .chain(imu.accel.iter())
-                .all(|c| c.is_finite())
-        {
+        if let Some(imu) = &frame.imu {
             self.estimator.predict(imu, dt, self.model.gravity);
         }
         if let Some(odometry) = &frame.odometry {
-            let since = self
-                .last_odometry_us
-                .map_or(0.0, |t| frame.time_us.saturating_sub(t) as f32 * 1e-6);
-            self.estimator.fuse_odometry(odometry, since);
-            self.last_odometry_us = Some(frame.time_us);
+            let estimate = self.estimator.estimate();
+            let running = self.estimator.position_sigma().is_some();
+            match self
+                .failsafe
+                .gate_odometry(odometry, running.then_some(&estimate))
+            {
+                OdometryUse::Fuse => {
+                    let since = self
+                        .last_odometry_us
+                        .map_or(0.0, |t| frame.time_us.saturating_sub(t) as f32 * 1e-6);
+                    self.estimator.fuse_odometry(odometry, since);
+                    self.last_odometry_us = Some(frame.time_us);
+                }
+                OdometryUse::Reset => {
+                    self.estimator.reset_translation(odometry);
+                    self.last_odometry_us = Some(frame.time_us);
+                }
+                OdometryUse::Reject => {}
+            }
         }
         if let Some(depth) = frame.depth {
             self.estimator.fuse_depth(depth, self.config.water_level);
@@ -466,6 +510,34 @@ impl FlightStack {
             }
             self.last_battery_us = Some(frame.time_us);
         }
+    }
+
+    /// Evaluates the failsafes after fusion. A numerically unsound estimate restarts the
+    /// estimator; a failsafe asking for a hold replaces the trajectory with a hold where the
+    /// vehicle is estimated to be (hover in air, depth hold in water) until it clears.
+    fn monitor_failsafes(&mut self) {
+        let sigma = self.estimator.position_sigma();
+        let estimate = self.estimator.estimate();
+        let active = self.failsafe.update(&MonitorInputs {
+            medium: self.medium,
+            estimate: &estimate,
+            position_sigma_m: sigma,
+            energy_consumed_j: self.energy_consumed,
+            params: &self.params.failsafe,
+        });
+        if !estimate_sound(&estimate, None) {
+            self.estimator = Estimator::new(self.config.estimator);
+        }
+        let hold = active.reaction(&self.params.failsafe) == Reaction::Hold;
+        if hold && !self.failsafe_hold && self.mode != FlightMode::Disarmed {
+            let here = estimate.position;
+            if here.iter().all(|c| c.is_finite()) {
+                self.hold_position = here;
+            }
+            self.trajectory = None;
+            self.mode = FlightMode::Hold;
+        }
+        self.failsafe_hold = hold;
     }
 
     /// The hull's submerged fraction from the estimated depth (the shared transition model).

@@ -15,6 +15,7 @@
 //! | II-D quaternion attitude controller | [`control::attitude`] |
 //! | II-E rotor mapping (X configuration) | [`control::mixer`] |
 //! | state estimation (not in the paper) | [`estimator`] |
+//! | failsafes (not in the paper) | [`failsafe`] |
 //! | fixed-rate loops | [`scheduler`], [`flight`] |
 //! | III planning | [`planning`] |
 //! | III online loop, III-D hand-over to the trajectory generator | [`mission`] |
@@ -35,6 +36,7 @@
 pub mod autopilot;
 pub mod control;
 pub mod estimator;
+pub mod failsafe;
 pub mod flight;
 pub mod hal;
 pub mod link;

@@ -4,6 +4,7 @@
 //! so the firmware and the simulator cannot disagree on a constant. Gains are tunable at run
 //! time (the MAVLink parameter protocol writes them).
 
+use crate::failsafe::FailsafeParams;
 use crate::math::Vec3;
 use shared::Medium;
 use shared::rotor::RotorConstants;
@@ -159,6 +160,8 @@ pub struct FlightParams {
     pub force_rate_filter: f32,
     /// Largest desired body rate from the thrust-vector derivative, rad/s.
     pub max_body_rate: f32,
+    /// Failsafe settings (`crate::failsafe`).
+    pub failsafe: FailsafeParams,
 }
 
 impl Default for FlightParams {
@@ -197,6 +200,7 @@ impl Default for FlightParams {
             },
             force_rate_filter: 0.02,
             max_body_rate: 3.0,
+            failsafe: FailsafeParams::default(),
         }
     }
 }

@@ -6,9 +6,13 @@
 //! (cruise speed of the trajectory generator, Section II-A) and `MAX_TILT`; then the
 //! medium-independent `MAX_BODY_RATE` and `FRC_RATE_TAU`. `FRC_RATE_TAU` (time constant of
 //! the thrust-vector derivative filter) is read-only: the position controller takes it once
-//! at start-up.
+//! at start-up. The failsafe settings (`crate::failsafe::FailsafeParams`) follow:
+//! `FS_BATT_ENERGY` (usable battery energy, J), `FS_ENERGY_RES` (fraction kept in reserve),
+//! `FS_GCS_TIMEOUT` (s) and `FS_GCS_ACTION` (0 continue, 1 hold, 2 return to start; only
+//! those exact values are accepted).
 
 use super::params::{ParamError, ParameterTable};
+use crate::failsafe::GcsLossAction;
 use crate::params::{FlightParams, MediumGains};
 
 /// Description of one parameter.
@@ -46,8 +50,12 @@ const MAX_TILT_RANGE: (f32, f32) = (0.05, 1.4);
 
 /// Parameters per medium, in table order.
 const PER_MEDIUM: usize = 12;
+/// Index of the first failsafe parameter.
+const FAILSAFE_FIRST: usize = 2 * PER_MEDIUM + 2;
+/// Index of `FS_GCS_ACTION` (an enumeration, not a field of `f32`).
+const GCS_ACTION_INDEX: usize = FAILSAFE_FIRST + 3;
 /// Number of parameters.
-pub const FLIGHT_PARAM_COUNT: usize = 2 * PER_MEDIUM + 2;
+pub const FLIGHT_PARAM_COUNT: usize = FAILSAFE_FIRST + 4;
 
 macro_rules! medium_specs {
     ($p:literal) => {
@@ -91,6 +99,10 @@ pub static FLIGHT_PARAM_SPECS: [ParamSpec; FLIGHT_PARAM_COUNT] = {
         max: 1.0,
         writable: false,
     };
+    all[FAILSAFE_FIRST] = spec("FS_BATT_ENERGY", 1.0e3, 1.0e8);
+    all[FAILSAFE_FIRST + 1] = spec("FS_ENERGY_RES", 0.0, 0.9);
+    all[FAILSAFE_FIRST + 2] = spec("FS_GCS_TIMEOUT", 0.5, 120.0);
+    all[GCS_ACTION_INDEX] = spec("FS_GCS_ACTION", 0.0, 2.0);
     all
 };
 
@@ -116,6 +128,9 @@ fn field(params: &mut FlightParams, index: usize) -> Option<&mut f32> {
         i if i < 2 * PER_MEDIUM => medium_field(&mut params.water, i - PER_MEDIUM),
         i if i == 2 * PER_MEDIUM => Some(&mut params.max_body_rate),
         i if i == 2 * PER_MEDIUM + 1 => Some(&mut params.force_rate_filter),
+        i if i == FAILSAFE_FIRST => Some(&mut params.failsafe.battery_energy_j),
+        i if i == FAILSAFE_FIRST + 1 => Some(&mut params.failsafe.energy_reserve),
+        i if i == FAILSAFE_FIRST + 2 => Some(&mut params.failsafe.gcs_timeout_s),
         _ => None,
     }
 }
@@ -130,6 +145,9 @@ impl ParameterTable for FlightParams {
     }
 
     fn get(&self, index: u16) -> Option<f32> {
+        if usize::from(index) == GCS_ACTION_INDEX {
+            return Some(self.failsafe.gcs_action as u8 as f32);
+        }
         let mut copy = *self;
         field(&mut copy, usize::from(index)).map(|value| *value)
     }
@@ -150,6 +168,11 @@ impl ParameterTable for FlightParams {
         }
         if !(spec.min..=spec.max).contains(&value) {
             return Err(ParamError::OutOfRange);
+        }
+        if usize::from(index) == GCS_ACTION_INDEX {
+            self.failsafe.gcs_action =
+                GcsLossAction::from_param(value).ok_or(ParamError::OutOfRange)?;
+            return Ok(value);
         }
         let slot = field(self, usize::from(index)).ok_or(ParamError::UnknownIndex)?;
         *slot = value;
@@ -185,8 +208,12 @@ mod tests {
             let s = FLIGHT_PARAM_SPECS[usize::from(i)];
             let value = defaults.get(i).unwrap();
             assert!((s.min..=s.max).contains(&value), "{} = {value}", s.name);
-            // Writing one field through the table changes that field and no other.
             let mut p = defaults;
+            if usize::from(i) == GCS_ACTION_INDEX {
+                // The enumeration: every action round-trips; its own test checks the rest.
+                continue;
+            }
+            // Writing one field through the table changes that field and no other.
             let mut copy = p;
             *field(&mut copy, usize::from(i)).unwrap() = -123.0;
             assert_ne!(copy, defaults, "{} reaches no field", s.name);
@@ -235,5 +262,32 @@ mod tests {
         }
         assert_eq!(p, FlightParams::default());
         assert_eq!(p.set(999, 1.0), Err(ParamError::UnknownIndex));
+    }
+
+    #[test]
+    fn gcs_loss_action_takes_exactly_its_three_values() {
+        let mut p = FlightParams::default();
+        let i = p.index_of("FS_GCS_ACTION").unwrap();
+        assert_eq!(
+            p.get(i),
+            Some(0.0),
+            "continue by default: a cave has no link"
+        );
+        for (value, action) in [
+            (1.0, GcsLossAction::Hold),
+            (2.0, GcsLossAction::ReturnToStart),
+            (0.0, GcsLossAction::Continue),
+        ] {
+            assert_eq!(p.set(i, value), Ok(value));
+            assert_eq!(p.failsafe.gcs_action, action);
+            assert_eq!(p.get(i), Some(value));
+        }
+        for bad in [0.5, 1.5, -1.0, 3.0, f32::NAN] {
+            assert_eq!(p.set(i, bad), Err(ParamError::OutOfRange), "{bad}");
+        }
+        assert_eq!(p, FlightParams::default());
+        let r = p.index_of("FS_ENERGY_RES").unwrap();
+        assert_eq!(p.set(r, 0.25), Ok(0.25));
+        assert_eq!(p.failsafe.energy_reserve, 0.25);
     }
 }

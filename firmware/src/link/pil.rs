@@ -357,7 +357,9 @@ fn refusal(error: CommandError) -> AqwuaHilCommandResult {
         }
         CommandError::NotArmed => AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_NOT_ARMED,
         CommandError::InvalidTarget => AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_INVALID,
-        CommandError::TrajectoryFailed => AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_FAILED,
+        CommandError::TrajectoryFailed | CommandError::FailsafeHold => {
+            AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_FAILED
+        }
     }
 }
 

@@ -516,7 +516,9 @@ impl Vehicle {
 
 fn refusal(error: CommandError) -> CommandDecision {
     match error {
-        CommandError::EstimatorNotReady => CommandDecision::TemporarilyRejected,
+        CommandError::EstimatorNotReady | CommandError::FailsafeHold => {
+            CommandDecision::TemporarilyRejected
+        }
         CommandError::NotArmed | CommandError::InvalidTarget => CommandDecision::Denied,
         CommandError::TrajectoryFailed => CommandDecision::Failed,
     }
