@@ -9,10 +9,17 @@
 //! vehicle flies on along the second segment: it never stops at intermediate nodes, except
 //! around the vertical air-water transition edges, which it flies from rest to rest. A re-plan
 //! replaces the third node.
+//!
+//! Failsafes (`crate::failsafe`): range sweeps are screened (implausible rays are counted and
+//! not mapped); while the flight stack holds for a failsafe the leg is dropped and, once the
+//! failsafe clears, the mission resumes from the hold (a cave has no link to resume it); the
+//! energy reserve and a full planner container turn the mission back toward the start, the
+//! same search as "no path", which is itself reported as a failsafe.
 
+use crate::failsafe::Failsafe;
 use crate::flight::{CommandError, FlightStack};
 use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
-use crate::mission::{Mission, MissionError, MissionStatus, Waypoint};
+use crate::mission::{Leg as MissionLeg, Mission, MissionError, MissionStatus, Waypoint};
 use crate::planning::graph::EdgeCostModel;
 use crate::planning::voxel::{Occupancy, Voxel};
 
@@ -79,6 +86,7 @@ pub struct Autopilot<M> {
     leg: Option<Leg>,
     flown: FlownPath,
     outcome: Option<MissionOutcome>,
+    turned_back_by: Option<Failsafe>,
 }
 
 impl<M: EdgeCostModel> Autopilot<M> {
@@ -97,6 +105,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
             leg: None,
             flown: FlownPath::default(),
             outcome: None,
+            turned_back_by: None,
         }
     }
 
@@ -130,8 +139,11 @@ impl<M: EdgeCostModel> Autopilot<M> {
         if !self.started {
             self.started = true;
             let origin = self.mission.origin();
-            self.mission
-                .reached(origin.node, &ranges.sweep(origin.voxel));
+            let scan = self
+                .flight
+                .failsafe_mut()
+                .screen_scan(&ranges.sweep(origin.voxel));
+            self.mission.reached(origin.node, &scan);
         }
     }
 
@@ -141,6 +153,19 @@ impl<M: EdgeCostModel> Autopilot<M> {
         self.ticks = self.ticks.wrapping_add(1);
         if !self.started || self.outcome.is_some() || !command.armed {
             return command;
+        }
+        if self.flight.failsafe_holding() {
+            // Re-planned from the hold position once the failsafe clears.
+            self.leg = None;
+            return command;
+        }
+        if self
+            .flight
+            .failsafe()
+            .active()
+            .contains(Failsafe::EnergyReserve)
+        {
+            self.turn_back(Failsafe::EnergyReserve);
         }
         if let Some(leg) = self.leg
             && self.flight.time() >= leg.arrival
@@ -169,7 +194,8 @@ impl<M: EdgeCostModel> Autopilot<M> {
         self.flown.graph_cost_j += energy.map_or(0.0, f64::from);
         self.flown.graph_length_m += f64::from(leg.from.distance_m(to));
         self.flown.nodes += 1;
-        self.mission.reached(leg.target.node, &ranges.sweep(to));
+        let scan = self.flight.failsafe_mut().screen_scan(&ranges.sweep(to));
+        self.mission.reached(leg.target.node, &scan);
         // The vehicle flies on toward the following node while the mission re-plans, unless
         // that stretch is blocked: then it stops here (the mission learns of the rock when it
         // hands out that edge and the leg's probe finds it).
@@ -180,9 +206,13 @@ impl<M: EdgeCostModel> Autopilot<M> {
     }
 
     fn plan<R: RangeSensors>(&mut self, ranges: &mut R) {
-        match self.mission.tick(self.budget) {
+        let status = self.mission.tick(self.budget);
+        match status {
             MissionStatus::Planning => {}
             MissionStatus::Ready { next } | MissionStatus::Returning { next } => {
+                if matches!(status, MissionStatus::Returning { .. }) {
+                    self.note_no_path();
+                }
                 let here = self.mission.current().voxel;
                 if let Some(rock) = ranges.probe(here, next[0].voxel) {
                     self.mission.obstacle_seen(rock);
@@ -213,8 +243,39 @@ impl<M: EdgeCostModel> Autopilot<M> {
                 }
             }
             MissionStatus::Arrived => self.finish(MissionOutcome::Arrived),
-            MissionStatus::NoPath { at_start } => self.finish(MissionOutcome::NoPath { at_start }),
+            MissionStatus::NoPath { at_start } => {
+                self.note_no_path();
+                self.finish(MissionOutcome::NoPath { at_start });
+            }
+            MissionStatus::Failed(MissionError::Capacity(_))
+                if self.mission.leg() == MissionLeg::Outbound =>
+            {
+                self.turn_back(Failsafe::PlannerFull);
+            }
             MissionStatus::Failed(e) => self.finish(MissionOutcome::Failed(e)),
+        }
+    }
+
+    /// The mission concluded "no path" by itself: report it as the planner failsafe.
+    fn note_no_path(&mut self) {
+        if self.turned_back_by.is_none() {
+            self.turned_back_by = Some(Failsafe::PlannerNoPath);
+            self.flight
+                .failsafe_mut()
+                .report(Failsafe::PlannerNoPath, true);
+        }
+    }
+
+    /// Turns the mission back toward the start for `cause` (once); a mission that cannot
+    /// plan the way back stops on the error and holds.
+    fn turn_back(&mut self, cause: Failsafe) {
+        if self.mission.leg() == MissionLeg::Returning {
+            return;
+        }
+        self.turned_back_by = Some(cause);
+        self.flight.failsafe_mut().report(cause, true);
+        if let Err(e) = self.mission.return_to_start() {
+            self.finish(MissionOutcome::Failed(e));
         }
     }
 

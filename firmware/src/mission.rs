@@ -467,6 +467,16 @@ impl<M: EdgeCostModel> Mission<M> {
         }
     }
 
+    /// Turns the mission back toward its start for a failsafe (energy reserve, a full
+    /// planner container; `crate::failsafe`), through the same search as "no path". Also
+    /// reopens a mission that stopped on an error. Ignored once returning or arrived.
+    pub fn return_to_start(&mut self) -> Result<(), MissionError> {
+        if self.leg == Leg::Returning || self.phase == Phase::Done(MissionStatus::Arrived) {
+            return Ok(());
+        }
+        self.turn_back().map(|_| ())
+    }
+
     /// "No path": plan back to the start (a new D* Lite search toward it).
     fn turn_back(&mut self) -> Result<MissionStatus, MissionError> {
         self.leg = Leg::Returning;

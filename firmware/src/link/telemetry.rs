@@ -3,8 +3,12 @@
 //! HEARTBEAT reports `MAV_TYPE_QUADROTOR` with `MAV_AUTOPILOT_GENERIC`: the airframe is an
 //! X quadrotor (paper Section II-E) that also dives; `MAV_TYPE_SUBMARINE` would make ground
 //! stations treat it as a surface-launched ROV. The flight state goes into `custom_mode`
-//! (its [`FlightState`] number) and the standard `base_mode` flags.
+//! (its [`FlightState`] number) and the standard `base_mode` flags. An active failsafe raises
+//! `system_status` while armed, as ArduPilot and PX4 do: MAV_STATE_CRITICAL while the vehicle
+//! flies the failsafe's reaction, MAV_STATE_EMERGENCY when attitude or position control itself
+//! is in doubt (IMU lost, estimator diverged); `custom_mode` stays what the vehicle does.
 
+use crate::failsafe::{Alarm, Failsafe, FailsafeSet};
 use heapless::{Deque, String};
 use shared::mavlink::aqwua::{
     AQWUA_PLANNER_STATUS_DATA, ATTITUDE_QUATERNION_DATA, AqwuaMedium, AqwuaPlannerState,
@@ -141,6 +145,8 @@ pub struct TelemetrySnapshot {
     pub sensors: SensorHealth,
     /// Main loop load, 0..1.
     pub load: f32,
+    /// Active failsafes.
+    pub failsafe: FailsafeSet,
 }
 
 /// HEARTBEAT of the vehicle.
@@ -150,8 +156,28 @@ pub fn heartbeat(snapshot: &TelemetrySnapshot) -> HEARTBEAT_DATA {
         mavtype: MavType::MAV_TYPE_QUADROTOR,
         autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
         base_mode: snapshot.state.base_mode(),
-        system_status: snapshot.state.system_status(),
+        system_status: system_status(snapshot),
         mavlink_version: MAVLINK_VERSION,
+    }
+}
+
+/// `system_status`: the flight state's, raised by an active failsafe while armed.
+pub fn system_status(snapshot: &TelemetrySnapshot) -> MavState {
+    match (snapshot.state.is_armed(), snapshot.failsafe.alarm()) {
+        (true, Some(Alarm::Emergency)) => MavState::MAV_STATE_EMERGENCY,
+        (true, Some(Alarm::Critical)) => MavState::MAV_STATE_CRITICAL,
+        _ => snapshot.state.system_status(),
+    }
+}
+
+/// STATUSTEXT severity of a failsafe's entry: ALERT when control is in doubt, CRITICAL for
+/// a failsafe reaction, WARNING for a rejected sample (the vehicle carries on). Exits are
+/// NOTICE.
+pub fn failsafe_severity(kind: Failsafe) -> MavSeverity {
+    match (kind, kind.alarm()) {
+        (Failsafe::SampleRejected, _) => MavSeverity::MAV_SEVERITY_WARNING,
+        (_, Alarm::Emergency) => MavSeverity::MAV_SEVERITY_ALERT,
+        (_, Alarm::Critical) => MavSeverity::MAV_SEVERITY_CRITICAL,
     }
 }
 

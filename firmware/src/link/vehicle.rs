@@ -10,6 +10,13 @@
 //!   (the position controller's setpoint) at [`STATE_HZ`]; SYS_STATUS
 //!   and BATTERY_STATUS at [`SYSTEM_HZ`]; STATUSTEXT on arming, disarming, mission start
 //!   and completion, return to start and medium change.
+//! - Failsafes (`crate::failsafe`, docs/reliability.md): STATUSTEXT on every entry (severity
+//!   from [`telemetry::failsafe_severity`]) and exit (NOTICE); HEARTBEAT `system_status`
+//!   CRITICAL or EMERGENCY while one is active and armed; SYS_STATUS clears the health bit of
+//!   a sensor whose samples were rejected. A hold failsafe ends a mission or return (the state
+//!   becomes Hold; the ground station restarts the mission once it clears), the energy reserve
+//!   turns a mission into a return to start, and a lost ground station (no GCS HEARTBEAT for
+//!   `FS_GCS_TIMEOUT`) does what `FS_GCS_ACTION` says (continue by default).
 //! - HIL: every HIL_SENSOR steps the stack once and is answered by one
 //!   HIL_ACTUATOR_CONTROLS with its time ([`hil`](super::hil)); a repeated HIL_SENSOR (the
 //!   simulator retrying after a lost answer) is answered again without stepping.
@@ -17,14 +24,15 @@
 use super::hil::{self, HilAdapter, HilStats};
 use super::telemetry::{self, BatteryTelemetry, FlightState, SensorHealth, TelemetrySnapshot};
 use super::{
-    AUTOPILOT_COMPONENT_ID, CommandDecision, Endpoint, LinkEvent, LinkStats, LocalWaypoint,
-    PendingCommand, VEHICLE_SYSTEM_ID, VehicleCommand,
+    AUTOPILOT_COMPONENT_ID, CommandDecision, Endpoint, Inbound, LinkEvent, LinkStats,
+    LocalWaypoint, PendingCommand, VEHICLE_SYSTEM_ID, VehicleCommand,
 };
+use crate::failsafe::{self, Failsafe, FailsafeSet, Reaction, Sensor};
 use crate::flight::{CommandError, FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, SensorFrame};
 use shared::Medium;
 use shared::mavlink::aqwua::{
-    MavFrame, MavSeverity, POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
+    MavFrame, MavSeverity, MavType, POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
 };
 
 /// HEARTBEAT rate, Hz.
@@ -112,6 +120,8 @@ pub struct Vehicle {
     sensors: SensorTimes,
     battery: BatteryTelemetry,
     lockstep: LockstepStats,
+    failsafes: FailsafeSet,
+    gcs_heartbeat_us: Option<u64>,
 }
 
 impl Vehicle {
@@ -133,6 +143,8 @@ impl Vehicle {
             sensors: SensorTimes::default(),
             battery: BatteryTelemetry::default(),
             lockstep: LockstepStats::default(),
+            failsafes: FailsafeSet::EMPTY,
+            gcs_heartbeat_us: None,
         }
     }
 
@@ -195,6 +207,12 @@ impl Vehicle {
                         .endpoint
                         .report(MavSeverity::MAV_SEVERITY_INFO, "mission uploaded");
                 }
+                LinkEvent::Message {
+                    message: Inbound::Heartbeat(beat),
+                    ..
+                } if beat.mavtype == MavType::MAV_TYPE_GCS => {
+                    self.gcs_heartbeat_us = Some(self.now_us);
+                }
                 LinkEvent::Message { message, .. } => {
                     if let Some(frame) = self.hil.accept(&message) {
                         self.hil_tick(&frame);
@@ -244,6 +262,7 @@ impl Vehicle {
         if self.state == FlightState::Boot {
             self.set_state(FlightState::Standby);
         }
+        self.watch_failsafes();
         self.follow_mission();
         let medium = self.stack.status().medium;
         if medium != self.medium {
@@ -290,6 +309,46 @@ impl Vehicle {
             self.sensors.battery = Some(now);
             self.battery.voltage = b.voltage;
             self.battery.current = b.current;
+        }
+    }
+
+    /// Reports failsafe entries and exits and carries out the reaction of those entered. A
+    /// lost ground station is reported to the stack here, after its step: a hold it asks for
+    /// starts with the next tick.
+    fn watch_failsafes(&mut self) {
+        let params = self.stack.params().failsafe;
+        let lost = failsafe::gcs_lost(self.gcs_heartbeat_us, self.now_us, &params);
+        self.stack.failsafe_mut().report(Failsafe::GcsLost, lost);
+        let active = self.stack.failsafe().active();
+        let (entered, left) = (
+            active.entered_since(self.failsafes),
+            self.failsafes.entered_since(active),
+        );
+        self.failsafes = active;
+        for kind in entered.iter() {
+            let _dropped = self
+                .endpoint
+                .report(telemetry::failsafe_severity(kind), kind.entry_text());
+        }
+        for kind in left.iter() {
+            let _dropped = self
+                .endpoint
+                .report(MavSeverity::MAV_SEVERITY_NOTICE, kind.exit_text());
+        }
+        if entered.is_empty() || !self.state.is_armed() {
+            return;
+        }
+        match entered.reaction(&params) {
+            Reaction::Hold => {
+                // The stack holds by itself (FlightStack::failsafe_holding).
+                self.mission = None;
+                self.set_state(FlightState::Hold);
+            }
+            Reaction::ReturnToStart if self.state == FlightState::Mission => {
+                // A refusal (a hold failsafe at the same time) leaves the state as it is.
+                let _decision = self.execute(VehicleCommand::ReturnToStart);
+            }
+            Reaction::ReturnToStart | Reaction::Continue => {}
         }
     }
 
@@ -350,7 +409,7 @@ impl Vehicle {
     }
 
     /// Executes a ground station command. Refusals of the stack map to: estimator not ready
-    /// -> temporarily rejected (retry after alignment); not armed or an invalid goal ->
+    /// or a failsafe hold -> temporarily rejected (retry after alignment or once it clears); not armed or an invalid goal ->
     /// denied; no trajectory -> failed. Disarming without force is denied while flying a
     /// mission or returning (no landing detection); arming ignores the force flag (the only
     /// pre-arm check is the estimator, which cannot be skipped).
@@ -432,6 +491,7 @@ impl Vehicle {
         let estimate = status.estimate;
         let q = estimate.attitude;
         let now = self.now_us;
+        let monitor = self.stack.failsafe();
         TelemetrySnapshot {
             time_boot_ms: (now / 1000) as u32,
             state: self.state,
@@ -456,13 +516,14 @@ impl Vehicle {
                 ..self.battery
             },
             sensors: SensorHealth {
-                imu: fresh(self.sensors.imu, now),
-                depth: fresh(self.sensors.depth, now),
-                odometry: fresh(self.sensors.odometry, now),
-                range: fresh(self.sensors.range, now),
-                battery: fresh(self.sensors.battery, now),
+                imu: fresh(self.sensors.imu, now) && monitor.plausible(Sensor::Imu),
+                depth: fresh(self.sensors.depth, now) && monitor.plausible(Sensor::Depth),
+                odometry: fresh(self.sensors.odometry, now) && monitor.plausible(Sensor::Odometry),
+                range: fresh(self.sensors.range, now) && monitor.plausible(Sensor::Range),
+                battery: fresh(self.sensors.battery, now) && monitor.plausible(Sensor::Battery),
             },
             load: 0.0,
+            failsafe: self.failsafes,
         }
     }
 
