@@ -129,6 +129,11 @@ impl<M: EdgeCostModel> Autopilot<M> {
         self.outcome
     }
 
+    /// The failsafe that turned the mission back toward the start, if one did.
+    pub fn turned_back_by(&self) -> Option<Failsafe> {
+        self.turned_back_by
+    }
+
     /// The flown path so far.
     pub fn flown(&self) -> FlownPath {
         self.flown

@@ -655,3 +655,7 @@ impl FailsafeMonitor {
         self.active
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::panic)]
+mod tests;

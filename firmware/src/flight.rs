@@ -536,6 +536,10 @@ impl FlightStack {
             }
             self.trajectory = None;
             self.mode = FlightMode::Hold;
+            self.setpoint = PositionSetpoint {
+                position: self.hold_position,
+                ..Default::default()
+            };
         }
         self.failsafe_hold = hold;
     }
