@@ -335,6 +335,10 @@ impl Vehicle {
                 .endpoint
                 .report(MavSeverity::MAV_SEVERITY_NOTICE, kind.exit_text());
         }
+        if !(entered.is_empty() && left.is_empty()) {
+            // system_status changed: say so without waiting a heartbeat period.
+            let _dropped = self.endpoint.send(&telemetry::heartbeat(&self.snapshot()));
+        }
         if entered.is_empty() || !self.state.is_armed() {
             return;
         }
