@@ -152,6 +152,7 @@ pub struct Estimator {
     attitude_ready: bool,
     last_odometry_velocity: Option<Vec3>,
     odometry_acceleration: Vec3,
+    accelerometer_correction: bool,
 }
 
 impl Estimator {
@@ -167,6 +168,7 @@ impl Estimator {
             attitude_ready: false,
             last_odometry_velocity: None,
             odometry_acceleration: Vec3::zeros(),
+            accelerometer_correction: true,
         }
     }
 
@@ -215,7 +217,8 @@ impl Estimator {
         let magnitude = specific_force.norm();
         let reference = self.odometry_acceleration - g;
         let gate = self.config.accel_gate * gravity;
-        if (magnitude - reference.norm()).abs() < gate
+        if self.accelerometer_correction
+            && (magnitude - reference.norm()).abs() < gate
             && let (Some(measured), Some(expected_inertial)) =
                 (unit3(&specific_force), unit3(&reference))
         {
@@ -278,6 +281,13 @@ impl Estimator {
                 }
             }
         }
+    }
+
+    /// Enables or suspends the accelerometer's attitude correction. Without recent odometry
+    /// the reference acceleration is stale (a braking vehicle would be levelled toward a
+    /// wrong tilt), so the attitude then runs on the bias-corrected gyro alone.
+    pub fn set_accelerometer_correction(&mut self, enabled: bool) {
+        self.accelerometer_correction = enabled;
     }
 
     /// Re-initialises position and velocity (and their covariance) to an odometry sample,

@@ -37,6 +37,10 @@ pub const IMU_TIMEOUT_US: u64 = 50_000;
 pub const ODOMETRY_TIMEOUT_US: u64 = 500_000;
 /// No accepted depth sample for this long, under water, is a depth loss, us.
 pub const DEPTH_TIMEOUT_US: u64 = 500_000;
+/// Odometry older than this no longer gives the accelerometer its reference acceleration, us
+/// (five 50 Hz samples): the attitude then runs on the gyro alone
+/// (`Estimator::set_accelerometer_correction`).
+pub const ACCELERATION_REFERENCE_AGE_US: u64 = 100_000;
 /// A lost sensor counts as back once it has delivered for this long without a gap, us.
 pub const RECOVERY_US: u64 = 1_000_000;
 /// "Sample rejected" stays reported this long after the last rejection, us.

@@ -9,7 +9,8 @@ use crate::control::position::{
 };
 use crate::estimator::{Estimator, EstimatorConfig, EstimatorState, NavigationEstimate};
 use crate::failsafe::{
-    FailsafeMonitor, FailsafeSet, MonitorInputs, OdometryUse, Reaction, estimate_sound,
+    ACCELERATION_REFERENCE_AGE_US, FailsafeMonitor, FailsafeSet, MonitorInputs, OdometryUse,
+    Reaction, estimate_sound,
 };
 use crate::hal::{ActuatorFrame, MotorOutputs, SensorBus, SensorFrame};
 use crate::math::{Quat, Vec3, rotate, vec3};
@@ -467,6 +468,10 @@ impl FlightStack {
     /// Fuses a frame the failsafe monitor has screened (implausible samples removed).
     fn fuse_sensors(&mut self, frame: &SensorFrame, dt: f32) {
         if let Some(imu) = &frame.imu {
+            let reference_fresh = self
+                .last_odometry_us
+                .is_some_and(|t| frame.time_us.saturating_sub(t) <= ACCELERATION_REFERENCE_AGE_US);
+            self.estimator.set_accelerometer_correction(reference_fresh);
             self.estimator.predict(imu, dt, self.model.gravity);
         }
         if let Some(odometry) = &frame.odometry {
