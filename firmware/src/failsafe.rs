@@ -331,6 +331,9 @@ pub enum Sensor {
     Range,
 }
 
+/// Number of [`Sensor`]s (the length of the per-sensor rejection times).
+const SENSOR_COUNT: usize = 5;
+
 /// What to do with an odometry sample that passed the plausibility screen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OdometryUse {
@@ -398,7 +401,7 @@ pub struct FailsafeMonitor {
     now_us: u64,
     rejected: RejectionCounts,
     last_rejection_us: Option<u64>,
-    last_rejection: [Option<u64>; 5],
+    last_rejection: [Option<u64>; SENSOR_COUNT],
     imu: SensorClock,
     odometry: SensorClock,
     depth: SensorClock,
