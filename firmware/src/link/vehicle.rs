@@ -413,8 +413,8 @@ impl Vehicle {
     }
 
     /// Executes a ground station command. Refusals of the stack map to: estimator not ready
-    /// or a failsafe hold -> temporarily rejected (retry after alignment or once it clears); not armed or an invalid goal ->
-    /// denied; no trajectory -> failed. Disarming without force is denied while flying a
+    /// or a failsafe hold -> temporarily rejected (retry after alignment or once it
+    /// clears); not armed or an invalid goal -> denied; no trajectory -> failed. Disarming without force is denied while flying a
     /// mission or returning (no landing detection); arming ignores the force flag (the only
     /// pre-arm check is the estimator, which cannot be skipped).
     pub fn execute(&mut self, command: VehicleCommand) -> CommandDecision {
