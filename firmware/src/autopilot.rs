@@ -19,15 +19,20 @@ use crate::planning::voxel::{Occupancy, Voxel};
 /// D* Lite queue pops per planning tick (bounded work: the 1 kHz loops never wait).
 pub const DEFAULT_PLANNING_BUDGET: u32 = 2_000;
 
+/// A range reading is not available yet: it was asked for and the autopilot asks again on
+/// the next tick (a sensor behind a link answers a tick later).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NotReady;
+
 /// The range sensors the autopilot reads on demand.
 pub trait RangeSensors {
     /// A sweep of the 26-ray array taken as the vehicle passes the centre of voxel `at`, the
     /// node it has reached (paper Section III-C: the readings at node n_i).
-    fn sweep(&mut self, at: Voxel) -> RangeScan;
+    fn sweep(&mut self, at: Voxel) -> Result<RangeScan, NotReady>;
     /// The first obstacle voxel a pointed rangefinder sees along the straight line between
     /// the centres of `from` and `to` (a stretch of the planned path ahead, within sensor
     /// range of the vehicle), if any.
-    fn probe(&mut self, from: Voxel, to: Voxel) -> Option<Voxel>;
+    fn probe(&mut self, from: Voxel, to: Voxel) -> Result<Option<Voxel>, NotReady>;
 }
 
 /// How a mission ended.
@@ -75,8 +80,12 @@ pub struct Autopilot<M> {
     budget: u32,
     planning_divider: u64,
     ticks: u64,
+    start_requested: bool,
     started: bool,
+    plan_due: bool,
     leg: Option<Leg>,
+    /// A node reached whose onward stretch is still to be probed (the reading is pending).
+    onward_check: Option<Leg>,
     flown: FlownPath,
     outcome: Option<MissionOutcome>,
 }
@@ -93,8 +102,11 @@ impl<M: EdgeCostModel> Autopilot<M> {
             budget: DEFAULT_PLANNING_BUDGET,
             planning_divider,
             ticks: 0,
+            start_requested: false,
             started: false,
+            plan_due: false,
             leg: None,
+            onward_check: None,
             flown: FlownPath::default(),
             outcome: None,
         }
@@ -126,12 +138,20 @@ impl<M: EdgeCostModel> Autopilot<M> {
     }
 
     /// Starts the mission: the start node's scan, then planning (the vehicle must be armed).
+    /// A scan not available yet is asked for again on the following ticks.
     pub fn start<R: RangeSensors>(&mut self, ranges: &mut R) {
-        if !self.started {
+        self.start_requested = true;
+        self.try_start(ranges);
+    }
+
+    fn try_start<R: RangeSensors>(&mut self, ranges: &mut R) {
+        if self.started {
+            return;
+        }
+        let origin = self.mission.origin();
+        if let Ok(scan) = ranges.sweep(origin.voxel) {
             self.started = true;
-            let origin = self.mission.origin();
-            self.mission
-                .reached(origin.node, &ranges.sweep(origin.voxel));
+            self.mission.reached(origin.node, &scan);
         }
     }
 
@@ -139,6 +159,9 @@ impl<M: EdgeCostModel> Autopilot<M> {
     pub fn step<R: RangeSensors>(&mut self, frame: &SensorFrame, ranges: &mut R) -> ActuatorFrame {
         let command = self.flight.step(frame);
         self.ticks = self.ticks.wrapping_add(1);
+        if self.start_requested && command.armed {
+            self.try_start(ranges);
+        }
         if !self.started || self.outcome.is_some() || !command.armed {
             return command;
         }
@@ -147,18 +170,33 @@ impl<M: EdgeCostModel> Autopilot<M> {
         {
             self.arrive(leg, ranges);
         }
-        if self.ticks.is_multiple_of(self.planning_divider)
+        if let Some(leg) = self.onward_check {
+            self.check_onward(leg, ranges);
+        }
+        if self.ticks.is_multiple_of(self.planning_divider) {
+            self.plan_due = true;
+        }
+        // A plan waiting for a reading runs on the next tick, not the next planning tick;
+        // a planning tick that finds a leg in flight is skipped.
+        if self.plan_due
             && self.leg.is_none()
+            && self.onward_check.is_none()
             && self.outcome.is_none()
         {
             self.plan(ranges);
+        }
+        if self.leg.is_some() {
+            self.plan_due = false;
         }
         command
     }
 
     fn arrive<R: RangeSensors>(&mut self, leg: Leg, ranges: &mut R) {
-        self.leg = None;
         let to = leg.target.voxel;
+        let Ok(scan) = ranges.sweep(to) else {
+            return;
+        };
+        self.leg = None;
         let d = leg.from.displacement_to(to);
         let level = self.mission.planner().map().water_level();
         let energy = if level.medium_of(leg.from) == level.medium_of(to) {
@@ -169,11 +207,20 @@ impl<M: EdgeCostModel> Autopilot<M> {
         self.flown.graph_cost_j += energy.map_or(0.0, f64::from);
         self.flown.graph_length_m += f64::from(leg.from.distance_m(to));
         self.flown.nodes += 1;
-        self.mission.reached(leg.target.node, &ranges.sweep(to));
-        // The vehicle flies on toward the following node while the mission re-plans, unless
-        // that stretch is blocked: then it stops here (the mission learns of the rock when it
-        // hands out that edge and the leg's probe finds it).
-        if ranges.probe(to, leg.following.voxel).is_some() {
+        self.mission.reached(leg.target.node, &scan);
+        self.onward_check = Some(leg);
+        self.check_onward(leg, ranges);
+    }
+
+    /// The vehicle flies on toward the following node while the mission re-plans, unless
+    /// that stretch is blocked: then it stops here (the mission learns of the rock when it
+    /// hands out that edge and the leg's probe finds it).
+    fn check_onward<R: RangeSensors>(&mut self, leg: Leg, ranges: &mut R) {
+        let Ok(rock) = ranges.probe(leg.target.voxel, leg.following.voxel) else {
+            return;
+        };
+        self.onward_check = None;
+        if rock.is_some() {
             let here = self.mission.position_m(leg.target);
             let _ = self.flight.hold(here);
         }
@@ -181,12 +228,17 @@ impl<M: EdgeCostModel> Autopilot<M> {
 
     fn plan<R: RangeSensors>(&mut self, ranges: &mut R) {
         match self.mission.tick(self.budget) {
-            MissionStatus::Planning => {}
+            MissionStatus::Planning => self.plan_due = false,
             MissionStatus::Ready { next } | MissionStatus::Returning { next } => {
                 let here = self.mission.current().voxel;
-                if let Some(rock) = ranges.probe(here, next[0].voxel) {
-                    self.mission.obstacle_seen(rock);
-                    return;
+                match ranges.probe(here, next[0].voxel) {
+                    Err(NotReady) => return,
+                    Ok(Some(rock)) => {
+                        self.plan_due = false;
+                        self.mission.obstacle_seen(rock);
+                        return;
+                    }
+                    Ok(None) => self.plan_due = false,
                 }
                 // Surface transitions are flown from rest to rest: the vehicle stops above (or
                 // below) the transition edge and at its end, so it crosses straight up or down.

@@ -11,17 +11,18 @@
 //! (counted lost); answers to older ticks are counted late, second answers duplicated.
 
 use anyhow::{Context, anyhow, bail};
+use firmware::flight::FlightStack;
 use firmware::hal::{ActuatorFrame, SensorFrame};
-use firmware::link::Vehicle;
 use firmware::link::frame::{Checksum, FrameEncoder};
 use firmware::link::hil;
+use firmware::link::{FlightProgram, Vehicle};
 use shared::mavlink::aqwua::{HIL_STATE_QUATERNION_DATA, MavMessage};
 use shared::mavlink::{MAGIC_V1, MAGIC_V2, MavlinkVersion, Message, MessageData};
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::path::Path;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// System id the simulator sends HIL messages as: the vehicle's own system (the simulator
@@ -52,16 +53,23 @@ pub trait Transport: Send {
     fn receive(&mut self, buffer: &mut Vec<u8>, timeout: Duration) -> anyhow::Result<usize>;
 }
 
-/// The firmware [`Vehicle`] in this process: sending runs it on the bytes at once.
+/// The firmware [`Vehicle`] in this process: sending runs it on the bytes at once. The
+/// vehicle is shared so that the simulator can read the firmware's own records after a
+/// flight (as from its onboard log).
 #[derive(Debug)]
-pub struct InProcess {
-    vehicle: Vehicle,
+pub struct InProcess<P = FlightStack> {
+    vehicle: Arc<Mutex<Vehicle<P>>>,
     received: Vec<u8>,
 }
 
-impl InProcess {
+impl<P> InProcess<P> {
     /// A link to `vehicle`.
-    pub fn new(vehicle: Vehicle) -> Self {
+    pub fn new(vehicle: Vehicle<P>) -> Self {
+        Self::shared(Arc::new(Mutex::new(vehicle)))
+    }
+
+    /// A link to a vehicle the caller keeps a handle on.
+    pub fn shared(vehicle: Arc<Mutex<Vehicle<P>>>) -> Self {
         Self {
             vehicle,
             received: Vec::new(),
@@ -69,18 +77,22 @@ impl InProcess {
     }
 
     /// The firmware.
-    pub fn vehicle(&self) -> &Vehicle {
-        &self.vehicle
+    pub fn vehicle(&self) -> Arc<Mutex<Vehicle<P>>> {
+        self.vehicle.clone()
     }
 }
 
-impl Transport for InProcess {
+impl<P: FlightProgram + Send> Transport for InProcess<P> {
     fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
-        self.vehicle.receive(bytes);
-        let pending = self.vehicle.pending_tx();
+        let mut vehicle = self
+            .vehicle
+            .lock()
+            .map_err(|_| anyhow!("the in-process firmware panicked"))?;
+        vehicle.receive(bytes);
+        let pending = vehicle.pending_tx();
         self.received.extend_from_slice(pending);
         let sent = pending.len();
-        self.vehicle.consume_tx(sent);
+        vehicle.consume_tx(sent);
         Ok(())
     }
 
@@ -711,6 +723,17 @@ impl HilLink {
         self.outgoing.extend_from_slice(frames);
     }
 
+    /// Encodes `message` as the simulator and queues it to go to the firmware with the next
+    /// tick (e.g. a sensor's answer to a request).
+    pub fn queue_message<M: MessageData>(&mut self, message: &M) -> anyhow::Result<()> {
+        // Between exchanges the encoder holds nothing: its bytes went out with the last tick.
+        self.encode(message)?;
+        self.outgoing.extend_from_slice(self.encoder.pending());
+        let queued = self.encoder.pending().len();
+        self.encoder.consume(queued);
+        Ok(())
+    }
+
     /// Flushes the `.tlog`.
     pub fn flush(&mut self) -> anyhow::Result<()> {
         match &mut self.tlog {
@@ -849,8 +872,8 @@ impl HilLink {
 }
 
 /// Runs the firmware side over `transport` until `stop` is set or the link closes.
-pub fn serve_vehicle(
-    vehicle: &mut Vehicle,
+pub fn serve_vehicle<P: FlightProgram>(
+    vehicle: &mut Vehicle<P>,
     transport: &mut dyn Transport,
     stop: &Arc<AtomicBool>,
 ) -> anyhow::Result<()> {

@@ -9,14 +9,14 @@ use crate::physics::{Physics, RigidBodyState};
 use crate::sensors::Sensors;
 use crate::sim::{FirmwareView, Pilot, SimConfig, SimError, SimulatedHardware};
 use firmware::flight::FlightStack;
-use firmware::hal::{MotorOutputs, SensorBus, SensorFrame};
+use firmware::hal::{MotorOutputs, RangeScan, SensorBus, SensorFrame};
 use firmware::link::frame::FrameEncoder;
 use firmware::link::mission::LOCAL_POSITION_SCALE;
 use firmware::link::{AUTOPILOT_COMPONENT_ID, FlightState, VEHICLE_SYSTEM_ID, Vehicle};
 use nalgebra::{Quaternion, UnitQuaternion};
 use shared::mavlink::aqwua::{
-    COMMAND_LONG_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavCmd, MavFrame, MavMessage,
-    MavMissionResult, MavMissionType, MavResult,
+    AQWUA_RANGE_REQUEST_DATA, COMMAND_LONG_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavCmd,
+    MavFrame, MavMessage, MavMissionResult, MavMissionType, MavResult,
 };
 use std::io::Write;
 use std::path::PathBuf;
@@ -72,6 +72,9 @@ pub struct LinkedSimulation {
     pace: Option<(Instant, f64)>,
     csv: Option<std::io::BufWriter<std::fs::File>>,
     ticks: u64,
+    range_requests: Vec<AQWUA_RANGE_REQUEST_DATA>,
+    range_scan: Option<RangeScan>,
+    status_texts: Vec<String>,
 }
 
 impl std::fmt::Debug for LinkedSimulation {
@@ -174,6 +177,9 @@ impl LinkedSimulation {
             pace: options.speed.map(|speed| (Instant::now(), speed)),
             csv,
             ticks: 0,
+            range_requests: Vec::new(),
+            range_scan: None,
+            status_texts: Vec::new(),
         })
     }
 
@@ -198,7 +204,10 @@ impl LinkedSimulation {
                 std::thread::sleep(wait);
             }
         }
-        let frame = self.hardware.read();
+        let mut frame = self.hardware.read();
+        if let Some(scan) = self.range_scan.take() {
+            frame.range = Some(scan);
+        }
         let state = *self.hardware.physics.state();
         let acceleration = self.hardware.physics.forces().acceleration.into();
         let command = self
@@ -281,6 +290,11 @@ impl LinkedSimulation {
                         f(t.afx, t.afy, t.afz),
                     ]);
                 }
+                MavMessage::AQWUA_RANGE_REQUEST(r) => self.range_requests.push(r),
+                MavMessage::STATUSTEXT(t) => {
+                    let text = t.text.to_str().unwrap_or_default().to_string();
+                    self.status_texts.push(text);
+                }
                 MavMessage::COMMAND_ACK(a) if a.target_system == SCRIPT_SYSTEM_ID => {
                     self.acks.push((a.command as u16, a.result));
                 }
@@ -293,6 +307,29 @@ impl LinkedSimulation {
                 _ => {}
             }
         }
+    }
+
+    /// Range readings the firmware asked for since the last call (AQWUA_RANGE_REQUEST).
+    pub fn take_range_requests(&mut self) -> Vec<AQWUA_RANGE_REQUEST_DATA> {
+        std::mem::take(&mut self.range_requests)
+    }
+
+    /// STATUSTEXT texts the firmware sent since the last call.
+    pub fn take_status_texts(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.status_texts)
+    }
+
+    /// A sweep of the range array, sent with the next tick (AQWUA_RANGE_SCAN).
+    pub fn deliver_range_scan(&mut self, scan: RangeScan) {
+        self.range_scan = Some(scan);
+    }
+
+    /// A sensor message, sent ahead of the next tick's HIL messages.
+    pub fn deliver_sensor_message<M: shared::mavlink::MessageData>(
+        &mut self,
+        message: &M,
+    ) -> Result<(), SimError> {
+        self.link.queue_message(message).map_err(link_error)
     }
 
     /// The flight state from the last HEARTBEAT.

@@ -9,7 +9,7 @@ use sitl::figures::{appendix_figure, write_trace_csv};
 use sitl::link::{DEFAULT_GCS, LinkSpec};
 use sitl::linked::LinkOptions;
 use sitl::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked};
-use sitl::mission::{MissionOptions, MissionSetupError, MissionSpec, Vehicle};
+use sitl::mission::{MissionOptions, MissionSetupError, MissionSpec, MissionStart, Vehicle};
 use sitl::qemu::{QemuConfig, QemuError, fly_qemu};
 use sitl::sensors::SensorConfig;
 use std::path::{Path, PathBuf};
@@ -149,10 +149,47 @@ struct MissionArgs {
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
-    /// Output folder (state CSV, trajectory picture, cave PLY); default
+    /// Output folder (MAVLink log, state CSV, trajectory picture, cave PLY); default
     /// out/mission-<seed>-<problem>-<vehicle>/.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Stay disarmed on the stand until a ground station arms the vehicle and starts the
+    /// mission (the scenario's goal is uploaded beforehand). Needs a MAVLink link.
+    #[arg(long)]
+    wait_for_gcs: bool,
+    #[command(flatten)]
+    link: MissionLinkArgs,
+}
+
+/// How `sitl mission` reaches the firmware.
+#[derive(Debug, Clone, clap::Args)]
+struct MissionLinkArgs {
+    /// Where the firmware runs: inproc (the firmware Vehicle with the cave autopilot in this
+    /// process behind full MAVLink encode/decode; the default), udp:ADDR or tcp:ADDR (the
+    /// firmware in a thread at the far end of a socket), or direct (the autopilot called
+    /// directly, no MAVLink, no tlog: the campaign's runner). qemu and serial are refused.
+    #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
+    link: LinkSpec,
+    /// Ground station UDP address the telemetry goes to, or `none`.
+    #[arg(long, default_value = DEFAULT_GCS, value_name = "ADDR|none")]
+    gcs: String,
+    /// Simulated seconds per wall-clock second, or `max`.
+    #[arg(long, value_parser = parse_speed, default_value = "max", value_name = "FACTOR|max")]
+    speed: Speed,
+    /// MAVLink log of the run (both directions); default `run.tlog` in the output folder.
+    #[arg(long, value_name = "FILE")]
+    tlog: Option<PathBuf>,
+}
+
+impl Default for MissionLinkArgs {
+    fn default() -> Self {
+        MissionLinkArgs {
+            link: LinkSpec::InProcess,
+            gcs: DEFAULT_GCS.to_string(),
+            speed: Speed(None),
+            tlog: None,
+        }
+    }
 }
 
 impl Default for MissionArgs {
@@ -164,6 +201,8 @@ impl Default for MissionArgs {
             ideal_sensors: false,
             json: false,
             out: None,
+            wait_for_gcs: false,
+            link: MissionLinkArgs::default(),
         }
     }
 }
@@ -189,17 +228,21 @@ fn run_mission(args: &MissionArgs) {
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         ..MissionOptions::default()
     };
+    let link = &args.link;
+    if let Some(why) =
+        sitl::mission::unsupported_link(&link.link).filter(|_| link.link != LinkSpec::Direct)
+    {
+        exit_bad_input(why);
+    }
+    if link.link == LinkSpec::Direct && args.wait_for_gcs {
+        exit_bad_input("--wait-for-gcs needs a MAVLink link, not direct");
+    }
     println!(
         "mission: cave {} , {} problem, {} vehicle",
         args.seed,
         args.problem.name(),
         args.vehicle.name()
     );
-    let run = match sitl::mission::run(&spec, &options) {
-        Ok(run) => run,
-        Err(MissionSetupError::Scenario(e)) => exit_bad_input(&e.to_string()),
-        Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
-    };
     let dir = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "out/mission-{}-{}-{}",
@@ -209,6 +252,35 @@ fn run_mission(args: &MissionArgs) {
         ))
     });
     ensure_dir(&dir);
+    let flown = if link.link == LinkSpec::Direct {
+        sitl::mission::run(&spec, &options).map(|run| (run, None))
+    } else {
+        let tlog = link.tlog.clone().unwrap_or_else(|| dir.join("run.tlog"));
+        if let Some(parent) = tlog.parent().filter(|d| !d.as_os_str().is_empty()) {
+            ensure_dir(parent);
+        }
+        let link_options = LinkOptions {
+            link: link.link.clone(),
+            gcs: (link.gcs != "none").then(|| link.gcs.clone()),
+            tlog: Some(tlog.clone()),
+            // The mission folder's state.csv is written from the trace below.
+            state_csv: None,
+            speed: link.speed.0,
+        };
+        let start = if args.wait_for_gcs {
+            MissionStart::WaitForGcs
+        } else {
+            MissionStart::Scripted
+        };
+        sitl::mission::run_linked(&spec, &options, &link_options, start)
+            .map(|linked| (linked.run, Some((linked.lockstep, linked.firmware, tlog))))
+    };
+    let (run, linked) = match flown {
+        Ok(flown) => flown,
+        Err(MissionSetupError::Scenario(e)) => exit_bad_input(&e.to_string()),
+        Err(MissionSetupError::Unsupported(why)) => exit_bad_input(&why),
+        Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
+    };
     if let Err(e) = sitl::mission_output::write_all(&dir, &run) {
         exit_failure(&e.context(format!("writing {}", dir.display())));
     }
@@ -248,9 +320,47 @@ fn run_mission(args: &MissionArgs) {
             "NOT connected, so 'no path' is the right answer"
         }
     );
+    let mut json = serde_json::to_value(r).unwrap_or_default();
+    if let Some((lockstep, firmware, tlog)) = &linked {
+        println!(
+            "  MAVLink link: {} lockstep ticks ({} lost, {} late, {} duplicated), {} telemetry frames, {} range requests ({} resent), tlog {}",
+            lockstep.ticks,
+            lockstep.lost,
+            lockstep.late,
+            lockstep.duplicated,
+            lockstep.telemetry_frames,
+            firmware.ranges.requests,
+            firmware.ranges.resent,
+            tlog.display()
+        );
+        json["link"] = json!({
+            "kind": link_name(&args.link.link),
+            "ticks": lockstep.ticks,
+            "lost": lockstep.lost,
+            "late": lockstep.late,
+            "duplicated": lockstep.duplicated,
+            "telemetry_frames": lockstep.telemetry_frames,
+            "gcs_frames": lockstep.gcs_frames,
+            "range_requests": firmware.ranges.requests,
+            "range_requests_resent": firmware.ranges.resent,
+            "firmware_tx_dropped": firmware.link.tx_dropped,
+            "firmware_status_dropped": firmware.link.status_dropped,
+        });
+    }
     println!("output: {}", dir.display());
     if args.json {
-        println!("{}", serde_json::to_string(r).unwrap_or_default());
+        println!("{json}");
+    }
+}
+
+fn link_name(link: &LinkSpec) -> &'static str {
+    match link {
+        LinkSpec::Direct => "direct",
+        LinkSpec::InProcess => "inproc",
+        LinkSpec::Udp(_) => "udp",
+        LinkSpec::Tcp(_) => "tcp",
+        LinkSpec::Qemu => "qemu",
+        LinkSpec::Serial { .. } => "serial",
     }
 }
 

@@ -155,13 +155,17 @@ pub enum MissionSetupError {
     Scenario(crate::scenario::ScenarioError),
     /// Anything else that failed before take-off.
     Setup(String),
+    /// The mission cannot fly over the link asked for (bad input).
+    Unsupported(String),
 }
 
 impl core::fmt::Display for MissionSetupError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             MissionSetupError::Scenario(e) => write!(f, "{e}"),
-            MissionSetupError::Setup(why) => write!(f, "{why}"),
+            MissionSetupError::Setup(why) | MissionSetupError::Unsupported(why) => {
+                write!(f, "{why}")
+            }
         }
     }
 }
@@ -209,15 +213,15 @@ struct TruthSensors<'a> {
     range_m: f32,
 }
 
-impl firmware::autopilot::RangeSensors for TruthSensors<'_> {
-    fn sweep(&mut self, at: firmware::planning::voxel::Voxel) -> firmware::hal::RangeScan {
+impl TruthSensors<'_> {
+    fn scan(&self, at: firmware::planning::voxel::Voxel) -> firmware::hal::RangeScan {
         // Cast from the node the vehicle is passing: it is within a voxel of its centre
         // (tracking errors are centimetres), and the firmware reads the sweep from there.
         crate::range_sensor::scan(self.truth, at, self.range_m)
     }
 
-    fn probe(
-        &mut self,
+    fn first_rock(
+        &self,
         from: firmware::planning::voxel::Voxel,
         to: firmware::planning::voxel::Voxel,
     ) -> Option<firmware::planning::voxel::Voxel> {
@@ -228,17 +232,43 @@ impl firmware::autopilot::RangeSensors for TruthSensors<'_> {
     }
 }
 
-/// Flies one cave mission in closed loop: the firmware's autopilot (mission logic, D* Lite,
-/// trajectory, control) against the simulated vehicle in the cave.
-pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, MissionSetupError> {
+impl firmware::autopilot::RangeSensors for TruthSensors<'_> {
+    fn sweep(
+        &mut self,
+        at: firmware::planning::voxel::Voxel,
+    ) -> Result<firmware::hal::RangeScan, firmware::autopilot::NotReady> {
+        Ok(self.scan(at))
+    }
+
+    fn probe(
+        &mut self,
+        from: firmware::planning::voxel::Voxel,
+        to: firmware::planning::voxel::Voxel,
+    ) -> Result<Option<firmware::planning::voxel::Voxel>, firmware::autopilot::NotReady> {
+        Ok(self.first_rock(from, to))
+    }
+}
+
+/// The firmware's mission program: the autopilot priced by the embedded stop-stop table.
+pub type CaveAutopilot =
+    firmware::autopilot::Autopilot<firmware::planning::energy_table::EnergyTable<'static>>;
+
+/// A mission ready for take-off: the scenario, the firmware's autopilot (with its prior map
+/// and roadmap, as flashed before the flight), the simulated world and the start state.
+struct Prepared {
+    scenario: crate::scenario::Scenario,
+    autopilot: Box<CaveAutopilot>,
+    config: crate::sim::SimConfig,
+    initial: crate::physics::RigidBodyState,
+}
+
+fn prepare(spec: &MissionSpec, options: &MissionOptions) -> Result<Prepared, MissionSetupError> {
     use crate::physics::{PhysicsConfig, RigidBodyState};
-    use crate::sim::{SimConfig, SimulatedHardware};
-    use firmware::autopilot::{Autopilot, MissionOutcome};
+    use crate::sim::SimConfig;
+    use firmware::autopilot::Autopilot;
     use firmware::flight::{FlightConfig, FlightStack};
-    use firmware::hal::{MotorOutputs, SensorBus};
     use firmware::mission::Mission;
     use firmware::planning::energy_table::EnergyTable;
-    use firmware::planning::voxel::{Occupancy, Voxel};
 
     let scenario = crate::scenario::prepare(spec.seed, spec.problem, spec.vehicle)
         .map_err(MissionSetupError::Scenario)?;
@@ -268,23 +298,206 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
         params: options.params,
     };
     let start_m = scenario.prior.voxel_centre_m(scenario.start).map(f64::from);
-    let medium = spec.problem;
     let initial = RigidBodyState {
         position: nalgebra::Vector3::from(start_m),
-        rotor_speeds: [shared::rotor::RotorConstants::hover_speed(medium); 4],
+        rotor_speeds: [shared::rotor::RotorConstants::hover_speed(spec.problem); 4],
         ..RigidBodyState::default()
     };
-    let mut hardware = SimulatedHardware::new(&config, initial)
-        .map_err(|e| MissionSetupError::Setup(e.to_string()))?;
     let flight = FlightStack::new(flight_config, options.params)
         .map_err(|e| MissionSetupError::Setup(format!("{e:?}")))?;
-    let mut autopilot = Box::new(Autopilot::new(flight, mission, table));
-    let range_m = options.scenario.mission.sensor_range_m;
+    let autopilot = Box::new(Autopilot::new(flight, mission, table));
+    Ok(Prepared {
+        scenario,
+        autopilot,
+        config,
+        initial,
+    })
+}
+
+/// What the firmware reports of itself at a tick, for the trace and the progress line.
+#[derive(Debug, Clone, Copy)]
+struct FirmwareSample {
+    estimate: [f64; 3],
+    setpoint: [f64; 3],
+    replans: u32,
+}
+
+/// The simulator's own measurements of a mission, tick by tick.
+struct Recorder {
+    t0: f64,
+    e0: f64,
+    trace: Vec<MissionSample>,
+    path_length: f64,
+    last_position: nalgebra::Vector3<f64>,
+    medium_changes: u32,
+    in_water: bool,
+    tick: u64,
+    trace_on: bool,
+    progress: bool,
+    battery_j: f64,
+}
+
+impl Recorder {
+    fn new(hardware: &crate::sim::SimulatedHardware, options: &MissionOptions) -> Self {
+        Recorder {
+            t0: hardware.time(),
+            e0: hardware.energy.energy(),
+            trace: Vec::new(),
+            path_length: 0.0,
+            last_position: hardware.physics.state().position,
+            medium_changes: 0,
+            in_water: hardware.physics.forces().body_water_fraction > 0.5,
+            tick: 0,
+            trace_on: options.trace,
+            progress: options.progress,
+            battery_j: options.battery_j,
+        }
+    }
+
+    fn energy(&self, hardware: &crate::sim::SimulatedHardware) -> f64 {
+        hardware.energy.energy() - self.e0
+    }
+
+    /// Books one flown tick; returns why the mission must stop, if it must.
+    fn after_tick(
+        &mut self,
+        hardware: &crate::sim::SimulatedHardware,
+        truth: &firmware::planning::voxel::VoxelMap,
+        firmware: impl FnOnce() -> FirmwareSample,
+    ) -> Option<String> {
+        use firmware::planning::voxel::{Occupancy, Voxel};
+        self.tick += 1;
+        let state = *hardware.physics.state();
+        if !state
+            .position
+            .iter()
+            .chain(state.velocity.iter())
+            .all(|c| c.is_finite())
+        {
+            return Some("non-finite state".to_string());
+        }
+        self.path_length += (state.position - self.last_position).norm();
+        self.last_position = state.position;
+        let wet = hardware.physics.forces().body_water_fraction > 0.5;
+        if wet != self.in_water {
+            self.medium_changes += 1;
+            self.in_water = wet;
+        }
+        let sample_due = self.trace_on && self.tick.is_multiple_of(TRACE_EVERY);
+        let progress_due = self.progress && self.tick.is_multiple_of(PROGRESS_EVERY);
+        if sample_due || progress_due {
+            let firmware = firmware();
+            if sample_due {
+                self.trace.push(MissionSample {
+                    time: hardware.time() - self.t0,
+                    position: state.position.into(),
+                    estimate: firmware.estimate,
+                    setpoint: firmware.setpoint,
+                    speed: state.velocity.norm(),
+                    power: hardware.energy.power(),
+                    energy: self.energy(hardware),
+                    in_water: wet,
+                });
+            }
+            if progress_due {
+                eprint!(
+                    "\r  t {:6.0} s  position ({:5.1}, {:5.1}, {:5.1}) m  {:5}  energy {:8.0} J  re-plans {:4}",
+                    hardware.time() - self.t0,
+                    state.position.x,
+                    state.position.y,
+                    state.position.z,
+                    if wet { "water" } else { "air" },
+                    self.energy(hardware),
+                    firmware.replans
+                );
+            }
+        }
+        let voxel = Voxel::new(
+            state.position.x.round() as i32,
+            state.position.y.round() as i32,
+            state.position.z.round() as i32,
+        );
+        let inner = (state.position - nalgebra::Vector3::from(voxel.to_array().map(f64::from)))
+            .amax()
+            < COLLISION_DEPTH_M;
+        if inner && truth.is_obstacle(voxel) {
+            return Some("collision with the cave wall".to_string());
+        }
+        if self.energy(hardware) > self.battery_j {
+            return Some("battery exhausted".to_string());
+        }
+        if hardware.time() - self.t0 > MISSION_TIME_LIMIT_S {
+            return Some("time limit".to_string());
+        }
+        None
+    }
+
+    /// The figures of the mission, with the firmware's own records of the flown path.
+    fn result(
+        &self,
+        hardware: &crate::sim::SimulatedHardware,
+        reason: String,
+        flown: firmware::autopilot::FlownPath,
+        stats: firmware::mission::MissionStats,
+        wall: std::time::Instant,
+    ) -> MissionResult {
+        if self.progress {
+            eprintln!();
+        }
+        let duration_s = hardware.time() - self.t0;
+        MissionResult {
+            solved: reason == "goal reached",
+            reason,
+            graph_cost_j: flown.graph_cost_j,
+            actual_energy_j: self.energy(hardware),
+            duration_s,
+            path_length_m: self.path_length,
+            graph_length_m: flown.graph_length_m,
+            mean_speed_mps: if duration_s > 0.0 {
+                self.path_length / duration_s
+            } else {
+                0.0
+            },
+            replans: stats.replans,
+            medium_changes: self.medium_changes,
+            nodes_final: stats.nodes_final as u32,
+            real_time_factor: hardware.time() / wall.elapsed().as_secs_f64().max(1e-9),
+        }
+    }
+}
+
+/// The `reason` of a mission the autopilot ended.
+fn outcome_reason(outcome: firmware::autopilot::MissionOutcome) -> String {
+    use firmware::autopilot::MissionOutcome;
+    match outcome {
+        MissionOutcome::Arrived => "goal reached".to_string(),
+        MissionOutcome::NoPath { at_start: true } => "no path (returned to start)".to_string(),
+        MissionOutcome::NoPath { at_start: false } => "no path (stranded)".to_string(),
+        MissionOutcome::Failed(e) => format!("planner failed: {e:?}"),
+        MissionOutcome::FlightRefused(e) => format!("flight refused a leg: {e:?}"),
+    }
+}
+
+/// Flies one cave mission in closed loop: the firmware's autopilot (mission logic, D* Lite,
+/// trajectory, control) called directly against the simulated vehicle in the cave (the
+/// campaign's runner; [`run_linked`] flies the same mission behind MAVLink).
+pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, MissionSetupError> {
+    use crate::sim::SimulatedHardware;
+    use firmware::hal::{MotorOutputs, SensorBus};
+
+    let Prepared {
+        scenario,
+        mut autopilot,
+        config,
+        initial,
+    } = prepare(spec, options)?;
+    let mut hardware = SimulatedHardware::new(&config, initial)
+        .map_err(|e| MissionSetupError::Setup(e.to_string()))?;
     let truth = &*scenario.truth;
-    let voxel_of = |p: &nalgebra::Vector3<f64>| {
-        Voxel::new(p.x.round() as i32, p.y.round() as i32, p.z.round() as i32)
+    let mut ranges = TruthSensors {
+        truth,
+        range_m: options.scenario.mission.sensor_range_m,
     };
-    let mut ranges = TruthSensors { truth, range_m };
 
     let wall = std::time::Instant::now();
     for _ in 0..ALIGNMENT_TICKS {
@@ -299,128 +512,362 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
         .map_err(|e| MissionSetupError::Setup(format!("arming refused: {e:?}")))?;
     autopilot.start(&mut ranges);
 
-    let t0 = hardware.time();
-    let e0 = hardware.energy.energy();
-    let mut trace = Vec::new();
+    let mut recorder = Recorder::new(&hardware, options);
     let mut nodes = vec![scenario.start.to_array()];
     let mut reached_count = 0u32;
-    let mut path_length = 0.0f64;
-    let mut last_position = hardware.physics.state().position;
-    let mut medium_changes = 0u32;
-    let mut in_water = hardware.physics.forces().body_water_fraction > 0.5;
-    let mut tick = 0u64;
     let reason = loop {
         let frame = hardware.read();
         let command = autopilot.step(&frame, &mut ranges);
         hardware.write(&command);
         hardware.advance();
-        tick += 1;
-        let state = *hardware.physics.state();
-        if !state
-            .position
-            .iter()
-            .chain(state.velocity.iter())
-            .all(|c| c.is_finite())
-        {
-            break "non-finite state".to_string();
-        }
-        path_length += (state.position - last_position).norm();
-        last_position = state.position;
-        let wet = hardware.physics.forces().body_water_fraction > 0.5;
-        if wet != in_water {
-            medium_changes += 1;
-            in_water = wet;
+        let sample = || {
+            let status = autopilot.flight().status();
+            let f = |v: firmware::math::Vec3| [f64::from(v.x), f64::from(v.y), f64::from(v.z)];
+            FirmwareSample {
+                estimate: f(status.estimate.position),
+                setpoint: f(status.setpoint.position),
+                replans: autopilot.mission().stats().replans,
+            }
+        };
+        if let Some(reason) = recorder.after_tick(&hardware, truth, sample) {
+            break reason;
         }
         let flown = autopilot.flown();
         if flown.nodes > reached_count {
             reached_count = flown.nodes;
             nodes.push(autopilot.mission().current().voxel.to_array());
         }
-        if options.trace && tick.is_multiple_of(TRACE_EVERY) {
-            let status = autopilot.flight().status();
-            let f = |v: firmware::math::Vec3| [f64::from(v.x), f64::from(v.y), f64::from(v.z)];
-            trace.push(MissionSample {
-                time: hardware.time() - t0,
-                position: state.position.into(),
-                estimate: f(status.estimate.position),
-                setpoint: f(status.setpoint.position),
-                speed: state.velocity.norm(),
-                power: hardware.energy.power(),
-                energy: hardware.energy.energy() - e0,
-                in_water: wet,
-            });
-        }
-        if options.progress && tick.is_multiple_of(PROGRESS_EVERY) {
-            eprint!(
-                "\r  t {:6.0} s  position ({:5.1}, {:5.1}, {:5.1}) m  {:5}  energy {:8.0} J  re-plans {:4}",
-                hardware.time() - t0,
-                state.position.x,
-                state.position.y,
-                state.position.z,
-                if wet { "water" } else { "air" },
-                hardware.energy.energy() - e0,
-                autopilot.mission().stats().replans
-            );
-        }
-        let inner = (state.position
-            - nalgebra::Vector3::from(voxel_of(&state.position).to_array().map(f64::from)))
-        .amax()
-            < COLLISION_DEPTH_M;
-        if inner && truth.is_obstacle(voxel_of(&state.position)) {
-            break "collision with the cave wall".to_string();
-        }
-        if hardware.energy.energy() - e0 > options.battery_j {
-            break "battery exhausted".to_string();
-        }
-        if hardware.time() - t0 > MISSION_TIME_LIMIT_S {
-            break "time limit".to_string();
-        }
         if let Some(outcome) = autopilot.outcome() {
             // Let the vehicle come to rest at the end node before stopping the meter.
             let status = autopilot.flight().status();
-            if status.mode == firmware::flight::FlightMode::Hold && state.velocity.norm() < 0.05 {
-                break match outcome {
-                    MissionOutcome::Arrived => "goal reached".to_string(),
-                    MissionOutcome::NoPath { at_start: true } => {
-                        "no path (returned to start)".to_string()
-                    }
-                    MissionOutcome::NoPath { at_start: false } => "no path (stranded)".to_string(),
-                    MissionOutcome::Failed(e) => format!("planner failed: {e:?}"),
-                    MissionOutcome::FlightRefused(e) => format!("flight refused a leg: {e:?}"),
-                };
+            if status.mode == firmware::flight::FlightMode::Hold
+                && hardware.physics.state().velocity.norm() < 0.05
+            {
+                break outcome_reason(outcome);
             }
         }
     };
-    if options.progress {
-        eprintln!();
-    }
-    let solved = reason == "goal reached";
-    let duration_s = hardware.time() - t0;
-    let stats = autopilot.mission().stats();
-    let flown = autopilot.flown();
-    let result = MissionResult {
-        solved,
+    let result = recorder.result(
+        &hardware,
         reason,
-        graph_cost_j: flown.graph_cost_j,
-        actual_energy_j: hardware.energy.energy() - e0,
-        duration_s,
-        path_length_m: path_length,
-        graph_length_m: flown.graph_length_m,
-        mean_speed_mps: if duration_s > 0.0 {
-            path_length / duration_s
-        } else {
-            0.0
-        },
-        replans: stats.replans,
-        medium_changes,
-        nodes_final: stats.nodes_final as u32,
-        real_time_factor: hardware.time() / wall.elapsed().as_secs_f64().max(1e-9),
-    };
+        autopilot.flown(),
+        autopilot.mission().stats(),
+        wall,
+    );
     Ok(MissionRun {
         result,
-        trace,
+        trace: std::mem::take(&mut recorder.trace),
         scenario,
         nodes,
+    })
+}
+
+/// How a linked mission starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissionStart {
+    /// The simulator arms, uploads the scenario's goal and starts the mission over MAVLink,
+    /// the way a ground station would.
+    Scripted,
+    /// The goal is uploaded; the vehicle stays disarmed on its stand until a ground station
+    /// arms it and starts the mission.
+    WaitForGcs,
+}
+
+/// Why a cave mission cannot fly under QEMU (one line, for the command line).
+pub const QEMU_REFUSAL: &str = "--link qemu cannot fly a cave mission: the planner alone needs ~127 KiB of static RAM (docs/performance.md), which with the flight stack and the link does not fit the emulated STM32F405's 128 KiB SRAM (QEMU has no CCM); use inproc, udp:ADDR or tcp:ADDR";
+
+/// Why a cave mission cannot fly over `link`, if it cannot.
+pub fn unsupported_link(link: &crate::link::LinkSpec) -> Option<&'static str> {
+    use crate::link::LinkSpec;
+    match link {
+        LinkSpec::Qemu => Some(QEMU_REFUSAL),
+        LinkSpec::Serial { .. } => Some(
+            "--link serial cannot fly a cave mission: the firmware at the port's far end would need this cave's prior map and roadmap, which only this process has; use inproc, udp:ADDR or tcp:ADDR",
+        ),
+        LinkSpec::Direct => Some("--link direct flies without MAVLink (sitl::mission::run)"),
+        LinkSpec::InProcess | LinkSpec::Udp(_) | LinkSpec::Tcp(_) => None,
+    }
+}
+
+/// The firmware vehicle of a cave mission.
+pub type CaveVehicle = firmware::link::Vehicle<
+    firmware::link::CaveProgram<firmware::planning::energy_table::EnergyTable<'static>>,
+>;
+
+/// What the firmware recorded of a linked mission, read from it after the flight (as from
+/// its onboard log): the figures only it knows.
+#[derive(Debug, Clone, Copy)]
+pub struct FirmwareRecord {
+    /// How the autopilot ended the mission, if it did.
+    pub outcome: Option<firmware::autopilot::MissionOutcome>,
+    /// The flown path priced by the stop-stop table.
+    pub flown: firmware::autopilot::FlownPath,
+    /// The mission logic's statistics.
+    pub stats: firmware::mission::MissionStats,
+    /// Range readings over the link.
+    pub ranges: firmware::link::RangeLinkStats,
+    /// Lockstep counters of the firmware side.
+    pub lockstep: firmware::link::vehicle::LockstepStats,
+    /// The firmware endpoint's counters.
+    pub link: firmware::link::LinkStats,
+}
+
+impl FirmwareRecord {
+    fn of(vehicle: &CaveVehicle) -> Self {
+        let program = vehicle.program();
+        let autopilot = program.autopilot();
+        FirmwareRecord {
+            outcome: autopilot.outcome(),
+            flown: autopilot.flown(),
+            stats: autopilot.mission().stats(),
+            ranges: program.range_stats(),
+            lockstep: vehicle.lockstep_stats(),
+            link: vehicle.link_stats(),
+        }
+    }
+}
+
+/// A mission flown over MAVLink.
+#[derive(Debug)]
+pub struct LinkedMissionRun {
+    /// The mission, as [`run`] reports it.
+    pub run: MissionRun,
+    /// The simulator's lockstep counters.
+    pub lockstep: crate::link::LockstepCounters,
+    /// The firmware's records.
+    pub firmware: FirmwareRecord,
+}
+
+/// Where the firmware of a linked mission runs.
+enum FirmwareEnd {
+    /// In this process, called by the transport.
+    InProcess(std::sync::Arc<std::sync::Mutex<CaveVehicle>>),
+    /// In a thread at the far end of a socket.
+    Thread {
+        stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+        handle: std::thread::JoinHandle<Result<FirmwareRecord, String>>,
+    },
+}
+
+/// Stack of the firmware thread: the vehicle is built on the heap, but the autopilot's
+/// planning works on large stack frames in debug builds.
+const FIRMWARE_THREAD_STACK: usize = 64 << 20;
+
+impl FirmwareEnd {
+    /// Starts the firmware for `link` and returns the simulator's end of the transport. For
+    /// UDP and TCP the firmware runs in a thread that connects to the simulator's socket, so
+    /// every byte crosses the operating system's network stack.
+    fn start(
+        link: &crate::link::LinkSpec,
+        vehicle: Box<CaveVehicle>,
+    ) -> Result<(Box<dyn crate::link::Transport>, FirmwareEnd), MissionSetupError> {
+        use crate::link::{InProcess, LinkSpec, Tcp, Transport, Udp};
+        use crate::linked::CONNECT_TIMEOUT;
+        let setup = |e: anyhow::Error| MissionSetupError::Setup(format!("{e:#}"));
+        let thread = |connect: Box<dyn FnOnce() -> anyhow::Result<Box<dyn Transport>> + Send>,
+                      mut vehicle: Box<CaveVehicle>| {
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let flag = stop.clone();
+            let handle = std::thread::Builder::new()
+                .name("firmware".into())
+                .stack_size(FIRMWARE_THREAD_STACK)
+                .spawn(move || {
+                    let mut transport = connect().map_err(|e| format!("{e:#}"))?;
+                    crate::link::serve_vehicle(&mut *vehicle, transport.as_mut(), &flag)
+                        .map_err(|e| format!("{e:#}"))?;
+                    Ok(FirmwareRecord::of(&vehicle))
+                })
+                .map_err(|e| MissionSetupError::Setup(format!("firmware thread: {e}")))?;
+            Ok::<_, MissionSetupError>(FirmwareEnd::Thread { stop, handle })
+        };
+        match link {
+            LinkSpec::InProcess => {
+                let shared = std::sync::Arc::new(std::sync::Mutex::new(*vehicle));
+                Ok((
+                    Box::new(InProcess::shared(shared.clone())),
+                    FirmwareEnd::InProcess(shared),
+                ))
+            }
+            LinkSpec::Udp(addr) => {
+                let mut udp = Udp::bind(addr).map_err(setup)?;
+                let local = udp.local_addr().map_err(setup)?.to_string();
+                let end = thread(
+                    Box::new(move || Ok(Box::new(Udp::connect(&local)?) as Box<dyn Transport>)),
+                    vehicle,
+                )?;
+                udp.wait_for_peer(CONNECT_TIMEOUT).map_err(setup)?;
+                Ok((Box::new(udp), end))
+            }
+            LinkSpec::Tcp(addr) => {
+                let listener = std::net::TcpListener::bind(addr)
+                    .map_err(|e| MissionSetupError::Setup(format!("listening on {addr}: {e}")))?;
+                let local = listener
+                    .local_addr()
+                    .map_err(|e| MissionSetupError::Setup(e.to_string()))?
+                    .to_string();
+                let end = thread(
+                    Box::new(move || Ok(Box::new(Tcp::connect(&local)?) as Box<dyn Transport>)),
+                    vehicle,
+                )?;
+                let tcp = Tcp::accept(&listener, CONNECT_TIMEOUT).map_err(setup)?;
+                Ok((Box::new(tcp), end))
+            }
+            other => Err(MissionSetupError::Unsupported(
+                unsupported_link(other).unwrap_or_default().to_string(),
+            )),
+        }
+    }
+
+    /// Stops the firmware (the simulator's end is closed) and reads its records.
+    fn finish(self) -> Result<FirmwareRecord, String> {
+        match self {
+            FirmwareEnd::InProcess(vehicle) => vehicle
+                .lock()
+                .map(|v| FirmwareRecord::of(&v))
+                .map_err(|_| "the in-process firmware panicked".to_string()),
+            FirmwareEnd::Thread { stop, handle } => {
+                stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                handle
+                    .join()
+                    .map_err(|_| "the firmware thread panicked".to_string())?
+            }
+        }
+    }
+}
+
+/// The voxel of a range request's wire coordinates.
+fn wire_voxel([i, j, k]: [i16; 3]) -> firmware::planning::voxel::Voxel {
+    firmware::planning::voxel::Voxel::new(i32::from(i), i32::from(j), i32::from(k))
+}
+
+/// Flies one cave mission with the firmware behind MAVLink: the [`CaveVehicle`] (the
+/// autopilot as its flight program) over `link.link` in lockstep. The simulator answers the
+/// firmware's range requests from the cave's truth (AQWUA_RANGE_SCAN, AQWUA_RANGE_PROBE),
+/// starts the mission as a ground station would (or waits for one), and stops when the
+/// vehicle reports the mission over and is at rest.
+pub fn run_linked(
+    spec: &MissionSpec,
+    options: &MissionOptions,
+    link: &crate::linked::LinkOptions,
+    start: MissionStart,
+) -> Result<LinkedMissionRun, MissionSetupError> {
+    use crate::linked::LinkedSimulation;
+    use crate::sim::{Pilot, SimError};
+    use firmware::link::{CaveProgram, FlightState, Vehicle};
+    use shared::mavlink::aqwua::{AQWUA_RANGE_PROBE_DATA, AqwuaRangeRequestKind};
+
+    if let Some(why) = unsupported_link(&link.link) {
+        return Err(MissionSetupError::Unsupported(why.to_string()));
+    }
+    let Prepared {
+        scenario,
+        autopilot,
+        config,
+        initial,
+    } = prepare(spec, options)?;
+    let vehicle: Box<CaveVehicle> = Box::new(Vehicle::new(CaveProgram::new(*autopilot)));
+    let (transport, firmware) = FirmwareEnd::start(&link.link, vehicle)?;
+    let sim_error = |e: SimError| MissionSetupError::Setup(e.to_string());
+    let mut sim = LinkedSimulation::new(&config, initial, transport, link).map_err(sim_error)?;
+    let truth = &*scenario.truth;
+    let sensors = TruthSensors {
+        truth,
+        range_m: options.scenario.mission.sensor_range_m,
+    };
+    let goal = scenario.prior.voxel_centre_m(scenario.goal).map(f64::from);
+
+    let wall = std::time::Instant::now();
+    for _ in 0..ALIGNMENT_TICKS {
+        sim.advance_clamped().map_err(sim_error)?;
+    }
+    match start {
+        MissionStart::Scripted => {
+            sim.arm().map_err(sim_error)?;
+            sim.fly_to(goal).map_err(sim_error)?;
+        }
+        MissionStart::WaitForGcs => {
+            sim.upload_mission(&[goal]).map_err(sim_error)?;
+            sim.wait_for_mission_start(goal, crate::maneuver::GCS_WAIT_LIMIT)
+                .map_err(sim_error)?;
+        }
+    }
+
+    let mut recorder = Recorder::new(&sim.hardware, options);
+    let mut nodes = Vec::new();
+    let mut last_sweep = None;
+    let mut replans = 0u32;
+    let mut fault = None;
+    loop {
+        for request in sim.take_range_requests() {
+            let from = wire_voxel(request.from);
+            if request.kind == AqwuaRangeRequestKind::AQWUA_RANGE_REQUEST_SWEEP {
+                if last_sweep != Some(request.seq) {
+                    last_sweep = Some(request.seq);
+                    nodes.push(from.to_array());
+                }
+                sim.deliver_range_scan(sensors.scan(from));
+            } else {
+                let rock = sensors.first_rock(from, wire_voxel(request.to));
+                let answer = AQWUA_RANGE_PROBE_DATA {
+                    time_usec: sim.hardware.time_us,
+                    from: request.from,
+                    to: request.to,
+                    obstacle: rock.map_or([0; 3], |v| {
+                        [v.i, v.j, v.k].map(|c| c.clamp(-32768, 32767) as i16)
+                    }),
+                    seq: request.seq,
+                    hit: u8::from(rock.is_some()),
+                };
+                sim.deliver_sensor_message(&answer).map_err(sim_error)?;
+            }
+        }
+        for text in sim.take_status_texts() {
+            if let Some(n) = text.strip_prefix("re-plan ").and_then(|n| n.parse().ok()) {
+                replans = n;
+            }
+        }
+        if let Err(e) = sim.advance() {
+            fault = Some(format!("link failed: {e}"));
+            break;
+        }
+        let view = sim.view();
+        let sample = || FirmwareSample {
+            estimate: view.position,
+            setpoint: view.setpoint.map_or([f64::NAN; 3], |s| s[0]),
+            replans,
+        };
+        if let Some(reason) = recorder.after_tick(&sim.hardware, truth, sample) {
+            fault = Some(reason);
+            break;
+        }
+        // The vehicle reports the mission over by leaving the mission state; let it come to
+        // rest at the end node before stopping the meter.
+        if sim.flight_state() == Some(FlightState::Hold as u32)
+            && sim.hardware.physics.state().velocity.norm() < 0.05
+        {
+            break;
+        }
+    }
+    sim.finish().map_err(sim_error)?;
+    let lockstep = sim.link().counters();
+    let record = firmware.finish().map_err(MissionSetupError::Setup)?;
+    let reason = match fault {
+        Some(reason) => reason,
+        None => record
+            .outcome
+            .map_or_else(|| "mission stopped".to_string(), outcome_reason),
+    };
+    let result = recorder.result(&sim.hardware, reason, record.flown, record.stats, wall);
+    let trace = std::mem::take(&mut recorder.trace);
+    Ok(LinkedMissionRun {
+        run: MissionRun {
+            result,
+            trace,
+            scenario,
+            nodes,
+        },
+        lockstep,
+        firmware: record,
     })
 }
 

@@ -10,8 +10,11 @@
 //! - [`hil`]: HIL_SENSOR (+ AQWUA_DEPTH, ODOMETRY, AQWUA_POWER, AQWUA_RANGE_SCAN) to a
 //!   sensor frame and rotor commands to HIL_ACTUATOR_CONTROLS, in lockstep;
 //! - [`flight_params`]: the flight stack's gains as a [`ParameterTable`];
-//! - [`vehicle`]: [`Vehicle`], the flight stack behind the endpoint, which a board binary
-//!   (or the simulator) runs over any byte stream.
+//! - [`vehicle`]: [`Vehicle`], a [`FlightProgram`] (the flight stack alone, or the cave
+//!   autopilot of [`cave`]) behind the endpoint, which a board binary (or the simulator) runs
+//!   over any byte stream;
+//! - [`cave`]: [`CaveProgram`], the cave-mission autopilot with its range sensors read over
+//!   the link (AQWUA_RANGE_REQUEST out, AQWUA_RANGE_SCAN and AQWUA_RANGE_PROBE in).
 //!
 //! [`Endpoint`] ties them together: the board shell (or the simulator) feeds received bytes
 //! and the time, acts on the returned [`LinkEvent`]s and drains [`Endpoint::pending_tx`].
@@ -19,6 +22,7 @@
 //! unknown and skipped, and each message is encoded on its own, so only the handful of
 //! message types used here are linked into flash.
 
+pub mod cave;
 pub mod command;
 pub mod flight_params;
 pub mod frame;
@@ -34,19 +38,20 @@ mod tests;
 #[cfg(test)]
 mod vehicle_tests;
 
+pub use cave::{CaveProgram, LinkRanges, RangeLinkStats};
 pub use command::{CommandAck, CommandDecision, CommandRequest, PendingCommand, VehicleCommand};
 pub use frame::{Frame, FrameEncoder, FrameParser, MessageSpec, ParserStats, TxFull};
 pub use mission::{LocalWaypoint, MISSION_CAPACITY, MissionReply, MissionServer};
 pub use params::{ParamError, ParameterServer, ParameterTable};
 pub use telemetry::{FlightState, PlannerTelemetry, StatusQueueFull, TelemetrySnapshot};
-pub use vehicle::Vehicle;
+pub use vehicle::{FlightProgram, LegProgress, Vehicle};
 
 use shared::mavlink::aqwua::{
-    AQWUA_DEPTH_DATA, AQWUA_POWER_DATA, AQWUA_RANGE_SCAN_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
-    HEARTBEAT_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA,
-    MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
-    MISSION_REQUEST_LIST_DATA, MavSeverity, ODOMETRY_DATA, PARAM_REQUEST_LIST_DATA,
-    PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
+    AQWUA_DEPTH_DATA, AQWUA_POWER_DATA, AQWUA_RANGE_PROBE_DATA, AQWUA_RANGE_SCAN_DATA,
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, HIL_SENSOR_DATA,
+    HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA, MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA,
+    MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA, MavSeverity,
+    ODOMETRY_DATA, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
 };
 use shared::mavlink::{MavlinkVersion, MessageData};
 
@@ -58,7 +63,7 @@ pub const AUTOPILOT_COMPONENT_ID: u8 = 1;
 pub const PARAMS_PER_TICK: usize = 4;
 
 /// Messages the endpoint decodes; any other id is counted as unknown.
-pub static ACCEPTED_MESSAGES: [MessageSpec; 18] = [
+pub static ACCEPTED_MESSAGES: [MessageSpec; 19] = [
     MessageSpec::of::<HEARTBEAT_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_LIST_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_READ_DATA>(),
@@ -77,6 +82,7 @@ pub static ACCEPTED_MESSAGES: [MessageSpec; 18] = [
     MessageSpec::of::<AQWUA_DEPTH_DATA>(),
     MessageSpec::of::<ODOMETRY_DATA>(),
     MessageSpec::of::<AQWUA_POWER_DATA>(),
+    MessageSpec::of::<AQWUA_RANGE_PROBE_DATA>(),
 ];
 
 /// A decoded message of [`ACCEPTED_MESSAGES`].
@@ -119,6 +125,8 @@ pub enum Inbound {
     Odometry(ODOMETRY_DATA),
     /// AQWUA_POWER from the simulator.
     Power(AQWUA_POWER_DATA),
+    /// AQWUA_RANGE_PROBE (the pointed rangefinder's answer) from the simulator.
+    RangeProbe(AQWUA_RANGE_PROBE_DATA),
 }
 
 /// A valid frame whose payload does not decode (e.g. an enum value outside the dialect).
@@ -158,6 +166,7 @@ pub fn decode(frame: &Frame<'_>) -> Result<Inbound, DecodeError> {
         AQWUA_DEPTH_DATA::ID => deser(version, payload, Inbound::Depth),
         ODOMETRY_DATA::ID => deser(version, payload, Inbound::Odometry),
         AQWUA_POWER_DATA::ID => deser(version, payload, Inbound::Power),
+        AQWUA_RANGE_PROBE_DATA::ID => deser(version, payload, Inbound::RangeProbe),
         _ => Err(DecodeError),
     }
 }
@@ -350,7 +359,8 @@ impl Endpoint {
             | Inbound::RangeScan(_)
             | Inbound::Depth(_)
             | Inbound::Odometry(_)
-            | Inbound::Power(_)) => {
+            | Inbound::Power(_)
+            | Inbound::RangeProbe(_)) => {
                 return Some(LinkEvent::Message {
                     system_id: sender.0,
                     component_id: sender.1,

@@ -1,15 +1,18 @@
-//! The vehicle: the flight stack behind its MAVLink endpoint. This is what a board binary
-//! (or the simulator, in process) runs; it only moves data between the stack and the link.
+//! The vehicle: a [`FlightProgram`] behind its MAVLink endpoint. This is what a board binary
+//! (or the simulator, in process) runs; it only moves data between the program and the link.
+//! The program is the flight stack alone ([`FlightStack`]: fly to each uploaded goal in turn)
+//! or the cave-mission autopilot ([`CaveProgram`](super::CaveProgram)).
 //!
-//! - Commands: arm, disarm, start mission (fly to each uploaded goal in turn with
-//!   [`FlightStack::fly_to`]), return to start (fly to the position where the vehicle was
-//!   armed). Each is answered with COMMAND_ACK from the stack's decision (see
-//!   [`Vehicle::execute`]).
+//! - Commands: arm, disarm, start mission (fly to each uploaded goal in turn, or to the
+//!   program's own goal when none is uploaded), return to start (fly to the position where
+//!   the vehicle was armed). Each is answered with COMMAND_ACK from the program's decision
+//!   (see [`Vehicle::execute`]).
 //! - Telemetry, paced by the sensor time: HEARTBEAT at [`HEARTBEAT_HZ`] and on every flight
 //!   state change; ATTITUDE_QUATERNION, LOCAL_POSITION_NED and POSITION_TARGET_LOCAL_NED
 //!   (the position controller's setpoint) at [`STATE_HZ`]; SYS_STATUS
-//!   and BATTERY_STATUS at [`SYSTEM_HZ`]; STATUSTEXT on arming, disarming, mission start
-//!   and completion, return to start and medium change.
+//!   and BATTERY_STATUS at [`SYSTEM_HZ`]; AQWUA_PLANNER_STATUS at [`PLANNER_HZ`] when the
+//!   program plans; STATUSTEXT on arming, disarming, mission start and completion, return to
+//!   start, medium change and the program's own events.
 //! - HIL: every HIL_SENSOR steps the stack once and is answered by one
 //!   HIL_ACTUATOR_CONTROLS with its time ([`hil`](super::hil)); a repeated HIL_SENSOR (the
 //!   simulator retrying after a lost answer) is answered again without stepping.
@@ -17,8 +20,8 @@
 use super::hil::{self, HilAdapter, HilStats};
 use super::telemetry::{self, BatteryTelemetry, FlightState, SensorHealth, TelemetrySnapshot};
 use super::{
-    AUTOPILOT_COMPONENT_ID, CommandDecision, Endpoint, LinkEvent, LinkStats, LocalWaypoint,
-    PendingCommand, VEHICLE_SYSTEM_ID, VehicleCommand,
+    AUTOPILOT_COMPONENT_ID, CommandDecision, Endpoint, Inbound, LinkEvent, LinkStats,
+    LocalWaypoint, PendingCommand, PlannerTelemetry, VEHICLE_SYSTEM_ID, VehicleCommand,
 };
 use crate::flight::{CommandError, FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, SensorFrame};
@@ -33,6 +36,84 @@ pub const HEARTBEAT_HZ: u64 = 1;
 pub const STATE_HZ: u64 = 50;
 /// SYS_STATUS and BATTERY_STATUS rate, Hz.
 pub const SYSTEM_HZ: u64 = 2;
+/// AQWUA_PLANNER_STATUS rate, Hz.
+pub const PLANNER_HZ: u64 = 1;
+
+/// How the leg a [`FlightProgram`] flies is going.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LegProgress {
+    /// Under way.
+    Flying,
+    /// At the leg's goal, holding.
+    Reached,
+    /// Over without reaching the goal, for the reason given (holding).
+    Ended(&'static str),
+}
+
+/// What flies behind the endpoint: one tick at a time, legs toward mission goals.
+pub trait FlightProgram {
+    /// The flight stack.
+    fn stack(&self) -> &FlightStack;
+    /// The flight stack, mutable (arming, parameters).
+    fn stack_mut(&mut self) -> &mut FlightStack;
+    /// One base tick; messages and events of the program go to `endpoint` (before the
+    /// tick's answer).
+    fn step(&mut self, frame: &SensorFrame, endpoint: &mut Endpoint) -> ActuatorFrame;
+    /// A received message neither the endpoint's protocols nor the HIL adapter consumed.
+    fn accept(&mut self, message: &Inbound);
+    /// The goal flown when a mission starts with none uploaded.
+    fn own_goal(&self) -> Option<[f32; 3]>;
+    /// Starts a leg toward `goal`.
+    fn begin_leg(&mut self, goal: [f32; 3]) -> Result<(), CommandError>;
+    /// Flies back to `start`, the position where the vehicle was armed.
+    fn return_to_start(&mut self, start: [f32; 3]) -> Result<(), CommandError>;
+    /// How the current leg is going.
+    fn leg(&self) -> LegProgress;
+    /// Planner status for AQWUA_PLANNER_STATUS, if the program plans.
+    fn planner(&self) -> Option<PlannerTelemetry>;
+}
+
+/// The flight stack alone: each leg is the stop-stop maneuver of [`FlightStack::fly_to`].
+impl FlightProgram for FlightStack {
+    fn stack(&self) -> &FlightStack {
+        self
+    }
+
+    fn stack_mut(&mut self) -> &mut FlightStack {
+        self
+    }
+
+    fn step(&mut self, frame: &SensorFrame, _endpoint: &mut Endpoint) -> ActuatorFrame {
+        FlightStack::step(self, frame)
+    }
+
+    fn accept(&mut self, _message: &Inbound) {}
+
+    fn own_goal(&self) -> Option<[f32; 3]> {
+        None
+    }
+
+    fn begin_leg(&mut self, goal: [f32; 3]) -> Result<(), CommandError> {
+        self.fly_to(goal)
+    }
+
+    fn return_to_start(&mut self, start: [f32; 3]) -> Result<(), CommandError> {
+        self.fly_to(start)
+    }
+
+    fn leg(&self) -> LegProgress {
+        let status = self.status();
+        if status.trajectory_complete && status.mode == FlightMode::Hold {
+            LegProgress::Reached
+        } else {
+            LegProgress::Flying
+        }
+    }
+
+    fn planner(&self) -> Option<PlannerTelemetry> {
+        None
+    }
+}
 /// A sensor with no finite sample for this long is reported unhealthy, microseconds.
 pub const SENSOR_TIMEOUT_US: u64 = 500_000;
 
@@ -94,10 +175,10 @@ struct MissionProgress {
     last: usize,
 }
 
-/// The flight stack and its MAVLink endpoint.
+/// A flight program and its MAVLink endpoint.
 #[derive(Debug)]
-pub struct Vehicle {
-    stack: FlightStack,
+pub struct Vehicle<P = FlightStack> {
+    program: P,
     endpoint: Endpoint,
     hil: HilAdapter,
     state: FlightState,
@@ -109,16 +190,17 @@ pub struct Vehicle {
     heartbeat: Stream,
     state_stream: Stream,
     system_stream: Stream,
+    planner_stream: Stream,
     sensors: SensorTimes,
     battery: BatteryTelemetry,
     lockstep: LockstepStats,
 }
 
-impl Vehicle {
+impl<P: FlightProgram> Vehicle<P> {
     /// A disarmed vehicle speaking as system [`VEHICLE_SYSTEM_ID`], the autopilot component.
-    pub fn new(stack: FlightStack) -> Self {
+    pub fn new(program: P) -> Self {
         Self {
-            stack,
+            program,
             endpoint: Endpoint::new(VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID),
             hil: HilAdapter::default(),
             state: FlightState::Boot,
@@ -130,6 +212,7 @@ impl Vehicle {
             heartbeat: Stream::new(HEARTBEAT_HZ),
             state_stream: Stream::new(STATE_HZ),
             system_stream: Stream::new(SYSTEM_HZ),
+            planner_stream: Stream::new(PLANNER_HZ),
             sensors: SensorTimes::default(),
             battery: BatteryTelemetry::default(),
             lockstep: LockstepStats::default(),
@@ -138,7 +221,12 @@ impl Vehicle {
 
     /// The flight stack.
     pub fn stack(&self) -> &FlightStack {
-        &self.stack
+        self.program.stack()
+    }
+
+    /// The flight program.
+    pub fn program(&self) -> &P {
+        &self.program
     }
 
     /// The flight state reported to the ground station.
@@ -184,10 +272,11 @@ impl Vehicle {
     /// Consumes received bytes: protocol requests are answered, commands executed, and
     /// each HIL_SENSOR steps the stack and is answered (see the module documentation).
     pub fn receive(&mut self, mut input: &[u8]) {
-        while let Some(event) =
-            self.endpoint
-                .receive(&mut input, self.now_us, self.stack.params_mut())
-        {
+        while let Some(event) = self.endpoint.receive(
+            &mut input,
+            self.now_us,
+            self.program.stack_mut().params_mut(),
+        ) {
             match event {
                 LinkEvent::Command(pending) => self.command(pending),
                 LinkEvent::MissionUploaded => {
@@ -198,6 +287,8 @@ impl Vehicle {
                 LinkEvent::Message { message, .. } => {
                     if let Some(frame) = self.hil.accept(&message) {
                         self.hil_tick(&frame);
+                    } else {
+                        self.program.accept(&message);
                     }
                 }
             }
@@ -207,7 +298,7 @@ impl Vehicle {
     /// One tick from sensors read on the board itself: steps the stack, runs the link's
     /// periodic work, and returns the rotor commands.
     pub fn step(&mut self, frame: &SensorFrame) -> ActuatorFrame {
-        let command = self.stack.step(frame);
+        let command = self.program.step(frame, &mut self.endpoint);
         self.after_step(frame, command);
         command
     }
@@ -224,7 +315,7 @@ impl Vehicle {
             }
             _ => {
                 self.lockstep.steps = self.lockstep.steps.wrapping_add(1);
-                let command = self.stack.step(frame);
+                let command = self.program.step(frame, &mut self.endpoint);
                 let _dropped = self
                     .endpoint
                     .send(&hil::actuator_controls(&command, frame.time_us));
@@ -245,7 +336,7 @@ impl Vehicle {
             self.set_state(FlightState::Standby);
         }
         self.follow_mission();
-        let medium = self.stack.status().medium;
+        let medium = self.program.stack().status().medium;
         if medium != self.medium {
             self.medium = medium;
             self.report(match medium {
@@ -254,7 +345,8 @@ impl Vehicle {
             });
         }
         self.send_telemetry();
-        self.endpoint.tick(self.now_us, self.stack.params());
+        self.endpoint
+            .tick(self.now_us, self.program.stack().params());
     }
 
     fn note_sensors(&mut self, frame: &SensorFrame) {
@@ -308,15 +400,20 @@ impl Vehicle {
 
     /// Advances through the mission when a leg ends; reports completion.
     fn follow_mission(&mut self) {
-        let status = self.stack.status();
-        if !(status.trajectory_complete && status.mode == FlightMode::Hold) {
+        let progress = self.program.leg();
+        if progress == LegProgress::Flying {
             return;
         }
-        match (self.state, self.mission) {
-            (FlightState::Mission, Some(progress)) if progress.current < progress.last => {
+        match (self.state, self.mission, progress) {
+            (FlightState::Mission, _, LegProgress::Ended(reason)) => {
+                self.mission = None;
+                self.set_state(FlightState::Hold);
+                self.report(reason);
+            }
+            (FlightState::Mission, Some(progress), _) if progress.current < progress.last => {
                 let next = progress.current + 1;
                 let goal = self.endpoint.mission().get(next).map(|w| w.position);
-                match goal.map(|g| self.stack.fly_to(g)) {
+                match goal.map(|g| self.program.begin_leg(g)) {
                     Some(Ok(())) => {
                         self.mission = Some(MissionProgress {
                             current: next,
@@ -330,12 +427,12 @@ impl Vehicle {
                     }
                 }
             }
-            (FlightState::Mission, _) => {
+            (FlightState::Mission, _, _) => {
                 self.mission = None;
                 self.set_state(FlightState::Hold);
                 self.report("mission complete");
             }
-            (FlightState::ReturnToStart, _) => {
+            (FlightState::ReturnToStart, _, _) => {
                 self.set_state(FlightState::Hold);
                 self.report("returned to start");
             }
@@ -358,11 +455,11 @@ impl Vehicle {
         match command {
             VehicleCommand::Arm { .. } => {
                 let was_armed = self.state.is_armed();
-                if let Err(error) = self.stack.arm() {
+                if let Err(error) = self.program.stack_mut().arm() {
                     return refusal(error);
                 }
                 if !was_armed {
-                    let p = self.stack.status().estimate.position;
+                    let p = self.program.stack().status().estimate.position;
                     self.start_position = Some([p.x, p.y, p.z]);
                     self.set_state(FlightState::Hold);
                     self.report("armed");
@@ -377,7 +474,7 @@ impl Vehicle {
                 if flying && !force {
                     return CommandDecision::Denied;
                 }
-                self.stack.disarm();
+                self.program.stack_mut().disarm();
                 self.mission = None;
                 self.set_state(FlightState::Standby);
                 self.report("disarmed");
@@ -394,13 +491,18 @@ impl Vehicle {
                 } else {
                     usize::from(last_item)
                 };
-                let Some(goal) = self.endpoint.mission().get(first).map(|w| w.position) else {
+                // With no mission uploaded, a program with a goal of its own flies there.
+                let uploaded = self.endpoint.mission().get(first).map(|w| w.position);
+                let own = (count == 0 && first == 0 && last == 0)
+                    .then(|| self.program.own_goal())
+                    .flatten();
+                let Some(goal) = uploaded.or(own) else {
                     return CommandDecision::Denied;
                 };
-                if last < first || last >= count {
+                if uploaded.is_some() && (last < first || last >= count) {
                     return CommandDecision::Denied;
                 }
-                if let Err(error) = self.stack.fly_to(goal) {
+                if let Err(error) = self.program.begin_leg(goal) {
                     return refusal(error);
                 }
                 self.mission = Some(MissionProgress {
@@ -415,7 +517,7 @@ impl Vehicle {
                 let Some(start) = self.start_position.filter(|_| self.state.is_armed()) else {
                     return CommandDecision::Denied;
                 };
-                if let Err(error) = self.stack.fly_to(start) {
+                if let Err(error) = self.program.return_to_start(start) {
                     return refusal(error);
                 }
                 self.mission = None;
@@ -428,7 +530,7 @@ impl Vehicle {
 
     /// The telemetry view of the current state.
     pub fn snapshot(&self) -> TelemetrySnapshot {
-        let status = self.stack.status();
+        let status = self.program.stack().status();
         let estimate = status.estimate;
         let q = estimate.attitude;
         let now = self.now_us;
@@ -468,7 +570,7 @@ impl Vehicle {
 
     /// The current position setpoint (position, velocity and acceleration, NED).
     fn position_target(&self) -> POSITION_TARGET_LOCAL_NED_DATA {
-        let setpoint = self.stack.status().setpoint;
+        let setpoint = self.program.stack().status().setpoint;
         POSITION_TARGET_LOCAL_NED_DATA {
             time_boot_ms: (self.now_us / 1000) as u32,
             x: setpoint.position.x,
@@ -510,6 +612,13 @@ impl Vehicle {
                 .endpoint
                 .send(&telemetry::sys_status(&snapshot, comm_errors))
                 .and_then(|()| self.endpoint.send(&telemetry::battery_status(&snapshot)));
+        }
+        if let Some(planner) = self.program.planner()
+            && self.planner_stream.due(now)
+        {
+            let _dropped = self
+                .endpoint
+                .send(&telemetry::planner_status(snapshot.time_boot_ms, &planner));
         }
     }
 }

@@ -1,0 +1,367 @@
+//! The cave-mission autopilot behind the MAVLink endpoint (paper Sections III-C and III-D):
+//! [`CaveProgram`] is the [`FlightProgram`] a [`Vehicle`](super::Vehicle) runs for a cave
+//! mission, and [`LinkRanges`] its range sensors, read over the link.
+//!
+//! Range readings are asked for and answered in lockstep: when the mission logic needs the
+//! array sweep at a node or the pointed rangefinder along an edge, [`LinkRanges`] queues an
+//! AQWUA_RANGE_REQUEST (sent before the tick's HIL_ACTUATOR_CONTROLS) and tells the autopilot
+//! [`NotReady`]; the simulator (or a sensor driver) answers before a later HIL_SENSOR, a sweep
+//! with AQWUA_RANGE_SCAN (the tick's `SensorFrame::range`), a probe with AQWUA_RANGE_PROBE of
+//! the same `seq`, and the autopilot reads it on that tick. An unanswered request is sent
+//! again every [`RANGE_RETRY_TICKS`] ticks and reported; the mission waits, it never flies on
+//! a reading it does not have.
+
+use super::telemetry::PlannerTelemetry;
+use super::vehicle::{FlightProgram, LegProgress};
+use super::{Endpoint, Inbound};
+use crate::autopilot::{Autopilot, MissionOutcome, NotReady, RangeSensors};
+use crate::flight::{CommandError, FlightMode, FlightStack};
+use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
+use crate::mission::Leg;
+use crate::planning::graph::EdgeCostModel;
+use crate::planning::voxel::Voxel;
+use core::fmt::Write;
+use shared::mavlink::aqwua::{
+    AQWUA_RANGE_PROBE_DATA, AQWUA_RANGE_REQUEST_DATA, AqwuaMedium, AqwuaPlannerState,
+    AqwuaRangeRequestKind, MavSeverity,
+};
+
+/// Ticks a range request waits for its answer before it is sent again (50 ms).
+pub const RANGE_RETRY_TICKS: u32 = 50;
+/// Longest STATUSTEXT the program formats, bytes.
+const EVENT_TEXT_LEN: usize = 50;
+
+/// Counters of the range readings over the link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RangeLinkStats {
+    /// Requests made (each new reading asked for).
+    pub requests: u32,
+    /// Requests sent again after [`RANGE_RETRY_TICKS`] without an answer.
+    pub resent: u32,
+    /// Sweeps received that answered a request.
+    pub sweeps: u32,
+    /// Probes received that answered a request.
+    pub probes: u32,
+    /// Readings received that answered no outstanding request (late, repeated or
+    /// unsolicited); ignored.
+    pub unmatched: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Request {
+    kind: AqwuaRangeRequestKind,
+    from: Voxel,
+    to: Voxel,
+    seq: u16,
+    waited: u32,
+}
+
+/// The vehicle's range sensors behind the link: [`RangeSensors`] over the latest answers.
+#[derive(Debug, Default)]
+pub struct LinkRanges {
+    request: Option<Request>,
+    send_due: bool,
+    sweep: Option<(Voxel, RangeScan)>,
+    probe: Option<(Voxel, Voxel, Option<Voxel>)>,
+    next_seq: u16,
+    now_us: u64,
+    stats: RangeLinkStats,
+}
+
+/// Map voxel indices on the wire. The map grid (`planning::voxel` capacities) is far smaller
+/// than `i16`, so saturation never changes a map voxel.
+fn wire(v: Voxel) -> [i16; 3] {
+    let c = |x: i32| x.clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16;
+    [c(v.i), c(v.j), c(v.k)]
+}
+
+fn voxel([i, j, k]: [i16; 3]) -> Voxel {
+    Voxel::new(i32::from(i), i32::from(j), i32::from(k))
+}
+
+impl LinkRanges {
+    /// Counters so far.
+    pub fn stats(&self) -> RangeLinkStats {
+        self.stats
+    }
+
+    /// Ticks the outstanding request has waited since it was (re)sent, if one is.
+    pub fn waiting(&self) -> Option<u32> {
+        self.request.map(|r| r.waited)
+    }
+
+    /// Takes the tick's sensor frame: a range scan answers an outstanding sweep request.
+    pub fn on_frame(&mut self, frame: &SensorFrame) {
+        self.now_us = frame.time_us;
+        if let Some(request) = &mut self.request {
+            request.waited = request.waited.saturating_add(1);
+            if request.waited > RANGE_RETRY_TICKS {
+                request.waited = 0;
+                self.send_due = true;
+                self.stats.resent = self.stats.resent.wrapping_add(1);
+            }
+        }
+        let Some(scan) = frame.range else {
+            return;
+        };
+        match self.request {
+            Some(r) if r.kind == AqwuaRangeRequestKind::AQWUA_RANGE_REQUEST_SWEEP => {
+                self.sweep = Some((r.from, scan));
+                self.request = None;
+                self.stats.sweeps = self.stats.sweeps.wrapping_add(1);
+            }
+            _ => self.stats.unmatched = self.stats.unmatched.wrapping_add(1),
+        }
+    }
+
+    /// Takes an AQWUA_RANGE_PROBE: it answers the outstanding probe request of its `seq`.
+    pub fn on_probe(&mut self, answer: &AQWUA_RANGE_PROBE_DATA) {
+        match self.request {
+            Some(r)
+                if r.kind == AqwuaRangeRequestKind::AQWUA_RANGE_REQUEST_PROBE
+                    && r.seq == answer.seq
+                    && wire(r.from) == answer.from
+                    && wire(r.to) == answer.to =>
+            {
+                let rock = (answer.hit != 0).then(|| voxel(answer.obstacle));
+                self.probe = Some((r.from, r.to, rock));
+                self.request = None;
+                self.stats.probes = self.stats.probes.wrapping_add(1);
+            }
+            _ => self.stats.unmatched = self.stats.unmatched.wrapping_add(1),
+        }
+    }
+
+    /// The request to transmit now, if one is due (new, or resent after a timeout).
+    pub fn take_request(&mut self) -> Option<AQWUA_RANGE_REQUEST_DATA> {
+        if !core::mem::take(&mut self.send_due) {
+            return None;
+        }
+        let r = self.request?;
+        Some(AQWUA_RANGE_REQUEST_DATA {
+            time_usec: self.now_us,
+            from: wire(r.from),
+            to: wire(r.to),
+            seq: r.seq,
+            kind: r.kind,
+        })
+    }
+
+    /// Asks for a reading; a request already outstanding for it keeps waiting.
+    fn ask(&mut self, kind: AqwuaRangeRequestKind, from: Voxel, to: Voxel) -> NotReady {
+        let same = self
+            .request
+            .is_some_and(|r| r.kind == kind && r.from == from && r.to == to);
+        if !same {
+            self.request = Some(Request {
+                kind,
+                from,
+                to,
+                seq: self.next_seq,
+                waited: 0,
+            });
+            self.next_seq = self.next_seq.wrapping_add(1);
+            self.send_due = true;
+            self.stats.requests = self.stats.requests.wrapping_add(1);
+        }
+        NotReady
+    }
+}
+
+impl RangeSensors for LinkRanges {
+    fn sweep(&mut self, at: Voxel) -> Result<RangeScan, NotReady> {
+        match self.sweep {
+            Some((from, scan)) if from == at => {
+                self.sweep = None;
+                Ok(scan)
+            }
+            _ => Err(self.ask(AqwuaRangeRequestKind::AQWUA_RANGE_REQUEST_SWEEP, at, at)),
+        }
+    }
+
+    fn probe(&mut self, from: Voxel, to: Voxel) -> Result<Option<Voxel>, NotReady> {
+        match self.probe {
+            Some((f, t, rock)) if f == from && t == to => {
+                self.probe = None;
+                Ok(rock)
+            }
+            _ => Err(self.ask(AqwuaRangeRequestKind::AQWUA_RANGE_REQUEST_PROBE, from, to)),
+        }
+    }
+}
+
+/// What has been reported of the mission so far.
+#[derive(Debug, Clone, Copy, Default)]
+struct Reported {
+    replans: u32,
+    returning: bool,
+    resent: u32,
+}
+
+/// The cave-mission autopilot as a [`FlightProgram`]: it flies to the goal its mission was
+/// built with (a mission upload must name that goal, or be empty), reporting re-plans, the
+/// decision that no path exists, overdue range readings and the outcome as STATUSTEXT.
+#[derive(Debug)]
+pub struct CaveProgram<M> {
+    autopilot: Autopilot<M>,
+    ranges: LinkRanges,
+    reported: Reported,
+}
+
+impl<M: EdgeCostModel> CaveProgram<M> {
+    /// The program around `autopilot` (not started; a mission start command starts it).
+    pub fn new(autopilot: Autopilot<M>) -> Self {
+        Self {
+            autopilot,
+            ranges: LinkRanges::default(),
+            reported: Reported::default(),
+        }
+    }
+
+    /// The autopilot.
+    pub fn autopilot(&self) -> &Autopilot<M> {
+        &self.autopilot
+    }
+
+    /// The range sensors' link counters.
+    pub fn range_stats(&self) -> RangeLinkStats {
+        self.ranges.stats()
+    }
+
+    fn goal_position(&self) -> [f32; 3] {
+        let mission = self.autopilot.mission();
+        mission.position_m(mission.goal())
+    }
+
+    fn report(&mut self, endpoint: &mut Endpoint) {
+        let mission = self.autopilot.mission();
+        let replans = mission.stats().replans;
+        let returning = mission.leg() == Leg::Returning;
+        let resent = self.ranges.stats().resent;
+        let mut text: heapless::String<EVENT_TEXT_LEN> = heapless::String::new();
+        // A full queue or a cut text is counted or harmless; the events are informational.
+        if replans > self.reported.replans {
+            self.reported.replans = replans;
+            let _ = write!(text, "re-plan {replans}");
+            let _ = endpoint.report(MavSeverity::MAV_SEVERITY_INFO, &text);
+        }
+        if returning && !self.reported.returning {
+            self.reported.returning = true;
+            let _ = endpoint.report(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "no path to the goal: returning to start",
+            );
+        }
+        if resent > self.reported.resent {
+            self.reported.resent = resent;
+            let _ = endpoint.report(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "range reading overdue: asked again",
+            );
+        }
+    }
+}
+
+/// STATUSTEXT and end of a mission that ended without arriving.
+fn ended(outcome: MissionOutcome) -> &'static str {
+    match outcome {
+        MissionOutcome::Arrived => "goal reached",
+        MissionOutcome::NoPath { at_start: true } => "no path: returned to start",
+        MissionOutcome::NoPath { at_start: false } => "no path: stranded",
+        MissionOutcome::Failed(_) => "planner failed",
+        MissionOutcome::FlightRefused(_) => "flight refused a leg",
+    }
+}
+
+impl<M: EdgeCostModel> FlightProgram for CaveProgram<M> {
+    fn stack(&self) -> &FlightStack {
+        self.autopilot.flight()
+    }
+
+    fn stack_mut(&mut self) -> &mut FlightStack {
+        self.autopilot.flight_mut()
+    }
+
+    fn step(&mut self, frame: &SensorFrame, endpoint: &mut Endpoint) -> ActuatorFrame {
+        self.ranges.on_frame(frame);
+        let command = self.autopilot.step(frame, &mut self.ranges);
+        if let Some(request) = self.ranges.take_request() {
+            // A full transmit buffer drops the request (counted); it is sent again after
+            // RANGE_RETRY_TICKS.
+            let _dropped = endpoint.send(&request);
+        }
+        self.report(endpoint);
+        command
+    }
+
+    fn accept(&mut self, message: &Inbound) {
+        if let Inbound::RangeProbe(answer) = message {
+            self.ranges.on_probe(answer);
+        }
+    }
+
+    fn own_goal(&self) -> Option<[f32; 3]> {
+        Some(self.goal_position())
+    }
+
+    /// Starts the mission toward its goal; another goal is refused (the roadmap and the
+    /// goal node are built before take-off), as is a goal more than half a voxel off.
+    fn begin_leg(&mut self, goal: [f32; 3]) -> Result<(), CommandError> {
+        let own = self.goal_position();
+        if !own.iter().zip(goal).all(|(a, b)| (a - b).abs() <= 0.5) {
+            return Err(CommandError::InvalidTarget);
+        }
+        self.autopilot.start(&mut self.ranges);
+        Ok(())
+    }
+
+    /// The cave vehicle returns only along its roadmap (when no path exists), never in a
+    /// straight line through the cave.
+    fn return_to_start(&mut self, _start: [f32; 3]) -> Result<(), CommandError> {
+        Err(CommandError::InvalidTarget)
+    }
+
+    fn leg(&self) -> LegProgress {
+        match self.autopilot.outcome() {
+            None => LegProgress::Flying,
+            Some(MissionOutcome::Arrived) => {
+                let status = self.autopilot.flight().status();
+                if status.mode == FlightMode::Hold && status.trajectory_complete {
+                    LegProgress::Reached
+                } else {
+                    LegProgress::Flying
+                }
+            }
+            Some(outcome) => LegProgress::Ended(ended(outcome)),
+        }
+    }
+
+    fn planner(&self) -> Option<PlannerTelemetry> {
+        let state = match self.autopilot.outcome() {
+            Some(MissionOutcome::Arrived) => AqwuaPlannerState::AQWUA_PLANNER_STATE_GOAL_REACHED,
+            Some(MissionOutcome::NoPath { .. }) => AqwuaPlannerState::AQWUA_PLANNER_STATE_NO_PATH,
+            Some(_) => AqwuaPlannerState::AQWUA_PLANNER_STATE_IDLE,
+            None if self.autopilot.mission().leg() == Leg::Returning => {
+                AqwuaPlannerState::AQWUA_PLANNER_STATE_NO_PATH
+            }
+            None if self.autopilot.flight().status().mode == FlightMode::Trajectory => {
+                AqwuaPlannerState::AQWUA_PLANNER_STATE_FOLLOWING
+            }
+            None => AqwuaPlannerState::AQWUA_PLANNER_STATE_PLANNING,
+        };
+        let wet = self.autopilot.flight().status().body_water_fraction;
+        let medium = if wet <= 0.0 {
+            AqwuaMedium::AQWUA_MEDIUM_AIR
+        } else if wet >= 1.0 {
+            AqwuaMedium::AQWUA_MEDIUM_WATER
+        } else {
+            AqwuaMedium::AQWUA_MEDIUM_TRANSITION
+        };
+        Some(PlannerTelemetry {
+            medium,
+            state,
+            remaining_energy_j: f32::NAN,
+            remaining_length_m: f32::NAN,
+        })
+    }
+}
