@@ -137,6 +137,16 @@ fn bad_mission_input_exits_2_with_one_line() {
 }
 
 #[test]
+fn mission_over_qemu_is_refused_with_the_reason() {
+    let out = sitl(&["mission", "--link", "qemu"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("127 KiB"), "{err}");
+    assert!(out.stdout.is_empty());
+}
+
+#[test]
 fn mission_prints_the_documented_json_and_writes_its_folder() {
     let dir = std::env::temp_dir().join(format!("aqwua-sitl-mission-{}", std::process::id()));
     let out = sitl(&[
@@ -173,7 +183,9 @@ fn mission_prints_the_documented_json_and_writes_its_folder() {
     ] {
         assert!(j.get(key).is_some(), "missing {key} in {j}");
     }
+    assert_eq!(j["link"]["kind"], "inproc", "{j}");
     for file in [
+        "run.tlog",
         "state.csv",
         "cave.ply",
         "route-slices.png",

@@ -166,3 +166,93 @@ fn serial_over_a_socat_pty_pair_flies_a_maneuver() {
     socat.kill().ok();
     socat.wait().ok();
 }
+
+fn cave_spec() -> sitl::mission::MissionSpec {
+    sitl::mission::MissionSpec {
+        seed: 2,
+        problem: Medium::Air,
+        vehicle: sitl::mission::Vehicle::Air,
+    }
+}
+
+fn fly_cave(link: LinkSpec, tlog: Option<PathBuf>) -> sitl::mission::LinkedMissionRun {
+    sitl::mission::run_linked(
+        &cave_spec(),
+        &sitl::mission::MissionOptions::default(),
+        &options(link, tlog),
+        sitl::mission::MissionStart::Scripted,
+    )
+    .unwrap()
+}
+
+#[test]
+fn cave_mission_over_inproc_mavlink_is_deterministic_and_flies_like_the_direct_call() {
+    let (a, b) = (temp("cave-a.tlog"), temp("cave-b.tlog"));
+    let ra = fly_cave(LinkSpec::InProcess, Some(a.clone()));
+    let rb = fly_cave(LinkSpec::InProcess, Some(b.clone()));
+    let (ta, tb) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert!(
+        ta == tb,
+        "tlogs differ ({} vs {} bytes)",
+        ta.len(),
+        tb.len()
+    );
+    std::fs::remove_file(&a).ok();
+    std::fs::remove_file(&b).ok();
+    let (r, s) = (&ra.run.result, &rb.run.result);
+    assert!(r.solved, "{r:?}");
+    assert_eq!(
+        (r.actual_energy_j, r.duration_s, r.replans, r.nodes_final),
+        (s.actual_energy_j, s.duration_s, s.replans, s.nodes_final)
+    );
+    assert_eq!(ra.run.nodes, rb.run.nodes);
+    // Every range reading asked for was answered, in lockstep, without a retry.
+    let ranges = ra.firmware.ranges;
+    assert_eq!(ranges.requests, ranges.sweeps + ranges.probes);
+    assert_eq!((ranges.resent, ranges.unmatched), (0, 0));
+    assert_eq!((ra.lockstep.lost, ra.lockstep.late), (0, 0));
+    // A sweep at the start and at every node reached.
+    assert_eq!(ranges.sweeps as usize, ra.run.nodes.len());
+    assert_eq!(ra.firmware.flown.nodes as usize + 1, ra.run.nodes.len());
+    // Over MAVLink the mission flies the direct call's path: the readings arrive a tick
+    // later, so the energy and duration agree closely, not exactly.
+    let direct = sitl::mission::run(&cave_spec(), &sitl::mission::MissionOptions::default())
+        .unwrap()
+        .result;
+    assert!(direct.solved);
+    assert_eq!(direct.graph_cost_j, r.graph_cost_j);
+    assert_eq!(direct.replans, r.replans);
+    assert!((direct.actual_energy_j - r.actual_energy_j).abs() / direct.actual_energy_j < 0.01);
+    assert!((direct.duration_s - r.duration_s).abs() < 1.0);
+}
+
+#[test]
+fn cave_mission_over_tcp_flies_with_the_firmware_in_a_thread() {
+    let run = fly_cave(LinkSpec::Tcp("127.0.0.1:0".into()), None);
+    let r = &run.run.result;
+    assert!(r.solved, "{r:?}");
+    assert_eq!(run.firmware.lockstep.steps as u64, run.lockstep.ticks);
+    assert_eq!(run.firmware.ranges.resent, 0);
+}
+
+#[test]
+fn cave_mission_refuses_qemu_and_serial_links() {
+    for link in [
+        LinkSpec::Qemu,
+        LinkSpec::Serial {
+            path: "/dev/null".into(),
+            baud: 921_600,
+        },
+    ] {
+        let refused = sitl::mission::run_linked(
+            &cave_spec(),
+            &sitl::mission::MissionOptions::default(),
+            &options(link, None),
+            sitl::mission::MissionStart::Scripted,
+        );
+        assert!(matches!(
+            refused,
+            Err(sitl::mission::MissionSetupError::Unsupported(_))
+        ));
+    }
+}

@@ -205,3 +205,101 @@ fn pymavlink_ground_station_session() {
         String::from_utf8_lossy(&sim.stderr)
     );
 }
+
+/// A cave mission flown by the firmware behind its MAVLink endpoint leaves its `.tlog` in
+/// the mission folder, and pymavlink reads it back: monotonic timestamps, the range requests
+/// and answers, the planner status and the mission's STATUSTEXT events.
+#[test]
+fn mission_tlog_reads_back_with_pymavlink() {
+    let dir = temp("mission-2-air-air");
+    let out = Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args([
+            "mission",
+            "--seed",
+            "2",
+            "--problem",
+            "air",
+            "--vehicle",
+            "air",
+            "--gcs",
+            "none",
+            "--json",
+            "--out",
+        ])
+        .arg(&dir)
+        .current_dir(temp(""))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let json: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(json["solved"], true, "{json}");
+    assert_eq!(json["link"]["kind"], "inproc");
+    assert_eq!(json["link"]["lost"], 0);
+    let tlog = dir.join("run.tlog");
+    let bytes = std::fs::read(&tlog).unwrap();
+    let (stamps, names) = read_tlog(&bytes);
+    assert!(stamps.windows(2).all(|w| w[0] <= w[1]));
+    let count = |name: &str| names.iter().filter(|n| *n == name).count();
+    // One lockstep exchange per simulated millisecond, from the stand to the rest at the goal.
+    let duration_s = json["duration_s"].as_f64().unwrap();
+    assert!(count("HIL_SENSOR") as f64 >= duration_s * 1000.0);
+    assert_eq!(count("HIL_SENSOR"), count("HIL_ACTUATOR_CONTROLS"));
+    // Every range request (42007) was answered: a sweep by AQWUA_RANGE_SCAN (42000), a probe
+    // by AQWUA_RANGE_PROBE (42008).
+    let requests = count("UNKNOWN_42007");
+    assert_eq!(
+        json["link"]["range_requests"].as_u64().unwrap() as usize,
+        requests
+    );
+    assert_eq!(requests, count("UNKNOWN_42000") + count("UNKNOWN_42008"));
+    assert!(
+        count("UNKNOWN_42002") as f64 >= duration_s - 1.0,
+        "planner status at 1 Hz"
+    );
+    let script = r#"
+import sys
+from pymavlink import mavutil
+log = mavutil.mavlink_connection(sys.argv[1], dialect='common')
+last, n, texts = 0.0, 0, []
+while True:
+    m = log.recv_match()
+    if m is None:
+        break
+    assert m._timestamp >= last, (m._timestamp, last)
+    last = m._timestamp
+    n += 1
+    if m.get_type() == 'STATUSTEXT':
+        texts.append(m.text)
+print(n)
+print('|'.join(texts))
+"#;
+    let out = Command::new(python())
+        .args(["-c", script])
+        .arg(&tlog)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut lines = text.lines();
+    let n: usize = lines.next().unwrap().parse().unwrap();
+    assert_eq!(n, names.len());
+    let texts: Vec<&str> = lines.next().unwrap().split('|').collect();
+    let replans = json["replans"].as_u64().unwrap();
+    assert!(texts.contains(&"armed"), "{texts:?}");
+    assert!(texts.contains(&"mission started"), "{texts:?}");
+    assert!(
+        texts.contains(&format!("re-plan {replans}").as_str()),
+        "{texts:?}"
+    );
+    assert_eq!(texts.last(), Some(&"mission complete"), "{texts:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}

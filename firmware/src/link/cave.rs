@@ -324,9 +324,9 @@ impl<M: EdgeCostModel> FlightProgram for CaveProgram<M> {
     fn leg(&self) -> LegProgress {
         match self.autopilot.outcome() {
             None => LegProgress::Flying,
+            // The autopilot holds at the goal node once it has arrived.
             Some(MissionOutcome::Arrived) => {
-                let status = self.autopilot.flight().status();
-                if status.mode == FlightMode::Hold && status.trajectory_complete {
+                if self.autopilot.flight().status().mode == FlightMode::Hold {
                     LegProgress::Reached
                 } else {
                     LegProgress::Flying
@@ -363,5 +363,105 @@ impl<M: EdgeCostModel> FlightProgram for CaveProgram<M> {
             remaining_energy_j: f32::NAN,
             remaining_length_m: f32::NAN,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hal::RangeReading;
+
+    fn frame(time_us: u64, range: Option<RangeScan>) -> SensorFrame {
+        SensorFrame {
+            time_us,
+            range,
+            ..SensorFrame::default()
+        }
+    }
+
+    fn scan_of(distance: f32) -> RangeScan {
+        RangeScan {
+            rays: [RangeReading {
+                distance,
+                hit: true,
+            }; crate::hal::RANGE_RAYS],
+        }
+    }
+
+    #[test]
+    fn a_sweep_is_asked_for_once_and_read_from_the_next_frame() {
+        let mut ranges = LinkRanges::default();
+        let at = Voxel::new(3, -4, 5);
+        ranges.on_frame(&frame(1000, None));
+        assert_eq!(ranges.sweep(at), Err(NotReady));
+        assert_eq!(ranges.sweep(at), Err(NotReady));
+        let request = ranges.take_request().unwrap();
+        assert_eq!(
+            request.kind,
+            AqwuaRangeRequestKind::AQWUA_RANGE_REQUEST_SWEEP
+        );
+        assert_eq!((request.from, request.to), ([3, -4, 5], [3, -4, 5]));
+        assert_eq!(request.time_usec, 1000);
+        assert!(ranges.take_request().is_none(), "asked for once");
+        ranges.on_frame(&frame(2000, Some(scan_of(1.5))));
+        assert_eq!(ranges.sweep(Voxel::new(3, -4, 6)), Err(NotReady));
+        // The answer stays for the node it was taken at.
+        let mut fresh = LinkRanges::default();
+        assert_eq!(fresh.sweep(at), Err(NotReady));
+        fresh.on_frame(&frame(2000, Some(scan_of(1.5))));
+        assert_eq!(fresh.sweep(at), Ok(scan_of(1.5)));
+        assert_eq!(fresh.sweep(at), Err(NotReady), "each scan is read once");
+        assert_eq!(fresh.stats().sweeps, 1);
+    }
+
+    #[test]
+    fn a_probe_answer_must_match_the_request() {
+        let mut ranges = LinkRanges::default();
+        let (from, to) = (Voxel::new(1, 1, 1), Voxel::new(4, 1, 1));
+        assert_eq!(ranges.probe(from, to), Err(NotReady));
+        let request = ranges.take_request().unwrap();
+        let mut answer = AQWUA_RANGE_PROBE_DATA {
+            time_usec: 0,
+            from: request.from,
+            to: request.to,
+            obstacle: [3, 1, 1],
+            seq: request.seq.wrapping_add(1),
+            hit: 1,
+        };
+        ranges.on_probe(&answer);
+        assert_eq!(ranges.stats().unmatched, 1, "another request's answer");
+        answer.seq = request.seq;
+        ranges.on_probe(&answer);
+        assert_eq!(ranges.probe(from, to), Ok(Some(Voxel::new(3, 1, 1))));
+        // An unsolicited scan is counted and ignored.
+        ranges.on_frame(&frame(5, Some(scan_of(2.0))));
+        assert_eq!(ranges.stats().unmatched, 2);
+        assert_eq!(ranges.probe(from, Voxel::new(1, 4, 1)), Err(NotReady));
+        let clear = ranges.take_request().unwrap();
+        ranges.on_probe(&AQWUA_RANGE_PROBE_DATA {
+            hit: 0,
+            seq: clear.seq,
+            from: clear.from,
+            to: clear.to,
+            ..answer
+        });
+        assert_eq!(ranges.probe(from, Voxel::new(1, 4, 1)), Ok(None));
+    }
+
+    #[test]
+    fn an_unanswered_request_is_sent_again_and_counted() {
+        let mut ranges = LinkRanges::default();
+        let at = Voxel::new(0, 0, 0);
+        assert_eq!(ranges.sweep(at), Err(NotReady));
+        let first = ranges.take_request().unwrap();
+        for tick in 0..RANGE_RETRY_TICKS {
+            ranges.on_frame(&frame(u64::from(tick), None));
+            assert!(ranges.take_request().is_none());
+        }
+        ranges.on_frame(&frame(u64::from(RANGE_RETRY_TICKS), None));
+        let again = ranges.take_request().unwrap();
+        assert_eq!(again.seq, first.seq, "the same request");
+        assert_eq!(ranges.stats().resent, 1);
+        assert_eq!(ranges.waiting(), Some(0));
     }
 }
