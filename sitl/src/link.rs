@@ -572,6 +572,9 @@ impl TlogWriter {
 pub struct GcsLink {
     socket: UdpSocket,
     gcs: SocketAddr,
+    /// Receive buffer of one datagram, reused (zeroing 64 KiB every tick was a quarter of
+    /// a linked mission's time).
+    datagram: Vec<u8>,
 }
 
 impl GcsLink {
@@ -582,18 +585,23 @@ impl GcsLink {
             .with_context(|| format!("ground station address '{gcs}'"))?;
         let socket = UdpSocket::bind("127.0.0.1:0").context("binding the GCS socket")?;
         socket.set_nonblocking(true)?;
-        Ok(Self { socket, gcs })
+        Ok(Self {
+            socket,
+            gcs,
+            datagram: vec![0; 65_536],
+        })
     }
 
-    fn forward(&self, frame: &[u8]) {
+    /// Sends one tick's telemetry frames in one datagram (MAVLink receivers parse a
+    /// datagram as a byte stream, so frames may share one).
+    fn forward(&self, frames: &[u8]) {
         // Nobody listening is normal (ICMP port unreachable); telemetry is best effort.
-        let _ = self.socket.send_to(frame, self.gcs);
+        let _ = self.socket.send_to(frames, self.gcs);
     }
 
-    fn poll(&self, buffer: &mut Vec<u8>) {
-        let mut datagram = [0u8; 65_536];
-        while let Ok((n, _)) = self.socket.recv_from(&mut datagram) {
-            buffer.extend_from_slice(datagram.get(..n).unwrap_or(&[]));
+    fn poll(&mut self, buffer: &mut Vec<u8>) {
+        while let Ok((n, _)) = self.socket.recv_from(&mut self.datagram) {
+            buffer.extend_from_slice(self.datagram.get(..n).unwrap_or(&[]));
         }
     }
 }
@@ -630,6 +638,8 @@ pub struct HilLink {
     tick_bytes: Vec<u8>,
     tlog: Option<TlogWriter>,
     gcs: Option<GcsLink>,
+    /// Telemetry frames of this exchange, forwarded to the ground station in one datagram.
+    gcs_tx: Vec<u8>,
     answer_timeout: Duration,
     counters: LockstepCounters,
     inbox: Vec<MavMessage>,
@@ -695,6 +705,7 @@ impl HilLink {
             tick_bytes: Vec::new(),
             tlog,
             gcs,
+            gcs_tx: Vec::new(),
             answer_timeout: DEFAULT_ANSWER_TIMEOUT,
             counters: LockstepCounters::default(),
             inbox: Vec::new(),
@@ -758,7 +769,7 @@ impl HilLink {
         acceleration: [f64; 3],
     ) -> anyhow::Result<ActuatorFrame> {
         let now = frame.time_us;
-        if let Some(gcs) = &self.gcs {
+        if let Some(gcs) = &mut self.gcs {
             gcs.poll(&mut self.gcs_rx);
         }
         if !self.gcs_rx.is_empty() {
@@ -841,14 +852,20 @@ impl HilLink {
                     // command id) still go to the ground station.
                     decoded => {
                         self.counters.telemetry_frames += 1;
-                        if let Some(gcs) = &self.gcs {
-                            gcs.forward(f);
+                        if self.gcs.is_some() {
+                            self.gcs_tx.extend_from_slice(f);
                         }
                         self.inbox.extend(decoded);
                     }
                 }
             }
             if let Some(answer) = answer {
+                if let Some(gcs) = &self.gcs
+                    && !self.gcs_tx.is_empty()
+                {
+                    gcs.forward(&self.gcs_tx);
+                    self.gcs_tx.clear();
+                }
                 return Ok(answer);
             }
             if Instant::now() >= deadline {
