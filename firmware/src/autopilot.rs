@@ -9,6 +9,10 @@
 //! vehicle flies on along the second segment: it never stops at intermediate nodes, except
 //! around the vertical air-water transition edges, which it flies from rest to rest. A re-plan
 //! replaces the third node.
+//!
+//! A range reading that is not available yet ([`NotReady`]: a sensor behind a link answers a
+//! tick later) is asked for again on the next tick: the arrival, the onward check and the
+//! plan wait for it while the vehicle flies on, and a direct sensor changes nothing.
 
 use crate::flight::{CommandError, FlightStack};
 use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
