@@ -2,10 +2,10 @@
 //!
 //! [`aqwua`] is generated at build time by `mavlink-bindgen` from `mavlink/aqwua.xml`: the
 //! upstream `common` message set plus the project messages
-//! [`AQWUA_RANGE_SCAN`](aqwua::AQWUA_RANGE_SCAN_DATA) (42000, one sweep of the 26-ray range
-//! array), [`AQWUA_DEPTH`](aqwua::AQWUA_DEPTH_DATA) (42001, water depth from the pressure
-//! sensor), [`AQWUA_PLANNER_STATUS`](aqwua::AQWUA_PLANNER_STATUS_DATA) (42002, medium and
-//! planner state) and [`AQWUA_POWER`](aqwua::AQWUA_POWER_DATA) (42003, the battery power
+//! [`AQWUA_RANGE_SCAN`](aqwua::AQWUA_RANGE_SCAN_DATA) (44000, one sweep of the 26-ray range
+//! array), [`AQWUA_DEPTH`](aqwua::AQWUA_DEPTH_DATA) (44001, water depth from the pressure
+//! sensor), [`AQWUA_PLANNER_STATUS`](aqwua::AQWUA_PLANNER_STATUS_DATA) (44002, medium and
+//! planner state) and [`AQWUA_POWER`](aqwua::AQWUA_POWER_DATA) (44003, the battery power
 //! monitor in the loop: HIL_SENSOR has no battery fields). Extension fields are included.
 //!
 //! Depth travels in its own message rather than in `HIL_SENSOR.abs_pressure`: the vehicle

@@ -18,20 +18,21 @@
 
 use crate::faults::{LinkFaults, PacketFate};
 use anyhow::{Context, anyhow, bail};
+use firmware::flight::FlightStack;
 use firmware::hal::{ActuatorFrame, SensorFrame};
-use firmware::link::Vehicle;
 use firmware::link::frame::{Checksum, FrameEncoder, INCOMPAT_FLAG_SIGNED};
 use firmware::link::hil;
 use firmware::link::signing::{
     SECRET_KEY_LEN, SecretKey, Signature, Signer, timestamp_from_unix_us,
 };
+use firmware::link::{FlightProgram, Vehicle};
 use shared::mavlink::aqwua::{HIL_STATE_QUATERNION_DATA, MavMessage};
 use shared::mavlink::{MAGIC_V1, MAGIC_V2, MavlinkVersion, Message, MessageData};
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::path::Path;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// System id the simulator sends HIL messages as: the vehicle's own system (the simulator
@@ -47,6 +48,9 @@ pub const DEFAULT_ANSWER_TIMEOUT: Duration = Duration::from_millis(500);
 /// LOCAL_POSITION_NED and ATTITUDE_QUATERNION, so that every estimate sample in a log has the
 /// truth of the same `time_usec` beside it.
 pub const TRUTH_HZ: u64 = firmware::link::vehicle::STATE_HZ;
+/// The ground station socket is read every this many ticks (10 ms at the 1 kHz base rate,
+/// faster than any ground station sends; one read per tick was a tenth of a mission's time).
+pub const GCS_POLL_TICKS: u64 = 10;
 /// Resends of one tick before the link is declared dead.
 pub const MAX_RESENDS: u32 = 10;
 /// Default ground station address (QGroundControl and MAVProxy listen here).
@@ -68,16 +72,23 @@ pub trait Transport: Send {
     fn receive(&mut self, buffer: &mut Vec<u8>, timeout: Duration) -> anyhow::Result<usize>;
 }
 
-/// The firmware [`Vehicle`] in this process: sending runs it on the bytes at once.
+/// The firmware [`Vehicle`] in this process: sending runs it on the bytes at once. The
+/// vehicle is shared so that the simulator can read the firmware's own records after a
+/// flight (as from its onboard log).
 #[derive(Debug)]
-pub struct InProcess {
-    vehicle: Vehicle,
+pub struct InProcess<P = FlightStack> {
+    vehicle: Arc<Mutex<Vehicle<P>>>,
     received: Vec<u8>,
 }
 
-impl InProcess {
+impl<P> InProcess<P> {
     /// A link to `vehicle`.
-    pub fn new(vehicle: Vehicle) -> Self {
+    pub fn new(vehicle: Vehicle<P>) -> Self {
+        Self::shared(Arc::new(Mutex::new(vehicle)))
+    }
+
+    /// A link to a vehicle the caller keeps a handle on.
+    pub fn shared(vehicle: Arc<Mutex<Vehicle<P>>>) -> Self {
         Self {
             vehicle,
             received: Vec::new(),
@@ -85,18 +96,22 @@ impl InProcess {
     }
 
     /// The firmware.
-    pub fn vehicle(&self) -> &Vehicle {
-        &self.vehicle
+    pub fn vehicle(&self) -> Arc<Mutex<Vehicle<P>>> {
+        self.vehicle.clone()
     }
 }
 
-impl Transport for InProcess {
+impl<P: FlightProgram + Send> Transport for InProcess<P> {
     fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
-        self.vehicle.receive(bytes);
-        let pending = self.vehicle.pending_tx();
+        let mut vehicle = self
+            .vehicle
+            .lock()
+            .map_err(|_| anyhow!("the in-process firmware panicked"))?;
+        vehicle.receive(bytes);
+        let pending = vehicle.pending_tx();
         self.received.extend_from_slice(pending);
         let sent = pending.len();
-        self.vehicle.consume_tx(sent);
+        vehicle.consume_tx(sent);
         Ok(())
     }
 
@@ -587,6 +602,9 @@ impl TlogWriter {
 pub struct GcsLink {
     socket: UdpSocket,
     gcs: SocketAddr,
+    /// Receive buffer of one datagram, reused (zeroing 64 KiB every tick was a quarter of
+    /// a linked mission's time).
+    datagram: Vec<u8>,
 }
 
 impl GcsLink {
@@ -597,18 +615,23 @@ impl GcsLink {
             .with_context(|| format!("ground station address '{gcs}'"))?;
         let socket = UdpSocket::bind("127.0.0.1:0").context("binding the GCS socket")?;
         socket.set_nonblocking(true)?;
-        Ok(Self { socket, gcs })
+        Ok(Self {
+            socket,
+            gcs,
+            datagram: vec![0; 65_536],
+        })
     }
 
-    fn forward(&self, frame: &[u8]) {
+    /// Sends one tick's telemetry frames in one datagram (MAVLink receivers parse a
+    /// datagram as a byte stream, so frames may share one).
+    fn forward(&self, frames: &[u8]) {
         // Nobody listening is normal (ICMP port unreachable); telemetry is best effort.
-        let _ = self.socket.send_to(frame, self.gcs);
+        let _ = self.socket.send_to(frames, self.gcs);
     }
 
-    fn poll(&self, buffer: &mut Vec<u8>) {
-        let mut datagram = [0u8; 65_536];
-        while let Ok((n, _)) = self.socket.recv_from(&mut datagram) {
-            buffer.extend_from_slice(datagram.get(..n).unwrap_or(&[]));
+    fn poll(&mut self, buffer: &mut Vec<u8>) {
+        while let Ok((n, _)) = self.socket.recv_from(&mut self.datagram) {
+            buffer.extend_from_slice(self.datagram.get(..n).unwrap_or(&[]));
         }
     }
 }
@@ -674,6 +697,8 @@ pub struct HilLink {
     tick_bytes: Vec<u8>,
     tlog: Option<TlogWriter>,
     gcs: Option<GcsLink>,
+    /// Telemetry frames of this exchange, forwarded to the ground station in one datagram.
+    gcs_tx: Vec<u8>,
     answer_timeout: Duration,
     max_resends: u32,
     counters: LockstepCounters,
@@ -744,6 +769,7 @@ impl HilLink {
             tick_bytes: Vec::new(),
             tlog,
             gcs,
+            gcs_tx: Vec::new(),
             answer_timeout: DEFAULT_ANSWER_TIMEOUT,
             max_resends: MAX_RESENDS,
             counters: LockstepCounters::default(),
@@ -802,6 +828,17 @@ impl HilLink {
         self.outgoing.extend_from_slice(frames);
     }
 
+    /// Encodes `message` as the simulator and queues it to go to the firmware with the next
+    /// tick (e.g. a sensor's answer to a request).
+    pub fn queue_message<M: MessageData>(&mut self, message: &M) -> anyhow::Result<()> {
+        // Between exchanges the encoder holds nothing: its bytes went out with the last tick.
+        self.encode(message)?;
+        self.outgoing.extend_from_slice(self.encoder.pending());
+        let queued = self.encoder.pending().len();
+        self.encoder.consume(queued);
+        Ok(())
+    }
+
     /// Flushes the `.tlog`.
     pub fn flush(&mut self) -> anyhow::Result<()> {
         match &mut self.tlog {
@@ -826,7 +863,9 @@ impl HilLink {
         acceleration: [f64; 3],
     ) -> anyhow::Result<ActuatorFrame> {
         let now = frame.time_us;
-        if let Some(gcs) = &self.gcs {
+        if let Some(gcs) = &mut self.gcs
+            && self.counters.ticks.is_multiple_of(GCS_POLL_TICKS)
+        {
             gcs.poll(&mut self.gcs_rx);
         }
         if !self.gcs_rx.is_empty() {
@@ -892,12 +931,15 @@ impl HilLink {
 
         let mut answer = None;
         let mut resends = 0;
-        let mut deadline = Instant::now() + self.answer_timeout;
+        // The first look waits for nothing (an in-process firmware has answered already, and
+        // reading no clock keeps that path cheap); the answer timeout runs from the second.
+        let mut deadline: Option<Instant> = None;
         loop {
-            let wait = deadline.saturating_duration_since(Instant::now());
-            let answered = answer.is_some();
-            self.transport
-                .receive(&mut self.rx, if answered { Duration::ZERO } else { wait })?;
+            let wait = match (answer.is_some(), deadline) {
+                (false, Some(deadline)) => deadline.saturating_duration_since(Instant::now()),
+                _ => Duration::ZERO,
+            };
+            self.transport.receive(&mut self.rx, wait)?;
             if !self.rx.is_empty() {
                 self.splitter.push(&self.rx);
                 self.rx.clear();
@@ -928,17 +970,27 @@ impl HilLink {
                     // command id) still go to the ground station.
                     decoded => {
                         self.counters.telemetry_frames += 1;
-                        if let Some(gcs) = &self.gcs {
-                            gcs.forward(f);
+                        if self.gcs.is_some() {
+                            self.gcs_tx.extend_from_slice(f);
                         }
                         self.inbox.extend(decoded);
                     }
                 }
             }
             if let Some(answer) = answer {
+                if let Some(gcs) = &self.gcs
+                    && !self.gcs_tx.is_empty()
+                {
+                    gcs.forward(&self.gcs_tx);
+                    self.gcs_tx.clear();
+                }
                 return Ok(answer);
             }
-            if Instant::now() >= deadline {
+            let Some(due) = deadline else {
+                deadline = Some(Instant::now() + self.answer_timeout);
+                continue;
+            };
+            if Instant::now() >= due {
                 resends += 1;
                 if resends > self.max_resends {
                     bail!(
@@ -953,15 +1005,15 @@ impl HilLink {
                     }
                 }
                 self.transport.send(&self.tick_bytes)?;
-                deadline = Instant::now() + self.answer_timeout;
+                deadline = Some(Instant::now() + self.answer_timeout);
             }
         }
     }
 }
 
 /// Runs the firmware side over `transport` until `stop` is set or the link closes.
-pub fn serve_vehicle(
-    vehicle: &mut Vehicle,
+pub fn serve_vehicle<P: FlightProgram>(
+    vehicle: &mut Vehicle<P>,
     transport: &mut dyn Transport,
     stop: &Arc<AtomicBool>,
 ) -> anyhow::Result<()> {

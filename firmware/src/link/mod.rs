@@ -11,8 +11,11 @@
 //!   sensor frame and rotor commands to HIL_ACTUATOR_CONTROLS, in lockstep;
 //! - [`flight_params`]: the flight stack's gains as a [`ParameterTable`];
 //! - [`signing`]: MAVLink 2 message signing (see "Signing" below);
-//! - [`vehicle`]: [`Vehicle`], the flight stack behind the endpoint, which a board binary
-//!   (or the simulator) runs over any byte stream.
+//! - [`vehicle`]: [`Vehicle`], a [`FlightProgram`] (the flight stack alone, or the cave
+//!   autopilot of [`cave`]) behind the endpoint, which a board binary (or the simulator) runs
+//!   over any byte stream;
+//! - [`cave`]: [`CaveProgram`], the cave-mission autopilot with its range sensors read over
+//!   the link (AQWUA_RANGE_REQUEST out, AQWUA_RANGE_SCAN and AQWUA_RANGE_PROBE in).
 //!
 //! [`Endpoint`] ties them together: the board shell (or the simulator) feeds received bytes
 //! and the time, acts on the returned [`LinkEvent`]s and drains [`Endpoint::pending_tx`].
@@ -33,6 +36,7 @@
 //! it (the spec's "disable signing"). Every frame sent while a key is set is signed on
 //! [`VEHICLE_LINK_ID`].
 
+pub mod cave;
 pub mod command;
 pub mod flight_params;
 pub mod frame;
@@ -51,20 +55,21 @@ mod tests;
 #[cfg(test)]
 mod vehicle_tests;
 
+pub use cave::{CaveProgram, LinkRanges, RangeLinkStats};
 pub use command::{CommandAck, CommandDecision, CommandRequest, PendingCommand, VehicleCommand};
 pub use frame::{Frame, FrameEncoder, FrameParser, MessageSpec, ParserStats, TxFull};
 pub use mission::{LocalWaypoint, MISSION_CAPACITY, MissionReply, MissionServer};
 pub use params::{ParamError, ParameterServer, ParameterTable};
 pub use signing::{Refusal, SecretKey, Signer, SigningStats, Verifier};
 pub use telemetry::{FlightState, PlannerTelemetry, StatusQueueFull, TelemetrySnapshot};
-pub use vehicle::Vehicle;
+pub use vehicle::{FlightProgram, LegProgress, Vehicle};
 
 use shared::mavlink::aqwua::{
-    AQWUA_DEPTH_DATA, AQWUA_POWER_DATA, AQWUA_RANGE_SCAN_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
-    HEARTBEAT_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA,
-    MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
-    MISSION_REQUEST_LIST_DATA, MavSeverity, ODOMETRY_DATA, PARAM_REQUEST_LIST_DATA,
-    PARAM_REQUEST_READ_DATA, PARAM_SET_DATA, SETUP_SIGNING_DATA,
+    AQWUA_DEPTH_DATA, AQWUA_POWER_DATA, AQWUA_RANGE_PROBE_DATA, AQWUA_RANGE_SCAN_DATA,
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, HIL_SENSOR_DATA,
+    HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA, MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA,
+    MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA, MavSeverity,
+    ODOMETRY_DATA, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA, SETUP_SIGNING_DATA,
 };
 use shared::mavlink::{MavlinkVersion, MessageData};
 
@@ -78,7 +83,7 @@ pub const VEHICLE_LINK_ID: u8 = 0;
 pub const PARAMS_PER_TICK: usize = 4;
 
 /// Messages the endpoint decodes; any other id is counted as unknown.
-pub static ACCEPTED_MESSAGES: [MessageSpec; 19] = [
+pub static ACCEPTED_MESSAGES: [MessageSpec; 20] = [
     MessageSpec::of::<HEARTBEAT_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_LIST_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_READ_DATA>(),
@@ -98,6 +103,7 @@ pub static ACCEPTED_MESSAGES: [MessageSpec; 19] = [
     MessageSpec::of::<ODOMETRY_DATA>(),
     MessageSpec::of::<AQWUA_POWER_DATA>(),
     MessageSpec::of::<SETUP_SIGNING_DATA>(),
+    MessageSpec::of::<AQWUA_RANGE_PROBE_DATA>(),
 ];
 
 /// A decoded message of [`ACCEPTED_MESSAGES`].
@@ -142,6 +148,8 @@ pub enum Inbound {
     Power(AQWUA_POWER_DATA),
     /// SETUP_SIGNING (handled by the endpoint, see [`signing`]).
     SetupSigning(SETUP_SIGNING_DATA),
+    /// AQWUA_RANGE_PROBE (the pointed rangefinder's answer) from the simulator.
+    RangeProbe(AQWUA_RANGE_PROBE_DATA),
 }
 
 /// A valid frame whose payload does not decode (e.g. an enum value outside the dialect).
@@ -182,6 +190,7 @@ pub fn decode(frame: &Frame<'_>) -> Result<Inbound, DecodeError> {
         ODOMETRY_DATA::ID => deser(version, payload, Inbound::Odometry),
         AQWUA_POWER_DATA::ID => deser(version, payload, Inbound::Power),
         SETUP_SIGNING_DATA::ID => deser(version, payload, Inbound::SetupSigning),
+        AQWUA_RANGE_PROBE_DATA::ID => deser(version, payload, Inbound::RangeProbe),
         _ => Err(DecodeError),
     }
 }
@@ -415,7 +424,8 @@ impl Endpoint {
             | Inbound::RangeScan(_)
             | Inbound::Depth(_)
             | Inbound::Odometry(_)
-            | Inbound::Power(_)) => {
+            | Inbound::Power(_)
+            | Inbound::RangeProbe(_)) => {
                 return Some(LinkEvent::Message {
                     system_id: sender.0,
                     component_id: sender.1,
