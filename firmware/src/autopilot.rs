@@ -13,7 +13,7 @@
 use crate::flight::{CommandError, FlightStack};
 use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
 use crate::mission::{Mission, MissionError, MissionStatus, Waypoint};
-use crate::planning::graph::EdgeCostModel;
+use crate::planning::graph::{EdgeCostModel, EdgeEnds, EndState};
 use crate::planning::voxel::{Occupancy, Voxel};
 
 /// D* Lite queue pops per planning tick (bounded work: the 1 kHz loops never wait).
@@ -53,13 +53,20 @@ struct Leg {
     target: Waypoint,
     following: Waypoint,
     arrival: f64,
+    ends: EdgeEnds,
 }
 
-/// Running totals of the flown path, priced by the stop-stop table (the graph's prediction).
+/// Running totals of the flown path, priced by the stop-stop table (the graph's prediction)
+/// and by the model's energies of the edges as flown, knowing where the vehicle stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FlownPath {
     /// Sum of the stop-stop energies of the edges flown, J.
     pub graph_cost_j: f64,
+    /// Sum of the energies of the edges flown with their end states
+    /// ([`EdgeCostModel::flown_edge_energy`]), J.
+    pub dynamic_cost_j: f64,
+    /// Nodes the vehicle stopped at (the start included).
+    pub stops: u32,
     /// Sum of the edge lengths, m.
     pub graph_length_m: f64,
     /// Nodes reached.
@@ -77,6 +84,7 @@ pub struct Autopilot<M> {
     ticks: u64,
     started: bool,
     leg: Option<Leg>,
+    at_rest: bool,
     flown: FlownPath,
     outcome: Option<MissionOutcome>,
 }
@@ -95,7 +103,11 @@ impl<M: EdgeCostModel> Autopilot<M> {
             ticks: 0,
             started: false,
             leg: None,
-            flown: FlownPath::default(),
+            at_rest: true,
+            flown: FlownPath {
+                stops: 1,
+                ..FlownPath::default()
+            },
             outcome: None,
         }
     }
@@ -167,6 +179,9 @@ impl<M: EdgeCostModel> Autopilot<M> {
             self.model.transition_energy(leg.from, to, level)
         };
         self.flown.graph_cost_j += energy.map_or(0.0, f64::from);
+        let flown = self.model.flown_edge_energy(leg.from, to, level, leg.ends);
+        self.flown.dynamic_cost_j += flown.map_or(0.0, f64::from);
+        self.at_rest = leg.ends.exit == EndState::Rest;
         self.flown.graph_length_m += f64::from(leg.from.distance_m(to));
         self.flown.nodes += 1;
         self.mission.reached(leg.target.node, &ranges.sweep(to));
@@ -176,7 +191,9 @@ impl<M: EdgeCostModel> Autopilot<M> {
         if ranges.probe(to, leg.following.voxel).is_some() {
             let here = self.mission.position_m(leg.target);
             let _ = self.flight.hold(here);
+            self.at_rest = true;
         }
+        self.flown.stops += u32::from(self.at_rest);
     }
 
     fn plan<R: RangeSensors>(&mut self, ranges: &mut R) {
@@ -200,6 +217,11 @@ impl<M: EdgeCostModel> Autopilot<M> {
                 } else {
                     self.mission.position_m(next[1])
                 };
+                let state = |rest: bool| if rest { EndState::Rest } else { EndState::Pass };
+                let ends = EdgeEnds {
+                    entry: state(self.at_rest),
+                    exit: state(stop_at_next || next[0].voxel == next[1].voxel),
+                };
                 match self.flight.follow(n1, n2) {
                     Ok(node_time) => {
                         self.leg = Some(Leg {
@@ -207,6 +229,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
                             target: next[0],
                             following: next[1],
                             arrival: self.flight.time() + node_time,
+                            ends,
                         });
                     }
                     Err(e) => self.finish(MissionOutcome::FlightRefused(e)),

@@ -14,6 +14,7 @@ pub mod linked;
 pub mod maneuver;
 pub mod mission;
 pub mod mission_output;
+pub mod pass_through;
 pub mod physics;
 pub mod plot;
 pub mod qemu;

@@ -1,6 +1,7 @@
 //! `sitl`: fly the AQWUA firmware in the simulated world.
 
 use clap::{Parser, Subcommand};
+use firmware::planning::dynamic_table::EdgeCost;
 use serde_json::json;
 use shared::Medium;
 use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
@@ -153,6 +154,10 @@ struct MissionArgs {
     /// out/mission-<seed>-<problem>-<vehicle>/.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Edge cost of the planner: stop-stop (the paper's) or dynamic (the speed at each end
+    /// of an edge). Both predictions of the flown path are reported.
+    #[arg(long, value_parser = parse_edge_cost, default_value = "stop-stop")]
+    edge_cost: EdgeCost,
 }
 
 impl Default for MissionArgs {
@@ -164,8 +169,14 @@ impl Default for MissionArgs {
             ideal_sensors: false,
             json: false,
             out: None,
+            edge_cost: EdgeCost::StopStop,
         }
     }
+}
+
+fn parse_edge_cost(text: &str) -> Result<EdgeCost, String> {
+    EdgeCost::from_name(text)
+        .ok_or_else(|| format!("unknown edge cost '{text}' (expected stop-stop or dynamic)"))
 }
 
 fn parse_vehicle(text: &str) -> Result<Vehicle, String> {
@@ -187,6 +198,7 @@ fn run_mission(args: &MissionArgs) {
         },
         trace: true,
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        edge_cost: args.edge_cost,
         ..MissionOptions::default()
     };
     println!(
@@ -214,7 +226,7 @@ fn run_mission(args: &MissionArgs) {
     }
     let r = &run.result;
     println!(
-        "{}: {} in {:.1} s, flown {:.1} m at {:.2} m/s, energy {:.0} J (graph prediction {:.0} J), {} re-plans, {} medium changes, {} nodes, {:.0}x real time",
+        "{}: {} in {:.1} s, flown {:.1} m at {:.2} m/s, energy {:.0} J (graph prediction {:.0} J stop-stop, {:.0} J dynamic), {} re-plans, {} medium changes, {} nodes, {:.0}x real time",
         if r.solved { "solved" } else { "NOT solved" },
         r.reason,
         r.duration_s,
@@ -222,6 +234,7 @@ fn run_mission(args: &MissionArgs) {
         r.mean_speed_mps,
         r.actual_energy_j,
         r.graph_cost_j,
+        r.dynamic_cost_j,
         r.replans,
         r.medium_changes,
         r.nodes_final,

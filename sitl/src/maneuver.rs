@@ -389,7 +389,7 @@ pub fn fly_linked(
     result
 }
 
-fn setup(spec: &ManeuverSpec) -> (SimConfig, RigidBodyState) {
+pub(crate) fn setup(spec: &ManeuverSpec) -> (SimConfig, RigidBodyState) {
     let medium = spec.world.medium_at(spec.from[2]);
     // The firmware's water level is the physics surface.
     let physics = PhysicsConfig::with_surface(spec.world.water_surface());
@@ -413,7 +413,7 @@ fn setup(spec: &ManeuverSpec) -> (SimConfig, RigidBodyState) {
     (config, initial)
 }
 
-fn refused(e: SimError) -> ManeuverError {
+pub(crate) fn refused(e: SimError) -> ManeuverError {
     match e {
         SimError::Refused(why) => ManeuverError::Refused(why),
         other => ManeuverError::Setup(other),

@@ -72,6 +72,9 @@ pub struct MissionResult {
     pub reason: String,
     /// Stop-stop prediction of the flown path (sum of its edge costs), J.
     pub graph_cost_j: f64,
+    /// Dynamic prediction of the flown path: its edges priced with the speed at each end
+    /// (rest where the vehicle stopped, passing elsewhere), J.
+    pub dynamic_cost_j: f64,
     /// Electrical energy the motors used, J.
     pub actual_energy_j: f64,
     /// Mission duration, s.
@@ -133,6 +136,8 @@ pub struct MissionOptions {
     pub trace: bool,
     /// Print a live progress line on stderr (every 10 simulated seconds).
     pub progress: bool,
+    /// The edge cost the planner uses (both predictions are recorded whatever it is).
+    pub edge_cost: firmware::planning::dynamic_table::EdgeCost,
 }
 
 impl Default for MissionOptions {
@@ -144,6 +149,7 @@ impl Default for MissionOptions {
             battery_j: shared::motor::BATTERY_ENERGY,
             trace: false,
             progress: false,
+            edge_cost: firmware::planning::dynamic_table::EdgeCost::StopStop,
         }
     }
 }
@@ -237,13 +243,13 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
     use firmware::flight::{FlightConfig, FlightStack};
     use firmware::hal::{MotorOutputs, SensorBus};
     use firmware::mission::Mission;
-    use firmware::planning::energy_table::EnergyTable;
+    use firmware::planning::dynamic_table::EdgeEnergy;
     use firmware::planning::voxel::{Occupancy, Voxel};
 
     let scenario = crate::scenario::prepare(spec.seed, spec.problem, spec.vehicle)
         .map_err(MissionSetupError::Scenario)?;
-    let table = EnergyTable::embedded()
-        .map_err(|e| MissionSetupError::Setup(format!("energy table: {e:?}")))?;
+    let table = EdgeEnergy::embedded(options.edge_cost)
+        .map_err(|e| MissionSetupError::Setup(format!("energy table: {e}")))?;
     let planner = crate::scenario::build_planner(&scenario, &options.scenario, &table)
         .map_err(|e| MissionSetupError::Setup(format!("{e:#}")))?;
     let mission = Mission::new(
@@ -402,6 +408,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
         solved,
         reason,
         graph_cost_j: flown.graph_cost_j,
+        dynamic_cost_j: flown.dynamic_cost_j,
         actual_energy_j: hardware.energy.energy() - e0,
         duration_s,
         path_length_m: path_length,
@@ -448,6 +455,7 @@ impl MissionRunner for ClosedLoopRunner {
             "hybrid_nodes": s.hybrid_nodes,
             "r_max_edge_m": s.r_max_edge_m,
             "tick_budget": s.tick_budget,
+            "edge_cost": self.options.edge_cost.name(),
             "battery_j": self.options.battery_j,
             "sensors": if self.options.sensors == crate::sensors::SensorConfig::ideal() { "ideal" } else { "default" },
             "flight_parameter_hash": firmware::planning::energy_table::flight_parameter_hash(&self.options.params, &firmware::flight::FlightConfig::default()),

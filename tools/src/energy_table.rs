@@ -3,19 +3,27 @@
 //! air and in water and the vertical transition edges, each from rest to the 2 % settling
 //! criterion. Writes the format of `shared::energy_table`; entries that did not settle are
 //! stored as NaN and counted. `--check N` re-flies N entries of an existing table instead.
+//!
+//! `--dynamic` builds the three pass-through tables of the dynamic edge cost instead
+//! (`firmware::planning::dynamic_table`): every displacement of the cube `-E..=E`
+//! (default [`DYNAMIC_EXTENT`]) flown as the chain `0 -> d -> 2d -> 3d`, written beside
+//! `--out` as `<stem>-rest-pass.bin`, `<stem>-pass-pass.bin` and `<stem>-pass-rest.bin`.
 
 use anyhow::{Context, bail};
 use firmware::flight::FlightConfig;
 use firmware::params::FlightParams;
+use firmware::planning::dynamic_table::{DYNAMIC_EXTENT, PASS_THROUGH_ENDS, ends_name};
 use firmware::planning::energy_table::{EnergyTable, flight_parameter_hash};
 use firmware::planning::graph::EdgeCostModel;
+use firmware::planning::graph::EdgeEnds;
 use firmware::planning::voxel::VOXEL_SIZE_M;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use shared::energy_table::{Entry, Layout, MAX_EXTENT, PAPER_EXTENT, TableHeader, encode};
 use sitl::maneuver::table_entry_energy;
+use sitl::pass_through::chain_energies;
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Where the firmware embeds the table from.
@@ -30,10 +38,13 @@ pub struct EnergyTableArgs {
     /// Output file (with --check: the table to check).
     #[arg(long, default_value = DEFAULT_OUT)]
     pub out: PathBuf,
-    /// Largest displacement per axis, m: the table spans -E..=E (paper: 8).
-    #[arg(long, default_value_t = PAPER_EXTENT,
-          value_parser = clap::value_parser!(u16).range(1..=i64::from(MAX_EXTENT)))]
-    pub extent: u16,
+    /// Largest displacement per axis, m: the table spans -E..=E (default: the paper's 8;
+    /// with --dynamic 4, the default connection radius).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=i64::from(MAX_EXTENT)))]
+    pub extent: Option<u16>,
+    /// Build (or check) the pass-through tables of the dynamic edge cost instead.
+    #[arg(long)]
+    pub dynamic: bool,
     /// Worker threads (default: all cores).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     pub jobs: Option<u16>,
@@ -95,19 +106,161 @@ pub fn run(args: &EnergyTableArgs) -> anyhow::Result<()> {
         pool = pool.num_threads(usize::from(jobs));
     }
     let pool = pool.build().context("thread pool")?;
-    match args.check {
-        Some(n) => pool.install(|| check(args, n as usize)),
-        None => pool.install(|| build(args)),
+    match (args.check, args.dynamic) {
+        (Some(n), false) => pool.install(|| check(args, n as usize)),
+        (None, false) => pool.install(|| build(args)),
+        (Some(n), true) => pool.install(|| check_dynamic(args, n as usize)),
+        (None, true) => pool.install(|| build_dynamic(args)),
     }
 }
 
+/// Where the pass-through table of `ends` goes for a stop-stop table at `out`.
+pub fn dynamic_path(out: &Path, ends: EdgeEnds) -> PathBuf {
+    let stem = out.file_stem().map_or_else(
+        || "energy-table".into(),
+        |s| s.to_string_lossy().into_owned(),
+    );
+    let name = ends_name(ends).unwrap_or("stop-stop");
+    out.with_file_name(format!("{stem}-{name}.bin"))
+}
+
+/// Flies the chains of the stop-stop block entries `indices` of `layout` in parallel; the
+/// energies come back in the order of `indices`.
+fn fly_chains(
+    layout: Layout,
+    indices: &[usize],
+    bar: &ProgressBar,
+) -> anyhow::Result<Vec<[f32; 3]>> {
+    let voxel = f64::from(VOXEL_SIZE_M);
+    indices
+        .par_iter()
+        .map(|&i| {
+            let Some(Entry::StopStop {
+                medium,
+                displacement,
+            }) = layout.entry(i)
+            else {
+                bail!("entry {i} is not a stop-stop entry");
+            };
+            let energies = chain_energies(displacement, medium, voxel)
+                .with_context(|| format!("chain {} {displacement:?}", medium.name()))?;
+            bar.inc(1);
+            Ok(energies)
+        })
+        .collect()
+}
+
+fn build_dynamic(args: &EnergyTableArgs) -> anyhow::Result<()> {
+    let extent = args.extent.unwrap_or(DYNAMIC_EXTENT);
+    let layout = Layout::new(extent).context("extent")?;
+    let stop_stop_entries = 2 * layout.stop_stop_per_medium();
+    let indices: Vec<usize> = (0..stop_stop_entries).collect();
+    eprintln!(
+        "flying {} chains (extent {extent}) on {} threads",
+        indices.len(),
+        rayon::current_num_threads()
+    );
+    let started = Instant::now();
+    let bar = progress_bar(indices.len());
+    let chains = fly_chains(layout, &indices, &bar)?;
+    bar.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    let header = TableHeader {
+        extent,
+        voxel_size_m: VOXEL_SIZE_M,
+        parameter_hash: flight_parameter_hash(&FlightParams::default(), &FlightConfig::default()),
+    };
+    for (variant, ends) in PASS_THROUGH_ENDS.into_iter().enumerate() {
+        // Transitions are always flown from rest to rest: NaN in the pass-through tables.
+        let entries: Vec<f32> = (0..layout.entry_count())
+            .map(|i| {
+                chains
+                    .get(i)
+                    .and_then(|c| c.get(variant))
+                    .copied()
+                    .unwrap_or(f32::NAN)
+            })
+            .collect();
+        let mut bytes = vec![0u8; layout.byte_len()];
+        encode(&header, &entries, &mut bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let table = EnergyTable::parse(&bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let path = dynamic_path(&args.out, ends);
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+        let unsettled = entries
+            .iter()
+            .take(stop_stop_entries)
+            .filter(|e| e.is_nan())
+            .count();
+        println!(
+            "wrote {} ({} bytes), unsettled {unsettled}, energy per metre {:.2}..{:.2} J/m",
+            path.display(),
+            bytes.len(),
+            table.least_energy_per_metre(),
+            table.greatest_energy_per_metre()
+        );
+    }
+    println!(
+        "{} chains in {elapsed:.1} s on {} threads",
+        indices.len(),
+        rayon::current_num_threads()
+    );
+    Ok(())
+}
+
+fn check_dynamic(args: &EnergyTableArgs, n: usize) -> anyhow::Result<()> {
+    let mut tables = Vec::new();
+    for ends in PASS_THROUGH_ENDS {
+        let path = dynamic_path(&args.out, ends);
+        let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        tables.push((path, bytes));
+    }
+    let parsed: Vec<EnergyTable> = tables
+        .iter()
+        .map(|(path, bytes)| {
+            EnergyTable::parse(bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let Some(layout) = parsed.first().map(|t| t.view().layout()) else {
+        bail!("no pass-through table");
+    };
+    let indices = spread_indices(2 * layout.stop_stop_per_medium(), n);
+    let bar = progress_bar(indices.len());
+    let flown = fly_chains(layout, &indices, &bar)?;
+    bar.finish_and_clear();
+    let mut mismatches = 0;
+    for (&i, chain) in indices.iter().zip(&flown) {
+        let entry = layout.entry(i).map_or_else(String::new, |e| describe(&e));
+        for ((table, &now), ends) in parsed.iter().zip(chain).zip(PASS_THROUGH_ENDS) {
+            let stored = table.view().raw(i).unwrap_or(f32::NAN);
+            let same = (stored.is_nan() && now.is_nan())
+                || (f64::from(now - stored).abs() <= CHECK_TOLERANCE * f64::from(stored.abs()));
+            mismatches += usize::from(!same);
+            println!(
+                "{} {entry} {}: stored {stored:.3} J, flown {now:.3} J",
+                if same { "ok  " } else { "DIFF" },
+                ends_name(ends).unwrap_or("")
+            );
+        }
+    }
+    if mismatches > 0 {
+        bail!(
+            "{mismatches} entries differ; rebuild with `cargo run --release -p tools -- energy-table --dynamic`"
+        );
+    }
+    println!("{} chains match", indices.len());
+    Ok(())
+}
+
 fn build(args: &EnergyTableArgs) -> anyhow::Result<()> {
-    let layout = Layout::new(args.extent).context("extent")?;
+    let extent = args.extent.unwrap_or(PAPER_EXTENT);
+    let layout = Layout::new(extent).context("extent")?;
     let indices: Vec<usize> = (0..layout.entry_count()).collect();
     eprintln!(
-        "flying {} maneuvers (extent {}) on {} threads",
+        "flying {} maneuvers (extent {extent}) on {} threads",
         indices.len(),
-        args.extent,
         rayon::current_num_threads()
     );
     let started = Instant::now();
@@ -117,7 +270,7 @@ fn build(args: &EnergyTableArgs) -> anyhow::Result<()> {
     let elapsed = started.elapsed().as_secs_f64();
 
     let header = TableHeader {
-        extent: args.extent,
+        extent,
         voxel_size_m: VOXEL_SIZE_M,
         parameter_hash: flight_parameter_hash(&FlightParams::default(), &FlightConfig::default()),
     };

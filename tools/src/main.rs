@@ -25,7 +25,8 @@ enum Command {
     Trajectory(trajectory::TrajectoryArgs),
     /// Generate one procedural cave; describe it and export a PLY mesh and slice pictures.
     Cave(cave::CaveArgs),
-    /// Build the stop-stop energy table by flying every maneuver of the cube (Section II-E).
+    /// Build the stop-stop energy table by flying every maneuver of the cube (Section II-E), or
+    /// with --dynamic the pass-through tables of the dynamic edge cost.
     EnergyTable(energy_table::EnergyTableArgs),
     /// Voxels a segment between two voxel centres touches (paper collision rule).
     Supercover(supercover::SupercoverArgs),
@@ -47,7 +48,12 @@ fn main() {
             Ok(())
         }
         Command::Campaign(args) => {
-            let runner = sitl::mission::ClosedLoopRunner::default();
+            let runner = sitl::mission::ClosedLoopRunner {
+                options: sitl::mission::MissionOptions {
+                    edge_cost: args.run.edge_cost,
+                    ..sitl::mission::MissionOptions::default()
+                },
+            };
             tools::campaign::run(args, Some(&runner))
         }
     };

@@ -69,6 +69,7 @@ impl MissionRunner for TestRunner {
             solved,
             reason: if solved { "goal reached" } else { "no path" }.to_string(),
             graph_cost_j,
+            dynamic_cost_j: 0.9 * graph_cost_j,
             actual_energy_j,
             duration_s,
             path_length_m: graph_length_m * 1.1,
@@ -166,6 +167,7 @@ fn schema_holds_one_row_per_run_with_every_field() {
         "solved",
         "reason",
         "graph_cost_j",
+        "dynamic_cost_j",
         "actual_energy_j",
         "duration_s",
         "path_length_m",
@@ -455,6 +457,7 @@ fn solved_result(graph: f64, actual: f64, speed: f64, length: f64) -> MissionRes
         solved: true,
         reason: "goal reached".to_string(),
         graph_cost_j: graph,
+        dynamic_cost_j: 0.5 * (graph + actual),
         actual_energy_j: actual,
         duration_s: length / speed,
         path_length_m: length,
@@ -560,6 +563,9 @@ fn report_figures_match_hand_computation() {
     // |90-100|/100, |150-120|/120, |80-100|/100 -> 10 %, 25 %, 20 %.
     let hybrid_air = &report.columns[0];
     assert!((hybrid_air.prediction_abs_pct.unwrap() - 55.0 / 3.0).abs() < 1e-9);
+    // Dynamic predictions half-way between: 5 %, 12.5 %, 10 %.
+    let dynamic = hybrid_air.dynamic_prediction_abs_pct.unwrap();
+    assert!((dynamic - 27.5 / 3.0).abs() < 1e-9, "{dynamic}");
     assert_eq!(hybrid_air.graph_below_actual, 2);
     // Speeds 1, 2, 3: median 2, increases -50, 0, 50 %; relative differences -10, 25, -20 %.
     let r = hybrid_air.against_speed.unwrap();
@@ -897,4 +903,59 @@ fn small_real_campaign_flies_records_resumes_and_reports() {
         "{}",
         String::from_utf8_lossy(&again.stdout)
     );
+}
+
+/// `--edge-cost dynamic` through the binary: the planner's cost is recorded in the parameters,
+/// both predictions in every row, and the report compares them.
+#[test]
+fn real_campaign_with_the_dynamic_edge_cost_records_both_predictions() {
+    let dir = scratch("real-dynamic");
+    let db = dir.join("campaign.sqlite");
+    let report = dir.join("report");
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_tools"))
+        .args([
+            "campaign",
+            "--caves",
+            "1",
+            "--first-seed",
+            "2",
+            "--jobs",
+            "2",
+            "--edge-cost",
+            "dynamic",
+            "--db",
+        ])
+        .arg(&db)
+        .arg("--report")
+        .arg(&report)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let rows = stored(&db);
+    assert_eq!(rows.len(), 4);
+    for row in &rows {
+        let parameters: serde_json::Value =
+            serde_json::from_str(&row.record.identity.parameters_json).unwrap();
+        assert_eq!(parameters["edge_cost"], "dynamic");
+        let result = row.record.outcome.as_ref().unwrap();
+        assert!(
+            result.dynamic_cost_j > 0.0 && result.graph_cost_j > 0.0,
+            "{result:?}"
+        );
+    }
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    assert!(md.contains("Planner edge cost: dynamic"), "{md}");
+    assert!(md.contains("prediction abs. diff. % (ours, dynamic)"));
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_tools"))
+        .args(["campaign", "--caves", "1", "--edge-cost", "fast", "--db"])
+        .arg(dir.join("never.sqlite"))
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown edge cost"));
+    assert!(!dir.join("never.sqlite").exists());
 }

@@ -20,9 +20,36 @@ pub const MAX_BUCKETS: usize = 1024;
 
 const NO_NODE: u16 = u16::MAX;
 
-/// Stop-stop energy of edges (paper Section II-F, III-B). The real energy table plugs in
-/// here. Costs must be at least [`Self::least_energy_per_metre`] times the edge length so
-/// the D* Lite heuristic stays consistent.
+/// How the vehicle is moving at one end of an edge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EndState {
+    /// At rest (the mission's start and goal, both ends of a surface transition, a hold).
+    Rest,
+    /// Passing the node at the speed the receding 3-node trajectory reaches there.
+    Pass,
+}
+
+/// The motion states at the two ends of a flown edge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct EdgeEnds {
+    /// State at the edge's first node.
+    pub entry: EndState,
+    /// State at the edge's last node.
+    pub exit: EndState,
+}
+
+impl EdgeEnds {
+    /// From rest to rest: the stop-stop maneuver of paper Section II-E.
+    pub const STOP_STOP: EdgeEnds = EdgeEnds {
+        entry: EndState::Rest,
+        exit: EndState::Rest,
+    };
+}
+
+/// Energy of edges (paper Sections II-F, III-B): the stop-stop maneuvers, and what the planner
+/// and the prediction of a flown path use. The real energy table plugs in here. Planning
+/// costs must be at least [`Self::least_energy_per_metre`] times the edge length so the
+/// D* Lite heuristic stays consistent.
 pub trait EdgeCostModel {
     /// Energy, J, of a stop-stop manoeuvre by `displacement` voxels inside `medium`;
     /// `None` outside the table's reach.
@@ -30,10 +57,46 @@ pub trait EdgeCostModel {
     /// Energy, J, of the vertical transition from `from` to `to` across the surface at
     /// `level` (same `i`, `j`); `None` outside the table's reach.
     fn transition_energy(&self, from: Voxel, to: Voxel, level: WaterLevel) -> Option<f32>;
-    /// Least energy per metre over every edge the model prices, J/m.
+    /// Least planning cost per metre over every edge the model prices, J/m.
     fn least_energy_per_metre(&self) -> f32;
-    /// Greatest energy per metre over every edge the model prices, J/m.
+    /// Greatest planning cost per metre over every edge the model prices, J/m.
     fn greatest_energy_per_metre(&self) -> f32;
+
+    /// Energy, J, of the edge `from -> to` flown with the end states `ends`: the prediction
+    /// of a flown edge. A model that knows only stop-stop maneuvers prices every edge from
+    /// rest to rest.
+    fn flown_edge_energy(
+        &self,
+        from: Voxel,
+        to: Voxel,
+        level: WaterLevel,
+        ends: EdgeEnds,
+    ) -> Option<f32> {
+        let _ = ends;
+        stop_stop_edge_energy(self, from, to, level)
+    }
+
+    /// The cost D* Lite sees for the edge `from -> to`, J (before the cost modification).
+    /// By default the stop-stop energy.
+    fn planning_energy(&self, from: Voxel, to: Voxel, level: WaterLevel) -> Option<f32> {
+        stop_stop_edge_energy(self, from, to, level)
+    }
+}
+
+/// Stop-stop energy of the edge `from -> to` by `model`: inside one medium, or the vertical
+/// transition across the surface at `level`.
+pub fn stop_stop_edge_energy<M: EdgeCostModel + ?Sized>(
+    model: &M,
+    from: Voxel,
+    to: Voxel,
+    level: WaterLevel,
+) -> Option<f32> {
+    let (ma, mb) = (level.medium_of(from), level.medium_of(to));
+    if ma == mb {
+        model.stop_stop_energy(from.displacement_to(to), ma)
+    } else {
+        model.transition_energy(from, to, level)
+    }
 }
 
 /// Which voxels the vehicle may use (paper Section IV: hybrid, air-only, water-only).
@@ -322,17 +385,12 @@ impl Roadmap {
             && (ma == mb || (a.i == b.i && a.j == b.j))
     }
 
-    /// Stop-stop energy from `a` to `b` by the model, before the cost modification.
+    /// Planning energy from `a` to `b` by the model, before the cost modification.
     pub fn base_cost(&self, model: &impl EdgeCostModel, a: Voxel, b: Voxel) -> Option<f32> {
-        let (ma, mb) = (self.level.medium_of(a), self.level.medium_of(b));
-        if ma == mb {
-            model.stop_stop_energy(a.displacement_to(b), ma)
-        } else {
-            model.transition_energy(a, b, self.level)
-        }
+        model.planning_energy(a, b, self.level)
     }
 
-    /// Cost of traversing an edge of `class` whose stop-stop energy is `base`.
+    /// Cost of traversing an edge of `class` whose planning energy is `base`.
     pub fn modified_cost(&self, class: EdgeClass, base: f32) -> f32 {
         match (class, self.policy) {
             (EdgeClass::Free, _) => base,

@@ -1,6 +1,7 @@
 //! Motion planning for air and water (paper Section III).
 
 pub mod dstar;
+pub mod dynamic_table;
 pub mod energy_table;
 pub mod graph;
 pub mod planner;

@@ -13,7 +13,7 @@ use shared::Medium;
 use sitl::mission::{MissionResult, MissionSpec, Vehicle};
 
 /// `PRAGMA user_version` of the current schema.
-pub const SCHEMA_VERSION: i64 = 1;
+pub const SCHEMA_VERSION: i64 = 2;
 /// `PRAGMA application_id` marking an AQWUA campaign database ("AQWC").
 pub const APPLICATION_ID: i64 = 0x4151_5743;
 
@@ -45,6 +45,7 @@ CREATE TABLE runs (
     shard TEXT NOT NULL,
     wall_time_s REAL NOT NULL,
     finished_at_ms INTEGER NOT NULL,
+    dynamic_cost_j REAL,
     UNIQUE (cave_seed, problem, vehicle),
     CHECK ((error IS NULL) <> (reason IS NULL))
 );
@@ -53,7 +54,7 @@ CREATE TABLE runs (
 const COLUMNS: &str = "id, cave_seed, problem, vehicle, solved, reason, graph_cost_j, \
     actual_energy_j, duration_s, path_length_m, graph_length_m, mean_speed_mps, replans, \
     medium_changes, nodes_final, real_time_factor, error, parameters_json, code_version, shard, \
-    wall_time_s, finished_at_ms";
+    wall_time_s, finished_at_ms, dynamic_cost_j";
 
 /// What every row of one database was produced with.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -92,6 +93,7 @@ impl RunRecord {
         let bits = |r: &MissionResult| {
             [
                 r.graph_cost_j,
+                r.dynamic_cost_j,
                 r.actual_energy_j,
                 r.duration_s,
                 r.path_length_m,
@@ -226,6 +228,7 @@ fn record_from_row(row: &Row<'_>) -> rusqlite::Result<StoredRun> {
             solved: row.get(4)?,
             reason: row.get(5)?,
             graph_cost_j: real(6)?,
+            dynamic_cost_j: real(22)?,
             actual_energy_j: real(7)?,
             duration_s: real(8)?,
             path_length_m: real(9)?,
@@ -259,7 +262,7 @@ fn insert_row(connection: &Connection, record: &RunRecord) -> anyhow::Result<()>
     connection.execute(
         &format!(
             "INSERT INTO runs ({}) VALUES (NULL, ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, \
-             ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21)",
+             ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22)",
             COLUMNS
         ),
         params![
@@ -284,6 +287,7 @@ fn insert_row(connection: &Connection, record: &RunRecord) -> anyhow::Result<()>
             record.shard,
             record.wall_time_s,
             record.finished_at_ms,
+            result.map(|r| r.dynamic_cost_j),
         ],
     )?;
     Ok(())

@@ -18,6 +18,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
+use firmware::planning::dynamic_table::EdgeCost;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use shared::Medium;
@@ -277,6 +278,15 @@ pub struct RunArgs {
     /// Energy a failed mission counts as in the "all scenarios" means, J.
     #[arg(long, value_name = "J", default_value_t = PAPER_FAILURE_ENERGY_J)]
     pub failure_energy: f64,
+    /// Edge cost of the planner: stop-stop (the paper's) or dynamic. Recorded in the
+    /// parameters; both predictions are recorded for every run.
+    #[arg(long, value_parser = parse_edge_cost, default_value = "stop-stop")]
+    pub edge_cost: EdgeCost,
+}
+
+fn parse_edge_cost(text: &str) -> Result<EdgeCost, String> {
+    EdgeCost::from_name(text)
+        .ok_or_else(|| format!("unknown edge cost '{text}' (expected stop-stop or dynamic)"))
 }
 
 /// Arguments of `tools campaign merge`.

@@ -134,6 +134,10 @@ pub struct ColumnStats {
     pub actual_j: Option<MeanSe>,
     /// Mean |graph - actual| / actual of the solved runs, %.
     pub prediction_abs_pct: Option<f64>,
+    /// Dynamic prediction of the solved runs (edges priced with their end speeds), J.
+    pub dynamic_j: Option<MeanSe>,
+    /// Mean |dynamic - actual| / actual of the solved runs, %.
+    pub dynamic_prediction_abs_pct: Option<f64>,
     /// Solved runs whose graph cost is below the executed energy.
     pub graph_below_actual: usize,
     /// Points of the prediction analysis.
@@ -220,6 +224,16 @@ pub struct Report {
     pub energy_requested: EnergyTable,
     /// Fig. 8 energies with 1.2 x our longest successful run.
     pub energy_own_scale: Option<EnergyTable>,
+    /// The planner edge costs of the rows (`edge_cost` of their parameters), sorted.
+    pub edge_costs: Vec<String>,
+}
+
+/// The planner edge cost in a runner's parameters JSON (`unrecorded` when it has none).
+fn edge_cost_of(parameters_json: &str) -> String {
+    serde_json::from_str::<serde_json::Value>(parameters_json)
+        .ok()
+        .and_then(|v| v.get("edge_cost")?.as_str().map(str::to_string))
+        .unwrap_or_else(|| "unrecorded".to_string())
 }
 
 fn medium_index(medium: Medium) -> usize {
@@ -247,10 +261,15 @@ fn column_stats(column: Column, problems: &[Problem]) -> ColumnStats {
     let actual: Vec<f64> = solved.iter().map(|r| r.actual_energy_j).collect();
     let with_energy: Vec<&&MissionResult> =
         solved.iter().filter(|r| r.actual_energy_j > 0.0).collect();
-    let abs_pct: Vec<f64> = with_energy
-        .iter()
-        .map(|r| 100.0 * (r.graph_cost_j - r.actual_energy_j).abs() / r.actual_energy_j)
-        .collect();
+    let abs_pct_of = |predicted: fn(&MissionResult) -> f64| -> Vec<f64> {
+        with_energy
+            .iter()
+            .map(|r| 100.0 * (predicted(r) - r.actual_energy_j).abs() / r.actual_energy_j)
+            .collect()
+    };
+    let abs_pct = abs_pct_of(|r| r.graph_cost_j);
+    let dynamic_abs_pct = abs_pct_of(|r| r.dynamic_cost_j);
+    let dynamic: Vec<f64> = solved.iter().map(|r| r.dynamic_cost_j).collect();
     let speeds: Vec<f64> = with_energy.iter().map(|r| r.mean_speed_mps).collect();
     let median_speed = stats::median(&speeds).filter(|&m| m > 0.0);
     let points: Vec<PredictionPoint> = match median_speed {
@@ -275,6 +294,8 @@ fn column_stats(column: Column, problems: &[Problem]) -> ColumnStats {
         graph_j: stats::mean_se(&graph),
         actual_j: stats::mean_se(&actual),
         prediction_abs_pct: stats::mean(&abs_pct),
+        dynamic_j: stats::mean_se(&dynamic),
+        dynamic_prediction_abs_pct: stats::mean(&dynamic_abs_pct),
         graph_below_actual: solved
             .iter()
             .filter(|r| r.graph_cost_j < r.actual_energy_j)
@@ -432,6 +453,12 @@ impl Report {
                 .filter(|&e| e > 0.0)
                 .map(|e| energy_table(&problems, 1.2 * e)),
             columns,
+            edge_costs: records
+                .iter()
+                .map(|r| edge_cost_of(&r.identity.parameters_json))
+                .collect::<std::collections::BTreeSet<_>>()
+                .into_iter()
+                .collect(),
         }
     }
 
@@ -465,6 +492,14 @@ impl Report {
             }
             let _ = writeln!(md);
         }
+        let _ = writeln!(
+            md,
+            "Planner edge cost: {}. Both predictions of every flown path are recorded: \
+             stop-stop (every edge from rest to rest, the paper's graph cost) and dynamic \
+             (each edge priced with the vehicle's speed at its ends: at rest where it stopped, \
+             passing elsewhere).\n",
+            self.edge_costs.join(", ")
+        );
         self.write_columns(md);
         self.write_solved(md);
         self.write_paired(md);
@@ -515,10 +550,18 @@ impl Report {
         );
         row(
             md,
-            "prediction abs. diff. % (ours)",
+            "prediction abs. diff. % (ours, stop-stop)",
             self.columns
                 .iter()
                 .map(|c| fmt_opt(c.prediction_abs_pct, 2))
+                .collect(),
+        );
+        row(
+            md,
+            "prediction abs. diff. % (ours, dynamic)",
+            self.columns
+                .iter()
+                .map(|c| fmt_opt(c.dynamic_prediction_abs_pct, 2))
                 .collect(),
         );
         row(
@@ -535,6 +578,14 @@ impl Report {
             self.columns
                 .iter()
                 .map(|c| fmt_mean_se(c.graph_j))
+                .collect(),
+        );
+        row(
+            md,
+            "dynamic prediction of solved, J",
+            self.columns
+                .iter()
+                .map(|c| fmt_mean_se(c.dynamic_j))
                 .collect(),
         );
         row(
