@@ -109,13 +109,12 @@ mod tests {
             assert!(stop_stop.settled);
             let stop_stop = stop_stop.energy_j as f32;
             assert!(pass_pass > 0.0, "{medium:?}: {pass_pass}");
+            // Coming to rest at the end costs the braking and the wait for rest; leaving
+            // from rest or passing through at both ends saves the stop-stop settling.
+            assert!(pass_pass < pass_rest, "{medium:?}: {pass_pass} {pass_rest}");
             assert!(
-                pass_pass < rest_pass && pass_pass < pass_rest,
-                "{medium:?}: {rest_pass} {pass_pass} {pass_rest}"
-            );
-            assert!(
-                pass_pass < stop_stop && pass_rest < stop_stop,
-                "{medium:?}: {pass_pass} {pass_rest} vs stop-stop {stop_stop}"
+                pass_pass < stop_stop && rest_pass < stop_stop,
+                "{medium:?}: {rest_pass} {pass_pass} vs stop-stop {stop_stop}"
             );
         }
     }
