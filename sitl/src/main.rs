@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 use firmware::link::SecretKey;
+use firmware::planning::dynamic_table::EdgeCost;
 use serde_json::json;
 use shared::Medium;
 use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
@@ -181,6 +182,10 @@ struct MissionArgs {
     wait_for_gcs: bool,
     #[command(flatten)]
     link: MissionLinkArgs,
+    /// Edge cost of the planner: stop-stop (the paper's) or dynamic (the speed at each end
+    /// of an edge). Both predictions of the flown path are reported.
+    #[arg(long, value_parser = parse_edge_cost, default_value = "stop-stop")]
+    edge_cost: EdgeCost,
 }
 
 /// How `sitl mission` reaches the firmware.
@@ -226,6 +231,7 @@ impl Default for MissionArgs {
             faults: Vec::new(),
             wait_for_gcs: false,
             link: MissionLinkArgs::default(),
+            edge_cost: EdgeCost::StopStop,
         }
     }
 }
@@ -239,6 +245,11 @@ fn fault_plan(items: &[String]) -> FaultPlan {
         std::process::exit(0);
     }
     FaultPlan::parse(items).unwrap_or_else(|e| exit_bad_input(&e))
+}
+
+fn parse_edge_cost(text: &str) -> Result<EdgeCost, String> {
+    EdgeCost::from_name(text)
+        .ok_or_else(|| format!("unknown edge cost '{text}' (expected stop-stop or dynamic)"))
 }
 
 fn parse_vehicle(text: &str) -> Result<Vehicle, String> {
@@ -261,6 +272,7 @@ fn run_mission(args: &MissionArgs) {
         trace: true,
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
         faults: fault_plan(&args.faults),
+        edge_cost: args.edge_cost,
         ..MissionOptions::default()
     };
     let link = &args.link;
@@ -323,7 +335,7 @@ fn run_mission(args: &MissionArgs) {
     }
     let r = &run.result;
     println!(
-        "{}: {} in {:.1} s, flown {:.1} m at {:.2} m/s, energy {:.0} J (graph prediction {:.0} J), {} re-plans, {} medium changes, {} nodes, {:.0}x real time",
+        "{}: {} in {:.1} s, flown {:.1} m at {:.2} m/s, energy {:.0} J (graph prediction {:.0} J stop-stop, {:.0} J dynamic), {} re-plans, {} medium changes, {} nodes, {:.0}x real time",
         if r.solved { "solved" } else { "NOT solved" },
         r.reason,
         r.duration_s,
@@ -331,6 +343,7 @@ fn run_mission(args: &MissionArgs) {
         r.mean_speed_mps,
         r.actual_energy_j,
         r.graph_cost_j,
+        r.dynamic_cost_j,
         r.replans,
         r.medium_changes,
         r.nodes_final,

@@ -72,6 +72,9 @@ pub struct MissionResult {
     pub reason: String,
     /// Stop-stop prediction of the flown path (sum of its edge costs), J.
     pub graph_cost_j: f64,
+    /// Dynamic prediction of the flown path: its edges priced with the speed at each end
+    /// (rest where the vehicle stopped, passing elsewhere), J.
+    pub dynamic_cost_j: f64,
     /// Electrical energy the motors used, J.
     pub actual_energy_j: f64,
     /// Mission duration, s.
@@ -135,6 +138,8 @@ pub struct MissionOptions {
     pub progress: bool,
     /// Injected faults (none by default), realised from the cave seed.
     pub faults: crate::faults::FaultPlan,
+    /// The edge cost the planner uses (both predictions are recorded whatever it is).
+    pub edge_cost: firmware::planning::dynamic_table::EdgeCost,
 }
 
 impl Default for MissionOptions {
@@ -147,6 +152,7 @@ impl Default for MissionOptions {
             trace: false,
             progress: false,
             faults: crate::faults::FaultPlan::NONE,
+            edge_cost: firmware::planning::dynamic_table::EdgeCost::StopStop,
         }
     }
 }
@@ -261,9 +267,10 @@ impl firmware::autopilot::RangeSensors for TruthSensors<'_> {
     }
 }
 
-/// The firmware's mission program: the autopilot priced by the embedded stop-stop table.
+/// The firmware's mission program: the autopilot priced by the embedded energy tables
+/// (stop-stop, or dynamic with `--edge-cost dynamic`).
 pub type CaveAutopilot =
-    firmware::autopilot::Autopilot<firmware::planning::energy_table::EnergyTable<'static>>;
+    firmware::autopilot::Autopilot<firmware::planning::dynamic_table::EdgeEnergy<'static>>;
 
 /// A mission ready for take-off: the scenario, the firmware's autopilot (with its prior map
 /// and roadmap, as flashed before the flight), the simulated world and the start state.
@@ -280,12 +287,12 @@ fn prepare(spec: &MissionSpec, options: &MissionOptions) -> Result<Prepared, Mis
     use firmware::autopilot::Autopilot;
     use firmware::flight::{FlightConfig, FlightStack};
     use firmware::mission::Mission;
-    use firmware::planning::energy_table::EnergyTable;
+    use firmware::planning::dynamic_table::EdgeEnergy;
 
     let scenario = crate::scenario::prepare(spec.seed, spec.problem, spec.vehicle)
         .map_err(MissionSetupError::Scenario)?;
-    let table = EnergyTable::embedded()
-        .map_err(|e| MissionSetupError::Setup(format!("energy table: {e:?}")))?;
+    let table = EdgeEnergy::embedded(options.edge_cost)
+        .map_err(|e| MissionSetupError::Setup(format!("energy table: {e}")))?;
     let planner = crate::scenario::build_planner(&scenario, &options.scenario, &table)
         .map_err(|e| MissionSetupError::Setup(format!("{e:#}")))?;
     let mission = Mission::new(
@@ -461,6 +468,7 @@ impl Recorder {
             solved: reason == "goal reached",
             reason,
             graph_cost_j: flown.graph_cost_j,
+            dynamic_cost_j: flown.dynamic_cost_j,
             actual_energy_j: self.energy(hardware),
             duration_s,
             path_length_m: self.path_length,
@@ -613,7 +621,7 @@ pub fn unsupported_link(link: &crate::link::LinkSpec) -> Option<&'static str> {
 
 /// The firmware vehicle of a cave mission.
 pub type CaveVehicle = firmware::link::Vehicle<
-    firmware::link::CaveProgram<firmware::planning::energy_table::EnergyTable<'static>>,
+    firmware::link::CaveProgram<firmware::planning::dynamic_table::EdgeEnergy<'static>>,
 >;
 
 /// What the firmware recorded of a linked mission, read from it after the flight (as from
@@ -925,6 +933,7 @@ impl MissionRunner for ClosedLoopRunner {
             "hybrid_nodes": s.hybrid_nodes,
             "r_max_edge_m": s.r_max_edge_m,
             "tick_budget": s.tick_budget,
+            "edge_cost": self.options.edge_cost.name(),
             "battery_j": self.options.battery_j,
             "sensors": if self.options.sensors == crate::sensors::SensorConfig::ideal() { "ideal" } else { "default" },
             "flight_parameter_hash": firmware::planning::energy_table::flight_parameter_hash(&self.options.params, &firmware::flight::FlightConfig::default()),
