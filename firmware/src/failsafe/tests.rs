@@ -4,7 +4,7 @@
 extern crate std;
 
 use super::*;
-use crate::autopilot::{Autopilot, MissionOutcome, RangeSensors};
+use crate::autopilot::{Autopilot, MissionOutcome, NotReady, RangeSensors};
 use crate::flight::{CommandError, FlightConfig, FlightMode, FlightStack};
 use crate::hal::{BatterySample, ImuSample, OdometrySample, RANGE_RAYS, RangeScan, SensorFrame};
 use crate::math::{Quat, Vec3, quat_from_wxyz};
@@ -483,14 +483,14 @@ struct Truth<'a> {
 }
 
 impl RangeSensors for Truth<'_> {
-    fn sweep(&mut self, at: Voxel) -> RangeScan {
-        scan_truth(self.map, at, MissionConfig::default().sensor_range_m)
+    fn sweep(&mut self, at: Voxel) -> Result<RangeScan, NotReady> {
+        Ok(scan_truth(self.map, at, MissionConfig::default().sensor_range_m))
     }
 
-    fn probe(&mut self, from: Voxel, to: Voxel) -> Option<Voxel> {
-        Supercover::new(from, to)
+    fn probe(&mut self, from: Voxel, to: Voxel) -> Result<Option<Voxel>, NotReady> {
+        Ok(Supercover::new(from, to)
             .map(|c| c.voxel)
-            .find(|&v| self.map.is_obstacle(v))
+            .find(|&v| self.map.is_obstacle(v)))
     }
 }
 
