@@ -5,12 +5,22 @@
 //!   reference direction is not gravity alone but `a^I - g^I`, with `a^I` from the
 //!   differentiated odometry velocity (the acceleration compensation ArduPilot's DCM does with
 //!   GPS velocity). The integral term estimates the gyro bias.
+//! * Heading: the specific-force direction says nothing about yaw while the vehicle hovers,
+//!   so a gyro bias about the vertical would turn the heading estimate away at the bias rate
+//!   (0.1 deg/s is 60 degrees in ten minutes, enough to turn the position loop's thrust
+//!   direction so far that it spirals out). Over a window of about a second the horizontal
+//!   velocity change the IMU predicts (the rotated specific force plus gravity, integrated) is
+//!   compared with the one the odometry measures: the angle between them is the heading error
+//!   (the GPS-velocity yaw correction of ArduPilot's DCM without a compass). A fraction of it
+//!   corrects the heading whenever the velocity changed enough.
 //! * Position and velocity: a two-state Kalman filter per axis, predicted with the rotated
 //!   specific force plus gravity, corrected by odometry position and velocity and, under
 //!   water, by the pressure depth on the h axis.
 
 use crate::hal::{ImuSample, OdometrySample};
-use crate::math::{Quat, Vec3, quat_from_wxyz, rotate, rotate_inverse, unit3, vec3};
+use crate::math::{
+    Quat, Vec3, quat_from_wxyz, rotate, rotate_inverse, unit3, vec3, yaw_quaternion,
+};
 
 /// Tuning of the estimator.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,6 +43,12 @@ pub struct EstimatorConfig {
     pub depth_sigma: f32,
     /// Depth below which the depth sensor is not used for h (the sensor reads 0 in air), m.
     pub depth_min: f32,
+    /// Length of the heading-correction window, s.
+    pub heading_window: f32,
+    /// Smallest horizontal velocity change over a window that corrects the heading, m/s.
+    pub heading_min_velocity_change: f32,
+    /// Fraction of a window's heading error applied to the heading.
+    pub heading_gain: f32,
 }
 
 impl Default for EstimatorConfig {
@@ -47,6 +63,9 @@ impl Default for EstimatorConfig {
             odometry_velocity_sigma: 0.02,
             depth_sigma: 0.005,
             depth_min: 0.05,
+            heading_window: 1.0,
+            heading_min_velocity_change: 0.25,
+            heading_gain: 0.3,
         }
     }
 }
@@ -114,6 +133,17 @@ enum Component {
     Velocity,
 }
 
+/// The velocity changes of one heading-correction window (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct HeadingWindow {
+    /// Odometry velocity at the window's start, m/s.
+    start_velocity: Option<Vec3>,
+    /// Velocity change predicted by the IMU since the start, m/s.
+    predicted_change: Vec3,
+    /// Time since the start, s.
+    elapsed: f32,
+}
+
 /// The estimated state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NavigationEstimate {
@@ -152,6 +182,7 @@ pub struct Estimator {
     attitude_ready: bool,
     last_odometry_velocity: Option<Vec3>,
     odometry_acceleration: Vec3,
+    heading_window: HeadingWindow,
 }
 
 impl Estimator {
@@ -167,6 +198,7 @@ impl Estimator {
             attitude_ready: false,
             last_odometry_velocity: None,
             odometry_acceleration: Vec3::zeros(),
+            heading_window: HeadingWindow::default(),
         }
     }
 
@@ -233,6 +265,8 @@ impl Estimator {
         self.attitude = quat_from_wxyz(q.w, q.i, q.j, q.k);
 
         self.acceleration = rotate(&self.attitude, &specific_force) + g;
+        self.heading_window.predicted_change += self.acceleration * dt;
+        self.heading_window.elapsed += dt;
         if let Some(axes) = &mut self.axes {
             for (axis, filter) in axes.iter_mut().enumerate() {
                 filter.predict(
@@ -259,6 +293,7 @@ impl Estimator {
             self.odometry_acceleration += (raw - self.odometry_acceleration) * alpha;
         }
         self.last_odometry_velocity = Some(v);
+        self.correct_heading(&v);
         let (sp, sv) = (
             self.config.odometry_position_sigma,
             self.config.odometry_velocity_sigma,
@@ -278,6 +313,43 @@ impl Estimator {
                 }
             }
         }
+    }
+
+    /// Closes a heading window at the odometry velocity `v` once it is long enough: the angle
+    /// about the vertical from the IMU's horizontal velocity change to the odometry's is the
+    /// heading error; a fraction of it turns the attitude about the inertial vertical. (The
+    /// vertical gyro bias is left alone: its drift, 0.1 deg/s, is small against the correction,
+    /// and an integral on these noisy windows wandered by 2 deg/s.)
+    fn correct_heading(&mut self, v: &Vec3) {
+        let window = self.heading_window;
+        let Some(start) = window.start_velocity else {
+            self.heading_window = HeadingWindow {
+                start_velocity: Some(*v),
+                ..HeadingWindow::default()
+            };
+            return;
+        };
+        if window.elapsed < self.config.heading_window {
+            return;
+        }
+        self.heading_window = HeadingWindow {
+            start_velocity: Some(*v),
+            ..HeadingWindow::default()
+        };
+        let measured = *v - start;
+        let predicted = window.predicted_change;
+        let (mx, my, px, py) = (measured.x, measured.y, predicted.x, predicted.y);
+        let min = self.config.heading_min_velocity_change;
+        if libm::hypotf(mx, my) < min || libm::hypotf(px, py) < min {
+            return;
+        }
+        let error = libm::atan2f(px * my - py * mx, px * mx + py * my);
+        if !error.is_finite() {
+            return;
+        }
+        let turn = yaw_quaternion(error * self.config.heading_gain);
+        let q = turn * self.attitude;
+        self.attitude = quat_from_wxyz(q.w, q.i, q.j, q.k);
     }
 
     /// Corrects h with a pressure depth (m below the surface at `water_level` h).
@@ -351,6 +423,57 @@ mod tests {
             "{:?}",
             est.gyro_bias
         );
+    }
+
+    /// A level vehicle accelerating back and forth along x at 0.5 m/s^2, with odometry every
+    /// 20 ms; the estimator's heading starts `yaw_error` rad away from the truth (yaw 0).
+    fn heading_after_shuttling(yaw_error: f32, accelerate: bool, seconds: u32) -> f32 {
+        let mut e = Estimator::new(EstimatorConfig::default());
+        let rest = ImuSample {
+            gyro: [0.0; 3],
+            accel: [0.0, 0.0, -9.81],
+        };
+        e.predict(&rest, 0.001, 9.81);
+        e.fuse_odometry(&OdometrySample::default(), 0.02);
+        e.attitude = yaw_quaternion(yaw_error);
+        let (mut position, mut velocity) = (0.0f32, 0.0f32);
+        for step in 1..=seconds * 1000 {
+            // +a for 2 s, -a for 2 s: the velocity shuttles between 0 and 1 m/s.
+            let a = match (accelerate, (step / 2000) % 2) {
+                (false, _) => 0.0,
+                (true, 0) => 0.5,
+                (true, _) => -0.5,
+            };
+            e.predict(
+                &ImuSample {
+                    gyro: [0.0; 3],
+                    accel: [a, 0.0, -9.81],
+                },
+                0.001,
+                9.81,
+            );
+            position += velocity * 0.001 + 0.5 * a * 1e-6;
+            velocity += a * 0.001;
+            if step % 20 == 0 {
+                let odometry = OdometrySample {
+                    position: [position, 0.0, 0.0],
+                    velocity: [velocity, 0.0, 0.0],
+                };
+                e.fuse_odometry(&odometry, 0.02);
+            }
+        }
+        crate::math::euler_angles(&e.estimate().attitude)[2]
+    }
+
+    #[test]
+    fn odometry_velocity_changes_correct_a_wrong_heading() {
+        let yaw = heading_after_shuttling(0.8, true, 30);
+        assert!(yaw.abs() < 0.01, "heading error left {yaw}");
+        let yaw = heading_after_shuttling(-0.8, true, 30);
+        assert!(yaw.abs() < 0.01, "heading error left {yaw}");
+        // Hovering says nothing about the heading: it is left where it was.
+        let yaw = heading_after_shuttling(0.8, false, 30);
+        assert!((yaw - 0.8).abs() < 1e-3, "hover moved the heading to {yaw}");
     }
 
     #[test]
