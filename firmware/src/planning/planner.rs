@@ -326,11 +326,36 @@ impl<M: EdgeCostModel> Planner<M> {
         Ok(())
     }
 
+    /// True when a face neighbour of `v` inside the map has not been sensed yet.
+    fn borders_unsensed(&self, v: Voxel) -> bool {
+        const FACES: [[i32; 3]; 6] = [
+            [1, 0, 0],
+            [-1, 0, 0],
+            [0, 1, 0],
+            [0, -1, 0],
+            [0, 0, 1],
+            [0, 0, -1],
+        ];
+        FACES.iter().any(|[di, dj, dk]| {
+            matches!(
+                self.map.state(Voxel::new(v.i + di, v.j + dj, v.k + dk)),
+                Some(VoxelState::Free | VoxelState::AssumedObstacle)
+            )
+        })
+    }
+
     /// One step of the edge-case procedure (paper Section III-C): while no finite path
     /// exists, adds up to `max_new_nodes` confirmed-free voxels of the vehicle's media that
     /// are not nodes yet, then searches with `max_expansions`. A full container is an error;
     /// a node whose edges did not all fit is kept (and announced) and the next call goes on
     /// with the following voxel.
+    ///
+    /// The voxels come in two sweeps over the map: first the frontier (a face neighbour not
+    /// sensed yet), where the way out of the sensed region into the rest of the roadmap must
+    /// start, then every other one. Both sweeps together add every voxel the paper's procedure
+    /// adds (resolution completeness is kept); the order only makes the roadmap's fixed node
+    /// capacity last: in index order the procedure filled the roadmap with nodes inside
+    /// well-sensed galleries before it reached the gap to the unexplored part.
     pub fn edge_case_step(
         &mut self,
         max_new_nodes: usize,
@@ -341,15 +366,18 @@ impl<M: EdgeCostModel> Planner<M> {
         }
         let level = self.map.water_level();
         let mut added = 0;
-        while added < max_new_nodes && self.edge_case_cursor < self.map.voxel_count() {
-            let index = self.edge_case_cursor;
+        let count = self.map.voxel_count();
+        while added < max_new_nodes && self.edge_case_cursor < 2 * count {
+            let frontier_sweep = self.edge_case_cursor < count;
+            let index = self.edge_case_cursor % count.max(1);
             self.edge_case_cursor += 1;
             let Some(v) = self.map.voxel_at_index(index) else {
                 continue;
             };
             let eligible = self.map.state(v) == Some(VoxelState::ConfirmedFree)
                 && self.roadmap.mode().allows(level.medium_of(v))
-                && self.roadmap.node_at(v).is_none();
+                && self.roadmap.node_at(v).is_none()
+                && (!frontier_sweep || self.borders_unsensed(v));
             if eligible {
                 let before = self.roadmap.node_count();
                 let inserted = self.roadmap.insert_node(&self.map, &self.model, v);
@@ -361,7 +389,7 @@ impl<M: EdgeCostModel> Planner<M> {
         let converged = self.plan(max_expansions)? == SearchStatus::Converged;
         Ok(if converged && self.path_cost().is_finite() {
             EdgeCaseStatus::PathFound
-        } else if converged && self.edge_case_cursor >= self.map.voxel_count() {
+        } else if converged && self.edge_case_cursor >= 2 * count {
             EdgeCaseStatus::NoPath
         } else {
             EdgeCaseStatus::Continue
