@@ -663,6 +663,52 @@ mod tests {
     }
 
     #[test]
+    fn edge_case_adds_the_frontier_first_and_then_every_other_sensed_voxel() {
+        // Sensed: i <= 5 free, the wall i = 6 except its unsensed gap at j = 1. Beyond: unsensed.
+        let map = map_with([12, 3, 1], 0, &[]);
+        let roadmap = Box::new(Roadmap::new(
+            &map,
+            1.5,
+            VehicleMode::AirOnly,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 3));
+        planner
+            .set_mission(Voxel::new(0, 1, 0), Voxel::new(11, 1, 0))
+            .expect("fits");
+        for index in 0..planner.map().voxel_count() {
+            let v = planner.map().voxel_at_index(index).expect("in map");
+            let state = match (v.i, v.j) {
+                (0..=5, _) => VoxelState::ConfirmedFree,
+                (6, 0 | 2) => VoxelState::ConfirmedObstacle,
+                _ => continue,
+            };
+            planner.set_voxel(v, state).expect("updates");
+        }
+        let status = planner.edge_case_step(1, u32::MAX).expect("fits");
+        assert_eq!(status, EdgeCaseStatus::Continue);
+        // The only sensed voxel next to an unsensed one is the gap's neighbour (5, 1).
+        assert_eq!(planner.roadmap().node_count(), 3);
+        assert!(planner.roadmap().node_at(Voxel::new(5, 1, 0)).is_some());
+        let mut status = status;
+        for _ in 0..100 {
+            if status != EdgeCaseStatus::Continue {
+                break;
+            }
+            status = planner.edge_case_step(4, u32::MAX).expect("fits");
+        }
+        // Nothing sensed reaches the goal: "no path" once every sensed free voxel is a node.
+        assert_eq!(status, EdgeCaseStatus::NoPath);
+        for index in 0..planner.map().voxel_count() {
+            let v = planner.map().voxel_at_index(index).expect("in map");
+            if planner.map().state(v) == Some(VoxelState::ConfirmedFree) {
+                assert!(planner.roadmap().node_at(v).is_some(), "{v:?} left out");
+            }
+        }
+    }
+
+    #[test]
     fn equal_density_restricts_to_the_medium() {
         let map = map_with([10, 10, 8], 5, &[]);
         assert_eq!(
