@@ -326,11 +326,36 @@ impl<M: EdgeCostModel> Planner<M> {
         Ok(())
     }
 
+    /// True when a face neighbour of `v` inside the map has not been sensed yet.
+    fn borders_unsensed(&self, v: Voxel) -> bool {
+        const FACES: [[i32; 3]; 6] = [
+            [1, 0, 0],
+            [-1, 0, 0],
+            [0, 1, 0],
+            [0, -1, 0],
+            [0, 0, 1],
+            [0, 0, -1],
+        ];
+        FACES.iter().any(|[di, dj, dk]| {
+            matches!(
+                self.map.state(Voxel::new(v.i + di, v.j + dj, v.k + dk)),
+                Some(VoxelState::Free | VoxelState::AssumedObstacle)
+            )
+        })
+    }
+
     /// One step of the edge-case procedure (paper Section III-C): while no finite path
     /// exists, adds up to `max_new_nodes` confirmed-free voxels of the vehicle's media that
     /// are not nodes yet, then searches with `max_expansions`. A full container is an error;
     /// a node whose edges did not all fit is kept (and announced) and the next call goes on
     /// with the following voxel.
+    ///
+    /// The voxels come in two sweeps over the map: first the frontier (a face neighbour not
+    /// sensed yet), where the way out of the sensed region into the rest of the roadmap must
+    /// start, then every other one. Both sweeps together add every voxel the paper's procedure
+    /// adds (resolution completeness is kept); the order only makes the roadmap's fixed node
+    /// capacity last: in index order the procedure filled the roadmap with nodes inside
+    /// well-sensed galleries before it reached the gap to the unexplored part.
     pub fn edge_case_step(
         &mut self,
         max_new_nodes: usize,
@@ -341,15 +366,18 @@ impl<M: EdgeCostModel> Planner<M> {
         }
         let level = self.map.water_level();
         let mut added = 0;
-        while added < max_new_nodes && self.edge_case_cursor < self.map.voxel_count() {
-            let index = self.edge_case_cursor;
+        let count = self.map.voxel_count();
+        while added < max_new_nodes && self.edge_case_cursor < 2 * count {
+            let frontier_sweep = self.edge_case_cursor < count;
+            let index = self.edge_case_cursor % count.max(1);
             self.edge_case_cursor += 1;
             let Some(v) = self.map.voxel_at_index(index) else {
                 continue;
             };
             let eligible = self.map.state(v) == Some(VoxelState::ConfirmedFree)
                 && self.roadmap.mode().allows(level.medium_of(v))
-                && self.roadmap.node_at(v).is_none();
+                && self.roadmap.node_at(v).is_none()
+                && (!frontier_sweep || self.borders_unsensed(v));
             if eligible {
                 let before = self.roadmap.node_count();
                 let inserted = self.roadmap.insert_node(&self.map, &self.model, v);
@@ -361,7 +389,7 @@ impl<M: EdgeCostModel> Planner<M> {
         let converged = self.plan(max_expansions)? == SearchStatus::Converged;
         Ok(if converged && self.path_cost().is_finite() {
             EdgeCaseStatus::PathFound
-        } else if converged && self.edge_case_cursor >= self.map.voxel_count() {
+        } else if converged && self.edge_case_cursor >= 2 * count {
             EdgeCaseStatus::NoPath
         } else {
             EdgeCaseStatus::Continue
@@ -666,6 +694,52 @@ mod tests {
                     EdgeCaseStatus::PathFound
                 }
             );
+        }
+    }
+
+    #[test]
+    fn edge_case_adds_the_frontier_first_and_then_every_other_sensed_voxel() {
+        // Sensed: i <= 5 free, the wall i = 6 except its unsensed gap at j = 1. Beyond: unsensed.
+        let map = map_with([12, 3, 1], 0, &[]);
+        let roadmap = Box::new(Roadmap::new(
+            &map,
+            1.5,
+            VehicleMode::AirOnly,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 3));
+        planner
+            .set_mission(Voxel::new(0, 1, 0), Voxel::new(11, 1, 0))
+            .expect("fits");
+        for index in 0..planner.map().voxel_count() {
+            let v = planner.map().voxel_at_index(index).expect("in map");
+            let state = match (v.i, v.j) {
+                (0..=5, _) => VoxelState::ConfirmedFree,
+                (6, 0 | 2) => VoxelState::ConfirmedObstacle,
+                _ => continue,
+            };
+            planner.set_voxel(v, state).expect("updates");
+        }
+        let status = planner.edge_case_step(1, u32::MAX).expect("fits");
+        assert_eq!(status, EdgeCaseStatus::Continue);
+        // The only sensed voxel next to an unsensed one is the gap's neighbour (5, 1).
+        assert_eq!(planner.roadmap().node_count(), 3);
+        assert!(planner.roadmap().node_at(Voxel::new(5, 1, 0)).is_some());
+        let mut status = status;
+        for _ in 0..100 {
+            if status != EdgeCaseStatus::Continue {
+                break;
+            }
+            status = planner.edge_case_step(4, u32::MAX).expect("fits");
+        }
+        // Nothing sensed reaches the goal: "no path" once every sensed free voxel is a node.
+        assert_eq!(status, EdgeCaseStatus::NoPath);
+        for index in 0..planner.map().voxel_count() {
+            let v = planner.map().voxel_at_index(index).expect("in map");
+            if planner.map().state(v) == Some(VoxelState::ConfirmedFree) {
+                assert!(planner.roadmap().node_at(v).is_some(), "{v:?} left out");
+            }
         }
     }
 
