@@ -230,6 +230,8 @@ fn signing_keys_parse_from_64_hex_digits() {
     assert!(parse_signing_key(&text[..62]).is_err());
     assert!(parse_signing_key(&format!("{}zz", &text[..62])).is_err());
     assert!(parse_signing_key(&format!("{}é", &text[..62])).is_err());
+}
+
 fn cave_spec() -> sitl::mission::MissionSpec {
     sitl::mission::MissionSpec {
         seed: 2,
