@@ -663,13 +663,18 @@ impl Report {
         for (i, p) in self.paired.iter().enumerate() {
             let _ = writeln!(
                 md,
-                "| {} | {} / {} | {} | {} | {} / {} ({}) | {} | {} |",
+                "| {} | {} / {} | {} | {} | {} ({}) / {} ({}) | {} | {} |",
                 p.medium.name(),
                 p.both_solved,
                 paper::BOTH_SOLVED.get(i).copied().unwrap_or_default(),
                 fmt_opt(p.hybrid_mean_j, 0),
                 fmt_opt(p.single_mean_j, 0),
                 fmt_opt(p.saving_pct, 2),
+                match p.t_test {
+                    Some(t) if t.p_value < SIGNIFICANCE => "significant",
+                    Some(t) if t.p_value.is_finite() => "not significant",
+                    _ => "n/a",
+                },
                 paper::HYBRID_SAVING_PCT.get(i).copied().unwrap_or_default(),
                 if paper::SAVING_SIGNIFICANT
                     .get(i)
@@ -686,8 +691,9 @@ impl Report {
         }
         let _ = writeln!(
             md,
-            "\nSaving: 1 - mean(hybrid) / mean(single) of the executed energies. t: paired, \
-             hybrid - single, two-sided. F: var(hybrid) / var(single), two-sided.\n"
+            "\nSaving: 1 - mean(hybrid) / mean(single) of the executed energies; significant: the \
+             paired t-test's p below 0.05 (the paper's 95 %). t: paired, hybrid - single, \
+             two-sided. F: var(hybrid) / var(single), two-sided.\n"
         );
     }
 
@@ -793,6 +799,9 @@ fn fmt_mean_se(value: Option<MeanSe>) -> String {
         _ => "n/a".to_string(),
     }
 }
+
+/// Level below which a test's p-value counts as significant (the paper's 95 %).
+const SIGNIFICANCE: f64 = 0.05;
 
 fn fmt_test(test: Option<TestResult>) -> String {
     match test {
