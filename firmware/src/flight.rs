@@ -9,8 +9,8 @@ use crate::control::position::{
 };
 use crate::estimator::{Estimator, EstimatorConfig, EstimatorState, NavigationEstimate};
 use crate::failsafe::{
-    ACCELERATION_REFERENCE_AGE_US, FailsafeMonitor, FailsafeSet, MonitorInputs, OdometryUse,
-    Reaction, estimate_sound,
+    ACCELERATION_REFERENCE_AGE_US, Failsafe, FailsafeMonitor, FailsafeSet, MonitorInputs,
+    OdometryUse, Reaction, estimate_sound,
 };
 use crate::hal::{ActuatorFrame, MotorOutputs, SensorBus, SensorFrame};
 use crate::math::{Quat, Vec3, rotate, vec3};
@@ -446,13 +446,20 @@ impl FlightStack {
             );
         }
         if due.attitude {
-            let moments = attitude_control(
-                &self.attitude_target.attitude,
-                &self.attitude_target.body_rates,
-                &estimate.attitude,
-                &estimate.body_rates,
-                &gains.attitude,
-            );
+            // Without the IMU the attitude and rate estimates are frozen: feedback on them
+            // would hold a constant moment and spin the vehicle up. Command the collective
+            // alone, so the body keeps the rates it had (near zero in a hold).
+            let moments = if self.failsafe.active().contains(Failsafe::ImuLost) {
+                Vec3::zeros()
+            } else {
+                attitude_control(
+                    &self.attitude_target.attitude,
+                    &self.attitude_target.body_rates,
+                    &estimate.attitude,
+                    &estimate.body_rates,
+                    &gains.attitude,
+                )
+            };
             self.rotor_limits = self.estimated_rotor_limits(&estimate);
             self.mixer_output = self.mixer.mix(
                 [self.attitude_target.thrust, moments.x, moments.y, moments.z],
