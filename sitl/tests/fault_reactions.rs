@@ -57,8 +57,8 @@ impl Record {
     }
 }
 
-/// The simulation of `world` with noisy sensors and `faults`, aligned and armed at `from`.
-fn armed(world: World, from: [f64; 3], faults: &[&str]) -> Simulation {
+/// The world at rest at `from` with noisy sensors.
+fn setup(world: World, from: [f64; 3]) -> (SimConfig, RigidBodyState) {
     let physics = PhysicsConfig::with_surface(world.water_surface());
     let config = SimConfig {
         physics,
@@ -75,6 +75,12 @@ fn armed(world: World, from: [f64; 3], faults: &[&str]) -> Simulation {
         rotor_speeds: [RotorConstants::hover_speed(world.medium_at(from[2])); 4],
         ..RigidBodyState::default()
     };
+    (config, initial)
+}
+
+/// The simulation of `world` with noisy sensors and `faults`, aligned and armed at `from`.
+fn armed(world: World, from: [f64; 3], faults: &[&str]) -> Simulation {
+    let (config, initial) = setup(world, from);
     let mut sim = Simulation::new(&config, initial).unwrap();
     sim.hardware
         .inject_faults(&FaultPlan::parse(faults).unwrap(), SEED);
@@ -397,4 +403,60 @@ fn a_cave_mission_over_udp_recovers_from_loss_and_latency_and_completes() {
     assert_eq!(l.lost, f.lost, "{l:?} {f:?}");
     assert_eq!(u64::from(run.firmware.lockstep.steps), l.ticks);
     assert!(run.firmware.lockstep.repeated > 0);
+}
+
+#[test]
+fn over_mavlink_the_ground_station_is_told_of_the_loss_the_hold_and_the_recovery() {
+    use firmware::link::FlightState;
+    use sitl::link::LinkSpec;
+    use sitl::linked::{LinkOptions, LinkedSimulation};
+    use sitl::sim::Pilot;
+    let (config, initial) = setup(World::OpenAir, AIR_FROM);
+    let options = LinkOptions {
+        link: LinkSpec::InProcess,
+        gcs: None,
+        tlog: None,
+        state_csv: None,
+        speed: None,
+        signing_key: None,
+    };
+    let plan = FaultPlan::parse(&["dropout:odometry@2.5+1"]).unwrap();
+    let (mut sim, _) =
+        LinkedSimulation::open_with_faults(&config, initial, &options, &plan).unwrap();
+    while sim.time() < 1.0 {
+        sim.advance_clamped().unwrap();
+    }
+    sim.arm().unwrap();
+    while sim.time() < LEG_START_S {
+        sim.advance().unwrap();
+    }
+    sim.fly_to(AIR_TO).unwrap();
+    let hold = FlightState::Hold as u32;
+    let (mut texts, mut hold_from) = (Vec::new(), None);
+    while sim.time() < 6.0 {
+        sim.advance().unwrap();
+        for text in sim.take_status_texts() {
+            texts.push((sim.time(), text));
+        }
+        if hold_from.is_none() && sim.flight_state() == Some(hold) {
+            hold_from = Some(sim.time());
+        }
+    }
+    let at = |text: &str| texts.iter().find(|(_, t)| t == text).map(|(t, _)| *t);
+    let entry = at(Failsafe::OdometryLost.entry_text()).expect("entry announced");
+    let exit = at(Failsafe::OdometryLost.exit_text()).expect("exit announced");
+    eprintln!("{texts:?}, hold from {hold_from:?}");
+    // The leg would last well past 4 s: HEARTBEAT reports Hold at the failsafe's entry.
+    let limit = FAULT_START_S + ODOMETRY_TIMEOUT_US as f64 * 1e-6;
+    assert!((FAULT_START_S..=limit + 0.05).contains(&entry), "{entry}");
+    let hold_from = hold_from.expect("hold reported");
+    assert!(
+        (entry - 0.05..=entry + 0.05).contains(&hold_from),
+        "{hold_from}"
+    );
+    // Cleared one recovery time after the odometry came back; the link vehicle stays in
+    // Hold until the ground station restarts the mission.
+    let back = FAULT_START_S + 1.0;
+    assert!((back + 0.9..=back + 1.1).contains(&exit), "{exit}");
+    assert_eq!(sim.flight_state(), Some(hold));
 }
