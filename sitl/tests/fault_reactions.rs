@@ -232,6 +232,12 @@ fn a_frozen_imu_is_caught_by_the_odometry_gate_as_divergence() {
     assert!(r.held && r.rejected.odometry >= 5, "{r:?}");
     assert!(r.max_tilt_deg < 60.0, "{r:?}");
     assert!(r.max_hold_offset_m < 4.0, "{r:?}");
+    // Known weakness (docs/reliability.md): the gyro bias learnt from the frozen samples
+    // (about 0.06 rad/s on y) is not reset with the translation and decays over tens of
+    // seconds, so the re-flown leg ends short of its goal with no failsafe active. The miss
+    // is bounded here, not hidden: it is the figure the documentation gives.
+    let miss = distance(r.final_position, AIR_TO);
+    assert!(miss < 1.2, "{r:?}");
 }
 
 #[test]
