@@ -308,6 +308,44 @@ fn lost_imu_is_an_emergency_hold() {
 }
 
 #[test]
+fn without_the_imu_the_stack_commands_the_collective_alone() {
+    // The IMU's last samples report a roll rate; then it goes silent. Rate feedback on the
+    // frozen estimate would keep commanding a roll moment; without the IMU the four rotors
+    // share the collective equally.
+    let (mut stack, mut t) = armed(FlightConfig::default(), FlightParams::default(), None);
+    let rolling = |t: u64| {
+        let mut f = resting(t, START, None);
+        f.imu = Some(ImuSample {
+            gyro: [0.5, 0.0, 0.0],
+            accel: [0.0, 0.0, -9.81],
+        });
+        f
+    };
+    for _ in 0..20 {
+        stack.step(&rolling(t));
+        t += TICK_US;
+    }
+    let spread = |stack: &FlightStack| {
+        let thrust = stack.status().mixer.rotor_thrust;
+        let (lo, hi) = thrust
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+        hi - lo
+    };
+    assert!(spread(&stack) > 0.1, "the rate loop acts on the roll");
+    while !stack.failsafe().active().contains(Failsafe::ImuLost) {
+        let mut f = resting(t, START, None);
+        f.imu = None;
+        stack.step(&f);
+        t += TICK_US;
+    }
+    let mut f = resting(t, START, None);
+    f.imu = None;
+    stack.step(&f);
+    assert!(spread(&stack) < 1e-3, "{:?}", stack.status().mixer);
+}
+
+#[test]
 fn odometry_diverging_from_the_imu_is_detected_and_reset() {
     let (mut stack, mut t) = armed(FlightConfig::default(), FlightParams::default(), None);
     // The IMU says at rest; the odometry suddenly says 3 m further on.
@@ -484,7 +522,11 @@ struct Truth<'a> {
 
 impl RangeSensors for Truth<'_> {
     fn sweep(&mut self, at: Voxel) -> Result<RangeScan, NotReady> {
-        Ok(scan_truth(self.map, at, MissionConfig::default().sensor_range_m))
+        Ok(scan_truth(
+            self.map,
+            at,
+            MissionConfig::default().sensor_range_m,
+        ))
     }
 
     fn probe(&mut self, from: Voxel, to: Voxel) -> Result<Option<Voxel>, NotReady> {
