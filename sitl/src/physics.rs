@@ -41,9 +41,11 @@ use shared::vehicle::{
 pub const DEFAULT_TIME_STEP: f64 = 1.0e-3;
 
 /// Distance, m, between the vehicle and the water surface of [`PhysicsConfig::open_air`]
-/// and [`PhysicsConfig::open_water`]: far enough that no flight reaches it, small enough that
-/// a depth of that size still resolves to 0.1 mm in `f32`.
-pub const OPEN_MEDIUM_SURFACE_DISTANCE: f64 = 1000.0;
+/// and [`PhysicsConfig::open_water`]: twice the longest maneuver the command line accepts
+/// (100 m), so no flight reaches it, and within the depth sensor's range (the MS5837-30BA's
+/// 290 m, `firmware::failsafe::DEPTH_MAX`), so open water reads a depth the firmware fuses
+/// as it does in a cave, not one it rejects as implausible.
+pub const OPEN_MEDIUM_SURFACE_DISTANCE: f64 = 200.0;
 
 /// Settings of the physics.
 #[derive(Debug, Clone, Copy, PartialEq)]
