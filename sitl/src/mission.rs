@@ -107,6 +107,9 @@ pub trait MissionRunner: Sync {
     fn parameters_json(&self) -> String;
 }
 
+/// Roadmap node capacity of the flight controller's build (`firmware::planning::graph`
+/// without the `large-roadmap` feature).
+pub const BOARD_ROADMAP_NODES: usize = 1024;
 /// Ticks of the alignment on the stand before arming.
 pub const ALIGNMENT_TICKS: u32 = 1000;
 /// Longest simulated mission, s: far beyond any battery (the runs end on energy first).
@@ -943,6 +946,13 @@ impl MissionRunner for ClosedLoopRunner {
             && let Some(map) = parameters.as_object_mut()
         {
             map.insert("faults".into(), self.options.faults.to_string().into());
+        }
+        // Recorded only when it is not the board's, for the same reason.
+        let capacity = firmware::planning::graph::MAX_NODES;
+        if capacity != BOARD_ROADMAP_NODES
+            && let Some(map) = parameters.as_object_mut()
+        {
+            map.insert("roadmap_capacity_nodes".into(), capacity.into());
         }
         parameters.to_string()
     }

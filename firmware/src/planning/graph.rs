@@ -9,8 +9,14 @@ use super::dstar::{INFINITE_COST, NodeId, PlanningGraph};
 use super::supercover::visit_supercover;
 use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState, WaterLevel};
 
-/// Node capacity of the roadmap.
+/// Node capacity of the roadmap: 1024 on the flight controller (the planner then takes
+/// 127 KiB of the STM32F405's 128 KiB SRAM, docs/performance.md).
+#[cfg(not(feature = "large-roadmap"))]
 pub const MAX_NODES: usize = 1024;
+/// Node capacity of the roadmap with the `large-roadmap` feature: twice the board's, for the
+/// campaign on a PC, where RAM does not bound the paper's planner (docs/reproduction.md).
+#[cfg(feature = "large-roadmap")]
+pub const MAX_NODES: usize = 2048;
 /// Most edges one node can have.
 pub const MAX_DEGREE: usize = 16;
 /// Edge capacity of the roadmap (undirected edges, each with a cost per direction).
