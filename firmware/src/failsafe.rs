@@ -231,6 +231,11 @@ impl FailsafeSet {
     pub fn entered_since(self, before: FailsafeSet) -> FailsafeSet {
         FailsafeSet(self.0 & !before.0)
     }
+
+    /// Failsafes active in `self` or in `other`.
+    pub fn union(self, other: FailsafeSet) -> FailsafeSet {
+        FailsafeSet(self.0 | other.0)
+    }
 }
 
 /// What the vehicle does when the ground station link is lost (`FS_GCS_ACTION`).
@@ -397,6 +402,8 @@ pub struct MonitorInputs<'a> {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FailsafeMonitor {
     active: FailsafeSet,
+    /// Every failsafe active at some time since boot (the flight's record).
+    entered: FailsafeSet,
     reported: FailsafeSet,
     now_us: u64,
     rejected: RejectionCounts,
@@ -472,6 +479,12 @@ impl FailsafeMonitor {
     /// The active failsafes.
     pub fn active(&self) -> FailsafeSet {
         self.active
+    }
+
+    /// Every failsafe that was active at some time since boot, however briefly (the record
+    /// a soak or an onboard log reads after the flight).
+    pub fn entered(&self) -> FailsafeSet {
+        self.entered
     }
 
     /// Samples rejected so far.
@@ -617,6 +630,7 @@ impl FailsafeMonitor {
         ) {
             self.reported = self.reported.with(kind, active);
             self.active = self.active.with(kind, active);
+            self.entered = self.entered.union(self.active);
         }
     }
 
@@ -659,6 +673,7 @@ impl FailsafeMonitor {
             .with(Failsafe::DepthLost, depth_lost)
             .with(Failsafe::EstimatorDiverged, diverged)
             .with(Failsafe::EnergyReserve, self.energy_reserve_reached);
+        self.entered = self.entered.union(self.active);
         self.active
     }
 }

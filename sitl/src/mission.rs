@@ -213,6 +213,9 @@ pub struct MissionRun {
     pub scenario: crate::scenario::Scenario,
     /// Node voxels reached, in order.
     pub nodes: Vec<[i32; 3]>,
+    /// Every failsafe the firmware entered during the flight, read from its failsafe
+    /// monitor (`FailsafeMonitor::entered`).
+    pub failsafes: firmware::failsafe::FailsafeSet,
 }
 
 /// The range sensors of the simulated vehicle, cast against the cave's truth from the voxel
@@ -589,6 +592,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
         trace: std::mem::take(&mut recorder.trace),
         scenario,
         nodes,
+        failsafes: autopilot.flight().failsafe().entered(),
     })
 }
 
@@ -640,6 +644,8 @@ pub struct FirmwareRecord {
     pub lockstep: firmware::link::vehicle::LockstepStats,
     /// The firmware endpoint's counters.
     pub link: firmware::link::LinkStats,
+    /// Every failsafe entered during the flight (`FailsafeMonitor::entered`).
+    pub failsafes: firmware::failsafe::FailsafeSet,
 }
 
 impl FirmwareRecord {
@@ -653,6 +659,7 @@ impl FirmwareRecord {
             ranges: program.range_stats(),
             lockstep: vehicle.lockstep_stats(),
             link: vehicle.link_stats(),
+            failsafes: vehicle.stack().failsafe().entered(),
         }
     }
 }
@@ -902,6 +909,7 @@ pub fn run_linked(
             trace,
             scenario,
             nodes,
+            failsafes: record.failsafes,
         },
         lockstep,
         firmware: record,

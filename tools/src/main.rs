@@ -12,7 +12,7 @@ use tools::plan;
 #[command(
     name = "tools",
     version,
-    about = "AQWUA tools: trajectory example, caves, energy table, planning, campaign"
+    about = "AQWUA tools: trajectory example, caves, energy table, planning, campaign, soak"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -34,6 +34,9 @@ enum Command {
     Plan(plan::PlanArgs),
     /// The paper's Monte Carlo campaign (Sections IV-V): fly, merge shards, report.
     Campaign(tools::campaign::CampaignArgs),
+    /// Many cave missions with random faults: panics, non-finite values, failsafes, missions
+    /// solved and log integrity (docs/reliability.md, "Soak").
+    Soak(tools::soak::SoakArgs),
 }
 
 fn main() {
@@ -58,6 +61,7 @@ fn main() {
                 .unwrap_or_else(|e| sitl::cli::exit_bad_input(&format!("{e:#}")));
             tools::campaign::run(args, Some(&runner))
         }
+        Command::Soak(args) => tools::soak::run(args),
     };
     if let Err(error) = outcome {
         sitl::cli::exit_failure(&error);

@@ -254,6 +254,12 @@ fn lost_odometry_holds_within_the_timeout_and_resumes_after_recovery() {
     assert!(!stack.failsafe_holding());
     assert!(finite_estimate(&stack));
     assert_eq!(stack.fly_to([1.0, 0.0, -1.0]), Ok(()));
+    // The flight's record keeps the loss after it cleared.
+    assert!(stack.failsafe().active().is_empty());
+    assert_eq!(
+        stack.failsafe().entered(),
+        FailsafeSet::EMPTY.with(Failsafe::OdometryLost, true)
+    );
 }
 
 #[test]
@@ -475,6 +481,10 @@ fn gcs_loss_follows_the_parameter() {
     assert!(monitor.active().is_empty());
     monitor.report(Failsafe::GcsLost, true);
     assert_eq!(monitor.active(), lost);
+    // Cleared, it stays in the record of entered failsafes.
+    monitor.report(Failsafe::GcsLost, false);
+    assert!(monitor.active().is_empty());
+    assert_eq!(monitor.entered(), lost);
 }
 
 /// The range sensors of a truth map (the simulator's caster stand-in).
