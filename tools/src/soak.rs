@@ -13,8 +13,8 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use firmware::link::frame::{CHECKSUM_LEN, INCOMPAT_FLAG_SIGNED, SIGNATURE_LEN, V1_HEADER_LEN};
 use firmware::link::frame::V2_HEADER_LEN;
+use firmware::link::frame::{CHECKSUM_LEN, INCOMPAT_FLAG_SIGNED, SIGNATURE_LEN, V1_HEADER_LEN};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
@@ -23,7 +23,7 @@ use serde::Serialize;
 use shared::mavlink::{MAGIC_V1, MAGIC_V2};
 use sitl::link::{FrameSplitter, LinkSpec};
 use sitl::linked::LinkOptions;
-use sitl::mission::{MissionOptions, MissionRun, MissionSpec, MissionStart, MissionSetupError};
+use sitl::mission::{MissionOptions, MissionRun, MissionSetupError, MissionSpec, MissionStart};
 
 use crate::campaign::RUNS_PER_CAVE;
 
@@ -220,7 +220,11 @@ fn draw_fault(rng: &mut Pcg64Mcg, kind: &str) -> String {
             .join(","),
         "gust" => {
             let wind = [2.0, 2.0, 0.5].map(|limit| decimal(signed(rng, 0.0, limit), 2));
-            format!("{},{}", wind.join(","), decimal(rng.random_range(0.0..0.5), 2))
+            format!(
+                "{},{}",
+                wind.join(","),
+                decimal(rng.random_range(0.0..0.5), 2)
+            )
         }
         "loss" => decimal(rng.random_range(0.01..0.2), 2),
         "duplicate" | "reorder" => decimal(rng.random_range(0.01..0.1), 2),
@@ -789,7 +793,11 @@ mod tests {
             let parsed = FaultPlan::parse(&direct.faults).unwrap_or_else(|e| panic!("{e}"));
             assert!(!parsed.has(sitl::faults::FaultLayer::Link), "{direct:?}");
         }
-        assert_eq!(kinds.len(), fault_kinds(SoakLink::Inproc).len(), "{kinds:?}");
+        assert_eq!(
+            kinds.len(),
+            fault_kinds(SoakLink::Inproc).len(),
+            "{kinds:?}"
+        );
         assert!(!kinds.contains("latency"));
         assert_eq!(runs.len(), RUNS_PER_CAVE.len());
         assert_ne!(
@@ -798,7 +806,10 @@ mod tests {
         );
         let command = plan_mission(7, 3, SoakLink::Inproc).command(SoakLink::Inproc);
         assert!(command.starts_with("sitl mission --seed "), "{command}");
-        assert!(command.contains(" --link inproc --gcs none --fault "), "{command}");
+        assert!(
+            command.contains(" --link inproc --gcs none --fault "),
+            "{command}"
+        );
     }
 
     /// A log of `frames` HEARTBEAT records, 1 ms apart, written by the simulator's writer.

@@ -494,7 +494,11 @@ struct Truth<'a> {
 
 impl RangeSensors for Truth<'_> {
     fn sweep(&mut self, at: Voxel) -> Result<RangeScan, NotReady> {
-        Ok(scan_truth(self.map, at, MissionConfig::default().sensor_range_m))
+        Ok(scan_truth(
+            self.map,
+            at,
+            MissionConfig::default().sensor_range_m,
+        ))
     }
 
     fn probe(&mut self, from: Voxel, to: Voxel) -> Result<Option<Voxel>, NotReady> {
