@@ -136,9 +136,13 @@ fn mix(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// `value` with `places` decimals.
+/// `value` with `places` decimals (a value that rounds to zero without a minus sign).
 fn decimal(value: f64, places: usize) -> String {
-    format!("{value:.places$}")
+    let text = format!("{value:.places$}");
+    match text.strip_prefix('-') {
+        Some(zero) if zero.chars().all(|c| c == '0' || c == '.') => zero.to_string(),
+        _ => text,
+    }
 }
 
 /// A magnitude in `low..high` with a random sign.
@@ -810,6 +814,76 @@ mod tests {
             command.contains(" --link inproc --gcs none --fault "),
             "{command}"
         );
+    }
+
+    fn report_of(index: u32) -> MissionReport {
+        let plan = plan_mission(1, index, SoakLink::Inproc);
+        MissionReport {
+            index,
+            cave: plan.spec.seed,
+            problem: plan.spec.problem.name(),
+            vehicle: plan.spec.vehicle.name(),
+            command: plan.command(SoakLink::Inproc),
+            faults: plan.faults,
+            solved: true,
+            reason: "goal reached".into(),
+            panic: None,
+            setup_error: None,
+            non_finite: NonFiniteCount::default(),
+            failsafes: vec!["SampleRejected".into()],
+            duration_s: 100.0,
+            wall_s: 0.5,
+            log: Some(Ok(TlogSummary {
+                frames: 10,
+                bytes: 400,
+            })),
+        }
+    }
+
+    #[test]
+    fn a_panic_a_non_finite_value_or_a_bad_log_fails_the_soak_and_a_setup_error_does_not() {
+        let args = SoakArgs {
+            missions: 4,
+            faults: FaultMode::Random,
+            seed: 1,
+            jobs: None,
+            out: PathBuf::from("unused"),
+            link: SoakLink::Inproc,
+            keep_logs: false,
+            json: false,
+        };
+        let clean: Vec<MissionReport> = (0..4).map(report_of).collect();
+        let mut not_flown = clean.clone();
+        not_flown[2].setup_error = Some("cave 5: no free water".into());
+        let summary = SoakSummary::of(&args, not_flown, 1.0);
+        assert_eq!((summary.setup_errors, summary.flown), (1, 3));
+        assert_eq!(summary.failure(), None);
+        assert_eq!(summary.log_frames, 40);
+
+        let mut broken = clean;
+        broken[0].panic = Some("index out of bounds".into());
+        broken[1].non_finite.values = 2;
+        broken[3].log = Some(Err(
+            "record 3 at byte 99: frame checksum does not match".into()
+        ));
+        let summary = SoakSummary::of(&args, broken, 1.0);
+        assert_eq!(
+            summary.failure().as_deref(),
+            Some("soak failed: 1 panics, 2 non-finite values, 1 of 4 logs unreadable")
+        );
+        assert_eq!(summary.reasons.get("panic"), Some(&1));
+        let table = summary.table();
+        for index in [0, 1, 3] {
+            assert!(table.contains(&format!("reproduce mission {index}: sitl mission")));
+        }
+        assert!(!table.contains("reproduce mission 2"));
+    }
+
+    #[test]
+    fn decimals_never_print_a_negative_zero() {
+        assert_eq!(decimal(-0.001, 2), "0.00");
+        assert_eq!(decimal(-0.006, 2), "-0.01");
+        assert_eq!(decimal(1.26, 1), "1.3");
     }
 
     /// A log of `frames` HEARTBEAT records, 1 ms apart, written by the simulator's writer.
