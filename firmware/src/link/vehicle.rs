@@ -416,10 +416,7 @@ impl<P: FlightProgram> Vehicle<P> {
     fn watch_failsafes(&mut self) {
         let params = self.program.stack().params().failsafe;
         let lost = failsafe::gcs_lost(self.gcs_heartbeat_us, self.now_us, &params);
-        self.program
-            .stack_mut()
-            .failsafe_mut()
-            .report(Failsafe::GcsLost, lost);
+        self.program.stack_mut().failsafe_mut().report(Failsafe::GcsLost, lost);
         let active = self.program.stack().failsafe().active();
         let (entered, left) = (
             active.entered_since(self.failsafes),
