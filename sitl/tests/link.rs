@@ -321,3 +321,28 @@ fn cave_mission_refuses_qemu_and_serial_links() {
         ));
     }
 }
+
+#[test]
+fn the_cave_vehicle_rides_out_a_hold_failsafe_over_the_link() {
+    // Odometry lost for 1 s mid-mission: the stack holds (OdometryLost) and, the failsafe
+    // cleared, the cave vehicle flies on to the goal instead of ending the mission in Hold.
+    let mission_options = sitl::mission::MissionOptions {
+        faults: sitl::faults::FaultPlan::parse(&["dropout:odometry@20+1"]).unwrap(),
+        ..sitl::mission::MissionOptions::default()
+    };
+    let run = sitl::mission::run_linked(
+        &cave_spec(),
+        &mission_options,
+        &options(LinkSpec::InProcess, None),
+        sitl::mission::MissionStart::Scripted,
+    )
+    .unwrap();
+    assert!(
+        run.run
+            .failsafes
+            .contains(firmware::failsafe::Failsafe::OdometryLost),
+        "{:?}",
+        run.run.failsafes
+    );
+    assert!(run.run.result.solved, "{:?}", run.run.result);
+}

@@ -336,6 +336,12 @@ impl<M: EdgeCostModel> FlightProgram for CaveProgram<M> {
         }
     }
 
+    /// The autopilot drops its leg during a hold failsafe and re-plans from the hold once it
+    /// clears: a cave has no ground station to restart the mission.
+    fn resumes_after_hold(&self) -> bool {
+        true
+    }
+
     fn planner(&self) -> Option<PlannerTelemetry> {
         let state = match self.autopilot.outcome() {
             Some(MissionOutcome::Arrived) => AqwuaPlannerState::AQWUA_PLANNER_STATE_GOAL_REACHED,

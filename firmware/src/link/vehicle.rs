@@ -79,6 +79,13 @@ pub trait FlightProgram {
     fn leg(&self) -> LegProgress;
     /// Planner status for AQWUA_PLANNER_STATUS, if the program plans.
     fn planner(&self) -> Option<PlannerTelemetry>;
+    /// Whether the program rides out a hold failsafe by itself: it holds while the failsafe
+    /// lasts and flies on once it clears, so its mission goes on (a cave mission, with no
+    /// ground station to restart it). Otherwise a hold failsafe ends the mission and the
+    /// ground station restarts it.
+    fn resumes_after_hold(&self) -> bool {
+        false
+    }
 }
 
 /// The flight stack alone: each leg is the stop-stop maneuver of [`FlightStack::fly_to`].
@@ -444,8 +451,10 @@ impl<P: FlightProgram> Vehicle<P> {
             return;
         }
         match entered.reaction(&params) {
+            // The stack holds by itself (FlightStack::failsafe_holding); an autonomous program
+            // flies on once the failsafe clears, so its mission stays the state.
+            Reaction::Hold if self.program.resumes_after_hold() => {}
             Reaction::Hold => {
-                // The stack holds by itself (FlightStack::failsafe_holding).
                 self.mission = None;
                 self.set_state(FlightState::Hold);
             }
