@@ -150,6 +150,15 @@ fn fly_chains(
         .collect()
 }
 
+/// The header of a table of `extent` flown with the current flight parameters.
+fn table_header(extent: u16) -> TableHeader {
+    TableHeader {
+        extent,
+        voxel_size_m: VOXEL_SIZE_M,
+        parameter_hash: flight_parameter_hash(&FlightParams::default(), &FlightConfig::default()),
+    }
+}
+
 fn build_dynamic(args: &EnergyTableArgs) -> anyhow::Result<()> {
     let extent = args.extent.unwrap_or(DYNAMIC_EXTENT);
     let layout = Layout::new(extent).context("extent")?;
@@ -165,11 +174,7 @@ fn build_dynamic(args: &EnergyTableArgs) -> anyhow::Result<()> {
     let chains = fly_chains(layout, &indices, &bar)?;
     bar.finish_and_clear();
     let elapsed = started.elapsed().as_secs_f64();
-    let header = TableHeader {
-        extent,
-        voxel_size_m: VOXEL_SIZE_M,
-        parameter_hash: flight_parameter_hash(&FlightParams::default(), &FlightConfig::default()),
-    };
+    let header = table_header(extent);
     for (variant, ends) in PASS_THROUGH_ENDS.into_iter().enumerate() {
         // Transitions are always flown from rest to rest: NaN in the pass-through tables.
         let entries: Vec<f32> = (0..layout.entry_count())
@@ -269,11 +274,7 @@ fn build(args: &EnergyTableArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let elapsed = started.elapsed().as_secs_f64();
 
-    let header = TableHeader {
-        extent,
-        voxel_size_m: VOXEL_SIZE_M,
-        parameter_hash: flight_parameter_hash(&FlightParams::default(), &FlightConfig::default()),
-    };
+    let header = table_header(extent);
     let mut bytes = vec![0u8; layout.byte_len()];
     encode(&header, &entries, &mut bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
     let table = EnergyTable::parse(&bytes).map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -1,6 +1,7 @@
 //! The failsafes as the ground station sees them: STATUSTEXT on entry and exit, HEARTBEAT
 //! `system_status` and `custom_mode`, SYS_STATUS health, and the vehicle's reaction.
-//! Test code only: a child of `vehicle_tests` (its helpers and oracle).
+//! Test code only: the parent (`vehicle_tests`, whose helpers and oracle it uses) declares this
+//! module under #[cfg(test)].
 
 use super::*;
 use crate::failsafe::FailsafeParams;

@@ -464,5 +464,6 @@ fn parameters_are_listed_and_set_through_the_stack() {
     assert_eq!(v.stack().params().air.position.kp[2], 2.5);
 }
 
+#[cfg(test)]
 #[path = "vehicle_failsafe_tests.rs"]
 mod failsafe_tests;

@@ -655,21 +655,27 @@ mod tests {
         );
     }
 
+    /// A 12 x 3 x 1 air corridor with an empty roadmap, mission from one end to the other.
+    fn corridor_planner() -> Box<Planner<LinearModel>> {
+        let map = map_with([12, 3, 1], 0, &[]);
+        let roadmap = Box::new(Roadmap::new(
+            &map,
+            1.5,
+            VehicleMode::AirOnly,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 3));
+        planner
+            .set_mission(Voxel::new(0, 1, 0), Voxel::new(11, 1, 0))
+            .expect("fits");
+        planner
+    }
+
     #[test]
     fn edge_case_procedure_adds_sensed_voxels_until_a_path_or_none() {
         for blocked in [false, true] {
-            let map = map_with([12, 3, 1], 0, &[]);
-            let roadmap = Box::new(Roadmap::new(
-                &map,
-                1.5,
-                VehicleMode::AirOnly,
-                CostPolicy::Modified,
-                &LinearModel,
-            ));
-            let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 3));
-            planner
-                .set_mission(Voxel::new(0, 1, 0), Voxel::new(11, 1, 0))
-                .expect("fits");
+            let mut planner = corridor_planner();
             for index in 0..planner.map().voxel_count() {
                 let v = planner.map().voxel_at_index(index).expect("in map");
                 let state = if blocked && v.i == 6 {
@@ -700,18 +706,7 @@ mod tests {
     #[test]
     fn edge_case_adds_the_frontier_first_and_then_every_other_sensed_voxel() {
         // Sensed: i <= 5 free, the wall i = 6 except its unsensed gap at j = 1. Beyond: unsensed.
-        let map = map_with([12, 3, 1], 0, &[]);
-        let roadmap = Box::new(Roadmap::new(
-            &map,
-            1.5,
-            VehicleMode::AirOnly,
-            CostPolicy::Modified,
-            &LinearModel,
-        ));
-        let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 3));
-        planner
-            .set_mission(Voxel::new(0, 1, 0), Voxel::new(11, 1, 0))
-            .expect("fits");
+        let mut planner = corridor_planner();
         for index in 0..planner.map().voxel_count() {
             let v = planner.map().voxel_at_index(index).expect("in map");
             let state = match (v.i, v.j) {
