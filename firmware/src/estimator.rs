@@ -16,6 +16,19 @@
 //! * Position and velocity: a two-state Kalman filter per axis, predicted with the rotated
 //!   specific force plus gravity, corrected by odometry position and velocity and, under
 //!   water, by the pressure depth on the h axis.
+//! * Gyro consistency (issue 6, docs/reliability.md "Failsafes"): the Mahony direction error
+//!   (the measured specific-force direction crossed with the one the gyro-propagated attitude
+//!   expects from `a^I - g^I`) is low-passed as a vector, so sensor noise averages out and a
+//!   persistent disagreement, a gyro bias step the integral has not learnt yet or an attitude
+//!   the gyro carried away, remains. Above [`EstimatorConfig::inconsistency_enter`] the gyro
+//!   is inconsistent (`crate::failsafe::Failsafe::ImuInconsistent`) and the Mahony gains are
+//!   boosted so the bias is re-learnt in seconds instead of tens of seconds; below
+//!   [`EstimatorConfig::inconsistency_exit`] (hysteresis) the normal gains return.
+//! * Bias snapshots: while the IMU is trusted, the bias is copied every
+//!   [`EstimatorConfig::bias_snapshot_period`] into a newer snapshot, the newer one into an
+//!   older one. The older one predates any fault detected within a period of its onset and is
+//!   restored when the IMU is declared lost or the estimator diverged, so a frozen IMU's
+//!   learnt bias is not kept.
 
 use crate::hal::{ImuSample, OdometrySample};
 use crate::math::{
@@ -49,6 +62,18 @@ pub struct EstimatorConfig {
     pub heading_min_velocity_change: f32,
     /// Fraction of a window's heading error applied to the heading.
     pub heading_gain: f32,
+    /// Time constant of the low-pass on the Mahony direction error vector, s.
+    pub consistency_filter: f32,
+    /// Filtered direction error (sine of the angle) above which the gyro is inconsistent.
+    pub inconsistency_enter: f32,
+    /// Filtered direction error below which the gyro is consistent again.
+    pub inconsistency_exit: f32,
+    /// Factor on the Mahony proportional gain while inconsistent.
+    pub inconsistency_kp_boost: f32,
+    /// Factor on the Mahony integral gain while inconsistent.
+    pub inconsistency_ki_boost: f32,
+    /// Period of the bias snapshot rotation, s.
+    pub bias_snapshot_period: f32,
 }
 
 impl Default for EstimatorConfig {
@@ -66,9 +91,43 @@ impl Default for EstimatorConfig {
             heading_window: 1.0,
             heading_min_velocity_change: 0.25,
             heading_gain: 0.3,
+            consistency_filter: CONSISTENCY_FILTER_S,
+            inconsistency_enter: INCONSISTENCY_ENTER,
+            inconsistency_exit: INCONSISTENCY_EXIT,
+            inconsistency_kp_boost: INCONSISTENCY_KP_BOOST,
+            inconsistency_ki_boost: INCONSISTENCY_KI_BOOST,
+            bias_snapshot_period: BIAS_SNAPSHOT_PERIOD_S,
         }
     }
 }
+
+/// Time constant of the direction-error low-pass, s. The fault-free error comes in pulses
+/// where the vehicle tilts into and out of a leg (the odometry-derived reference acceleration
+/// lags the specific force by some 50 ms); a bias persists. Measured peaks of a fault-free
+/// 2 m air leg: 0.035 at 0.5 s, 0.020 at 1 s, 0.011 at 2 s; a 0.05 rad/s roll bias step
+/// crosses 0.05 about 2 s after its onset at 1 s.
+pub const CONSISTENCY_FILTER_S: f32 = 1.0;
+/// Filtered direction error (sine of the angle) that declares the gyro inconsistent. Largest
+/// fault-free values measured (seed 11 sensor noise in the tests, the missions' own seeds):
+/// 0.033 in `sitl mission --link direct --seed 1` (air problem, hybrid, 553 s), 0.024 with
+/// eight surface crossings (seed 1, water problem), 0.023 in cave 2 (air), 0.020 in the 2 m
+/// legs of `sitl/tests/fault_reactions.rs` and the crossing and maneuver tests, 0.008 in
+/// water; 0.027 with stale odometry and 0.037 with a 0.5 m/s^2 accelerometer bias step, which
+/// must not trip it. The threshold is 1.5 times the largest.
+pub const INCONSISTENCY_ENTER: f32 = 0.05;
+/// Filtered direction error below which the gyro is consistent again: twice the 0.005 of a
+/// fault-free hover. With the boosted gain the residual bias is then about
+/// `INCONSISTENCY_EXIT * kp * INCONSISTENCY_KP_BOOST` = 0.015 rad/s, which the normal gains
+/// take over with an attitude error under 2 deg.
+pub const INCONSISTENCY_EXIT: f32 = 0.01;
+/// Mahony proportional gain factor while inconsistent (Kp 1.5).
+pub const INCONSISTENCY_KP_BOOST: f32 = 5.0;
+/// Mahony integral gain factor while inconsistent (Ki 0.5): the error dynamics
+/// `e'' + Kp e' + Ki e = 0` have a natural frequency of 0.71 rad/s, damping 1.06, and settle
+/// in about 5 s, against 0.22 rad/s, damping 0.67 and some 25 s with the normal gains.
+pub const INCONSISTENCY_KI_BOOST: f32 = 10.0;
+/// Bias snapshot rotation period, s: the older snapshot is one to two periods old.
+pub const BIAS_SNAPSHOT_PERIOD_S: f32 = 1.0;
 
 /// Kalman filter on one axis: state `[position, velocity]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -144,6 +203,17 @@ struct HeadingWindow {
     elapsed: f32,
 }
 
+/// Gyro biases known to be good (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct BiasSnapshots {
+    /// One to two periods old: restored after a fault.
+    older: Vec3,
+    /// Up to one period old.
+    newer: Vec3,
+    /// Trusted time since the last rotation, s.
+    elapsed: f32,
+}
+
 /// The estimated state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NavigationEstimate {
@@ -184,6 +254,10 @@ pub struct Estimator {
     odometry_acceleration: Vec3,
     accelerometer_correction: bool,
     heading_window: HeadingWindow,
+    direction_error: Vec3,
+    gyro_inconsistent: bool,
+    bias_trusted: bool,
+    bias_snapshots: BiasSnapshots,
 }
 
 impl Estimator {
@@ -201,6 +275,10 @@ impl Estimator {
             odometry_acceleration: Vec3::zeros(),
             accelerometer_correction: true,
             heading_window: HeadingWindow::default(),
+            direction_error: Vec3::zeros(),
+            gyro_inconsistent: false,
+            bias_trusted: false,
+            bias_snapshots: BiasSnapshots::default(),
         }
     }
 
@@ -256,9 +334,12 @@ impl Estimator {
         {
             let expected = rotate_inverse(&self.attitude, &expected_inertial);
             let error = measured.cross(&expected);
-            correction = error * self.config.attitude_kp;
-            self.gyro_bias -= error * (self.config.attitude_ki * dt);
+            self.monitor_consistency(&error, dt);
+            let (kp, ki) = self.attitude_gains();
+            correction = error * kp;
+            self.gyro_bias -= error * (ki * dt);
         }
+        self.rotate_bias_snapshots(dt);
         self.body_rates = gyro - self.gyro_bias;
         let w = self.body_rates + correction;
         // q <- q (x) exp(w dt / 2), first order, renormalised.
@@ -316,6 +397,78 @@ impl Estimator {
                 }
             }
         }
+    }
+
+    /// Low-passes the direction error and applies the hysteresis of the consistency monitor.
+    fn monitor_consistency(&mut self, error: &Vec3, dt: f32) {
+        let alpha = dt / (self.config.consistency_filter + dt);
+        self.direction_error += (error - self.direction_error) * alpha;
+        let filtered = self.direction_error.norm();
+        if filtered > self.config.inconsistency_enter {
+            self.gyro_inconsistent = true;
+        } else if filtered < self.config.inconsistency_exit {
+            self.gyro_inconsistent = false;
+        }
+    }
+
+    /// Mahony gains: boosted while the gyro is inconsistent.
+    fn attitude_gains(&self) -> (f32, f32) {
+        let (kp, ki) = (self.config.attitude_kp, self.config.attitude_ki);
+        if self.gyro_inconsistent {
+            (
+                kp * self.config.inconsistency_kp_boost,
+                ki * self.config.inconsistency_ki_boost,
+            )
+        } else {
+            (kp, ki)
+        }
+    }
+
+    /// Rotates the bias snapshots once per period of trusted, consistent, finite bias.
+    fn rotate_bias_snapshots(&mut self, dt: f32) {
+        let snapshots = &mut self.bias_snapshots;
+        if !(self.bias_trusted
+            && !self.gyro_inconsistent
+            && self.gyro_bias.iter().all(|c| c.is_finite()))
+        {
+            return;
+        }
+        snapshots.elapsed += dt;
+        if snapshots.elapsed >= self.config.bias_snapshot_period {
+            snapshots.older = snapshots.newer;
+            snapshots.newer = self.gyro_bias;
+            snapshots.elapsed = 0.0;
+        }
+    }
+
+    /// Filtered Mahony direction error, the sine of the angle between the measured and the
+    /// expected specific-force direction (see the module doc).
+    pub fn direction_error(&self) -> f32 {
+        self.direction_error.norm()
+    }
+
+    /// Whether the gyro disagrees with the accelerometer beyond the monitor's threshold.
+    pub fn gyro_inconsistent(&self) -> bool {
+        self.gyro_inconsistent
+    }
+
+    /// Whether the IMU is trusted (no IMU or estimator failsafe active): only then are the
+    /// bias snapshots rotated.
+    pub fn set_bias_trusted(&mut self, trusted: bool) {
+        self.bias_trusted = trusted;
+    }
+
+    /// Restores the older bias snapshot (one that predates a fault detected within a snapshot
+    /// period), after the IMU was declared lost or the estimator diverged. The newer snapshot
+    /// may already hold the fault's bias, so it is overwritten too.
+    pub fn restore_good_bias(&mut self) {
+        let good = self.bias_snapshots.older;
+        self.gyro_bias = good;
+        self.bias_snapshots = BiasSnapshots {
+            older: good,
+            newer: good,
+            elapsed: 0.0,
+        };
     }
 
     /// Enables or suspends the accelerometer's attitude correction. Without recent odometry
@@ -543,6 +696,245 @@ mod tests {
             est.position
         );
         assert!((est.velocity.x - a * t).abs() < 0.01);
+    }
+
+    /// Deterministic Gaussian samples (Box-Muller on a PCG stream).
+    struct Gaussian(rand_pcg::Pcg32);
+
+    impl Gaussian {
+        fn new(seed: u64) -> Self {
+            use rand::SeedableRng;
+            Gaussian(rand_pcg::Pcg32::seed_from_u64(seed))
+        }
+
+        fn sample(&mut self, sigma: f32) -> f32 {
+            use rand::RngExt;
+            let u1: f32 = self.0.random_range(f32::EPSILON..1.0);
+            let u2: f32 = self.0.random_range(0.0..1.0);
+            sigma * libm::sqrtf(-2.0 * libm::logf(u1)) * libm::cosf(core::f32::consts::TAU * u2)
+        }
+    }
+
+    /// A level vehicle at rest for `seconds`: IMU at 1 kHz with a gyro bias step of
+    /// `bias_step` rad/s at `step_at` s, white gyro and accelerometer noise (sigmas `gyro_sigma`
+    /// rad/s and `accel_sigma` m/s^2 per sample), odometry at 50 Hz with the sitl noise (1 cm,
+    /// 2 cm/s). Returns the estimator and the first time the gyro was inconsistent.
+    struct AtRest {
+        bias_step: Vec3,
+        step_at: f32,
+        gyro_sigma: f32,
+        accel_sigma: f32,
+        seconds: f32,
+        trusted: bool,
+    }
+
+    impl AtRest {
+        fn fly(&self, e: &mut Estimator) -> Option<f32> {
+            let mut noise = Gaussian::new(5);
+            e.set_bias_trusted(self.trusted);
+            let mut first_inconsistent = None;
+            let steps = (self.seconds * 1000.0) as u32;
+            for step in 0..steps {
+                let t = step as f32 * 1e-3;
+                let bias = if t >= self.step_at {
+                    self.bias_step
+                } else {
+                    Vec3::zeros()
+                };
+                let n = |noise: &mut Gaussian, s| noise.sample(s);
+                let imu = ImuSample {
+                    gyro: [
+                        bias.x + n(&mut noise, self.gyro_sigma),
+                        bias.y + n(&mut noise, self.gyro_sigma),
+                        bias.z + n(&mut noise, self.gyro_sigma),
+                    ],
+                    accel: [
+                        n(&mut noise, self.accel_sigma),
+                        n(&mut noise, self.accel_sigma),
+                        -9.81 + n(&mut noise, self.accel_sigma),
+                    ],
+                };
+                e.predict(&imu, 0.001, 9.81);
+                if step % 20 == 0 {
+                    let odometry = OdometrySample {
+                        position: [
+                            n(&mut noise, 0.01),
+                            n(&mut noise, 0.01),
+                            n(&mut noise, 0.01),
+                        ],
+                        velocity: [
+                            n(&mut noise, 0.02),
+                            n(&mut noise, 0.02),
+                            n(&mut noise, 0.02),
+                        ],
+                    };
+                    e.fuse_odometry(&odometry, 0.02);
+                }
+                if e.gyro_inconsistent() && first_inconsistent.is_none() {
+                    first_inconsistent = Some(t);
+                }
+            }
+            first_inconsistent
+        }
+    }
+
+    fn aligned() -> Estimator {
+        let mut e = Estimator::new(EstimatorConfig::default());
+        e.predict(
+            &ImuSample {
+                gyro: [0.0; 3],
+                accel: [0.0, 0.0, -9.81],
+            },
+            0.001,
+            9.81,
+        );
+        e.fuse_odometry(&OdometrySample::default(), 0.02);
+        e
+    }
+
+    /// The sitl's ICM-42688-P noise densities at 1 kHz, rad/s and m/s^2 per sample.
+    const GYRO_SIGMA: f32 = 2.8e-3 * core::f32::consts::PI / 180.0 * 31.62;
+    const ACCEL_SIGMA: f32 = 70.0e-6 * 9.81 * 31.62;
+
+    #[test]
+    fn ten_times_the_imu_noise_does_not_trip_the_consistency_monitor() {
+        let mut e = aligned();
+        let rest = AtRest {
+            bias_step: Vec3::zeros(),
+            step_at: 0.0,
+            gyro_sigma: 10.0 * GYRO_SIGMA,
+            accel_sigma: 10.0 * ACCEL_SIGMA,
+            seconds: 60.0,
+            trusted: true,
+        };
+        assert_eq!(rest.fly(&mut e), None);
+        assert!(
+            e.direction_error() < 0.2 * INCONSISTENCY_ENTER,
+            "{}",
+            e.direction_error()
+        );
+    }
+
+    /// The small-angle Mahony error dynamics after a bias step `b` with the normal gains,
+    /// `e'' + kp e' + ki e = 0`, `e(0) = 0`, `e'(0) = b`: the first time `e` exceeds `level`.
+    fn mahony_crossing(b: f32, level: f32, kp: f32, ki: f32) -> Option<f32> {
+        let (mut e, mut rate, dt) = (0.0f32, b, 1e-3f32);
+        for step in 0..20_000 {
+            if e > level {
+                return Some(step as f32 * dt);
+            }
+            let accel = -kp * rate - ki * e;
+            rate += accel * dt;
+            e += rate * dt;
+        }
+        None
+    }
+
+    #[test]
+    fn a_gyro_bias_step_is_detected_re_learnt_with_boosted_gains_and_cleared() {
+        let b = 0.05;
+        let config = EstimatorConfig::default();
+        let mut e = aligned();
+        let rest = AtRest {
+            bias_step: Vec3::new(b, 0.0, 0.0),
+            step_at: 2.0,
+            gyro_sigma: GYRO_SIGMA,
+            accel_sigma: ACCEL_SIGMA,
+            seconds: 6.0,
+            trusted: true,
+        };
+        let detected = rest.fly(&mut e).expect("bias step detected") - rest.step_at;
+        // The raw error crosses the threshold at the linear dynamics' time; the low-pass adds
+        // about its time constant.
+        let raw = mahony_crossing(
+            b,
+            INCONSISTENCY_ENTER,
+            config.attitude_kp,
+            config.attitude_ki,
+        )
+        .expect("the raw error crosses the threshold");
+        assert!(
+            (raw..raw + 1.5 * config.consistency_filter).contains(&detected),
+            "detected {detected} s after the step, the raw error crosses at {raw} s"
+        );
+        // Boosted, the bias is re-learnt within seconds and the monitor clears.
+        let rest = AtRest {
+            step_at: 0.0,
+            seconds: 6.0,
+            ..rest
+        };
+        rest.fly(&mut e);
+        assert!(!e.gyro_inconsistent(), "{}", e.direction_error());
+        assert!(
+            (e.estimate().gyro_bias.x - b).abs() < 0.005,
+            "{:?}",
+            e.estimate().gyro_bias
+        );
+        assert!(tilt_angle(&e.estimate().attitude) < 0.01);
+        // With the normal gains alone, as long after the step the bias is still being learnt.
+        let mut slow = aligned();
+        slow.config.inconsistency_enter = f32::INFINITY;
+        AtRest {
+            seconds: 8.0,
+            ..rest
+        }
+        .fly(&mut slow);
+        assert!(
+            (slow.estimate().gyro_bias.x - b).abs() > 0.01,
+            "{:?}",
+            slow.estimate().gyro_bias
+        );
+    }
+
+    #[test]
+    fn the_older_bias_snapshot_predates_a_fault_and_is_restored() {
+        let b = Vec3::new(0.01, -0.02, 0.0);
+        let mut e = aligned();
+        e.gyro_bias = b;
+        // Trusted for 2.5 s: two rotations, both snapshots hold b.
+        AtRest {
+            bias_step: b,
+            step_at: 0.0,
+            gyro_sigma: 0.0,
+            accel_sigma: 0.0,
+            seconds: 2.5,
+            trusted: true,
+        }
+        .fly(&mut e);
+        // A fault corrupts the bias; within a snapshot period it is detected.
+        e.gyro_bias = Vec3::new(0.0, 0.06, 0.0);
+        AtRest {
+            bias_step: b,
+            step_at: 0.0,
+            gyro_sigma: 0.0,
+            accel_sigma: 0.0,
+            seconds: 0.6,
+            trusted: true,
+        }
+        .fly(&mut e);
+        e.restore_good_bias();
+        assert!(
+            (e.estimate().gyro_bias - b).norm() < 1e-3,
+            "{:?}",
+            e.estimate().gyro_bias
+        );
+        // Untrusted time rotates nothing: a second restore gives the same bias back.
+        e.gyro_bias = Vec3::new(0.0, 0.06, 0.0);
+        AtRest {
+            bias_step: b,
+            step_at: 0.0,
+            gyro_sigma: 0.0,
+            accel_sigma: 0.0,
+            seconds: 3.0,
+            trusted: false,
+        }
+        .fly(&mut e);
+        e.restore_good_bias();
+        assert!(
+            (e.estimate().gyro_bias - b).norm() < 1e-3,
+            "{:?}",
+            e.estimate().gyro_bias
+        );
     }
 
     #[test]

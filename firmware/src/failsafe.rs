@@ -82,6 +82,11 @@ pub enum Failsafe {
     PlannerFull = 7,
     /// No ground station heartbeat for [`FailsafeParams::gcs_timeout_s`].
     GcsLost = 8,
+    /// The gyro-propagated attitude disagrees with the accelerometer's specific-force
+    /// direction (`crate::estimator::Estimator::gyro_inconsistent`): a gyro bias step, or an
+    /// attitude a faulty gyro carried away. The estimator re-learns the bias with boosted
+    /// gains meanwhile.
+    ImuInconsistent = 9,
 }
 
 /// What a failsafe asks the vehicle to do.
@@ -107,7 +112,7 @@ pub enum Alarm {
 
 impl Failsafe {
     /// Every failsafe, in bit order.
-    pub const ALL: [Failsafe; 9] = [
+    pub const ALL: [Failsafe; 10] = [
         Failsafe::SampleRejected,
         Failsafe::ImuLost,
         Failsafe::OdometryLost,
@@ -117,6 +122,7 @@ impl Failsafe {
         Failsafe::PlannerNoPath,
         Failsafe::PlannerFull,
         Failsafe::GcsLost,
+        Failsafe::ImuInconsistent,
     ];
 
     /// The reaction; the ground link's is a parameter.
@@ -126,7 +132,8 @@ impl Failsafe {
             Failsafe::ImuLost
             | Failsafe::OdometryLost
             | Failsafe::DepthLost
-            | Failsafe::EstimatorDiverged => Reaction::Hold,
+            | Failsafe::EstimatorDiverged
+            | Failsafe::ImuInconsistent => Reaction::Hold,
             Failsafe::EnergyReserve | Failsafe::PlannerNoPath | Failsafe::PlannerFull => {
                 Reaction::ReturnToStart
             }
@@ -158,6 +165,7 @@ impl Failsafe {
             Failsafe::PlannerNoPath => "failsafe: no path, returning to start",
             Failsafe::PlannerFull => "failsafe: planner full, returning to start",
             Failsafe::GcsLost => "failsafe: gcs link lost",
+            Failsafe::ImuInconsistent => "failsafe: imu inconsistent, holding",
         }
     }
 
@@ -173,6 +181,7 @@ impl Failsafe {
             Failsafe::PlannerNoPath => "failsafe cleared: path found",
             Failsafe::PlannerFull => "failsafe cleared: planner has room",
             Failsafe::GcsLost => "failsafe cleared: gcs link back",
+            Failsafe::ImuInconsistent => "failsafe cleared: imu consistent",
         }
     }
 
@@ -394,6 +403,8 @@ pub struct MonitorInputs<'a> {
     pub position_sigma_m: Option<f32>,
     /// Energy drawn according to the power monitor, J.
     pub energy_consumed_j: f32,
+    /// Whether the estimator's gyro-consistency monitor finds the gyro inconsistent.
+    pub imu_inconsistent: bool,
     /// Failsafe parameters.
     pub params: &'a FailsafeParams,
 }
@@ -672,7 +683,8 @@ impl FailsafeMonitor {
             .with(Failsafe::OdometryLost, odometry_lost)
             .with(Failsafe::DepthLost, depth_lost)
             .with(Failsafe::EstimatorDiverged, diverged)
-            .with(Failsafe::EnergyReserve, self.energy_reserve_reached);
+            .with(Failsafe::EnergyReserve, self.energy_reserve_reached)
+            .with(Failsafe::ImuInconsistent, inputs.imu_inconsistent);
         self.entered = self.entered.union(self.active);
         self.active
     }

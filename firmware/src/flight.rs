@@ -210,6 +210,12 @@ impl FlightStack {
         &self.config
     }
 
+    /// The estimator's filtered Mahony direction error (`Estimator::direction_error`), for
+    /// logs and the threshold's measurement.
+    pub fn imu_direction_error(&self) -> f32 {
+        self.estimator.direction_error()
+    }
+
     /// Stack time, s.
     pub fn time(&self) -> f64 {
         self.scheduler.tick() as f64 / f64::from(self.config.rates.base_hz)
@@ -525,9 +531,12 @@ impl FlightStack {
     }
 
     /// Evaluates the failsafes after fusion. A numerically unsound estimate restarts the
-    /// estimator; a failsafe asking for a hold replaces the trajectory with a hold where the
+    /// estimator; on entering `ImuLost` or `EstimatorDiverged` the estimator gets back its gyro
+    /// bias from before the fault (`Estimator::restore_good_bias`), and its bias snapshots
+    /// rotate only while no IMU or estimator failsafe is active; a failsafe asking for a hold replaces the trajectory with a hold where the
     /// vehicle is estimated to be (hover in air, depth hold in water) until it clears.
     fn monitor_failsafes(&mut self) {
+        let previous = self.failsafe.active();
         let sigma = self.estimator.position_sigma();
         let estimate = self.estimator.estimate();
         let active = self.failsafe.update(&MonitorInputs {
@@ -535,11 +544,19 @@ impl FlightStack {
             estimate: &estimate,
             position_sigma_m: sigma,
             energy_consumed_j: self.energy_consumed,
+            imu_inconsistent: self.estimator.gyro_inconsistent(),
             params: &self.params.failsafe,
         });
         if !estimate_sound(&estimate, None) {
             self.estimator = Estimator::new(self.config.estimator);
         }
+        let untrusted = |set: FailsafeSet| {
+            set.contains(Failsafe::ImuLost) || set.contains(Failsafe::EstimatorDiverged)
+        };
+        if untrusted(active.entered_since(previous)) {
+            self.estimator.restore_good_bias();
+        }
+        self.estimator.set_bias_trusted(!untrusted(active));
         let hold = active.reaction(&self.params.failsafe) == Reaction::Hold;
         if hold && !self.failsafe_hold && self.mode != FlightMode::Disarmed {
             let here = estimate.position;

@@ -3,6 +3,7 @@
 //! firmware's reaction checked against docs/reliability.md "Failsafes", and the vehicle kept
 //! within measured bounds (true tilt, true position).
 
+use firmware::estimator::INCONSISTENCY_ENTER;
 use firmware::failsafe::{
     DEPTH_TIMEOUT_US, Failsafe, FailsafeSet, IMU_TIMEOUT_US, ODOMETRY_TIMEOUT_US, RejectionCounts,
 };
@@ -21,6 +22,8 @@ use sitl::sim::{SimConfig, Simulation};
 const FAULT_START_S: f64 = 2.5;
 /// The leg starts at this time (1 s on the stand, 1 s of hover).
 const LEG_START_S: f64 = 2.0;
+/// Longest wait past a flight's end for a failsafe to clear before the leg is re-flown, s.
+const RECOVERY_WAIT_S: f64 = 10.0;
 /// Seed of the sensor noise and of the fault realisations.
 const SEED: u64 = 11;
 
@@ -42,6 +45,8 @@ struct Record {
     max_attitude_error_deg: f64,
     /// Largest distance between estimated and true position, m.
     max_position_error_m: f64,
+    /// Largest filtered Mahony direction error of the estimator's gyro-consistency monitor.
+    max_direction_error: f32,
     /// True position at the end, m.
     final_position: Vector3<f64>,
     /// Whether the stack was in its failsafe hold at any time.
@@ -128,6 +133,9 @@ fn fly_until(
         record.max_position_error_m = record
             .max_position_error_m
             .max((status.estimate.position.cast::<f64>() - state.position).norm());
+        record.max_direction_error = record
+            .max_direction_error
+            .max(sim.firmware.imu_direction_error());
         record.active_at_end = status.failsafe;
         record.final_position = state.position;
     }
@@ -146,6 +154,13 @@ fn fly_leg(world: World, from: [f64; 3], to: [f64; 3], faults: &[&str], end_s: f
     sim.firmware.fly_to(goal).unwrap();
     fly_until(&mut sim, end_s, &mut record, &mut reference);
     if record.held {
+        // A failsafe still active (the gyro-consistency monitor re-learning a bias) is waited
+        // out, as the mission layer waits for the clear before it re-plans.
+        let mut waited_until = end_s;
+        while !record.active_at_end.is_empty() && waited_until < end_s + RECOVERY_WAIT_S {
+            waited_until += 0.1;
+            fly_until(&mut sim, waited_until, &mut record, &mut reference);
+        }
         assert!(record.active_at_end.is_empty(), "not recovered: {record:?}");
         sim.firmware.fly_to(goal).unwrap();
         fly_until(&mut sim, end_s + 8.0, &mut record, &mut reference);
@@ -221,23 +236,25 @@ fn an_imu_dropout_holds_and_recovers() {
 }
 
 #[test]
-fn a_frozen_imu_is_caught_by_the_odometry_gate_as_divergence() {
+fn a_frozen_imu_is_caught_as_inconsistent_then_diverged_and_its_bias_is_not_kept() {
     // A frozen driver repeats a plausible sample: no plausibility check can see it. The
-    // estimate drifts from the odometry until the innovation gate declares divergence.
+    // gyro-propagated attitude leaves the specific-force direction the odometry implies, so
+    // the consistency monitor declares the IMU inconsistent first (and its bias snapshots
+    // stop); the estimate drifts from the odometry until the innovation gate declares
+    // divergence, which resets the translation and restores the gyro bias from before the
+    // fault (without the restore the learnt 0.06 rad/s on y was kept and the re-flown leg
+    // ended 0.85 m short).
     let r = air(&["stale:imu@2.5+0.2"]);
     assert_eq!(r.rejected.imu, 0);
     assert!(r.entered(Failsafe::ImuLost).is_none());
-    let d = delay(&r, Failsafe::EstimatorDiverged);
-    assert!(d < 0.7, "{r:?}");
+    let inconsistent = delay(&r, Failsafe::ImuInconsistent);
+    let diverged = delay(&r, Failsafe::EstimatorDiverged);
+    assert!(inconsistent < 0.5 && inconsistent < diverged, "{r:?}");
+    assert!(diverged < 0.7, "{r:?}");
     assert!(r.held && r.rejected.odometry >= 5, "{r:?}");
     assert!(r.max_tilt_deg < 60.0, "{r:?}");
     assert!(r.max_hold_offset_m < 4.0, "{r:?}");
-    // Known weakness (docs/reliability.md): the gyro bias learnt from the frozen samples
-    // (about 0.06 rad/s on y) is not reset with the translation and decays over tens of
-    // seconds, so the re-flown leg ends short of its goal with no failsafe active. The miss
-    // is bounded here, not hidden: it is the figure the documentation gives.
-    let miss = distance(r.final_position, AIR_TO);
-    assert!(miss < 1.2, "{r:?}");
+    assert!(distance(r.final_position, AIR_TO) < 0.15, "{r:?}");
 }
 
 #[test]
@@ -307,21 +324,46 @@ fn stale_depth_is_harmless_while_the_odometry_fuses_h() {
 }
 
 #[test]
-fn imu_bias_steps_and_noise_leave_the_flight_controlled_but_go_undetected() {
+fn imu_noise_a_yaw_gyro_bias_and_an_accelerometer_bias_stay_controlled_and_undetected() {
+    // The gyro-consistency monitor does not see these: noise averages out in its low-pass,
+    // the heading is not in the specific-force direction (the odometry's velocity windows
+    // correct it), and an accelerometer bias only tilts the attitude the Mahony filter
+    // settles on by 0.05 rad (nothing on board can tell it from a tilt).
     // (fault, bound on the attitude error deg, bound on the final miss m)
     for (fault, attitude_bound, miss_bound) in [
         ("imu-noise:10@2.5", 2.0, 0.1),
         ("imu-bias:gz=0.05@2.5", 30.0, 0.1),
-        ("imu-bias:gx=0.05@2.5", 20.0, 1.0),
         ("imu-bias:ax=0.5@2.5", 5.0, 0.3),
     ] {
         let r = air(&[fault]);
         assert!(r.entered.is_empty(), "{r:?}");
+        assert!(r.max_direction_error < INCONSISTENCY_ENTER, "{r:?}");
         assert!(r.max_attitude_error_deg < attitude_bound, "{r:?}");
         assert!(r.max_tilt_deg < 30.0, "{r:?}");
         assert!(r.max_position_error_m < 0.2, "{r:?}");
         assert!(distance(r.final_position, AIR_TO) < miss_bound, "{r:?}");
     }
+}
+
+#[test]
+fn a_roll_gyro_bias_step_is_caught_by_the_consistency_monitor_held_and_re_learnt() {
+    // 0.05 rad/s on x under way: the direction error builds up as the normal Mahony gains
+    // learn the bias only over ten seconds; the monitor declares the IMU inconsistent, the
+    // stack holds while the boosted gains re-learn it, and the re-flown leg ends on its goal
+    // (without the monitor it held 0.74 m to the side).
+    let r = air(&["imu-bias:gx=0.05@2.5"]);
+    assert_eq!(
+        r.entered.iter().map(|(k, _)| *k).collect::<Vec<_>>(),
+        [Failsafe::ImuInconsistent],
+        "{r:?}"
+    );
+    let d = delay(&r, Failsafe::ImuInconsistent);
+    assert!((1.0..3.0).contains(&d), "{r:?}");
+    assert!(r.held, "{r:?}");
+    assert!(r.max_attitude_error_deg < 20.0, "{r:?}");
+    assert!(r.max_tilt_deg < 30.0, "{r:?}");
+    assert!(r.max_position_error_m < 0.2, "{r:?}");
+    assert!(distance(r.final_position, AIR_TO) < 0.1, "{r:?}");
 }
 
 #[test]

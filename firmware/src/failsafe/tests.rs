@@ -393,6 +393,107 @@ fn odometry_diverging_from_the_imu_is_detected_and_reset() {
 }
 
 #[test]
+fn every_failsafe_has_its_bit_and_its_own_statustexts() {
+    for (bit, kind) in Failsafe::ALL.into_iter().enumerate() {
+        assert_eq!(kind as usize, bit);
+        for text in [kind.entry_text(), kind.exit_text()] {
+            // STATUSTEXT carries 50 characters.
+            assert!(text.len() <= 50, "{text}");
+            let same = Failsafe::ALL
+                .iter()
+                .filter(|k| k.entry_text() == text || k.exit_text() == text)
+                .count();
+            assert_eq!(same, 1, "{text}");
+        }
+    }
+    assert_eq!(
+        crate::link::telemetry::failsafe_severity(Failsafe::ImuInconsistent),
+        crate::link::telemetry::failsafe_severity(Failsafe::OdometryLost)
+    );
+}
+
+/// A resting frame whose gyro reads `bias` rad/s.
+fn biased(time_us: u64, bias: [f32; 3]) -> SensorFrame {
+    let mut frame = resting(time_us, START, None);
+    if let Some(imu) = &mut frame.imu {
+        imu.gyro = bias;
+    }
+    frame
+}
+
+#[test]
+fn a_gyro_bias_step_is_an_inconsistent_imu_held_until_the_bias_is_re_learnt() {
+    let (mut stack, mut t) = armed(FlightConfig::default(), FlightParams::default(), None);
+    let bias = [0.0, 0.05, 0.0];
+    let step_us = t;
+    while !stack
+        .failsafe()
+        .active()
+        .contains(Failsafe::ImuInconsistent)
+    {
+        stack.step(&biased(t, bias));
+        t += TICK_US;
+        assert!(t - step_us < 5_000_000, "not detected");
+    }
+    assert_eq!(stack.failsafe().active().iter().count(), 1);
+    assert_eq!(
+        Failsafe::ImuInconsistent.reaction(&FailsafeParams::default()),
+        Reaction::Hold
+    );
+    assert!(stack.failsafe_holding());
+    assert_eq!(stack.failsafe().active().alarm(), Some(Alarm::Critical));
+    assert_eq!(
+        stack.fly_to([1.0, 0.0, -1.0]),
+        Err(CommandError::FailsafeHold)
+    );
+    let detected_us = t;
+    while stack
+        .failsafe()
+        .active()
+        .contains(Failsafe::ImuInconsistent)
+    {
+        stack.step(&biased(t, bias));
+        t += TICK_US;
+        assert!(t - detected_us < 15_000_000, "not cleared");
+    }
+    assert!(!stack.failsafe_holding());
+    let learnt = stack.status().estimate.gyro_bias;
+    assert!((learnt.y - bias[1]).abs() < 0.01, "{learnt:?}");
+    assert!(stack.fly_to([1.0, 0.0, -1.0]).is_ok());
+}
+
+#[test]
+fn divergence_restores_the_gyro_bias_from_before_the_fault() {
+    let (mut stack, mut t) = armed(FlightConfig::default(), FlightParams::default(), None);
+    // Two seconds trusted at rest: the snapshots hold the good (zero) bias.
+    for _ in 0..2000 {
+        stack.step(&resting(t, START, None));
+        t += TICK_US;
+    }
+    let good = stack.status().estimate.gyro_bias;
+    // A faulty gyro teaches the estimator a wrong bias for 0.4 s, then the odometry jumps
+    // and the gate declares divergence.
+    for _ in 0..400 {
+        stack.step(&biased(t, [0.0, 0.5, 0.0]));
+        t += TICK_US;
+    }
+    let wrong = stack.status().estimate.gyro_bias;
+    assert!((wrong - good).norm() > 1e-3, "{wrong:?}");
+    let away = [START[0] + 3.0, START[1], START[2]];
+    while !stack
+        .failsafe()
+        .active()
+        .contains(Failsafe::EstimatorDiverged)
+    {
+        stack.step(&resting(t, away, None));
+        t += TICK_US;
+        assert!(t < 10_000_000, "not diverged");
+    }
+    let restored = stack.status().estimate.gyro_bias;
+    assert!((restored - good).norm() < 1e-4, "{restored:?} {good:?}");
+}
+
+#[test]
 fn unsound_estimates_are_diverged() {
     let mut e = FlightStack::new(FlightConfig::default(), FlightParams::default())
         .unwrap()
@@ -414,6 +515,7 @@ fn unsound_estimates_are_diverged() {
         estimate: &e,
         position_sigma_m: Some(0.1),
         energy_consumed_j: 0.0,
+        imu_inconsistent: false,
         params: &params,
     };
     assert!(
