@@ -20,12 +20,12 @@
 //!   (the measured specific-force direction crossed with the one the gyro-propagated attitude
 //!   expects from `a^I - g^I`) is low-passed as a vector, so sensor noise averages out and a
 //!   persistent disagreement, a gyro bias step the integral has not learnt yet or an attitude
-//!   the gyro carried away, remains. Above [`EstimatorConfig::inconsistency_enter`] the gyro
+//!   the gyro carried away, remains. Above [`INCONSISTENCY_ENTER`] the gyro
 //!   is inconsistent (`crate::failsafe::Failsafe::ImuInconsistent`) and the Mahony gains are
 //!   boosted so the bias is re-learnt in seconds instead of tens of seconds; below
-//!   [`EstimatorConfig::inconsistency_exit`] (hysteresis) the normal gains return.
+//!   [`INCONSISTENCY_EXIT`] (hysteresis) the normal gains return.
 //! * Bias snapshots: while the IMU is trusted, the bias is copied every
-//!   [`EstimatorConfig::bias_snapshot_period`] into a newer snapshot, the newer one into an
+//!   [`BIAS_SNAPSHOT_PERIOD_S`] into a newer snapshot, the newer one into an
 //!   older one. The older one predates any fault detected within a period of its onset and is
 //!   restored when the IMU is declared lost or the estimator diverged, so a frozen IMU's
 //!   learnt bias is not kept.
@@ -62,18 +62,6 @@ pub struct EstimatorConfig {
     pub heading_min_velocity_change: f32,
     /// Fraction of a window's heading error applied to the heading.
     pub heading_gain: f32,
-    /// Time constant of the low-pass on the Mahony direction error vector, s.
-    pub consistency_filter: f32,
-    /// Filtered direction error (sine of the angle) above which the gyro is inconsistent.
-    pub inconsistency_enter: f32,
-    /// Filtered direction error below which the gyro is consistent again.
-    pub inconsistency_exit: f32,
-    /// Factor on the Mahony proportional gain while inconsistent.
-    pub inconsistency_kp_boost: f32,
-    /// Factor on the Mahony integral gain while inconsistent.
-    pub inconsistency_ki_boost: f32,
-    /// Period of the bias snapshot rotation, s.
-    pub bias_snapshot_period: f32,
 }
 
 impl Default for EstimatorConfig {
@@ -91,12 +79,6 @@ impl Default for EstimatorConfig {
             heading_window: 1.0,
             heading_min_velocity_change: 0.25,
             heading_gain: 0.3,
-            consistency_filter: CONSISTENCY_FILTER_S,
-            inconsistency_enter: INCONSISTENCY_ENTER,
-            inconsistency_exit: INCONSISTENCY_EXIT,
-            inconsistency_kp_boost: INCONSISTENCY_KP_BOOST,
-            inconsistency_ki_boost: INCONSISTENCY_KI_BOOST,
-            bias_snapshot_period: BIAS_SNAPSHOT_PERIOD_S,
         }
     }
 }
@@ -401,12 +383,12 @@ impl Estimator {
 
     /// Low-passes the direction error and applies the hysteresis of the consistency monitor.
     fn monitor_consistency(&mut self, error: &Vec3, dt: f32) {
-        let alpha = dt / (self.config.consistency_filter + dt);
+        let alpha = dt / (CONSISTENCY_FILTER_S + dt);
         self.direction_error += (error - self.direction_error) * alpha;
         let filtered = self.direction_error.norm();
-        if filtered > self.config.inconsistency_enter {
+        if filtered > INCONSISTENCY_ENTER {
             self.gyro_inconsistent = true;
-        } else if filtered < self.config.inconsistency_exit {
+        } else if filtered < INCONSISTENCY_EXIT {
             self.gyro_inconsistent = false;
         }
     }
@@ -415,10 +397,7 @@ impl Estimator {
     fn attitude_gains(&self) -> (f32, f32) {
         let (kp, ki) = (self.config.attitude_kp, self.config.attitude_ki);
         if self.gyro_inconsistent {
-            (
-                kp * self.config.inconsistency_kp_boost,
-                ki * self.config.inconsistency_ki_boost,
-            )
+            (kp * INCONSISTENCY_KP_BOOST, ki * INCONSISTENCY_KI_BOOST)
         } else {
             (kp, ki)
         }
@@ -434,7 +413,7 @@ impl Estimator {
             return;
         }
         snapshots.elapsed += dt;
-        if snapshots.elapsed >= self.config.bias_snapshot_period {
+        if snapshots.elapsed >= BIAS_SNAPSHOT_PERIOD_S {
             snapshots.older = snapshots.newer;
             snapshots.newer = self.gyro_bias;
             snapshots.elapsed = 0.0;
@@ -830,6 +809,18 @@ mod tests {
         None
     }
 
+    /// The same dynamics' bias estimate error `b - b_hat` after `seconds`, where
+    /// `b_hat' = ki e`.
+    fn mahony_bias_error(b: f32, seconds: f32, kp: f32, ki: f32) -> f32 {
+        let (mut e, mut learnt, dt) = (0.0f32, 0.0f32, 1e-3f32);
+        for _ in 0..(seconds / dt) as u32 {
+            let rate = (b - learnt) - kp * e;
+            learnt += ki * e * dt;
+            e += rate * dt;
+        }
+        b - learnt
+    }
+
     #[test]
     fn a_gyro_bias_step_is_detected_re_learnt_with_boosted_gains_and_cleared() {
         let b = 0.05;
@@ -854,13 +845,13 @@ mod tests {
         )
         .expect("the raw error crosses the threshold");
         assert!(
-            (raw..raw + 1.5 * config.consistency_filter).contains(&detected),
+            (raw..raw + 1.5 * CONSISTENCY_FILTER_S).contains(&detected),
             "detected {detected} s after the step, the raw error crosses at {raw} s"
         );
         // Boosted, the bias is re-learnt within seconds and the monitor clears.
         let rest = AtRest {
             step_at: 0.0,
-            seconds: 6.0,
+            seconds: 4.0,
             ..rest
         };
         rest.fly(&mut e);
@@ -871,19 +862,11 @@ mod tests {
             e.estimate().gyro_bias
         );
         assert!(tilt_angle(&e.estimate().attitude) < 0.01);
-        // With the normal gains alone, as long after the step the bias is still being learnt.
-        let mut slow = aligned();
-        slow.config.inconsistency_enter = f32::INFINITY;
-        AtRest {
-            seconds: 8.0,
-            ..rest
-        }
-        .fly(&mut slow);
-        assert!(
-            (slow.estimate().gyro_bias.x - b).abs() > 0.01,
-            "{:?}",
-            slow.estimate().gyro_bias
-        );
+        // With the normal gains alone the linear error dynamics leave the learnt bias far
+        // from the step as long after it (8 s).
+        let elapsed = 8.0;
+        let normal = mahony_bias_error(b, elapsed, config.attitude_kp, config.attitude_ki);
+        assert!(normal > 0.01, "{normal}");
     }
 
     #[test]

@@ -254,7 +254,8 @@ fn a_frozen_imu_is_caught_as_inconsistent_then_diverged_and_its_bias_is_not_kept
     assert!(r.held && r.rejected.odometry >= 5, "{r:?}");
     assert!(r.max_tilt_deg < 60.0, "{r:?}");
     assert!(r.max_hold_offset_m < 4.0, "{r:?}");
-    assert!(distance(r.final_position, AIR_TO) < 0.15, "{r:?}");
+    // 0.079 m; 0.099 m without the bias restore (boosted re-learning alone).
+    assert!(distance(r.final_position, AIR_TO) < 0.09, "{r:?}");
 }
 
 #[test]
