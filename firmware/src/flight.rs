@@ -533,8 +533,9 @@ impl FlightStack {
     /// Evaluates the failsafes after fusion. A numerically unsound estimate restarts the
     /// estimator; on entering `ImuLost` or `EstimatorDiverged` the estimator gets back its gyro
     /// bias from before the fault (`Estimator::restore_good_bias`), and its bias snapshots
-    /// rotate only while no IMU or estimator failsafe is active; a failsafe asking for a hold replaces the trajectory with a hold where the
-    /// vehicle is estimated to be (hover in air, depth hold in water) until it clears.
+    /// rotate only while neither is active; a failsafe asking for a hold (`ImuInconsistent`
+    /// among them) replaces the trajectory with a hold where the vehicle is estimated to be
+    /// (hover in air, depth hold in water) until it clears.
     fn monitor_failsafes(&mut self) {
         let previous = self.failsafe.active();
         let sigma = self.estimator.position_sigma();

@@ -175,6 +175,45 @@ fn diverged_odometry_is_an_emergency() {
     assert_eq!(v.state(), FlightState::Hold);
 }
 
+/// A gyro bias step of 0.05 rad/s on y (the vehicle at rest).
+fn gyro_bias_step(frame: &mut SensorFrame) {
+    if let Some(imu) = &mut frame.imu {
+        imu.gyro[1] += 0.05;
+    }
+}
+
+#[test]
+fn an_inconsistent_imu_is_a_critical_hold_reported_on_entry_and_exit() {
+    let mut v = flying(FlightParams::default());
+    let m = run_faulty(&mut v, 1_000_000, 5000, gyro_bias_step);
+    assert!(
+        texts_with_severity(&m).contains(&(
+            MavSeverity::MAV_SEVERITY_CRITICAL,
+            "failsafe: imu inconsistent, holding".into()
+        )),
+        "{:?}",
+        texts(&m)
+    );
+    assert!(
+        heartbeats(&m)
+            .iter()
+            .any(|b| b.system_status == MavState::MAV_STATE_CRITICAL
+                && b.custom_mode == FlightState::Hold as u32)
+    );
+    assert_eq!(v.state(), FlightState::Hold);
+    // The bias stays; the boosted gains learn it and the failsafe clears.
+    let m = run_faulty(&mut v, 6_000_000, 10_000, gyro_bias_step);
+    assert!(
+        texts_with_severity(&m).contains(&(
+            MavSeverity::MAV_SEVERITY_NOTICE,
+            "failsafe cleared: imu consistent".into()
+        )),
+        "{:?}",
+        texts(&m)
+    );
+    assert_eq!(last_heartbeat(&m).system_status, MavState::MAV_STATE_ACTIVE);
+}
+
 #[test]
 fn the_energy_reserve_turns_a_mission_into_a_return() {
     // 222 W drawn: a 1.2 kJ battery with no reserve turns back at 600 J, after 2.7 s.
