@@ -3,6 +3,7 @@
 pub mod dstar;
 pub mod dynamic_table;
 pub mod energy_table;
+pub mod evidence;
 pub mod graph;
 pub mod planner;
 pub mod prm;

@@ -11,6 +11,7 @@
 
 use heapless::Vec;
 
+use super::evidence::Reading;
 use super::supercover::Supercover;
 use super::voxel::{Occupancy, VOXEL_SIZE_M, Voxel, VoxelMap, VoxelState};
 use crate::hal::{RANGE_RAYS, RangeReading, RangeScan};
@@ -144,31 +145,94 @@ pub struct ScanUpdate {
     pub ambiguous_hits: u8,
     /// Readings that were not a valid distance and were ignored.
     pub invalid_readings: u8,
+    /// Rays that contradicted a confirmed voxel: a clear stretch through confirmed rock, or
+    /// an echo from a group the map holds wholly free (weighed by [`super::evidence`]).
+    pub contradicting_rays: u8,
 }
 
 impl ScanUpdate {
-    fn record(&mut self, map: &mut VoxelMap, v: Voxel, state: VoxelState) {
-        match map.set_state(v, state) {
-            Some(previous) if previous != state && self.changed.push(v).is_err() => {
-                self.changes_overflowed = true;
-            }
-            _ => {}
+    fn note_change(&mut self, v: Voxel) {
+        if !self.changed.contains(&v) && self.changed.push(v).is_err() {
+            self.changes_overflowed = true;
         }
-        if state == VoxelState::ConfirmedFree
-            && !self.sensed_free.contains(&v)
-            && self.sensed_free.push(v).is_err()
-        {
+    }
+
+    fn note_sensed_free(&mut self, v: Voxel) {
+        if !self.sensed_free.contains(&v) && self.sensed_free.push(v).is_err() {
             self.sensed_overflowed = true;
+        }
+    }
+
+    /// Sets `v` to `state` outright (the sensor's own voxel).
+    fn record(&mut self, map: &mut VoxelMap, v: Voxel, state: VoxelState) {
+        if map
+            .set_state(v, state)
+            .is_some_and(|previous| previous != state)
+        {
+            self.note_change(v);
+        }
+        if state == VoxelState::ConfirmedFree {
+            self.note_sensed_free(v);
+        }
+    }
+
+    /// Weighs `reading` of `v` against the map ([`VoxelMap::weigh`]).
+    fn weigh(&mut self, map: &mut VoxelMap, v: Voxel, reading: Reading) {
+        let Some((previous, state)) = map.weigh(v, reading) else {
+            return;
+        };
+        if previous != state {
+            self.note_change(v);
+        }
+        if reading == Reading::Clear && state == VoxelState::ConfirmedFree {
+            self.note_sensed_free(v);
         }
     }
 }
 
+/// Where the free stretch a reading claims first meets what cannot be free.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Blocked {
+    /// A voxel of this group lies across the water surface: no ray crosses it.
+    Surface(u32),
+    /// A voxel of this group is confirmed rock: the reading contradicts the map.
+    Rock(u32),
+}
+
+/// The first group in `1..=free_groups` of the ray from `sensor` along `direction` that a
+/// ray cannot have passed, as the map believes.
+fn first_blocked_group(
+    map: &VoxelMap,
+    sensor: Voxel,
+    direction: [i8; 3],
+    free_groups: u32,
+) -> Option<Blocked> {
+    let level = map.water_level();
+    let side = level.medium_of(sensor);
+    Supercover::ray(sensor, direction, free_groups)
+        .filter(|c| c.group > 0)
+        .find_map(|c| {
+            if level.medium_of(c.voxel) != side {
+                Some(Blocked::Surface(c.group))
+            } else if map.state(c.voxel) == Some(VoxelState::ConfirmedObstacle) {
+                Some(Blocked::Rock(c.group))
+            } else {
+                None
+            }
+        })
+}
+
 /// Updates `map` from one `scan` taken at the centre of `sensor` with rays of
-/// `max_range_m` (paper Section III-C): every voxel a ray touched before it stopped becomes
-/// [`VoxelState::ConfirmedFree`]; the voxel a ray hit becomes
-/// [`VoxelState::ConfirmedObstacle`] when it is the only voxel of its touch group on the
-/// sensor's side of the surface that is out of bounds or not seen free by this or an
-/// earlier scan. Voxels behind an obstacle keep their state.
+/// `max_range_m` (paper Section III-C): every voxel a ray touched before it stopped is seen
+/// free; the voxel a ray hit is seen as an obstacle when it is the only voxel of its touch
+/// group on the sensor's side of the surface that is out of bounds or not confirmed free.
+/// Voxels behind an obstacle keep their state.
+///
+/// Beyond the paper, readings of confirmed voxels are weighed, not obeyed
+/// ([`super::evidence`]): a clear stretch stops at the first confirmed rock it passes (which
+/// it disputes; the echo of that ray, if any, is not used), and an echo from a group the map
+/// holds wholly free disputes each of its voxels. A stretch also stops at the water surface,
+/// which no ray crosses, whatever a faulty reading claims.
 pub fn apply_scan(
     map: &mut VoxelMap,
     sensor: Voxel,
@@ -176,50 +240,71 @@ pub fn apply_scan(
     max_range_m: f32,
 ) -> ScanUpdate {
     let mut update = ScanUpdate::default();
-    let mut extents = [None; RANGE_RAYS];
-    // Pass 1: everything before the stop point is free.
+    let mut hits = [None; RANGE_RAYS];
+    // Pass 1: everything before the stop point is seen free.
     update.record(map, sensor, VoxelState::ConfirmedFree);
-    for ((reading, direction), extent) in
-        scan.rays.iter().zip(RAY_DIRECTIONS).zip(extents.iter_mut())
-    {
+    for ((reading, direction), hit) in scan.rays.iter().zip(RAY_DIRECTIONS).zip(hits.iter_mut()) {
         let max_steps = ray_steps(direction, max_range_m);
-        *extent = RayExtent::from_reading(*reading, direction, max_steps);
-        let free_groups = match *extent {
+        let (free_groups, echo) = match RayExtent::from_reading(*reading, direction, max_steps) {
             None => {
                 update.invalid_readings = update.invalid_readings.saturating_add(1);
                 continue;
             }
-            Some(RayExtent::Clear { last_group }) => last_group,
-            Some(RayExtent::Hit { group }) => group - 1,
+            Some(RayExtent::Clear { last_group }) => (last_group, None),
+            Some(RayExtent::Hit { group }) => (group - 1, Some(group)),
         };
-        for covered in Supercover::ray(sensor, direction, free_groups) {
+        let blocked = first_blocked_group(map, sensor, direction, free_groups);
+        let seen_free = match blocked {
+            None => free_groups,
+            Some(Blocked::Surface(group) | Blocked::Rock(group)) => group - 1,
+        };
+        for covered in Supercover::ray(sensor, direction, seen_free) {
             if covered.group > 0 {
-                update.record(map, covered.voxel, VoxelState::ConfirmedFree);
+                update.weigh(map, covered.voxel, Reading::Clear);
+            }
+        }
+        match blocked {
+            None => *hit = echo,
+            Some(Blocked::Surface(_)) => {}
+            Some(Blocked::Rock(group)) => {
+                update.contradicting_rays = update.contradicting_rays.saturating_add(1);
+                for covered in Supercover::ray(sensor, direction, group) {
+                    if covered.group == group
+                        && map.state(covered.voxel) == Some(VoxelState::ConfirmedObstacle)
+                    {
+                        update.weigh(map, covered.voxel, Reading::Clear);
+                    }
+                }
             }
         }
     }
-    // Pass 2: a hit confirms an obstacle only where the group leaves a single candidate.
+    // Pass 2: a hit is an obstacle only where the group leaves a single candidate.
     let level = map.water_level();
     let side = level.medium_of(sensor);
-    for (extent, direction) in extents.iter().zip(RAY_DIRECTIONS) {
-        let Some(RayExtent::Hit { group }) = *extent else {
+    for (hit, direction) in hits.iter().zip(RAY_DIRECTIONS) {
+        let Some(group) = *hit else {
             continue;
+        };
+        let in_group = || {
+            Supercover::ray(sensor, direction, group)
+                .filter(move |c| c.group == group && level.medium_of(c.voxel) == side)
+                .map(|c| c.voxel)
         };
         let mut candidates = 0u32;
         let mut candidate = None;
-        for covered in Supercover::ray(sensor, direction, group).filter(|c| c.group == group) {
-            let v = covered.voxel;
-            if level.medium_of(v) != side {
-                continue;
-            }
-            if map.state(v) != Some(VoxelState::ConfirmedFree) {
-                candidates += 1;
-                candidate = map.in_bounds(v).then_some(v);
-            }
+        for v in in_group().filter(|&v| map.state(v) != Some(VoxelState::ConfirmedFree)) {
+            candidates += 1;
+            candidate = map.in_bounds(v).then_some(v);
         }
         match (candidates, candidate) {
-            (1, Some(v)) => update.record(map, v, VoxelState::ConfirmedObstacle),
+            (1, Some(v)) => update.weigh(map, v, Reading::Echo),
             (1, None) => {} // the wall at the map's edge
+            (0, _) if in_group().next().is_some() => {
+                update.contradicting_rays = update.contradicting_rays.saturating_add(1);
+                for v in in_group() {
+                    update.weigh(map, v, Reading::Echo);
+                }
+            }
             _ => update.ambiguous_hits = update.ambiguous_hits.saturating_add(1),
         }
     }
@@ -263,6 +348,133 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    use crate::planning::evidence::{CLEARS_TO_OVERTURN_OBSTACLE, ECHOES_TO_OVERTURN_FREE};
+    use crate::planning::test_support::{map_with, scan_truth};
+
+    fn ray_index(direction: [i8; 3]) -> usize {
+        RAY_DIRECTIONS
+            .iter()
+            .position(|&d| d == direction)
+            .expect("one of the 26")
+    }
+
+    /// Ray index of direction +x.
+    const PLUS_X: usize = 13;
+
+    /// A corridor along +x with rock at i = 3 (`truth`), and the map after a truthful scan
+    /// from (0, 2, 2) has confirmed it.
+    fn wall_seen() -> (VoxelMap, VoxelMap, Voxel) {
+        let sensor = Voxel::new(0, 2, 2);
+        let wall = Voxel::new(3, 2, 2);
+        let truth = map_with([8, 5, 5], 4, &[wall]);
+        let mut map = map_with([8, 5, 5], 4, &[]);
+        apply_scan(
+            &mut map,
+            sensor,
+            &scan_truth(&truth, sensor, DEFAULT_MAX_RANGE_M),
+            5.0,
+        );
+        assert_eq!(map.state(wall), Some(VoxelState::ConfirmedObstacle));
+        (truth, map, sensor)
+    }
+
+    fn missed_echo(truth: &VoxelMap, sensor: Voxel) -> RangeScan {
+        let mut scan = scan_truth(truth, sensor, DEFAULT_MAX_RANGE_M);
+        scan.rays[PLUS_X] = RayExtent::Clear { last_group: 5 }.to_reading([1, 0, 0]);
+        scan
+    }
+
+    #[test]
+    fn plus_x_is_the_ray_the_tests_blind() {
+        assert_eq!(ray_index([1, 0, 0]), PLUS_X);
+    }
+
+    #[test]
+    fn a_missed_echo_does_not_free_confirmed_rock_or_what_lies_behind_it() {
+        let (truth, mut map, sensor) = wall_seen();
+        let update = apply_scan(&mut map, sensor, &missed_echo(&truth, sensor), 5.0);
+        assert_eq!(update.contradicting_rays, 1);
+        assert_eq!(
+            map.state(Voxel::new(3, 2, 2)),
+            Some(VoxelState::ConfirmedObstacle)
+        );
+        assert_eq!(map.state(Voxel::new(4, 2, 2)), Some(VoxelState::Free));
+        assert!(update.changed.is_empty(), "{:?}", update.changed);
+        assert_eq!(map.evidence().disputed(), 1);
+        // The next truthful echo counts the dispute back.
+        apply_scan(&mut map, sensor, &scan_truth(&truth, sensor, 5.0), 5.0);
+        assert_eq!(map.evidence().disputed(), 0);
+    }
+
+    #[test]
+    fn rock_turns_free_only_after_repeated_clear_readings() {
+        let (truth, mut map, sensor) = wall_seen();
+        let wall = Voxel::new(3, 2, 2);
+        for scans in 1..=CLEARS_TO_OVERTURN_OBSTACLE {
+            let update = apply_scan(&mut map, sensor, &missed_echo(&truth, sensor), 5.0);
+            let freed = map.state(wall) == Some(VoxelState::ConfirmedFree);
+            assert_eq!(freed, scans == CLEARS_TO_OVERTURN_OBSTACLE, "scan {scans}");
+            assert_eq!(update.changed.contains(&wall), freed);
+        }
+        assert_eq!(map.evidence().stats().overturned, 1);
+    }
+
+    #[test]
+    fn a_wrongly_freed_wall_is_filled_again_by_repeated_echoes() {
+        // The first reading of the corridor missed the wall's echo: the wall and the rock
+        // behind it were seen "free".
+        let sensor = Voxel::new(0, 2, 2);
+        let wall = Voxel::new(3, 2, 2);
+        let truth = map_with([8, 5, 5], 4, &[wall, Voxel::new(4, 2, 2)]);
+        let mut map = map_with([8, 5, 5], 4, &[]);
+        apply_scan(&mut map, sensor, &missed_echo(&truth, sensor), 5.0);
+        assert_eq!(map.state(wall), Some(VoxelState::ConfirmedFree));
+        for scans in 1..=ECHOES_TO_OVERTURN_FREE {
+            let update = apply_scan(&mut map, sensor, &scan_truth(&truth, sensor, 5.0), 5.0);
+            assert_eq!(update.contradicting_rays, 1);
+            let filled = map.state(wall) == Some(VoxelState::ConfirmedObstacle);
+            assert_eq!(filled, scans == ECHOES_TO_OVERTURN_FREE, "scan {scans}");
+        }
+    }
+
+    #[test]
+    fn a_single_false_echo_in_seen_free_space_changes_nothing() {
+        let sensor = Voxel::new(0, 2, 2);
+        let open = map_with([8, 5, 5], 4, &[]);
+        let mut map = map_with([8, 5, 5], 4, &[]);
+        apply_scan(&mut map, sensor, &scan_truth(&open, sensor, 5.0), 5.0);
+        let mut spooked = scan_truth(&open, sensor, 5.0);
+        spooked.rays[PLUS_X] = RayExtent::Hit { group: 2 }.to_reading([1, 0, 0]);
+        let update = apply_scan(&mut map, sensor, &spooked, 5.0);
+        assert!(update.changed.is_empty());
+        assert_eq!(
+            map.state(Voxel::new(2, 2, 2)),
+            Some(VoxelState::ConfirmedFree)
+        );
+        // The following truthful scans close the dispute.
+        apply_scan(&mut map, sensor, &scan_truth(&open, sensor, 5.0), 5.0);
+        assert_eq!(map.evidence().disputed(), 0);
+    }
+
+    #[test]
+    fn a_clear_reading_never_frees_across_the_surface() {
+        // Surface below layer 2: the sensor at k = 1 looks down through k = 2 into water.
+        let sensor = Voxel::new(2, 2, 1);
+        let truth = map_with([5, 5, 6], 1, &[]);
+        let mut scan = scan_truth(&truth, sensor, 5.0);
+        let down = ray_index([0, 0, 1]);
+        scan.rays[down] = RayExtent::Clear { last_group: 5 }.to_reading([0, 0, 1]);
+        let mut map = map_with([5, 5, 6], 1, &[]);
+        apply_scan(&mut map, sensor, &scan, 5.0);
+        for k in 2..6 {
+            assert_eq!(
+                map.state(Voxel::new(2, 2, k)),
+                Some(VoxelState::Free),
+                "k = {k}"
+            );
         }
     }
 }

@@ -5,6 +5,7 @@
 //! the h axis (down). The water surface lies on a half-integer `k`, so every voxel is wholly
 //! air or wholly water.
 
+use super::evidence::{EvidenceLedger, Reading};
 use shared::Medium;
 
 /// Edge length of one voxel, m (paper Section III-A: one voxel per metre).
@@ -169,6 +170,7 @@ pub struct VoxelMap {
     origin_m: [f32; 3],
     water_level: WaterLevel,
     state_bits: [u8; MAP_STATE_BYTES],
+    evidence: EvidenceLedger,
 }
 
 impl VoxelMap {
@@ -191,6 +193,7 @@ impl VoxelMap {
             origin_m,
             water_level,
             state_bits: [0; MAP_STATE_BYTES],
+            evidence: EvidenceLedger::default(),
         })
     }
 
@@ -241,13 +244,37 @@ impl VoxelMap {
     }
 
     /// Sets the state of `v`; returns the previous state, `None` (and no change) outside the map.
+    /// A change closes any dispute over `v` (see [`Self::weigh`]).
     pub fn set_state(&mut self, v: Voxel, state: VoxelState) -> Option<VoxelState> {
         let index = self.index_of(v)?;
+        let previous = self.write_state(index, state)?;
+        if previous != state {
+            self.evidence.forget(index);
+        }
+        Some(previous)
+    }
+
+    fn write_state(&mut self, index: usize, state: VoxelState) -> Option<VoxelState> {
         let byte = self.state_bits.get_mut(index / 4)?;
         let shift = (index % 4) * 2;
         let previous = VoxelState::from_bits(*byte >> shift);
         *byte = (*byte & !(0b11 << shift)) | ((state as u8) << shift);
         Some(previous)
+    }
+
+    /// Weighs a range `reading` of `v` against its state ([`EvidenceLedger::weigh`]) and stores
+    /// the outcome; returns the previous and the new state, `None` outside the map.
+    pub fn weigh(&mut self, v: Voxel, reading: Reading) -> Option<(VoxelState, VoxelState)> {
+        let index = self.index_of(v)?;
+        let previous = self.state(v)?;
+        let state = self.evidence.weigh(index, previous, reading);
+        self.write_state(index, state)?;
+        Some((previous, state))
+    }
+
+    /// The ledger of disputed voxels.
+    pub fn evidence(&self) -> &EvidenceLedger {
+        &self.evidence
     }
 
     /// World position of the centre of `v`, m.
