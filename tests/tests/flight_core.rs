@@ -166,3 +166,49 @@ fn surface_crossing_is_continuous_and_controlled() {
         assert!(leg.max_horizontal_error_m < 0.1, "{leg:?}");
     }
 }
+
+#[test]
+fn a_leg_started_from_a_stop_starts_at_rest_and_stays_on_its_line() {
+    // Paper Section III-D's receding horizon: the autopilot hands over the next nodes when the
+    // setpoint reaches n1. After a stop (n1 = n2) the trajectory's zero-length last segment is
+    // still decelerating there; the next leg must start from rest at the node, or a long leg
+    // (a slow surface crossing) turns that transient into metres of excursion.
+    let physics = PhysicsConfig::open_air();
+    let config = SimConfig {
+        physics,
+        sensors: SensorConfig::default(),
+        seed: 5,
+        flight: FlightConfig {
+            water_level: physics.water_surface as f32,
+            ..FlightConfig::default()
+        },
+        params: FlightParams::default(),
+    };
+    let initial = RigidBodyState {
+        position: Vector3::new(0.0, 0.0, -1.0),
+        rotor_speeds: [RotorConstants::hover_speed(Medium::Air); 4],
+        ..RigidBodyState::default()
+    };
+    let mut sim = Simulation::new(&config, initial).expect("simulation");
+    for _ in 0..1000 {
+        sim.step_clamped();
+    }
+    sim.firmware.arm().expect("arm");
+    let stop = [3.0f32, -2.0, -1.0];
+    let node_time = sim.firmware.follow(stop, stop).expect("stop leg");
+    let handover = sim.time() + node_time;
+    while sim.time() < handover {
+        sim.step();
+    }
+    let far = [3.0f32, -2.0, -9.0];
+    sim.firmware.follow(far, far).expect("climb");
+    let trajectory = *sim.firmware.trajectory().expect("climbing");
+    let start = trajectory.sample(0.0);
+    assert_eq!(start.velocity, [0.0; 3]);
+    assert_eq!(start.acceleration, [0.0; 3]);
+    let off_line = (0..=200)
+        .map(|i| trajectory.sample(trajectory.duration() * f64::from(i) / 200.0))
+        .map(|s| (s.position[0] - 3.0).hypot(s.position[1] + 2.0))
+        .fold(0.0, f64::max);
+    assert!(off_line < 1e-6, "{off_line} m off the vertical line");
+}
