@@ -3,7 +3,8 @@
 //!
 //! At the planning rate the mission logic runs a bounded amount of D* Lite work. When it
 //! hands out the next two nodes, the pointed range sensor checks the edge about to be flown
-//! (an obstacle there is reported and the mission re-plans), and the flight stack plans the
+//! (an obstacle there is reported and the mission re-plans; the probes are repeated and voted,
+//! [`ProbeVote`], because a missed echo reads clear), and the flight stack plans the
 //! receding three-node trajectory from its current setpoint state. When the trajectory
 //! reaches the first node the range array is read there and the mission re-plans, while the
 //! vehicle flies on along the second segment: it never stops at intermediate nodes, except
@@ -44,6 +45,105 @@ pub trait RangeSensors {
     /// the centres of `from` and `to` (a stretch of the planned path ahead, within sensor
     /// range of the vehicle), if any.
     fn probe(&mut self, from: Voxel, to: Voxel) -> Result<Option<Voxel>, NotReady>;
+}
+
+/// Clear probes of a stretch needed before it counts as clear (a missed echo reads clear:
+/// with a miss probability `p` per reading, rock goes unseen with about `5 p^4`).
+pub const PROBE_CLEARS_TO_PASS: u8 = 4;
+
+/// Echoes from one voxel that block a stretch.
+pub const PROBE_ECHOES_TO_BLOCK: u8 = 2;
+
+/// How deep inside a voxel (per axis, from its centre) the estimated position must be for the
+/// voxel to count as occupied by the vehicle, m (a quarter voxel: an estimate error or a
+/// corner cut never reaches that far into rock without a crash).
+pub const VEHICLE_INSIDE_M: f32 = 0.25;
+
+/// Readings of one stretch at most; a vote still open then blocks at the nearest echo.
+pub const PROBE_READINGS_MAX: u8 = 8;
+
+/// Distinct echo voxels a vote keeps count of.
+const PROBE_ECHO_SLOTS: usize = 3;
+
+/// The vote of repeated pointed-rangefinder probes of one stretch (not in the paper, whose
+/// sensors never lie). Rock returns its echo from the same voxel, the first rock on the line,
+/// every time; false echoes (dust, bubbles) scatter along the stretch. So the stretch is
+/// blocked at a voxel once [`PROBE_ECHOES_TO_BLOCK`] echoes came from it, clear after
+/// [`PROBE_CLEARS_TO_PASS`] clear readings, whichever comes first, and blocked at the nearest
+/// echo if [`PROBE_READINGS_MAX`] readings settle nothing. A sensor that answers at once is
+/// asked again within the tick.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct ProbeVote {
+    stretch: Option<(Voxel, Voxel)>,
+    readings: u8,
+    clears: u8,
+    echoes: heapless::Vec<(Voxel, u8), PROBE_ECHO_SLOTS>,
+}
+
+impl ProbeVote {
+    /// The verdict on the stretch `from -> to`: the obstacle voxel if blocked, `None` if
+    /// clear, [`NotReady`] while readings are still to come. Asking about another stretch
+    /// starts a new vote.
+    pub fn probe<R: RangeSensors>(
+        &mut self,
+        ranges: &mut R,
+        from: Voxel,
+        to: Voxel,
+    ) -> Result<Option<Voxel>, NotReady> {
+        if self.stretch != Some((from, to)) {
+            *self = ProbeVote {
+                stretch: Some((from, to)),
+                ..ProbeVote::default()
+            };
+        }
+        while self.readings < PROBE_READINGS_MAX {
+            let reading = ranges.probe(from, to)?;
+            self.readings += 1;
+            let verdict = match reading {
+                None => {
+                    self.clears += 1;
+                    (self.clears >= PROBE_CLEARS_TO_PASS).then_some(None)
+                }
+                Some(rock) => self.count_echo(from, rock).then_some(Some(rock)),
+            };
+            if let Some(verdict) = verdict {
+                *self = ProbeVote::default();
+                return Ok(verdict);
+            }
+        }
+        let nearest = self
+            .echoes
+            .iter()
+            .map(|&(v, _)| v)
+            .min_by_key(|v| from.distance_squared(*v));
+        *self = ProbeVote::default();
+        Ok(nearest)
+    }
+
+    /// Counts an echo from `rock` (`from` is the stretch's start); true once that voxel has
+    /// blocked the stretch. With more distinct echo voxels than it keeps, the vote keeps the
+    /// nearest.
+    fn count_echo(&mut self, from: Voxel, rock: Voxel) -> bool {
+        if let Some((_, n)) = self.echoes.iter_mut().find(|(v, _)| *v == rock) {
+            *n += 1;
+            return *n >= PROBE_ECHOES_TO_BLOCK;
+        }
+        if self.echoes.is_full() {
+            let farthest = self
+                .echoes
+                .iter()
+                .enumerate()
+                .max_by_key(|(_, (v, _))| from.distance_squared(*v))
+                .filter(|(_, (v, _))| from.distance_squared(*v) > from.distance_squared(rock))
+                .map(|(i, _)| i);
+            let Some(i) = farthest else {
+                return false;
+            };
+            self.echoes.swap_remove(i);
+        }
+        let _ = self.echoes.push((rock, 1));
+        PROBE_ECHOES_TO_BLOCK <= 1
+    }
 }
 
 /// How a mission ended.
@@ -104,6 +204,7 @@ pub struct Autopilot<M> {
     leg: Option<Leg>,
     /// A node reached whose onward stretch is still to be probed (the reading is pending).
     onward_check: Option<Leg>,
+    probes: ProbeVote,
     at_rest: bool,
     flown: FlownPath,
     outcome: Option<MissionOutcome>,
@@ -127,6 +228,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
             plan_due: false,
             leg: None,
             onward_check: None,
+            probes: ProbeVote::default(),
             at_rest: true,
             flown: FlownPath {
                 stops: 1,
@@ -219,6 +321,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
         }
         if self.ticks.is_multiple_of(self.planning_divider) {
             self.plan_due = true;
+            self.free_where_the_vehicle_is();
         }
         // A plan waiting for a reading runs on the next tick, not the next planning tick;
         // a planning tick that finds a leg in flight is skipped.
@@ -233,6 +336,23 @@ impl<M: EdgeCostModel> Autopilot<M> {
             self.plan_due = false;
         }
         command
+    }
+
+    /// A voxel the vehicle's estimated centre is deep inside cannot be rock: a confirmed
+    /// obstacle there came from false echoes and is freed (so the way back stays open).
+    fn free_where_the_vehicle_is(&mut self) {
+        let p = self.flight.status().estimate.position;
+        let map = self.mission.planner().map();
+        let Some(voxel) = map.voxel_at_m([p.x, p.y, p.z]) else {
+            return;
+        };
+        let centre = map.voxel_centre_m(voxel);
+        let inside = (0..3).all(|axis| {
+            (p[axis] - centre.get(axis).copied().unwrap_or(f32::NAN)).abs() < VEHICLE_INSIDE_M
+        });
+        if inside {
+            self.mission.occupied_by_vehicle(voxel);
+        }
     }
 
     fn arrive<R: RangeSensors>(&mut self, leg: Leg, ranges: &mut R) {
@@ -261,17 +381,21 @@ impl<M: EdgeCostModel> Autopilot<M> {
     }
 
     /// The vehicle flies on toward the following node while the mission re-plans, unless
-    /// that stretch is blocked: then it stops here (the mission learns of the rock when it
-    /// hands out that edge and the leg's probe finds it).
+    /// that stretch is blocked: then it stops here and the mission learns of the rock (a
+    /// second vote on the same stretch could miss what this one found).
     fn check_onward<R: RangeSensors>(&mut self, leg: Leg, ranges: &mut R) {
-        let Ok(rock) = ranges.probe(leg.target.voxel, leg.following.voxel) else {
+        let Ok(rock) = self
+            .probes
+            .probe(ranges, leg.target.voxel, leg.following.voxel)
+        else {
             return;
         };
         self.onward_check = None;
-        if rock.is_some() {
+        if let Some(rock) = rock {
             let here = self.mission.position_m(leg.target);
             let _ = self.flight.hold(here);
             self.at_rest = true;
+            self.mission.obstacle_seen(rock);
         }
         self.flown.stops += u32::from(self.at_rest);
     }
@@ -285,21 +409,41 @@ impl<M: EdgeCostModel> Autopilot<M> {
                     self.note_no_path();
                 }
                 let here = self.mission.current().voxel;
-                match ranges.probe(here, next[0].voxel) {
-                    Err(NotReady) => return,
-                    Ok(Some(rock)) => {
-                        self.plan_due = false;
-                        self.mission.obstacle_seen(rock);
-                        return;
-                    }
-                    Ok(None) => self.plan_due = false,
-                }
                 // Surface transitions are flown from rest to rest: the vehicle stops above (or
                 // below) the transition edge and at its end, so it crosses straight up or down.
                 let level = self.mission.planner().map().water_level();
                 let crossing = |a: Voxel, b: Voxel| level.medium_of(a) != level.medium_of(b);
                 let stop_at_next =
                     crossing(here, next[0].voxel) || crossing(next[0].voxel, next[1].voxel);
+                if crossing(here, next[0].voxel) && !self.at_rest {
+                    // Flying on past this node toward a stretch that changed into a crossing:
+                    // stop here first (a slow crossing started from a turning state would
+                    // swing metres off its vertical line); it starts from rest next tick.
+                    let _ = self
+                        .flight
+                        .hold(self.mission.position_m(self.mission.current()));
+                    self.at_rest = true;
+                    self.flown.stops += 1;
+                    return;
+                }
+                match self.probes.probe(ranges, here, next[0].voxel) {
+                    Err(NotReady) => return,
+                    Ok(Some(rock)) => {
+                        self.plan_due = false;
+                        self.mission.obstacle_seen(rock);
+                        if !self.at_rest {
+                            // Still flying on toward the previous plan's following node, which
+                            // may lie behind the rock: stop here until the re-plan.
+                            let _ = self
+                                .flight
+                                .hold(self.mission.position_m(self.mission.current()));
+                            self.at_rest = true;
+                            self.flown.stops += 1;
+                        }
+                        return;
+                    }
+                    Ok(None) => self.plan_due = false,
+                }
                 let n1 = self.mission.position_m(next[0]);
                 let n2 = if stop_at_next {
                     n1
@@ -366,5 +510,121 @@ impl<M: EdgeCostModel> Autopilot<M> {
         let here = self.mission.position_m(self.mission.current());
         // Hold where the mission ended; a refused hold leaves the current hold in place.
         let _ = self.flight.hold(here);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rangefinder that answers probes from a script, optionally a call later each time
+    /// (as one behind a link does).
+    struct Scripted {
+        answers: [Option<Voxel>; 8],
+        next: usize,
+        behind_link: bool,
+        pending: bool,
+    }
+
+    impl Scripted {
+        fn new(answers: &[Option<Voxel>], behind_link: bool) -> Self {
+            let mut script = [None; 8];
+            script[..answers.len()].copy_from_slice(answers);
+            Scripted {
+                answers: script,
+                next: 0,
+                behind_link,
+                pending: false,
+            }
+        }
+    }
+
+    impl RangeSensors for Scripted {
+        fn sweep(&mut self, _: Voxel) -> Result<RangeScan, NotReady> {
+            Err(NotReady)
+        }
+
+        fn probe(&mut self, _: Voxel, _: Voxel) -> Result<Option<Voxel>, NotReady> {
+            if self.behind_link && !self.pending {
+                self.pending = true;
+                return Err(NotReady);
+            }
+            self.pending = false;
+            let answer = self.answers[self.next];
+            self.next += 1;
+            Ok(answer)
+        }
+    }
+
+    const FROM: Voxel = Voxel::new(0, 0, 0);
+    const TO: Voxel = Voxel::new(4, 0, 0);
+    const NEAR: Option<Voxel> = Some(Voxel::new(2, 0, 0));
+    const FAR: Option<Voxel> = Some(Voxel::new(3, 0, 0));
+
+    #[test]
+    fn a_direct_sensor_is_voted_within_one_call() {
+        let mut vote = ProbeVote::default();
+        let mut clear = Scripted::new(&[None; 4], false);
+        assert_eq!(vote.probe(&mut clear, FROM, TO), Ok(None));
+        assert_eq!(clear.next, 4);
+        // False echoes scatter: two from different voxels cost two more probes.
+        let mut scattered = Scripted::new(&[None, FAR, None, NEAR, None, None], false);
+        assert_eq!(vote.probe(&mut scattered, FROM, TO), Ok(None));
+        assert_eq!(scattered.next, 6);
+        // Rock answers from the same voxel: two echoes from it block.
+        let mut rock = Scripted::new(&[NEAR, None, NEAR], false);
+        assert_eq!(vote.probe(&mut rock, FROM, TO), Ok(NEAR));
+        assert_eq!(rock.next, 3);
+    }
+
+    #[test]
+    fn a_vote_that_settles_nothing_blocks_at_the_nearest_echo() {
+        let mut vote = ProbeVote::default();
+        let third = Some(Voxel::new(1, 0, 0));
+        let fourth = Some(Voxel::new(4, 0, 0));
+        let mut noisy = Scripted::new(
+            &[
+                FAR,
+                None,
+                NEAR,
+                None,
+                fourth,
+                None,
+                third,
+                Some(Voxel::new(5, 0, 0)),
+            ],
+            false,
+        );
+        assert_eq!(vote.probe(&mut noisy, FROM, TO), Ok(third));
+        assert_eq!(noisy.next, usize::from(PROBE_READINGS_MAX));
+    }
+
+    #[test]
+    fn a_sensor_behind_a_link_is_voted_over_several_ticks() {
+        let mut vote = ProbeVote::default();
+        let mut link = Scripted::new(&[NEAR, None, FAR, NEAR], true);
+        let mut ticks = 1;
+        while vote.probe(&mut link, FROM, TO) == Err(NotReady) {
+            ticks += 1;
+            assert!(ticks < 20);
+        }
+        assert_eq!(link.next, 4);
+        assert_eq!(ticks, 5, "one reading per tick after the first request");
+    }
+
+    #[test]
+    fn another_stretch_starts_a_new_vote() {
+        let mut vote = ProbeVote::default();
+        let mut link = Scripted::new(&[FAR, None, None, None, None, None, None], true);
+        assert_eq!(vote.probe(&mut link, FROM, TO), Err(NotReady));
+        assert_eq!(vote.probe(&mut link, FROM, TO), Err(NotReady)); // FAR counted
+        // The echo of the first stretch does not count against the second.
+        let other = Voxel::new(0, 4, 0);
+        let mut verdict = vote.probe(&mut link, FROM, other);
+        while verdict == Err(NotReady) {
+            verdict = vote.probe(&mut link, FROM, other);
+        }
+        assert_eq!(verdict, Ok(None));
+        assert_eq!(link.next, 1 + PROBE_CLEARS_TO_PASS as usize);
     }
 }

@@ -152,6 +152,10 @@ pub struct MissionStats {
     pub medium_changes: u32,
     /// Obstacles reported between nodes.
     pub obstacles_reported: u32,
+    /// Range readings weighed against confirmed voxels (`planning::evidence`).
+    pub map_evidence: crate::planning::evidence::EvidenceStats,
+    /// Confirmed obstacles the vehicle was found inside, so freed (false echoes).
+    pub rock_flown_through: u32,
     /// Ticks spent in the edge-case procedure.
     pub edge_case_ticks: u32,
     /// The first container that ran out of room without stopping the mission (PRM on the
@@ -268,6 +272,7 @@ impl<M: EdgeCostModel> Mission<M> {
         MissionStats {
             expansions_total: self.planner.dstar().expansions() - self.expansions_at_begin,
             nodes_final: self.planner.roadmap().node_count(),
+            map_evidence: self.planner.map().evidence().stats(),
             ..self.stats
         }
     }
@@ -355,6 +360,27 @@ impl<M: EdgeCostModel> Mission<M> {
         }
         self.stats.obstacles_reported += 1;
         match self.planner.set_voxel(voxel, VoxelState::ConfirmedObstacle) {
+            Ok(update) if update.edges_repriced > 0 || update.replanned_from_scratch => {
+                self.begin_search(SearchKind::Replan);
+            }
+            Ok(_) => {}
+            Err(e) => {
+                self.finish(MissionStatus::Failed(e.into()));
+            }
+        }
+    }
+
+    /// The vehicle's centre is inside `voxel`: whatever a range reading claimed, it is free
+    /// (the strongest evidence there is against a false echo). Re-plans when edges changed.
+    /// Ignored once the mission is over.
+    pub fn occupied_by_vehicle(&mut self, voxel: Voxel) {
+        if matches!(self.phase, Phase::Done(_))
+            || self.planner.map().state(voxel) != Some(VoxelState::ConfirmedObstacle)
+        {
+            return;
+        }
+        self.stats.rock_flown_through += 1;
+        match self.planner.set_voxel(voxel, VoxelState::ConfirmedFree) {
             Ok(update) if update.edges_repriced > 0 || update.replanned_from_scratch => {
                 self.begin_search(SearchKind::Replan);
             }

@@ -219,6 +219,8 @@ pub struct MissionRun {
     /// Every failsafe the firmware entered during the flight, read from its failsafe
     /// monitor (`FailsafeMonitor::entered`).
     pub failsafes: firmware::failsafe::FailsafeSet,
+    /// The mission logic's own statistics (re-plans, obstacles reported, map evidence).
+    pub stats: firmware::mission::MissionStats,
 }
 
 /// The range sensors of the simulated vehicle, cast against the cave's truth from the voxel
@@ -596,6 +598,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
         scenario,
         nodes,
         failsafes: autopilot.flight().failsafe().entered(),
+        stats: autopilot.mission().stats(),
     })
 }
 
@@ -913,6 +916,7 @@ pub fn run_linked(
             scenario,
             nodes,
             failsafes: record.failsafes,
+            stats: record.stats,
         },
         lockstep,
         firmware: record,

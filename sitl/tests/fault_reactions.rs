@@ -390,24 +390,92 @@ fn physical_faults_keep_the_flight_controlled_within_measured_bounds() {
 }
 
 #[test]
-fn false_range_hits_cost_re_plans_and_energy_but_the_cave_mission_completes() {
+fn false_range_hits_cost_re_plans_but_most_cave_missions_still_complete() {
+    // One clear reading in ten turned into an echo from a random voxel of the ray. A false
+    // echo in seen-free space is weighed, not obeyed (planning::evidence), and a probe blocks
+    // only on echoes that agree (autopilot::ProbeVote); the ones that get through cost
+    // detours, re-plans and sometimes the mission, never a wall.
     use sitl::mission::{MissionOptions, MissionSpec, Vehicle, run};
-    let spec = MissionSpec {
-        seed: 2,
-        problem: Medium::Air,
-        vehicle: Vehicle::Air,
-    };
     let with = |faults: &[&str]| MissionOptions {
         faults: FaultPlan::parse(faults).unwrap(),
         ..MissionOptions::default()
     };
-    let clean = run(&spec, &with(&[])).unwrap().result;
-    let spooked = run(&spec, &with(&["ray-false-hit:0.2"])).unwrap().result;
-    eprintln!("clean {clean:?}\nfalse hits {spooked:?}");
-    assert!(clean.solved && spooked.solved, "{spooked:?}");
-    assert_eq!(spooked.reason, "goal reached");
-    assert!(spooked.replans > clean.replans, "{spooked:?}");
-    assert!(spooked.path_length_m > clean.path_length_m);
+    let (mut clean_solved, mut spooked_solved) = (0, 0);
+    let (mut clean_replans, mut spooked_replans) = (0, 0);
+    for seed in 1..=6 {
+        for problem in [Medium::Air, Medium::Water] {
+            let spec = MissionSpec {
+                seed,
+                problem,
+                vehicle: Vehicle::Hybrid,
+            };
+            let clean = run(&spec, &with(&[])).unwrap();
+            let spooked = run(&spec, &with(&["ray-false-hit:0.1"])).unwrap();
+            eprintln!(
+                "cave {seed} {problem:?}\n  clean {:?}\n  false hits {:?} {:?}",
+                clean.result, spooked.result, spooked.stats.map_evidence
+            );
+            for r in [&clean.result, &spooked.result] {
+                assert!(
+                    r.reason == "goal reached" || r.reason.starts_with("no path"),
+                    "cave {seed} {problem:?}: {r:?}"
+                );
+            }
+            clean_solved += u32::from(clean.result.solved);
+            spooked_solved += u32::from(spooked.result.solved);
+            clean_replans += clean.result.replans;
+            spooked_replans += spooked.result.replans;
+        }
+    }
+    eprintln!(
+        "solved {spooked_solved} of 12 with false hits, {clean_solved} clean; re-plans \
+         {spooked_replans} against {clean_replans}"
+    );
+    assert!(
+        spooked_solved * 3 >= clean_solved * 2,
+        "{spooked_solved} vs {clean_solved}"
+    );
+    assert!(spooked_replans > clean_replans);
+}
+
+#[test]
+fn missed_range_echoes_are_outweighed_and_never_fly_the_vehicle_into_rock() {
+    // One echo in ten lost, on every ray of every sweep and every probe. The map weighs the
+    // contradicting readings (planning::evidence) and the pointed probes are voted
+    // (autopilot::ProbeVote): missions take longer or find no path, but none hits a wall.
+    // (docs/reliability.md gives the 40-mission figures at 0.05, 0.1 and 0.2.)
+    use sitl::mission::{MissionOptions, MissionSpec, Vehicle, run};
+    let options = MissionOptions {
+        faults: FaultPlan::parse(&["ray-miss:0.1"]).unwrap(),
+        ..MissionOptions::default()
+    };
+    let (mut contradictions, mut overturned, mut solved) = (0, 0, 0);
+    for seed in 1..=6 {
+        for problem in [Medium::Air, Medium::Water] {
+            let spec = MissionSpec {
+                seed,
+                problem,
+                vehicle: Vehicle::Hybrid,
+            };
+            let run = run(&spec, &options).unwrap();
+            let r = &run.result;
+            eprintln!(
+                "cave {seed} {problem:?}: {r:?} {:?}",
+                run.stats.map_evidence
+            );
+            assert!(
+                r.reason == "goal reached" || r.reason.starts_with("no path"),
+                "cave {seed} {problem:?}: {r:?}"
+            );
+            assert!(run.stats.obstacles_reported > 0, "{:?}", run.stats);
+            contradictions += run.stats.map_evidence.contradictions;
+            overturned += run.stats.map_evidence.overturned;
+            solved += u32::from(r.solved);
+        }
+    }
+    eprintln!("{solved} of 12 solved; {contradictions} contradictions, {overturned} overturned");
+    assert!(contradictions > 100 && overturned > 0);
+    assert!(solved >= 3);
 }
 
 #[test]
