@@ -57,6 +57,9 @@ pub struct MissionServer {
     mission: Vec<LocalWaypoint, MISSION_CAPACITY>,
     staging: Vec<LocalWaypoint, MISSION_CAPACITY>,
     upload: Option<Upload>,
+    /// Sender and item count of the last upload accepted, until another upload or a clear:
+    /// its final item sent again (the sender missed the MISSION_ACK) is acknowledged again.
+    completed: Option<((u8, u8), u16)>,
 }
 
 fn request(seq: u16, partner: (u8, u8)) -> MissionReply {
@@ -113,6 +116,7 @@ impl MissionServer {
             );
         }
         self.staging.clear();
+        self.completed = None;
         if message.count == 0 {
             self.upload = None;
             self.mission.clear();
@@ -139,10 +143,22 @@ impl MissionServer {
         partner: (u8, u8),
         now_us: u64,
     ) -> (Option<MissionReply>, bool) {
-        let Some(mut upload) = self.upload.filter(|upload| upload.partner == partner) else {
-            return (None, false);
-        };
         let mission_type = MavMissionType::MAV_MISSION_TYPE_MISSION;
+        let Some(mut upload) = self.upload.filter(|upload| upload.partner == partner) else {
+            // The final item again after the upload completed: the MISSION_ACK was lost, and
+            // the sender is retrying; it is acknowledged again (the mission is not stored
+            // twice).
+            let repeat = self.upload.is_none()
+                && self.completed == Some((partner, item.seq.wrapping_add(1)));
+            let reply = repeat.then(|| {
+                ack(
+                    MavMissionResult::MAV_MISSION_ACCEPTED,
+                    mission_type,
+                    partner,
+                )
+            });
+            return (reply, false);
+        };
         let expected = self.staging.len() as u16;
         if item.seq < expected {
             // A repeat of an item already stored: our request crossed it; ask again.
@@ -184,6 +200,7 @@ impl MissionServer {
         let received = self.staging.len() as u16;
         if received == upload.count {
             self.upload = None;
+            self.completed = Some((partner, upload.count));
             core::mem::swap(&mut self.mission, &mut self.staging);
             self.staging.clear();
             return (
@@ -281,11 +298,100 @@ impl MissionServer {
         ) {
             self.mission.clear();
             self.upload = None;
+            self.completed = None;
         }
         ack(
             MavMissionResult::MAV_MISSION_ACCEPTED,
             mission_type,
             partner,
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GCS: (u8, u8) = (255, 190);
+    const OTHER: (u8, u8) = (254, 190);
+
+    fn count(n: u16) -> MISSION_COUNT_DATA {
+        MISSION_COUNT_DATA {
+            count: n,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            ..MISSION_COUNT_DATA::DEFAULT
+        }
+    }
+
+    fn item(seq: u16, x_m: f32) -> MISSION_ITEM_INT_DATA {
+        MISSION_ITEM_INT_DATA {
+            seq,
+            x: (x_m * LOCAL_POSITION_SCALE) as i32,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            ..MISSION_ITEM_INT_DATA::DEFAULT
+        }
+    }
+
+    fn requested(reply: Option<MissionReply>) -> Option<u16> {
+        match reply {
+            Some(MissionReply::Request(r)) => Some(r.seq),
+            _ => None,
+        }
+    }
+
+    fn acked(reply: Option<MissionReply>) -> Option<MavMissionResult> {
+        match reply {
+            Some(MissionReply::Ack(a)) => Some(a.mavtype),
+            _ => None,
+        }
+    }
+
+    #[test]
+    fn a_repeated_count_restarts_the_upload_from_item_zero() {
+        let mut server = MissionServer::default();
+        assert_eq!(requested(Some(server.count(&count(2), GCS, 0))), Some(0));
+        assert_eq!(requested(server.item(&item(0, 1.0), GCS, 10).0), Some(1));
+        // The sender missed the request and sent MISSION_COUNT again: the upload restarts.
+        assert_eq!(requested(Some(server.count(&count(2), GCS, 20))), Some(0));
+        assert_eq!(requested(server.item(&item(0, 3.0), GCS, 30).0), Some(1));
+        let (reply, complete) = server.item(&item(1, 4.0), GCS, 40);
+        assert_eq!(acked(reply), Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+        assert!(complete);
+        let xs = server.mission().iter().map(|w| w.position[0]);
+        assert!(xs.eq([3.0, 4.0]));
+    }
+
+    #[test]
+    fn a_repeated_item_is_stored_once_and_the_next_one_requested_again() {
+        let mut server = MissionServer::default();
+        let _ = server.count(&count(3), GCS, 0);
+        assert_eq!(requested(server.item(&item(0, 1.0), GCS, 10).0), Some(1));
+        assert_eq!(requested(server.item(&item(0, 1.0), GCS, 20).0), Some(1));
+        assert_eq!(requested(server.item(&item(1, 2.0), GCS, 30).0), Some(2));
+        let (reply, complete) = server.item(&item(2, 5.0), GCS, 40);
+        assert_eq!(acked(reply), Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+        assert!(complete);
+        assert_eq!(server.mission().len(), 3);
+    }
+
+    #[test]
+    fn the_final_item_again_after_a_lost_ack_is_acknowledged_again_not_stored_again() {
+        let mut server = MissionServer::default();
+        let _ = server.count(&count(2), GCS, 0);
+        let _ = server.item(&item(0, 1.0), GCS, 10);
+        let (_, complete) = server.item(&item(1, 2.0), GCS, 20);
+        assert!(complete);
+        let (reply, complete) = server.item(&item(1, 2.0), GCS, 30);
+        assert_eq!(acked(reply), Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+        assert!(!complete, "the mission was not replaced a second time");
+        assert_eq!(server.mission().len(), 2);
+        // Only the final item of that upload, only from its sender.
+        assert_eq!(server.item(&item(0, 1.0), GCS, 40).0, None);
+        assert_eq!(server.item(&item(1, 2.0), OTHER, 40).0, None);
+        // A clear or a new upload forgets it.
+        let _ = server.clear(MavMissionType::MAV_MISSION_TYPE_MISSION, GCS);
+        assert_eq!(server.item(&item(1, 2.0), GCS, 50).0, None);
     }
 }
