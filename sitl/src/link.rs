@@ -134,11 +134,22 @@ fn socket_timeout(timeout: Duration) -> Option<Duration> {
     Some(timeout.max(Duration::from_micros(1)))
 }
 
-/// MAVLink over UDP datagrams.
+/// How far past its timeout a blocking socket read may return: the kernel rounds read
+/// timeouts up to its scheduler tick (a 1 ms UDP read timeout measured 11.7 ms on the
+/// development host, HZ = 100). The last this much of a wait is polled instead.
+pub const SOCKET_TIMEOUT_OVERSHOOT: Duration = Duration::from_millis(12);
+/// Sleep between the polls of the end of a wait (a sleep is precise to the timer slack,
+/// 50 us by default, not to the scheduler tick).
+pub const SOCKET_POLL_INTERVAL: Duration = Duration::from_micros(50);
+
+/// MAVLink over UDP datagrams. A receive waits no longer than asked (to
+/// [`SOCKET_POLL_INTERVAL`] plus the timer slack): the lockstep's resend timeout over a
+/// faulty link is a millisecond or two, far below a blocking read's overshoot.
 #[derive(Debug)]
 pub struct Udp {
     socket: UdpSocket,
     peer: Option<SocketAddr>,
+    /// The socket's read timeout; `None` while non-blocking.
     timeout: Option<Duration>,
 }
 
@@ -201,14 +212,20 @@ impl Transport for Udp {
     }
 
     fn receive(&mut self, buffer: &mut Vec<u8>, timeout: Duration) -> anyhow::Result<usize> {
-        let wanted = socket_timeout(timeout);
-        if self.timeout != wanted {
-            self.socket.set_read_timeout(wanted)?;
-            self.timeout = wanted;
-        }
+        let deadline = Instant::now() + timeout;
         let mut datagram = [0u8; 65_536];
         let mut total = 0;
         loop {
+            // Block until the overshoot before the deadline, then poll without blocking.
+            let remaining = deadline.saturating_duration_since(Instant::now());
+            let wanted = remaining
+                .checked_sub(SOCKET_TIMEOUT_OVERSHOOT)
+                .filter(|block| !block.is_zero());
+            if self.timeout != wanted {
+                self.socket.set_nonblocking(wanted.is_none())?;
+                self.socket.set_read_timeout(wanted)?;
+                self.timeout = wanted;
+            }
             match self.socket.recv_from(&mut datagram) {
                 Ok((n, from)) => {
                     if self.peer.is_none() {
@@ -222,7 +239,15 @@ impl Transport for Udp {
                         return Ok(total);
                     }
                 }
-                Err(e) if timed_out(&e) => return Ok(total),
+                Err(e) if timed_out(&e) => {
+                    let remaining = deadline.saturating_duration_since(Instant::now());
+                    if remaining.is_zero() {
+                        return Ok(total);
+                    }
+                    if self.timeout.is_none() {
+                        std::thread::sleep(remaining.min(SOCKET_POLL_INTERVAL));
+                    }
+                }
                 Err(e) => return Err(e).context("UDP receive"),
             }
         }

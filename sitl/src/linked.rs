@@ -33,17 +33,37 @@ pub const SCRIPT_SYSTEM_ID: u8 = 254;
 pub const SCRIPT_COMPONENT_ID: u8 = 190;
 /// Signing link id of the onboard script's commands.
 pub const SCRIPT_LINK_ID: u8 = 2;
-/// Ticks a scenario waits for an answer to one of its commands.
-pub const COMMAND_WAIT_TICKS: u32 = 200;
+/// Simulated ticks the scripted ground station waits for a COMMAND_ACK before it resends the
+/// command with `confirmation` incremented (MAVLink command protocol): 20 ms at the 1 kHz
+/// base rate. The lockstep makes simulated time the protocol's clock (a tick waits for its
+/// answer whatever the wall-clock latency), and the firmware answers a command within the
+/// tick that carried it: this is twenty round trips.
+pub const COMMAND_ACK_TIMEOUT_TICKS: u32 = 20;
+/// Transmissions of one command before the script reports "no answer". An attempt fails when
+/// the command's packet or its answer's is lost: with probability 0.36 at 20 % loss each way
+/// (0.36^30 ~ 5e-14) and 0.75 at 50 % (0.75^30 ~ 2e-4).
+pub const COMMAND_MAX_ATTEMPTS: u8 = 30;
+/// Simulated ticks the script waits for the next MISSION_REQUEST_INT or the MISSION_ACK
+/// before it resends its last mission message (MISSION_COUNT or the last item sent): 20 ms
+/// (twenty round trips, as [`COMMAND_ACK_TIMEOUT_TICKS`]), well inside the firmware's own re-request timeout
+/// ([`firmware::link::mission::ITEM_TIMEOUT_US`], 1.5 s).
+pub const MISSION_REPLY_TIMEOUT_TICKS: u32 = 20;
+/// Transmissions of one mission message (MISSION_COUNT or one item) before the upload fails,
+/// as [`COMMAND_MAX_ATTEMPTS`].
+pub const MISSION_MAX_ATTEMPTS: u32 = 30;
 /// How long a firmware outside this process has to connect.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// True and estimated state are written to the CSV every this many ticks (50 Hz).
 pub const CSV_EVERY_TICKS: u64 = 20;
 
 /// Wait beyond the round-trip latency before a tick over a faulty link to a firmware
-/// outside this process is resent (a loopback round trip plus a firmware tick take well
-/// under a millisecond; a scheduler hiccup on a loaded host can take tens).
-pub const FAULTY_LINK_ANSWER_MARGIN: Duration = Duration::from_millis(25);
+/// outside this process is resent. Over loopback UDP to a firmware thread on the loaded
+/// 2-core development host (load 4) a cave mission's answers came within 0.26 ms but for
+/// about one tick in 700 past 1 ms and one in 3500 past 2 ms (the scheduler); each tick lost
+/// costs this wait, each answer later than it a spurious resend (harmless: the firmware
+/// answers a repeated tick without stepping; counted late). docs/reliability.md has the
+/// figures.
+pub const FAULTY_LINK_ANSWER_MARGIN: Duration = Duration::from_millis(2);
 /// The same margin for the in-process firmware, which answers within the send call.
 pub const FAULTY_IN_PROCESS_ANSWER_MARGIN: Duration = Duration::from_millis(1);
 /// Resends of one tick over a faulty link before it is declared dead: at 20 % loss each way
@@ -95,6 +115,20 @@ pub struct LinkOptions {
     pub signing_key: Option<SecretKey>,
 }
 
+/// What the scripted ground station had to repeat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ScriptCounters {
+    /// COMMAND_LONG resent (with `confirmation` incremented) after no COMMAND_ACK.
+    pub command_resends: u32,
+    /// Commands whose ack was lost but whose effect the HEARTBEAT showed, so they were not
+    /// sent again.
+    pub acks_inferred: u32,
+    /// MISSION_COUNT or mission items resent after no MISSION_REQUEST_INT or MISSION_ACK.
+    pub mission_resends: u32,
+    /// Mission items sent again because the firmware requested them again.
+    pub items_rerequested: u32,
+}
+
 /// What the telemetry said last.
 #[derive(Debug, Clone, Copy, Default)]
 struct Telemetry {
@@ -121,6 +155,7 @@ pub struct LinkedSimulation {
     range_requests: Vec<AQWUA_RANGE_REQUEST_DATA>,
     range_scan: Option<RangeScan>,
     status_texts: Vec<String>,
+    script_counters: ScriptCounters,
 }
 
 impl std::fmt::Debug for LinkedSimulation {
@@ -270,12 +305,19 @@ impl LinkedSimulation {
             range_requests: Vec::new(),
             range_scan: None,
             status_texts: Vec::new(),
+            script_counters: ScriptCounters::default(),
         })
     }
 
     /// The link's counters.
     pub fn link(&self) -> &HilLink {
         &self.link
+    }
+
+    /// What the scripted ground station ([`Pilot::arm`], [`Pilot::fly_to`],
+    /// [`Self::upload_mission`]) had to repeat so far.
+    pub fn script_counters(&self) -> ScriptCounters {
+        self.script_counters
     }
 
     /// Flushes the logs.
@@ -442,92 +484,166 @@ impl LinkedSimulation {
         Ok(())
     }
 
-    /// Steps (on the stand while disarmed) until `done` holds, at most
-    /// [`COMMAND_WAIT_TICKS`].
-    fn wait_until(
+    /// Steps (on the stand while disarmed) until `done` gives a value, at most `ticks` ticks;
+    /// `None` if it gave none.
+    fn wait_for<T>(
         &mut self,
-        what: &str,
-        mut done: impl FnMut(&mut Self) -> Option<Result<(), SimError>>,
-    ) -> Result<(), SimError> {
-        for _ in 0..COMMAND_WAIT_TICKS {
+        ticks: u32,
+        mut done: impl FnMut(&mut Self) -> Option<T>,
+    ) -> Result<Option<T>, SimError> {
+        for _ in 0..ticks {
             let armed = self.hardware.armed;
             self.tick(armed)?;
-            if let Some(result) = done(self) {
-                return result;
+            if let Some(value) = done(self) {
+                return Ok(Some(value));
             }
         }
-        Err(SimError::Link(format!("no answer to {what}")))
+        Ok(None)
     }
 
+    /// The flight state `command` leads to when it takes effect, for the commands whose
+    /// effect the HEARTBEAT shows (arming: Hold; mission start: Mission).
+    fn state_after(command: MavCmd, param1: f32) -> Option<u32> {
+        match command {
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if param1 == 1.0 => {
+                Some(FlightState::Hold as u32)
+            }
+            MavCmd::MAV_CMD_MISSION_START => Some(FlightState::Mission as u32),
+            _ => None,
+        }
+    }
+
+    /// Sends `command` by the MAVLink command protocol: resent with `confirmation`
+    /// incremented after [`COMMAND_ACK_TIMEOUT_TICKS`] without a COMMAND_ACK, at most
+    /// [`COMMAND_MAX_ATTEMPTS`] transmissions. Before a resend the HEARTBEAT is read, as a
+    /// ground station's operator would: if it shows the command's effect (a state change to
+    /// the one the command leads to), the ack was lost, and the command is not sent again.
     fn command(&mut self, command: MavCmd, param1: f32) -> Result<(), SimError> {
         self.acks.clear();
-        self.script_send(&COMMAND_LONG_DATA {
-            param1,
-            command,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            ..COMMAND_LONG_DATA::DEFAULT
-        })?;
         let id = command as u16;
-        self.wait_until(&format!("{command:?}"), move |sim| {
-            let (_, result) = *sim.acks.iter().find(|(c, _)| *c == id)?;
-            Some(if result == MavResult::MAV_RESULT_ACCEPTED {
-                Ok(())
-            } else {
-                Err(SimError::Refused(format!("{command:?}: {result:?}")))
-            })
-        })
+        let before = self.telemetry.custom_mode;
+        let effect = Self::state_after(command, param1).filter(|&s| before != Some(s));
+        for confirmation in 0..COMMAND_MAX_ATTEMPTS {
+            if confirmation > 0 {
+                if effect.is_some() && self.telemetry.custom_mode == effect {
+                    self.script_counters.acks_inferred += 1;
+                    return Ok(());
+                }
+                self.script_counters.command_resends += 1;
+            }
+            self.script_send(&COMMAND_LONG_DATA {
+                param1,
+                command,
+                target_system: VEHICLE_SYSTEM_ID,
+                target_component: AUTOPILOT_COMPONENT_ID,
+                confirmation,
+                ..COMMAND_LONG_DATA::DEFAULT
+            })?;
+            let answer = self.wait_for(COMMAND_ACK_TIMEOUT_TICKS, |sim| {
+                sim.acks.iter().find(|(c, _)| *c == id).map(|&(_, r)| r)
+            })?;
+            if let Some(result) = answer {
+                return if result == MavResult::MAV_RESULT_ACCEPTED {
+                    Ok(())
+                } else {
+                    Err(SimError::Refused(format!("{command:?}: {result:?}")))
+                };
+            }
+        }
+        Err(SimError::Link(format!(
+            "no answer to {command:?} after {COMMAND_MAX_ATTEMPTS} transmissions"
+        )))
     }
 
-    /// Uploads a mission of goals through the mission protocol.
+    fn mission_item(goal: [f64; 3], seq: u16) -> MISSION_ITEM_INT_DATA {
+        MISSION_ITEM_INT_DATA {
+            x: (goal[0] * f64::from(LOCAL_POSITION_SCALE)).round() as i32,
+            y: (goal[1] * f64::from(LOCAL_POSITION_SCALE)).round() as i32,
+            z: goal[2] as f32,
+            seq,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            autocontinue: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            ..MISSION_ITEM_INT_DATA::DEFAULT
+        }
+    }
+
+    /// Uploads a mission of goals through the mission protocol: MISSION_COUNT, then each item
+    /// the firmware requests (again whenever it requests it again), until its MISSION_ACK.
+    /// With no request or ack within [`MISSION_REPLY_TIMEOUT_TICKS`] the last message
+    /// (MISSION_COUNT or the last item) is resent, at most [`MISSION_MAX_ATTEMPTS`]
+    /// transmissions each.
     pub fn upload_mission(&mut self, goals: &[[f64; 3]]) -> Result<(), SimError> {
         self.mission_requests.clear();
         self.mission_acks.clear();
-        self.script_send(&MISSION_COUNT_DATA {
+        let count = MISSION_COUNT_DATA {
             count: goals.len() as u16,
             target_system: VEHICLE_SYSTEM_ID,
             target_component: AUTOPILOT_COMPONENT_ID,
             mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
             ..MISSION_COUNT_DATA::DEFAULT
-        })?;
+        };
+        self.script_send(&count)?;
+        // The item last sent (none: MISSION_COUNT was), and its transmissions.
+        let mut last_item: Option<u16> = None;
+        let mut transmissions = 1u32;
         let mut sent = 0usize;
         loop {
-            let mut next = None;
-            let mut finished = None;
-            self.wait_until("the mission upload", |sim| {
+            enum Reply {
+                Ack(MavMissionResult),
+                Request(u16),
+            }
+            let reply = self.wait_for(MISSION_REPLY_TIMEOUT_TICKS, |sim| {
                 if let Some(&result) = sim.mission_acks.first() {
-                    finished = Some(result);
-                    return Some(Ok(()));
+                    return Some(Reply::Ack(result));
                 }
                 let &seq = sim.mission_requests.first()?;
                 sim.mission_requests.clear();
-                next = Some(seq);
-                Some(Ok(()))
+                Some(Reply::Request(seq))
             })?;
-            if let Some(result) = finished {
-                return if result == MavMissionResult::MAV_MISSION_ACCEPTED && sent == goals.len() {
-                    Ok(())
-                } else {
-                    Err(SimError::Refused(format!("mission upload: {result:?}")))
-                };
-            }
-            let Some(seq) = next else { continue };
+            let seq = match reply {
+                Some(Reply::Ack(result)) => {
+                    return if result == MavMissionResult::MAV_MISSION_ACCEPTED
+                        && sent == goals.len()
+                    {
+                        Ok(())
+                    } else {
+                        Err(SimError::Refused(format!("mission upload: {result:?}")))
+                    };
+                }
+                Some(Reply::Request(seq)) => {
+                    if last_item == Some(seq) {
+                        self.script_counters.items_rerequested += 1;
+                        transmissions += 1;
+                    } else {
+                        transmissions = 1;
+                    }
+                    last_item = Some(seq);
+                    seq
+                }
+                None => {
+                    if transmissions >= MISSION_MAX_ATTEMPTS {
+                        return Err(SimError::Link(format!(
+                            "no answer to the mission upload after {MISSION_MAX_ATTEMPTS} transmissions of {}",
+                            last_item.map_or("MISSION_COUNT".to_string(), |s| format!("item {s}"))
+                        )));
+                    }
+                    transmissions += 1;
+                    self.script_counters.mission_resends += 1;
+                    let Some(seq) = last_item else {
+                        self.script_send(&count)?;
+                        continue;
+                    };
+                    seq
+                }
+            };
             let goal = goals
                 .get(usize::from(seq))
                 .ok_or_else(|| SimError::Link(format!("mission item {seq} requested")))?;
-            self.script_send(&MISSION_ITEM_INT_DATA {
-                x: (goal[0] * f64::from(LOCAL_POSITION_SCALE)).round() as i32,
-                y: (goal[1] * f64::from(LOCAL_POSITION_SCALE)).round() as i32,
-                z: goal[2] as f32,
-                seq,
-                command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-                target_system: VEHICLE_SYSTEM_ID,
-                target_component: AUTOPILOT_COMPONENT_ID,
-                frame: MavFrame::MAV_FRAME_LOCAL_NED,
-                autocontinue: 1,
-                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-                ..MISSION_ITEM_INT_DATA::DEFAULT
-            })?;
+            self.script_send(&Self::mission_item(*goal, seq))?;
             sent = sent.max(usize::from(seq) + 1);
         }
     }

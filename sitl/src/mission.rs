@@ -678,6 +678,8 @@ pub struct LinkedMissionRun {
     pub firmware: FirmwareRecord,
     /// What the injected link faults did (none without link faults).
     pub link_faults: Option<crate::link::FaultCounters>,
+    /// What the scripted ground station had to repeat.
+    pub script: crate::linked::ScriptCounters,
 }
 
 /// Where the firmware of a linked mission runs.
@@ -897,6 +899,7 @@ pub fn run_linked(
     }
     sim.finish().map_err(sim_error)?;
     let lockstep = sim.link().counters();
+    let script = sim.script_counters();
     let record = firmware.finish().map_err(MissionSetupError::Setup)?;
     let reason = match fault {
         Some(reason) => reason,
@@ -917,6 +920,7 @@ pub fn run_linked(
         lockstep,
         firmware: record,
         link_faults: link_faults.and_then(|c| c.lock().ok().map(|c| *c)),
+        script,
     })
 }
 

@@ -371,16 +371,20 @@ fn false_range_hits_cost_re_plans_and_energy_but_the_cave_mission_completes() {
 fn a_cave_mission_over_udp_recovers_from_loss_and_latency_and_completes() {
     use sitl::link::LinkSpec;
     use sitl::linked::LinkOptions;
-    use sitl::mission::{MissionOptions, MissionSpec, MissionStart, Vehicle, run_linked};
+    use sitl::mission::{ALIGNMENT_TICKS, MissionOptions, MissionSpec, MissionStart, Vehicle, run_linked};
+    // The shortest solved mission of the campaign (57 s).
     let spec = MissionSpec {
-        seed: 2,
+        seed: 17,
         problem: Medium::Air,
         vehicle: Vehicle::Air,
     };
-    // After the scripted arm, upload and start (sent once each, through by 1.1 s); 50 ms
-    // each way makes each tick of the window last over 100 ms of wall time.
+    // 20 % loss each way the whole mission; 50 ms latency each way over the scripted arm,
+    // upload and start (from the end of the alignment) and for a tenth of a second under
+    // way. A tick under latency costs over 100 ms of wall time.
+    let arm_s = f64::from(ALIGNMENT_TICKS) * 1e-3;
+    let exchanges = format!("latency:50@{}+0.2", arm_s - 0.01);
     let options = MissionOptions {
-        faults: FaultPlan::parse(&["loss:0.2@2+0.15", "latency:50@2+0.15"]).unwrap(),
+        faults: FaultPlan::parse(&["loss:0.2", &exchanges, "latency:50@10+0.1"]).unwrap(),
         ..MissionOptions::default()
     };
     let link = LinkOptions {
@@ -395,20 +399,26 @@ fn a_cave_mission_over_udp_recovers_from_loss_and_latency_and_completes() {
     let run = run_linked(&spec, &options, &link, MissionStart::Scripted).unwrap();
     let (r, l, f) = (&run.run.result, run.lockstep, run.link_faults.unwrap());
     eprintln!(
-        "{r:?}\n{l:?}\n{f:?}\n{:?} {:?}\n{:.1} s wall",
+        "{r:?}\n{l:?}\n{f:?}\n{:?}\n{:?} {:?}\n{:.1} s wall",
+        run.script,
         run.firmware.lockstep,
         run.firmware.ranges,
         wall.elapsed().as_secs_f64()
     );
     assert!(r.solved, "{r:?}");
     assert_eq!(r.reason, "goal reached");
-    // Packets were lost and delayed; every lost tick was resent until answered, and the
-    // firmware stepped each tick exactly once (answers lost on the way back were answered
-    // again without stepping).
-    assert!(f.lost > 0 && f.delayed >= 150, "{f:?}");
-    assert_eq!(l.lost, f.lost, "{l:?} {f:?}");
+    // Packets were lost the whole way and delayed in both windows (300 ticks).
+    assert!(f.lost as f64 > 0.25 * l.ticks as f64, "{f:?}");
+    assert!(f.delayed >= 300, "{f:?}");
+    // The firmware stepped each tick exactly once: answers lost on the way back were
+    // answered again without stepping.
     assert_eq!(u64::from(run.firmware.lockstep.steps), l.ticks);
     assert!(run.firmware.lockstep.repeated > 0);
+    // Every lost packet cost one resend; a resend beyond those was spurious (an answer
+    // slower than the margin) and its own answer came late, or was lost in turn (counted
+    // lost); one answer may still be in flight at the end.
+    assert!(l.lost >= f.lost, "{l:?} {f:?}");
+    assert!(l.lost <= f.lost + l.late + 1, "{l:?} {f:?}");
 }
 
 #[test]

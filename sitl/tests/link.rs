@@ -346,3 +346,141 @@ fn the_cave_vehicle_rides_out_a_hold_failsafe_over_the_link() {
     );
     assert!(run.run.result.solved, "{:?}", run.run.result);
 }
+
+/// A transport that passes only the HIL frames of each tick to the firmware: the ground
+/// station's commands and mission messages are lost, every tick is answered.
+struct DeafToTheGroundStation(Box<dyn Transport>);
+
+impl Transport for DeafToTheGroundStation {
+    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        let mut splitter = sitl::link::FrameSplitter::default();
+        splitter.push(bytes);
+        let mut passed = Vec::new();
+        while let Some(frame) = splitter.next_frame() {
+            use shared::mavlink::aqwua::MavMessage::{COMMAND_LONG, MISSION_COUNT};
+            if !matches!(
+                sitl::link::frame_message(&frame),
+                Some(COMMAND_LONG(_) | MISSION_COUNT(_))
+            ) {
+                passed.extend_from_slice(&frame);
+            }
+        }
+        self.0.send(&passed)
+    }
+
+    fn receive(&mut self, buffer: &mut Vec<u8>, timeout: std::time::Duration) -> anyhow::Result<usize> {
+        self.0.receive(buffer, timeout)
+    }
+}
+
+/// The air firmware in this process behind `faults`, aligned on the stand.
+fn scripted(
+    faults: &[&str],
+    wrap: impl FnOnce(Box<dyn Transport>) -> Box<dyn Transport>,
+) -> sitl::linked::LinkedSimulation {
+    use sitl::sim::Pilot;
+    let physics = PhysicsConfig::open_air();
+    let config = sitl::sim::SimConfig {
+        physics,
+        sensors: SensorConfig::ideal(),
+        seed: 5,
+        flight: FlightConfig {
+            water_level: physics.water_surface as f32,
+            ..FlightConfig::default()
+        },
+        params: FlightParams::default(),
+    };
+    let initial = sitl::physics::RigidBodyState {
+        position: nalgebra::Vector3::new(0.0, 0.0, -1.0),
+        rotor_speeds: [shared::rotor::RotorConstants::hover_speed(Medium::Air); 4],
+        ..Default::default()
+    };
+    let plan = sitl::faults::FaultPlan::parse(faults).unwrap();
+    let transport = wrap(Box::new(sitl::link::InProcess::new(air_vehicle())));
+    let (mut sim, _) = sitl::linked::LinkedSimulation::new_with_faults(
+        &config,
+        initial,
+        transport,
+        &options(LinkSpec::InProcess, None),
+        &plan,
+    )
+    .unwrap();
+    while sim.time() < 1.0 {
+        sim.advance_clamped().unwrap();
+    }
+    sim
+}
+
+#[test]
+fn the_scripted_ground_station_arms_uploads_and_starts_through_half_the_packets_lost() {
+    use firmware::link::FlightState;
+    use sitl::linked::{COMMAND_MAX_ATTEMPTS, MISSION_MAX_ATTEMPTS};
+    use sitl::sim::Pilot;
+    let mut sim = scripted(&["loss:0.5"], |t| t);
+    sim.arm().unwrap();
+    // Three goals: three items, each requested and sent until it arrives.
+    sim.upload_mission(&[[0.5, 0.0, -1.0], [1.0, 0.0, -1.0], [1.5, 0.0, -1.0]])
+        .unwrap();
+    sim.fly_to([0.3, 0.0, -1.0]).unwrap();
+    for _ in 0..1500 {
+        sim.advance().unwrap();
+    }
+    let script = sim.script_counters();
+    let lockstep = sim.link().counters();
+    eprintln!("{script:?} {lockstep:?}");
+    // At 50 % loss each way an exchange fails three times in four: the script resent.
+    assert!(script.command_resends + script.acks_inferred > 0, "{script:?}");
+    assert!(script.mission_resends + script.items_rerequested > 0, "{script:?}");
+    assert!(script.command_resends < 3 * u32::from(COMMAND_MAX_ATTEMPTS));
+    assert!(script.mission_resends < 5 * MISSION_MAX_ATTEMPTS);
+    assert!(lockstep.lost > lockstep.ticks / 2, "{lockstep:?}");
+    // The last upload (the one goal of fly_to) was flown: the vehicle went to its goal,
+    // and is in the mission or holding after it.
+    let x = sim.hardware.physics.state().position.x;
+    assert!(x > 0.1, "{x}");
+    let state = sim.flight_state().unwrap();
+    assert!(
+        [FlightState::Mission as u32, FlightState::Hold as u32].contains(&state),
+        "{state}"
+    );
+}
+
+#[test]
+fn a_dead_link_fails_the_scripted_commands_with_a_clear_error() {
+    use sitl::linked::{COMMAND_ACK_TIMEOUT_TICKS, COMMAND_MAX_ATTEMPTS, MISSION_MAX_ATTEMPTS};
+    use sitl::sim::Pilot;
+    // Ticks answered, every command and MISSION_COUNT lost: the script gives up after its
+    // attempts, each a timeout of simulated ticks.
+    let mut sim = scripted(&[], |t| Box::new(DeafToTheGroundStation(t)));
+    let start = sim.time();
+    let error = sim.arm().unwrap_err().to_string();
+    assert!(
+        error.contains(&format!(
+            "no answer to MAV_CMD_COMPONENT_ARM_DISARM after {COMMAND_MAX_ATTEMPTS} transmissions"
+        )),
+        "{error}"
+    );
+    let waited = sim.time() - start;
+    let expected = f64::from(COMMAND_MAX_ATTEMPTS) * f64::from(COMMAND_ACK_TIMEOUT_TICKS) * 1e-3;
+    assert!((waited - expected).abs() < 1e-6, "{waited}");
+    let error = sim.upload_mission(&[[1.0, 0.0, -1.0]]).unwrap_err().to_string();
+    assert!(
+        error.contains(&format!(
+            "no answer to the mission upload after {MISSION_MAX_ATTEMPTS} transmissions of MISSION_COUNT"
+        )),
+        "{error}"
+    );
+    let counters = sim.script_counters();
+    assert_eq!(counters.command_resends, u32::from(COMMAND_MAX_ATTEMPTS) - 1);
+    assert_eq!(counters.mission_resends, MISSION_MAX_ATTEMPTS - 1);
+    // Nothing answered at all: the lockstep itself declares the link dead.
+    let mut sim = scripted(&["loss:1@1.5"], |t| t);
+    let error = sim.arm().and_then(|()| {
+        for _ in 0..1000 {
+            sim.advance()?;
+        }
+        Ok(())
+    });
+    let error = error.unwrap_err().to_string();
+    assert!(error.contains("no answer from the firmware for tick"), "{error}");
+}
