@@ -97,6 +97,41 @@ fn open_transport(
     )
 }
 
+/// The resend timeout of a tick over a faulty link: twice the latency in force at the tick's
+/// time (the plan's latency windows) plus a margin, so that a lost tick outside a latency
+/// window waits only the margin.
+#[derive(Debug, Clone)]
+struct FaultyAnswerTimeout {
+    margin: Duration,
+    /// Latency windows of the plan and their one-way latency, s.
+    latencies: Vec<(crate::faults::Window, f64)>,
+}
+
+impl FaultyAnswerTimeout {
+    fn new(plan: &crate::faults::FaultPlan, margin: Duration) -> Self {
+        let latencies = plan
+            .iter()
+            .filter_map(|f| match f.fault {
+                crate::faults::Fault::Latency { milliseconds } => {
+                    Some((f.window, milliseconds * 1e-3))
+                }
+                _ => None,
+            })
+            .collect();
+        Self { margin, latencies }
+    }
+
+    fn at(&self, time_us: u64) -> Duration {
+        let latency_s = self
+            .latencies
+            .iter()
+            .filter(|(window, _)| window.contains(time_us))
+            .map(|&(_, s)| s)
+            .fold(0.0, f64::max);
+        Duration::from_secs_f64(2.0 * latency_s) + self.margin
+    }
+}
+
 /// How to reach the firmware and what to log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinkOptions {
@@ -156,6 +191,7 @@ pub struct LinkedSimulation {
     range_scan: Option<RangeScan>,
     status_texts: Vec<String>,
     script_counters: ScriptCounters,
+    faulty_answer_timeout: Option<FaultyAnswerTimeout>,
 }
 
 impl std::fmt::Debug for LinkedSimulation {
@@ -184,8 +220,8 @@ impl LinkedSimulation {
     /// [`LinkedSimulation::open`] with the faults of `plan` (realised from `config.seed`):
     /// sensor and physical faults in the hardware, link faults in a
     /// [`crate::link::FaultyTransport`] whose counters are returned. Over a faulty link a
-    /// tick is resent after twice the plan's latency plus [`FAULTY_LINK_ANSWER_MARGIN`]
-    /// ([`FAULTY_IN_PROCESS_ANSWER_MARGIN`] in process).
+    /// tick is resent after twice the latency in force at its time plus
+    /// [`FAULTY_LINK_ANSWER_MARGIN`] ([`FAULTY_IN_PROCESS_ANSWER_MARGIN`] in process).
     pub fn open_with_faults(
         config: &SimConfig,
         initial: RigidBodyState,
@@ -206,7 +242,6 @@ impl LinkedSimulation {
     ) -> Result<(Self, Option<crate::link::SharedFaultCounters>), SimError> {
         let mut counters = None;
         let link_faults = plan.link_faults(config.seed);
-        let latency = link_faults.max_latency_s();
         if !link_faults.is_empty() {
             let faulty = crate::link::FaultyTransport::new(transport, link_faults);
             counters = Some(faulty.shared_counters());
@@ -220,8 +255,7 @@ impl LinkedSimulation {
             } else {
                 FAULTY_LINK_ANSWER_MARGIN
             };
-            sim.link
-                .set_answer_timeout(Duration::from_secs_f64(2.0 * latency) + margin);
+            sim.faulty_answer_timeout = Some(FaultyAnswerTimeout::new(plan, margin));
             sim.link.set_max_resends(FAULTY_LINK_MAX_RESENDS);
         }
         Ok((sim, counters))
@@ -306,6 +340,7 @@ impl LinkedSimulation {
             range_scan: None,
             status_texts: Vec::new(),
             script_counters: ScriptCounters::default(),
+            faulty_answer_timeout: None,
         })
     }
 
@@ -339,6 +374,9 @@ impl LinkedSimulation {
         let mut frame = self.hardware.read();
         if let Some(scan) = self.range_scan.take() {
             frame.range = Some(scan);
+        }
+        if let Some(timeout) = &self.faulty_answer_timeout {
+            self.link.set_answer_timeout(timeout.at(frame.time_us));
         }
         let state = *self.hardware.physics.state();
         let acceleration = self.hardware.physics.forces().acceleration.into();
@@ -505,9 +543,7 @@ impl LinkedSimulation {
     /// effect the HEARTBEAT shows (arming: Hold; mission start: Mission).
     fn state_after(command: MavCmd, param1: f32) -> Option<u32> {
         match command {
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if param1 == 1.0 => {
-                Some(FlightState::Hold as u32)
-            }
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if param1 == 1.0 => Some(FlightState::Hold as u32),
             MavCmd::MAV_CMD_MISSION_START => Some(FlightState::Mission as u32),
             _ => None,
         }

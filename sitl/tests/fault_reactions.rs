@@ -371,7 +371,9 @@ fn false_range_hits_cost_re_plans_and_energy_but_the_cave_mission_completes() {
 fn a_cave_mission_over_udp_recovers_from_loss_and_latency_and_completes() {
     use sitl::link::LinkSpec;
     use sitl::linked::LinkOptions;
-    use sitl::mission::{ALIGNMENT_TICKS, MissionOptions, MissionSpec, MissionStart, Vehicle, run_linked};
+    use sitl::mission::{
+        ALIGNMENT_TICKS, MissionOptions, MissionSpec, MissionStart, Vehicle, run_linked,
+    };
     // The shortest solved mission of the campaign (57 s).
     let spec = MissionSpec {
         seed: 17,

@@ -368,7 +368,11 @@ impl Transport for DeafToTheGroundStation {
         self.0.send(&passed)
     }
 
-    fn receive(&mut self, buffer: &mut Vec<u8>, timeout: std::time::Duration) -> anyhow::Result<usize> {
+    fn receive(
+        &mut self,
+        buffer: &mut Vec<u8>,
+        timeout: std::time::Duration,
+    ) -> anyhow::Result<usize> {
         self.0.receive(buffer, timeout)
     }
 }
@@ -429,8 +433,14 @@ fn the_scripted_ground_station_arms_uploads_and_starts_through_half_the_packets_
     let lockstep = sim.link().counters();
     eprintln!("{script:?} {lockstep:?}");
     // At 50 % loss each way an exchange fails three times in four: the script resent.
-    assert!(script.command_resends + script.acks_inferred > 0, "{script:?}");
-    assert!(script.mission_resends + script.items_rerequested > 0, "{script:?}");
+    assert!(
+        script.command_resends + script.acks_inferred > 0,
+        "{script:?}"
+    );
+    assert!(
+        script.mission_resends + script.items_rerequested > 0,
+        "{script:?}"
+    );
     assert!(script.command_resends < 3 * u32::from(COMMAND_MAX_ATTEMPTS));
     assert!(script.mission_resends < 5 * MISSION_MAX_ATTEMPTS);
     assert!(lockstep.lost > lockstep.ticks / 2, "{lockstep:?}");
@@ -463,7 +473,10 @@ fn a_dead_link_fails_the_scripted_commands_with_a_clear_error() {
     let waited = sim.time() - start;
     let expected = f64::from(COMMAND_MAX_ATTEMPTS) * f64::from(COMMAND_ACK_TIMEOUT_TICKS) * 1e-3;
     assert!((waited - expected).abs() < 1e-6, "{waited}");
-    let error = sim.upload_mission(&[[1.0, 0.0, -1.0]]).unwrap_err().to_string();
+    let error = sim
+        .upload_mission(&[[1.0, 0.0, -1.0]])
+        .unwrap_err()
+        .to_string();
     assert!(
         error.contains(&format!(
             "no answer to the mission upload after {MISSION_MAX_ATTEMPTS} transmissions of MISSION_COUNT"
@@ -471,7 +484,10 @@ fn a_dead_link_fails_the_scripted_commands_with_a_clear_error() {
         "{error}"
     );
     let counters = sim.script_counters();
-    assert_eq!(counters.command_resends, u32::from(COMMAND_MAX_ATTEMPTS) - 1);
+    assert_eq!(
+        counters.command_resends,
+        u32::from(COMMAND_MAX_ATTEMPTS) - 1
+    );
     assert_eq!(counters.mission_resends, MISSION_MAX_ATTEMPTS - 1);
     // Nothing answered at all: the lockstep itself declares the link dead.
     let mut sim = scripted(&["loss:1@1.5"], |t| t);
@@ -482,5 +498,8 @@ fn a_dead_link_fails_the_scripted_commands_with_a_clear_error() {
         Ok(())
     });
     let error = error.unwrap_err().to_string();
-    assert!(error.contains("no answer from the firmware for tick"), "{error}");
+    assert!(
+        error.contains("no answer from the firmware for tick"),
+        "{error}"
+    );
 }
