@@ -68,6 +68,9 @@ pub enum VehicleCommand {
         first_item: u16,
         /// param2: last item (0 = the last).
         last_item: u16,
+        /// A retransmission (`confirmation > 0`, MAVLink command protocol): the first copy
+        /// may have been executed and only its ack lost.
+        resent: bool,
     },
     /// MAV_CMD_NAV_RETURN_TO_LAUNCH: return to the start position.
     ReturnToStart,
@@ -173,6 +176,7 @@ pub fn interpret(request: &CommandRequest, sender: (u8, u8)) -> Result<PendingCo
         VehicleCommand::StartMission {
             first_item: p1 as u16,
             last_item: p2 as u16,
+            resent: request.confirmation > 0,
         }
     } else if request.command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH as u16 {
         VehicleCommand::ReturnToStart

@@ -430,7 +430,8 @@ fn vehicle_commands_wait_for_the_flight_stack_decision() {
             VehicleCommand::Disarm { force: true },
             VehicleCommand::StartMission {
                 first_item: 0,
-                last_item: 0
+                last_item: 0,
+                resent: false,
             },
             VehicleCommand::ReturnToStart,
         ]

@@ -186,6 +186,7 @@ pub struct LockstepStats {
 /// Progress through the uploaded mission.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct MissionProgress {
+    first: usize,
     current: usize,
     last: usize,
 }
@@ -498,7 +499,7 @@ impl<P: FlightProgram> Vehicle<P> {
                     Some(Ok(())) => {
                         self.mission = Some(MissionProgress {
                             current: next,
-                            last: progress.last,
+                            ..progress
                         });
                     }
                     _ => {
@@ -564,6 +565,7 @@ impl<P: FlightProgram> Vehicle<P> {
             VehicleCommand::StartMission {
                 first_item,
                 last_item,
+                resent,
             } => {
                 let count = self.endpoint.mission().len();
                 let first = usize::from(first_item);
@@ -572,6 +574,15 @@ impl<P: FlightProgram> Vehicle<P> {
                 } else {
                     usize::from(last_item)
                 };
+                let already_flying = self.state == FlightState::Mission
+                    && self
+                        .mission
+                        .as_ref()
+                        .is_some_and(|m| m.first == first && m.last == last);
+                if resent && already_flying {
+                    // The retransmission of a start already obeyed: ack it, do not restart.
+                    return CommandDecision::Accepted;
+                }
                 // With no mission uploaded, a program with a goal of its own flies there.
                 let uploaded = self.endpoint.mission().get(first).map(|w| w.position);
                 let own = (count == 0 && first == 0 && last == 0)
@@ -587,6 +598,7 @@ impl<P: FlightProgram> Vehicle<P> {
                     return refusal(error);
                 }
                 self.mission = Some(MissionProgress {
+                    first,
                     current: first,
                     last,
                 });

@@ -467,3 +467,65 @@ fn parameters_are_listed_and_set_through_the_stack() {
 #[cfg(test)]
 #[path = "vehicle_failsafe_tests.rs"]
 mod failsafe_tests;
+
+#[test]
+fn a_retransmitted_mission_start_is_acked_without_restarting_the_mission() {
+    let mut v = vehicle();
+    run(&mut v, 0, 500);
+    v.receive(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    drain(&mut v);
+    v.receive(&frame_bytes(
+        &MISSION_COUNT_DATA {
+            count: 1,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            ..MISSION_COUNT_DATA::DEFAULT
+        },
+        GCS,
+    ));
+    drain(&mut v);
+    v.receive(&frame_bytes(
+        &MISSION_ITEM_INT_DATA {
+            x: 30_000,
+            z: -1.0,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            ..MISSION_ITEM_INT_DATA::DEFAULT
+        },
+        GCS,
+    ));
+    drain(&mut v);
+    let start_with = |confirmation: u8| {
+        frame_bytes(
+            &COMMAND_LONG_DATA {
+                command: MavCmd::MAV_CMD_MISSION_START,
+                confirmation,
+                target_system: VEHICLE_SYSTEM_ID,
+                target_component: AUTOPILOT_COMPONENT_ID,
+                ..COMMAND_LONG_DATA::DEFAULT
+            },
+            GCS,
+        )
+    };
+    let accepted = [(
+        MavCmd::MAV_CMD_MISSION_START,
+        MavResult::MAV_RESULT_ACCEPTED,
+    )];
+    v.receive(&start_with(0));
+    assert_eq!(acks(&drain(&mut v)), accepted);
+    assert_eq!(
+        texts(&run(&mut v, 501_000, 1)),
+        ["armed", "mission uploaded", "mission started"]
+    );
+    // Its ack was lost: the ground station sends it again with confirmation 1.
+    v.receive(&start_with(1));
+    assert_eq!(acks(&drain(&mut v)), accepted);
+    assert!(texts(&run(&mut v, 502_000, 1)).is_empty(), "not restarted");
+    assert_eq!(v.state(), FlightState::Mission);
+    // A fresh start (confirmation 0) is a new command: the mission starts over.
+    v.receive(&start_with(0));
+    assert_eq!(acks(&drain(&mut v)), accepted);
+    assert_eq!(texts(&run(&mut v, 503_000, 1)), ["mission started"]);
+}
