@@ -285,7 +285,7 @@ fn the_campaign_records_its_faults_and_fault_free_runs_keep_their_parameters() {
 }
 
 #[test]
-fn missed_rays_lead_a_cave_mission_into_a_wall_the_clean_mission_never_touches() {
+fn missed_rays_reach_the_cave_mission_s_map_the_same_way_on_every_run() {
     use sitl::mission::{MissionSpec, Vehicle, run};
     let spec = MissionSpec {
         seed: 1,
@@ -296,19 +296,22 @@ fn missed_rays_lead_a_cave_mission_into_a_wall_the_clean_mission_never_touches()
         faults: FaultPlan::parse(faults).unwrap(),
         ..MissionOptions::default()
     };
-    let clean = run(&spec, &with(&[])).unwrap().result;
-    assert_ne!(clean.reason, "collision with the cave wall", "{clean:?}");
-    // A missed ray reports free space through the rock; the planner believes it.
+    let clean = run(&spec, &with(&[])).unwrap();
+    assert_eq!(clean.stats.map_evidence.contradictions, 0, "{:?}", clean.stats);
+    // A missed ray reports free space through rock the map already holds: the map sees the
+    // contradiction (and weighs it, firmware::planning::evidence; the reaction is tested in
+    // fault_reactions.rs).
     let blind = with(&["ray-miss:0.2"]);
-    let first = run(&spec, &blind).unwrap().result;
-    let second = run(&spec, &blind).unwrap().result;
-    assert_eq!(first.reason, "collision with the cave wall", "{first:?}");
+    let first = run(&spec, &blind).unwrap();
+    let second = run(&spec, &blind).unwrap();
+    assert!(first.stats.map_evidence.contradictions > 0, "{:?}", first.stats);
+    assert_ne!(first.result.reason, "collision with the cave wall");
     assert_eq!(
-        (first.duration_s, first.path_length_m, first.replans),
-        (second.duration_s, second.path_length_m, second.replans),
+        (first.result.duration_s, first.result.path_length_m, first.stats),
+        (second.result.duration_s, second.result.path_length_m, second.stats),
         "the same seed flies the same faulty mission"
     );
-    assert!(first.duration_s < clean.duration_s);
+    assert_ne!(first.result.path_length_m, clean.result.path_length_m);
 }
 
 #[test]
