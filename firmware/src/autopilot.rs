@@ -26,7 +26,7 @@ use crate::flight::{CommandError, FlightStack};
 use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
 use crate::mission::{Leg as MissionLeg, Mission, MissionError, MissionStatus, Waypoint};
 use crate::planning::graph::{EdgeCostModel, EdgeEnds, EndState};
-use crate::planning::voxel::{Occupancy, Voxel};
+use crate::planning::voxel::{Occupancy, VOXEL_SIZE_M, Voxel};
 
 /// D* Lite queue pops per planning tick (bounded work: the 1 kHz loops never wait).
 pub const DEFAULT_PLANNING_BUDGET: u32 = 2_000;
@@ -187,6 +187,9 @@ pub struct FlownPath {
     pub graph_length_m: f64,
     /// Nodes reached.
     pub nodes: u32,
+    /// Times the vehicle flew back to the current node because a re-plan outlasted the
+    /// onward stretch.
+    pub returns_to_node: u32,
 }
 
 /// The flight stack and the mission logic, composed.
@@ -205,6 +208,8 @@ pub struct Autopilot<M> {
     /// A node reached whose onward stretch is still to be probed (the reading is pending).
     onward_check: Option<Leg>,
     probes: ProbeVote,
+    /// Flying back to the current node after the vehicle flew on out of it (see `plan`).
+    returning_to_node: bool,
     at_rest: bool,
     flown: FlownPath,
     outcome: Option<MissionOutcome>,
@@ -229,6 +234,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
             leg: None,
             onward_check: None,
             probes: ProbeVote::default(),
+            returning_to_node: false,
             at_rest: true,
             flown: FlownPath {
                 stops: 1,
@@ -426,6 +432,24 @@ impl<M: EdgeCostModel> Autopilot<M> {
                     self.flown.stops += 1;
                     return;
                 }
+                let here_m = self.mission.position_m(self.mission.current());
+                let setpoint = self.flight.status().setpoint.position;
+                let away = (0..3).any(|axis| {
+                    let node = here_m.get(axis).copied().unwrap_or(f32::NAN);
+                    !((setpoint[axis] - node).abs() <= 0.5 * VOXEL_SIZE_M)
+                });
+                if away {
+                    // The re-plan outlasted the onward stretch: the vehicle flew on along it
+                    // (voted clear) out of the node every planned edge starts from. Back to the
+                    // node first; the plan resumes once the setpoint is in its voxel.
+                    if !self.returning_to_node {
+                        self.returning_to_node = true;
+                        self.flown.returns_to_node += 1;
+                        let _ = self.flight.fly_to(here_m);
+                    }
+                    return;
+                }
+                self.returning_to_node = false;
                 match self.probes.probe(ranges, here, next[0].voxel) {
                     Err(NotReady) => return,
                     Ok(Some(rock)) => {

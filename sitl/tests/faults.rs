@@ -242,6 +242,35 @@ fn over_udp_twenty_percent_loss_and_fifty_ms_latency_the_lockstep_recovers() {
 }
 
 #[test]
+#[ignore = "explicit experiment, about 15 min of wall time: \
+            cargo test --release -p sitl --test faults -- --ignored --nocapture"]
+fn over_udp_the_whole_flight_under_twenty_percent_loss_and_fifty_ms_latency() {
+    // Loss and latency from the first tick to the last: the scripted arm and start are
+    // retried through them, every tick costs a 100 ms round trip and a lost one a resend.
+    let to = [0.3, 0.0, 0.0];
+    let spec = spec(Medium::Air, to, &["loss:0.2", "latency:50"]);
+    let wall = std::time::Instant::now();
+    let (flown, firmware, _) = fly_udp(&spec);
+    let (l, f) = (flown.lockstep, flown.faults);
+    eprintln!(
+        "whole flight, udp 20% loss + 50 ms: {:?}\n{l:?}\n{f:?}\nfirmware {firmware:?}\n\
+         {:.1} s wall for {:.1} s simulated",
+        flown.result,
+        wall.elapsed().as_secs_f64(),
+        flown.result.sim_time_s
+    );
+    assert!(flown.result.settled, "{:?}", flown.result);
+    assert!(distance(flown.result.final_position, to) < 0.02);
+    let ticks = (flown.result.sim_time_s * 1000.0).round() as u64;
+    assert!(f.delayed >= ticks, "every packet delayed: {f:?}");
+    assert!(l.lost > 0 && firmware.repeated > 0, "{l:?} {firmware:?}");
+    assert!(
+        u64::from(firmware.steps).abs_diff(ticks) <= 2,
+        "{firmware:?} vs {ticks}"
+    );
+}
+
+#[test]
 fn over_udp_corrupted_and_duplicated_packets_are_counted_by_the_firmware() {
     let spec = spec(
         Medium::Air,
@@ -297,18 +326,34 @@ fn missed_rays_reach_the_cave_mission_s_map_the_same_way_on_every_run() {
         ..MissionOptions::default()
     };
     let clean = run(&spec, &with(&[])).unwrap();
-    assert_eq!(clean.stats.map_evidence.contradictions, 0, "{:?}", clean.stats);
+    assert_eq!(
+        clean.stats.map_evidence.contradictions, 0,
+        "{:?}",
+        clean.stats
+    );
     // A missed ray reports free space through rock the map already holds: the map sees the
     // contradiction (and weighs it, firmware::planning::evidence; the reaction is tested in
     // fault_reactions.rs).
     let blind = with(&["ray-miss:0.2"]);
     let first = run(&spec, &blind).unwrap();
     let second = run(&spec, &blind).unwrap();
-    assert!(first.stats.map_evidence.contradictions > 0, "{:?}", first.stats);
+    assert!(
+        first.stats.map_evidence.contradictions > 0,
+        "{:?}",
+        first.stats
+    );
     assert_ne!(first.result.reason, "collision with the cave wall");
     assert_eq!(
-        (first.result.duration_s, first.result.path_length_m, first.stats),
-        (second.result.duration_s, second.result.path_length_m, second.stats),
+        (
+            first.result.duration_s,
+            first.result.path_length_m,
+            first.stats
+        ),
+        (
+            second.result.duration_s,
+            second.result.path_length_m,
+            second.stats
+        ),
         "the same seed flies the same faulty mission"
     );
     assert_ne!(first.result.path_length_m, clean.result.path_length_m);

@@ -113,3 +113,19 @@ fn same_seed_same_mission() {
     };
     assert_eq!(strip(&a), strip(&b));
 }
+
+/// The two water-only missions of the 200-cave campaign that hit a wall (docs/reproduction.md):
+/// a re-plan outlasted the onward stretch, the vehicle flew on to the following node, and the
+/// next edge was flown from there although it was planned and probed from the node before.
+/// The autopilot now flies back to its node first.
+#[test]
+fn a_re_plan_that_outlasts_the_onward_stretch_does_not_fly_an_edge_from_elsewhere() {
+    for seed in [107, 128] {
+        let run = fly(seed, Medium::Water, Vehicle::Water);
+        let r = &run.result;
+        assert!(
+            r.reason == "goal reached" || r.reason.starts_with("no path"),
+            "cave {seed}: {r:?}"
+        );
+    }
+}
