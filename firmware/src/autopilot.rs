@@ -436,7 +436,11 @@ impl<M: EdgeCostModel> Autopilot<M> {
                 let setpoint = self.flight.status().setpoint.position;
                 let away = (0..3).any(|axis| {
                     let node = here_m.get(axis).copied().unwrap_or(f32::NAN);
-                    !((setpoint[axis] - node).abs() <= 0.5 * VOXEL_SIZE_M)
+                    // A NaN compares as "away": the plan waits rather than fly from it.
+                    (setpoint[axis] - node)
+                        .abs()
+                        .partial_cmp(&(0.5 * VOXEL_SIZE_M))
+                        != Some(core::cmp::Ordering::Less)
                 });
                 if away {
                     // The re-plan outlasted the onward stretch: the vehicle flew on along it
