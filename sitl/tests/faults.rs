@@ -242,7 +242,7 @@ fn over_udp_twenty_percent_loss_and_fifty_ms_latency_the_lockstep_recovers() {
 }
 
 #[test]
-#[ignore = "explicit experiment, about 15 min of wall time: \
+#[ignore = "explicit experiment, about 21 min of wall time: \
             cargo test --release -p sitl --test faults -- --ignored --nocapture"]
 fn over_udp_the_whole_flight_under_twenty_percent_loss_and_fifty_ms_latency() {
     // Loss and latency from the first tick to the last: the scripted arm and start are
