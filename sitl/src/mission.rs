@@ -847,6 +847,7 @@ pub fn run_linked(
     let mut nodes = Vec::new();
     let mut last_sweep = None;
     let mut replans = 0u32;
+    let mut mission_seen = false;
     let mut fault = None;
     loop {
         sensors.time_us = sim.hardware.time_us;
@@ -893,11 +894,19 @@ pub fn run_linked(
             break;
         }
         // The vehicle reports the mission over by leaving the mission state; let it come to
-        // rest at the end node before stopping the meter.
-        if sim.flight_state() == Some(FlightState::Hold as u32)
-            && sim.hardware.physics.state().velocity.norm() < 0.05
-        {
-            break;
+        // rest at the end node before stopping the meter. Over a slow or lossy link the
+        // HEARTBEAT that says "Mission" can come after the start's ack: a Hold before it is
+        // the state from before the start.
+        match sim.flight_state() {
+            Some(state) if state == FlightState::Mission as u32 => mission_seen = true,
+            Some(state)
+                if state == FlightState::Hold as u32
+                    && mission_seen
+                    && sim.hardware.physics.state().velocity.norm() < 0.05 =>
+            {
+                break;
+            }
+            _ => {}
         }
     }
     sim.finish().map_err(sim_error)?;
