@@ -208,8 +208,6 @@ pub struct Autopilot<M> {
     /// A node reached whose onward stretch is still to be probed (the reading is pending).
     onward_check: Option<Leg>,
     probes: ProbeVote,
-    /// Flying back to the current node after the vehicle flew on out of it (see `plan`).
-    returning_to_node: bool,
     at_rest: bool,
     flown: FlownPath,
     outcome: Option<MissionOutcome>,
@@ -234,7 +232,6 @@ impl<M: EdgeCostModel> Autopilot<M> {
             leg: None,
             onward_check: None,
             probes: ProbeVote::default(),
-            returning_to_node: false,
             at_rest: true,
             flown: FlownPath {
                 stops: 1,
@@ -421,17 +418,6 @@ impl<M: EdgeCostModel> Autopilot<M> {
                 let crossing = |a: Voxel, b: Voxel| level.medium_of(a) != level.medium_of(b);
                 let stop_at_next =
                     crossing(here, next[0].voxel) || crossing(next[0].voxel, next[1].voxel);
-                if crossing(here, next[0].voxel) && !self.at_rest {
-                    // Flying on past this node toward a stretch that changed into a crossing:
-                    // stop here first (a slow crossing started from a turning state would
-                    // swing metres off its vertical line); it starts from rest next tick.
-                    let _ = self
-                        .flight
-                        .hold(self.mission.position_m(self.mission.current()));
-                    self.at_rest = true;
-                    self.flown.stops += 1;
-                    return;
-                }
                 let here_m = self.mission.position_m(self.mission.current());
                 let setpoint = self.flight.status().setpoint.position;
                 let away = (0..3).any(|axis| {
@@ -445,15 +431,32 @@ impl<M: EdgeCostModel> Autopilot<M> {
                 if away {
                     // The re-plan outlasted the onward stretch: the vehicle flew on along it
                     // (voted clear) out of the node every planned edge starts from. Back to the
-                    // node first; the plan resumes once the setpoint is in its voxel.
-                    if !self.returning_to_node {
-                        self.returning_to_node = true;
+                    // node first (again after a failsafe hold dropped the way back); the plan
+                    // resumes once the setpoint is in the node's voxel.
+                    let heading_back = self.flight.trajectory().is_some_and(|t| {
+                        let end = t.sample(t.duration()).position;
+                        (0..3).all(|axis| {
+                            let node = here_m.get(axis).copied().map_or(f64::NAN, f64::from);
+                            end.get(axis).is_some_and(|e| (e - node).abs() < 1e-3)
+                        })
+                    });
+                    if !heading_back {
                         self.flown.returns_to_node += 1;
                         let _ = self.flight.fly_to(here_m);
                     }
                     return;
                 }
-                self.returning_to_node = false;
+                if crossing(here, next[0].voxel) && !self.at_rest {
+                    // Flying on past this node toward a stretch that changed into a crossing:
+                    // stop here first (a slow crossing started from a turning state would
+                    // swing metres off its vertical line); it starts from rest next tick.
+                    let _ = self
+                        .flight
+                        .hold(self.mission.position_m(self.mission.current()));
+                    self.at_rest = true;
+                    self.flown.stops += 1;
+                    return;
+                }
                 match self.probes.probe(ranges, here, next[0].voxel) {
                     Err(NotReady) => return,
                     Ok(Some(rock)) => {
