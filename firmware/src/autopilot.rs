@@ -146,6 +146,11 @@ impl ProbeVote {
     }
 }
 
+/// Whether `p` lies within `half` of `centre` on every axis (false for a NaN).
+fn within_box(p: [f32; 3], centre: [f32; 3], half: f32) -> bool {
+    p.iter().zip(centre).all(|(a, c)| (a - c).abs() < half)
+}
+
 /// How a mission ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MissionOutcome {
@@ -349,11 +354,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
         let Some(voxel) = map.voxel_at_m([p.x, p.y, p.z]) else {
             return;
         };
-        let centre = map.voxel_centre_m(voxel);
-        let inside = (0..3).all(|axis| {
-            (p[axis] - centre.get(axis).copied().unwrap_or(f32::NAN)).abs() < VEHICLE_INSIDE_M
-        });
-        if inside {
+        if within_box([p.x, p.y, p.z], map.voxel_centre_m(voxel), VEHICLE_INSIDE_M) {
             self.mission.occupied_by_vehicle(voxel);
         }
     }
@@ -420,26 +421,21 @@ impl<M: EdgeCostModel> Autopilot<M> {
                     crossing(here, next[0].voxel) || crossing(next[0].voxel, next[1].voxel);
                 let here_m = self.mission.position_m(self.mission.current());
                 let setpoint = self.flight.status().setpoint.position;
-                let away = (0..3).any(|axis| {
-                    let node = here_m.get(axis).copied().unwrap_or(f32::NAN);
-                    // A NaN compares as "away": the plan waits rather than fly from it.
-                    (setpoint[axis] - node)
-                        .abs()
-                        .partial_cmp(&(0.5 * VOXEL_SIZE_M))
-                        != Some(core::cmp::Ordering::Less)
-                });
+                // A NaN setpoint is "away": the plan waits rather than fly from it.
+                let away = !within_box(
+                    [setpoint.x, setpoint.y, setpoint.z],
+                    here_m,
+                    0.5 * VOXEL_SIZE_M,
+                );
                 if away {
                     // The re-plan outlasted the onward stretch: the vehicle flew on along it
                     // (voted clear) out of the node every planned edge starts from. Back to the
                     // node first (again after a failsafe hold dropped the way back); the plan
                     // resumes once the setpoint is in the node's voxel.
-                    let heading_back = self.flight.trajectory().is_some_and(|t| {
-                        let end = t.sample(t.duration()).position;
-                        (0..3).all(|axis| {
-                            let node = here_m.get(axis).copied().map_or(f64::NAN, f64::from);
-                            end.get(axis).is_some_and(|e| (e - node).abs() < 1e-3)
-                        })
-                    });
+                    let heading_back = self
+                        .flight
+                        .trajectory()
+                        .is_some_and(|t| within_box(t.goal().map(|c| c as f32), here_m, 1e-3));
                     if !heading_back {
                         self.flown.returns_to_node += 1;
                         let _ = self.flight.fly_to(here_m);

@@ -27,20 +27,6 @@ pub const WATER_EXIT_DEPTH: f32 = 0.01;
 /// Vertical setpoint speed above which a surface crossing is under way, m/s.
 pub const CROSSING_SPEED_MIN: f32 = 0.05;
 
-/// A trajectory past its node within this distance of its goal is settled there, m.
-pub const SETTLED_POSITION_M: f64 = 0.01;
-
-/// ... with its setpoint speed below this, m/s.
-pub const SETTLED_SPEED_MPS: f64 = 0.02;
-
-fn norm(v: &[f64; 3]) -> f64 {
-    libm::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-}
-
-fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    norm(&[a[0] - b[0], a[1] - b[1], a[2] - b[2]])
-}
-
 /// Static configuration of the stack.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FlightConfig {
@@ -331,15 +317,11 @@ impl FlightStack {
             Some((trajectory, start)) => {
                 let t = now - start;
                 let s = trajectory.sample(t);
-                let goal = trajectory.sample(trajectory.duration()).position;
-                let settled = t >= trajectory.node_time()
-                    && distance(&s.position, &goal) < SETTLED_POSITION_M
-                    && norm(&s.velocity) < SETTLED_SPEED_MPS;
-                if settled {
+                if trajectory.settled_at(t) {
                     // A stop (n1 = n2) ends with a zero-length segment whose acceleration
                     // transient would start the next, possibly long, trajectory with metres
                     // of excursion; the setpoint is at its node and at rest.
-                    KinematicState::at_rest(goal)
+                    KinematicState::at_rest(trajectory.goal())
                 } else {
                     KinematicState {
                         position: s.position,

@@ -135,6 +135,12 @@ fn horner_with_derivatives(c: &[f64; COEFFICIENTS], tau: f64) -> [f64; 4] {
     [d[0], d[1], 2.0 * d[2], 6.0 * d[3]]
 }
 
+/// A trajectory past its node within this distance of its goal is settled there, m.
+pub const SETTLED_POSITION_M: f64 = 0.01;
+
+/// ... with its setpoint speed below this, m/s.
+pub const SETTLED_SPEED_MPS: f64 = 0.02;
+
 /// The two-segment trajectory `n0 -> n1 -> n2` of paper Section II-A.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Trajectory {
@@ -293,6 +299,21 @@ impl Trajectory {
     /// `T1`: arrival time at `n1`, where the receding-horizon user re-plans.
     pub fn node_time(&self) -> f64 {
         self.first.duration
+    }
+
+    /// `n2`, where the trajectory ends at rest.
+    pub fn goal(&self) -> [f64; 3] {
+        self.goal
+    }
+
+    /// Whether at time `t` the trajectory is past `n1` and its setpoint is within
+    /// [`SETTLED_POSITION_M`] of `n2` and slower than [`SETTLED_SPEED_MPS`]: what is left is
+    /// the zero-length last segment of a stop, which only winds its acceleration down.
+    pub fn settled_at(&self, t: f64) -> bool {
+        let s = self.sample(t);
+        t >= self.node_time()
+            && norm(difference(s.position, self.goal)) < SETTLED_POSITION_M
+            && norm(s.velocity) < SETTLED_SPEED_MPS
     }
 
     /// `T1 + T2`: arrival time at rest at `n2`.

@@ -95,6 +95,23 @@ pub struct MissionResult {
     pub real_time_factor: f64,
 }
 
+impl MissionResult {
+    /// Every floating-point figure of the result, in field order (for checks that must see
+    /// all of them: non-finite values, bit-identical records).
+    pub fn figures(&self) -> [f64; 8] {
+        [
+            self.graph_cost_j,
+            self.dynamic_cost_j,
+            self.actual_energy_j,
+            self.duration_s,
+            self.path_length_m,
+            self.graph_length_m,
+            self.mean_speed_mps,
+            self.real_time_factor,
+        ]
+    }
+}
+
 /// Flies missions for the Monte Carlo campaign (paper Section IV); `tools campaign` is generic
 /// over it so that it can run the closed-loop simulator or a test double.
 pub trait MissionRunner: Sync {

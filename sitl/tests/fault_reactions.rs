@@ -389,19 +389,15 @@ fn physical_faults_keep_the_flight_controlled_within_measured_bounds() {
     }
 }
 
-#[test]
-fn false_range_hits_cost_re_plans_but_most_cave_missions_still_complete() {
-    // One clear reading in ten turned into an echo from a random voxel of the ray. A false
-    // echo in seen-free space is weighed, not obeyed (planning::evidence), and a probe blocks
-    // only on echoes that agree (autopilot::ProbeVote); the ones that get through cost
-    // detours, re-plans and sometimes the mission, never a wall.
+/// The hybrid missions of caves 1-6, air and water problems, with `faults`; each ends at the
+/// goal or in "no path" (never a wall, a time limit or a stop).
+fn hybrid_cave_missions(faults: &[&str]) -> Vec<sitl::mission::MissionRun> {
     use sitl::mission::{MissionOptions, MissionSpec, Vehicle, run};
-    let with = |faults: &[&str]| MissionOptions {
+    let options = MissionOptions {
         faults: FaultPlan::parse(faults).unwrap(),
         ..MissionOptions::default()
     };
-    let (mut clean_solved, mut spooked_solved) = (0, 0);
-    let (mut clean_replans, mut spooked_replans) = (0, 0);
+    let mut runs = Vec::new();
     for seed in 1..=6 {
         for problem in [Medium::Air, Medium::Water] {
             let spec = MissionSpec {
@@ -409,24 +405,36 @@ fn false_range_hits_cost_re_plans_but_most_cave_missions_still_complete() {
                 problem,
                 vehicle: Vehicle::Hybrid,
             };
-            let clean = run(&spec, &with(&[])).unwrap();
-            let spooked = run(&spec, &with(&["ray-false-hit:0.1"])).unwrap();
+            let run = run(&spec, &options).unwrap();
+            let r = &run.result;
             eprintln!(
-                "cave {seed} {problem:?}\n  clean {:?}\n  false hits {:?} {:?}",
-                clean.result, spooked.result, spooked.stats.map_evidence
+                "cave {seed} {problem:?} {faults:?}: {r:?} {:?}",
+                run.stats.map_evidence
             );
-            for r in [&clean.result, &spooked.result] {
-                assert!(
-                    r.reason == "goal reached" || r.reason.starts_with("no path"),
-                    "cave {seed} {problem:?}: {r:?}"
-                );
-            }
-            clean_solved += u32::from(clean.result.solved);
-            spooked_solved += u32::from(spooked.result.solved);
-            clean_replans += clean.result.replans;
-            spooked_replans += spooked.result.replans;
+            assert!(
+                r.reason == "goal reached" || r.reason.starts_with("no path"),
+                "cave {seed} {problem:?}: {r:?}"
+            );
+            runs.push(run);
         }
     }
+    runs
+}
+
+#[test]
+fn false_range_hits_cost_re_plans_but_most_cave_missions_still_complete() {
+    // One clear reading in ten turned into an echo from a random voxel of the ray. A false
+    // echo in seen-free space is weighed, not obeyed (planning::evidence), and a probe blocks
+    // only on echoes that agree (autopilot::ProbeVote); the ones that get through cost
+    // detours, re-plans and sometimes the mission, never a wall.
+    let clean = hybrid_cave_missions(&[]);
+    let spooked = hybrid_cave_missions(&["ray-false-hit:0.1"]);
+    let solved =
+        |runs: &[sitl::mission::MissionRun]| runs.iter().filter(|r| r.result.solved).count();
+    let replans =
+        |runs: &[sitl::mission::MissionRun]| runs.iter().map(|r| r.result.replans).sum::<u32>();
+    let (clean_solved, spooked_solved) = (solved(&clean), solved(&spooked));
+    let (clean_replans, spooked_replans) = (replans(&clean), replans(&spooked));
     eprintln!(
         "solved {spooked_solved} of 12 with false hits, {clean_solved} clean; re-plans \
          {spooked_replans} against {clean_replans}"
@@ -444,35 +452,16 @@ fn missed_range_echoes_are_outweighed_and_never_fly_the_vehicle_into_rock() {
     // contradicting readings (planning::evidence) and the pointed probes are voted
     // (autopilot::ProbeVote): missions take longer or find no path, but none hits a wall.
     // (docs/reliability.md gives the 40-mission figures at 0.05, 0.1 and 0.2.)
-    use sitl::mission::{MissionOptions, MissionSpec, Vehicle, run};
-    let options = MissionOptions {
-        faults: FaultPlan::parse(&["ray-miss:0.1"]).unwrap(),
-        ..MissionOptions::default()
-    };
-    let (mut contradictions, mut overturned, mut solved) = (0, 0, 0);
-    for seed in 1..=6 {
-        for problem in [Medium::Air, Medium::Water] {
-            let spec = MissionSpec {
-                seed,
-                problem,
-                vehicle: Vehicle::Hybrid,
-            };
-            let run = run(&spec, &options).unwrap();
-            let r = &run.result;
-            eprintln!(
-                "cave {seed} {problem:?}: {r:?} {:?}",
-                run.stats.map_evidence
-            );
-            assert!(
-                r.reason == "goal reached" || r.reason.starts_with("no path"),
-                "cave {seed} {problem:?}: {r:?}"
-            );
-            assert!(run.stats.obstacles_reported > 0, "{:?}", run.stats);
-            contradictions += run.stats.map_evidence.contradictions;
-            overturned += run.stats.map_evidence.overturned;
-            solved += u32::from(r.solved);
-        }
+    let runs = hybrid_cave_missions(&["ray-miss:0.1"]);
+    for run in &runs {
+        assert!(run.stats.obstacles_reported > 0, "{:?}", run.stats);
     }
+    let contradictions: u32 = runs
+        .iter()
+        .map(|r| r.stats.map_evidence.contradictions)
+        .sum();
+    let overturned: u32 = runs.iter().map(|r| r.stats.map_evidence.overturned).sum();
+    let solved = runs.iter().filter(|r| r.result.solved).count();
     eprintln!("{solved} of 12 solved; {contradictions} contradictions, {overturned} overturned");
     assert!(contradictions > 100 && overturned > 0);
     assert!(solved >= 3);

@@ -401,17 +401,7 @@ pub fn count_non_finite(run: &MissionRun, linked: bool) -> NonFiniteCount {
         }
     }
     let r = &run.result;
-    let figures = [
-        r.graph_cost_j,
-        r.dynamic_cost_j,
-        r.actual_energy_j,
-        r.duration_s,
-        r.path_length_m,
-        r.graph_length_m,
-        r.mean_speed_mps,
-        r.real_time_factor,
-    ];
-    count.values += figures.iter().filter(|x| !x.is_finite()).count() as u32;
+    count.values += r.figures().iter().filter(|x| !x.is_finite()).count() as u32;
     count.values += u32::from(r.reason == "non-finite state");
     count
 }

@@ -59,28 +59,7 @@ fn flying(params: FlightParams) -> Vehicle {
     let mut v = Vehicle::new(FlightStack::new(FlightConfig::default(), params).unwrap());
     run(&mut v, 0, 500);
     v.receive(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
-    v.receive(&frame_bytes(
-        &MISSION_COUNT_DATA {
-            count: 1,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            ..MISSION_COUNT_DATA::DEFAULT
-        },
-        GCS,
-    ));
-    v.receive(&frame_bytes(
-        &MISSION_ITEM_INT_DATA {
-            x: 300_000,
-            y: 0,
-            z: -1.0,
-            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-            frame: MavFrame::MAV_FRAME_LOCAL_NED,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            ..MISSION_ITEM_INT_DATA::DEFAULT
-        },
-        GCS,
-    ));
+    upload_one_goal(&mut v, 300_000);
     v.receive(&command(MavCmd::MAV_CMD_MISSION_START, 0.0, 0.0));
     run(&mut v, 500_000, 500);
     assert_eq!(v.state(), FlightState::Mission);

@@ -48,6 +48,34 @@ fn drain(vehicle: &mut Vehicle) -> Vec<MavMessage> {
     read_all(&bytes)
 }
 
+/// Uploads a one-item mission: a waypoint `x` forward of the origin (in the wire's
+/// `1 / LOCAL_POSITION_SCALE` m), 1 m up; the replies are drained.
+fn upload_one_goal(v: &mut Vehicle, x: i32) {
+    v.receive(&frame_bytes(
+        &MISSION_COUNT_DATA {
+            count: 1,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            ..MISSION_COUNT_DATA::DEFAULT
+        },
+        GCS,
+    ));
+    drain(v);
+    v.receive(&frame_bytes(
+        &MISSION_ITEM_INT_DATA {
+            x,
+            z: -1.0,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            ..MISSION_ITEM_INT_DATA::DEFAULT
+        },
+        GCS,
+    ));
+    drain(v);
+}
+
 /// The wire bytes of one simulator tick.
 fn tick_bytes(frame: &SensorFrame) -> Vec<u8> {
     let m = hil::sensor_messages(frame);
@@ -343,30 +371,7 @@ fn commands_are_acked_per_the_stacks_answer_and_the_mission_is_flown() {
     assert!((home[2] + 1.0).abs() < 0.05, "{home:?}");
 
     // Upload one goal 0.3 m forward.
-    v.receive(&frame_bytes(
-        &MISSION_COUNT_DATA {
-            count: 1,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            ..MISSION_COUNT_DATA::DEFAULT
-        },
-        GCS,
-    ));
-    drain(&mut v);
-    v.receive(&frame_bytes(
-        &MISSION_ITEM_INT_DATA {
-            x: 3000,
-            y: 0,
-            z: -1.0,
-            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-            frame: MavFrame::MAV_FRAME_LOCAL_NED,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            ..MISSION_ITEM_INT_DATA::DEFAULT
-        },
-        GCS,
-    ));
-    drain(&mut v);
+    upload_one_goal(&mut v, 3000);
     v.receive(&start);
     let m = drain(&mut v);
     assert_eq!(
@@ -474,29 +479,7 @@ fn a_retransmitted_mission_start_is_acked_without_restarting_the_mission() {
     run(&mut v, 0, 500);
     v.receive(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
     drain(&mut v);
-    v.receive(&frame_bytes(
-        &MISSION_COUNT_DATA {
-            count: 1,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            ..MISSION_COUNT_DATA::DEFAULT
-        },
-        GCS,
-    ));
-    drain(&mut v);
-    v.receive(&frame_bytes(
-        &MISSION_ITEM_INT_DATA {
-            x: 30_000,
-            z: -1.0,
-            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-            frame: MavFrame::MAV_FRAME_LOCAL_NED,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            ..MISSION_ITEM_INT_DATA::DEFAULT
-        },
-        GCS,
-    ));
-    drain(&mut v);
+    upload_one_goal(&mut v, 30_000);
     let start_with = |confirmation: u8| {
         frame_bytes(
             &COMMAND_LONG_DATA {

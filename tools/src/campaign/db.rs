@@ -90,19 +90,7 @@ impl RunRecord {
 
     /// Whether two records hold the same mission outcome (ignoring shard and timing).
     pub fn same_content(&self, other: &RunRecord) -> bool {
-        let bits = |r: &MissionResult| {
-            [
-                r.graph_cost_j,
-                r.dynamic_cost_j,
-                r.actual_energy_j,
-                r.duration_s,
-                r.path_length_m,
-                r.graph_length_m,
-                r.mean_speed_mps,
-                r.real_time_factor,
-            ]
-            .map(f64::to_bits)
-        };
+        let bits = |r: &MissionResult| r.figures().map(f64::to_bits);
         let same_outcome = match (&self.outcome, &other.outcome) {
             (Ok(a), Ok(b)) => {
                 bits(a) == bits(b)
