@@ -453,13 +453,6 @@ impl<M: EdgeCostModel> Mission<M> {
             Ok(EdgeCaseStatus::PathFound) => self.converged(),
             Ok(EdgeCaseStatus::Continue) => Ok(MissionStatus::Planning),
             Ok(EdgeCaseStatus::NoPath) => self.turn_back(),
-            // The node is in the graph with the edges that fitted; go on with the next voxel.
-            Err(PlannerError::Insert(InsertError::Capacity(
-                c @ CapacityExceeded::Degree { .. },
-            ))) => {
-                self.note_capacity(c);
-                Ok(MissionStatus::Planning)
-            }
             Err(e) => Err(e.into()),
         }
     }
@@ -829,11 +822,7 @@ mod tests {
             let (map, truth) = hybrid_world(&rock, &false_prior);
             let mut roadmap = Box::new(Roadmap::new(&map, 2.0, VehicleMode::Hybrid, CostPolicy::Modified, &LinearModel));
             let mut rng = Pcg32::seed_from_u64(seed);
-            // A node left with fewer edges by a full neighbour is kept; go on sampling.
-            while let Err(e) = build_roadmap(&mut roadmap, &map, &LinearModel, 150, &mut rng) {
-                let degree = matches!(e, InsertError::Capacity(CapacityExceeded::Degree { .. }));
-                prop_assert!(degree, "{:?}", e);
-            }
+            build_roadmap(&mut roadmap, &map, &LinearModel, 150, &mut rng).expect("fits");
             let (start, goal) = (Voxel::new(0, 0, 1), Voxel::new(9, 7, 4));
             prop_assume!(!truth.is_obstacle(start) && !truth.is_obstacle(goal));
             let mut m = mission(map, roadmap, start, goal, MissionConfig::default());

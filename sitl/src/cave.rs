@@ -499,6 +499,20 @@ impl Cave {
         domain: Domain,
         neighbourhood: Neighbourhood,
     ) -> bool {
+        self.free_distance(start, goal, domain, neighbourhood)
+            .is_some()
+    }
+
+    /// Steps of the shortest chain of free truth voxels allowed by `domain` from `start` to
+    /// `goal`, stepping to `neighbourhood` neighbours (breadth-first search; with face
+    /// neighbours, metres along the flood fill). `None` when they are not connected.
+    pub fn free_distance(
+        &self,
+        start: Voxel,
+        goal: Voxel,
+        domain: Domain,
+        neighbourhood: Neighbourhood,
+    ) -> Option<usize> {
         let allowed = |v: Voxel| {
             let free = self.index(v).is_some_and(|n| !self.truth[n]);
             free && match domain {
@@ -506,18 +520,16 @@ impl Cave {
                 Domain::Hybrid => true,
             }
         };
-        let Some(start_index) = self.index(start) else {
-            return false;
-        };
+        let start_index = self.index(start)?;
         if !allowed(start) || !allowed(goal) {
-            return false;
+            return None;
         }
         let mut seen = vec![false; self.truth.len()];
         seen[start_index] = true;
-        let mut queue = VecDeque::from([start]);
-        while let Some(v) = queue.pop_front() {
+        let mut queue = VecDeque::from([(start, 0usize)]);
+        while let Some((v, steps)) = queue.pop_front() {
             if v == goal {
-                return true;
+                return Some(steps);
             }
             for w in neighbours(v, neighbourhood) {
                 if let Some(n) = self.index(w)
@@ -525,11 +537,11 @@ impl Cave {
                     && allowed(w)
                 {
                     seen[n] = true;
-                    queue.push_back(w);
+                    queue.push_back((w, steps + 1));
                 }
             }
         }
-        false
+        None
     }
 
     /// A stable 64-bit FNV-1a hash of the dimensions, the water level, the truth and the

@@ -7,7 +7,7 @@ use crate::cave::{Cave, CaveParams};
 use crate::mission::Vehicle;
 use firmware::mission::MissionConfig;
 use firmware::planning::graph::{
-    CapacityExceeded, CostPolicy, EdgeCostModel, InsertError, Roadmap,
+    CostPolicy, EdgeCostModel, Roadmap,
 };
 use firmware::planning::planner::Planner;
 use firmware::planning::prm::{build_roadmap, equal_density_node_count};
@@ -170,14 +170,8 @@ pub fn build_planner<M: EdgeCostModel + Clone>(
     ));
     let nodes = equal_density_node_count(map, mode, settings.hybrid_nodes);
     let mut rng = Pcg32::seed_from_u64(problem.cave.seed);
-    // A node left with fewer edges by a full neighbour stays in the roadmap: sample on.
-    loop {
-        match build_roadmap(&mut roadmap, map, model, nodes, &mut rng) {
-            Ok(_) => break,
-            Err(InsertError::Capacity(CapacityExceeded::Degree { .. })) => {}
-            Err(e) => anyhow::bail!("building the roadmap: {e:?}"),
-        }
-    }
+    build_roadmap(&mut roadmap, map, model, nodes, &mut rng)
+        .map_err(|e| anyhow::anyhow!("building the roadmap: {e}"))?;
     Ok(Box::new(Planner::new(
         (**map).clone(),
         *roadmap,

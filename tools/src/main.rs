@@ -32,6 +32,9 @@ enum Command {
     Supercover(supercover::SupercoverArgs),
     /// Fly one planning problem of a cave kinematically with the firmware's mission logic.
     Plan(plan::PlanArgs),
+    /// Solved against connected: every problem of a seed range flown kinematically, beside
+    /// the flood fill of the true cave (docs/planning.md).
+    Completeness(tools::completeness::CompletenessArgs),
     /// The paper's Monte Carlo campaign (Sections IV-V): fly, merge shards, report.
     Campaign(tools::campaign::CampaignArgs),
     /// Many cave missions with random faults: panics, non-finite values, failsafes, missions
@@ -46,6 +49,7 @@ fn main() {
         Command::Cave(args) => cave::run(args),
         Command::EnergyTable(args) => energy_table::run(args),
         Command::Plan(args) => plan::run(args),
+        Command::Completeness(args) => tools::completeness::run(args),
         Command::Supercover(args) => {
             supercover::run(args);
             Ok(())

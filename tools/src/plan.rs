@@ -306,11 +306,7 @@ pub fn fly<M: EdgeCostModel + Clone>(
 }
 
 fn capacity_name(c: CapacityExceeded) -> String {
-    match c {
-        CapacityExceeded::Nodes => "nodes".to_string(),
-        CapacityExceeded::Edges => "edges".to_string(),
-        CapacityExceeded::Degree { node } => format!("degree of node {node}"),
-    }
+    c.to_string()
 }
 
 /// The edge costs `tools plan` uses: the embedded stop-stop energy table.

@@ -1,26 +1,30 @@
-//! The roadmap graph `G` (paper Section III-B): fixed-capacity node and edge storage, a
-//! bucket grid over integer voxels for the radius search, the edge classes of the cost
-//! modification and the edge costs D* Lite sees.
+//! The roadmap graph `G` (paper Section III-B): fixed-capacity node storage, a shared pool
+//! of compact half-edges, a bucket grid over integer voxels for the radius search, the edge
+//! classes of the cost modification and the edge costs D* Lite sees.
 
 use heapless::Vec;
 use shared::Medium;
 
 use super::dstar::{INFINITE_COST, NodeId, PlanningGraph};
+pub use super::edge_pool::EdgeClass;
+use super::edge_pool::{EdgePool, HalfEdge, HalfEdges};
 use super::supercover::visit_supercover;
 use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState, WaterLevel};
 
-/// Node capacity of the roadmap: 1024 on the flight controller (the planner then takes
-/// 127 KiB of the STM32F405's 128 KiB SRAM, docs/performance.md).
+/// Node capacity of the roadmap: 1024 on the flight controller (docs/performance.md has the
+/// planner's RAM on the STM32F405).
 #[cfg(not(feature = "large-roadmap"))]
 pub const MAX_NODES: usize = 1024;
 /// Node capacity of the roadmap with the `large-roadmap` feature: twice the board's, for the
 /// campaign on a PC, where RAM does not bound the paper's planner (docs/reproduction.md).
 #[cfg(feature = "large-roadmap")]
 pub const MAX_NODES: usize = 2048;
-/// Most edges one node can have.
-pub const MAX_DEGREE: usize = 16;
-/// Edge capacity of the roadmap (undirected edges, each with a cost per direction).
-pub const MAX_EDGES: usize = MAX_NODES * MAX_DEGREE / 2;
+/// Chunks of the shared half-edge pool (16 bytes each, 7 half-edges): 2.25 per node, room
+/// for about 7,900 undirected edges at 1024 nodes.
+pub const EDGE_POOL_CHUNKS: usize = MAX_NODES * 9 / 4;
+/// Edges one node insertion makes at most: its nearest neighbours first (bounded work per
+/// insertion; later nodes join it too, so degrees are not capped).
+pub const MAX_NEW_EDGES: usize = 10;
 /// Cells of the neighbour-search bucket grid.
 pub const MAX_BUCKETS: usize = 1024;
 
@@ -136,34 +140,27 @@ pub enum CostPolicy {
     Plain,
 }
 
-/// What an edge's supercover touches in the map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[repr(u8)]
-pub enum EdgeClass {
-    /// Only free (prior or confirmed) voxels.
-    #[default]
-    Free,
-    /// An assumed obstacle, no confirmed one.
-    ThroughAssumedObstacle,
-    /// A confirmed obstacle or a voxel outside the map.
-    Blocked,
-}
-
-/// Classifies the segment between two voxel centres against `map`.
+/// Classifies the segment between two voxel centres against `map`: blocked by a confirmed
+/// obstacle or the map's edge, else through as many assumed obstacles as it touches.
 pub fn classify_segment(map: &VoxelMap, a: Voxel, b: Voxel) -> EdgeClass {
-    let mut class = EdgeClass::Free;
+    let mut assumed: u8 = 0;
+    let mut blocked = false;
     visit_supercover(a, b, |v| match map.state(v) {
         None | Some(VoxelState::ConfirmedObstacle) => {
-            class = EdgeClass::Blocked;
+            blocked = true;
             false
         }
         Some(VoxelState::AssumedObstacle) => {
-            class = EdgeClass::ThroughAssumedObstacle;
+            assumed = assumed.saturating_add(1);
             true
         }
         Some(_) => true,
     });
-    class
+    match (blocked, assumed) {
+        (true, _) => EdgeClass::Blocked,
+        (false, 0) => EdgeClass::Free,
+        (false, voxels) => EdgeClass::ThroughAssumedObstacle { voxels },
+    }
 }
 
 /// A roadmap container that ran out of room; the roadmap stays usable without the item.
@@ -171,13 +168,19 @@ pub fn classify_segment(map: &VoxelMap, a: Voxel, b: Voxel) -> EdgeClass {
 pub enum CapacityExceeded {
     /// [`MAX_NODES`] nodes already.
     Nodes,
-    /// [`MAX_EDGES`] edges already.
+    /// The shared half-edge pool ([`EDGE_POOL_CHUNKS`] chunks) is full.
     Edges,
-    /// A node already has [`MAX_DEGREE`] edges.
-    Degree {
-        /// The full node.
-        node: NodeId,
-    },
+}
+
+impl core::fmt::Display for CapacityExceeded {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            CapacityExceeded::Nodes => write!(f, "roadmap nodes ({MAX_NODES})"),
+            CapacityExceeded::Edges => {
+                write!(f, "roadmap edge pool ({EDGE_POOL_CHUNKS} chunks)")
+            }
+        }
+    }
 }
 
 /// Why a node could not be inserted (fully).
@@ -189,20 +192,28 @@ pub enum InsertError {
     Capacity(CapacityExceeded),
 }
 
-/// The roadmap: nodes (one voxel each), undirected edges each priced per direction, and
-/// the bucket grid. Edges are stored once with their [`EdgeClass`]; costs are looked up
-/// from the cost model when D* Lite asks.
+impl core::fmt::Display for InsertError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            InsertError::OutsideMap => write!(f, "voxel outside the map"),
+            InsertError::Capacity(c) => write!(f, "capacity: {c}"),
+        }
+    }
+}
+
+/// The roadmap: nodes (one voxel each, kept as the map index), undirected edges stored as a
+/// half-edge per direction with their [`EdgeClass`] in the shared pool, and the bucket grid.
+/// Costs are looked up from the cost model when D* Lite asks.
 #[derive(Debug, Clone)]
 pub struct Roadmap {
-    nodes: Vec<Voxel, MAX_NODES>,
-    degree: [u8; MAX_NODES],
-    adjacency: [[u16; MAX_DEGREE]; MAX_NODES],
-    edge_ends: Vec<[NodeId; 2], MAX_EDGES>,
-    edge_class: [EdgeClass; MAX_EDGES],
+    node_index: Vec<u16, MAX_NODES>,
+    edges: EdgePool<MAX_NODES, EDGE_POOL_CHUNKS>,
+    edge_count: usize,
     bucket_head: [u16; MAX_BUCKETS],
     next_in_bucket: [u16; MAX_NODES],
     bucket_edge: i32,
     bucket_dims: [i32; 3],
+    dims: [u32; 3],
     r_max_edge_sq: i64,
     r_max_edge_m: f32,
     level: WaterLevel,
@@ -241,41 +252,49 @@ impl Roadmap {
             bucket_edge += 1;
         }
         let largest_m = dims.iter().copied().max().unwrap_or(1) as f32;
-        let mut roadmap = Self {
-            nodes: Vec::new(),
-            degree: [0; MAX_NODES],
-            adjacency: [[0; MAX_DEGREE]; MAX_NODES],
-            edge_ends: Vec::new(),
-            edge_class: [EdgeClass::Free; MAX_EDGES],
+        Self {
+            node_index: Vec::new(),
+            edges: EdgePool::new(),
+            edge_count: 0,
             bucket_head: [NO_NODE; MAX_BUCKETS],
             next_in_bucket: [NO_NODE; MAX_NODES],
             bucket_edge,
             bucket_dims: bucket_dims(bucket_edge),
-            r_max_edge_sq: libm::floorf(r * r) as i64,
+            dims,
+            r_max_edge_sq: (libm::floorf(r * r) as i64).max(0),
             r_max_edge_m: r,
             level: map.water_level(),
             mode,
             policy,
             c_large: 1.5 * 2.0 * largest_m * model.greatest_energy_per_metre(),
             capacity_exceeded: None,
-        };
-        roadmap.r_max_edge_sq = roadmap.r_max_edge_sq.max(0);
-        roadmap
+        }
     }
 
     /// Number of nodes.
     pub fn node_count(&self) -> usize {
-        self.nodes.len()
+        self.node_index.len()
     }
 
-    /// Number of edges.
+    /// Number of undirected edges.
     pub fn edge_count(&self) -> usize {
-        self.edge_ends.len()
+        self.edge_count
+    }
+
+    /// Chunks of the half-edge pool still free.
+    pub fn free_edge_chunks(&self) -> usize {
+        self.edges.free_chunks()
     }
 
     /// The voxel of `node`.
     pub fn voxel(&self, node: NodeId) -> Option<Voxel> {
-        self.nodes.get(usize::from(node)).copied()
+        let index = usize::from(*self.node_index.get(usize::from(node))?);
+        let [nx, ny, _] = self.dims.map(|d| d as usize);
+        Some(Voxel::new(
+            (index % nx) as i32,
+            ((index / nx) % ny) as i32,
+            (index / (nx * ny)) as i32,
+        ))
     }
 
     /// The vehicle mode the roadmap was sampled for.
@@ -293,28 +312,31 @@ impl Roadmap {
         self.c_large
     }
 
+    /// The water level the roadmap was built for.
+    pub fn water_level(&self) -> WaterLevel {
+        self.level
+    }
+
     /// The first container that ran out of room, if any (reported, never a panic).
     pub fn capacity_exceeded(&self) -> Option<CapacityExceeded> {
         self.capacity_exceeded
     }
 
-    /// The two nodes of edge `edge`.
-    pub fn edge_ends(&self, edge: u16) -> Option<[NodeId; 2]> {
-        self.edge_ends.get(usize::from(edge)).copied()
+    /// The neighbours of `node` with the class of the edge to each.
+    pub fn neighbours(&self, node: NodeId) -> Neighbours<'_> {
+        Neighbours {
+            inner: self.edges.iter(node),
+        }
     }
 
-    /// The class of edge `edge`.
-    pub fn edge_class(&self, edge: u16) -> Option<EdgeClass> {
-        self.edge_class.get(usize::from(edge)).copied()
+    /// The class of the edge between `a` and `b`, `None` when they are not joined.
+    pub fn edge_class(&self, a: NodeId, b: NodeId) -> Option<EdgeClass> {
+        self.edges.class_of(a, b)
     }
 
-    /// Edge ids incident to `node`.
-    pub fn incident_edges(&self, node: NodeId) -> &[u16] {
-        let degree = usize::from(self.degree.get(usize::from(node)).copied().unwrap_or(0));
-        self.adjacency
-            .get(usize::from(node))
-            .and_then(|row| row.get(..degree))
-            .unwrap_or(&[])
+    /// Edges at `node`.
+    pub fn degree(&self, node: NodeId) -> usize {
+        self.edges.degree(node)
     }
 
     fn bucket_of(&self, v: Voxel) -> Option<usize> {
@@ -396,19 +418,27 @@ impl Roadmap {
         model.planning_energy(a, b, self.level)
     }
 
-    /// Cost of traversing an edge of `class` whose planning energy is `base`.
+    /// Cost of traversing an edge of `class` whose planning energy is `base`: the cost
+    /// modification charges `C_large` per assumed-obstacle voxel the edge crosses.
     pub fn modified_cost(&self, class: EdgeClass, base: f32) -> f32 {
         match (class, self.policy) {
             (EdgeClass::Free, _) => base,
-            (EdgeClass::ThroughAssumedObstacle, CostPolicy::Modified) => self.c_large,
+            (EdgeClass::ThroughAssumedObstacle { voxels }, CostPolicy::Modified) => {
+                self.c_large * f32::from(voxels.max(1))
+            }
             _ => INFINITE_COST,
         }
     }
 
-    /// Adds a node at `v` and joins it to every node it may connect to whose edge the model
-    /// prices in both directions; returns the node. An existing node at `v` is returned as
-    /// it is. On a full container the state is recorded and returned; a node added before
-    /// its edges filled up keeps the edges it got.
+    /// True when `model` prices the edge `a - b` in both directions.
+    fn priced(&self, model: &impl EdgeCostModel, a: Voxel, b: Voxel) -> bool {
+        self.base_cost(model, a, b).is_some() && self.base_cost(model, b, a).is_some()
+    }
+
+    /// Adds a node at `v` and joins it to its nearest [`MAX_NEW_EDGES`] nodes it may connect
+    /// to whose edge the model prices in both directions; returns the node. An existing node
+    /// at `v` is returned as it is. On a full container the state is recorded and returned;
+    /// a node added before the edge pool filled up keeps the edges it got.
     pub fn insert_node(
         &mut self,
         map: &VoxelMap,
@@ -418,25 +448,31 @@ impl Roadmap {
         if let Some(existing) = self.node_at(v) {
             return Ok(existing);
         }
-        let Some(bucket) = self.bucket_of(v).filter(|_| map.in_bounds(v)) else {
+        let (Some(bucket), Some(index)) = (self.bucket_of(v), map.index_of(v)) else {
             return Err(InsertError::OutsideMap);
         };
-        let node = self.nodes.len() as NodeId;
-        if self.nodes.push(v).is_err() {
+        let node = self.node_index.len() as NodeId;
+        if u16::try_from(index)
+            .ok()
+            .and_then(|i| self.node_index.push(i).ok())
+            .is_none()
+        {
             return self.fail(CapacityExceeded::Nodes);
         }
-        let mut neighbours: Vec<NodeId, MAX_DEGREE> = Vec::new();
-        let mut overflow = None;
+        // The nearest candidates, (distance^2, node) ascending; ties by node id.
+        let mut nearest: Vec<(i64, NodeId), MAX_NEW_EDGES> = Vec::new();
         self.for_each_node_within(v, self.r_max_edge_sq, |other| {
             let Some(w) = self.voxel(other) else { return };
-            if other == node || !self.may_connect(v, w) {
+            if !self.may_connect(v, w) || !self.priced(model, v, w) {
                 return;
             }
-            if self.base_cost(model, v, w).is_none() || self.base_cost(model, w, v).is_none() {
-                return;
-            }
-            if neighbours.push(other).is_err() && overflow.is_none() {
-                overflow = Some(CapacityExceeded::Degree { node });
+            let candidate = (v.distance_squared(w), other);
+            let at = nearest.partition_point(|&c| c < candidate);
+            if at < MAX_NEW_EDGES {
+                if nearest.is_full() {
+                    nearest.pop();
+                }
+                let _ = nearest.insert(at, candidate); // room was made above
             }
         });
         // Link into the bucket only now so the search above never meets the node itself.
@@ -447,14 +483,33 @@ impl Roadmap {
             *next = *head;
             *head = node;
         }
-        for other in neighbours {
+        for (_, other) in nearest {
             if let Err(e) = self.add_edge(map, node, other) {
-                overflow.get_or_insert(e);
+                return self.fail(e);
             }
         }
-        match overflow {
-            Some(e) => self.fail(e),
-            None => Ok(node),
+        Ok(node)
+    }
+
+    /// Joins the existing nodes `a` and `b` (when they may connect, the model prices the edge
+    /// and they are not joined yet); returns true when a new edge was made.
+    pub fn connect(
+        &mut self,
+        map: &VoxelMap,
+        model: &impl EdgeCostModel,
+        a: NodeId,
+        b: NodeId,
+    ) -> Result<bool, InsertError> {
+        let (Some(va), Some(vb)) = (self.voxel(a), self.voxel(b)) else {
+            return Ok(false);
+        };
+        if !self.may_connect(va, vb) || !self.priced(model, va, vb) || self.edge_class(a, b).is_some()
+        {
+            return Ok(false);
+        }
+        match self.add_edge(map, a, b) {
+            Ok(()) => Ok(true),
+            Err(e) => self.fail(e),
         }
     }
 
@@ -464,57 +519,38 @@ impl Roadmap {
     }
 
     fn add_edge(&mut self, map: &VoxelMap, a: NodeId, b: NodeId) -> Result<(), CapacityExceeded> {
-        let edge = self.edge_ends.len();
         let (Some(va), Some(vb)) = (self.voxel(a), self.voxel(b)) else {
             return Ok(());
         };
-        for n in [a, b] {
-            if usize::from(self.degree.get(usize::from(n)).copied().unwrap_or(u8::MAX))
-                >= MAX_DEGREE
-            {
-                return Err(CapacityExceeded::Degree { node: n });
-            }
+        if !self.edges.has_room_for_edge(a, b) {
+            return Err(CapacityExceeded::Edges);
         }
-        self.edge_ends
-            .push([a, b])
-            .map_err(|_| CapacityExceeded::Edges)?;
-        if let Some(class) = self.edge_class.get_mut(edge) {
-            *class = classify_segment(map, va, vb);
+        let class = classify_segment(map, va, vb);
+        for (from, to) in [(a, b), (b, a)] {
+            self.edges
+                .push(from, HalfEdge::new(to, class))
+                .map_err(|_| CapacityExceeded::Edges)?;
         }
-        for n in [a, b] {
-            let i = usize::from(n);
-            if let (Some(d), Some(row)) = (self.degree.get_mut(i), self.adjacency.get_mut(i))
-                && let Some(slot) = row.get_mut(usize::from(*d))
-            {
-                *slot = edge as u16;
-                *d += 1;
-            }
-        }
+        self.edge_count += 1;
         Ok(())
     }
 
-    /// Re-classifies edge `edge` against `map`; returns the old class when it changed.
-    pub fn reclassify_edge(&mut self, map: &VoxelMap, edge: u16) -> Option<EdgeClass> {
-        let [a, b] = self.edge_ends(edge)?;
+    /// Re-classifies the edge `a - b` against `map`; returns the old class when it changed.
+    pub fn reclassify_edge(&mut self, map: &VoxelMap, a: NodeId, b: NodeId) -> Option<EdgeClass> {
         let class = classify_segment(map, self.voxel(a)?, self.voxel(b)?);
-        let slot = self.edge_class.get_mut(usize::from(edge))?;
-        let old = *slot;
-        *slot = class;
+        let old = self.edges.set_class(a, b, class)?;
+        self.edges.set_class(b, a, class);
         (old != class).then_some(old)
     }
 
-    /// The directed cost `from -> to` along `edge` with the given class.
+    /// The directed cost `from -> to` of an edge with the given class.
     pub fn directed_cost(
         &self,
         model: &impl EdgeCostModel,
-        edge: u16,
         from: NodeId,
+        to: NodeId,
         class: EdgeClass,
     ) -> f32 {
-        let Some([a, b]) = self.edge_ends(edge) else {
-            return INFINITE_COST;
-        };
-        let to = if from == a { b } else { a };
         match (self.voxel(from), self.voxel(to)) {
             (Some(u), Some(v)) => self
                 .base_cost(model, u, v)
@@ -529,17 +565,27 @@ impl Roadmap {
         u: NodeId,
         mut visit: impl FnMut(NodeId, f32, f32),
     ) {
-        for &edge in self.incident_edges(u) {
-            let (Some([a, b]), Some(class)) = (self.edge_ends(edge), self.edge_class(edge)) else {
-                continue;
-            };
-            let other = if a == u { b } else { a };
+        for (other, class) in self.neighbours(u) {
             visit(
                 other,
-                self.directed_cost(model, edge, u, class),
-                self.directed_cost(model, edge, other, class),
+                self.directed_cost(model, u, other, class),
+                self.directed_cost(model, other, u, class),
             );
         }
+    }
+}
+
+/// Iterator over a node's neighbours and the classes of the edges to them.
+#[derive(Debug, Clone)]
+pub struct Neighbours<'a> {
+    inner: HalfEdges<'a>,
+}
+
+impl Iterator for Neighbours<'_> {
+    type Item = (NodeId, EdgeClass);
+
+    fn next(&mut self) -> Option<(NodeId, EdgeClass)> {
+        self.inner.next().map(|h| (h.to(), h.class()))
     }
 }
 

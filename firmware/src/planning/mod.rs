@@ -2,6 +2,7 @@
 
 pub mod dstar;
 pub mod dynamic_table;
+pub mod edge_pool;
 pub mod energy_table;
 pub mod evidence;
 pub mod graph;

@@ -10,7 +10,7 @@ use super::dstar::{DStarError, DStarLite, INFINITE_COST, NodeId, PathError, Sear
 use super::graph::{
     CapacityExceeded, CostedRoadmap, EdgeClass, EdgeCostModel, InsertError, MAX_NODES, Roadmap,
 };
-use super::prm::{ON_THE_GO_NODES, add_sensed_nodes};
+use super::prm::{ON_THE_GO_NODES, add_sensed_nodes, insert_with_partner};
 use super::rays::{ScanUpdate, apply_scan};
 use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState};
 use crate::hal::RangeScan;
@@ -130,11 +130,13 @@ impl<M: EdgeCostModel> Planner<M> {
         Ok((s, g))
     }
 
-    /// The node at `v`, inserted when missing; a node whose edges did not all fit (a full
-    /// neighbour) is kept with the edges it got.
+    /// The node at `v`, inserted (with its surface partner, `prm::insert_with_partner`) when
+    /// missing; a node whose edges did not all fit (a full edge pool) is kept with the edges
+    /// it got.
     fn insert_endpoint(&mut self, v: Voxel) -> Result<NodeId, PlannerError> {
-        match self.roadmap.insert_node(&self.map, &self.model, v) {
-            Err(InsertError::Capacity(CapacityExceeded::Degree { .. })) => self
+        // D* Lite is initialised after the endpoints are in: no announcement needed.
+        match insert_with_partner(&mut self.roadmap, &self.map, &self.model, v) {
+            Err(InsertError::Capacity(CapacityExceeded::Edges)) => self
                 .roadmap
                 .node_at(v)
                 .ok_or(PlannerError::Insert(InsertError::OutsideMap)),
@@ -214,10 +216,11 @@ impl<M: EdgeCostModel> Planner<M> {
     }
 
     /// Re-prices every edge whose supercover may touch one of `changed` (both ends within
-    /// `r_MaxEdge + 1` of it) and tells D* Lite about each directed cost that changed.
+    /// `r_MaxEdge + 1` of it, so the end with the lower id finds it) and tells D* Lite about
+    /// each directed cost that changed.
     pub fn voxels_changed(&mut self, changed: &[Voxel]) -> Result<GraphUpdate, PlannerError> {
         let reach = libm::ceilf(self.roadmap.r_max_edge_m()) as i64 + 1;
-        let mut repriced: Vec<(u16, EdgeClass), CHANGED_EDGES_CAPACITY> = Vec::new();
+        let mut repriced: Vec<([NodeId; 2], EdgeClass), CHANGED_EDGES_CAPACITY> = Vec::new();
         let mut overflow = false;
         for &voxel in changed {
             let mut near: Vec<NodeId, MAX_NODES> = Vec::new();
@@ -226,11 +229,14 @@ impl<M: EdgeCostModel> Planner<M> {
                     let _ = near.push(n); // at most MAX_NODES nodes exist
                 });
             for node in near {
-                let edges: Vec<u16, { super::graph::MAX_DEGREE }> =
-                    self.roadmap.incident_edges(node).iter().copied().collect();
-                for edge in edges {
-                    if let Some(old) = self.roadmap.reclassify_edge(&self.map, edge) {
-                        overflow |= repriced.push((edge, old)).is_err();
+                let mut i = 0;
+                while let Some((other, _)) = self.roadmap.neighbours(node).nth(i) {
+                    i += 1;
+                    if other < node {
+                        continue;
+                    }
+                    if let Some(old) = self.roadmap.reclassify_edge(&self.map, node, other) {
+                        overflow |= repriced.push(([node, other], old)).is_err();
                     }
                 }
             }
@@ -243,8 +249,8 @@ impl<M: EdgeCostModel> Planner<M> {
                 ..Default::default()
             });
         }
-        for &(edge, old) in &repriced {
-            self.announce_edge(edge, old)?;
+        for &([a, b], old) in &repriced {
+            self.announce_edge(a, b, old)?;
         }
         Ok(GraphUpdate {
             edges_repriced: repriced.len(),
@@ -254,8 +260,18 @@ impl<M: EdgeCostModel> Planner<M> {
 
     fn reprice_all_edges(&mut self) -> Result<GraphUpdate, PlannerError> {
         let mut count = 0;
-        for edge in 0..self.roadmap.edge_count() as u16 {
-            count += usize::from(self.roadmap.reclassify_edge(&self.map, edge).is_some());
+        for node in 0..self.roadmap.node_count() as NodeId {
+            let mut i = 0;
+            while let Some((other, _)) = self.roadmap.neighbours(node).nth(i) {
+                i += 1;
+                if other > node {
+                    count += usize::from(
+                        self.roadmap
+                            .reclassify_edge(&self.map, node, other)
+                            .is_some(),
+                    );
+                }
+            }
         }
         self.restart_search()?;
         Ok(GraphUpdate {
@@ -274,11 +290,9 @@ impl<M: EdgeCostModel> Planner<M> {
         Ok(self.dstar.initialise(&graph, start, goal)?)
     }
 
-    /// Tells D* Lite both directed costs of `edge` changed from class `old`.
-    fn announce_edge(&mut self, edge: u16, old: EdgeClass) -> Result<(), PlannerError> {
-        let (Some([a, b]), Some(class)) =
-            (self.roadmap.edge_ends(edge), self.roadmap.edge_class(edge))
-        else {
+    /// Tells D* Lite both directed costs of the edge `a - b` changed from class `old`.
+    fn announce_edge(&mut self, a: NodeId, b: NodeId, old: EdgeClass) -> Result<(), PlannerError> {
+        let Some(class) = self.roadmap.edge_class(a, b) else {
             return Ok(());
         };
         let graph = CostedRoadmap {
@@ -286,8 +300,8 @@ impl<M: EdgeCostModel> Planner<M> {
             model: &self.model,
         };
         for (u, v) in [(a, b), (b, a)] {
-            let old_cost = self.roadmap.directed_cost(&self.model, edge, u, old);
-            let new_cost = self.roadmap.directed_cost(&self.model, edge, u, class);
+            let old_cost = self.roadmap.directed_cost(&self.model, u, v, old);
+            let new_cost = self.roadmap.directed_cost(&self.model, u, v, class);
             if old_cost != new_cost {
                 self.dstar
                     .edge_cost_changed(&graph, u, v, old_cost, new_cost)?;
@@ -311,14 +325,9 @@ impl<M: EdgeCostModel> Planner<M> {
             roadmap: &self.roadmap,
             model: &self.model,
         };
-        for &edge in self.roadmap.incident_edges(node) {
-            let (Some([a, b]), Some(class)) =
-                (self.roadmap.edge_ends(edge), self.roadmap.edge_class(edge))
-            else {
-                continue;
-            };
-            for (u, v) in [(a, b), (b, a)] {
-                let cost = self.roadmap.directed_cost(&self.model, edge, u, class);
+        for (other, class) in self.roadmap.neighbours(node) {
+            for (u, v) in [(node, other), (other, node)] {
+                let cost = self.roadmap.directed_cost(&self.model, u, v, class);
                 self.dstar
                     .edge_cost_changed(&graph, u, v, INFINITE_COST, cost)?;
             }
@@ -419,8 +428,11 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(60))]
+        /// Every node is joined to its `MAX_NEW_EDGES` nearest admissible earlier nodes (within
+        /// the radius, in the vehicle's media, vertical across the surface; ties by id) and
+        /// to nothing else; surface nodes of a hybrid roadmap come with their partner.
         #[test]
-        fn prm_joins_exactly_the_admissible_pairs(
+        fn prm_joins_each_node_to_its_nearest_admissible_predecessors(
             nodes in 2usize..60, r in 1.0f32..3.0, mode in 0u8..3, last_air in 0i32..7, seed in any::<u64>(),
         ) {
             let map = map_with([12, 12, 8], last_air, &[]);
@@ -432,26 +444,40 @@ mod tests {
             let level = map.water_level();
             let n = roadmap.node_count();
             let mut joined = vec![vec![false; n]; n];
-            for e in 0..roadmap.edge_count() as u16 {
-                let [a, b] = roadmap.edge_ends(e).expect("edge");
-                prop_assert!(!joined[usize::from(a)][usize::from(b)], "edge twice");
-                joined[usize::from(a)][usize::from(b)] = true;
-                joined[usize::from(b)][usize::from(a)] = true;
+            let mut edges = 0;
+            for a in 0..n {
+                for (b, _) in roadmap.neighbours(a as NodeId) {
+                    prop_assert!(!joined[a][usize::from(b)], "edge twice");
+                    joined[a][usize::from(b)] = true;
+                    edges += 1;
+                }
             }
+            prop_assert_eq!(edges, 2 * roadmap.edge_count());
+            let admissible = |va: Voxel, vb: Voxel| {
+                let d = va.displacement_to(vb);
+                let within = ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64) <= f64::from(r) * f64::from(r);
+                let same_medium = level.medium_of(va) == level.medium_of(vb);
+                within && (same_medium || (d[0] == 0 && d[1] == 0))
+            };
+            let mut expected = vec![vec![false; n]; n];
             for a in 0..n {
                 let va = roadmap.voxel(a as NodeId).expect("node");
                 prop_assert!(mode.allows(level.medium_of(va)));
-                for b in 0..n {
-                    let vb = roadmap.voxel(b as NodeId).expect("node");
-                    if a == b { continue; }
-                    prop_assert_ne!(va, vb, "nodes not unique");
-                    let d = va.displacement_to(vb);
-                    let within = ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64) <= f64::from(r) * f64::from(r);
-                    let same_medium = level.medium_of(va) == level.medium_of(vb);
-                    let expected = within && (same_medium || (d[0] == 0 && d[1] == 0));
-                    prop_assert_eq!(joined[a][b], expected, "{:?} {:?}", va, vb);
+                let mut earlier: std::vec::Vec<(i64, usize)> = (0..a)
+                    .map(|b| (roadmap.voxel(b as NodeId).expect("node"), b))
+                    .filter(|&(vb, _)| vb != va && admissible(va, vb))
+                    .map(|(vb, b)| (va.distance_squared(vb), b))
+                    .collect();
+                earlier.sort_unstable();
+                for &(_, b) in earlier.iter().take(crate::planning::graph::MAX_NEW_EDGES) {
+                    expected[a][b] = true;
+                    expected[b][a] = true;
+                }
+                if mode == VehicleMode::Hybrid && let Some(w) = crate::planning::prm::transition_partner(level, va) {
+                    prop_assert!(roadmap.node_at(w).is_some(), "{:?} has no partner", va);
                 }
             }
+            prop_assert_eq!(joined, expected);
         }
 
         #[test]
@@ -626,6 +652,8 @@ mod tests {
         assert_eq!(roadmap.capacity_exceeded(), Some(CapacityExceeded::Nodes));
         assert_eq!(roadmap.node_count(), MAX_NODES);
 
+        // Every voxel of a dense block joined to its nearest within 3 m: the shared edge pool
+        // fills; the node that met the full pool is kept with the edges it got, reported.
         let mut dense = Box::new(Roadmap::new(
             &map,
             3.0,
@@ -634,25 +662,54 @@ mod tests {
             &LinearModel,
         ));
         let mut last = Ok(0);
-        for i in 0..4 {
-            for j in 0..4 {
-                for k in 0..2 {
-                    last = last.and(dense.insert_node(&map, &LinearModel, Voxel::new(i, j, k)));
-                }
+        for index in 0..MAX_NODES {
+            last = dense.insert_node(&map, &LinearModel, map.voxel_at_index(index).expect("in map"));
+            if last.is_err() {
+                break;
             }
         }
-        assert!(matches!(
-            last,
-            Err(InsertError::Capacity(CapacityExceeded::Degree { .. }))
-        ));
-        assert!(matches!(
-            dense.capacity_exceeded(),
-            Some(CapacityExceeded::Degree { .. })
-        ));
+        assert_eq!(last, Err(InsertError::Capacity(CapacityExceeded::Edges)));
+        assert_eq!(dense.capacity_exceeded(), Some(CapacityExceeded::Edges));
+        assert!(dense.free_edge_chunks() <= 1, "an edge needs at most 2 chunks");
         assert_eq!(
             roadmap.insert_node(&map, &LinearModel, Voxel::new(64, 0, 0)),
             Err(InsertError::OutsideMap)
         );
+    }
+
+    /// The corridor: a 3 x 3 corridor 48 voxels long with every voxel a node. With a
+    /// per-node degree cap and edges refused at a full end, 118 of its 432 nodes were stranded;
+    /// with the shared pool every node has edges and all form one component.
+    #[test]
+    fn corridor_with_every_voxel_a_node_strands_none() {
+        let map = map_with([48, 3, 3], 2, &[]);
+        let mut roadmap = Box::new(Roadmap::new(
+            &map,
+            4.0,
+            VehicleMode::AirOnly,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        for index in 0..map.voxel_count() {
+            let v = map.voxel_at_index(index).expect("in map");
+            roadmap.insert_node(&map, &LinearModel, v).expect("fits");
+        }
+        let n = roadmap.node_count();
+        assert_eq!(n, 432);
+        let mut seen = vec![false; n];
+        let mut stack = vec![0u16];
+        seen[0] = true;
+        while let Some(u) = stack.pop() {
+            for (v, class) in roadmap.neighbours(u) {
+                assert_eq!(class, EdgeClass::Free);
+                if !seen[usize::from(v)] {
+                    seen[usize::from(v)] = true;
+                    stack.push(v);
+                }
+            }
+        }
+        assert!(seen.iter().all(|&s| s), "stranded nodes");
+        assert!((0..n).all(|u| roadmap.degree(u as NodeId) >= crate::planning::graph::MAX_NEW_EDGES));
     }
 
     /// A 12 x 3 x 1 air corridor with an empty roadmap, mission from one end to the other.

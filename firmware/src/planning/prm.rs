@@ -1,15 +1,15 @@
 //! Probabilistic roadmap (paper Section III-B): `N` unique voxels sampled uniformly over
-//! the vehicle's media, each joined to every node within `r_MaxEdge` (transitions only
-//! vertical), and PRM on the go (Section III-C): new nodes sampled from the voxels a scan
-//! just saw.
+//! the voxels of the vehicle's media that the prior map holds free and the one-voxel shell of
+//! its rock, each joined to its nearest nodes within `r_MaxEdge` (transitions only vertical,
+//! surface voxels sampled with their partner across the surface), and PRM on the go
+//! (Section III-C): new nodes sampled from the voxels a scan just saw.
 
 use heapless::Vec;
 use rand::Rng;
-use shared::Medium;
 
 use super::dstar::NodeId;
 use super::graph::{EdgeCostModel, InsertError, Roadmap, VehicleMode};
-use super::voxel::{Occupancy, Voxel, VoxelMap};
+use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState, WaterLevel};
 
 /// Nodes PRM on the go adds per scan.
 pub const ON_THE_GO_NODES: usize = 4;
@@ -28,19 +28,59 @@ pub fn uniform_below(rng: &mut impl Rng, bound: u32) -> u32 {
     }
 }
 
-/// Node count giving `mode` the same node density per voxel of its media as a hybrid
-/// roadmap of `hybrid_nodes` nodes over the whole map (paper Section IV).
+/// Tries [`sample_voxel`] makes before it gives up (rejection sampling over the media).
+pub const SAMPLE_ATTEMPTS: usize = 256;
+
+/// True when PRM may place a node at `v`: a voxel of `mode`'s media that the map believes
+/// free (prior or confirmed), or an assumed obstacle with a face neighbour believed free (the
+/// one-voxel shell of the prior's rock, so a phantom wall can still be probed). Confirmed
+/// rock and assumed rock deeper than the shell are never sampled.
+pub fn is_node_candidate(map: &VoxelMap, mode: VehicleMode, v: Voxel) -> bool {
+    const FACES: [[i32; 3]; 6] = [
+        [1, 0, 0],
+        [-1, 0, 0],
+        [0, 1, 0],
+        [0, -1, 0],
+        [0, 0, 1],
+        [0, 0, -1],
+    ];
+    let believed_free = |w: Voxel| {
+        matches!(
+            map.state(w),
+            Some(VoxelState::Free | VoxelState::ConfirmedFree)
+        )
+    };
+    if !mode.allows(map.water_level().medium_of(v)) {
+        return false;
+    }
+    match map.state(v) {
+        Some(VoxelState::Free | VoxelState::ConfirmedFree) => true,
+        Some(VoxelState::AssumedObstacle) => FACES
+            .iter()
+            .any(|d| believed_free(Voxel::new(v.i + d[0], v.j + d[1], v.k + d[2]))),
+        _ => false,
+    }
+}
+
+/// Voxels of the map where `mode` may place nodes ([`is_node_candidate`]).
+pub fn candidate_count(map: &VoxelMap, mode: VehicleMode) -> usize {
+    (0..map.voxel_count())
+        .filter_map(|n| map.voxel_at_index(n))
+        .filter(|&v| is_node_candidate(map, mode, v))
+        .count()
+}
+
+/// Node count giving `mode` the same node density per candidate voxel of its media as a
+/// hybrid roadmap of `hybrid_nodes` nodes over the hybrid's candidates (paper Section IV:
+/// equal density).
 pub fn equal_density_node_count(map: &VoxelMap, mode: VehicleMode, hybrid_nodes: usize) -> usize {
-    let total = map.voxel_count().max(1) as u64;
-    let usable = match mode {
-        VehicleMode::Hybrid => map.voxel_count(),
-        VehicleMode::AirOnly => map.medium_voxel_count(Medium::Air),
-        VehicleMode::WaterOnly => map.medium_voxel_count(Medium::Water),
-    } as u64;
+    let total = candidate_count(map, VehicleMode::Hybrid).max(1) as u64;
+    let usable = candidate_count(map, mode) as u64;
     ((hybrid_nodes as u64 * usable + total / 2) / total) as usize
 }
 
-/// A voxel drawn uniformly from the voxels of `mode`'s media; `None` when there are none.
+/// A voxel drawn uniformly from the node candidates of `mode`'s media (rejection sampling,
+/// at most [`SAMPLE_ATTEMPTS`] draws); `None` when none was found.
 pub fn sample_voxel(map: &VoxelMap, mode: VehicleMode, rng: &mut impl Rng) -> Option<Voxel> {
     let dims = map.dims();
     let layer = dims[0] * dims[1];
@@ -55,7 +95,43 @@ pub fn sample_voxel(map: &VoxelMap, mode: VehicleMode, rng: &mut impl Rng) -> Op
     if count == 0 {
         return None;
     }
-    map.voxel_at_index((first_layer * layer + uniform_below(rng, count)) as usize)
+    (0..SAMPLE_ATTEMPTS)
+        .filter_map(|_| map.voxel_at_index((first_layer * layer + uniform_below(rng, count)) as usize))
+        .find(|&v| is_node_candidate(map, mode, v))
+}
+
+/// The voxel across the surface from `v` when `v` lies in the last air or the first water
+/// layer: the other end of the vertical transition edge a hybrid vehicle needs there.
+pub fn transition_partner(level: WaterLevel, v: Voxel) -> Option<Voxel> {
+    let air = level.last_air_layer();
+    if v.k == air {
+        Some(Voxel::new(v.i, v.j, air + 1))
+    } else if v.k == air + 1 {
+        Some(Voxel::new(v.i, v.j, air))
+    } else {
+        None
+    }
+}
+
+/// Inserts a node at `v` and, for a hybrid roadmap, a node at its [`transition_partner`]
+/// when that is a node candidate, so every node at the surface can try the vertical
+/// crossing (paper Section III-B allows only vertical transitions; sampled independently,
+/// two nodes almost never share a column). Returns the node at `v`.
+pub fn insert_with_partner(
+    roadmap: &mut Roadmap,
+    map: &VoxelMap,
+    model: &impl EdgeCostModel,
+    v: Voxel,
+) -> Result<NodeId, InsertError> {
+    let node = roadmap.insert_node(map, model, v)?;
+    if roadmap.mode() == VehicleMode::Hybrid
+        && let Some(w) = transition_partner(map.water_level(), v)
+        && is_node_candidate(map, VehicleMode::Hybrid, w)
+    {
+        let partner = roadmap.insert_node(map, model, w)?;
+        roadmap.connect(map, model, node, partner)?;
+    }
+    Ok(node)
 }
 
 /// Outcome of building a roadmap.
@@ -70,9 +146,10 @@ pub struct BuildReport {
     pub complete: bool,
 }
 
-/// Samples `node_count` unique voxels over `mode`'s media into an empty `roadmap` and
-/// joins them (pre-processing of paper Section III-B). A full container stops the build
-/// with the error, which the roadmap also keeps.
+/// Samples `node_count` unique node candidates over `mode`'s media into an empty `roadmap`
+/// and joins them (pre-processing of paper Section III-B; surface voxels come with their
+/// partner across the surface). A full container stops the build with the error, which the
+/// roadmap also keeps.
 pub fn build_roadmap(
     roadmap: &mut Roadmap,
     map: &VoxelMap,
@@ -87,7 +164,7 @@ pub fn build_roadmap(
             break;
         };
         if roadmap.node_at(v).is_none() {
-            roadmap.insert_node(map, model, v)?;
+            insert_with_partner(roadmap, map, model, v)?;
         }
     }
     Ok(BuildReport {
@@ -120,7 +197,7 @@ pub fn add_sensed_nodes<const C: usize>(
         let Some(&v) = sensed.iter().filter(|v| eligible(roadmap, v)).nth(pick) else {
             break;
         };
-        let node = roadmap.insert_node(map, model, v)?;
+        let node = insert_with_partner(roadmap, map, model, v)?;
         if added.push(node).is_err() {
             break;
         }
