@@ -25,14 +25,13 @@ use crate::planning::planner::{EdgeCaseStatus, Planner, PlannerError};
 use crate::planning::rays::DEFAULT_MAX_RANGE_M;
 use crate::planning::voxel::{Occupancy, Voxel, VoxelState};
 
-/// Nodes the complete edge-case procedure adds per planning tick.
-pub const EDGE_CASE_NODES_PER_TICK: usize = 8;
-
 /// What the mission does when no finite path to the goal exists (paper Section III-C).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EdgeCaseProcedure {
-    /// Add confirmed-free voxels as nodes until a finite path exists or every one is a
-    /// node (resolution complete), then conclude "no path" and return to the start.
+    /// Search the implicit voxel lattice (`planning::lattice`: every voxel a node) for a way
+    /// to the goal and put roadmap nodes along it, until a finite path exists or the map
+    /// proves that confirmed rock shuts every way (resolution complete), then conclude "no
+    /// path" and return to the start.
     Complete,
     /// Conclude "no path" at once and return to the start (the paper's practical choice).
     Practical,
@@ -45,8 +44,6 @@ pub struct MissionConfig {
     pub sensor_range_m: f32,
     /// The edge-case procedure.
     pub edge_case: EdgeCaseProcedure,
-    /// Nodes the complete edge-case procedure adds per tick.
-    pub edge_case_nodes_per_tick: usize,
 }
 
 impl Default for MissionConfig {
@@ -54,7 +51,6 @@ impl Default for MissionConfig {
         Self {
             sensor_range_m: DEFAULT_MAX_RANGE_M,
             edge_case: EdgeCaseProcedure::Complete,
-            edge_case_nodes_per_tick: EDGE_CASE_NODES_PER_TICK,
         }
     }
 }
@@ -93,7 +89,9 @@ pub enum MissionError {
 impl From<PlannerError> for MissionError {
     fn from(e: PlannerError) -> Self {
         match e {
-            PlannerError::Insert(InsertError::Capacity(c)) => MissionError::Capacity(c),
+            PlannerError::Insert(InsertError::Capacity(c)) | PlannerError::Capacity(c) => {
+                MissionError::Capacity(c)
+            }
             other => MissionError::Planner(other),
         }
     }
@@ -290,9 +288,9 @@ impl<M: EdgeCostModel> Mission<M> {
     }
 
     /// One planning tick. Runs at most `budget + 1` D* Lite queue pops (a budget of 0 makes
-    /// no search progress) and, in the complete edge-case procedure, adds at most
-    /// [`MissionConfig::edge_case_nodes_per_tick`] nodes. Repeats the last answer while
-    /// nothing changed.
+    /// no search progress) and, in the complete edge-case procedure, at most one bounded step
+    /// of the lattice search or of its trace (`planning::lattice`). Repeats the last answer
+    /// while nothing changed.
     pub fn tick(&mut self, budget: u32) -> MissionStatus {
         let outcome = match self.phase {
             Phase::Done(status) => return status,
@@ -445,10 +443,7 @@ impl<M: EdgeCostModel> Mission<M> {
 
     fn edge_case_step(&mut self, budget: u32) -> Result<MissionStatus, MissionError> {
         self.stats.edge_case_ticks += 1;
-        // edge_case_step searches twice with this budget each.
-        let step = self
-            .planner
-            .edge_case_step(self.config.edge_case_nodes_per_tick, budget.div_ceil(2));
+        let step = self.planner.edge_case_step(budget);
         match step {
             Ok(EdgeCaseStatus::PathFound) => self.converged(),
             Ok(EdgeCaseStatus::Continue) => Ok(MissionStatus::Planning),

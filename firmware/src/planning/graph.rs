@@ -170,6 +170,9 @@ pub enum CapacityExceeded {
     Nodes,
     /// The shared half-edge pool ([`EDGE_POOL_CHUNKS`] chunks) is full.
     Edges,
+    /// The edge case's lattice search queue is full
+    /// ([`super::lattice::LATTICE_QUEUE_CAPACITY`]).
+    LatticeQueue,
 }
 
 impl core::fmt::Display for CapacityExceeded {
@@ -179,6 +182,11 @@ impl core::fmt::Display for CapacityExceeded {
             CapacityExceeded::Edges => {
                 write!(f, "roadmap edge pool ({EDGE_POOL_CHUNKS} chunks)")
             }
+            CapacityExceeded::LatticeQueue => write!(
+                f,
+                "edge-case lattice queue ({})",
+                super::lattice::LATTICE_QUEUE_CAPACITY
+            ),
         }
     }
 }

@@ -6,6 +6,7 @@ pub mod edge_pool;
 pub mod energy_table;
 pub mod evidence;
 pub mod graph;
+pub mod lattice;
 pub mod planner;
 pub mod prm;
 pub mod rays;

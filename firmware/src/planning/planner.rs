@@ -9,10 +9,12 @@ use rand_pcg::Pcg32;
 use super::dstar::{DStarError, DStarLite, INFINITE_COST, NodeId, PathError, SearchStatus};
 use super::graph::{
     CapacityExceeded, CostedRoadmap, EdgeClass, EdgeCostModel, InsertError, MAX_NODES, Roadmap,
+    classify_segment,
 };
+use super::lattice::{Lattice, LatticeStatus, Pass};
 use super::prm::{ON_THE_GO_NODES, add_sensed_nodes, insert_with_partner};
 use super::rays::{ScanUpdate, apply_scan};
-use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState};
+use super::voxel::{Voxel, VoxelMap, VoxelState};
 use crate::hal::RangeScan;
 
 /// Capacity of the list of edges re-priced by one map update.
@@ -27,6 +29,22 @@ pub enum PlannerError {
     Insert(InsertError),
     /// D* Lite refused an operation.
     DStar(DStarError),
+    /// A planner container is full.
+    Capacity(CapacityExceeded),
+    /// The edge case's chain is in the roadmap and D* Lite still finds no finite path (an
+    /// edge the cost model does not price).
+    EdgeCaseStalled,
+}
+
+impl core::fmt::Display for PlannerError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            PlannerError::Insert(e) => write!(f, "{e}"),
+            PlannerError::DStar(e) => write!(f, "D* Lite: {e:?}"),
+            PlannerError::Capacity(c) => write!(f, "capacity: {c}"),
+            PlannerError::EdgeCaseStalled => write!(f, "edge case stalled on an unpriced edge"),
+        }
+    }
 }
 
 impl From<InsertError> for PlannerError {
@@ -74,7 +92,8 @@ pub struct Planner<M> {
     dstar: DStarLite<MAX_NODES>,
     model: M,
     rng: Pcg32,
-    edge_case_cursor: usize,
+    lattice: Lattice,
+    trace: Option<Trace>,
 }
 
 impl<M: EdgeCostModel> Planner<M> {
@@ -86,7 +105,8 @@ impl<M: EdgeCostModel> Planner<M> {
             dstar: DStarLite::new(),
             model,
             rng: Pcg32::seed_from_u64(seed),
-            edge_case_cursor: 0,
+            lattice: Lattice::new(),
+            trace: None,
         }
     }
 
@@ -126,7 +146,8 @@ impl<M: EdgeCostModel> Planner<M> {
             model: &self.model,
         };
         self.dstar.initialise(&graph, s, g)?;
-        self.edge_case_cursor = 0;
+        self.lattice.reset();
+        self.trace = None;
         Ok((s, g))
     }
 
@@ -181,6 +202,7 @@ impl<M: EdgeCostModel> Planner<M> {
         max_range_m: f32,
     ) -> Result<(GraphUpdate, ScanUpdate), PlannerError> {
         let scan_update = apply_scan(&mut self.map, sensor, scan, max_range_m);
+        self.lattice.reset();
         let mut update = if scan_update.changes_overflowed {
             self.reprice_all_edges()?
         } else {
@@ -210,7 +232,11 @@ impl<M: EdgeCostModel> Planner<M> {
         state: VoxelState,
     ) -> Result<GraphUpdate, PlannerError> {
         match self.map.set_state(voxel, state) {
-            Some(previous) if previous != state => self.voxels_changed(&[voxel]),
+            Some(previous) if previous != state => {
+                self.lattice.reset();
+                self.trace = None;
+                self.voxels_changed(&[voxel])
+            }
             _ => Ok(GraphUpdate::default()),
         }
     }
@@ -335,75 +361,150 @@ impl<M: EdgeCostModel> Planner<M> {
         Ok(())
     }
 
-    /// True when a face neighbour of `v` inside the map has not been sensed yet.
-    fn borders_unsensed(&self, v: Voxel) -> bool {
-        const FACES: [[i32; 3]; 6] = [
-            [1, 0, 0],
-            [-1, 0, 0],
-            [0, 1, 0],
-            [0, -1, 0],
-            [0, 0, 1],
-            [0, 0, -1],
-        ];
-        FACES.iter().any(|[di, dj, dk]| {
-            matches!(
-                self.map.state(Voxel::new(v.i + di, v.j + dj, v.k + dk)),
-                Some(VoxelState::Free | VoxelState::AssumedObstacle)
-            )
-        })
-    }
-
-    /// One step of the edge-case procedure (paper Section III-C): while no finite path
-    /// exists, adds up to `max_new_nodes` confirmed-free voxels of the vehicle's media that
-    /// are not nodes yet, then searches with `max_expansions`. A full container is an error;
-    /// a node whose edges did not all fit is kept (and announced) and the next call goes on
-    /// with the following voxel.
-    ///
-    /// The voxels come in two sweeps over the map: first the frontier (a face neighbour not
-    /// sensed yet), where the way out of the sensed region into the rest of the roadmap must
-    /// start, then every other one. Both sweeps together add every voxel the paper's procedure
-    /// adds (resolution completeness is kept); the order only makes the roadmap's fixed node
-    /// capacity last: in index order the procedure filled the roadmap with nodes inside
-    /// well-sensed galleries before it reached the gap to the unexplored part.
-    pub fn edge_case_step(
-        &mut self,
-        max_new_nodes: usize,
-        max_expansions: u32,
-    ) -> Result<EdgeCaseStatus, PlannerError> {
-        if self.plan(max_expansions)? == SearchStatus::Converged && self.path_cost().is_finite() {
-            return Ok(EdgeCaseStatus::PathFound);
+    /// One step of the edge-case procedure (paper Section III-C) while no finite path exists:
+    /// the implicit voxel lattice ([`Lattice`]) searches from the vehicle's node to the goal,
+    /// a bounded amount per call; a chain it finds becomes roadmap nodes
+    /// ([`Self::trace_chain`]), so D* Lite then has a finite path; none found means every
+    /// way is shut by confirmed rock: "no path". `max_expansions` bounds the D* Lite work.
+    pub fn edge_case_step(&mut self, max_expansions: u32) -> Result<EdgeCaseStatus, PlannerError> {
+        match self.plan(max_expansions)? {
+            SearchStatus::BudgetExhausted => return Ok(EdgeCaseStatus::Continue),
+            SearchStatus::Converged if self.path_cost().is_finite() => {
+                self.trace = None;
+                return Ok(EdgeCaseStatus::PathFound);
+            }
+            SearchStatus::Converged => {}
         }
-        let level = self.map.water_level();
-        let mut added = 0;
-        let count = self.map.voxel_count();
-        while added < max_new_nodes && self.edge_case_cursor < 2 * count {
-            let frontier_sweep = self.edge_case_cursor < count;
-            let index = self.edge_case_cursor % count.max(1);
-            self.edge_case_cursor += 1;
-            let Some(v) = self.map.voxel_at_index(index) else {
-                continue;
-            };
-            let eligible = self.map.state(v) == Some(VoxelState::ConfirmedFree)
-                && self.roadmap.mode().allows(level.medium_of(v))
-                && self.roadmap.node_at(v).is_none()
-                && (!frontier_sweep || self.borders_unsensed(v));
-            if eligible {
-                let before = self.roadmap.node_count();
-                let inserted = self.roadmap.insert_node(&self.map, &self.model, v);
-                self.announce_nodes_from(before)?;
-                inserted?;
-                added += 1;
+        if let Some(trace) = self.trace {
+            return self.trace_chain(trace);
+        }
+        let (Some(source), Some(target)) = (
+            self.roadmap.voxel(self.dstar.start()),
+            self.roadmap.voxel(self.dstar.goal()),
+        ) else {
+            return Ok(EdgeCaseStatus::NoPath);
+        };
+        if !self.lattice.is_for(source, target) {
+            self.lattice
+                .begin(&self.map, source, target, self.roadmap.mode());
+        }
+        match self.lattice.step(&self.map) {
+            LatticeStatus::Searching => Ok(EdgeCaseStatus::Continue),
+            LatticeStatus::Unreachable => Ok(EdgeCaseStatus::NoPath),
+            LatticeStatus::QueueFull => Err(PlannerError::Capacity(CapacityExceeded::LatticeQueue)),
+            LatticeStatus::Found(pass) => {
+                let trace = Trace {
+                    pass,
+                    anchor: self.dstar.goal(),
+                    cursor: target,
+                    last_ok: None,
+                    changed: false,
+                };
+                self.trace = Some(trace);
+                self.trace_chain(trace)
             }
         }
-        let converged = self.plan(max_expansions)? == SearchStatus::Converged;
-        Ok(if converged && self.path_cost().is_finite() {
-            EdgeCaseStatus::PathFound
-        } else if converged && self.edge_case_cursor >= 2 * count {
-            EdgeCaseStatus::NoPath
-        } else {
-            EdgeCaseStatus::Continue
-        })
     }
+
+    /// Puts roadmap nodes along the lattice's chain from the goal back to the vehicle, at most
+    /// [`LATTICE_TRACE_STEPS_PER_STEP`] chain voxels per call: each node as far along the
+    /// chain from the previous one as a straight edge stays acceptable to the pass (free, or
+    /// not blocked), within `r_MaxEdge` and vertical across the surface. Face neighbours
+    /// always qualify, so the walk always advances.
+    fn trace_chain(&mut self, mut trace: Trace) -> Result<EdgeCaseStatus, PlannerError> {
+        let source = self.lattice.source();
+        for _ in 0..LATTICE_TRACE_STEPS_PER_STEP {
+            let Some(anchor) = self.roadmap.voxel(trace.anchor) else {
+                break;
+            };
+            let next = if trace.cursor == source {
+                None
+            } else {
+                self.lattice.toward_source(&self.map, trace.cursor)
+            };
+            let Some(next) = next else {
+                // At the vehicle: join the last node to the vehicle's.
+                let node = self.dstar.start();
+                if let Some(v) = trace.last_ok.filter(|&v| v != source) {
+                    let made = self.chain_node(v, trace.anchor)?;
+                    trace.anchor = made;
+                }
+                trace.changed |= self
+                    .roadmap
+                    .connect(&self.map, &self.model, trace.anchor, node)?;
+                return self.finish_trace(trace);
+            };
+            if self.acceptable(trace.pass, anchor, next) {
+                trace.last_ok = Some(next);
+                trace.cursor = next;
+                continue;
+            }
+            // `next` is too far or not clear from the anchor: a node at the last good voxel.
+            let Some(v) = trace.last_ok else {
+                return Err(PlannerError::EdgeCaseStalled);
+            };
+            trace.anchor = self.chain_node(v, trace.anchor)?;
+            trace.changed = true;
+            trace.last_ok = None;
+        }
+        self.trace = Some(trace);
+        Ok(EdgeCaseStatus::Continue)
+    }
+
+    fn finish_trace(&mut self, trace: Trace) -> Result<EdgeCaseStatus, PlannerError> {
+        self.trace = None;
+        self.lattice.reset();
+        if !trace.changed {
+            // The roadmap already holds the whole chain and still no finite path: a chain edge
+            // the model does not price. Report it rather than loop.
+            return Err(PlannerError::EdgeCaseStalled);
+        }
+        self.restart_search()?;
+        Ok(EdgeCaseStatus::Continue)
+    }
+
+    /// The node at `v` (inserted with its surface partner when missing), joined to `anchor`.
+    fn chain_node(&mut self, v: Voxel, anchor: NodeId) -> Result<NodeId, PlannerError> {
+        let node = match insert_with_partner(&mut self.roadmap, &self.map, &self.model, v) {
+            Err(InsertError::Capacity(CapacityExceeded::Edges)) => self.roadmap.node_at(v),
+            other => Some(other?),
+        }
+        .ok_or(PlannerError::Insert(InsertError::OutsideMap))?;
+        self.roadmap.connect(&self.map, &self.model, anchor, node)?;
+        Ok(node)
+    }
+
+    /// True when a straight edge `a - b` suits a chain of `pass`.
+    fn acceptable(&self, pass: Pass, a: Voxel, b: Voxel) -> bool {
+        if !self.roadmap.may_connect(a, b)
+            || self.roadmap.base_cost(&self.model, a, b).is_none()
+            || self.roadmap.base_cost(&self.model, b, a).is_none()
+        {
+            return false;
+        }
+        match (classify_segment(&self.map, a, b), pass) {
+            (EdgeClass::Free, _) => true,
+            (EdgeClass::ThroughAssumedObstacle { .. }, Pass::ThroughAssumed) => true,
+            _ => false,
+        }
+    }
+}
+
+/// Chain voxels the edge case's trace walks per call (bounded work).
+pub const LATTICE_TRACE_STEPS_PER_STEP: usize = 256;
+
+/// Where the trace of a lattice chain stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Trace {
+    pass: Pass,
+    /// The node the next one joins.
+    anchor: NodeId,
+    /// The chain voxel reached.
+    cursor: Voxel,
+    /// The farthest chain voxel a straight edge from the anchor reaches so far.
+    last_ok: Option<Voxel>,
+    /// True once a node or edge was added.
+    changed: bool,
 }
 
 #[cfg(test)]
@@ -414,6 +515,7 @@ mod tests {
     use crate::planning::graph::{CostPolicy, VehicleMode};
     use crate::planning::prm::{build_roadmap, equal_density_node_count};
     use crate::planning::test_support::{LinearModel, close, dijkstra, map_with};
+    use crate::planning::voxel::Occupancy;
     use proptest::prelude::*;
     use std::boxed::Box;
     use std::vec;
@@ -745,7 +847,7 @@ mod tests {
             let mut status = EdgeCaseStatus::Continue;
             let mut steps = 0;
             while status == EdgeCaseStatus::Continue {
-                status = planner.edge_case_step(4, u32::MAX).expect("fits");
+                status = planner.edge_case_step(u32::MAX).expect("fits");
                 steps += 1;
                 assert!(steps < 100);
             }
@@ -760,9 +862,21 @@ mod tests {
         }
     }
 
+    fn run_edge_case(planner: &mut Planner<LinearModel>) -> EdgeCaseStatus {
+        for _ in 0..1000 {
+            let status = planner.edge_case_step(u32::MAX).expect("fits");
+            if status != EdgeCaseStatus::Continue {
+                return status;
+            }
+        }
+        panic!("the edge case did not end");
+    }
+
+    /// Sensed: i <= 5 free, the wall i = 6 confirmed except its unsensed gap at j = 1; beyond,
+    /// nothing sensed and no node. The lattice goes on past the sensed set through the gap
+    /// (S_all grows as the vehicle moves), and the chain it leaves in the roadmap is the path.
     #[test]
-    fn edge_case_adds_the_frontier_first_and_then_every_other_sensed_voxel() {
-        // Sensed: i <= 5 free, the wall i = 6 except its unsensed gap at j = 1. Beyond: unsensed.
+    fn edge_case_finds_the_way_through_an_unsensed_gap() {
         let mut planner = corridor_planner();
         for index in 0..planner.map().voxel_count() {
             let v = planner.map().voxel_at_index(index).expect("in map");
@@ -773,26 +887,68 @@ mod tests {
             };
             planner.set_voxel(v, state).expect("updates");
         }
-        let status = planner.edge_case_step(1, u32::MAX).expect("fits");
-        assert_eq!(status, EdgeCaseStatus::Continue);
-        // The only sensed voxel next to an unsensed one is the gap's neighbour (5, 1).
-        assert_eq!(planner.roadmap().node_count(), 3);
-        assert!(planner.roadmap().node_at(Voxel::new(5, 1, 0)).is_some());
-        let mut status = status;
-        for _ in 0..100 {
-            if status != EdgeCaseStatus::Continue {
-                break;
-            }
-            status = planner.edge_case_step(4, u32::MAX).expect("fits");
+        assert_eq!(run_edge_case(&mut planner), EdgeCaseStatus::PathFound);
+        let mut path = Vec::new();
+        planner.path(&mut path).expect("path");
+        let voxels: std::vec::Vec<Voxel> = path
+            .iter()
+            .filter_map(|&n| planner.roadmap().voxel(n))
+            .collect();
+        assert!(voxels.contains(&Voxel::new(6, 1, 0)), "{voxels:?}");
+        assert!(planner.path_cost() < planner.roadmap().c_large());
+        let expected = dijkstra(
+            &planner.graph(),
+            planner.roadmap().node_count(),
+            planner.dstar().start(),
+            planner.dstar().goal(),
+        );
+        assert!(close(planner.path_cost(), expected));
+        // Confirm the gap as rock too: now the map proves that no way exists.
+        planner
+            .set_voxel(Voxel::new(6, 1, 0), VoxelState::ConfirmedObstacle)
+            .expect("updates");
+        assert_eq!(run_edge_case(&mut planner), EdgeCaseStatus::NoPath);
+    }
+
+    /// The sealed shallow start: the vehicle starts two voxels under water in a
+    /// pocket of confirmed rock whose only way out is straight up through the surface. No
+    /// roadmap node is near; the lattice finds the way up and the path crosses vertically.
+    #[test]
+    fn sealed_shallow_start_finds_the_way_up() {
+        let mut map = map_with([8, 1, 4], 1, &[]);
+        for v in [Voxel::new(1, 0, 2), Voxel::new(1, 0, 3)] {
+            map.set_state(v, VoxelState::ConfirmedObstacle);
         }
-        // Nothing sensed reaches the goal: "no path" once every sensed free voxel is a node.
-        assert_eq!(status, EdgeCaseStatus::NoPath);
-        for index in 0..planner.map().voxel_count() {
-            let v = planner.map().voxel_at_index(index).expect("in map");
-            if planner.map().state(v) == Some(VoxelState::ConfirmedFree) {
-                assert!(planner.roadmap().node_at(v).is_some(), "{v:?} left out");
+        for i in 2..8 {
+            for k in 2..4 {
+                map.set_state(Voxel::new(i, 0, k), VoxelState::ConfirmedObstacle);
             }
         }
+        let roadmap = Box::new(Roadmap::new(
+            &map,
+            1.5,
+            VehicleMode::Hybrid,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 5));
+        planner
+            .set_mission(Voxel::new(0, 0, 3), Voxel::new(7, 0, 0))
+            .expect("fits");
+        assert_eq!(run_edge_case(&mut planner), EdgeCaseStatus::PathFound);
+        let mut path = Vec::new();
+        planner.path(&mut path).expect("path");
+        let voxels: std::vec::Vec<Voxel> = path
+            .iter()
+            .filter_map(|&n| planner.roadmap().voxel(n))
+            .collect();
+        let level = planner.map().water_level();
+        let crossings: std::vec::Vec<_> = voxels
+            .windows(2)
+            .filter(|w| level.medium_of(w[0]) != level.medium_of(w[1]))
+            .collect();
+        assert_eq!(crossings.len(), 1, "{voxels:?}");
+        assert_eq!((crossings[0][0].i, crossings[0][1].i), (0, 0), "vertical at i = 0");
     }
 
     #[test]
