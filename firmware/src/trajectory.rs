@@ -593,8 +593,9 @@ mod tests {
             prop_assert!(close(trajectory.duration(), expected_t1 + expected_t2, expected_t1 + expected_t2));
         }
 
-        /// Velocity, acceleration and jerk are the time derivatives of the sampled position
-        /// (central differences inside each segment).
+        /// Velocity, acceleration and jerk are the time derivatives of the sampled position:
+        /// equal to those of the segment's polynomial, and to central differences of the
+        /// samples within the differences' exact truncation error.
         #[test]
         fn derivatives_match_finite_differences(
             n0 in vec3(5.0), n1 in vec3(5.0), n2 in vec3(5.0),
@@ -610,18 +611,99 @@ mod tests {
                 fraction * trajectory.node_time()
             };
             let h = 1e-4 * trajectory.node_time().min(trajectory.duration() - trajectory.node_time());
-            let s = |dt: f64| trajectory.sample(t + dt);
-            for axis in 0..3 {
-                let (minus, centre, plus) = (s(-h), s(0.0), s(h));
-                let scale = 1.0 + libm::fabs(centre.velocity[axis]) + libm::fabs(centre.acceleration[axis]) + libm::fabs(centre.jerk[axis]);
-                let d_position = (plus.position[axis] - minus.position[axis]) / (2.0 * h);
-                let d_velocity = (plus.velocity[axis] - minus.velocity[axis]) / (2.0 * h);
-                let d_acceleration = (plus.acceleration[axis] - minus.acceleration[axis]) / (2.0 * h);
-                prop_assert!(libm::fabs(d_position - centre.velocity[axis]) < 1e-5 * scale);
-                prop_assert!(libm::fabs(d_velocity - centre.acceleration[axis]) < 1e-5 * scale);
-                prop_assert!(libm::fabs(d_acceleration - centre.jerk[axis]) < 1e-5 * scale);
+            let (minus, centre, plus) = (trajectory.sample(t - h), trajectory.sample(t), trajectory.sample(t + h));
+            for (axis, d) in polynomial_derivatives(&trajectory, t).iter().enumerate() {
+                let sampled = [centre.position[axis], centre.velocity[axis], centre.acceleration[axis], centre.jerk[axis]];
+                for (order, value) in sampled.iter().enumerate() {
+                    // Horner's scheme and the term-by-term sum round differently, by a few
+                    // ulp of the largest term.
+                    let terms = derivative_terms(&trajectory, t, axis, order);
+                    prop_assert!(libm::fabs(value - d[order]) <= 1e-12 * (1.0 + terms),
+                        "axis {axis} order {order}: {value} vs {}", d[order]);
+                }
+                let scale = 1.0 + libm::fabs(d[1]) + libm::fabs(d[2]) + libm::fabs(d[3]);
+                let differenced = [
+                    (minus.position[axis], plus.position[axis]),
+                    (minus.velocity[axis], plus.velocity[axis]),
+                    (minus.acceleration[axis], plus.acceleration[axis]),
+                ];
+                for (order, (below, above)) in differenced.into_iter().enumerate() {
+                    let difference = (above - below) / (2.0 * h);
+                    // The central difference of a polynomial is its derivative plus
+                    // f''' h^2/6 + f^(5) h^4/120 + f^(7) h^6/5040 of the differenced f (the
+                    // jerk term for the position, the snap for the velocity, the crackle for
+                    // the acceleration); 1e-5 of the scale covers the rounding.
+                    let truncation = central_difference_truncation(d, order, h);
+                    prop_assert!(
+                        libm::fabs(difference - d[order + 1]) <= 1.01 * truncation + 1e-5 * scale,
+                        "axis {axis} order {order}: {difference} vs {} (truncation {truncation})",
+                        d[order + 1]
+                    );
+                }
             }
         }
+    }
+
+    /// `i! / (i - k)!`: the factor the `k`-th derivative puts on `tau^i` (`i >= k`).
+    fn falling_factorial(i: usize, k: usize) -> f64 {
+        (i + 1 - k..=i).map(|f| f as f64).product()
+    }
+
+    /// The segment of `trajectory` flown at `t` (inside the trajectory) and the local
+    /// normalised time there.
+    fn segment_at(trajectory: &Trajectory, t: f64) -> (&Segment, f64) {
+        if t < trajectory.first.duration {
+            (&trajectory.first, t / trajectory.first.duration)
+        } else {
+            let local = t - trajectory.first.duration;
+            (&trajectory.second, local / trajectory.second.duration)
+        }
+    }
+
+    /// The terms `i!/(i-k)! c_i tau^(i-k) / T^k` of the `k`-th time derivative of `axis` at
+    /// `t`, whose sum is that derivative.
+    fn derivative_term_values(
+        trajectory: &Trajectory,
+        t: f64,
+        axis: usize,
+        k: usize,
+    ) -> impl Iterator<Item = f64> {
+        let (segment, tau) = segment_at(trajectory, t);
+        let c = segment.coefficients[axis];
+        let per_time = libm::pow(segment.duration, k as f64);
+        (k..COEFFICIENTS).map(move |i| {
+            falling_factorial(i, k) * c[i] * libm::pow(tau, (i - k) as f64) / per_time
+        })
+    }
+
+    /// Every time derivative (orders 0 to 7) of each axis at `t`, summed term by term from
+    /// the polynomial's coefficients.
+    fn polynomial_derivatives(trajectory: &Trajectory, t: f64) -> [[f64; COEFFICIENTS]; 3] {
+        core::array::from_fn(|axis| {
+            core::array::from_fn(|k| derivative_term_values(trajectory, t, axis, k).sum())
+        })
+    }
+
+    /// The sum of the absolute terms of the `k`-th derivative of `axis` at `t`: the size its
+    /// rounding error is relative to.
+    fn derivative_terms(trajectory: &Trajectory, t: f64, axis: usize, k: usize) -> f64 {
+        derivative_term_values(trajectory, t, axis, k)
+            .map(libm::fabs)
+            .sum()
+    }
+
+    /// The truncation error of the central difference with step `h` of the derivative of
+    /// order `order` (`d`: the derivatives at the centre): the sum over odd `m >= 3` of
+    /// `|d[order + m]| h^(m-1) / m!`, every term of the Taylor series of a degree-7
+    /// polynomial.
+    fn central_difference_truncation(d: &[f64; COEFFICIENTS], order: usize, h: f64) -> f64 {
+        [(3, 6.0), (5, 120.0), (7, 5040.0)]
+            .iter()
+            .filter_map(|&(m, factorial)| {
+                d.get(order + m)
+                    .map(|dm| libm::fabs(*dm) * libm::pow(h, (m - 1) as f64) / factorial)
+            })
+            .sum()
     }
 
     /// Dimension of the feasible set per axis: 16 coefficients, 11 constraints.
