@@ -398,9 +398,37 @@ pub fn fly_linked_report(
     check_point("target", spec.to)?;
     validate(spec)?;
     let (config, initial) = setup(spec);
-    let (mut sim, fault_counters) =
-        LinkedSimulation::open_with_faults(&config, initial, options, &spec.faults)
+    let opened = LinkedSimulation::open_with_faults(&config, initial, options, &spec.faults)
+        .map_err(ManeuverError::Setup)?;
+    fly_opened(spec, opened, start)
+}
+
+/// [`fly_linked_report`] over a transport the caller opened (the simulator's end of a socket
+/// it bound and holds, say) instead of the one `options.link` names; `options.link` still
+/// tells the kind of link (it sets the resend margin of a faulty link).
+pub fn fly_linked_over(
+    spec: &ManeuverSpec,
+    transport: Box<dyn crate::link::Transport>,
+    options: &LinkOptions,
+    start: ManeuverStart,
+) -> Result<LinkedManeuver, ManeuverError> {
+    check_point("start", spec.from)?;
+    check_point("target", spec.to)?;
+    validate(spec)?;
+    let (config, initial) = setup(spec);
+    let opened =
+        LinkedSimulation::new_with_faults(&config, initial, transport, options, &spec.faults)
             .map_err(ManeuverError::Setup)?;
+    fly_opened(spec, opened, start)
+}
+
+/// Flies the maneuver on a linked simulation just set up, with the counters of its link
+/// faults.
+fn fly_opened(
+    spec: &ManeuverSpec,
+    (mut sim, fault_counters): (LinkedSimulation, Option<crate::link::SharedFaultCounters>),
+    start: ManeuverStart,
+) -> Result<LinkedManeuver, ManeuverError> {
     let wall = std::time::Instant::now();
     let mut spec = *spec;
     let trace = match start {

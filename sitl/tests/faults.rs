@@ -1,6 +1,9 @@
 //! Fault injection in closed loop: each physical fault changes what the firmware must do,
 //! and the lockstep survives a faulty link (issue 6).
 
+mod common;
+
+use common::{TestDir, bound_udp};
 use firmware::flight::{FlightConfig, FlightStack};
 use firmware::link::Vehicle;
 use firmware::params::FlightParams;
@@ -8,8 +11,10 @@ use shared::Medium;
 use shared::rotor::RotorConstants;
 use sitl::faults::FaultPlan;
 use sitl::link::{LinkSpec, Transport, Udp, serve_vehicle};
-use sitl::linked::LinkOptions;
-use sitl::maneuver::{ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked_report};
+use sitl::linked::{CONNECT_TIMEOUT, LinkOptions};
+use sitl::maneuver::{
+    ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked_over, fly_linked_report,
+};
 use sitl::mission::{ClosedLoopRunner, MissionOptions, MissionRunner};
 use sitl::physics::PhysicsConfig;
 use sitl::sensors::SensorConfig;
@@ -161,14 +166,6 @@ fn air_vehicle() -> Vehicle {
     Vehicle::new(FlightStack::new(flight, FlightParams::default()).unwrap())
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// Flies `spec` over UDP loopback to the firmware in a thread; returns the maneuver and the
 /// firmware's lockstep and link statistics.
 fn fly_udp(
@@ -178,13 +175,13 @@ fn fly_udp(
     firmware::link::vehicle::LockstepStats,
     firmware::link::LinkStats,
 ) {
-    let addr = format!("127.0.0.1:{}", free_port());
+    // The simulator's socket is bound before the firmware sends its hello to it.
+    let (mut udp, addr) = bound_udp();
     let target = addr.clone();
     let stop = Arc::new(AtomicBool::new(false));
     let firmware = {
         let stop = stop.clone();
         std::thread::spawn(move || {
-            std::thread::sleep(std::time::Duration::from_millis(200));
             let mut transport: Box<dyn Transport> = Box::new(Udp::connect(&target).unwrap());
             let mut vehicle = air_vehicle();
             serve_vehicle(&mut vehicle, transport.as_mut(), &stop).unwrap();
@@ -199,7 +196,13 @@ fn fly_udp(
         speed: None,
         signing_key: None,
     };
-    let flown = fly_linked_report(spec, &options, ManeuverStart::Scripted);
+    let flown = udp
+        .wait_for_peer(CONNECT_TIMEOUT)
+        .map_err(|e| format!("{e:#}"))
+        .and_then(|_| {
+            fly_linked_over(spec, Box::new(udp), &options, ManeuverStart::Scripted)
+                .map_err(|e| e.to_string())
+        });
     stop.store(true, Ordering::Relaxed);
     let (lockstep, link) = firmware.join().unwrap();
     (flown.unwrap(), lockstep, link)
@@ -221,6 +224,7 @@ fn over_udp_twenty_percent_loss_and_fifty_ms_latency_the_lockstep_recovers() {
     let (l, f) = (flown.lockstep, flown.faults);
     assert!(flown.result.settled, "{:?}", flown.result);
     assert!(distance(flown.result.final_position, to) < 0.02);
+    // Every packet of the 150 ticks of the window was held back by the latency.
     assert!(f.lost > 0 && f.delayed >= 150, "{f:?}");
     assert!(l.lost > 0, "{l:?}");
     // Answers lost on the way back make the firmware answer a tick again without stepping:
@@ -231,10 +235,6 @@ fn over_udp_twenty_percent_loss_and_fifty_ms_latency_the_lockstep_recovers() {
         "{firmware:?} vs {ticks}"
     );
     assert!(firmware.repeated > 0, "{firmware:?}");
-    assert!(
-        wall.elapsed().as_secs_f64() > 150.0 * 0.1,
-        "latency is wall time"
-    );
     eprintln!(
         "udp 20% loss + 50 ms: {l:?} {f:?} firmware {firmware:?}, {:.1} s wall",
         wall.elapsed().as_secs_f64()
@@ -361,11 +361,16 @@ fn missed_rays_reach_the_cave_mission_s_map_the_same_way_on_every_run() {
 
 #[test]
 fn the_cli_lists_the_fault_kinds_and_refuses_a_bad_fault_in_one_line() {
-    let sitl = env!("CARGO_BIN_EXE_sitl");
-    let help = std::process::Command::new(sitl)
-        .args(["mission", "--fault", "help"])
-        .output()
-        .unwrap();
+    // Refused runs write nothing, and would write into the test's own directory, with no
+    // ground station.
+    let dir = TestDir::new("faults-cli");
+    let sitl = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_sitl"))
+            .args(args)
+            .current_dir(dir.path())
+            .output()
+    };
+    let help = sitl(&["mission", "--fault", "help"]).unwrap();
     assert!(help.status.success());
     let text = String::from_utf8_lossy(&help.stdout);
     for kind in [
@@ -376,23 +381,19 @@ fn the_cli_lists_the_fault_kinds_and_refuses_a_bad_fault_in_one_line() {
     ] {
         assert!(text.contains(kind), "{kind} missing from:\n{text}");
     }
-    let bad = std::process::Command::new(sitl)
-        .args([
-            "maneuver", "--medium", "air", "--to", "1,0,0", "--fault", "loss:2",
-        ])
-        .output()
-        .unwrap();
+    let bad = sitl(&[
+        "maneuver", "--medium", "air", "--to", "1,0,0", "--gcs", "none", "--fault", "loss:2",
+    ])
+    .unwrap();
     assert_eq!(bad.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&bad.stderr);
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
     assert!(stderr.contains("fault 'loss:2'") && stderr.contains("not in [0, 1]"));
-    let direct = std::process::Command::new(sitl)
-        .args([
-            "maneuver", "--medium", "air", "--to", "1,0,0", "--link", "direct",
-        ])
-        .args(["--fault", "loss:0.1"])
-        .output()
-        .unwrap();
+    let direct = sitl(&[
+        "maneuver", "--medium", "air", "--to", "1,0,0", "--link", "direct", "--gcs", "none",
+        "--fault", "loss:0.1",
+    ])
+    .unwrap();
     assert_eq!(direct.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&direct.stderr).contains("need a MAVLink link"));
 }

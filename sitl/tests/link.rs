@@ -1,5 +1,8 @@
 //! The firmware over MAVLink: lockstep determinism and every transport flying a maneuver.
 
+mod common;
+
+use common::{READY_TIMEOUT, TestDir, bound_udp};
 use firmware::flight::{FlightConfig, FlightStack};
 use firmware::link::{SecretKey, SigningStats, Vehicle};
 use firmware::params::FlightParams;
@@ -7,19 +10,15 @@ use shared::Medium;
 use sitl::link::{
     LinkSpec, Serial, Tcp, Transport, Udp, parse_signing_key, serve_vehicle, wall_clock_timestamp,
 };
-use sitl::linked::LinkOptions;
-use sitl::maneuver::{ManeuverSpec, ManeuverStart, fly, fly_linked};
+use sitl::linked::{CONNECT_TIMEOUT, LinkOptions};
+use sitl::maneuver::{ManeuverSpec, ManeuverStart, fly, fly_linked, fly_linked_over};
 use sitl::physics::PhysicsConfig;
 use sitl::sensors::SensorConfig;
+use std::io::BufRead;
+use std::net::TcpListener;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("aqwua-link-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
 
 fn short_spec() -> ManeuverSpec {
     let mut spec = ManeuverSpec::new(Medium::Air, [0.0; 3], [0.3, 0.0, 0.0]);
@@ -51,8 +50,9 @@ fn air_vehicle() -> Vehicle {
 fn identical_runs_give_byte_identical_tlogs_and_match_the_direct_call() {
     let mut spec = short_spec();
     spec.sensors = SensorConfig::default();
-    let a = temp("a.tlog");
-    let b = temp("b.tlog");
+    let dir = TestDir::new("link-identical-runs");
+    let a = dir.join("a.tlog");
+    let b = dir.join("b.tlog");
     let ra = fly_linked(
         &spec,
         &options(LinkSpec::InProcess, Some(a.clone())),
@@ -85,8 +85,13 @@ fn identical_runs_give_byte_identical_tlogs_and_match_the_direct_call() {
     );
 }
 
-/// Flies the short maneuver with the firmware in a thread at the far end of `connect`.
-fn fly_remote(link: LinkSpec, connect: impl FnOnce() -> Box<dyn Transport> + Send + 'static) {
+/// Flies the short maneuver with the firmware in a thread at the far end of `connect`; the
+/// simulator's end is `simulator` (bound before the thread starts, opened after).
+fn fly_remote(
+    link: LinkSpec,
+    simulator: impl FnOnce() -> Box<dyn Transport>,
+    connect: impl FnOnce() -> Box<dyn Transport> + Send + 'static,
+) {
     let stop = Arc::new(AtomicBool::new(false));
     let firmware = {
         let stop = stop.clone();
@@ -97,73 +102,105 @@ fn fly_remote(link: LinkSpec, connect: impl FnOnce() -> Box<dyn Transport> + Sen
             (served.is_ok(), vehicle.lockstep_stats())
         })
     };
-    let result = fly_linked(&short_spec(), &options(link, None), ManeuverStart::Scripted);
+    let result = fly_linked_over(
+        &short_spec(),
+        simulator(),
+        &options(link, None),
+        ManeuverStart::Scripted,
+    );
     stop.store(true, Ordering::Relaxed);
     let (_, stats) = firmware.join().unwrap();
-    let result = result.unwrap();
+    let result = result.unwrap().result;
     assert!(result.settled, "{result:?}");
     assert!((result.final_position[0] - 0.3).abs() < 0.02);
     assert!(u64::from(stats.steps) * 1000 >= (result.sim_time_s * 1e6) as u64 - 1000);
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+/// A TCP listener on a loopback port the system picks, held until the firmware has connected,
+/// and its address.
+fn bound_tcp() -> (TcpListener, String) {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = listener.local_addr().unwrap().to_string();
+    (listener, addr)
 }
 
 #[test]
 fn udp_loopback_flies_a_maneuver() {
-    let addr = format!("127.0.0.1:{}", free_port());
+    let (mut udp, addr) = bound_udp();
     let target = addr.clone();
-    fly_remote(LinkSpec::Udp(addr), move || {
-        // The simulator binds first; resend the hello until it is up.
-        std::thread::sleep(std::time::Duration::from_millis(200));
-        Box::new(Udp::connect(&target).unwrap())
-    });
+    fly_remote(
+        LinkSpec::Udp(addr),
+        move || {
+            udp.wait_for_peer(CONNECT_TIMEOUT).unwrap();
+            Box::new(udp)
+        },
+        // The simulator's socket is bound: the firmware's hello datagram reaches it.
+        move || Box::new(Udp::connect(&target).unwrap()),
+    );
 }
 
 #[test]
 fn tcp_loopback_flies_a_maneuver() {
-    let addr = format!("127.0.0.1:{}", free_port());
+    let (listener, addr) = bound_tcp();
     let target = addr.clone();
-    fly_remote(LinkSpec::Tcp(addr), move || {
-        for _ in 0..100 {
-            if let Ok(tcp) = Tcp::connect(&target) {
-                return Box::new(tcp) as Box<dyn Transport>;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(50));
+    fly_remote(
+        LinkSpec::Tcp(addr),
+        move || Box::new(Tcp::accept(&listener, CONNECT_TIMEOUT).unwrap()),
+        // The listener is bound: the connection waits in its backlog until accepted.
+        move || Box::new(Tcp::connect(&target).unwrap()),
+    );
+}
+
+/// Starts socat with a linked pair of pseudo-terminals `sim` and `fw` and waits for its
+/// "starting data transfer loop" line (`-d -d`): both ends exist from then on.
+fn socat_pty_pair(sim: &std::path::Path, fw: &std::path::Path) -> std::process::Child {
+    let mut socat = std::process::Command::new("socat")
+        .args(["-d", "-d"])
+        .arg(format!("pty,raw,echo=0,link={}", sim.display()))
+        .arg(format!("pty,raw,echo=0,link={}", fw.display()))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| {
+            panic!("socat is required for the serial transport test (apt-get install socat): {e}")
+        });
+    let stderr = socat.stderr.take().unwrap();
+    let (lines_tx, lines) = std::sync::mpsc::channel();
+    // Reads socat's log to its end, so that socat never blocks on a full pipe.
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            let _ = lines_tx.send(line);
         }
-        panic!("cannot connect to {target}");
     });
+    let mut log = Vec::new();
+    loop {
+        match lines.recv_timeout(READY_TIMEOUT) {
+            Ok(line) if line.contains("starting data transfer loop") => return socat,
+            Ok(line) => log.push(line),
+            Err(e) => {
+                socat.kill().ok();
+                socat.wait().ok();
+                panic!("socat not ready ({e}): {}", log.join("\n"));
+            }
+        }
+    }
 }
 
 #[test]
 fn serial_over_a_socat_pty_pair_flies_a_maneuver() {
-    let dir = temp("pty");
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = TestDir::new("link-serial-pty");
     let (sim_end, fw_end) = (dir.join("sim"), dir.join("fw"));
-    let socat = std::process::Command::new("socat")
-        .arg(format!("pty,raw,echo=0,link={}", sim_end.display()))
-        .arg(format!("pty,raw,echo=0,link={}", fw_end.display()))
-        .spawn();
-    let mut socat = socat.unwrap_or_else(|e| {
-        panic!("socat is required for the serial transport test (apt-get install socat): {e}")
-    });
-    for _ in 0..100 {
-        if sim_end.exists() && fw_end.exists() {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    let mut socat = socat_pty_pair(&sim_end, &fw_end);
+    let sim = sim_end.to_str().unwrap().to_string();
     let fw = fw_end.to_str().unwrap().to_string();
     fly_remote(
         LinkSpec::Serial {
-            path: sim_end.to_str().unwrap().to_string(),
+            path: sim.clone(),
             baud: 921_600,
         },
+        move || Box::new(Serial::open(&sim, 921_600).unwrap()),
         move || Box::new(Serial::open(&fw, 921_600).unwrap()),
     );
     socat.kill().ok();
@@ -177,18 +214,13 @@ fn fly_signed(
     vehicle_key: [u8; 32],
     simulator_key: Option<[u8; 32]>,
 ) -> (Option<bool>, SigningStats) {
-    let addr = format!("127.0.0.1:{}", free_port());
+    let (listener, addr) = bound_tcp();
     let target = addr.clone();
     let stop = Arc::new(AtomicBool::new(false));
     let firmware = {
         let stop = stop.clone();
         std::thread::spawn(move || {
-            let mut transport = (0..100)
-                .find_map(|_| {
-                    std::thread::sleep(std::time::Duration::from_millis(50));
-                    Tcp::connect(&target).ok()
-                })
-                .unwrap_or_else(|| panic!("cannot connect to {target}"));
+            let mut transport = Tcp::connect(&target).unwrap();
             let mut vehicle = air_vehicle();
             vehicle.set_signing_key(Some(SecretKey::new(vehicle_key)), wall_clock_timestamp());
             let _served = serve_vehicle(&mut vehicle, &mut transport, &stop);
@@ -197,10 +229,16 @@ fn fly_signed(
     };
     let mut options = options(LinkSpec::Tcp(addr), None);
     options.signing_key = simulator_key.map(SecretKey::new);
-    let result = fly_linked(&short_spec(), &options, ManeuverStart::Scripted);
+    let simulator = Tcp::accept(&listener, CONNECT_TIMEOUT).unwrap();
+    let result = fly_linked_over(
+        &short_spec(),
+        Box::new(simulator),
+        &options,
+        ManeuverStart::Scripted,
+    );
     stop.store(true, Ordering::Relaxed);
     let stats = firmware.join().unwrap();
-    (result.ok().map(|r| r.settled), stats)
+    (result.ok().map(|r| r.result.settled), stats)
 }
 
 #[test]
@@ -252,7 +290,8 @@ fn fly_cave(link: LinkSpec, tlog: Option<PathBuf>) -> sitl::mission::LinkedMissi
 
 #[test]
 fn cave_mission_over_inproc_mavlink_is_deterministic_and_flies_like_the_direct_call() {
-    let (a, b) = (temp("cave-a.tlog"), temp("cave-b.tlog"));
+    let dir = TestDir::new("link-cave-inproc");
+    let (a, b) = (dir.join("cave-a.tlog"), dir.join("cave-b.tlog"));
     let ra = fly_cave(LinkSpec::InProcess, Some(a.clone()));
     let rb = fly_cave(LinkSpec::InProcess, Some(b.clone()));
     let (ta, tb) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
@@ -262,8 +301,6 @@ fn cave_mission_over_inproc_mavlink_is_deterministic_and_flies_like_the_direct_c
         ta.len(),
         tb.len()
     );
-    std::fs::remove_file(&a).ok();
-    std::fs::remove_file(&b).ok();
     let (r, s) = (&ra.run.result, &rb.run.result);
     assert!(r.solved, "{r:?}");
     assert_eq!(
