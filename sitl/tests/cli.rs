@@ -1,12 +1,38 @@
 //! The `sitl` command line: JSON output and bad-input handling.
 
+mod common;
+
+use common::{TestDir, ground_station, received_messages};
+use std::path::Path;
 use std::process::Command;
 
-fn sitl(args: &[&str]) -> std::process::Output {
+/// Runs `sitl` in `dir` (its default `out/` folder goes there).
+fn sitl_in(dir: &Path, args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args(args)
+        .current_dir(dir)
         .output()
         .expect("run sitl")
+}
+
+/// Runs `sitl` on input it must refuse, in a directory of its own.
+fn sitl(args: &[&str]) -> std::process::Output {
+    static RUNS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let run = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = TestDir::new(&format!("cli-refused-{run}"));
+    sitl_in(dir.path(), args)
+}
+
+/// The ground station's telemetry a run sent to `gcs`: a HEARTBEAT of the vehicle at least.
+fn assert_telemetry_arrived(gcs: &std::net::UdpSocket) {
+    let names = received_messages(gcs);
+    for must in ["HEARTBEAT", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED"] {
+        assert!(
+            names.iter().any(|n| n == must),
+            "no {must} among the {} messages at the ground station",
+            names.len()
+        );
+    }
 }
 
 fn last_json(out: &std::process::Output) -> serde_json::Value {
@@ -17,20 +43,26 @@ fn last_json(out: &std::process::Output) -> serde_json::Value {
 
 #[test]
 fn maneuver_prints_the_documented_json_and_writes_the_figure() {
-    let dir = std::env::temp_dir().join(format!("aqwua-sitl-cli-{}", std::process::id()));
+    let dir = TestDir::new("cli-maneuver");
     let csv = dir.join("trace.csv");
-    let out = sitl(&[
-        "maneuver",
-        "--medium",
-        "water",
-        "--to",
-        "1,2,3",
-        "--json",
-        "--plot",
-        dir.to_str().unwrap(),
-        "--csv",
-        csv.to_str().unwrap(),
-    ]);
+    let (gcs, gcs_addr) = ground_station();
+    let out = sitl_in(
+        dir.path(),
+        &[
+            "maneuver",
+            "--medium",
+            "water",
+            "--to",
+            "1,2,3",
+            "--json",
+            "--gcs",
+            &gcs_addr,
+            "--plot",
+            dir.path().to_str().unwrap(),
+            "--csv",
+            csv.to_str().unwrap(),
+        ],
+    );
     assert!(
         out.status.success(),
         "{}",
@@ -59,12 +91,19 @@ fn maneuver_prints_the_documented_json_and_writes_the_figure() {
     assert_eq!(&png[1..4], b"PNG");
     let rows = std::fs::read_to_string(&csv).expect("csv written");
     assert!(rows.lines().count() > 100);
-    std::fs::remove_dir_all(&dir).ok();
+    // The run's log went to its default folder under the working directory.
+    assert!(dir.join("out/maneuver-water/run.tlog").exists());
+    assert_telemetry_arrived(&gcs);
 }
 
 #[test]
 fn crossing_reports_both_legs() {
-    let out = sitl(&["crossing", "--json", "--ideal-sensors"]);
+    let dir = TestDir::new("cli-crossing");
+    let (gcs, gcs_addr) = ground_station();
+    let out = sitl_in(
+        dir.path(),
+        &["crossing", "--json", "--ideal-sensors", "--gcs", &gcs_addr],
+    );
     assert!(
         out.status.success(),
         "{}",
@@ -83,6 +122,7 @@ fn crossing_reports_both_legs() {
         );
         assert!(leg["max_tilt_deg"].as_f64().is_some_and(|t| t < 10.0));
     }
+    assert_telemetry_arrived(&gcs);
 }
 
 #[test]
@@ -148,19 +188,26 @@ fn mission_over_qemu_is_refused_with_the_reason() {
 
 #[test]
 fn mission_prints_the_documented_json_and_writes_its_folder() {
-    let dir = std::env::temp_dir().join(format!("aqwua-sitl-mission-{}", std::process::id()));
-    let out = sitl(&[
-        "mission",
-        "--seed",
-        "2",
-        "--problem",
-        "air",
-        "--vehicle",
-        "air",
-        "--json",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let work = TestDir::new("cli-mission");
+    let dir = work.join("mission");
+    let (gcs, gcs_addr) = ground_station();
+    let out = sitl_in(
+        work.path(),
+        &[
+            "mission",
+            "--seed",
+            "2",
+            "--problem",
+            "air",
+            "--vehicle",
+            "air",
+            "--json",
+            "--gcs",
+            &gcs_addr,
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+    );
     assert!(
         out.status.success(),
         "{}",
@@ -193,5 +240,5 @@ fn mission_prints_the_documented_json_and_writes_its_folder() {
     ] {
         assert!(dir.join(file).exists(), "{file} not written");
     }
-    std::fs::remove_dir_all(&dir).ok();
+    assert_telemetry_arrived(&gcs);
 }

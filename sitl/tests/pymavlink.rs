@@ -2,11 +2,16 @@
 //! ground station (tests/python/gcs_session.py) flies a session against `sitl maneuver`.
 //! The Python environment is made under `target/pyenv` on first use (pymavlink from PyPI).
 
+mod common;
+
+use common::{READY_TIMEOUT, TestDir};
 use shared::mavlink::Message;
 use sitl::link::{FrameSplitter, TLOG_EPOCH_US, frame_message};
+use std::io::{BufRead, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
 fn workspace() -> PathBuf {
@@ -44,12 +49,6 @@ fn python() -> PathBuf {
         .clone()
 }
 
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("aqwua-pymav-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
 /// Message names in a tlog, read by this crate: (timestamps, names).
 fn read_tlog(bytes: &[u8]) -> (Vec<u64>, Vec<String>) {
     let mut rest = bytes;
@@ -78,13 +77,14 @@ fn read_tlog(bytes: &[u8]) -> (Vec<u64>, Vec<String>) {
 
 #[test]
 fn tlog_reads_back_with_pymavlink() {
-    let tlog = temp("run.tlog");
+    let dir = TestDir::new("pymavlink-tlog");
+    let tlog = dir.join("run.tlog");
     let out = Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args([
             "maneuver", "--medium", "air", "--to", "0.3,0,0", "--gcs", "none", "--tlog",
         ])
         .arg(&tlog)
-        .current_dir(temp(""))
+        .current_dir(dir.path())
         .output()
         .unwrap();
     assert!(
@@ -145,16 +145,67 @@ print(' '.join(sorted(types)))
     assert_eq!(count, names.len());
 }
 
-/// Runs `tests/python/<script> PORT <script_args>` against `sitl maneuver --wait-for-gcs`
-/// (plus `sitl_args`) and asserts that it ends with `OK`; returns its output.
+/// Longest a ground station session may take (its own waits are bounded, 20 s each).
+const SESSION_TIMEOUT: Duration = Duration::from_secs(120);
+
+/// The lines `source` prints, as they come; the channel closes at its end.
+fn lines_of(source: impl Read + Send + 'static) -> Receiver<String> {
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(source)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+/// All that `source` prints, read to its end in a thread (a full pipe never blocks the writer).
+fn text_of(mut source: impl Read + Send + 'static) -> std::thread::JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut text = String::new();
+        source.read_to_string(&mut text).ok();
+        text
+    })
+}
+
+/// Runs `tests/python/<script> 0 <script_args>` (the script binds a port the system picks and
+/// prints `LISTENING <port>`), then `sitl maneuver --wait-for-gcs` (plus `sitl_args`) with
+/// that ground station, and asserts that the script ends with `OK`; returns its output.
 fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]) -> String {
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let dir = TestDir::new(&format!("pymavlink-{script}"));
+    let mut session = Command::new(python())
+        .arg(workspace().join("tests/python").join(script))
+        .arg("0")
+        .args(script_args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let lines = lines_of(session.stdout.take().unwrap());
+    let errors = text_of(session.stderr.take().unwrap());
+    let mut text = String::new();
+    let port = loop {
+        match lines.recv_timeout(READY_TIMEOUT) {
+            Ok(line) => match line.strip_prefix("LISTENING ") {
+                Some(port) => break port.parse::<u16>().unwrap(),
+                None => text.push_str(&line),
+            },
+            Err(e) => {
+                session.kill().ok();
+                session.wait().ok();
+                panic!(
+                    "the GCS script did not listen ({e}): {text} {}",
+                    errors.join().unwrap()
+                );
+            }
+        }
+    };
     let gcs = format!("127.0.0.1:{port}");
-    let python = python();
     let mut sitl = Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args([
             "maneuver",
@@ -169,42 +220,38 @@ fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]
             &gcs,
             "--tlog",
         ])
-        .arg(temp(&format!("{script}.tlog")))
+        .arg(dir.join(&format!("{script}.tlog")))
         .args(sitl_args)
-        .current_dir(temp(""))
-        .stdout(Stdio::piped())
+        .current_dir(dir.path())
+        .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut session = Command::new(python)
-        .arg(workspace().join("tests/python").join(script))
-        .arg(port.to_string())
-        .args(script_args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(120);
-    let status = loop {
-        if let Some(status) = session.try_wait().unwrap() {
-            break status;
+    let sim_errors = text_of(sitl.stderr.take().unwrap());
+    // The script's output ends when it exits.
+    let deadline = Instant::now() + SESSION_TIMEOUT;
+    loop {
+        match lines.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+            Ok(line) => {
+                text.push_str(&line);
+                text.push('\n');
+            }
+            Err(RecvTimeoutError::Disconnected) => break,
+            Err(RecvTimeoutError::Timeout) => {
+                session.kill().ok();
+                sitl.kill().ok();
+                panic!("the GCS session did not finish within {SESSION_TIMEOUT:?}: {text}");
+            }
         }
-        if Instant::now() > deadline {
-            session.kill().ok();
-            sitl.kill().ok();
-            panic!("the GCS session did not finish within 120 s");
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    let out = session.wait_with_output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    }
+    let status = session.wait().unwrap();
     sitl.kill().ok();
-    let sim = sitl.wait_with_output().unwrap();
+    sitl.wait().ok();
     assert!(
         status.success() && text.contains("OK"),
         "session: {text} {} / sitl: {}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&sim.stderr)
+        errors.join().unwrap(),
+        sim_errors.join().unwrap()
     );
     text
 }
@@ -232,7 +279,8 @@ fn pymavlink_signed_session() {
 /// and answers, the planner status and the mission's STATUSTEXT events.
 #[test]
 fn mission_tlog_reads_back_with_pymavlink() {
-    let dir = temp("mission-2-air-air");
+    let work = TestDir::new("pymavlink-mission");
+    let dir = work.join("mission-2-air-air");
     let out = Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args([
             "mission",
@@ -248,7 +296,7 @@ fn mission_tlog_reads_back_with_pymavlink() {
             "--out",
         ])
         .arg(&dir)
-        .current_dir(temp(""))
+        .current_dir(work.path())
         .output()
         .unwrap();
     assert!(
@@ -322,5 +370,4 @@ print('|'.join(texts))
         "{texts:?}"
     );
     assert_eq!(texts.last(), Some(&"mission complete"), "{texts:?}");
-    std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,6 +1,7 @@
 """A pymavlink ground station session against `sitl maneuver --wait-for-gcs`.
 
-Usage: gcs_session.py PORT. Listens on udp 127.0.0.1:PORT for the simulator's telemetry.
+Usage: gcs_session.py PORT. Listens on udp 127.0.0.1:PORT (0: a port the system picks)
+for the simulator's telemetry and prints `LISTENING <port>` once bound.
 Every wait is bounded; any failure exits non-zero with a message.
 """
 import math
@@ -29,6 +30,9 @@ def wait(conn, kind, condition=lambda m: True, timeout=TIMEOUT):
 def main():
     port = int(sys.argv[1])
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    # The socket is bound (to the port the system picked, for PORT 0): say where, so that the
+    # simulator is started with this ground station address.
+    print(f"LISTENING {conn.port.getsockname()[1]}", flush=True)
     hb = wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1)
     conn.target_system, conn.target_component = 1, 1
     q = wait(conn, "ATTITUDE_QUATERNION")
@@ -84,7 +88,8 @@ def main():
             break
         if time.time() > end:
             fail(f"arming refused: {result}")
-        time.sleep(0.2)
+        # Arming is refused until the vehicle is ready: ask again at its next heartbeat.
+        wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1)
     wait(conn, "HEARTBEAT", lambda m: m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
     if command(mavutil.mavlink.MAV_CMD_MISSION_START).result != mavutil.mavlink.MAV_RESULT_ACCEPTED:
         fail("mission start refused")

@@ -1,8 +1,9 @@
 """A pymavlink ground station against `sitl maneuver --wait-for-gcs --signing-key KEY`.
 
-Usage: signed_session.py PORT KEYHEX. Listens on udp 127.0.0.1:PORT for the simulator's
-telemetry. Without a signature, and with a wrong key, the vehicle must refuse to arm, set a
-parameter or start a mission upload (no COMMAND_ACK, no PARAM_VALUE, no MISSION_REQUEST_INT,
+Usage: signed_session.py PORT KEYHEX. Listens on udp 127.0.0.1:PORT (0: a port the system
+picks) for the simulator's telemetry and prints `LISTENING <port>` once bound. Without a
+signature, and with a wrong key, the vehicle must refuse to arm, set a parameter or start a
+mission upload (no COMMAND_ACK, no PARAM_VALUE, no MISSION_REQUEST_INT,
 each refusal counted in SYS_STATUS.errors_comm); with the key it obeys; a replayed signed
 frame is refused; pymavlink verifies every frame of the vehicle's telemetry.
 Every wait is bounded; any failure exits non-zero with a message.
@@ -63,7 +64,9 @@ def expect_refused(conn, what, before, sent):
     while time.time() < end:
         m = conn.recv_match(type=["COMMAND_ACK", "PARAM_VALUE", "MISSION_REQUEST_INT", "MISSION_ACK"],
                             blocking=True, timeout=0.5)
-        if m is not None and m.get_srcSystem() == 1:
+        # An answer to this ground station: from the vehicle, addressed to system 255 (the
+        # simulator's own scripted upload at start-up is answered to its system, 254).
+        if m is not None and m.get_srcSystem() == 1 and getattr(m, "target_system", 255) == 255:
             fail(f"{what}: the vehicle answered {m.get_type()}")
     counted = must(conn, "SYS_STATUS", lambda m: m.errors_comm >= before + sent).errors_comm
     print(f"{what}: refused, errors_comm {before} -> {counted}", flush=True)
@@ -72,6 +75,9 @@ def expect_refused(conn, what, before, sent):
 def main():
     port, key = int(sys.argv[1]), bytes.fromhex(sys.argv[2])
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    # The socket is bound (to the port the system picked, for PORT 0): say where, so that the
+    # simulator is started with this ground station address.
+    print(f"LISTENING {conn.port.getsockname()[1]}", flush=True)
     hb = must(conn, "HEARTBEAT", from_vehicle)
     conn.target_system, conn.target_component = 1, 1
     if not hb.get_msgbuf()[2] & 0x01:
@@ -136,7 +142,8 @@ def main():
             break
         if time.time() > end:
             fail(f"arming refused: {result}")
-        time.sleep(0.2)
+        # Arming is refused until the vehicle is ready: ask again at its next heartbeat.
+        must(conn, "HEARTBEAT", from_vehicle)
     must(conn, "HEARTBEAT", lambda m: m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
     conn.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
     result = must(conn, "COMMAND_ACK", lambda m: m.command == mavutil.mavlink.MAV_CMD_MISSION_START).result
