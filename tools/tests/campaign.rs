@@ -246,7 +246,6 @@ fn resumed_campaign_skips_finished_runs_and_loses_none() {
     run_campaign(&db, &plan(6, Shard::ALL), &runner, Some(2), false).unwrap();
     let before = stored(&db);
     assert_eq!(before.len(), 24);
-    std::thread::sleep(std::time::Duration::from_millis(20));
 
     let resumed = run_campaign(&db, &plan(12, Shard::ALL), &runner, Some(2), false).unwrap();
     assert_eq!(
@@ -265,17 +264,15 @@ fn resumed_campaign_skips_finished_runs_and_loses_none() {
             "finished rows untouched (rowid, timestamp, content)"
         );
     }
-    let latest_old = before
+    // The resumed runs were appended after the finished ones: ordered by the explicit row
+    // sequence (the wall-clock `finished_at_ms` can tie or step back).
+    let last_old = before.iter().map(|s| s.rowid).max().unwrap();
+    let new_rows: Vec<_> = after
         .iter()
-        .map(|s| s.record.finished_at_ms)
-        .max()
-        .unwrap();
-    assert!(
-        after
-            .iter()
-            .filter(|s| !before.iter().any(|b| b.rowid == s.rowid))
-            .all(|s| s.record.finished_at_ms > latest_old)
-    );
+        .filter(|s| !before.iter().any(|b| b.rowid == s.rowid))
+        .collect();
+    assert_eq!(new_rows.len(), 24);
+    assert!(new_rows.iter().all(|s| s.rowid > last_old));
     let unsharded = dir.join("whole.sqlite");
     run_campaign(&unsharded, &plan(12, Shard::ALL), &runner, None, false).unwrap();
     let records =
