@@ -36,6 +36,7 @@ use std::io::{Read, Write};
 use std::net::{Ipv4Addr, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -46,7 +47,8 @@ pub const DEFAULT_TICKS_PER_EXCHANGE: u8 = 10;
 pub const BOARD_ELF: &str = "target/board/thumbv7em-none-eabihf/release/board-qemu";
 /// The emulator executable (Debian/Ubuntu package `qemu-system-arm`).
 pub const QEMU_PROGRAM: &str = "qemu-system-arm";
-/// Longest wait for QEMU to open its serial socket, or for one answer of the firmware.
+/// Longest wait for QEMU to connect its serial port to our listener, or for one firmware
+/// answer.
 pub const LINK_TIMEOUT: Duration = Duration::from_secs(20);
 /// System and component id of the simulator on the link.
 const SIMULATOR_ID: (u8, u8) = (255, 0);
@@ -137,6 +139,19 @@ impl LinkStats {
     }
 }
 
+/// Longest wait, after the link failed, for QEMU to exit and its last output (a panic
+/// message of the firmware) to be read before the error quotes it.
+const EXIT_GRACE: Duration = Duration::from_secs(1);
+
+/// What the threads around a running QEMU report.
+#[derive(Debug)]
+enum BoardEvent {
+    /// QEMU's serial client connected to the simulator's listener (or accepting failed).
+    Connected(std::io::Result<TcpStream>),
+    /// One of QEMU's output streams closed: it exited, and that stream is all read.
+    OutputClosed,
+}
+
 /// A running QEMU with the board firmware, connected through its USART1. Killed on drop.
 #[derive(Debug)]
 pub struct QemuBoard {
@@ -145,6 +160,9 @@ pub struct QemuBoard {
     parser: FrameParser,
     encoder: FrameEncoder,
     output: Arc<Mutex<String>>,
+    events: Receiver<BoardEvent>,
+    /// Output streams seen closed (stdout and stderr: 2 when QEMU is gone and all is read).
+    outputs_closed: u8,
     stats: LinkStats,
 }
 
@@ -155,8 +173,13 @@ impl Drop for QemuBoard {
     }
 }
 
-/// Collects what QEMU prints (the firmware's semihosting lines, a panic message).
-fn drain_into(mut source: impl Read + Send + 'static, sink: Arc<Mutex<String>>) {
+/// Collects what QEMU prints (the firmware's semihosting lines, a panic message), and reports
+/// the stream's end.
+fn drain_into(
+    mut source: impl Read + Send + 'static,
+    sink: Arc<Mutex<String>>,
+    events: Sender<BoardEvent>,
+) {
     std::thread::spawn(move || {
         let mut chunk = [0u8; 512];
         while let Ok(n) = source.read(&mut chunk) {
@@ -167,11 +190,42 @@ fn drain_into(mut source: impl Read + Send + 'static, sink: Arc<Mutex<String>>) 
                 text.push_str(&String::from_utf8_lossy(chunk.get(..n).unwrap_or(&[])));
             }
         }
+        let _ = events.send(BoardEvent::OutputClosed);
     });
 }
 
+/// Starts QEMU on `elf` with USART1 as a TCP client of `port` on the loopback interface.
+fn spawn_qemu(elf: &Path, port: u16) -> Result<Child, QemuError> {
+    Command::new(QEMU_PROGRAM)
+        .args([
+            "-machine",
+            "netduinoplus2",
+            "-nographic",
+            "-monitor",
+            "none",
+        ])
+        .arg("-serial")
+        .arg(format!("tcp:127.0.0.1:{port},server=off,nodelay=on"))
+        .args(["-semihosting-config", "enable=on,target=native"])
+        .arg("-kernel")
+        .arg(elf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| {
+            QemuError::Launch(format!(
+                "{QEMU_PROGRAM}: {e} (install it: apt-get install qemu-system-arm)"
+            ))
+        })
+}
+
 impl QemuBoard {
-    /// Starts QEMU on `elf` with USART1 on a local TCP socket and connects to it.
+    /// Starts QEMU on `elf` with USART1 connected to a local TCP listener of ours.
+    ///
+    /// The listener is bound (to a port the system picks) before QEMU starts and held until
+    /// QEMU's serial client has connected, so no other process can take the port in between;
+    /// QEMU connects at start-up (`server=off`), and exits if it cannot.
     pub fn launch(elf: &Path) -> Result<Self, QemuError> {
         if !elf.is_file() {
             return Err(QemuError::Launch(format!(
@@ -180,56 +234,51 @@ impl QemuBoard {
                 elf.display()
             )));
         }
-        let port = TcpListener::bind((Ipv4Addr::LOCALHOST, 0))
-            .and_then(|l| l.local_addr())
-            .map_err(|e| QemuError::Launch(format!("no free local port: {e}")))?
+        let listener = TcpListener::bind((Ipv4Addr::LOCALHOST, 0))
+            .map_err(|e| QemuError::Launch(format!("listening on a local port: {e}")))?;
+        let port = listener
+            .local_addr()
+            .map_err(|e| QemuError::Launch(format!("the listener's port: {e}")))?
             .port();
-        let mut child = Command::new(QEMU_PROGRAM)
-            .args([
-                "-machine",
-                "netduinoplus2",
-                "-nographic",
-                "-monitor",
-                "none",
-            ])
-            .arg("-serial")
-            .arg(format!("tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"))
-            .args(["-semihosting-config", "enable=on,target=native"])
-            .arg("-kernel")
-            .arg(elf)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|e| {
-                QemuError::Launch(format!(
-                    "{QEMU_PROGRAM}: {e} (install it: apt-get install qemu-system-arm)"
-                ))
-            })?;
+        let mut child = spawn_qemu(elf, port)?;
+        let (events_tx, events) = mpsc::channel();
         let output = Arc::new(Mutex::new(String::new()));
         if let Some(stdout) = child.stdout.take() {
-            drain_into(stdout, Arc::clone(&output));
+            drain_into(stdout, Arc::clone(&output), events_tx.clone());
         }
         if let Some(stderr) = child.stderr.take() {
-            drain_into(stderr, Arc::clone(&output));
+            drain_into(stderr, Arc::clone(&output), events_tx.clone());
         }
-        let deadline = Instant::now() + LINK_TIMEOUT;
-        let stream = loop {
-            match TcpStream::connect((Ipv4Addr::LOCALHOST, port)) {
-                Ok(stream) => break stream,
-                Err(e) => {
-                    let exited = child.try_wait().ok().flatten();
-                    if exited.is_some() || Instant::now() > deadline {
-                        let _ = child.kill();
-                        let _ = child.wait();
-                        let log = output.lock().map(|t| t.clone()).unwrap_or_default();
-                        return Err(QemuError::Launch(format!(
-                            "no serial socket on port {port} ({e}); QEMU said: {}",
-                            log.trim()
-                        )));
+        let accepting = events_tx;
+        std::thread::spawn(move || {
+            let accepted = listener.accept().map(|(stream, _)| stream);
+            let _ = accepting.send(BoardEvent::Connected(accepted));
+        });
+        let mut outputs_closed = 0;
+        let connected = loop {
+            match events.recv_timeout(LINK_TIMEOUT) {
+                Ok(BoardEvent::Connected(accepted)) => break accepted.map_err(|e| e.to_string()),
+                Ok(BoardEvent::OutputClosed) => {
+                    outputs_closed += 1;
+                    if outputs_closed == 2 {
+                        break Err("QEMU exited before it connected".to_string());
                     }
-                    std::thread::sleep(Duration::from_millis(20));
                 }
+                Err(_) => break Err(format!("QEMU did not connect within {LINK_TIMEOUT:?}")),
+            }
+        };
+        let stream = match connected {
+            Ok(stream) => stream,
+            Err(why) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                // Ends the accepting thread (it holds the listener) if QEMU never connected.
+                let _ = TcpStream::connect((Ipv4Addr::LOCALHOST, port));
+                let log = output.lock().map(|t| t.clone()).unwrap_or_default();
+                return Err(QemuError::Launch(format!(
+                    "no serial connection to port {port} ({why}); QEMU said: {}",
+                    log.trim()
+                )));
             }
         };
         let mut board = QemuBoard {
@@ -238,6 +287,8 @@ impl QemuBoard {
             parser: FrameParser::new(&SIMULATOR_INBOUND),
             encoder: FrameEncoder::new(SIMULATOR_ID.0, SIMULATOR_ID.1),
             output,
+            events,
+            outputs_closed,
             stats: LinkStats::default(),
         };
         board
@@ -260,8 +311,17 @@ impl QemuBoard {
     }
 
     fn link_error(&mut self, why: impl core::fmt::Display) -> QemuError {
-        // Give the emulator a moment to print a panic message before it is quoted.
-        std::thread::sleep(Duration::from_millis(100));
+        // A firmware that panicked prints why and QEMU exits: wait (a bounded time) for both
+        // output streams to close, so that the message is quoted whole.
+        let deadline = Instant::now() + EXIT_GRACE;
+        while self.outputs_closed < 2 {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.events.recv_timeout(left) {
+                Ok(BoardEvent::OutputClosed) => self.outputs_closed += 1,
+                Ok(BoardEvent::Connected(_)) => {}
+                Err(_) => break,
+            }
+        }
         let status = match self.child.try_wait() {
             Ok(Some(status)) => format!("QEMU exited ({status})"),
             _ => "QEMU still running".to_string(),
