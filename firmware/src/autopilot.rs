@@ -15,16 +15,18 @@
 //! not mapped); while the flight stack holds for a failsafe the leg is dropped and, once the
 //! failsafe clears, the mission resumes from the hold (a cave has no link to resume it); the
 //! energy reserve and a full planner container turn the mission back toward the start, the
-//! same search as "no path", which is itself reported as a failsafe.
+//! same search as "no path", which is itself reported as a failsafe. The mission's
+//! [`Outcome`] names why it turned back (`crate::outcome`).
 //!
 //! A range reading that is not available yet ([`NotReady`]: a sensor behind a link answers a
 //! tick later) is asked for again on the next tick: the arrival, the onward check and the
 //! plan wait for it while the vehicle flies on, and a direct sensor changes nothing.
 
 use crate::failsafe::Failsafe;
-use crate::flight::{CommandError, FlightStack};
+use crate::flight::FlightStack;
 use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
 use crate::mission::{Leg as MissionLeg, Mission, MissionError, MissionStatus, Waypoint};
+use crate::outcome::{Outcome, TurnBack};
 use crate::planning::graph::{EdgeCostModel, EdgeEnds, EndState};
 use crate::planning::voxel::{Occupancy, VOXEL_SIZE_M, Voxel};
 
@@ -151,22 +153,6 @@ fn within_box(p: [f32; 3], centre: [f32; 3], half: f32) -> bool {
     p.iter().zip(centre).all(|(a, c)| (a - c).abs() < half)
 }
 
-/// How a mission ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MissionOutcome {
-    /// At the goal.
-    Arrived,
-    /// No path exists; `at_start` tells whether the vehicle made it back to the start.
-    NoPath {
-        /// Back at the start.
-        at_start: bool,
-    },
-    /// The mission logic stopped on an error (a full container, an unknown node).
-    Failed(MissionError),
-    /// The flight stack refused a leg.
-    FlightRefused(CommandError),
-}
-
 /// The leg being flown: toward `target`, whose arrival time is known.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Leg {
@@ -215,8 +201,8 @@ pub struct Autopilot<M> {
     probes: ProbeVote,
     at_rest: bool,
     flown: FlownPath,
-    outcome: Option<MissionOutcome>,
-    turned_back_by: Option<Failsafe>,
+    outcome: Option<Outcome>,
+    turned_back: Option<TurnBack>,
 }
 
 impl<M: EdgeCostModel> Autopilot<M> {
@@ -243,7 +229,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
                 ..FlownPath::default()
             },
             outcome: None,
-            turned_back_by: None,
+            turned_back: None,
         }
     }
 
@@ -263,13 +249,23 @@ impl<M: EdgeCostModel> Autopilot<M> {
     }
 
     /// How the mission ended, once it has.
-    pub fn outcome(&self) -> Option<MissionOutcome> {
+    pub fn outcome(&self) -> Option<Outcome> {
         self.outcome
     }
 
-    /// The failsafe that turned the mission back toward the start, if one did.
+    /// Why the mission turned back toward the start, if it did.
+    pub fn turned_back(&self) -> Option<TurnBack> {
+        self.turned_back
+    }
+
+    /// The failsafe that turned the mission back toward the start, if one did ("no path"
+    /// and a full container are failsafes too).
     pub fn turned_back_by(&self) -> Option<Failsafe> {
-        self.turned_back_by
+        self.turned_back.map(|cause| match cause {
+            TurnBack::NoPath => Failsafe::PlannerNoPath,
+            TurnBack::Capacity(_) => Failsafe::PlannerFull,
+            TurnBack::Failsafe(failsafe) => failsafe,
+        })
     }
 
     /// The flown path so far.
@@ -317,7 +313,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
             .active()
             .contains(Failsafe::EnergyReserve)
         {
-            self.turn_back(Failsafe::EnergyReserve);
+            self.turn_back(TurnBack::Failsafe(Failsafe::EnergyReserve));
         }
         if let Some(leg) = self.leg
             && self.flight.time() >= leg.arrival
@@ -492,47 +488,56 @@ impl<M: EdgeCostModel> Autopilot<M> {
                             ends,
                         });
                     }
-                    Err(e) => self.finish(MissionOutcome::FlightRefused(e)),
+                    Err(e) => self.finish(Outcome::FlightRefused(e)),
                 }
             }
-            MissionStatus::Arrived => self.finish(MissionOutcome::Arrived),
+            MissionStatus::Arrived => self.finish(Outcome::GoalReached),
             MissionStatus::NoPath { at_start } => {
                 self.note_no_path();
-                self.finish(MissionOutcome::NoPath { at_start });
+                let cause = self.turned_back.unwrap_or(TurnBack::NoPath);
+                self.finish(Outcome::returned(cause, at_start));
             }
-            MissionStatus::Failed(MissionError::Capacity(_))
+            MissionStatus::Failed(MissionError::Capacity(c))
                 if self.mission.leg() == MissionLeg::Outbound =>
             {
-                self.turn_back(Failsafe::PlannerFull);
+                self.turn_back(TurnBack::Capacity(c.into()));
             }
-            MissionStatus::Failed(e) => self.finish(MissionOutcome::Failed(e)),
+            MissionStatus::Failed(e) => self.fail(e),
         }
+    }
+
+    /// The mission logic stopped on `e`: the outcome names it.
+    fn fail(&mut self, e: MissionError) {
+        let at_start = self.mission.current().node == self.mission.origin().node;
+        self.finish(Outcome::failed(e, at_start));
     }
 
     /// The mission concluded "no path" by itself: report it as the planner failsafe.
     fn note_no_path(&mut self) {
-        if self.turned_back_by.is_none() {
-            self.turned_back_by = Some(Failsafe::PlannerNoPath);
+        if self.turned_back.is_none() {
+            self.turned_back = Some(TurnBack::NoPath);
             self.flight
                 .failsafe_mut()
                 .report(Failsafe::PlannerNoPath, true);
         }
     }
 
-    /// Turns the mission back toward the start for `cause` (once); a mission that cannot
-    /// plan the way back stops on the error and holds.
-    fn turn_back(&mut self, cause: Failsafe) {
+    /// Turns the mission back toward the start for `cause` (once), reported as its failsafe;
+    /// a mission that cannot plan the way back stops on the error and holds.
+    fn turn_back(&mut self, cause: TurnBack) {
         if self.mission.leg() == MissionLeg::Returning {
             return;
         }
-        self.turned_back_by = Some(cause);
-        self.flight.failsafe_mut().report(cause, true);
+        self.turned_back = Some(cause);
+        if let Some(failsafe) = self.turned_back_by() {
+            self.flight.failsafe_mut().report(failsafe, true);
+        }
         if let Err(e) = self.mission.return_to_start() {
-            self.finish(MissionOutcome::Failed(e));
+            self.fail(e);
         }
     }
 
-    fn finish(&mut self, outcome: MissionOutcome) {
+    fn finish(&mut self, outcome: Outcome) {
         self.outcome = Some(outcome);
         let here = self.mission.position_m(self.mission.current());
         // Hold where the mission ended; a refused hold leaves the current hold in place.

@@ -125,6 +125,22 @@ impl Failsafe {
         Failsafe::ImuInconsistent,
     ];
 
+    /// The failsafe's name, as mission outcomes print it (`crate::outcome`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Failsafe::SampleRejected => "sample rejected",
+            Failsafe::ImuLost => "imu lost",
+            Failsafe::OdometryLost => "odometry lost",
+            Failsafe::DepthLost => "depth lost",
+            Failsafe::EstimatorDiverged => "estimator diverged",
+            Failsafe::EnergyReserve => "energy reserve",
+            Failsafe::PlannerNoPath => "planner no path",
+            Failsafe::PlannerFull => "planner full",
+            Failsafe::GcsLost => "gcs lost",
+            Failsafe::ImuInconsistent => "imu inconsistent",
+        }
+    }
+
     /// The reaction; the ground link's is a parameter.
     pub fn reaction(self, params: &FailsafeParams) -> Reaction {
         match self {

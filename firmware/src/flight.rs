@@ -77,6 +77,28 @@ pub enum CommandError {
     FailsafeHold,
 }
 
+impl CommandError {
+    /// Every refusal.
+    pub const ALL: [CommandError; 5] = [
+        CommandError::EstimatorNotReady,
+        CommandError::NotArmed,
+        CommandError::InvalidTarget,
+        CommandError::TrajectoryFailed,
+        CommandError::FailsafeHold,
+    ];
+
+    /// The refusal's name, as mission outcomes print it (`crate::outcome`).
+    pub fn name(self) -> &'static str {
+        match self {
+            CommandError::EstimatorNotReady => "estimator not ready",
+            CommandError::NotArmed => "not armed",
+            CommandError::InvalidTarget => "invalid target",
+            CommandError::TrajectoryFailed => "trajectory failed",
+            CommandError::FailsafeHold => "failsafe hold",
+        }
+    }
+}
+
 /// Everything a log or a telemetry stream wants from one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FlightStatus {

@@ -19,6 +19,7 @@
 //! | fixed-rate loops | [`scheduler`], [`flight`] |
 //! | III planning | [`planning`] |
 //! | III online loop, III-D hand-over to the trajectory generator | [`mission`] |
+//! | why a mission ended (the words every caller prints) | [`outcome`] |
 #![no_std]
 // Flight code never panics: a full buffer or bad input is a returned error or a reported state.
 #![cfg_attr(
@@ -42,6 +43,7 @@ pub mod hal;
 pub mod link;
 pub mod math;
 pub mod mission;
+pub mod outcome;
 pub mod params;
 pub mod planning;
 pub mod scheduler;

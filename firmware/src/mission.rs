@@ -32,7 +32,8 @@ pub const EDGE_CASE_NODES_PER_TICK: usize = 8;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EdgeCaseProcedure {
     /// Add confirmed-free voxels as nodes until a finite path exists or every one is a
-    /// node (resolution complete), then conclude "no path" and return to the start.
+    /// node (resolution complete), then conclude "no path" and return to the start (a
+    /// roadmap that refused a node or an edge stops on the full container instead).
     Complete,
     /// Conclude "no path" at once and return to the start (the paper's practical choice).
     Practical,
@@ -117,7 +118,10 @@ pub enum MissionStatus {
     },
     /// The vehicle is at the goal.
     Arrived,
-    /// No path to the goal exists; `at_start` tells whether the vehicle made it back.
+    /// The way back is over: no path to the goal exists (proven: the edge case added every
+    /// sensed free voxel and the roadmap refused nothing), or [`Mission::return_to_start`]
+    /// turned the mission back (its caller knows why); `at_start` tells whether the vehicle
+    /// made it back (`crate::outcome::Outcome::of_mission`).
     NoPath {
         /// True when the vehicle is back at the start.
         at_start: bool,
@@ -452,7 +456,7 @@ impl<M: EdgeCostModel> Mission<M> {
         match step {
             Ok(EdgeCaseStatus::PathFound) => self.converged(),
             Ok(EdgeCaseStatus::Continue) => Ok(MissionStatus::Planning),
-            Ok(EdgeCaseStatus::NoPath) => self.turn_back(),
+            Ok(EdgeCaseStatus::NoPath) => self.conclude_no_path(),
             // The node is in the graph with the edges that fitted; go on with the next voxel.
             Err(PlannerError::Insert(InsertError::Capacity(
                 c @ CapacityExceeded::Degree { .. },
@@ -488,7 +492,7 @@ impl<M: EdgeCostModel> Mission<M> {
                 self.phase = Phase::EdgeCase;
                 Ok(MissionStatus::Planning)
             }
-            (Leg::Outbound, EdgeCaseProcedure::Practical) => self.turn_back(),
+            (Leg::Outbound, EdgeCaseProcedure::Practical) => self.conclude_no_path(),
             (Leg::Returning, _) => Ok(self.finish(MissionStatus::NoPath { at_start: false })),
         }
     }
@@ -501,6 +505,20 @@ impl<M: EdgeCostModel> Mission<M> {
             return Ok(());
         }
         self.turn_back().map(|_| ())
+    }
+
+    /// No finite path exists on the roadmap. That proves "no path" only on a roadmap that
+    /// never refused a node or an edge (`Roadmap::capacity_exceeded`): otherwise the way the
+    /// full container kept out may be the one that was missing, so the mission stops on that
+    /// container ([`MissionError::Capacity`]) and never reports "no path" for it.
+    fn conclude_no_path(&mut self) -> Result<MissionStatus, MissionError> {
+        match self.planner.roadmap().capacity_exceeded() {
+            Some(c) => {
+                self.note_capacity(c);
+                Err(MissionError::Capacity(c))
+            }
+            None => self.turn_back(),
+        }
     }
 
     /// "No path": plan back to the start (a new D* Lite search toward it).
@@ -556,6 +574,7 @@ mod tests {
     use rand::SeedableRng;
     use rand_pcg::Pcg32;
     use std::boxed::Box;
+    use std::string::ToString;
     use std::vec::Vec as StdVec;
 
     /// A roadmap with a node on every voxel of `map` the mode allows.
@@ -771,6 +790,49 @@ mod tests {
     }
 
     #[test]
+    fn no_path_on_a_roadmap_that_refused_edges_is_a_capacity_stop() {
+        // As `no_path_returns_to_the_start`, but the connection radius gives a node more
+        // neighbours than its degree holds: edges were refused, so the complete edge case
+        // running dry proves nothing and the mission names the full container.
+        let dims = [12, 5, 1];
+        let truth = walled(dims, 0, 7, &[]);
+        let map = map_with(dims, 0, &[]);
+        let mut roadmap = Box::new(Roadmap::new(
+            &map,
+            3.0,
+            VehicleMode::AirOnly,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        for index in 0..map.voxel_count() {
+            let v = map.voxel_at_index(index).expect("in map");
+            match roadmap.insert_node(&map, &LinearModel, v) {
+                Ok(_) | Err(InsertError::Capacity(CapacityExceeded::Degree { .. })) => {}
+                Err(e) => panic!("{e:?}"),
+            }
+        }
+        let refused = roadmap.capacity_exceeded();
+        assert!(
+            matches!(refused, Some(CapacityExceeded::Degree { .. })),
+            "{refused:?}"
+        );
+        let (start, goal) = (Voxel::new(1, 2, 0), Voxel::new(11, 2, 0));
+        let mut m = mission(map, roadmap, start, goal, MissionConfig::default());
+        let run = fly(&mut m, &truth, 50, |_, _| {});
+        let full = refused.map(MissionError::Capacity).map(MissionStatus::Failed);
+        assert_eq!(Some(run.status), full);
+        assert!(m.stats().edge_case_ticks > 0, "the edge case ran dry first");
+        let at_start = m.current() == m.origin();
+        let outcome = crate::outcome::Outcome::of_mission(run.status, at_start);
+        let expected = crate::outcome::Outcome::Capacity {
+            container: crate::outcome::Container::NodeDegree,
+            at_start,
+        };
+        assert_eq!(outcome, Some(expected));
+        assert!(expected.to_string().starts_with("capacity: node degree ("));
+    }
+
+    #[test]
     fn each_tick_is_bounded_and_the_result_does_not_depend_on_the_budget() {
         let dims = [14, 9, 1];
         let truth = walled(dims, 0, 7, &[Voxel::new(7, 8, 0)]);
@@ -862,7 +924,14 @@ mod tests {
                 }
             }
             prop_assert_eq!(changes, m.stats().medium_changes);
-            prop_assert!(matches!(run.status, MissionStatus::Arrived | MissionStatus::NoPath { .. }), "{:?}", run.status);
+            // "No path" only on a roadmap that refused nothing; otherwise the full container.
+            let refused = m.planner().roadmap().capacity_exceeded();
+            match run.status {
+                MissionStatus::Arrived => {}
+                MissionStatus::NoPath { .. } => prop_assert!(refused.is_none(), "{:?}", refused),
+                MissionStatus::Failed(MissionError::Capacity(c)) => prop_assert_eq!(refused, Some(c)),
+                other => prop_assert!(false, "{:?}", other),
+            }
         }
     }
 }

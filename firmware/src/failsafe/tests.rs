@@ -2,9 +2,11 @@
 //! Test code only: the parent declares this module under #[cfg(test)].
 
 extern crate std;
+use std::string::ToString;
 
 use super::*;
-use crate::autopilot::{Autopilot, MissionOutcome, NotReady, RangeSensors};
+use crate::autopilot::{Autopilot, NotReady, RangeSensors};
+use crate::outcome::{Container, Outcome};
 use crate::flight::{CommandError, FlightConfig, FlightMode, FlightStack};
 use crate::hal::{BatterySample, ImuSample, OdometrySample, RANGE_RAYS, RangeScan, SensorFrame};
 use crate::math::{Quat, Vec3, quat_from_wxyz};
@@ -687,7 +689,7 @@ fn fly_out(
     pilot: &mut Autopilot<LinearModel>,
     here: [f32; 3],
     truth: &mut Truth<'_>,
-) -> (MissionOutcome, Vec<Leg>) {
+) -> (Outcome, Vec<Leg>) {
     let mut legs = Vec::new();
     for k in 500..400_000u64 {
         pilot.step(&resting(k * TICK_US, here, None), truth);
@@ -744,7 +746,14 @@ fn energy_reserve_turns_the_mission_back_to_the_start() {
     );
     assert_eq!(pilot.turned_back_by(), Some(Failsafe::EnergyReserve));
     assert_eq!(legs, [Leg::Outbound, Leg::Returning]);
-    assert_eq!(outcome, MissionOutcome::NoPath { at_start: true });
+    assert_eq!(
+        outcome,
+        Outcome::Failsafe {
+            failsafe: Failsafe::EnergyReserve,
+            at_start: true
+        }
+    );
+    assert_eq!(outcome.to_string(), "energy reserve (returned to start)");
     assert_eq!(pilot.mission().current().voxel, start);
     assert!(
         pilot.mission().stats().nodes_visited > 2,
@@ -768,7 +777,8 @@ fn no_path_is_reported_as_the_planner_failsafe() {
         &mut truth,
     );
     let (outcome, legs) = fly_out(&mut pilot, here, &mut truth);
-    assert_eq!(outcome, MissionOutcome::NoPath { at_start: true });
+    assert_eq!(outcome, Outcome::NoPath { at_start: true });
+    assert_eq!(outcome.to_string(), "no path (returned to start)");
     assert_eq!(legs, [Leg::Outbound, Leg::Returning]);
     assert_eq!(pilot.turned_back_by(), Some(Failsafe::PlannerNoPath));
     assert!(
@@ -781,7 +791,7 @@ fn no_path_is_reported_as_the_planner_failsafe() {
 }
 
 #[test]
-fn a_full_planner_turns_the_mission_back_instead_of_failing() {
+fn a_full_planner_turns_the_mission_back_and_reports_capacity_not_no_path() {
     // Behind a wall at i = 8 the roadmap is full (the mission test of the capacity failure).
     let dims = [64, 32, 1];
     let truth_map = walled(dims, 8);
@@ -821,8 +831,17 @@ fn a_full_planner_turns_the_mission_back_instead_of_failing() {
             .contains(Failsafe::PlannerFull)
     );
     assert_eq!(legs, [Leg::Outbound, Leg::Returning]);
-    assert!(
-        matches!(outcome, MissionOutcome::NoPath { at_start: true }),
-        "{outcome:?}"
+    // Back at the start, the outcome names the full container: a full roadmap is not "no
+    // path".
+    assert_eq!(
+        outcome,
+        Outcome::Capacity {
+            container: Container::RoadmapNodes,
+            at_start: true
+        }
+    );
+    assert_eq!(
+        outcome.to_string(),
+        "capacity: roadmap nodes (returned to start)"
     );
 }

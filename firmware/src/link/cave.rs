@@ -14,10 +14,11 @@
 use super::telemetry::PlannerTelemetry;
 use super::vehicle::{FlightProgram, LegProgress};
 use super::{Endpoint, Inbound};
-use crate::autopilot::{Autopilot, MissionOutcome, NotReady, RangeSensors};
+use crate::autopilot::{Autopilot, NotReady, RangeSensors};
 use crate::flight::{CommandError, FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
 use crate::mission::Leg;
+use crate::outcome::Outcome;
 use crate::planning::graph::EdgeCostModel;
 use crate::planning::voxel::Voxel;
 use core::fmt::Write;
@@ -247,10 +248,12 @@ impl<M: EdgeCostModel> CaveProgram<M> {
         }
         if returning && !self.reported.returning {
             self.reported.returning = true;
-            let _ = endpoint.report(
-                MavSeverity::MAV_SEVERITY_WARNING,
-                "no path to the goal: returning to start",
-            );
+            text.clear();
+            let _ = match self.autopilot.turned_back() {
+                Some(cause) => write!(text, "{cause}, returning to start"),
+                None => write!(text, "returning to start"),
+            };
+            let _ = endpoint.report(MavSeverity::MAV_SEVERITY_WARNING, &text);
         }
         if resent > self.reported.resent {
             self.reported.resent = resent;
@@ -259,17 +262,6 @@ impl<M: EdgeCostModel> CaveProgram<M> {
                 "range reading overdue: asked again",
             );
         }
-    }
-}
-
-/// STATUSTEXT and end of a mission that ended without arriving.
-fn ended(outcome: MissionOutcome) -> &'static str {
-    match outcome {
-        MissionOutcome::Arrived => "goal reached",
-        MissionOutcome::NoPath { at_start: true } => "no path: returned to start",
-        MissionOutcome::NoPath { at_start: false } => "no path: stranded",
-        MissionOutcome::Failed(_) => "planner failed",
-        MissionOutcome::FlightRefused(_) => "flight refused a leg",
     }
 }
 
@@ -325,14 +317,14 @@ impl<M: EdgeCostModel> FlightProgram for CaveProgram<M> {
         match self.autopilot.outcome() {
             None => LegProgress::Flying,
             // The autopilot holds at the goal node once it has arrived.
-            Some(MissionOutcome::Arrived) => {
+            Some(Outcome::GoalReached) => {
                 if self.autopilot.flight().status().mode == FlightMode::Hold {
                     LegProgress::Reached
                 } else {
                     LegProgress::Flying
                 }
             }
-            Some(outcome) => LegProgress::Ended(ended(outcome)),
+            Some(outcome) => LegProgress::Ended(outcome),
         }
     }
 
@@ -344,8 +336,8 @@ impl<M: EdgeCostModel> FlightProgram for CaveProgram<M> {
 
     fn planner(&self) -> Option<PlannerTelemetry> {
         let state = match self.autopilot.outcome() {
-            Some(MissionOutcome::Arrived) => AqwuaPlannerState::AQWUA_PLANNER_STATE_GOAL_REACHED,
-            Some(MissionOutcome::NoPath { .. }) => AqwuaPlannerState::AQWUA_PLANNER_STATE_NO_PATH,
+            Some(Outcome::GoalReached) => AqwuaPlannerState::AQWUA_PLANNER_STATE_GOAL_REACHED,
+            Some(Outcome::NoPath { .. }) => AqwuaPlannerState::AQWUA_PLANNER_STATE_NO_PATH,
             Some(_) => AqwuaPlannerState::AQWUA_PLANNER_STATE_IDLE,
             None if self.autopilot.mission().leg() == Leg::Returning => {
                 AqwuaPlannerState::AQWUA_PLANNER_STATE_NO_PATH

@@ -33,6 +33,8 @@ use super::{
 use crate::failsafe::{self, Failsafe, FailsafeSet, Reaction, Sensor};
 use crate::flight::{CommandError, FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, SensorFrame};
+use crate::outcome::Outcome;
+use core::fmt::Write as _;
 use shared::Medium;
 use shared::mavlink::aqwua::{
     MavFrame, MavSeverity, MavType, POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
@@ -54,8 +56,9 @@ pub enum LegProgress {
     Flying,
     /// At the leg's goal, holding.
     Reached,
-    /// Over without reaching the goal, for the reason given (holding).
-    Ended(&'static str),
+    /// Over without reaching the goal, for the reason given (holding); its words
+    /// (`Outcome`'s `Display`) are the STATUSTEXT that reports it.
+    Ended(Outcome),
 }
 
 /// What flies behind the endpoint: one tick at a time, legs toward mission goals.
@@ -487,10 +490,13 @@ impl<P: FlightProgram> Vehicle<P> {
             return;
         }
         match (self.state, self.mission, progress) {
-            (FlightState::Mission, _, LegProgress::Ended(reason)) => {
+            (FlightState::Mission, _, LegProgress::Ended(outcome)) => {
                 self.mission = None;
                 self.set_state(FlightState::Hold);
-                self.report(reason);
+                // Every outcome's words fit one STATUSTEXT (crate::outcome's tests).
+                let mut text: heapless::String<{ telemetry::STATUS_TEXT_LEN }> = heapless::String::new();
+                let _ = write!(text, "{outcome}");
+                self.report(&text);
             }
             (FlightState::Mission, Some(progress), _) if progress.current < progress.last => {
                 let next = progress.current + 1;
