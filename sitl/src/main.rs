@@ -321,8 +321,12 @@ fn run_mission(args: &MissionArgs) {
         } else {
             MissionStart::Scripted
         };
-        sitl::mission::run_linked(&spec, &options, &link_options, start)
-            .map(|linked| (linked.run, Some((linked.lockstep, linked.firmware, tlog))))
+        sitl::mission::run_linked(&spec, &options, &link_options, start).map(|linked| {
+            if let Some(why) = &linked.link_error {
+                eprintln!("link failed: {why}");
+            }
+            (linked.run, Some((linked.lockstep, linked.firmware, tlog)))
+        })
     };
     let (run, linked) = match flown {
         Ok(flown) => flown,

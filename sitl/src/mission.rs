@@ -1,5 +1,6 @@
 //! Cave missions (paper Sections III-IV): what one mission is and what it produced.
 
+use firmware::outcome::Outcome;
 use shared::Medium;
 
 /// Which planner/vehicle flies (paper Section IV: hybrid, air-only, water-only on graphs of
@@ -66,10 +67,12 @@ pub struct MissionSpec {
 /// What a mission produced (the fields of `sitl mission --json`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MissionResult {
-    /// Whether the goal was reached.
+    /// Whether the goal was reached (`reason.solved()`).
     pub solved: bool,
-    /// Why the mission ended (`goal reached`, `no path`, ...).
-    pub reason: String,
+    /// Why the mission ended; in JSON and the campaign database its words (`goal reached`,
+    /// `no path (returned to start)`, `capacity: roadmap nodes (stranded)`, ...).
+    #[serde(with = "outcome_words")]
+    pub reason: Outcome,
     /// Stop-stop prediction of the flown path (sum of its edge costs), J.
     pub graph_cost_j: f64,
     /// Dynamic prediction of the flown path: its edges priced with the speed at each end
@@ -93,6 +96,25 @@ pub struct MissionResult {
     pub nodes_final: u32,
     /// Simulated seconds per wall second.
     pub real_time_factor: f64,
+}
+
+/// Serde of an [`Outcome`] as its words (`firmware::outcome`), for
+/// `#[serde(with = "sitl::mission::outcome_words")]`.
+pub mod outcome_words {
+    use firmware::outcome::Outcome;
+
+    /// Writes the outcome's words.
+    pub fn serialize<S: serde::Serializer>(outcome: &Outcome, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(outcome)
+    }
+
+    /// Reads an outcome from its words; other text is an error naming it.
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Outcome, D::Error> {
+        let words = <std::borrow::Cow<'de, str> as serde::Deserialize>::deserialize(d)?;
+        Outcome::from_words(&words).ok_or_else(|| {
+            serde::de::Error::custom(format!("unknown mission outcome '{words}'"))
+        })
+    }
 }
 
 impl MissionResult {
@@ -408,7 +430,7 @@ impl Recorder {
         hardware: &crate::sim::SimulatedHardware,
         truth: &firmware::planning::voxel::VoxelMap,
         firmware: impl FnOnce() -> FirmwareSample,
-    ) -> Option<String> {
+    ) -> Option<Outcome> {
         use firmware::planning::voxel::{Occupancy, Voxel};
         self.tick += 1;
         let state = *hardware.physics.state();
@@ -418,7 +440,7 @@ impl Recorder {
             .chain(state.velocity.iter())
             .all(|c| c.is_finite())
         {
-            return Some("non-finite state".to_string());
+            return Some(Outcome::NonFiniteState);
         }
         self.path_length += (state.position - self.last_position).norm();
         self.last_position = state.position;
@@ -465,13 +487,13 @@ impl Recorder {
             .amax()
             < COLLISION_DEPTH_M;
         if inner && truth.is_obstacle(voxel) {
-            return Some("collision with the cave wall".to_string());
+            return Some(Outcome::Collision);
         }
         if self.energy(hardware) > self.battery_j {
-            return Some("battery exhausted".to_string());
+            return Some(Outcome::BatteryExhausted);
         }
         if hardware.time() - self.t0 > MISSION_TIME_LIMIT_S {
-            return Some("time limit".to_string());
+            return Some(Outcome::TimeLimit);
         }
         None
     }
@@ -480,7 +502,7 @@ impl Recorder {
     fn result(
         &self,
         hardware: &crate::sim::SimulatedHardware,
-        reason: String,
+        reason: Outcome,
         flown: firmware::autopilot::FlownPath,
         stats: firmware::mission::MissionStats,
         wall: std::time::Instant,
@@ -490,7 +512,7 @@ impl Recorder {
         }
         let duration_s = hardware.time() - self.t0;
         MissionResult {
-            solved: reason == "goal reached",
+            solved: reason.solved(),
             reason,
             graph_cost_j: flown.graph_cost_j,
             dynamic_cost_j: flown.dynamic_cost_j,
@@ -508,18 +530,6 @@ impl Recorder {
             nodes_final: stats.nodes_final as u32,
             real_time_factor: hardware.time() / wall.elapsed().as_secs_f64().max(1e-9),
         }
-    }
-}
-
-/// The `reason` of a mission the autopilot ended.
-fn outcome_reason(outcome: firmware::autopilot::MissionOutcome) -> String {
-    use firmware::autopilot::MissionOutcome;
-    match outcome {
-        MissionOutcome::Arrived => "goal reached".to_string(),
-        MissionOutcome::NoPath { at_start: true } => "no path (returned to start)".to_string(),
-        MissionOutcome::NoPath { at_start: false } => "no path (stranded)".to_string(),
-        MissionOutcome::Failed(e) => format!("planner failed: {e:?}"),
-        MissionOutcome::FlightRefused(e) => format!("flight refused a leg: {e:?}"),
     }
 }
 
@@ -598,7 +608,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
             if status.mode == firmware::flight::FlightMode::Hold
                 && hardware.physics.state().velocity.norm() < 0.05
             {
-                break outcome_reason(outcome);
+                break outcome;
             }
         }
     };
@@ -656,7 +666,7 @@ pub type CaveVehicle = firmware::link::Vehicle<
 #[derive(Debug, Clone, Copy)]
 pub struct FirmwareRecord {
     /// How the autopilot ended the mission, if it did.
-    pub outcome: Option<firmware::autopilot::MissionOutcome>,
+    pub outcome: Option<Outcome>,
     /// The flown path priced by the stop-stop table.
     pub flown: firmware::autopilot::FlownPath,
     /// The mission logic's statistics.
@@ -700,6 +710,8 @@ pub struct LinkedMissionRun {
     pub link_faults: Option<crate::link::FaultCounters>,
     /// What the scripted ground station had to repeat.
     pub script: crate::linked::ScriptCounters,
+    /// Why the link failed, when the mission ended on [`Outcome::LinkFailed`].
+    pub link_error: Option<String>,
 }
 
 /// Where the firmware of a linked mission runs.
@@ -866,6 +878,7 @@ pub fn run_linked(
     let mut replans = 0u32;
     let mut mission_seen = false;
     let mut fault = None;
+    let mut link_error = None;
     loop {
         sensors.time_us = sim.hardware.time_us;
         for request in sim.take_range_requests() {
@@ -897,7 +910,8 @@ pub fn run_linked(
             }
         }
         if let Err(e) = sim.advance() {
-            fault = Some(format!("link failed: {e}"));
+            fault = Some(Outcome::LinkFailed);
+            link_error = Some(format!("{e:#}"));
             break;
         }
         let view = sim.view();
@@ -930,12 +944,7 @@ pub fn run_linked(
     let lockstep = sim.link().counters();
     let script = sim.script_counters();
     let record = firmware.finish().map_err(MissionSetupError::Setup)?;
-    let reason = match fault {
-        Some(reason) => reason,
-        None => record
-            .outcome
-            .map_or_else(|| "mission stopped".to_string(), outcome_reason),
-    };
+    let reason = fault.or(record.outcome).unwrap_or(Outcome::Stopped);
     let result = recorder.result(&sim.hardware, reason, record.flown, record.stats, wall);
     let trace = std::mem::take(&mut recorder.trace);
     Ok(LinkedMissionRun {
@@ -951,6 +960,7 @@ pub fn run_linked(
         firmware: record,
         link_faults: link_faults.and_then(|c| c.lock().ok().map(|c| *c)),
         script,
+        link_error,
     })
 }
 

@@ -412,7 +412,7 @@ fn hybrid_cave_missions(faults: &[&str]) -> Vec<sitl::mission::MissionRun> {
                 run.stats.map_evidence
             );
             assert!(
-                r.reason == "goal reached" || r.reason.starts_with("no path"),
+                r.reason.solved() || r.reason.is_no_path(),
                 "cave {seed} {problem:?}: {r:?}"
             );
             runs.push(run);
@@ -508,7 +508,7 @@ fn a_cave_mission_over_udp_recovers_from_loss_and_latency_and_completes() {
         wall.elapsed().as_secs_f64()
     );
     assert!(r.solved, "{r:?}");
-    assert_eq!(r.reason, "goal reached");
+    assert_eq!(r.reason.to_string(), "goal reached");
     // Packets were lost the whole way and delayed in both windows (300 ticks).
     assert!(f.lost as f64 > 0.25 * l.ticks as f64, "{f:?}");
     assert!(f.delayed >= 300, "{f:?}");

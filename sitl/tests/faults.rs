@@ -342,7 +342,7 @@ fn missed_rays_reach_the_cave_mission_s_map_the_same_way_on_every_run() {
         "{:?}",
         first.stats
     );
-    assert_ne!(first.result.reason, "collision with the cave wall");
+    assert_ne!(first.result.reason, firmware::outcome::Outcome::Collision);
     assert_eq!(
         (
             first.result.duration_s,

@@ -30,7 +30,7 @@ fn fixed_seeds_solve_in_air_and_in_water() {
         let run = fly(seed, problem, vehicle);
         let r = &run.result;
         assert!(r.solved, "seed {seed} {problem:?} {vehicle:?}: {r:?}");
-        assert_eq!(r.reason, "goal reached");
+        assert_eq!(r.reason.to_string(), "goal reached");
         // The vehicle ends in the goal voxel.
         let end = run.trace.last().expect("trace").position;
         let goal = run.scenario.goal.to_array();
@@ -124,7 +124,7 @@ fn a_re_plan_that_outlasts_the_onward_stretch_does_not_fly_an_edge_from_elsewher
         let run = fly(seed, Medium::Water, Vehicle::Water);
         let r = &run.result;
         assert!(
-            r.reason == "goal reached" || r.reason.starts_with("no path"),
+            r.reason.solved() || r.reason.is_no_path(),
             "cave {seed}: {r:?}"
         );
     }

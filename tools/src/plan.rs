@@ -17,10 +17,11 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use firmware::mission::{
-    EdgeCaseProcedure, Mission, MissionConfig, MissionError, MissionStats, MissionStatus,
+    EdgeCaseProcedure, Mission, MissionConfig, MissionStats, MissionStatus,
 };
 use firmware::planning::dstar::{NodeId, PlanningGraph};
-use firmware::planning::graph::{CapacityExceeded, EdgeCostModel};
+use firmware::outcome::{Container, Outcome};
+use firmware::planning::graph::EdgeCostModel;
 use firmware::planning::planner::{PATH_CAPACITY, Planner};
 use firmware::planning::rays::DEFAULT_MAX_RANGE_M;
 use firmware::planning::supercover::Supercover;
@@ -163,9 +164,10 @@ pub struct PlanReport {
     pub goal: [i32; 3],
     /// True when the vehicle reached the goal.
     pub solved: bool,
-    /// `arrived`, `no path` (back at the start), `no path, stranded`, `capacity: ...`,
-    /// `error: ...` or `tick limit`.
-    pub reason: String,
+    /// Why the run ended, as its words (`firmware::outcome`): `goal reached`, `no path
+    /// (returned to start)`, `capacity: roadmap nodes (stranded)`, `tick limit`, ...
+    #[serde(with = "sitl::mission::outcome_words")]
+    pub reason: Outcome,
     /// Stop-stop energy of the edges flown, J (table values, no cost modification).
     pub graph_cost_j: f64,
     /// Length of the flown path, m.
@@ -192,8 +194,8 @@ pub struct PlanReport {
     pub obstacles_en_route: u32,
     /// Ticks spent in the edge-case procedure.
     pub edge_case_ticks: u32,
-    /// First container that filled up without stopping the run.
-    pub capacity_exceeded: Option<String>,
+    /// First container that filled up without stopping the run (its name).
+    pub capacity_exceeded: Option<&'static str>,
     /// Air-water transitions along the flown path.
     pub medium_changes: u32,
     /// Planning ticks.
@@ -265,23 +267,17 @@ pub fn fly<M: EdgeCostModel + Clone>(
         }
     };
     let stats: MissionStats = mission.stats();
-    let reason = match status {
-        None => "tick limit".to_string(),
-        Some(MissionStatus::Arrived) => "arrived".to_string(),
-        Some(MissionStatus::NoPath { at_start: true }) => "no path".to_string(),
-        Some(MissionStatus::NoPath { at_start: false }) => "no path, stranded".to_string(),
-        Some(MissionStatus::Failed(MissionError::Capacity(c))) => {
-            format!("capacity: {}", capacity_name(c))
-        }
-        Some(other) => format!("error: {other:?}"),
-    };
+    let at_start = mission.current() == mission.origin();
+    let reason = status
+        .and_then(|s| Outcome::of_mission(s, at_start))
+        .unwrap_or(Outcome::TickLimit);
     Ok(PlanReport {
         seed: problem.cave.seed,
         problem: problem.problem.name(),
         vehicle: problem.vehicle.name(),
         start: problem.start.to_array(),
         goal: problem.goal.to_array(),
-        solved: status == Some(MissionStatus::Arrived),
+        solved: reason.solved(),
         reason,
         graph_cost_j,
         path_length_m,
@@ -296,21 +292,15 @@ pub fn fly<M: EdgeCostModel + Clone>(
         expansions_max_replan: stats.expansions_max_replan,
         obstacles_en_route: stats.obstacles_reported,
         edge_case_ticks: stats.edge_case_ticks,
-        capacity_exceeded: stats.capacity_exceeded.map(capacity_name),
+        capacity_exceeded: stats
+            .capacity_exceeded
+            .map(|c| Container::from(c).name()),
         medium_changes: stats.medium_changes,
         ticks,
         max_replan_us,
         initial_plan_us: initial_plan_us.unwrap_or(0),
         flown: flown.iter().map(|v| v.to_array()).collect(),
     })
-}
-
-fn capacity_name(c: CapacityExceeded) -> String {
-    match c {
-        CapacityExceeded::Nodes => "nodes".to_string(),
-        CapacityExceeded::Edges => "edges".to_string(),
-        CapacityExceeded::Degree { node } => format!("degree of node {node}"),
-    }
 }
 
 /// The edge costs `tools plan` uses: the embedded stop-stop energy table.

@@ -402,7 +402,7 @@ pub fn count_non_finite(run: &MissionRun, linked: bool) -> NonFiniteCount {
     }
     let r = &run.result;
     count.values += r.figures().iter().filter(|x| !x.is_finite()).count() as u32;
-    count.values += u32::from(r.reason == "non-finite state");
+    count.values += u32::from(r.reason == firmware::outcome::Outcome::NonFiniteState);
     count
 }
 
@@ -423,7 +423,8 @@ pub struct MissionReport {
     pub command: String,
     /// Whether the goal was reached (false when the mission did not fly).
     pub solved: bool,
-    /// Why it ended; `panic: ...` or `setup: ...` when it did not finish.
+    /// Why it ended: the outcome's words (`firmware::outcome`), followed by the cause for
+    /// `link failed: ...`; `panic: ...` or `setup: ...` when it did not finish.
     pub reason: String,
     /// The panic message, if it panicked.
     pub panic: Option<String>,
@@ -476,7 +477,7 @@ fn fly(plan: &SoakMission, link: SoakLink, out: &Path, keep_logs: bool) -> Missi
     };
     let tlog = out.join(format!("mission-{}.tlog", plan.index));
     let flown = catch_unwind(AssertUnwindSafe(|| match link {
-        SoakLink::Direct => sitl::mission::run(&plan.spec, &options),
+        SoakLink::Direct => sitl::mission::run(&plan.spec, &options).map(|run| (run, None)),
         SoakLink::Inproc => {
             let link_options = LinkOptions {
                 link: LinkSpec::InProcess,
@@ -487,13 +488,16 @@ fn fly(plan: &SoakMission, link: SoakLink, out: &Path, keep_logs: bool) -> Missi
                 signing_key: None,
             };
             sitl::mission::run_linked(&plan.spec, &options, &link_options, MissionStart::Scripted)
-                .map(|linked| linked.run)
+                .map(|linked| (linked.run, linked.link_error))
         }
     }));
     match flown {
-        Ok(Ok(run)) => {
+        Ok(Ok((run, link_error))) => {
             report.solved = run.result.solved;
-            report.reason = run.result.reason.clone();
+            report.reason = match link_error {
+                Some(why) => format!("{}: {why}", run.result.reason),
+                None => run.result.reason.to_string(),
+            };
             report.duration_s = run.result.duration_s;
             report.non_finite = count_non_finite(&run, link == SoakLink::Inproc);
             report.failsafes = run.failsafes.iter().map(|k| format!("{k:?}")).collect();
@@ -816,7 +820,7 @@ mod tests {
             command: plan.command(SoakLink::Inproc),
             faults: plan.faults,
             solved: true,
-            reason: "goal reached".into(),
+            reason: firmware::outcome::Outcome::GoalReached.to_string(),
             panic: None,
             setup_error: None,
             non_finite: NonFiniteCount::default(),

@@ -8,9 +8,11 @@ use std::process::Command;
 
 use clap::Parser;
 use rusqlite::Connection;
+use firmware::outcome::{Container, Outcome};
 use shared::Medium;
 use sitl::mission::{MissionResult, MissionRunner, MissionSpec, Vehicle};
 use tools::campaign::db::{CampaignDb, Identity, RunRecord, SCHEMA_VERSION, StoredRun, key_of};
+use tools::campaign::outcomes::{Connected, Connectivity, connectivity};
 use tools::campaign::report::{self, Report};
 use tools::campaign::{CampaignArgs, CampaignPlan, Shard, run, run_campaign, stats};
 
@@ -67,7 +69,11 @@ impl MissionRunner for TestRunner {
         let duration_s = graph_length_m / (0.5 + unit(spec, 4));
         Ok(MissionResult {
             solved,
-            reason: if solved { "goal reached" } else { "no path" }.to_string(),
+            reason: if solved {
+                Outcome::GoalReached
+            } else {
+                Outcome::NoPath { at_start: true }
+            },
             graph_cost_j,
             dynamic_cost_j: 0.9 * graph_cost_j,
             actual_energy_j,
@@ -224,6 +230,30 @@ fn schema_holds_one_row_per_run_with_every_field() {
             );
         }
     }
+    // The reason column holds the outcome's words; other text is refused on reading.
+    let words: Vec<String> = connection
+        .prepare("SELECT DISTINCT reason FROM runs WHERE reason IS NOT NULL ORDER BY reason")
+        .unwrap()
+        .query_map([], |r| r.get(0))
+        .unwrap()
+        .map(Result::unwrap)
+        .collect();
+    assert_eq!(words, ["goal reached", "no path (returned to start)"]);
+    connection
+        .execute(
+            "UPDATE runs SET reason = 'no path' WHERE rowid = \
+             (SELECT MIN(rowid) FROM runs WHERE reason IS NOT NULL)",
+            [],
+        )
+        .unwrap();
+    let error = CampaignDb::open_read_only(&db)
+        .unwrap()
+        .stored_runs()
+        .unwrap_err();
+    assert!(
+        format!("{error:#}").contains("unknown mission outcome"),
+        "{error:#}"
+    );
 }
 
 #[test]
@@ -447,7 +477,7 @@ fn report_renders_tables_and_figures() {
         assert_png(&out.join(png));
     }
     // Cave 7, 14, 21, 28, 35 cannot host the water problem; cave 10's air problem errored.
-    let report = Report::compute(&records, 1.2e6);
+    let report = Report::compute(&records, 1.2e6, &Connectivity::new());
     assert_eq!(report.excluded_error, 6);
     assert_eq!(report.counted, [39, 35]);
 }
@@ -455,7 +485,7 @@ fn report_renders_tables_and_figures() {
 fn solved_result(graph: f64, actual: f64, speed: f64, length: f64) -> MissionResult {
     MissionResult {
         solved: true,
-        reason: "goal reached".to_string(),
+        reason: Outcome::GoalReached,
         graph_cost_j: graph,
         dynamic_cost_j: 0.5 * (graph + actual),
         actual_energy_j: actual,
@@ -497,7 +527,7 @@ fn record(
 fn report_figures_match_hand_computation() {
     let unsolved = MissionResult {
         solved: false,
-        reason: "no path".to_string(),
+        reason: Outcome::NoPath { at_start: true },
         ..solved_result(0.0, 0.0, 1.0, 1.0)
     };
     let records = vec![
@@ -555,7 +585,7 @@ fn report_figures_match_hand_computation() {
             Ok(solved_result(1.0, 1.0, 1.0, 1.0)),
         ),
     ];
-    let report = Report::compute(&records, 1000.0);
+    let report = Report::compute(&records, 1000.0, &Connectivity::new());
     assert_eq!(report.counted, [3, 1]);
     assert_eq!((report.excluded_error, report.excluded_incomplete), (1, 1));
     let solved: Vec<usize> = report.columns.iter().map(|c| c.solved).collect();
@@ -591,6 +621,98 @@ fn report_figures_match_hand_computation() {
 }
 
 #[test]
+fn report_counts_outcomes_beside_the_flood_fill() {
+    let ended = |reason: Outcome| MissionResult {
+        solved: reason.solved(),
+        reason,
+        ..solved_result(10.0, 10.0, 1.0, 10.0)
+    };
+    let full = Outcome::Capacity {
+        container: Container::RoadmapNodes,
+        at_start: true,
+    };
+    let (back, stranded) = (
+        Outcome::NoPath { at_start: true },
+        Outcome::NoPath { at_start: false },
+    );
+    let (air, hybrid) = (Vehicle::Air, Vehicle::Hybrid);
+    let records = vec![
+        record(1, Medium::Air, hybrid, Ok(ended(Outcome::GoalReached))),
+        record(1, Medium::Air, air, Ok(ended(back))),
+        record(2, Medium::Air, hybrid, Ok(ended(full))),
+        record(2, Medium::Air, air, Ok(ended(stranded))),
+        record(3, Medium::Air, hybrid, Ok(ended(Outcome::GoalReached))),
+        record(3, Medium::Air, air, Ok(ended(Outcome::GoalReached))),
+    ];
+    // Cave 1 connects for both, cave 2 for the hybrid only, cave 3 is unknown.
+    let connectivity = Connectivity::from([
+        (
+            (1, "air"),
+            Connected {
+                single_medium: true,
+                hybrid: true,
+            },
+        ),
+        (
+            (2, "air"),
+            Connected {
+                single_medium: false,
+                hybrid: true,
+            },
+        ),
+    ]);
+    let report = Report::compute(&records, 1000.0, &connectivity);
+    let h = &report.columns[0].outcomes;
+    assert_eq!(
+        (h.known, h.connected, h.solved_connected, h.false_no_path, h.true_no_path),
+        (2, 2, 1, 0, 0)
+    );
+    assert_eq!(h.counts, [(Outcome::GoalReached, 2), (full, 1)]);
+    let a = &report.columns[1].outcomes;
+    assert_eq!(
+        (a.known, a.connected, a.solved_connected, a.false_no_path, a.true_no_path),
+        (2, 1, 0, 1, 1)
+    );
+    assert_eq!(
+        a.counts,
+        [(Outcome::GoalReached, 1), (back, 1), (stranded, 1)]
+    );
+    let md = report.to_markdown();
+    for line in [
+        "| connected (flood fill) | 2 of 2 (1 unknown) | 1 of 2 (1 unknown) | 0 of 0 | 0 of 0 |",
+        "| solved of connected | 1 of 2 | 0 of 1 | 0 of 0 | 0 of 0 |",
+        "| false \"no path\" (connected) | 0 | 1 | 0 | 0 |",
+        "| true \"no path\" (not connected) | 0 | 1 | 0 | 0 |",
+        "| goal reached | 2 | 1 | 0 | 0 |",
+        "| no path (returned to start) | 0 | 1 | 0 | 0 |",
+        "| no path (stranded) | 0 | 1 | 0 | 0 |",
+        "| capacity: roadmap nodes (returned to start) | 1 | 0 | 0 | 0 |",
+    ] {
+        assert!(md.contains(line), "report.md lacks '{line}':\n{md}");
+    }
+}
+
+#[test]
+fn connectivity_is_the_flood_fill_of_the_true_cave() {
+    use sitl::cave::{Cave, CaveParams};
+    let connectivity = connectivity(&[(3, Medium::Air), (3, Medium::Water)]);
+    let summary = Cave::generate(3, &CaveParams::default())
+        .unwrap()
+        .summary()
+        .unwrap();
+    for (medium, p) in [("air", &summary.air), ("water", &summary.water)] {
+        assert_eq!(
+            connectivity.get(&(3, medium)),
+            Some(&Connected {
+                single_medium: p.single_medium,
+                hybrid: p.hybrid
+            }),
+            "{medium}"
+        );
+    }
+}
+
+#[test]
 fn report_of_nothing_solved_prints_na() {
     let dir = scratch("empty-report");
     let unsolved = |seed, problem, vehicle| {
@@ -600,7 +722,7 @@ fn report_of_nothing_solved_prints_na() {
             vehicle,
             Ok(MissionResult {
                 solved: false,
-                reason: "no path".to_string(),
+                reason: Outcome::NoPath { at_start: true },
                 ..solved_result(0.0, 0.0, 0.0, 0.0)
             }),
         )

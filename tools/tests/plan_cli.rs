@@ -51,7 +51,7 @@ fn check_solved(json: &Value) {
         assert!(json.get(field).is_some(), "{field} missing in {json}");
     }
     assert_eq!(json["solved"], true, "{json}");
-    assert_eq!(json["reason"], "arrived");
+    assert_eq!(json["reason"], "goal reached");
     let flown = json["flown"].as_array().expect("flown voxels");
     assert_eq!(flown.first(), Some(&json["start"]));
     assert_eq!(flown.last(), Some(&json["goal"]));

@@ -10,6 +10,7 @@ use std::path::Path;
 use anyhow::{Context, bail};
 use rusqlite::{Connection, OpenFlags, OptionalExtension, Row, params};
 use shared::Medium;
+use firmware::outcome::Outcome;
 use sitl::mission::{MissionResult, MissionSpec, Vehicle};
 
 /// `PRAGMA user_version` of the current schema.
@@ -214,7 +215,8 @@ fn record_from_row(row: &Row<'_>) -> rusqlite::Result<StoredRun> {
         Some(text) => Err(text),
         None => Ok(MissionResult {
             solved: row.get(4)?,
-            reason: row.get(5)?,
+            reason: Outcome::from_words(&row.get::<_, String>(5)?)
+                .ok_or_else(|| text_error(5, "mission outcome"))?,
             graph_cost_j: real(6)?,
             dynamic_cost_j: real(22)?,
             actual_energy_j: real(7)?,
@@ -258,7 +260,7 @@ fn insert_row(connection: &Connection, record: &RunRecord) -> anyhow::Result<()>
             spec.problem.name(),
             spec.vehicle.name(),
             record.solved(),
-            result.map(|r| r.reason.as_str()),
+            result.map(|r| r.reason.to_string()),
             result.map(|r| r.graph_cost_j),
             result.map(|r| r.actual_energy_j),
             result.map(|r| r.duration_s),

@@ -4,6 +4,7 @@
 //! finishes, so a killed campaign resumes where it stopped, and shards of one campaign merge.
 
 pub mod db;
+pub mod outcomes;
 pub mod report;
 pub mod stats;
 

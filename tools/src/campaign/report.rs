@@ -18,6 +18,7 @@ use sitl::mission::{MissionResult, Vehicle};
 use sitl::plot::{FONT_FAMILY, PALETTE, ensure_font};
 
 use super::db::RunRecord;
+use super::outcomes::{self, ColumnOutcomes, Connectivity};
 use super::stats::{self, MeanSe, Regression, TestResult};
 
 /// The paper's published values (Section V and Fig. 8), the reference of the reproduction.
@@ -93,6 +94,7 @@ fn single_vehicle(problem: Medium) -> Vehicle {
 /// One counted problem: the outcome of the hybrid and of the single-medium vehicle.
 #[derive(Debug, Clone)]
 struct Problem {
+    seed: u64,
     medium: Medium,
     hybrid: MissionResult,
     single: MissionResult,
@@ -146,6 +148,8 @@ pub struct ColumnStats {
     pub against_speed: Option<Regression>,
     /// Relative difference against trajectory length.
     pub against_length: Option<Regression>,
+    /// How the missions ended, beside the flood fill's connectivity.
+    pub outcomes: ColumnOutcomes,
 }
 
 /// Hybrid against single-medium on the problems both solve (one problem medium).
@@ -247,10 +251,14 @@ fn percent(part: usize, whole: usize) -> Option<f64> {
     (whole > 0).then(|| 100.0 * part as f64 / whole as f64)
 }
 
-fn column_stats(column: Column, problems: &[Problem]) -> ColumnStats {
+fn column_stats(column: Column, problems: &[Problem], connectivity: &Connectivity) -> ColumnStats {
     let mine: Vec<&Problem> = problems
         .iter()
         .filter(|p| p.medium == column.problem)
+        .collect();
+    let runs: Vec<(u64, &MissionResult)> = mine
+        .iter()
+        .map(|p| (p.seed, p.result(column.vehicle)))
         .collect();
     let solved: Vec<&MissionResult> = mine
         .iter()
@@ -303,6 +311,7 @@ fn column_stats(column: Column, problems: &[Problem]) -> ColumnStats {
         against_speed: stats::linear_regression(&speed_x, &ys),
         against_length: stats::linear_regression(&length_x, &ys),
         points,
+        outcomes: outcomes::column_outcomes(&runs, column.problem, column.vehicle, connectivity),
     }
 }
 
@@ -362,8 +371,13 @@ fn energy_table(problems: &[Problem], failure_energy_j: f64) -> EnergyTable {
 }
 
 impl Report {
-    /// Computes the report of `records`, counting a failure at `failure_energy_j`.
-    pub fn compute(records: &[RunRecord], failure_energy_j: f64) -> Report {
+    /// Computes the report of `records`, counting a failure at `failure_energy_j`, with the
+    /// problems' `connectivity` in the true caves ([`outcomes::connectivity`]).
+    pub fn compute(
+        records: &[RunRecord],
+        failure_energy_j: f64,
+        connectivity: &Connectivity,
+    ) -> Report {
         type Runs<'a> = BTreeMap<Vehicle, &'a RunRecord>;
         let mut by_problem: BTreeMap<(u64, usize), Runs<'_>> = BTreeMap::new();
         let mut errors: BTreeMap<String, usize> = BTreeMap::new();
@@ -379,8 +393,8 @@ impl Report {
         }
         let mut problems = Vec::new();
         let (mut excluded_error, mut excluded_incomplete) = (0, 0);
-        for ((_, medium_i), runs) in &by_problem {
-            let medium = if *medium_i == 0 {
+        for (&(seed, medium_i), runs) in &by_problem {
+            let medium = if medium_i == 0 {
                 Medium::Air
             } else {
                 Medium::Water
@@ -388,6 +402,7 @@ impl Report {
             let outcome = |vehicle| runs.get(&vehicle).map(|r| r.outcome.as_ref());
             match (outcome(Vehicle::Hybrid), outcome(single_vehicle(medium))) {
                 (Some(Ok(hybrid)), Some(Ok(single))) => problems.push(Problem {
+                    seed,
                     medium,
                     hybrid: hybrid.clone(),
                     single: single.clone(),
@@ -400,7 +415,7 @@ impl Report {
             [Medium::Air, Medium::Water].map(|m| problems.iter().filter(|p| p.medium == m).count());
         let columns: Vec<ColumnStats> = COLUMNS
             .iter()
-            .map(|&c| column_stats(c, &problems))
+            .map(|&c| column_stats(c, &problems, connectivity))
             .collect();
         let hybrid_solved = problems.iter().filter(|p| p.hybrid.solved).count();
         let single_solved = problems.iter().filter(|p| p.single.solved).count();
@@ -501,6 +516,13 @@ impl Report {
             self.edge_costs.join(", ")
         );
         self.write_columns(md);
+        let labels: Vec<&str> = self.columns.iter().map(|c| c.column.label).collect();
+        let columns: Vec<(usize, &ColumnOutcomes)> = self
+            .columns
+            .iter()
+            .map(|c| (c.problems, &c.outcomes))
+            .collect();
+        outcomes::write_outcomes(md, &labels, &columns);
         self.write_solved(md);
         self.write_paired(md);
         let _ = writeln!(md, "## Energy, mean and standard error (paper Fig. 8)\n");
@@ -1030,7 +1052,15 @@ pub fn write_report(
     failure_energy_j: f64,
 ) -> anyhow::Result<PathBuf> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let report = Report::compute(records, failure_energy_j);
+    let problems: BTreeMap<(u64, &str), (u64, Medium)> = records
+        .iter()
+        .map(|r| {
+            let (seed, medium) = (r.spec.seed, r.spec.problem);
+            ((seed, medium.name()), (seed, medium))
+        })
+        .collect();
+    let problems: Vec<(u64, Medium)> = problems.into_values().collect();
+    let report = Report::compute(records, failure_energy_j, &outcomes::connectivity(&problems));
     draw_energy_bars(&dir.join("fig8_energy.png"), &report.energy_requested)
         .context("drawing fig8_energy.png")?;
     if let Some(table) = &report.energy_own_scale {
