@@ -241,3 +241,22 @@ fn bad_input_exits_2_with_one_line() {
         assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
     }
 }
+
+/// A mission that filled the roadmap reports the full container, never "no path" (issue 11):
+/// cave 1's air problem fills the hybrid's 1024 nodes with today's planner.
+#[test]
+fn a_full_roadmap_reports_capacity_not_no_path() {
+    let full = last_json_line(&tools(&[
+        "plan",
+        "--seed",
+        "1",
+        "--problem",
+        "air",
+        "--vehicle",
+        "hybrid",
+        "--json",
+    ]));
+    assert_eq!(full["reason"], "capacity: roadmap nodes (stranded)", "{full}");
+    assert_eq!(full["solved"], false);
+    assert_eq!(full["nodes_final"], 1024);
+}
