@@ -35,7 +35,9 @@ pub enum EdgeCaseProcedure {
     /// node (resolution complete), then conclude "no path" and return to the start (a
     /// roadmap that refused a node or an edge stops on the full container instead).
     Complete,
-    /// Conclude "no path" at once and return to the start (the paper's practical choice).
+    /// Conclude "no path" at once and return to the start (the paper's practical choice;
+    /// a roadmap that refused a node or an edge stops on the full container, as in
+    /// `Complete`).
     Practical,
 }
 
@@ -819,7 +821,9 @@ mod tests {
         let (start, goal) = (Voxel::new(1, 2, 0), Voxel::new(11, 2, 0));
         let mut m = mission(map, roadmap, start, goal, MissionConfig::default());
         let run = fly(&mut m, &truth, 50, |_, _| {});
-        let full = refused.map(MissionError::Capacity).map(MissionStatus::Failed);
+        let full = refused
+            .map(MissionError::Capacity)
+            .map(MissionStatus::Failed);
         assert_eq!(Some(run.status), full);
         assert!(m.stats().edge_case_ticks > 0, "the edge case ran dry first");
         let at_start = m.current() == m.origin();

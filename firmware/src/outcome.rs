@@ -257,7 +257,8 @@ impl Outcome {
     /// Every outcome, in the order reports list them.
     pub fn all() -> impl Iterator<Item = Outcome> {
         let ends = [true, false];
-        let returned = move |cause: TurnBack| ends.map(move |at_start| Outcome::returned(cause, at_start));
+        let returned =
+            move |cause: TurnBack| ends.map(move |at_start| Outcome::returned(cause, at_start));
         let causes = [TurnBack::NoPath]
             .into_iter()
             .chain(Container::ALL.map(TurnBack::Capacity))
@@ -271,7 +272,11 @@ impl Outcome {
             .into_iter()
             .chain(causes.flat_map(returned))
             .chain([Outcome::Collision, Outcome::BatteryExhausted])
-            .chain([Outcome::TimeLimit, Outcome::TickLimit, Outcome::NonFiniteState])
+            .chain([
+                Outcome::TimeLimit,
+                Outcome::TickLimit,
+                Outcome::NonFiniteState,
+            ])
             .chain(PlannerFault::ALL.map(Outcome::Planner))
             .chain(CommandError::ALL.map(Outcome::FlightRefused))
             .chain([Outcome::LinkFailed, Outcome::Stopped])
@@ -339,7 +344,10 @@ mod tests {
             words(Outcome::NoPath { at_start: true }),
             "no path (returned to start)"
         );
-        assert_eq!(words(Outcome::NoPath { at_start: false }), "no path (stranded)");
+        assert_eq!(
+            words(Outcome::NoPath { at_start: false }),
+            "no path (stranded)"
+        );
         let full = Outcome::Capacity {
             container: Container::RoadmapNodes,
             at_start: true,
@@ -359,7 +367,10 @@ mod tests {
             words(Outcome::Planner(PlannerFault::UnknownNode)),
             "planner error: unknown node"
         );
-        assert_eq!(TurnBack::Capacity(Container::NodeDegree).to_string(), "capacity: node degree");
+        assert_eq!(
+            TurnBack::Capacity(Container::NodeDegree).to_string(),
+            "capacity: node degree"
+        );
     }
 
     #[test]
@@ -374,7 +385,13 @@ mod tests {
             );
             assert_eq!(words.iter().filter(|w| *w == text).count(), 1, "{text}");
         }
-        for wrong in ["", "no path", "goal reached ", "goal", "capacity: roadmap nodes"] {
+        for wrong in [
+            "",
+            "no path",
+            "goal reached ",
+            "goal",
+            "capacity: roadmap nodes",
+        ] {
             assert_eq!(Outcome::from_words(wrong), None, "{wrong:?}");
         }
         // Failsafes that have their own outcome are never named as a failsafe.

@@ -111,9 +111,8 @@ pub mod outcome_words {
     /// Reads an outcome from its words; other text is an error naming it.
     pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Outcome, D::Error> {
         let words = <std::borrow::Cow<'de, str> as serde::Deserialize>::deserialize(d)?;
-        Outcome::from_words(&words).ok_or_else(|| {
-            serde::de::Error::custom(format!("unknown mission outcome '{words}'"))
-        })
+        Outcome::from_words(&words)
+            .ok_or_else(|| serde::de::Error::custom(format!("unknown mission outcome '{words}'")))
     }
 }
 

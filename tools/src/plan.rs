@@ -16,11 +16,9 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use firmware::mission::{
-    EdgeCaseProcedure, Mission, MissionConfig, MissionStats, MissionStatus,
-};
-use firmware::planning::dstar::{NodeId, PlanningGraph};
+use firmware::mission::{EdgeCaseProcedure, Mission, MissionConfig, MissionStats, MissionStatus};
 use firmware::outcome::{Container, Outcome};
+use firmware::planning::dstar::{NodeId, PlanningGraph};
 use firmware::planning::graph::EdgeCostModel;
 use firmware::planning::planner::{PATH_CAPACITY, Planner};
 use firmware::planning::rays::DEFAULT_MAX_RANGE_M;
@@ -292,9 +290,7 @@ pub fn fly<M: EdgeCostModel + Clone>(
         expansions_max_replan: stats.expansions_max_replan,
         obstacles_en_route: stats.obstacles_reported,
         edge_case_ticks: stats.edge_case_ticks,
-        capacity_exceeded: stats
-            .capacity_exceeded
-            .map(|c| Container::from(c).name()),
+        capacity_exceeded: stats.capacity_exceeded.map(|c| Container::from(c).name()),
         medium_changes: stats.medium_changes,
         ticks,
         max_replan_us,

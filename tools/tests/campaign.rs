@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use clap::Parser;
-use rusqlite::Connection;
 use firmware::outcome::{Container, Outcome};
+use rusqlite::Connection;
 use shared::Medium;
 use sitl::mission::{MissionResult, MissionRunner, MissionSpec, Vehicle};
 use tools::campaign::db::{CampaignDb, Identity, RunRecord, SCHEMA_VERSION, StoredRun, key_of};
@@ -664,13 +664,25 @@ fn report_counts_outcomes_beside_the_flood_fill() {
     let report = Report::compute(&records, 1000.0, &connectivity);
     let h = &report.columns[0].outcomes;
     assert_eq!(
-        (h.known, h.connected, h.solved_connected, h.false_no_path, h.true_no_path),
+        (
+            h.known,
+            h.connected,
+            h.solved_connected,
+            h.false_no_path,
+            h.true_no_path
+        ),
         (2, 2, 1, 0, 0)
     );
     assert_eq!(h.counts, [(Outcome::GoalReached, 2), (full, 1)]);
     let a = &report.columns[1].outcomes;
     assert_eq!(
-        (a.known, a.connected, a.solved_connected, a.false_no_path, a.true_no_path),
+        (
+            a.known,
+            a.connected,
+            a.solved_connected,
+            a.false_no_path,
+            a.true_no_path
+        ),
         (2, 1, 0, 1, 1)
     );
     assert_eq!(

@@ -256,7 +256,10 @@ fn a_full_roadmap_reports_capacity_not_no_path() {
         "hybrid",
         "--json",
     ]));
-    assert_eq!(full["reason"], "capacity: roadmap nodes (stranded)", "{full}");
+    assert_eq!(
+        full["reason"], "capacity: roadmap nodes (stranded)",
+        "{full}"
+    );
     assert_eq!(full["solved"], false);
     assert_eq!(full["nodes_final"], 1024);
 }

@@ -6,11 +6,11 @@ use std::string::ToString;
 
 use super::*;
 use crate::autopilot::{Autopilot, NotReady, RangeSensors};
-use crate::outcome::{Container, Outcome};
 use crate::flight::{CommandError, FlightConfig, FlightMode, FlightStack};
 use crate::hal::{BatterySample, ImuSample, OdometrySample, RANGE_RAYS, RangeScan, SensorFrame};
 use crate::math::{Quat, Vec3, quat_from_wxyz};
 use crate::mission::{Leg, Mission, MissionConfig};
+use crate::outcome::{Container, Outcome};
 use crate::params::FlightParams;
 use crate::planning::graph::{CostPolicy, MAX_NODES, Roadmap, VehicleMode};
 use crate::planning::planner::Planner;

@@ -494,7 +494,8 @@ impl<P: FlightProgram> Vehicle<P> {
                 self.mission = None;
                 self.set_state(FlightState::Hold);
                 // Every outcome's words fit one STATUSTEXT (crate::outcome's tests).
-                let mut text: heapless::String<{ telemetry::STATUS_TEXT_LEN }> = heapless::String::new();
+                let mut text: heapless::String<{ telemetry::STATUS_TEXT_LEN }> =
+                    heapless::String::new();
                 let _ = write!(text, "{outcome}");
                 self.report(&text);
             }

@@ -8,9 +8,9 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use anyhow::{Context, bail};
+use firmware::outcome::Outcome;
 use rusqlite::{Connection, OpenFlags, OptionalExtension, Row, params};
 use shared::Medium;
-use firmware::outcome::Outcome;
 use sitl::mission::{MissionResult, MissionSpec, Vehicle};
 
 /// `PRAGMA user_version` of the current schema.

@@ -141,7 +141,11 @@ pub fn write_outcomes(md: &mut String, labels: &[&str], columns: &[(usize, &Colu
         c.true_no_path.to_string()
     });
     let seen: Vec<Outcome> = Outcome::all()
-        .filter(|o| columns.iter().any(|(_, c)| c.counts.iter().any(|(x, _)| x == o)))
+        .filter(|o| {
+            columns
+                .iter()
+                .any(|(_, c)| c.counts.iter().any(|(x, _)| x == o))
+        })
         .collect();
     for outcome in seen {
         row(md, &outcome.to_string(), &|_, c| {

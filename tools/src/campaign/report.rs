@@ -1060,7 +1060,11 @@ pub fn write_report(
         })
         .collect();
     let problems: Vec<(u64, Medium)> = problems.into_values().collect();
-    let report = Report::compute(records, failure_energy_j, &outcomes::connectivity(&problems));
+    let report = Report::compute(
+        records,
+        failure_energy_j,
+        &outcomes::connectivity(&problems),
+    );
     draw_energy_bars(&dir.join("fig8_energy.png"), &report.energy_requested)
         .context("drawing fig8_energy.png")?;
     if let Some(table) = &report.energy_own_scale {
