@@ -33,7 +33,9 @@ pub enum EdgeCaseProcedure {
     /// proves that confirmed rock shuts every way (resolution complete), then conclude "no
     /// path" and return to the start.
     Complete,
-    /// Conclude "no path" at once and return to the start (the paper's practical choice).
+    /// Conclude "no path" at once and return to the start (the paper's practical choice;
+    /// a roadmap that refused a node or an edge stops on the full container, as in
+    /// `Complete`).
     Practical,
 }
 
@@ -115,7 +117,10 @@ pub enum MissionStatus {
     },
     /// The vehicle is at the goal.
     Arrived,
-    /// No path to the goal exists; `at_start` tells whether the vehicle made it back.
+    /// The way back is over: no path to the goal exists (proven: the edge case added every
+    /// sensed free voxel and the roadmap refused nothing), or [`Mission::return_to_start`]
+    /// turned the mission back (its caller knows why); `at_start` tells whether the vehicle
+    /// made it back (`crate::outcome::Outcome::of_mission`).
     NoPath {
         /// True when the vehicle is back at the start.
         at_start: bool,
@@ -447,6 +452,7 @@ impl<M: EdgeCostModel> Mission<M> {
         match step {
             Ok(EdgeCaseStatus::PathFound) => self.converged(),
             Ok(EdgeCaseStatus::Continue) => Ok(MissionStatus::Planning),
+            // The lattice proved it from the map: confirmed rock shuts every way.
             Ok(EdgeCaseStatus::NoPath) => self.turn_back(),
             Err(e) => Err(e.into()),
         }
@@ -476,7 +482,7 @@ impl<M: EdgeCostModel> Mission<M> {
                 self.phase = Phase::EdgeCase;
                 Ok(MissionStatus::Planning)
             }
-            (Leg::Outbound, EdgeCaseProcedure::Practical) => self.turn_back(),
+            (Leg::Outbound, EdgeCaseProcedure::Practical) => self.conclude_no_path(),
             (Leg::Returning, _) => Ok(self.finish(MissionStatus::NoPath { at_start: false })),
         }
     }
@@ -489,6 +495,20 @@ impl<M: EdgeCostModel> Mission<M> {
             return Ok(());
         }
         self.turn_back().map(|_| ())
+    }
+
+    /// No finite path exists on the roadmap. That proves "no path" only on a roadmap that
+    /// never refused a node or an edge (`Roadmap::capacity_exceeded`): otherwise the way the
+    /// full container kept out may be the one that was missing, so the mission stops on that
+    /// container ([`MissionError::Capacity`]) and never reports "no path" for it.
+    fn conclude_no_path(&mut self) -> Result<MissionStatus, MissionError> {
+        match self.planner.roadmap().capacity_exceeded() {
+            Some(c) => {
+                self.note_capacity(c);
+                Err(MissionError::Capacity(c))
+            }
+            None => self.turn_back(),
+        }
     }
 
     /// "No path": plan back to the start (a new D* Lite search toward it).
@@ -758,6 +778,40 @@ mod tests {
         assert_eq!(m.planner().roadmap().node_count(), MAX_NODES);
     }
 
+    /// "No path" is what the map proves, not what the roadmap ran out of: with the prior
+    /// open and the truth walled off, the mission ends "no path" back at the start only
+    /// once every voxel of the wall is confirmed rock (the lattice then finds no way).
+    #[test]
+    fn no_path_is_concluded_only_when_confirmed_rock_shuts_every_way() {
+        let dims = [12, 5, 1];
+        let truth = walled(dims, 0, 7, &[]);
+        let map = map_with(dims, 0, &[]);
+        let mut roadmap = Box::new(Roadmap::new(
+            &map,
+            3.0,
+            VehicleMode::AirOnly,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        for index in 0..map.voxel_count() {
+            let v = map.voxel_at_index(index).expect("in map");
+            roadmap.insert_node(&map, &LinearModel, v).expect("fits");
+        }
+        let (start, goal) = (Voxel::new(1, 2, 0), Voxel::new(11, 2, 0));
+        let mut m = mission(map, roadmap, start, goal, MissionConfig::default());
+        let run = fly(&mut m, &truth, 50, |_, _| {});
+        assert_eq!(run.status, MissionStatus::NoPath { at_start: true });
+        for j in 0..5 {
+            assert_eq!(
+                m.planner().map().state(Voxel::new(7, j, 0)),
+                Some(VoxelState::ConfirmedObstacle),
+                "wall voxel j = {j} not confirmed"
+            );
+        }
+        let outcome = crate::outcome::Outcome::of_mission(run.status, true);
+        assert_eq!(outcome, Some(crate::outcome::Outcome::NoPath { at_start: true }));
+    }
+
     #[test]
     fn each_tick_is_bounded_and_the_result_does_not_depend_on_the_budget() {
         let dims = [14, 9, 1];
@@ -846,7 +900,14 @@ mod tests {
                 }
             }
             prop_assert_eq!(changes, m.stats().medium_changes);
-            prop_assert!(matches!(run.status, MissionStatus::Arrived | MissionStatus::NoPath { .. }), "{:?}", run.status);
+            // "No path" only on a roadmap that refused nothing; otherwise the full container.
+            let refused = m.planner().roadmap().capacity_exceeded();
+            match run.status {
+                MissionStatus::Arrived => {}
+                MissionStatus::NoPath { .. } => prop_assert!(refused.is_none(), "{:?}", refused),
+                MissionStatus::Failed(MissionError::Capacity(c)) => prop_assert_eq!(refused, Some(c)),
+                other => prop_assert!(false, "{:?}", other),
+            }
         }
     }
 }

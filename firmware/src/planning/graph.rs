@@ -175,19 +175,27 @@ pub enum CapacityExceeded {
     LatticeQueue,
 }
 
+impl CapacityExceeded {
+    /// Every container.
+    pub const ALL: [CapacityExceeded; 3] = [
+        CapacityExceeded::Nodes,
+        CapacityExceeded::Edges,
+        CapacityExceeded::LatticeQueue,
+    ];
+
+    /// The container's name, the words every report prints.
+    pub fn name(self) -> &'static str {
+        match self {
+            CapacityExceeded::Nodes => "roadmap nodes",
+            CapacityExceeded::Edges => "roadmap edges",
+            CapacityExceeded::LatticeQueue => "lattice queue",
+        }
+    }
+}
+
 impl core::fmt::Display for CapacityExceeded {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            CapacityExceeded::Nodes => write!(f, "roadmap nodes ({MAX_NODES})"),
-            CapacityExceeded::Edges => {
-                write!(f, "roadmap edge pool ({EDGE_POOL_CHUNKS} chunks)")
-            }
-            CapacityExceeded::LatticeQueue => write!(
-                f,
-                "edge-case lattice queue ({})",
-                super::lattice::LATTICE_QUEUE_CAPACITY
-            ),
-        }
+        f.write_str(self.name())
     }
 }
 
