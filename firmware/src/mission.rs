@@ -210,7 +210,7 @@ impl<M: EdgeCostModel> Mission<M> {
         let (s, g) = planner.set_mission(start, goal)?;
         let expansions = planner.dstar().expansions();
         let stats = MissionStats {
-            nodes_initial: planner.roadmap().node_count(),
+            nodes_initial: planner.roadmap().live_node_count(),
             ..MissionStats::default()
         };
         let origin = Waypoint {
@@ -274,7 +274,7 @@ impl<M: EdgeCostModel> Mission<M> {
     pub fn stats(&self) -> MissionStats {
         MissionStats {
             expansions_total: self.planner.dstar().expansions() - self.expansions_at_begin,
-            nodes_final: self.planner.roadmap().node_count(),
+            nodes_final: self.planner.roadmap().live_node_count(),
             map_evidence: self.planner.map().evidence().stats(),
             ..self.stats
         }
@@ -743,8 +743,9 @@ mod tests {
 
     #[test]
     fn full_roadmap_stops_the_edge_case_with_a_capacity_failure() {
-        // Behind a wall at i = 8, every voxel holds a node: the roadmap is full, so
-        // neither PRM on the go nor the edge case can add the nodes the start side needs.
+        // Behind a wall at i = 8, every voxel holds a node: the roadmap is full, PRM on the go
+        // stays under its limit and adds nothing, and the edge case's chain finds no room and
+        // no node to recycle (none has all its edges blocked): "capacity", never "no path".
         let dims = [64, 32, 1];
         let truth = walled(dims, 0, 8, &[]);
         let map = map_with(dims, 0, &[]);
@@ -772,10 +773,11 @@ mod tests {
         );
         assert_eq!(
             m.stats().capacity_exceeded,
-            Some(CapacityExceeded::Nodes),
-            "PRM on the go met the full roadmap first"
+            None,
+            "PRM on the go stops at its limit, short of the full roadmap"
         );
         assert_eq!(m.planner().roadmap().node_count(), MAX_NODES);
+        assert_eq!(m.planner().nodes_recycled(), 0);
     }
 
     /// "No path" is what the map proves, not what the roadmap ran out of: with the prior

@@ -396,6 +396,15 @@ impl<const N: usize> DStarLite<N> {
         Key(m + graph.heuristic(self.start, s) + self.k_m, m)
     }
 
+    /// Forgets vertex `s` (g and rhs infinite, out of the queue) so its id can name a new
+    /// node. Sound only when every edge to and from `s` costs [`INFINITE_COST`], so no other
+    /// vertex's rhs depends on it (a recycled roadmap node: all its edges were blocked).
+    pub fn reset_vertex(&mut self, s: NodeId) {
+        self.set_g(s, INFINITE_COST);
+        self.set_rhs(s, INFINITE_COST);
+        self.queue.remove(s);
+    }
+
     /// `Initialize()`: forgets every cost and searches from `goal` towards `start`.
     pub fn initialise<G: PlanningGraph>(
         &mut self,

@@ -27,6 +27,8 @@ pub const EDGE_POOL_CHUNKS: usize = MAX_NODES * 9 / 4;
 pub const MAX_NEW_EDGES: usize = 10;
 /// Cells of the neighbour-search bucket grid.
 pub const MAX_BUCKETS: usize = 1024;
+/// Node ids a roadmap remembers as inserted until the planner takes them.
+pub const FRESH_CAPACITY: usize = 32;
 
 const NO_NODE: u16 = u16::MAX;
 
@@ -223,6 +225,12 @@ impl core::fmt::Display for InsertError {
 #[derive(Debug, Clone)]
 pub struct Roadmap {
     node_index: Vec<u16, MAX_NODES>,
+    /// One bit per node id: set while the id names no node (recycled, free for reuse).
+    dead: [u32; MAX_NODES.div_ceil(32)],
+    dead_count: usize,
+    /// Ids inserted since the planner last took them ([`Self::take_fresh`]).
+    fresh: Vec<NodeId, FRESH_CAPACITY>,
+    fresh_overflowed: bool,
     edges: EdgePool<MAX_NODES, EDGE_POOL_CHUNKS>,
     edge_count: usize,
     bucket_head: [u16; MAX_BUCKETS],
@@ -270,6 +278,10 @@ impl Roadmap {
         let largest_m = dims.iter().copied().max().unwrap_or(1) as f32;
         Self {
             node_index: Vec::new(),
+            dead: [0; MAX_NODES.div_ceil(32)],
+            dead_count: 0,
+            fresh: Vec::new(),
+            fresh_overflowed: false,
             edges: EdgePool::new(),
             edge_count: 0,
             bucket_head: [NO_NODE; MAX_BUCKETS],
@@ -287,9 +299,102 @@ impl Roadmap {
         }
     }
 
-    /// Number of nodes.
+    /// Node ids handed out (live nodes and recycled ids): every node id is below it.
     pub fn node_count(&self) -> usize {
         self.node_index.len()
+    }
+
+    /// Nodes in the roadmap (ids handed out less the recycled ones).
+    pub fn live_node_count(&self) -> usize {
+        self.node_index.len() - self.dead_count
+    }
+
+    fn is_dead(&self, node: NodeId) -> bool {
+        let n = usize::from(node);
+        self.dead.get(n / 32).is_some_and(|w| w & (1 << (n % 32)) != 0)
+    }
+
+    fn set_dead(&mut self, node: NodeId, dead: bool) {
+        let n = usize::from(node);
+        if let Some(w) = self.dead.get_mut(n / 32) {
+            if dead {
+                *w |= 1 << (n % 32);
+            } else {
+                *w &= !(1 << (n % 32));
+            }
+        }
+    }
+
+    /// The node ids inserted since the last call (new or reused); `None` when more than
+    /// [`FRESH_CAPACITY`] were, so the caller must treat the whole graph as new.
+    pub fn take_fresh(&mut self) -> Option<Vec<NodeId, FRESH_CAPACITY>> {
+        let fresh = core::mem::take(&mut self.fresh);
+        let overflowed = core::mem::replace(&mut self.fresh_overflowed, false);
+        (!overflowed).then_some(fresh)
+    }
+
+    /// True when `node` may be recycled: it is live and has no edge that is not blocked
+    /// (so D* Lite sees every edge at it as infinite; a node inside confirmed rock is one).
+    pub fn is_recyclable(&self, node: NodeId) -> bool {
+        usize::from(node) < self.node_count()
+            && !self.is_dead(node)
+            && self.neighbours(node).all(|(_, c)| c == EdgeClass::Blocked)
+    }
+
+    /// Removes `node` and its edges; its id is reused by a later insertion. The caller
+    /// makes sure nothing refers to it any more (`Planner` recycles only
+    /// [`Self::is_recyclable`] nodes and resets D* Lite's vertex).
+    pub fn remove_node(&mut self, node: NodeId) {
+        let Some(v) = self.voxel(node) else { return };
+        let mut i = 0;
+        while let Some(h) = self.edges.iter(node).nth(i) {
+            i += 1;
+            self.edges.remove(h.to(), node);
+        }
+        self.edge_count -= self.edges.degree(node);
+        self.edges.clear(node);
+        if let Some(bucket) = self.bucket_of(v) {
+            self.unlink_from_bucket(bucket, node);
+        }
+        self.set_dead(node, true);
+        self.dead_count += 1;
+    }
+
+    fn unlink_from_bucket(&mut self, bucket: usize, node: NodeId) {
+        let next = self.next_in_bucket.get(usize::from(node)).copied().unwrap_or(NO_NODE);
+        if self.bucket_head.get(bucket) == Some(&node) {
+            if let Some(h) = self.bucket_head.get_mut(bucket) {
+                *h = next;
+            }
+            return;
+        }
+        let mut at = self.bucket_head.get(bucket).copied().unwrap_or(NO_NODE);
+        while at != NO_NODE {
+            let after = self.next_in_bucket.get(usize::from(at)).copied().unwrap_or(NO_NODE);
+            if after == node {
+                if let Some(slot) = self.next_in_bucket.get_mut(usize::from(at)) {
+                    *slot = next;
+                }
+                return;
+            }
+            at = after;
+        }
+    }
+
+    /// A fresh id for a node at map index `index`: a recycled one if any, else the next.
+    fn allocate(&mut self, index: u16) -> Option<NodeId> {
+        if self.dead_count > 0 {
+            let word = self.dead.iter().position(|&w| w != 0)?;
+            let bit = self.dead.get(word)?.trailing_zeros() as usize;
+            let node = (word * 32 + bit) as NodeId;
+            self.set_dead(node, false);
+            self.dead_count -= 1;
+            *self.node_index.get_mut(usize::from(node))? = index;
+            return Some(node);
+        }
+        let node = self.node_index.len() as NodeId;
+        self.node_index.push(index).ok()?;
+        Some(node)
     }
 
     /// Number of undirected edges.
@@ -302,8 +407,11 @@ impl Roadmap {
         self.edges.free_chunks()
     }
 
-    /// The voxel of `node`.
+    /// The voxel of `node` (`None` for an id that names no node).
     pub fn voxel(&self, node: NodeId) -> Option<Voxel> {
+        if self.is_dead(node) {
+            return None;
+        }
         let index = usize::from(*self.node_index.get(usize::from(node))?);
         let [nx, ny, _] = self.dims.map(|d| d as usize);
         Some(Voxel::new(
@@ -467,13 +575,11 @@ impl Roadmap {
         let (Some(bucket), Some(index)) = (self.bucket_of(v), map.index_of(v)) else {
             return Err(InsertError::OutsideMap);
         };
-        let node = self.node_index.len() as NodeId;
-        if u16::try_from(index)
-            .ok()
-            .and_then(|i| self.node_index.push(i).ok())
-            .is_none()
-        {
+        let Some(node) = u16::try_from(index).ok().and_then(|i| self.allocate(i)) else {
             return self.fail(CapacityExceeded::Nodes);
+        };
+        if self.fresh.push(node).is_err() {
+            self.fresh_overflowed = true;
         }
         // The nearest candidates, (distance^2, node) ascending; ties by node id.
         let mut nearest: Vec<(i64, NodeId), MAX_NEW_EDGES> = Vec::new();

@@ -94,6 +94,10 @@ pub struct Planner<M> {
     rng: Pcg32,
     lattice: Lattice,
     trace: Option<Trace>,
+    /// The first mission's start and goal: never recycled.
+    pinned: [Option<NodeId>; 2],
+    recycle_cursor: usize,
+    stats_recycled: u32,
 }
 
 impl<M: EdgeCostModel> Planner<M> {
@@ -107,6 +111,9 @@ impl<M: EdgeCostModel> Planner<M> {
             rng: Pcg32::seed_from_u64(seed),
             lattice: Lattice::new(),
             trace: None,
+            pinned: [None; 2],
+            recycle_cursor: 0,
+            stats_recycled: 0,
         }
     }
 
@@ -148,6 +155,11 @@ impl<M: EdgeCostModel> Planner<M> {
         self.dstar.initialise(&graph, s, g)?;
         self.lattice.reset();
         self.trace = None;
+        if self.pinned == [None; 2] {
+            self.pinned = [Some(s), Some(g)];
+        }
+        // Initialise saw every node: nothing is left to announce.
+        let _ = self.roadmap.take_fresh();
         Ok((s, g))
     }
 
@@ -156,7 +168,7 @@ impl<M: EdgeCostModel> Planner<M> {
     /// it got.
     fn insert_endpoint(&mut self, v: Voxel) -> Result<NodeId, PlannerError> {
         // D* Lite is initialised after the endpoints are in: no announcement needed.
-        match insert_with_partner(&mut self.roadmap, &self.map, &self.model, v) {
+        match self.insert_recycling(v) {
             Err(InsertError::Capacity(CapacityExceeded::Edges)) => self
                 .roadmap
                 .node_at(v)
@@ -208,7 +220,6 @@ impl<M: EdgeCostModel> Planner<M> {
         } else {
             self.voxels_changed(&scan_update.changed)?
         };
-        let before = self.roadmap.node_count();
         let added = add_sensed_nodes::<ON_THE_GO_NODES>(
             &mut self.roadmap,
             &self.map,
@@ -218,9 +229,8 @@ impl<M: EdgeCostModel> Planner<M> {
             &mut self.rng,
         );
         update.insert_error = added.err();
-        // Node ids are handed out in order, so the new nodes are `before..node_count`; a
-        // node whose edges hit a full container is announced with the edges it got.
-        update.nodes_added = self.announce_nodes_from(before)?;
+        // A node whose edges hit a full container is announced with the edges it got.
+        update.nodes_added = self.announce_fresh()?;
         Ok((update, scan_update))
     }
 
@@ -308,6 +318,7 @@ impl<M: EdgeCostModel> Planner<M> {
     }
 
     fn restart_search(&mut self) -> Result<(), PlannerError> {
+        let _ = self.roadmap.take_fresh(); // initialise sees every node
         let (start, goal) = (self.dstar.start(), self.dstar.goal());
         let graph = CostedRoadmap {
             roadmap: &self.roadmap,
@@ -336,13 +347,67 @@ impl<M: EdgeCostModel> Planner<M> {
         Ok(())
     }
 
-    /// Announces every node with an id from `first` on; returns how many there were.
-    fn announce_nodes_from(&mut self, first: usize) -> Result<usize, PlannerError> {
-        let last = self.roadmap.node_count();
-        for node in first..last {
-            self.announce_new_node(node as NodeId)?; // node < MAX_NODES <= u16::MAX
+    /// Announces every node inserted since the last announcement (a reused id is first
+    /// reset in D* Lite); returns how many there were. Too many to remember: the search
+    /// restarts from scratch instead.
+    fn announce_fresh(&mut self) -> Result<usize, PlannerError> {
+        let Some(fresh) = self.roadmap.take_fresh() else {
+            self.restart_search()?;
+            return Ok(super::graph::FRESH_CAPACITY + 1);
+        };
+        for &node in &fresh {
+            self.dstar.reset_vertex(node);
+            self.announce_new_node(node)?;
         }
-        Ok(last.saturating_sub(first))
+        Ok(fresh.len())
+    }
+
+    /// Makes room for one node when the roadmap is full: removes a recyclable node
+    /// (`Roadmap::is_recyclable`: every edge blocked, as inside confirmed rock) that is none
+    /// of the search's or the mission's endpoints. Scans at most [`MAX_NODES`] ids from where
+    /// the last scan stopped. Returns true when a node was removed.
+    fn recycle_one(&mut self) -> bool {
+        let count = self.roadmap.node_count();
+        if count == 0 {
+            return false;
+        }
+        let protected = [
+            Some(self.dstar.start()),
+            Some(self.dstar.goal()),
+            self.pinned[0],
+            self.pinned[1],
+        ];
+        for _ in 0..count.min(MAX_NODES) {
+            let node = (self.recycle_cursor % count) as NodeId;
+            self.recycle_cursor = self.recycle_cursor.wrapping_add(1);
+            if !protected.contains(&Some(node)) && self.roadmap.is_recyclable(node) {
+                self.roadmap.remove_node(node);
+                self.dstar.reset_vertex(node);
+                self.stats_recycled += 1;
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Nodes recycled to make room so far.
+    pub fn nodes_recycled(&self) -> u32 {
+        self.stats_recycled
+    }
+
+    /// Inserts a node at `v` (with its surface partner), recycling a node first when the
+    /// roadmap is full.
+    fn insert_recycling(&mut self, v: Voxel) -> Result<NodeId, InsertError> {
+        let full = InsertError::Capacity(CapacityExceeded::Nodes);
+        match insert_with_partner(&mut self.roadmap, &self.map, &self.model, v) {
+            Err(e) if e == full && self.recycle_one() => {
+                if self.roadmap.mode() == super::graph::VehicleMode::Hybrid {
+                    self.recycle_one(); // room for the partner too, if one can go
+                }
+                insert_with_partner(&mut self.roadmap, &self.map, &self.model, v)
+            }
+            other => other,
+        }
     }
 
     /// Tells D* Lite about every edge of a node just inserted (each was infinite before).
@@ -465,7 +530,7 @@ impl<M: EdgeCostModel> Planner<M> {
 
     /// The node at `v` (inserted with its surface partner when missing), joined to `anchor`.
     fn chain_node(&mut self, v: Voxel, anchor: NodeId) -> Result<NodeId, PlannerError> {
-        let node = match insert_with_partner(&mut self.roadmap, &self.map, &self.model, v) {
+        let node = match self.insert_recycling(v) {
             Err(InsertError::Capacity(CapacityExceeded::Edges)) => self.roadmap.node_at(v),
             other => Some(other?),
         }

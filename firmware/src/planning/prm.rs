@@ -8,11 +8,17 @@ use heapless::Vec;
 use rand::Rng;
 
 use super::dstar::NodeId;
-use super::graph::{EdgeCostModel, InsertError, Roadmap, VehicleMode};
+use super::graph::{EdgeCostModel, InsertError, MAX_NODES, Roadmap, VehicleMode};
 use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState, WaterLevel};
 
 /// Nodes PRM on the go adds per scan.
 pub const ON_THE_GO_NODES: usize = 4;
+/// PRM on the go adds no node within this squared distance (voxels^2) of an existing node:
+/// a scan of ground already covered adds nothing, so revisits do not fill the roadmap.
+pub const ON_THE_GO_SPACING_SQ: i64 = 2;
+/// PRM on the go stops adding nodes once the roadmap holds this many, keeping the rest of
+/// [`MAX_NODES`] for the edge case's chains (`planning::lattice`).
+pub const ON_THE_GO_NODE_LIMIT: usize = MAX_NODES - MAX_NODES / 8;
 
 /// Uniform integer in `0..bound` (rejection sampling, exact); 0 when `bound` is 0.
 pub fn uniform_below(rng: &mut impl Rng, bound: u32) -> u32 {
@@ -175,7 +181,8 @@ pub fn build_roadmap(
 }
 
 /// PRM on the go: adds up to `count` nodes drawn from `sensed` (voxels a scan saw free)
-/// that are not nodes yet and lie in the vehicle's media. Returns the new nodes.
+/// that lie in the vehicle's media with no node within [`ON_THE_GO_SPACING_SQ`], while the
+/// roadmap holds fewer than [`ON_THE_GO_NODE_LIMIT`] nodes. Returns the new nodes.
 pub fn add_sensed_nodes<const C: usize>(
     roadmap: &mut Roadmap,
     map: &VoxelMap,
@@ -186,9 +193,15 @@ pub fn add_sensed_nodes<const C: usize>(
 ) -> Result<Vec<NodeId, C>, InsertError> {
     let mut added = Vec::new();
     let level = map.water_level();
-    let eligible =
-        |r: &Roadmap, v: &Voxel| r.mode().allows(level.medium_of(*v)) && r.node_at(*v).is_none();
+    let eligible = |r: &Roadmap, v: &Voxel| {
+        let mut near = false;
+        r.for_each_node_within(*v, ON_THE_GO_SPACING_SQ, |_| near = true);
+        r.mode().allows(level.medium_of(*v)) && !near
+    };
     for _ in 0..count.min(C) {
+        if roadmap.live_node_count() >= ON_THE_GO_NODE_LIMIT {
+            break;
+        }
         let candidates = sensed.iter().filter(|v| eligible(roadmap, v)).count();
         if candidates == 0 {
             break;
