@@ -24,6 +24,12 @@ pub const WATER_ENTRY_DEPTH: f32 = 0.03;
 /// Depth below which the pressure sensor declares the vehicle back in air, m.
 pub const WATER_EXIT_DEPTH: f32 = 0.01;
 
+/// Largest |coordinate| of a goal in the local frame, m (x, y and h alike): the range of
+/// goals the stack flies to and the mission protocol stores (docs/reliability.md, "Bounds").
+/// A cave mission spans tens of metres and one battery lasts well under 2 km of flight
+/// (1.2 MJ at the hover power); beyond 1 km a goal is an error, not a destination.
+pub const MAX_GOAL_COORDINATE_M: f32 = 1000.0;
+
 /// Vertical setpoint speed above which a surface crossing is under way, m/s.
 pub const CROSSING_SPEED_MIN: f32 = 0.05;
 
@@ -264,7 +270,10 @@ impl FlightStack {
     /// at rest.
     pub fn fly_to(&mut self, target: [f32; 3]) -> Result<(), CommandError> {
         let goal = vec3(target);
-        if !goal.iter().all(|c| c.is_finite()) {
+        if !goal
+            .iter()
+            .all(|c| c.is_finite() && c.abs() <= MAX_GOAL_COORDINATE_M)
+        {
             return Err(CommandError::InvalidTarget);
         }
         if self.mode == FlightMode::Disarmed {

@@ -27,6 +27,24 @@ pub const MAX_FAULTS: usize = 16;
 pub const GUST_CORRELATION_TIME_S: f64 = 1.0;
 /// Longest one-way link latency a plan accepts, ms.
 pub const MAX_LATENCY_MS: f64 = 10_000.0;
+/// Largest `imu-noise` scale: 1000 x the datasheet density is a gyro noise of about 1.5 rad/s
+/// per 1 kHz sample, already far beyond a working IMU (and still below its full scale).
+pub const MAX_IMU_NOISE_SCALE: f64 = 1000.0;
+/// Largest |`buoyancy`| error, N: the vehicle's weight (`shared::vehicle::MASS` x g, 37.9 N).
+/// The modelled buoyancy is 0.75 of the weight (`shared::medium::WATER_BUOYANCY_FACTOR`), so
+/// -0.75 W is no buoyancy at all; an error of more than the weight is not this hull
+/// (ArduSub's depth-hold autotest uses +-10 N).
+pub const MAX_BUOYANCY_ERROR_N: f64 = shared::vehicle::MASS * shared::frames::GRAVITY;
+/// Fastest `current`, m/s (norm): beyond the flood currents measured in flooded caves and
+/// river springs (a few m/s); the vehicle's water speed is well below it.
+pub const MAX_CURRENT_MPS: f64 = 5.0;
+/// Strongest mean `gust` wind, m/s (norm): Beaufort 12 (hurricane force) starts at 32.7 m/s.
+pub const MAX_WIND_MPS: f64 = 32.7;
+/// Largest `gust` turbulence standard deviation, m/s.
+pub const MAX_TURBULENCE_STD_MPS: f64 = 10.0;
+/// Latest window start and longest window duration, simulated s: one day (every run is far
+/// shorter; `MISSION_TIME_LIMIT_S` is two hours).
+pub const MAX_FAULT_TIME_S: f64 = 86_400.0;
 /// Random-stream ids of the fault layers, mixed into the run's seed.
 const SENSOR_STREAM: u64 = 0x5e45_0f17;
 const PHYSICS_STREAM: u64 = 0x9b15_0f17;
@@ -35,20 +53,20 @@ const LINK_STREAM: u64 = 0x11c4_0f17;
 
 /// The grammar and the fault kinds, one line each, printed by `--fault help`.
 pub const FAULT_HELP: &str = "\
-fault grammar: KIND[:PARAMS][@START[+DURATION]]  (times in simulated s since boot; no window = whole run)
-  imu-noise:SCALE          extra white IMU noise, SCALE x the ICM-42688-P datasheet density
-  imu-bias:CH=VALUE        bias step on one IMU channel: gx|gy|gz rad/s, ax|ay|az m/s^2 (body FRD)
+fault grammar: KIND[:PARAMS][@START[+DURATION]]  (times in simulated s since boot, at most 86400; no window = whole run)
+  imu-noise:SCALE          extra white IMU noise, SCALE x the ICM-42688-P datasheet density (0..=1000)
+  imu-bias:CH=VALUE        bias step on one IMU channel: gx|gy|gz rad/s (|v| <= 34.9, 2000 dps), ax|ay|az m/s^2 (|v| <= 157, 16 g) (body FRD)
   dropout:SENSOR           no samples from SENSOR (imu|depth|odometry|battery|all)
   stale:SENSOR             SENSOR repeats its last sample from before the window (none if none)
   non-finite:SENSOR        SENSOR delivers NaN
   ray-miss:P               each range ray that hits an obstacle reports clear with probability P
   ray-false-hit:P          each clear range ray reports an obstacle with probability P
-  buoyancy:N               extra upward force N newtons on the submerged hull (ArduSub tests +-10)
+  buoyancy:N               extra upward force N newtons on the submerged hull, |N| <= 37.9 (the weight; ArduSub tests +-10)
   rotor:INDEX=LOSS         rotor INDEX (0..3, order of shared::vehicle::ROTORS) loses fraction LOSS of thrust and torque
-  current:VX,VY,VH         water current, m/s, inertial frame (h down)
-  gust:VX,VY,VH[,STD]      wind, m/s, inertial frame, plus Gauss-Markov turbulence of STD m/s
+  current:VX,VY,VH         water current, m/s, inertial frame (h down), norm <= 5
+  gust:VX,VY,VH[,STD]      wind, m/s, inertial frame, norm <= 32.7, plus Gauss-Markov turbulence of STD <= 10 m/s
   loss:P                   each link packet (either direction) is dropped with probability P
-  latency:MS               each link packet is delivered MS milliseconds (wall time) late
+  latency:MS               each link packet is delivered MS milliseconds (wall time) late, MS <= 10000
   duplicate:P              each link packet is delivered twice with probability P
   reorder:P                each link packet is held back behind the next one with probability P
   corrupt:P                each link packet has one byte flipped with probability P";
@@ -268,13 +286,24 @@ impl Fault {
         let need = |what: &str| params.ok_or_else(|| format!("{kind} needs :{what}"));
         let fault = match kind {
             "imu-noise" => Fault::ImuNoise {
-                scale: non_negative(need("SCALE")?, "noise scale")?,
+                scale: at_most(
+                    non_negative(need("SCALE")?, "noise scale")?,
+                    MAX_IMU_NOISE_SCALE,
+                    "noise scale",
+                    "x the datasheet",
+                )?,
             },
             "imu-bias" => {
                 let (channel, value) = split_pair(need("CH=VALUE")?, '=', "CH=VALUE")?;
+                let channel = ImuChannel::parse(channel)?;
+                let (limit, unit) = if channel.gyro {
+                    (crate::sensors::GYRO_FULL_SCALE, "rad/s (the gyro's full scale)")
+                } else {
+                    (crate::sensors::ACCEL_FULL_SCALE, "m/s^2 (the accelerometer's full scale)")
+                };
                 Fault::ImuBias {
-                    channel: ImuChannel::parse(channel)?,
-                    value: number(value, "bias")?,
+                    channel,
+                    value: at_most(number(value, "bias")?, limit, "bias", unit)?,
                 }
             }
             "dropout" => Fault::Dropout {
@@ -293,7 +322,12 @@ impl Fault {
                 probability: probability(need("P")?)?,
             },
             "buoyancy" => Fault::Buoyancy {
-                newtons: number(need("N")?, "buoyancy force")?,
+                newtons: at_most(
+                    number(need("N")?, "buoyancy force")?,
+                    MAX_BUOYANCY_ERROR_N,
+                    "buoyancy force",
+                    "N (the vehicle's weight)",
+                )?,
             },
             "rotor" => {
                 let (index, loss) = split_pair(need("INDEX=LOSS")?, '=', "INDEX=LOSS")?;
@@ -307,18 +341,26 @@ impl Fault {
                 Fault::Rotor { index, loss }
             }
             "current" => Fault::Current {
-                velocity: vector(need("VX,VY,VH")?, "current")?,
+                velocity: speed_at_most(vector(need("VX,VY,VH")?, "current")?, MAX_CURRENT_MPS, "current")?,
             },
             "gust" => {
                 let text = need("VX,VY,VH[,STD]")?;
                 let parts: Vec<&str> = text.split(',').collect();
                 let (wind, std) = match parts.as_slice() {
                     [x, y, h] => ([*x, *y, *h], 0.0),
-                    [x, y, h, std] => ([*x, *y, *h], non_negative(std, "turbulence")?),
+                    [x, y, h, std] => (
+                        [*x, *y, *h],
+                        at_most(
+                            non_negative(std, "turbulence")?,
+                            MAX_TURBULENCE_STD_MPS,
+                            "turbulence",
+                            "m/s",
+                        )?,
+                    ),
                     _ => return Err(format!("gust '{text}' is not VX,VY,VH[,STD]")),
                 };
                 Fault::Gust {
-                    velocity: vector(&wind.join(","), "gust")?,
+                    velocity: speed_at_most(vector(&wind.join(","), "gust")?, MAX_WIND_MPS, "gust")?,
                     turbulence_std: std,
                 }
             }
@@ -394,6 +436,28 @@ fn non_negative(text: &str, what: &str) -> Result<f64, String> {
     Ok(v)
 }
 
+/// `value` if |value| <= `limit`, else an error naming the bound and its `unit`.
+fn at_most(value: f64, limit: f64, what: &str, unit: &str) -> Result<f64, String> {
+    if value.abs() > limit {
+        let shown = if value.abs() >= 1e6 {
+            format!("{value:e}")
+        } else {
+            format!("{value}")
+        };
+        return Err(format!("{what} {shown} is beyond +-{limit:.1} {unit}"));
+    }
+    Ok(value)
+}
+
+/// `velocity` if its norm is at most `limit` m/s.
+fn speed_at_most(velocity: [f64; 3], limit: f64, what: &str) -> Result<[f64; 3], String> {
+    let norm = velocity.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if norm > limit {
+        return Err(format!("{what} speed {norm} m/s is beyond {limit} m/s"));
+    }
+    Ok(velocity)
+}
+
 fn probability(text: &str) -> Result<f64, String> {
     let p = number(text, "probability")?;
     if !(0.0..=1.0).contains(&p) {
@@ -442,10 +506,20 @@ impl Window {
             Some((s, d)) => (s, Some(d)),
             None => (text, None),
         };
-        let start_s = non_negative(start, "window start")?;
+        let start_s = at_most(
+            non_negative(start, "window start")?,
+            MAX_FAULT_TIME_S,
+            "window start",
+            "s",
+        )?;
         let duration_s = match duration {
             Some(d) => {
-                let d = non_negative(d, "window duration")?;
+                let d = at_most(
+                    non_negative(d, "window duration")?,
+                    MAX_FAULT_TIME_S,
+                    "window duration",
+                    "s",
+                )?;
                 if d == 0.0 {
                     return Err("window duration is zero".to_string());
                 }
@@ -1084,6 +1158,17 @@ mod tests {
             ("imu-noise:2@-1", "window start '-1' is negative"),
             ("imu-noise:2@1+0", "window duration is zero"),
             ("imu-noise:2@1+x", "window duration 'x'"),
+            // Physical bounds (docs/reliability.md, "Bounds").
+            ("buoyancy:1e300", "beyond +-37.9 N"),
+            ("buoyancy:-38", "beyond +-37.9 N"),
+            ("imu-noise:1001", "beyond +-1000.0"),
+            ("imu-bias:gz=35", "gyro's full scale"),
+            ("imu-bias:ax=-157", "accelerometer's full scale"),
+            ("current:4,4,0", "current speed"),
+            ("gust:0,0,33", "gust speed"),
+            ("gust:1,0,0,11", "turbulence 11 is beyond"),
+            ("loss:0.1@1e300", "window start 1e300 is beyond"),
+            ("loss:0.1@1+86401", "window duration 86401 is beyond"),
         ];
         for (text, cause) in cases {
             let Err(e) = ScheduledFault::parse(text) else {
@@ -1095,6 +1180,22 @@ mod tests {
         }
         let too_many: Vec<String> = (0..=MAX_FAULTS).map(|_| "loss:0.1".into()).collect();
         assert!(FaultPlan::parse(&too_many).is_err_and(|e| e.contains("more than 16")));
+    }
+
+    #[test]
+    fn faults_at_their_physical_bounds_are_accepted() {
+        for text in [
+            "buoyancy:-37.9",
+            "buoyancy:37.9",
+            "imu-noise:1000",
+            "imu-bias:gx=34.9",
+            "imu-bias:az=-156.9",
+            "current:3,4,0",
+            "gust:32.7,0,0,10",
+            "loss:0.1@86400+86400",
+        ] {
+            assert!(ScheduledFault::parse(text).is_ok(), "{text}");
+        }
     }
 
     #[test]

@@ -55,6 +55,26 @@ pub const MISSION_MAX_ATTEMPTS: u32 = 30;
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// True and estimated state are written to the CSV every this many ticks (50 Hz).
 pub const CSV_EVERY_TICKS: u64 = 20;
+/// Slowest pacing `--speed` accepts, simulated s per wall-clock s: a 60 s maneuver then
+/// takes 100 minutes (slower is a stall, not a run; 1e-20 waited forever).
+pub const MIN_SPEED: f64 = 0.01;
+/// Fastest pacing `--speed` accepts; faster than this is `--speed max` (the lockstep runs a
+/// mission at a few hundred times real time at most, so a larger factor paces nothing).
+pub const MAX_SPEED: f64 = 1000.0;
+
+/// Parses a `--speed` value: `max` (`None`, as fast as possible) or a factor in
+/// [`MIN_SPEED`]..=[`MAX_SPEED`].
+pub fn parse_speed(text: &str) -> Result<Option<f64>, String> {
+    if text == "max" {
+        return Ok(None);
+    }
+    match text.parse::<f64>() {
+        Ok(v) if (MIN_SPEED..=MAX_SPEED).contains(&v) => Ok(Some(v)),
+        _ => Err(format!(
+            "speed '{text}' is not a factor in {MIN_SPEED}..={MAX_SPEED} or 'max'"
+        )),
+    }
+}
 
 /// Wait beyond the round-trip latency before a tick over a faulty link to a firmware
 /// outside this process is resent. Over loopback UDP to a firmware thread on the loaded
@@ -366,8 +386,12 @@ impl LinkedSimulation {
 
     fn tick(&mut self, move_physics: bool) -> Result<(), SimError> {
         if let Some((start, speed)) = self.pace {
-            let due = start + Duration::from_secs_f64(self.time() / speed);
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            // A factor outside the parser's range (a library caller) paces nothing rather
+            // than panicking on an unrepresentable duration.
+            let due = Duration::try_from_secs_f64(self.time() / speed)
+                .ok()
+                .and_then(|d| start.checked_add(d));
+            if let Some(wait) = due.and_then(|due| due.checked_duration_since(Instant::now())) {
                 std::thread::sleep(wait);
             }
         }

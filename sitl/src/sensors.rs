@@ -22,6 +22,10 @@ pub const IMU_RATE_HZ: f64 = 1000.0;
 pub const GYRO_NOISE_DENSITY: f64 = 2.8e-3 * std::f64::consts::PI / 180.0;
 /// Accelerometer noise density, m/s^2/sqrt(Hz): ICM-42688-P datasheet, 70 ug/sqrt(Hz).
 pub const ACCEL_NOISE_DENSITY: f64 = 70.0e-6 * GRAVITY;
+/// Gyro full-scale range, rad/s: ICM-42688-P datasheet, largest FS_SEL, +-2000 dps.
+pub const GYRO_FULL_SCALE: f64 = 2000.0 * std::f64::consts::PI / 180.0;
+/// Accelerometer full-scale range, m/s^2: ICM-42688-P datasheet, largest FS_SEL, +-16 g.
+pub const ACCEL_FULL_SCALE: f64 = 16.0 * GRAVITY;
 /// Standard deviation of the gyro bias of one run, rad/s, per axis.
 ///
 /// Chosen: 0.1 deg/s, the residue after the at-rest gyro calibration of start-up (the

@@ -51,6 +51,11 @@ fn main() {
             Ok(())
         }
         Command::Campaign(args) => {
+            if args.action.is_none()
+                && let Err(e) = args.run.plan()
+            {
+                sitl::cli::exit_bad_input(&e);
+            }
             let mut runner = sitl::mission::ClosedLoopRunner {
                 options: sitl::mission::MissionOptions {
                     edge_cost: args.run.edge_cost,

@@ -45,6 +45,32 @@ fn parse_vehicle(text: &str) -> Result<Vehicle, String> {
 
 /// Ticks after which a run is abandoned (a bug guard; real runs end far earlier).
 pub const TICK_LIMIT: u64 = 10_000_000;
+/// Longest `--r-max-edge`, m: the embedded stop-stop energy table spans
+/// +-[`shared::energy_table::PAPER_EXTENT`] voxels per axis, so longer edges have no cost.
+pub const MAX_R_MAX_EDGE_M: f32 =
+    shared::energy_table::PAPER_EXTENT as f32 * firmware::planning::voxel::VOXEL_SIZE_M;
+
+/// Parses `--hybrid-nodes`: 2 (start and goal) up to the roadmap's capacity
+/// ([`firmware::planning::graph::MAX_NODES`] in this build).
+pub fn parse_hybrid_nodes(text: &str) -> Result<usize, String> {
+    let capacity = firmware::planning::graph::MAX_NODES;
+    match text.parse::<usize>() {
+        Ok(n) if (2..=capacity).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "'{text}' is not a node count in 2..={capacity} (the roadmap's capacity)"
+        )),
+    }
+}
+
+/// Parses `--r-max-edge`: metres in (0, [`MAX_R_MAX_EDGE_M`]].
+pub fn parse_r_max_edge(text: &str) -> Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(r) if r > 0.0 && r <= MAX_R_MAX_EDGE_M => Ok(r),
+        _ => Err(format!(
+            "'{text}' is not a length in (0, {MAX_R_MAX_EDGE_M}] m (the energy table's extent)"
+        )),
+    }
+}
 
 /// Edge-case procedure on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -76,14 +102,15 @@ pub struct PlanArgs {
     /// Write the initial graph, endpoints and initial path as JSON to this file.
     #[arg(long, value_name = "FILE.json")]
     export_initial: Option<PathBuf>,
-    /// Nodes of a hybrid roadmap (single-medium roadmaps: same density).
-    #[arg(long, default_value_t = DEFAULT_HYBRID_NODES)]
+    /// Nodes of a hybrid roadmap (single-medium roadmaps: same density), 2 to the roadmap
+    /// capacity.
+    #[arg(long, default_value_t = DEFAULT_HYBRID_NODES, value_parser = parse_hybrid_nodes)]
     hybrid_nodes: usize,
-    /// r_MaxEdge, m.
-    #[arg(long, default_value_t = DEFAULT_R_MAX_EDGE_M)]
+    /// r_MaxEdge, m, in (0, 8].
+    #[arg(long, default_value_t = DEFAULT_R_MAX_EDGE_M, value_parser = parse_r_max_edge)]
     r_max_edge: f32,
-    /// D* Lite queue pops per planning tick.
-    #[arg(long, default_value_t = DEFAULT_TICK_BUDGET)]
+    /// D* Lite queue pops per planning tick, at least 1.
+    #[arg(long, default_value_t = DEFAULT_TICK_BUDGET, value_parser = clap::value_parser!(u32).range(1..))]
     budget: u32,
     /// Edge-case procedure when no finite path exists.
     #[arg(long, value_enum, default_value_t = EdgeCase::Complete)]
@@ -324,9 +351,6 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
     let outputs = [&args.plot, &args.export_initial];
     if outputs[0].is_some() && outputs[0] == outputs[1] {
         sitl::cli::exit_bad_input("--plot and --export-initial name the same file");
-    }
-    if !(args.r_max_edge.is_finite() && args.r_max_edge > 0.0) {
-        sitl::cli::exit_bad_input("--r-max-edge must be a positive number of metres");
     }
     let problem = prepare(args.seed, args.problem, args.vehicle)
         .unwrap_or_else(|e| sitl::cli::exit_bad_input(&e.to_string()));

@@ -6,7 +6,9 @@
 //! onboard planner (paper Section III) finds the path to each. In a local frame the int32
 //! `x`, `y` of MISSION_ITEM_INT are metres * 1e4 and `z` is metres (positive down).
 //! Only the MISSION mission type is stored; fence and rally requests get an empty list,
-//! uploads of them MAV_MISSION_UNSUPPORTED.
+//! uploads of them MAV_MISSION_UNSUPPORTED. A goal coordinate beyond
+//! [`crate::flight::MAX_GOAL_COORDINATE_M`] (or not finite) ends the upload with
+//! MAV_MISSION_INVALID_PARAM5_X, PARAM6_Y or PARAM7.
 
 use heapless::Vec;
 use shared::mavlink::aqwua::{
@@ -60,6 +62,12 @@ pub struct MissionServer {
     /// Sender and item count of the last upload accepted, until another upload or a clear:
     /// its final item sent again (the sender missed the MISSION_ACK) is acknowledged again.
     completed: Option<((u8, u8), u16)>,
+}
+
+/// Whether a goal coordinate, m, is finite and within
+/// [`crate::flight::MAX_GOAL_COORDINATE_M`].
+fn within_range(metres: f32) -> bool {
+    metres.is_finite() && metres.abs() <= crate::flight::MAX_GOAL_COORDINATE_M
 }
 
 fn request(seq: u16, partner: (u8, u8)) -> MissionReply {
@@ -170,7 +178,11 @@ impl MissionServer {
             Some(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME)
         } else if item.command != MavCmd::MAV_CMD_NAV_WAYPOINT {
             Some(MavMissionResult::MAV_MISSION_UNSUPPORTED)
-        } else if !item.z.is_finite() {
+        } else if !within_range(item.x as f32 / LOCAL_POSITION_SCALE) {
+            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X)
+        } else if !within_range(item.y as f32 / LOCAL_POSITION_SCALE) {
+            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y)
+        } else if !within_range(item.z) {
             Some(MavMissionResult::MAV_MISSION_INVALID_PARAM7)
         } else {
             None
@@ -393,5 +405,42 @@ mod tests {
         // A clear or a new upload forgets it.
         let _ = server.clear(MavMissionType::MAV_MISSION_TYPE_MISSION, GCS);
         assert_eq!(server.item(&item(1, 2.0), GCS, 50).0, None);
+    }
+
+    #[test]
+    fn a_goal_beyond_the_documented_range_ends_the_upload_with_the_axis_named() {
+        let far = crate::flight::MAX_GOAL_COORDINATE_M + 1.0;
+        // 200 km north: the goal that was accepted and started.
+        for (bad, result) in [
+            (item(0, 200_000.0), MavMissionResult::MAV_MISSION_INVALID_PARAM5_X),
+            (
+                MISSION_ITEM_INT_DATA {
+                    y: (far * LOCAL_POSITION_SCALE) as i32,
+                    ..item(0, 1.0)
+                },
+                MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y,
+            ),
+            (
+                MISSION_ITEM_INT_DATA {
+                    z: -far,
+                    ..item(0, 1.0)
+                },
+                MavMissionResult::MAV_MISSION_INVALID_PARAM7,
+            ),
+        ] {
+            let mut server = MissionServer::default();
+            let _ = server.count(&count(1), GCS, 0);
+            let (reply, complete) = server.item(&bad, GCS, 10);
+            assert_eq!(acked(reply), Some(result));
+            assert!(!complete && server.mission().is_empty());
+            assert!(!server.is_receiving(), "the upload ended");
+        }
+        // The bound itself is inside.
+        let mut server = MissionServer::default();
+        let _ = server.count(&count(1), GCS, 0);
+        let edge = item(0, crate::flight::MAX_GOAL_COORDINATE_M);
+        let (reply, complete) = server.item(&edge, GCS, 10);
+        assert_eq!(acked(reply), Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+        assert!(complete);
     }
 }

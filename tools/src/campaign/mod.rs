@@ -24,7 +24,7 @@ use rayon::prelude::*;
 use shared::Medium;
 use sitl::mission::{MissionRunner, MissionSpec, Vehicle};
 
-use db::{CampaignDb, Identity, RunRecord};
+use db::{CampaignDb, Definition, Identity, RunRecord};
 
 /// The four runs of one cave: (problem, vehicle), paper Section IV.
 pub const RUNS_PER_CAVE: [(Medium, Vehicle); 4] = [
@@ -36,6 +36,9 @@ pub const RUNS_PER_CAVE: [(Medium, Vehicle); 4] = [
 
 /// The paper's failure energy: a failed run counts as the whole battery, J (Section V).
 pub const PAPER_FAILURE_ENERGY_J: f64 = 1.2e6;
+/// Most worker threads `--jobs` asks for (far beyond any machine this runs on; a typo such as
+/// `--jobs 1000000` would otherwise try to start a million threads).
+pub const MAX_JOBS: u64 = 1024;
 
 /// One of `count` disjoint shards: seed index `i` belongs to shard `i % count == index`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -89,6 +92,28 @@ pub struct CampaignPlan {
 }
 
 impl CampaignPlan {
+    /// The plan of `caves` caves from `first_seed` for `shard`; every seed must fit SQLite's
+    /// i64 (the database's integer), so a plan whose last seed does not is refused up front.
+    pub fn new(caves: u64, first_seed: u64, shard: Shard) -> Result<CampaignPlan, String> {
+        if caves == 0 {
+            return Err("--caves must be at least 1".to_string());
+        }
+        let last = first_seed
+            .checked_add(caves - 1)
+            .filter(|&last| i64::try_from(last).is_ok());
+        if last.is_none() {
+            return Err(format!(
+                "--first-seed {first_seed} with --caves {caves}: the last seed exceeds {} (SQLite's i64)",
+                i64::MAX
+            ));
+        }
+        Ok(CampaignPlan {
+            caves,
+            first_seed,
+            shard,
+        })
+    }
+
     /// The missions of this shard in seed order, four per cave ([`RUNS_PER_CAVE`]).
     pub fn specs(&self) -> anyhow::Result<Vec<MissionSpec>> {
         let mut specs = Vec::new();
@@ -152,7 +177,13 @@ pub fn run_campaign(
         parameters_json: runner.parameters_json(),
         code_version: runner.code_version(),
     };
-    let mut db = CampaignDb::open_or_create(db_path, &identity)?;
+    let definition = Definition {
+        first_seed: plan.first_seed,
+        caves: plan.caves,
+        shard_count: plan.shard.count,
+        shards: std::iter::once(plan.shard.index).collect(),
+    };
+    let mut db = CampaignDb::open_or_create(db_path, &identity, &definition)?;
     let specs = plan.specs()?;
     let finished: HashSet<db::RunKey> = db.finished_keys()?.into_iter().collect();
     let pending: Vec<MissionSpec> = specs
@@ -257,14 +288,14 @@ pub enum CampaignAction {
 /// Options of a campaign run.
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// Number of caves.
-    #[arg(long, default_value_t = 200)]
+    /// Number of caves, at least 1.
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..))]
     pub caves: u64,
-    /// Seed of the first cave.
-    #[arg(long, default_value_t = 1)]
+    /// Seed of the first cave; the last seed (first + caves - 1) must fit SQLite's i64.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(0..=i64::MAX as u64))]
     pub first_seed: u64,
-    /// Missions flown in parallel (default: all cores).
-    #[arg(long)]
+    /// Missions flown in parallel, 1 to 1024 (default: all cores).
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_JOBS))]
     pub jobs: Option<usize>,
     /// Campaign database; an existing one is resumed.
     #[arg(long, value_name = "FILE.sqlite", default_value = "campaign.sqlite")]
@@ -275,8 +306,8 @@ pub struct RunArgs {
     /// Fly only the seeds of shard K of N (seed index % N == K).
     #[arg(long, value_name = "K/N", default_value = "0/1")]
     pub shard: Shard,
-    /// Energy a failed mission counts as in the "all scenarios" means, J.
-    #[arg(long, value_name = "J", default_value_t = PAPER_FAILURE_ENERGY_J)]
+    /// Energy a failed mission counts as in the "all scenarios" means, J (positive).
+    #[arg(long, value_name = "J", default_value_t = PAPER_FAILURE_ENERGY_J, value_parser = parse_failure_energy)]
     pub failure_energy: f64,
     /// Edge cost of the planner: stop-stop (the paper's) or dynamic. Recorded in the
     /// parameters; both predictions are recorded for every run.
@@ -287,6 +318,13 @@ pub struct RunArgs {
     /// recorded in the campaign's parameters.
     #[arg(long, value_name = "FILE")]
     pub faults: Option<PathBuf>,
+}
+
+impl RunArgs {
+    /// The plan of these arguments ([`CampaignPlan::new`]).
+    pub fn plan(&self) -> Result<CampaignPlan, String> {
+        CampaignPlan::new(self.caves, self.first_seed, self.shard)
+    }
 }
 
 /// The fault plan of `--faults FILE` (none without the flag).
@@ -325,16 +363,17 @@ pub struct ReportArgs {
     /// Directory for report.md and the figures.
     #[arg(long, value_name = "DIR")]
     pub report: PathBuf,
-    /// Energy a failed mission counts as in the "all scenarios" means, J.
-    #[arg(long, value_name = "J", default_value_t = PAPER_FAILURE_ENERGY_J)]
+    /// Energy a failed mission counts as in the "all scenarios" means, J (positive).
+    #[arg(long, value_name = "J", default_value_t = PAPER_FAILURE_ENERGY_J, value_parser = parse_failure_energy)]
     pub failure_energy: f64,
 }
 
-fn check_failure_energy(joules: f64) -> anyhow::Result<()> {
-    if !(joules.is_finite() && joules > 0.0) {
-        bail!("--failure-energy must be a positive number of joules, got {joules}");
+/// Parses `--failure-energy`: a positive, finite number of joules.
+fn parse_failure_energy(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(joules) if joules.is_finite() && joules > 0.0 => Ok(joules),
+        _ => Err(format!("'{text}' is not a positive number of joules")),
     }
-    Ok(())
 }
 
 fn write_report_of(db_path: &Path, dir: &Path, failure_energy_j: f64) -> anyhow::Result<()> {
@@ -359,7 +398,6 @@ pub fn run(args: &CampaignArgs, runner: Option<&dyn MissionRunner>) -> anyhow::R
             Ok(())
         }
         Some(CampaignAction::Report(report_args)) => {
-            check_failure_energy(report_args.failure_energy)?;
             write_report_of(
                 &report_args.db,
                 &report_args.report,
@@ -368,13 +406,8 @@ pub fn run(args: &CampaignArgs, runner: Option<&dyn MissionRunner>) -> anyhow::R
         }
         None => {
             let run_args = &args.run;
-            check_failure_energy(run_args.failure_energy)?;
             let runner = runner.context("this build has no closed-loop mission runner linked")?;
-            let plan = CampaignPlan {
-                caves: run_args.caves,
-                first_seed: run_args.first_seed,
-                shard: run_args.shard,
-            };
+            let plan = run_args.plan().map_err(anyhow::Error::msg)?;
             let done = run_campaign(&run_args.db, &plan, runner, run_args.jobs, true)?;
             println!(
                 "campaign {}: {} missions planned, {} already recorded, {} flown ({} errors), db {}",
