@@ -954,6 +954,11 @@ pub fn run_linked(
     })
 }
 
+/// SHA-256 (first 16 hex digits) of the sources that shape a flight result: `shared`,
+/// `firmware`, `sitl`, their manifests and data and the lock file, computed by `build.rs` from
+/// the files alone (no `.git` needed).
+pub const SOURCE_HASH: &str = env!("AQWUA_SOURCE_HASH");
+
 /// The closed-loop runner for the campaign.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ClosedLoopRunner {
@@ -969,7 +974,7 @@ impl MissionRunner for ClosedLoopRunner {
     }
 
     fn code_version(&self) -> String {
-        format!("sitl {}", env!("CARGO_PKG_VERSION"))
+        format!("sitl {} sources {}", env!("CARGO_PKG_VERSION"), SOURCE_HASH)
     }
 
     fn parameters_json(&self) -> String {

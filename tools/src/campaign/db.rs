@@ -1,10 +1,12 @@
-//! The campaign database (SQLite): one row per mission, a schema version and the identity
-//! (parameters and code version) every row was produced with.
+//! The campaign database (SQLite): one row per mission, a schema version, the identity
+//! (parameters and code version) every row was produced with and the campaign's definition
+//! (first seed, caves, shard count and the shards held).
 //!
-//! A database is only ever written by a campaign with the same schema version, parameters and
-//! code version; anything else is refused before a byte is written.
+//! A database is only ever written by a campaign with the same schema version, parameters,
+//! code version and definition; anything else is refused, with one line naming the first
+//! difference, before a byte is written.
 
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
 
 use anyhow::{Context, bail};
@@ -13,7 +15,7 @@ use shared::Medium;
 use sitl::mission::{MissionResult, MissionSpec, Vehicle};
 
 /// `PRAGMA user_version` of the current schema.
-pub const SCHEMA_VERSION: i64 = 2;
+pub const SCHEMA_VERSION: i64 = 3;
 /// `PRAGMA application_id` marking an AQWUA campaign database ("AQWC").
 pub const APPLICATION_ID: i64 = 0x4151_5743;
 
@@ -63,6 +65,84 @@ pub struct Identity {
     pub parameters_json: String,
     /// The runner's code version.
     pub code_version: String,
+}
+
+/// Which missions a database's rows belong to: the seeds of the campaign, its shard scheme
+/// and the shards whose runs it holds (one for a campaign run, several after a merge).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Definition {
+    /// Seed of the first cave.
+    pub first_seed: u64,
+    /// Number of caves of the whole campaign.
+    pub caves: u64,
+    /// Number of shards the campaign is split into.
+    pub shard_count: u64,
+    /// Indices of the shards whose runs the database holds.
+    pub shards: BTreeSet<u64>,
+}
+
+impl Definition {
+    /// The shards held, `K/N` or `K,L,.../N`.
+    pub fn shards_text(&self) -> String {
+        let held: Vec<String> = self.shards.iter().map(u64::to_string).collect();
+        format!("{}/{}", held.join(","), self.shard_count)
+    }
+
+    /// The first difference from `other` in seeds or shard scheme (the shards held aside).
+    fn scheme_difference(&self, other: &Definition) -> Option<String> {
+        if self.first_seed != other.first_seed {
+            return Some(format!(
+                "first seed {} vs {}",
+                self.first_seed, other.first_seed
+            ));
+        }
+        if self.caves != other.caves {
+            return Some(format!("caves {} vs {}", self.caves, other.caves));
+        }
+        if self.shard_count != other.shard_count {
+            return Some(format!(
+                "shard count {} vs {}",
+                self.shard_count, other.shard_count
+            ));
+        }
+        None
+    }
+}
+
+/// The first difference between two parameter sets: the key whose values differ, or the
+/// whole texts when one is not a JSON object.
+fn parameter_difference(a: &str, b: &str) -> Option<String> {
+    if a == b {
+        return None;
+    }
+    let object = |text: &str| {
+        serde_json::from_str::<serde_json::Value>(text)
+            .ok()
+            .and_then(|v| v.as_object().cloned())
+    };
+    if let (Some(a), Some(b)) = (object(a), object(b)) {
+        let keys: BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+        let missing = serde_json::Value::String("(none)".into());
+        for key in keys {
+            let (x, y) = (a.get(key), b.get(key));
+            if x != y {
+                return Some(format!(
+                    "parameter {key} {} vs {}",
+                    x.unwrap_or(&missing),
+                    y.unwrap_or(&missing)
+                ));
+            }
+        }
+    }
+    Some(format!("parameters {a} vs {b}"))
+}
+
+/// The first difference between two identities.
+fn identity_difference(a: &Identity, b: &Identity) -> Option<String> {
+    parameter_difference(&a.parameters_json, &b.parameters_json).or_else(|| {
+        (a.code_version != b.code_version)
+            .then(|| format!("code version '{}' vs '{}'", a.code_version, b.code_version))
+    })
 }
 
 /// One mission of the campaign as stored.
@@ -137,23 +217,60 @@ pub struct StoredRun {
 pub struct CampaignDb {
     connection: Connection,
     identity: Identity,
+    definition: Definition,
 }
 
 fn pragma(connection: &Connection, name: &str) -> rusqlite::Result<i64> {
     connection.query_row(&format!("PRAGMA {name}"), [], |row| row.get(0))
 }
 
-fn read_identity(connection: &Connection, path: &Path) -> anyhow::Result<Identity> {
+fn read_meta(connection: &Connection, path: &Path) -> anyhow::Result<(Identity, Definition)> {
     let meta = |key: &str| -> anyhow::Result<String> {
         connection
             .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
             .optional()?
             .with_context(|| format!("{}: meta table lacks '{key}'", path.display()))
     };
-    Ok(Identity {
-        parameters_json: meta("parameters_json")?,
-        code_version: meta("code_version")?,
-    })
+    let number = |key: &str| -> anyhow::Result<u64> {
+        let text = meta(key)?;
+        text.parse()
+            .with_context(|| format!("{}: meta '{key}' is '{text}'", path.display()))
+    };
+    let shards = meta("shards")?
+        .split(',')
+        .map(|k| {
+            k.parse::<u64>()
+                .with_context(|| format!("{}: meta 'shards' holds '{k}'", path.display()))
+        })
+        .collect::<anyhow::Result<BTreeSet<u64>>>()?;
+    Ok((
+        Identity {
+            parameters_json: meta("parameters_json")?,
+            code_version: meta("code_version")?,
+        },
+        Definition {
+            first_seed: number("first_seed")?,
+            caves: number("caves")?,
+            shard_count: number("shard_count")?,
+            shards,
+        },
+    ))
+}
+
+/// Writes the definition's keys into the meta table (inserting or replacing them).
+fn write_definition(connection: &Connection, definition: &Definition) -> anyhow::Result<()> {
+    let held: Vec<String> = definition.shards.iter().map(u64::to_string).collect();
+    connection.execute(
+        "INSERT OR REPLACE INTO meta (key, value) VALUES ('first_seed', ?1), ('caves', ?2), \
+         ('shard_count', ?3), ('shards', ?4)",
+        params![
+            definition.first_seed.to_string(),
+            definition.caves.to_string(),
+            definition.shard_count.to_string(),
+            held.join(",")
+        ],
+    )?;
+    Ok(())
 }
 
 /// Checks that `connection` holds a campaign database of the current schema.
@@ -282,26 +399,34 @@ fn insert_row(connection: &Connection, record: &RunRecord) -> anyhow::Result<()>
 }
 
 impl CampaignDb {
-    /// Opens the database at `path` for a campaign with `identity`, creating it if the file
-    /// does not exist. An existing file must be a campaign database of this schema version
-    /// with the same identity; otherwise this fails and the file is left untouched.
-    pub fn open_or_create(path: &Path, identity: &Identity) -> anyhow::Result<CampaignDb> {
+    /// Opens the database at `path` for a campaign with `identity` and `definition`,
+    /// creating it if the file does not exist. An existing file must be a campaign database of
+    /// this schema version with the same identity and definition (the same shards too);
+    /// otherwise this fails with one line naming the first difference and the file is left
+    /// untouched.
+    pub fn open_or_create(
+        path: &Path,
+        identity: &Identity,
+        definition: &Definition,
+    ) -> anyhow::Result<CampaignDb> {
         if path.exists() {
             let db = CampaignDb::open_existing(path, OpenFlags::SQLITE_OPEN_READ_WRITE)?;
-            if db.identity.parameters_json != identity.parameters_json {
+            let difference = identity_difference(&db.identity, identity)
+                .or_else(|| db.definition.scheme_difference(definition))
+                .or_else(|| {
+                    (db.definition.shards != definition.shards).then(|| {
+                        format!(
+                            "shards {} vs {}",
+                            db.definition.shards_text(),
+                            definition.shards_text()
+                        )
+                    })
+                });
+            if let Some(difference) = difference {
                 bail!(
-                    "{} was produced with other parameters ({}), not ({}); use another database file",
-                    path.display(),
-                    db.identity.parameters_json,
-                    identity.parameters_json
-                );
-            }
-            if db.identity.code_version != identity.code_version {
-                bail!(
-                    "{} was produced by code version '{}', this is '{}'; use another database file",
-                    path.display(),
-                    db.identity.code_version,
-                    identity.code_version
+                    "{} belongs to another campaign ({difference}: the database's vs this run's); \
+                     use another database file",
+                    path.display()
                 );
             }
             return Ok(db);
@@ -314,6 +439,7 @@ impl CampaignDb {
             "INSERT INTO meta (key, value) VALUES ('parameters_json', ?1), ('code_version', ?2)",
             params![identity.parameters_json, identity.code_version],
         )?;
+        write_definition(&transaction, definition)?;
         transaction.execute_batch(&format!(
             "PRAGMA application_id = {APPLICATION_ID}; PRAGMA user_version = {SCHEMA_VERSION};"
         ))?;
@@ -321,6 +447,7 @@ impl CampaignDb {
         Ok(CampaignDb {
             connection,
             identity: identity.clone(),
+            definition: definition.clone(),
         })
     }
 
@@ -336,16 +463,22 @@ impl CampaignDb {
         let connection = Connection::open_with_flags(path, mode | OpenFlags::SQLITE_OPEN_NO_MUTEX)
             .with_context(|| format!("opening {}", path.display()))?;
         check_schema(&connection, path)?;
-        let identity = read_identity(&connection, path)?;
+        let (identity, definition) = read_meta(&connection, path)?;
         Ok(CampaignDb {
             connection,
             identity,
+            definition,
         })
     }
 
     /// Identity of every row.
     pub fn identity(&self) -> &Identity {
         &self.identity
+    }
+
+    /// The campaign the rows belong to.
+    pub fn definition(&self) -> &Definition {
+        &self.definition
     }
 
     /// Keys of the runs already recorded.
@@ -384,9 +517,10 @@ impl CampaignDb {
     }
 
     /// Merges the campaign databases `inputs` into `out` (created if missing) in one
-    /// transaction. All must share schema version and identity. A run present twice must have
-    /// the same content (shard and timing may differ); a conflict fails the merge and writes
-    /// nothing. Returns the number of rows added.
+    /// transaction. All must share schema version, identity, seeds and shard count (a
+    /// mismatch is refused with one line naming it); `out` then holds the union of their
+    /// shards. A run present twice must have the same content (shard and timing may differ);
+    /// a conflict fails the merge and writes nothing. Returns the number of rows added.
     pub fn merge(out: &Path, inputs: &[&Path]) -> anyhow::Result<usize> {
         let Some(first) = inputs.first() else {
             bail!("merge needs at least one input database");
@@ -395,20 +529,38 @@ impl CampaignDb {
             .iter()
             .map(|p| CampaignDb::open_read_only(p))
             .collect::<anyhow::Result<Vec<_>>>()?;
-        let identity = sources
+        let (identity, mut definition) = sources
             .first()
-            .map(|db| db.identity.clone())
+            .map(|db| (db.identity.clone(), db.definition.clone()))
             .with_context(|| format!("reading {}", first.display()))?;
         for (db, path) in sources.iter().zip(inputs) {
-            if db.identity != identity {
+            if let Some(difference) = identity_difference(&identity, &db.identity)
+                .or_else(|| definition.scheme_difference(&db.definition))
+            {
                 bail!(
-                    "{} and {} were produced with different parameters or code versions",
+                    "{} and {} belong to different campaigns ({difference}); nothing merged",
                     first.display(),
                     path.display()
                 );
             }
+            definition.shards.extend(db.definition.shards.iter().copied());
         }
-        let mut target = CampaignDb::open_or_create(out, &identity)?;
+        let mut target = if out.exists() {
+            let target = CampaignDb::open_existing(out, OpenFlags::SQLITE_OPEN_READ_WRITE)?;
+            if let Some(difference) = identity_difference(&target.identity, &identity)
+                .or_else(|| target.definition.scheme_difference(&definition))
+            {
+                bail!(
+                    "{} belongs to another campaign than {} ({difference}); nothing merged",
+                    out.display(),
+                    first.display()
+                );
+            }
+            definition.shards.extend(target.definition.shards.iter().copied());
+            target
+        } else {
+            CampaignDb::open_or_create(out, &identity, &definition)?
+        };
         let mut present: HashMap<RunKey, RunRecord> = target
             .records()?
             .into_iter()
@@ -436,7 +588,9 @@ impl CampaignDb {
                 }
             }
         }
+        write_definition(&transaction, &definition)?;
         transaction.commit()?;
+        target.definition = definition;
         Ok(added)
     }
 }
