@@ -28,6 +28,7 @@ use firmware::link::signing::{
 use firmware::link::{FlightProgram, Vehicle};
 use shared::mavlink::aqwua::{HIL_STATE_QUATERNION_DATA, MavMessage};
 use shared::mavlink::{MAGIC_V1, MAGIC_V2, MavlinkVersion, Message, MessageData};
+use std::collections::VecDeque;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::path::Path;
@@ -55,6 +56,30 @@ pub const GCS_POLL_TICKS: u64 = 10;
 pub const MAX_RESENDS: u32 = 10;
 /// Default ground station address (QGroundControl and MAVProxy listen here).
 pub const DEFAULT_GCS: &str = "127.0.0.1:14550";
+
+/// Checks a socket address of the command line: `IP:PORT` (`[IPv6]:PORT`) or
+/// `localhost:PORT`; no name lookup, so a typo is an argument error at once.
+pub fn parse_socket_address(text: &str) -> Result<String, String> {
+    let well_formed = text.parse::<SocketAddr>().is_ok()
+        || text
+            .strip_prefix("localhost:")
+            .is_some_and(|port| port.parse::<u16>().is_ok());
+    if well_formed {
+        Ok(text.to_string())
+    } else {
+        Err(format!(
+            "'{text}' is not an address IP:PORT (e.g. 127.0.0.1:14551)"
+        ))
+    }
+}
+
+/// Parses `--gcs`: `none` or a UDP address ([`parse_socket_address`]).
+pub fn parse_gcs_address(text: &str) -> Result<String, String> {
+    if text == "none" {
+        return Ok(text.to_string());
+    }
+    parse_socket_address(text)
+}
 /// Epoch of `.tlog` timestamps: 2024-01-01T00:00:00Z, microseconds since the Unix epoch.
 /// Frames are stamped with this plus the simulated time, so identical runs give identical
 /// logs.
@@ -396,14 +421,20 @@ impl LinkSpec {
             ("direct", "") => Ok(Self::Direct),
             ("inproc", "") => Ok(Self::InProcess),
             ("qemu", "") => Ok(Self::Qemu),
-            ("udp", addr) if !addr.is_empty() => Ok(Self::Udp(addr.to_string())),
-            ("tcp", addr) if !addr.is_empty() => Ok(Self::Tcp(addr.to_string())),
+            ("udp", addr) if !addr.is_empty() => Ok(Self::Udp(
+                parse_socket_address(addr).map_err(|e| format!("link '{text}': {e}"))?,
+            )),
+            ("tcp", addr) if !addr.is_empty() => Ok(Self::Tcp(
+                parse_socket_address(addr).map_err(|e| format!("link '{text}': {e}"))?,
+            )),
             ("serial", rest) if !rest.is_empty() => {
                 let (path, baud) = match rest.rsplit_once(':') {
                     Some((path, baud)) if !path.is_empty() => (
                         path,
-                        baud.parse()
-                            .map_err(|_| format!("baud rate '{baud}' is not a number"))?,
+                        baud.parse::<u32>()
+                            .ok()
+                            .filter(|&b| b > 0)
+                            .ok_or_else(|| format!("baud rate '{baud}' is not a positive whole number"))?,
                     ),
                     _ => (rest, DEFAULT_BAUD),
                 };
@@ -488,22 +519,43 @@ fn candidate_layout(bytes: &[u8]) -> Option<(usize, usize, usize, u32)> {
     }
 }
 
-/// Scans `bytes` for the first whole valid frame: returns the bytes to skip before it (or
-/// before the incomplete candidate that ends the input) and the frame's length, if whole.
-/// Bytes after the last candidate that hold no magic byte are not counted as skipped yet:
-/// more input may follow.
-fn scan_frame(bytes: &[u8]) -> (usize, Option<usize>) {
-    let mut skipped = 0;
+/// What [`scan_frame`] found.
+struct Scan {
+    /// Bytes to skip before the frame (or before the incomplete candidate that ends a stream).
+    skipped: usize,
+    /// Candidates refused on the way: a bad checksum, or cut off by the end of a datagram.
+    rejected: u64,
+    /// Length of the whole valid frame after the skipped bytes, if there is one.
+    frame: Option<usize>,
+}
+
+/// Scans `bytes` for the first whole valid frame. On a stream (`whole` false) a candidate cut
+/// off by the end of `bytes` waits for more input, and bytes after the last candidate that hold
+/// no magic byte are not counted as skipped yet. A datagram (`whole`) is all there is: a
+/// candidate it cuts off is refused like a bad checksum, so the search goes on at the next
+/// magic byte (a stray 0xFD costs one byte, not every later frame).
+fn scan_frame(bytes: &[u8], whole: bool) -> Scan {
+    let mut scan = Scan {
+        skipped: 0,
+        rejected: 0,
+        frame: None,
+    };
     loop {
-        let rest = bytes.get(skipped..).unwrap_or(&[]);
+        let rest = bytes.get(scan.skipped..).unwrap_or(&[]);
         let Some(start) = rest.iter().position(|&b| b == MAGIC_V2 || b == MAGIC_V1) else {
-            return (skipped, None);
+            return scan;
         };
-        skipped += start;
+        scan.skipped += start;
         match examine_candidate(rest.get(start..).unwrap_or(&[])) {
-            Candidate::Valid(len) => return (skipped, Some(len)),
-            Candidate::Incomplete => return (skipped, None),
-            Candidate::Invalid => skipped += 1,
+            Candidate::Valid(len) => {
+                scan.frame = Some(len);
+                return scan;
+            }
+            Candidate::Incomplete if !whole => return scan,
+            Candidate::Incomplete | Candidate::Invalid => {
+                scan.rejected += 1;
+                scan.skipped += 1;
+            }
         }
     }
 }
@@ -531,34 +583,61 @@ fn own_frames(mut bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
     })
 }
 
-/// Splits a byte stream into whole MAVLink frames whose checksum matches the dialect; other
-/// bytes are skipped (counted).
+/// Splits received bytes into whole MAVLink frames whose checksum matches the dialect; other
+/// bytes are skipped and refused candidates counted. Bytes come as a stream ([`Self::push`]:
+/// TCP, serial, the HIL transports) or as datagrams ([`Self::push_datagram`]: a ground station
+/// over UDP), where a frame never spans two datagrams: each datagram is split on its own and
+/// what is left of it dropped, so garbage delays nothing after it.
 #[derive(Debug, Default)]
 pub struct FrameSplitter {
     buffer: Vec<u8>,
     /// Bytes of `buffer` already returned or skipped.
     consumed: usize,
+    /// Ends of the datagrams in `buffer` not yet split, as offsets into it.
+    datagram_ends: VecDeque<usize>,
     /// Bytes skipped while searching for frames.
     pub skipped: u64,
+    /// Candidate frames refused: a bad checksum, or cut off by the end of their datagram.
+    pub rejected: u64,
 }
 
 impl FrameSplitter {
-    /// Adds received bytes.
+    /// Adds bytes of a stream.
     pub fn push(&mut self, bytes: &[u8]) {
         self.buffer.drain(..self.consumed);
+        for end in &mut self.datagram_ends {
+            *end = end.saturating_sub(self.consumed);
+        }
         self.consumed = 0;
         self.buffer.extend_from_slice(bytes);
     }
 
+    /// Adds one whole datagram.
+    pub fn push_datagram(&mut self, datagram: &[u8]) {
+        self.push(datagram);
+        self.datagram_ends.push_back(self.buffer.len());
+    }
+
     /// The next whole frame, if buffered, borrowed from the splitter.
     pub fn next_frame_bytes(&mut self) -> Option<&[u8]> {
-        let unread = self.buffer.get(self.consumed..).unwrap_or(&[]);
-        let (skipped, len) = scan_frame(unread);
-        self.skipped += skipped as u64;
-        self.consumed += skipped;
-        let start = self.consumed;
-        self.consumed += len?;
-        self.buffer.get(start..self.consumed)
+        loop {
+            let datagram_end = self.datagram_ends.front().copied();
+            let end = datagram_end.unwrap_or(self.buffer.len());
+            let unread = self.buffer.get(self.consumed..end).unwrap_or(&[]);
+            let scan = scan_frame(unread, datagram_end.is_some());
+            self.skipped += scan.skipped as u64;
+            self.rejected += scan.rejected;
+            self.consumed += scan.skipped;
+            if let Some(len) = scan.frame {
+                let start = self.consumed;
+                self.consumed += len;
+                return self.buffer.get(start..self.consumed);
+            }
+            // A stream waits for more bytes; a datagram's rest (no magic byte) is dropped.
+            self.datagram_ends.pop_front()?;
+            self.skipped += end.saturating_sub(self.consumed) as u64;
+            self.consumed = end;
+        }
     }
 
     /// The next whole frame, if buffered.
@@ -635,8 +714,9 @@ pub struct GcsLink {
 impl GcsLink {
     /// Sends to `gcs` from an ephemeral local port.
     pub fn new(gcs: &str) -> anyhow::Result<Self> {
-        let gcs: SocketAddr = gcs
-            .parse()
+        let gcs: SocketAddr = std::net::ToSocketAddrs::to_socket_addrs(gcs)
+            .ok()
+            .and_then(|mut addresses| addresses.next())
             .with_context(|| format!("ground station address '{gcs}'"))?;
         let socket = UdpSocket::bind("127.0.0.1:0").context("binding the GCS socket")?;
         socket.set_nonblocking(true)?;
@@ -654,9 +734,10 @@ impl GcsLink {
         let _ = self.socket.send_to(frames, self.gcs);
     }
 
-    fn poll(&mut self, buffer: &mut Vec<u8>) {
+    /// Splits every datagram waiting on the socket, each on its own.
+    fn poll(&mut self, splitter: &mut FrameSplitter) {
         while let Ok((n, _)) = self.socket.recv_from(&mut self.datagram) {
-            buffer.extend_from_slice(self.datagram.get(..n).unwrap_or(&[]));
+            splitter.push_datagram(self.datagram.get(..n).unwrap_or(&[]));
         }
     }
 }
@@ -676,6 +757,15 @@ pub struct LockstepCounters {
     pub telemetry_frames: u64,
     /// Frames from the ground station passed to the firmware.
     pub gcs_frames: u64,
+    /// Bytes from the firmware skipped as no frame (garbage, refused candidates).
+    pub skipped_bytes: u64,
+    /// Candidate frames from the firmware refused (bad checksum).
+    pub rejected_frames: u64,
+    /// Bytes from the ground station skipped as no frame.
+    pub gcs_skipped_bytes: u64,
+    /// Candidate frames from the ground station refused (bad checksum, or cut off by the end
+    /// of their datagram).
+    pub gcs_rejected_frames: u64,
 }
 
 /// The MAVLink signing timestamp of the wall clock now.
@@ -714,7 +804,6 @@ pub struct HilLink {
     splitter: FrameSplitter,
     gcs_splitter: FrameSplitter,
     rx: Vec<u8>,
-    gcs_rx: Vec<u8>,
     outgoing: Vec<u8>,
     /// This tick's bytes to the firmware: queued and ground station frames, then the tick's.
     to_firmware: Vec<u8>,
@@ -788,7 +877,6 @@ impl HilLink {
             splitter: FrameSplitter::default(),
             gcs_splitter: FrameSplitter::default(),
             rx: Vec::new(),
-            gcs_rx: Vec::new(),
             outgoing: Vec::new(),
             to_firmware: Vec::new(),
             tick_bytes: Vec::new(),
@@ -819,7 +907,13 @@ impl HilLink {
 
     /// Counters so far.
     pub fn counters(&self) -> LockstepCounters {
-        self.counters
+        LockstepCounters {
+            skipped_bytes: self.splitter.skipped,
+            rejected_frames: self.splitter.rejected,
+            gcs_skipped_bytes: self.gcs_splitter.skipped,
+            gcs_rejected_frames: self.gcs_splitter.rejected,
+            ..self.counters
+        }
     }
 
     /// The signing timestamp to send with now: the wall clock's, or the latest one of the
@@ -891,11 +985,7 @@ impl HilLink {
         if let Some(gcs) = &mut self.gcs
             && self.counters.ticks.is_multiple_of(GCS_POLL_TICKS)
         {
-            gcs.poll(&mut self.gcs_rx);
-        }
-        if !self.gcs_rx.is_empty() {
-            self.gcs_splitter.push(&self.gcs_rx);
-            self.gcs_rx.clear();
+            gcs.poll(&mut self.gcs_splitter);
         }
         self.to_firmware.clear();
         if let Some(tlog) = &mut self.tlog {

@@ -9,7 +9,7 @@ use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
 use sitl::crossing::{CrossingReport, LegReport, fly_crossing_with_faults};
 use sitl::faults::{FAULT_HELP, FaultPlan};
 use sitl::figures::{appendix_figure, write_trace_csv};
-use sitl::link::{DEFAULT_GCS, LinkSpec, parse_signing_key};
+use sitl::link::{DEFAULT_GCS, LinkSpec, parse_gcs_address, parse_signing_key};
 use sitl::linked::LinkOptions;
 use sitl::maneuver::{
     ManeuverError, ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked_report,
@@ -54,10 +54,10 @@ struct Common {
     /// udp:ADDR, tcp:ADDR or serial:PATH[:BAUD].
     #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
     link: LinkSpec,
-    /// Ground station UDP address the telemetry goes to, or `none`.
-    #[arg(long, default_value = DEFAULT_GCS, value_name = "ADDR|none")]
+    /// Ground station UDP address (IP:PORT) the telemetry goes to, or `none`.
+    #[arg(long, default_value = DEFAULT_GCS, value_parser = parse_gcs_address, value_name = "IP:PORT|none")]
     gcs: String,
-    /// Simulated seconds per wall-clock second, or `max`.
+    /// Simulated seconds per wall-clock second (0.01 to 1000), or `max`.
     #[arg(long, value_parser = parse_speed, default_value = "max", value_name = "FACTOR|max")]
     speed: Speed,
     /// MAVLink 2 signing key, 64 hexadecimal digits (e.g. sha256 of a passphrase): the
@@ -80,13 +80,7 @@ struct Common {
 struct Speed(Option<f64>);
 
 fn parse_speed(text: &str) -> Result<Speed, String> {
-    if text == "max" {
-        return Ok(Speed(None));
-    }
-    match text.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(Speed(Some(v))),
-        _ => Err(format!("speed '{text}' is not a positive number or 'max'")),
-    }
+    sitl::linked::parse_speed(text).map(Speed)
 }
 
 /// The link options of a run whose output folder is `out/<run>`.
@@ -197,10 +191,10 @@ struct MissionLinkArgs {
     /// directly, no MAVLink, no tlog: the campaign's runner). qemu and serial are refused.
     #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
     link: LinkSpec,
-    /// Ground station UDP address the telemetry goes to, or `none`.
-    #[arg(long, default_value = DEFAULT_GCS, value_name = "ADDR|none")]
+    /// Ground station UDP address (IP:PORT) the telemetry goes to, or `none`.
+    #[arg(long, default_value = DEFAULT_GCS, value_parser = parse_gcs_address, value_name = "IP:PORT|none")]
     gcs: String,
-    /// Simulated seconds per wall-clock second, or `max`.
+    /// Simulated seconds per wall-clock second (0.01 to 1000), or `max`.
     #[arg(long, value_parser = parse_speed, default_value = "max", value_name = "FACTOR|max")]
     speed: Speed,
     /// MAVLink log of the run (both directions); default `run.tlog` in the output folder.
@@ -383,6 +377,15 @@ fn run_mission(args: &MissionArgs) {
             firmware.ranges.resent,
             tlog.display()
         );
+        println!(
+            "  dropped: {} frames refused and {} bytes skipped from the firmware, {} and {} from the ground station; firmware errors_comm {}, {} commands unanswered",
+            lockstep.rejected_frames,
+            lockstep.skipped_bytes,
+            lockstep.gcs_rejected_frames,
+            lockstep.gcs_skipped_bytes,
+            firmware.link.comm_errors(),
+            firmware.link.commands_dropped
+        );
         json["link"] = json!({
             "kind": link_name(&args.link.link),
             "ticks": lockstep.ticks,
@@ -395,6 +398,12 @@ fn run_mission(args: &MissionArgs) {
             "range_requests_resent": firmware.ranges.resent,
             "firmware_tx_dropped": firmware.link.tx_dropped,
             "firmware_status_dropped": firmware.link.status_dropped,
+            "firmware_commands_dropped": firmware.link.commands_dropped,
+            "firmware_comm_errors": firmware.link.comm_errors(),
+            "rejected_frames": lockstep.rejected_frames,
+            "skipped_bytes": lockstep.skipped_bytes,
+            "gcs_rejected_frames": lockstep.gcs_rejected_frames,
+            "gcs_skipped_bytes": lockstep.gcs_skipped_bytes,
         });
     }
     println!("output: {}", dir.display());
@@ -574,11 +583,13 @@ fn run_qemu_maneuver(
 
 fn print_link_report(l: &sitl::link::LockstepCounters, f: &sitl::link::FaultCounters) {
     println!(
-        "  link: {} ticks, {} resent, {} late, {} duplicated answers; faults: {} of {} + {} packets lost, {} duplicated, {} reordered, {} corrupted, {} delayed",
+        "  link: {} ticks, {} resent, {} late, {} duplicated answers, {} + {} frames refused (firmware + ground station); faults: {} of {} + {} packets lost, {} duplicated, {} reordered, {} corrupted, {} delayed",
         l.ticks,
         l.lost,
         l.late,
         l.duplicated,
+        l.rejected_frames,
+        l.gcs_rejected_frames,
         f.lost,
         f.packets_out,
         f.packets_in,
@@ -596,6 +607,10 @@ fn link_json(l: &sitl::link::LockstepCounters, f: &sitl::link::FaultCounters) ->
         "late": l.late,
         "duplicated_answers": l.duplicated,
         "telemetry_frames": l.telemetry_frames,
+        "rejected_frames": l.rejected_frames,
+        "skipped_bytes": l.skipped_bytes,
+        "gcs_rejected_frames": l.gcs_rejected_frames,
+        "gcs_skipped_bytes": l.gcs_skipped_bytes,
         "faults": {
             "packets_out": f.packets_out,
             "packets_in": f.packets_in,

@@ -230,6 +230,26 @@ pub struct LinkStats {
     pub status_dropped: u32,
     /// Signature checks: accepted and refused frames by reason.
     pub signing: SigningStats,
+    /// COMMAND_LONG addressed to this vehicle whose COMMAND_ACK did not fit the transmit
+    /// buffer (the command was executed or refused, but the sender hears nothing and retries).
+    pub commands_dropped: u32,
+}
+
+impl LinkStats {
+    /// Received frames rejected (bad checksum, oversize, unsupported flags, undecodable
+    /// payload, refused by the signature check) plus commands left unanswered: the
+    /// `errors_comm` of SYS_STATUS. Garbage between frames is counted in bytes
+    /// ([`ParserStats::bytes_discarded`]), frames of unknown ids are not errors (another
+    /// dialect's messages) and are counted in [`ParserStats::unknown_message`].
+    pub fn comm_errors(&self) -> u32 {
+        self.parser
+            .bad_crc
+            .saturating_add(self.parser.oversize_length)
+            .saturating_add(self.parser.incompatible_flags)
+            .saturating_add(self.decode_errors)
+            .saturating_add(self.signing.refused())
+            .saturating_add(self.commands_dropped)
+    }
 }
 
 /// The vehicle's MAVLink endpoint.
@@ -243,6 +263,7 @@ pub struct Endpoint {
     missions: MissionServer,
     status: telemetry::StatusQueue,
     decode_errors: u32,
+    commands_dropped: u32,
     verifier: Verifier,
 }
 
@@ -258,6 +279,7 @@ impl Endpoint {
             missions: MissionServer::default(),
             status: telemetry::StatusQueue::default(),
             decode_errors: 0,
+            commands_dropped: 0,
             verifier: Verifier::new(),
         }
     }
@@ -293,6 +315,7 @@ impl Endpoint {
             tx_dropped: tx.dropped,
             status_dropped: self.status.dropped(),
             signing: self.verifier.stats(),
+            commands_dropped: self.commands_dropped,
         }
     }
 
@@ -451,12 +474,17 @@ impl Endpoint {
         let _dropped = self.status.push(MavSeverity::MAV_SEVERITY_NOTICE, text);
     }
 
+    /// Queues a COMMAND_ACK; one that does not fit counts its command as dropped.
     fn send_ack(&mut self, ack: &CommandAck) -> Result<(), TxFull> {
-        self.encoder.send_payload(
+        let sent = self.encoder.send_payload(
             COMMAND_ACK_DATA::ID,
             COMMAND_ACK_DATA::EXTRA_CRC,
             &ack.payload(),
-        )
+        );
+        if sent.is_err() {
+            self.commands_dropped = self.commands_dropped.wrapping_add(1);
+        }
+        sent
     }
 
     fn send_mission(&mut self, reply: &MissionReply) {
@@ -483,16 +511,9 @@ impl Endpoint {
         self.encoder.send(message)
     }
 
-    /// Received frames rejected so far (bad checksum, oversize, unsupported flags,
-    /// undecodable payload, refused by the signature check): the `errors_comm` of SYS_STATUS.
+    /// The `errors_comm` of SYS_STATUS so far ([`LinkStats::comm_errors`]).
     pub fn comm_errors(&self) -> u32 {
-        let stats = self.parser.stats();
-        stats
-            .bad_crc
-            .saturating_add(stats.oversize_length)
-            .saturating_add(stats.incompatible_flags)
-            .saturating_add(self.decode_errors)
-            .saturating_add(self.verifier.stats().refused())
+        self.stats().comm_errors()
     }
 
     /// Queues a STATUSTEXT event.
