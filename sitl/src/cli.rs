@@ -22,7 +22,9 @@ pub fn parse_or_exit<T: Parser>() -> T {
                     .take_while(|l| !l.starts_with("Usage:"))
                     .map(str::trim)
                     .filter(|l| {
-                        !l.is_empty() && !l.starts_with("tip:") && !l.starts_with("For more information")
+                        !l.is_empty()
+                            && !l.starts_with("tip:")
+                            && !l.starts_with("For more information")
                     })
                     .collect();
                 let line = if message.is_empty() {

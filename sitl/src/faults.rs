@@ -297,9 +297,15 @@ impl Fault {
                 let (channel, value) = split_pair(need("CH=VALUE")?, '=', "CH=VALUE")?;
                 let channel = ImuChannel::parse(channel)?;
                 let (limit, unit) = if channel.gyro {
-                    (crate::sensors::GYRO_FULL_SCALE, "rad/s (the gyro's full scale)")
+                    (
+                        crate::sensors::GYRO_FULL_SCALE,
+                        "rad/s (the gyro's full scale)",
+                    )
                 } else {
-                    (crate::sensors::ACCEL_FULL_SCALE, "m/s^2 (the accelerometer's full scale)")
+                    (
+                        crate::sensors::ACCEL_FULL_SCALE,
+                        "m/s^2 (the accelerometer's full scale)",
+                    )
                 };
                 Fault::ImuBias {
                     channel,
@@ -341,7 +347,11 @@ impl Fault {
                 Fault::Rotor { index, loss }
             }
             "current" => Fault::Current {
-                velocity: speed_at_most(vector(need("VX,VY,VH")?, "current")?, MAX_CURRENT_MPS, "current")?,
+                velocity: speed_at_most(
+                    vector(need("VX,VY,VH")?, "current")?,
+                    MAX_CURRENT_MPS,
+                    "current",
+                )?,
             },
             "gust" => {
                 let text = need("VX,VY,VH[,STD]")?;
@@ -360,7 +370,11 @@ impl Fault {
                     _ => return Err(format!("gust '{text}' is not VX,VY,VH[,STD]")),
                 };
                 Fault::Gust {
-                    velocity: speed_at_most(vector(&wind.join(","), "gust")?, MAX_WIND_MPS, "gust")?,
+                    velocity: speed_at_most(
+                        vector(&wind.join(","), "gust")?,
+                        MAX_WIND_MPS,
+                        "gust",
+                    )?,
                     turbulence_std: std,
                 }
             }

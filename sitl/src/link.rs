@@ -431,10 +431,9 @@ impl LinkSpec {
                 let (path, baud) = match rest.rsplit_once(':') {
                     Some((path, baud)) if !path.is_empty() => (
                         path,
-                        baud.parse::<u32>()
-                            .ok()
-                            .filter(|&b| b > 0)
-                            .ok_or_else(|| format!("baud rate '{baud}' is not a positive whole number"))?,
+                        baud.parse::<u32>().ok().filter(|&b| b > 0).ok_or_else(|| {
+                            format!("baud rate '{baud}' is not a positive whole number")
+                        })?,
                     ),
                     _ => (rest, DEFAULT_BAUD),
                 };

@@ -33,6 +33,7 @@ fn unit(spec: &MissionSpec, salt: u64) -> f64 {
 struct TestRunner {
     parameters: String,
     energy_scale: f64,
+    version: &'static str,
 }
 
 impl TestRunner {
@@ -40,6 +41,7 @@ impl TestRunner {
         TestRunner {
             parameters: r#"{"runner":"test","nodes":400}"#.to_string(),
             energy_scale: 1.0,
+            version: "test-1",
         }
     }
 }
@@ -87,7 +89,7 @@ impl MissionRunner for TestRunner {
     }
 
     fn code_version(&self) -> String {
-        "test-1".to_string()
+        self.version.to_string()
     }
 
     fn parameters_json(&self) -> String {
@@ -242,11 +244,15 @@ fn resumed_campaign_skips_finished_runs_and_loses_none() {
     let dir = scratch("resume");
     let db = dir.join("c.sqlite");
     let runner = TestRunner::new();
-    // The interrupted campaign got through the first half of the seeds.
-    run_campaign(&db, &plan(6, Shard::ALL), &runner, Some(2), false).unwrap();
+    // The interrupted campaign got through the first half of the seeds: the rows of the
+    // second half are taken out again, as if they had never been committed.
+    run_campaign(&db, &plan(12, Shard::ALL), &runner, Some(2), false).unwrap();
+    Connection::open(&db)
+        .unwrap()
+        .execute("DELETE FROM runs WHERE cave_seed > 6", [])
+        .unwrap();
     let before = stored(&db);
     assert_eq!(before.len(), 24);
-    std::thread::sleep(std::time::Duration::from_millis(20));
 
     let resumed = run_campaign(&db, &plan(12, Shard::ALL), &runner, Some(2), false).unwrap();
     assert_eq!(
@@ -265,16 +271,13 @@ fn resumed_campaign_skips_finished_runs_and_loses_none() {
             "finished rows untouched (rowid, timestamp, content)"
         );
     }
-    let latest_old = before
-        .iter()
-        .map(|s| s.record.finished_at_ms)
-        .max()
-        .unwrap();
+    // The resumed runs come after the finished ones (rowids only grow; no wall clock).
+    let last_old = before.iter().map(|s| s.rowid).max().unwrap();
     assert!(
         after
             .iter()
             .filter(|s| !before.iter().any(|b| b.rowid == s.rowid))
-            .all(|s| s.record.finished_at_ms > latest_old)
+            .all(|s| s.rowid > last_old && s.record.spec.seed > 6)
     );
     let unsharded = dir.join("whole.sqlite");
     run_campaign(&unsharded, &plan(12, Shard::ALL), &runner, None, false).unwrap();
@@ -325,7 +328,7 @@ fn conflicting_duplicates_fail_the_merge_and_write_nothing() {
         energy_scale: 1.5,
         ..TestRunner::new()
     };
-    run_campaign(&b, &plan(4, Shard::ALL), &other, Some(1), false).unwrap();
+    run_campaign(&b, &plan(3, Shard::ALL), &other, Some(1), false).unwrap();
     let merged = dir.join("m.sqlite");
     CampaignDb::merge(&merged, &[a.as_path()]).unwrap();
     let before = std::fs::read(&merged).unwrap();
@@ -370,14 +373,14 @@ fn foreign_databases_are_refused_untouched() {
     };
     let error = run_campaign(
         &other_parameters,
-        &plan(4, Shard::ALL),
+        &plan(2, Shard::ALL),
         &changed,
         Some(1),
         false,
     )
     .unwrap_err();
     assert!(
-        format!("{error:#}").contains("other parameters"),
+        format!("{error:#}").contains("parameter nodes 400 vs 800"),
         "{error:#}"
     );
     assert_eq!(std::fs::read(&other_parameters).unwrap(), bytes);
@@ -404,6 +407,133 @@ fn foreign_databases_are_refused_untouched() {
     let bytes = std::fs::read(&text).unwrap();
     assert!(run_campaign(&text, &plan(2, Shard::ALL), &runner, Some(1), false).is_err());
     assert_eq!(std::fs::read(&text).unwrap(), bytes);
+}
+
+/// The one-line error of a refused campaign run or merge.
+fn one_line(error: anyhow::Error) -> String {
+    let text = format!("{error:#}");
+    assert!(!text.contains('\n'), "{text}");
+    text
+}
+
+#[test]
+fn resume_refuses_another_campaign_definition_untouched() {
+    let dir = scratch("resume-mismatch");
+    let db = dir.join("c.sqlite");
+    let runner = TestRunner::new();
+    let shard = |index, count| Shard { index, count };
+    run_campaign(&db, &plan(4, shard(0, 2)), &runner, Some(1), false).unwrap();
+    let bytes = std::fs::read(&db).unwrap();
+    let other_code = TestRunner {
+        version: "test-2",
+        ..TestRunner::new()
+    };
+    let other_edge_cost = TestRunner {
+        parameters: r#"{"runner":"test","nodes":400,"edge_cost":"dynamic"}"#.to_string(),
+        ..TestRunner::new()
+    };
+    let cases: [(CampaignPlan, &TestRunner, &str); 6] = [
+        (
+            CampaignPlan {
+                first_seed: 5,
+                ..plan(4, shard(0, 2))
+            },
+            &runner,
+            "first seed 1 vs 5",
+        ),
+        (plan(6, shard(0, 2)), &runner, "caves 4 vs 6"),
+        (plan(4, shard(1, 2)), &runner, "shards 0/2 vs 1/2"),
+        (plan(4, shard(0, 3)), &runner, "shard count 2 vs 3"),
+        (
+            plan(4, shard(0, 2)),
+            &other_code,
+            "code version 'test-1' vs 'test-2'",
+        ),
+        (
+            plan(4, shard(0, 2)),
+            &other_edge_cost,
+            "parameter edge_cost \"(none)\" vs \"dynamic\"",
+        ),
+    ];
+    for (other, runner, needle) in cases {
+        let error = one_line(run_campaign(&db, &other, runner, Some(1), false).unwrap_err());
+        assert!(error.contains(needle), "{needle}: {error}");
+        assert!(error.contains("another campaign"), "{error}");
+        assert_eq!(
+            std::fs::read(&db).unwrap(),
+            bytes,
+            "{needle}: file untouched"
+        );
+    }
+    // The same definition resumes.
+    let again = run_campaign(&db, &plan(4, shard(0, 2)), &runner, Some(1), false).unwrap();
+    assert_eq!((again.skipped, again.flown), (8, 0));
+}
+
+#[test]
+fn merge_refuses_databases_of_different_campaigns() {
+    let dir = scratch("merge-mismatch");
+    let runner = TestRunner::new();
+    let shard = |index| Shard { index, count: 2 };
+    let path = |name: &str| dir.join(format!("{name}.sqlite"));
+    run_campaign(&path("s0"), &plan(4, shard(0)), &runner, Some(1), false).unwrap();
+    run_campaign(&path("s1"), &plan(4, shard(1)), &runner, Some(1), false).unwrap();
+    let seeds = CampaignPlan {
+        first_seed: 9,
+        ..plan(4, shard(1))
+    };
+    run_campaign(&path("seeds"), &seeds, &runner, Some(1), false).unwrap();
+    run_campaign(&path("caves"), &plan(6, shard(1)), &runner, Some(1), false).unwrap();
+    let other_code = TestRunner {
+        version: "test-2",
+        ..TestRunner::new()
+    };
+    run_campaign(
+        &path("code"),
+        &plan(4, shard(1)),
+        &other_code,
+        Some(1),
+        false,
+    )
+    .unwrap();
+    let three = Shard { index: 1, count: 3 };
+    run_campaign(&path("thirds"), &plan(4, three), &runner, Some(1), false).unwrap();
+    for (other, needle) in [
+        ("seeds", "first seed 1 vs 9"),
+        ("caves", "caves 4 vs 6"),
+        ("code", "code version 'test-1' vs 'test-2'"),
+        ("thirds", "shard count 2 vs 3"),
+    ] {
+        let out = dir.join(format!("m-{other}.sqlite"));
+        let error = one_line(CampaignDb::merge(&out, &[&path("s0"), &path(other)]).unwrap_err());
+        assert!(error.contains(needle), "{needle}: {error}");
+        assert!(!out.exists(), "nothing written");
+    }
+    // Shards of one campaign merge, and the result says which shards it holds.
+    let merged = path("merged");
+    CampaignDb::merge(&merged, &[&path("s0")]).unwrap();
+    let before = std::fs::read(&merged).unwrap();
+    let error = one_line(CampaignDb::merge(&merged, &[&path("caves")]).unwrap_err());
+    assert!(error.contains("caves 4 vs 6"), "{error}");
+    assert_eq!(
+        std::fs::read(&merged).unwrap(),
+        before,
+        "existing output untouched"
+    );
+    CampaignDb::merge(&merged, &[&path("s1")]).unwrap();
+    let db = CampaignDb::open_read_only(&merged).unwrap();
+    assert_eq!(db.definition().shards_text(), "0,1/2");
+    assert_eq!(db.definition().first_seed, 1);
+    assert_eq!(db.definition().caves, 4);
+}
+
+#[test]
+fn the_closed_loop_runner_records_a_hash_of_its_sources() {
+    let version = sitl::mission::ClosedLoopRunner::default().code_version();
+    let hash = sitl::mission::SOURCE_HASH;
+    assert_eq!(hash.len(), 16, "{hash}");
+    assert!(hash.bytes().all(|b| b.is_ascii_hexdigit()), "{hash}");
+    assert!(version.ends_with(&format!("sources {hash}")), "{version}");
 }
 
 /// Checks the PNG signature, a non-empty IHDR and the IEND trailer.
@@ -744,8 +874,96 @@ fn binary_reports_and_refuses_bad_input() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(report_dir.join("report.md").is_file());
-    let out = tools(&["campaign", "--shard", "3/2"]);
-    assert_eq!(out.status.code(), Some(2));
+    let never = dir.join("never.sqlite");
+    let never = never.to_string_lossy();
+    for (args, flag) in [
+        (&["campaign", "--shard", "3/2"][..], "--shard"),
+        (&["campaign", "--jobs", "0"], "--jobs"),
+        (&["campaign", "--jobs", "100000"], "--jobs"),
+        (&["campaign", "--caves", "0"], "--caves"),
+        (
+            &["campaign", "--first-seed", "9223372036854775808"],
+            "--first-seed",
+        ),
+        (
+            &[
+                "campaign",
+                "--first-seed",
+                "9223372036854775807",
+                "--caves",
+                "2",
+            ],
+            "--first-seed",
+        ),
+        (&["campaign", "--failure-energy", "nan"], "--failure-energy"),
+        (&["campaign", "--failure-energy", "0"], "--failure-energy"),
+        (
+            &[
+                "campaign",
+                "report",
+                "--db",
+                "x",
+                "--report",
+                "y",
+                "--failure-energy",
+                "inf",
+            ],
+            "--failure-energy",
+        ),
+        (
+            &[
+                "plan",
+                "--seed",
+                "2",
+                "--problem",
+                "air",
+                "--vehicle",
+                "air",
+                "--hybrid-nodes",
+                "99999999",
+            ],
+            "--hybrid-nodes",
+        ),
+        (
+            &[
+                "plan",
+                "--seed",
+                "2",
+                "--problem",
+                "air",
+                "--vehicle",
+                "air",
+                "--r-max-edge",
+                "100",
+            ],
+            "--r-max-edge",
+        ),
+        (
+            &[
+                "plan",
+                "--seed",
+                "2",
+                "--problem",
+                "air",
+                "--vehicle",
+                "air",
+                "--budget",
+                "0",
+            ],
+            "--budget",
+        ),
+    ] {
+        let mut args = args.to_vec();
+        if args.get(1) != Some(&"report") && args[0] == "campaign" {
+            args.extend(["--db", &never]);
+        }
+        let out = tools(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(flag), "{args:?}: {err}");
+    }
+    assert!(!dir.join("never.sqlite").exists(), "no database created");
     let missing = dir.join("missing.sqlite");
     let out = tools(&[
         "campaign",

@@ -412,7 +412,10 @@ mod tests {
         let far = crate::flight::MAX_GOAL_COORDINATE_M + 1.0;
         // 200 km north: the goal that was accepted and started.
         for (bad, result) in [
-            (item(0, 200_000.0), MavMissionResult::MAV_MISSION_INVALID_PARAM5_X),
+            (
+                item(0, 200_000.0),
+                MavMissionResult::MAV_MISSION_INVALID_PARAM5_X,
+            ),
             (
                 MISSION_ITEM_INT_DATA {
                     y: (far * LOCAL_POSITION_SCALE) as i32,

@@ -543,7 +543,9 @@ impl CampaignDb {
                     path.display()
                 );
             }
-            definition.shards.extend(db.definition.shards.iter().copied());
+            definition
+                .shards
+                .extend(db.definition.shards.iter().copied());
         }
         let mut target = if out.exists() {
             let target = CampaignDb::open_existing(out, OpenFlags::SQLITE_OPEN_READ_WRITE)?;
@@ -556,7 +558,9 @@ impl CampaignDb {
                     first.display()
                 );
             }
-            definition.shards.extend(target.definition.shards.iter().copied());
+            definition
+                .shards
+                .extend(target.definition.shards.iter().copied());
             target
         } else {
             CampaignDb::open_or_create(out, &identity, &definition)?

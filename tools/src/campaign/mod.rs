@@ -397,13 +397,11 @@ pub fn run(args: &CampaignArgs, runner: Option<&dyn MissionRunner>) -> anyhow::R
             );
             Ok(())
         }
-        Some(CampaignAction::Report(report_args)) => {
-            write_report_of(
-                &report_args.db,
-                &report_args.report,
-                report_args.failure_energy,
-            )
-        }
+        Some(CampaignAction::Report(report_args)) => write_report_of(
+            &report_args.db,
+            &report_args.report,
+            report_args.failure_energy,
+        ),
         None => {
             let run_args = &args.run;
             let runner = runner.context("this build has no closed-loop mission runner linked")?;
