@@ -45,8 +45,8 @@ pub struct EnergyTableArgs {
     /// Build (or check) the pass-through tables of the dynamic edge cost instead.
     #[arg(long)]
     pub dynamic: bool,
-    /// Worker threads (default: all cores).
-    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    /// Worker threads, 1 to 1024 (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=tools::campaign::MAX_JOBS as i64))]
     pub jobs: Option<u16>,
     /// Instead of building, re-fly N evenly spread entries of the table at --out and
     /// compare them with the stored values.

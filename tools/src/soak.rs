@@ -82,8 +82,8 @@ pub struct SoakArgs {
     /// faults.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Missions flown in parallel (default: all cores).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    /// Missions flown in parallel, 1 to 1024 (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=crate::campaign::MAX_JOBS))]
     pub jobs: Option<u64>,
     /// Folder of the missions' `.tlog` files.
     #[arg(long, value_name = "DIR", default_value = "out/soak")]

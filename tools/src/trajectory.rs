@@ -46,7 +46,7 @@ pub struct TrajectoryArgs {
     /// Apply the paper's pre-filter to the velocity at the node.
     #[arg(long, value_enum)]
     prefilter: Switch,
-    /// Cruise speed v_c in m/s (finite, > 0).
+    /// Cruise speed v_c in m/s, 0.01 to 100.
     #[arg(long, default_value_t = 1.0, value_parser = parse_positive_speed, allow_negative_numbers = true)]
     cruise_speed: f64,
     /// Cost that picks the trajectory.
@@ -67,14 +67,23 @@ pub enum Switch {
     Off,
 }
 
+/// Range of `--cruise-speed`, m/s: the vehicle cruises at 1 m/s in air and 0.5 m/s in water;
+/// below 1 cm/s the example's segments last days and its integrals lose every digit (1e-300
+/// printed NaN), above 100 m/s it describes no vehicle.
+pub const CRUISE_SPEED_RANGE_MPS: std::ops::RangeInclusive<f64> = 0.01..=100.0;
+
 fn parse_positive_speed(text: &str) -> Result<f64, String> {
     let v: f64 = text
         .parse()
         .map_err(|_| format!("'{text}' is not a number"))?;
-    if v.is_finite() && v > 0.0 {
+    if CRUISE_SPEED_RANGE_MPS.contains(&v) {
         Ok(v)
     } else {
-        Err(format!("cruise speed must be finite and > 0, got '{text}'"))
+        Err(format!(
+            "cruise speed must be in {}..={} m/s, got '{text}'",
+            CRUISE_SPEED_RANGE_MPS.start(),
+            CRUISE_SPEED_RANGE_MPS.end()
+        ))
     }
 }
 
