@@ -111,7 +111,13 @@ fn bad_input_exits_2_with_one_line() -> Result<()> {
         &["trajectory", "--prefilter", "on", "--cruise-speed", "nan"],
         &["trajectory", "--prefilter", "on", "--cruise-speed", "inf"],
         // Outside the documented range (1e-300 printed NaN integrals).
-        &["trajectory", "--prefilter", "on", "--cruise-speed", "1e-300"],
+        &[
+            "trajectory",
+            "--prefilter",
+            "on",
+            "--cruise-speed",
+            "1e-300",
+        ],
         &["trajectory", "--prefilter", "on", "--cruise-speed", "1e300"],
         &["trajectory", "--prefilter", "on", "--cost", "energy"],
         &["trajectory"],
