@@ -811,7 +811,10 @@ mod tests {
             );
         }
         let outcome = crate::outcome::Outcome::of_mission(run.status, true);
-        assert_eq!(outcome, Some(crate::outcome::Outcome::NoPath { at_start: true }));
+        assert_eq!(
+            outcome,
+            Some(crate::outcome::Outcome::NoPath { at_start: true })
+        );
     }
 
     #[test]
@@ -858,8 +861,33 @@ mod tests {
         (map_with(dims, 2, &prior), truth)
     }
 
+    /// Flood fill of `truth` by face neighbours (the collision rule's connectivity).
+    fn face_connected(truth: &VoxelMap, start: Voxel, goal: Voxel) -> bool {
+        let mut seen = std::collections::BTreeSet::from([start]);
+        let mut queue = std::collections::VecDeque::from([start]);
+        while let Some(v) = queue.pop_front() {
+            if v == goal {
+                return true;
+            }
+            for d in [
+                [1, 0, 0],
+                [-1, 0, 0],
+                [0, 1, 0],
+                [0, -1, 0],
+                [0, 0, 1],
+                [0, 0, -1],
+            ] {
+                let w = Voxel::new(v.i + d[0], v.j + d[1], v.k + d[2]);
+                if truth.in_bounds(w) && !truth.is_obstacle(w) && seen.insert(w) {
+                    queue.push_back(w);
+                }
+            }
+        }
+        false
+    }
+
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(24))]
+        #![proptest_config(ProptestConfig::with_cases(64))]
         #[test]
         fn every_plan_equals_dijkstra_and_transitions_are_vertical(
             rock in proptest::collection::vec(proptest::array::uniform3(1i32..9), 0..80),
@@ -902,12 +930,13 @@ mod tests {
                 }
             }
             prop_assert_eq!(changes, m.stats().medium_changes);
-            // "No path" only on a roadmap that refused nothing; otherwise the full container.
-            let refused = m.planner().roadmap().capacity_exceeded();
+            // The answer agrees with the flood fill of the truth: "goal reached" only where
+            // start and goal connect, "no path" only where they do not.
+            let connected = face_connected(&truth, start, goal);
             match run.status {
-                MissionStatus::Arrived => {}
-                MissionStatus::NoPath { .. } => prop_assert!(refused.is_none(), "{:?}", refused),
-                MissionStatus::Failed(MissionError::Capacity(c)) => prop_assert_eq!(refused, Some(c)),
+                MissionStatus::Arrived => prop_assert!(connected, "arrived through rock"),
+                MissionStatus::NoPath { .. } => prop_assert!(!connected, "false no path"),
+                MissionStatus::Failed(MissionError::Capacity(_)) => {}
                 other => prop_assert!(false, "{:?}", other),
             }
         }

@@ -6,9 +6,7 @@
 use crate::cave::{Cave, CaveParams};
 use crate::mission::Vehicle;
 use firmware::mission::MissionConfig;
-use firmware::planning::graph::{
-    CostPolicy, EdgeCostModel, Roadmap,
-};
+use firmware::planning::graph::{CostPolicy, EdgeCostModel, Roadmap};
 use firmware::planning::planner::Planner;
 use firmware::planning::prm::{build_roadmap, equal_density_node_count};
 use firmware::planning::voxel::{Voxel, VoxelMap, VoxelState, WaterLevel};

@@ -65,7 +65,7 @@ impl ProblemRow {
 
     fn reason(&self) -> String {
         match (&self.run, &self.error) {
-            (Some(r), _) => r.reason.clone(),
+            (Some(r), _) => r.reason.to_string(),
             (None, Some(e)) => format!("setup: {e}"),
             (None, None) => "setup".into(),
         }
@@ -161,13 +161,24 @@ pub fn summarise(rows: &[&ProblemRow]) -> ColumnSummary {
             }
         } else if connected {
             let reason = row.reason();
-            s.false_no_path += usize::from(reason.starts_with("no path"));
+            s.false_no_path +=
+                usize::from(row.run.as_ref().is_some_and(|r| {
+                    matches!(r.reason, firmware::outcome::Outcome::NoPath { .. })
+                }));
             *s.failures.entry(reason).or_default() += 1;
         }
     }
     let solved = s.solved_connected + s.solved_unconnected;
-    s.mean_energy_j = if solved > 0 { energy / solved as f64 } else { 0.0 };
-    s.mean_length_ratio = if ratios > 0 { ratio / ratios as f64 } else { 0.0 };
+    s.mean_energy_j = if solved > 0 {
+        energy / solved as f64
+    } else {
+        0.0
+    };
+    s.mean_length_ratio = if ratios > 0 {
+        ratio / ratios as f64
+    } else {
+        0.0
+    };
     s
 }
 
@@ -187,7 +198,11 @@ pub fn paired_saving(a: &[&ProblemRow], b: &[&ProblemRow]) -> (f64, usize) {
     let (sa, sb) = pairs
         .iter()
         .fold((0.0, 0.0), |(sa, sb), (x, y)| (sa + x, sb + y));
-    let saving = if sb > 0.0 { 100.0 * (1.0 - sa / sb) } else { 0.0 };
+    let saving = if sb > 0.0 {
+        100.0 * (1.0 - sa / sb)
+    } else {
+        0.0
+    };
     (saving, pairs.len())
 }
 

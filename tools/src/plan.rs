@@ -17,7 +17,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use firmware::mission::{EdgeCaseProcedure, Mission, MissionConfig, MissionStats, MissionStatus};
-use firmware::outcome::{Container, Outcome};
+use firmware::outcome::Outcome;
 use firmware::planning::dstar::{NodeId, PlanningGraph};
 use firmware::planning::graph::EdgeCostModel;
 use firmware::planning::planner::{PATH_CAPACITY, Planner};

@@ -830,6 +830,75 @@ mod tests {
         }
     }
 
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+        /// The autopilot's case: costs change (and a node is recycled) while a budgeted search
+        /// is still unfinished; each change is followed by one bounded step only, and the
+        /// search that finally converges equals Dijkstra from scratch.
+        #[test]
+        fn changes_during_an_unfinished_search_still_converge_to_the_oracle(
+            positions in proptest::collection::vec((0i32..8, 0i32..8), MAX_TEST_NODES),
+            density in 1u8..6,
+            edges_seed in proptest::collection::vec(any::<u8>(), MAX_TEST_NODES * MAX_TEST_NODES),
+            start in any::<u16>(),
+            goal in any::<u16>(),
+            budget in 1u32..4,
+            operations in proptest::collection::vec((0u8..4, any::<u16>(), any::<u16>(), any::<u8>()), 1..30),
+        ) {
+            let n = MAX_TEST_NODES;
+            let mut graph = TestGraph { position: positions, cost: vec![vec![f32::INFINITY; n]; n], active: n };
+            for u in 0..n {
+                for v in 0..n {
+                    let r = edges_seed[u * n + v];
+                    if u != v && r % 8 < density {
+                        graph.cost[u][v] = random_cost(&graph, u, v, r);
+                    }
+                }
+            }
+            let (start, goal) = ((usize::from(start) % n) as NodeId, (usize::from(goal) % n) as NodeId);
+            let mut planner: DStarLite<32> = DStarLite::new();
+            planner.initialise(&graph, start, goal).expect("in capacity");
+            planner.compute_shortest_path(&graph, budget).expect("in capacity");
+            for (kind, a, b, value) in operations {
+                let (u, v) = (usize::from(a) % n, usize::from(b) % n);
+                match kind {
+                    0 | 1 if u != v => {
+                        let old = graph.cost[u][v];
+                        let new = if kind == 0 { f32::INFINITY } else { random_cost(&graph, u, v, value) };
+                        graph.cost[u][v] = new;
+                        planner.edge_cost_changed(&graph, u as NodeId, v as NodeId, old, new).expect("in capacity");
+                    }
+                    // Recycle u: every edge at it becomes infinite, then its vertex is reset and
+                    // it comes back as a new node with fresh edges.
+                    2 if u != usize::from(start) && u != usize::from(goal) => {
+                        for w in 0..n {
+                            for (from, to) in [(u, w), (w, u)] {
+                                let old = graph.cost[from][to];
+                                if old.is_finite() {
+                                    graph.cost[from][to] = f32::INFINITY;
+                                    planner.edge_cost_changed(&graph, from as NodeId, to as NodeId, old, f32::INFINITY).expect("in capacity");
+                                }
+                            }
+                        }
+                        planner.reset_vertex(u as NodeId);
+                        for w in 0..n {
+                            let bits = value.rotate_left(w as u32);
+                            for (from, to, bit) in [(u, w, 1u8), (w, u, 2u8)] {
+                                if from != to && bits & bit != 0 {
+                                    graph.cost[from][to] = random_cost(&graph, from, to, bits);
+                                    planner.edge_cost_changed(&graph, from as NodeId, to as NodeId, f32::INFINITY, graph.cost[from][to]).expect("in capacity");
+                                }
+                            }
+                        }
+                    }
+                    _ => {}
+                }
+                planner.compute_shortest_path(&graph, budget).expect("in capacity");
+            }
+            check_against_oracle(&mut planner, &graph, budget)?;
+        }
+    }
+
     #[test]
     fn start_equal_to_goal_costs_nothing() {
         let graph = TestGraph {

@@ -127,11 +127,7 @@ impl<const N: usize, const C: usize> EdgePool<N, C> {
             next: NO_CHUNK,
         }; C];
         for (n, chunk) in chunks.iter_mut().enumerate() {
-            chunk.next = if n + 1 < C {
-                (n + 1) as u16
-            } else {
-                NO_CHUNK
-            };
+            chunk.next = if n + 1 < C { (n + 1) as u16 } else { NO_CHUNK };
         }
         Self {
             chunks,
@@ -202,7 +198,11 @@ impl<const N: usize, const C: usize> EdgePool<N, C> {
         let degree = self.degree(node);
         HalfEdges {
             chunks: &self.chunks,
-            chunk: self.head.get(usize::from(node)).copied().unwrap_or(NO_CHUNK),
+            chunk: self
+                .head
+                .get(usize::from(node))
+                .copied()
+                .unwrap_or(NO_CHUNK),
             slot: 0,
             in_chunk: if degree == 0 {
                 0
@@ -229,7 +229,13 @@ impl<const N: usize, const C: usize> EdgePool<N, C> {
     /// The class of `node -> to`, `None` when there is no such half-edge.
     pub fn class_of(&self, node: NodeId, to: NodeId) -> Option<EdgeClass> {
         let (chunk, slot) = self.slot_of(node, to)?;
-        Some(self.chunks.get(usize::from(chunk))?.slots.get(slot)?.class())
+        Some(
+            self.chunks
+                .get(usize::from(chunk))?
+                .slots
+                .get(slot)?
+                .class(),
+        )
     }
 
     /// Sets the class of `node -> to`; returns the old class, `None` without the half-edge.

@@ -311,7 +311,9 @@ impl Roadmap {
 
     fn is_dead(&self, node: NodeId) -> bool {
         let n = usize::from(node);
-        self.dead.get(n / 32).is_some_and(|w| w & (1 << (n % 32)) != 0)
+        self.dead
+            .get(n / 32)
+            .is_some_and(|w| w & (1 << (n % 32)) != 0)
     }
 
     fn set_dead(&mut self, node: NodeId, dead: bool) {
@@ -361,7 +363,11 @@ impl Roadmap {
     }
 
     fn unlink_from_bucket(&mut self, bucket: usize, node: NodeId) {
-        let next = self.next_in_bucket.get(usize::from(node)).copied().unwrap_or(NO_NODE);
+        let next = self
+            .next_in_bucket
+            .get(usize::from(node))
+            .copied()
+            .unwrap_or(NO_NODE);
         if self.bucket_head.get(bucket) == Some(&node) {
             if let Some(h) = self.bucket_head.get_mut(bucket) {
                 *h = next;
@@ -370,7 +376,11 @@ impl Roadmap {
         }
         let mut at = self.bucket_head.get(bucket).copied().unwrap_or(NO_NODE);
         while at != NO_NODE {
-            let after = self.next_in_bucket.get(usize::from(at)).copied().unwrap_or(NO_NODE);
+            let after = self
+                .next_in_bucket
+                .get(usize::from(at))
+                .copied()
+                .unwrap_or(NO_NODE);
             if after == node {
                 if let Some(slot) = self.next_in_bucket.get_mut(usize::from(at)) {
                     *slot = next;
@@ -625,7 +635,9 @@ impl Roadmap {
         let (Some(va), Some(vb)) = (self.voxel(a), self.voxel(b)) else {
             return Ok(false);
         };
-        if !self.may_connect(va, vb) || !self.priced(model, va, vb) || self.edge_class(a, b).is_some()
+        if !self.may_connect(va, vb)
+            || !self.priced(model, va, vb)
+            || self.edge_class(a, b).is_some()
         {
             return Ok(false);
         }

@@ -255,8 +255,16 @@ mod tests {
             map.set_state(Voxel::new(5, j, 0), state);
         }
         let mut lattice = Box::new(Lattice::new());
-        lattice.begin(&map, Voxel::new(0, 0, 0), Voxel::new(9, 0, 0), VehicleMode::AirOnly);
-        assert_eq!(run(&mut lattice, &map), LatticeStatus::Found(Pass::BelievedFree));
+        lattice.begin(
+            &map,
+            Voxel::new(0, 0, 0),
+            Voxel::new(9, 0, 0),
+            VehicleMode::AirOnly,
+        );
+        assert_eq!(
+            run(&mut lattice, &map),
+            LatticeStatus::Found(Pass::BelievedFree)
+        );
         let c = chain(&lattice, &map);
         assert_eq!(c.last(), Some(&Voxel::new(0, 0, 0)));
         assert!(c.contains(&Voxel::new(5, 4, 0)), "through the free gap");
@@ -266,12 +274,25 @@ mod tests {
         }
         // Close the free gap: the assumed one is the way.
         map.set_state(Voxel::new(5, 4, 0), VoxelState::ConfirmedObstacle);
-        lattice.begin(&map, Voxel::new(0, 0, 0), Voxel::new(9, 0, 0), VehicleMode::AirOnly);
-        assert_eq!(run(&mut lattice, &map), LatticeStatus::Found(Pass::ThroughAssumed));
+        lattice.begin(
+            &map,
+            Voxel::new(0, 0, 0),
+            Voxel::new(9, 0, 0),
+            VehicleMode::AirOnly,
+        );
+        assert_eq!(
+            run(&mut lattice, &map),
+            LatticeStatus::Found(Pass::ThroughAssumed)
+        );
         assert_eq!(chain(&lattice, &map).len(), 10);
         // Confirm it too: unreachable, proven by the map.
         map.set_state(Voxel::new(5, 0, 0), VoxelState::ConfirmedObstacle);
-        lattice.begin(&map, Voxel::new(0, 0, 0), Voxel::new(9, 0, 0), VehicleMode::AirOnly);
+        lattice.begin(
+            &map,
+            Voxel::new(0, 0, 0),
+            Voxel::new(9, 0, 0),
+            VehicleMode::AirOnly,
+        );
         assert_eq!(run(&mut lattice, &map), LatticeStatus::Unreachable);
     }
 

@@ -494,9 +494,9 @@ impl<M: EdgeCostModel> Planner<M> {
                     let made = self.chain_node(v, trace.anchor)?;
                     trace.anchor = made;
                 }
-                trace.changed |= self
-                    .roadmap
-                    .connect(&self.map, &self.model, trace.anchor, node)?;
+                trace.changed |=
+                    self.roadmap
+                        .connect(&self.map, &self.model, trace.anchor, node)?;
                 return self.finish_trace(trace);
             };
             if self.acceptable(trace.pass, anchor, next) {
@@ -830,14 +830,21 @@ mod tests {
         ));
         let mut last = Ok(0);
         for index in 0..MAX_NODES {
-            last = dense.insert_node(&map, &LinearModel, map.voxel_at_index(index).expect("in map"));
+            last = dense.insert_node(
+                &map,
+                &LinearModel,
+                map.voxel_at_index(index).expect("in map"),
+            );
             if last.is_err() {
                 break;
             }
         }
         assert_eq!(last, Err(InsertError::Capacity(CapacityExceeded::Edges)));
         assert_eq!(dense.capacity_exceeded(), Some(CapacityExceeded::Edges));
-        assert!(dense.free_edge_chunks() <= 1, "an edge needs at most 2 chunks");
+        assert!(
+            dense.free_edge_chunks() <= 1,
+            "an edge needs at most 2 chunks"
+        );
         assert_eq!(
             roadmap.insert_node(&map, &LinearModel, Voxel::new(64, 0, 0)),
             Err(InsertError::OutsideMap)
@@ -876,7 +883,9 @@ mod tests {
             }
         }
         assert!(seen.iter().all(|&s| s), "stranded nodes");
-        assert!((0..n).all(|u| roadmap.degree(u as NodeId) >= crate::planning::graph::MAX_NEW_EDGES));
+        assert!(
+            (0..n).all(|u| roadmap.degree(u as NodeId) >= crate::planning::graph::MAX_NEW_EDGES)
+        );
     }
 
     /// A 12 x 3 x 1 air corridor with an empty roadmap, mission from one end to the other.
@@ -1013,7 +1022,11 @@ mod tests {
             .filter(|w| level.medium_of(w[0]) != level.medium_of(w[1]))
             .collect();
         assert_eq!(crossings.len(), 1, "{voxels:?}");
-        assert_eq!((crossings[0][0].i, crossings[0][1].i), (0, 0), "vertical at i = 0");
+        assert_eq!(
+            (crossings[0][0].i, crossings[0][1].i),
+            (0, 0),
+            "vertical at i = 0"
+        );
     }
 
     #[test]
@@ -1038,17 +1051,26 @@ mod tests {
 mod ram_budget {
     extern crate std;
     use super::*;
+    use crate::planning::energy_table::EnergyTable;
+
+    /// The planner's static RAM budget on the STM32F405: 112 KiB of its 128 KiB SRAM, the
+    /// other 16 KiB left for DMA buffers (the flight stack and the stacks live in CCM).
+    pub const PLANNER_RAM_BUDGET_BYTES: usize = 112 * 1024;
 
     /// Static RAM of the planner's structures at the default capacities.
     #[test]
-    fn map_graph_and_dstar_fit_in_160_kib() {
+    fn map_graph_lattice_and_dstar_fit_the_planner_budget() {
         let map = core::mem::size_of::<VoxelMap>();
         let roadmap = core::mem::size_of::<Roadmap>();
         let dstar = core::mem::size_of::<DStarLite<MAX_NODES>>();
+        let lattice = core::mem::size_of::<Lattice>();
+        let planner = core::mem::size_of::<Planner<EnergyTable<'static>>>();
+        let mission = core::mem::size_of::<crate::mission::Mission<EnergyTable<'static>>>();
         std::println!(
-            "RAM: map {map} B, roadmap {roadmap} B, D* Lite {dstar} B, total {} B",
-            map + roadmap + dstar
+            "RAM: map {map} B, roadmap {roadmap} B, D* Lite {dstar} B, lattice {lattice} B, \
+             planner {planner} B, mission {mission} B"
         );
-        assert!(map + roadmap + dstar <= 160 * 1024);
+        assert!(map + roadmap + dstar + lattice <= planner);
+        assert!(mission <= PLANNER_RAM_BUDGET_BYTES, "{mission} B");
     }
 }

@@ -102,7 +102,9 @@ pub fn sample_voxel(map: &VoxelMap, mode: VehicleMode, rng: &mut impl Rng) -> Op
         return None;
     }
     (0..SAMPLE_ATTEMPTS)
-        .filter_map(|_| map.voxel_at_index((first_layer * layer + uniform_below(rng, count)) as usize))
+        .filter_map(|_| {
+            map.voxel_at_index((first_layer * layer + uniform_below(rng, count)) as usize)
+        })
         .find(|&v| is_node_candidate(map, mode, v))
 }
 
