@@ -246,6 +246,8 @@ fn bad_input_exits_2_with_one_line() {
 /// cave 1's air problem fills the hybrid's 1024 nodes with today's planner.
 #[test]
 fn a_full_roadmap_reports_capacity_not_no_path() {
+    // A roadmap sampled full (1024 of 1024 nodes) with 1 m edges: the edge case's chains need
+    // nodes, none is left and none can be recycled, so the run names the container.
     let full = last_json_line(&tools(&[
         "plan",
         "--seed",
@@ -254,6 +256,10 @@ fn a_full_roadmap_reports_capacity_not_no_path() {
         "air",
         "--vehicle",
         "hybrid",
+        "--hybrid-nodes",
+        "1024",
+        "--r-max-edge",
+        "1",
         "--json",
     ]));
     assert_eq!(
