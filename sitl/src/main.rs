@@ -134,8 +134,8 @@ enum Command {
         common: Common,
     },
     /// A cave mission (paper Sections III-IV): the firmware plans and flies from start to goal
-    /// through a cave it only partly knows. `sitl` without a command flies seed 1, air problem,
-    /// hybrid vehicle.
+    /// through a cave it only partly knows. `sitl` without a command flies seed 3, air problem,
+    /// hybrid vehicle (it dives under a rock wall and surfaces again on the way).
     Mission(MissionArgs),
     /// From 2 m above the surface to 2 m below and back up.
     Crossing {
@@ -144,11 +144,15 @@ enum Command {
     },
 }
 
+/// The default mission's cave: its air problem is solved by the hybrid vehicle with two
+/// surface crossings in a few seconds (README, "Quick start").
+const DEFAULT_MISSION_SEED: u64 = 3;
+
 /// Arguments of `sitl mission`.
 #[derive(Debug, Clone, clap::Args)]
 struct MissionArgs {
-    /// Cave seed.
-    #[arg(long, default_value_t = 1)]
+    /// Cave seed (the default, 3, shows the hybrid vehicle crossing the surface).
+    #[arg(long, default_value_t = DEFAULT_MISSION_SEED)]
     seed: u64,
     /// Endpoints: the air or the water problem of the cave.
     #[arg(long, value_parser = parse_medium, default_value = "air")]
@@ -216,7 +220,7 @@ impl Default for MissionLinkArgs {
 impl Default for MissionArgs {
     fn default() -> Self {
         MissionArgs {
-            seed: 1,
+            seed: DEFAULT_MISSION_SEED,
             problem: Medium::Air,
             vehicle: Vehicle::Hybrid,
             ideal_sensors: false,
