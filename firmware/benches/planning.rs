@@ -1,5 +1,6 @@
 //! Planning chain timings: supercover per segment, PRM build on a synthetic 32 x 32 x 16
-//! map, and D* Lite re-planning after a local cost change against Dijkstra from scratch.
+//! map, one node insertion, D* Lite re-planning after a local cost change against Dijkstra
+//! from scratch, and the edge case's lattice search (one bounded step and a whole search).
 #![allow(clippy::panic)] // a failed set-up aborts the benchmark
 
 use std::hint::black_box;
@@ -8,6 +9,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use firmware::planning::dstar::{Dijkstra, NodeId, PlanningGraph};
 use firmware::planning::graph::MAX_NODES;
 use firmware::planning::graph::{CostPolicy, EdgeCostModel, Roadmap, VehicleMode};
+use firmware::planning::lattice::{Lattice, LatticeStatus};
 use firmware::planning::planner::Planner;
 use firmware::planning::prm::build_roadmap;
 use firmware::planning::supercover::Supercover;
@@ -121,6 +123,54 @@ fn bench(c: &mut Criterion) {
     c.bench_function("prm_build_800_nodes_32x32x16", |b| {
         b.iter(|| black_box(roadmap(&map).edge_count()))
     });
+
+    // One insertion into the built roadmap: the radius search, the nearest ten, the edges.
+    let mut spare = built.clone();
+    let free: Vec<Voxel> = (0..map.voxel_count())
+        .filter_map(|n| map.voxel_at_index(n))
+        .filter(|&v| map.state(v) == Some(VoxelState::Free) && built.node_at(v).is_none())
+        .take(64)
+        .collect();
+    let mut k = 0;
+    c.bench_function("roadmap_insert_node_800", |b| {
+        b.iter_batched(
+            || {
+                k = (k + 1) % free.len();
+                free[k]
+            },
+            |v| {
+                let r = spare.insert_node(&map, &LinearModel, v);
+                if let Ok(node) = r {
+                    spare.remove_node(node);
+                }
+                black_box(r)
+            },
+            criterion::BatchSize::SmallInput,
+        )
+    });
+
+    // The lattice: one bounded step (LATTICE_VISITS_PER_STEP voxels) and a whole search
+    // corner to corner of the 16,384-voxel map (both passes when the first fails).
+    let mut lattice = Box::new(Lattice::new());
+    let (from, to) = (Voxel::new(1, 1, 2), Voxel::new(30, 30, 5));
+    c.bench_function("lattice_one_step", |b| {
+        b.iter(|| {
+            lattice.begin(&map, from, to, VehicleMode::Hybrid);
+            black_box(lattice.step(&map))
+        })
+    });
+    let mut steps = 0;
+    c.bench_function("lattice_whole_search_32x32x16", |b| {
+        b.iter(|| {
+            lattice.begin(&map, from, to, VehicleMode::Hybrid);
+            steps = 0;
+            while lattice.step(&map) == LatticeStatus::Searching {
+                steps += 1;
+            }
+            black_box(steps)
+        })
+    });
+    eprintln!("lattice: whole search in {} bounded steps", steps + 1);
 
     let mut planner = Box::new(Planner::new(map, *built, LinearModel, 9));
     planner

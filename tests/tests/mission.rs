@@ -123,9 +123,14 @@ fn a_re_plan_that_outlasts_the_onward_stretch_does_not_fly_an_edge_from_elsewher
     for seed in [107, 128] {
         let run = fly(seed, Medium::Water, Vehicle::Water);
         let r = &run.result;
+        // Never the wall: the goal, "no path", or (exploring a cave that does not connect
+        // them) a full roadmap, each named.
         assert!(
-            r.reason.solved() || r.reason.is_no_path(),
+            r.reason.solved()
+                || r.reason.is_no_path()
+                || matches!(r.reason, firmware::outcome::Outcome::Capacity { .. }),
             "cave {seed}: {r:?}"
         );
+        assert_ne!(r.reason, firmware::outcome::Outcome::Collision, "cave {seed}");
     }
 }
