@@ -101,10 +101,10 @@
     <enum name="AQWUA_RANGE_REQUEST_KIND">
       <description>Reading asked for in an AQWUA_RANGE_REQUEST.</description>
       <entry value="1" name="AQWUA_RANGE_REQUEST_SWEEP">
-        <description>A sweep of the 26-ray array at voxel `from` (the node being passed), answered with AQWUA_RANGE_SCAN.</description>
+        <description>A sweep of the 26-ray array at voxel `origin` (the node being passed), answered with AQWUA_RANGE_SCAN.</description>
       </entry>
       <entry value="2" name="AQWUA_RANGE_REQUEST_PROBE">
-        <description>The pointed rangefinder along the straight line from the centre of voxel `from` to the centre of voxel `to`, answered with AQWUA_RANGE_PROBE.</description>
+        <description>The pointed rangefinder along the straight line from the centre of voxel `origin` to the centre of voxel `to`, answered with AQWUA_RANGE_PROBE.</description>
       </entry>
     </enum>
   </enums>
@@ -167,15 +167,15 @@
     <message id="44007" name="AQWUA_RANGE_REQUEST">
       <description>Firmware to simulator (or to the range sensor driver): the mission logic needs a range reading (paper Section III-C: the array sweep at each node reached, the pointed rangefinder along the edge about to be flown). Answered before the HIL_SENSOR of a later tick: a sweep with AQWUA_RANGE_SCAN, a probe with AQWUA_RANGE_PROBE of the same seq. Resent with the same seq while unanswered.</description>
       <field type="uint64_t" name="time_usec" units="us">Time of the tick that asked (time since system boot).</field>
-      <field type="int16_t[3]" name="from">Voxel (i, j, k) of the map grid the reading is taken from.</field>
-      <field type="int16_t[3]" name="to">Probe: voxel the rangefinder points at. Sweep: equal to from.</field>
+      <field type="int16_t[3]" name="origin">Voxel (i, j, k) of the map grid the reading is taken from (named `origin`, not `from`, a Python keyword that breaks pymavlink's generated module).</field>
+      <field type="int16_t[3]" name="to">Probe: voxel the rangefinder points at. Sweep: equal to origin.</field>
       <field type="uint16_t" name="seq">Request number, wrapping.</field>
       <field type="uint8_t" name="kind" enum="AQWUA_RANGE_REQUEST_KIND">Reading asked for.</field>
     </message>
     <message id="44008" name="AQWUA_RANGE_PROBE">
       <description>Simulator (or range sensor driver) to firmware: the pointed rangefinder's answer to an AQWUA_RANGE_REQUEST of kind PROBE, in the map's voxel grid: the first voxel along the line (its supercover, paper Section III-A) in which the beam met rock, if any.</description>
       <field type="uint64_t" name="time_usec" units="us">Time of the tick the answer goes with (time since system boot).</field>
-      <field type="int16_t[3]" name="from">Voxel the probe was taken from (as requested).</field>
+      <field type="int16_t[3]" name="origin">Voxel the probe was taken from (as requested).</field>
       <field type="int16_t[3]" name="to">Voxel the probe pointed at (as requested).</field>
       <field type="int16_t[3]" name="obstacle">First rock voxel along the line; meaningless when hit is 0.</field>
       <field type="uint16_t" name="seq">seq of the request answered.</field>

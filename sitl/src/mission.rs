@@ -869,7 +869,7 @@ pub fn run_linked(
     loop {
         sensors.time_us = sim.hardware.time_us;
         for request in sim.take_range_requests() {
-            let from = wire_voxel(request.from);
+            let from = wire_voxel(request.origin);
             if request.kind == AqwuaRangeRequestKind::AQWUA_RANGE_REQUEST_SWEEP {
                 if last_sweep != Some(request.seq) {
                     last_sweep = Some(request.seq);
@@ -880,7 +880,7 @@ pub fn run_linked(
                 let rock = sensors.first_rock(from, wire_voxel(request.to));
                 let answer = AQWUA_RANGE_PROBE_DATA {
                     time_usec: sim.hardware.time_us,
-                    from: request.from,
+                    origin: request.origin,
                     to: request.to,
                     obstacle: rock.map_or([0; 3], |v| {
                         [v.i, v.j, v.k].map(|c| c.clamp(-32768, 32767) as i16)

@@ -50,8 +50,14 @@ fn temp(name: &str) -> PathBuf {
     dir.join(name)
 }
 
-/// Message names in a tlog, read by this crate: (timestamps, names).
+/// Message names in a tlog, read by this crate: (timestamps, names), the AQWUA messages
+/// named `UNKNOWN_<id>` as pymavlink's common set names them.
 fn read_tlog(bytes: &[u8]) -> (Vec<u64>, Vec<String>) {
+    read_tlog_as(bytes, false)
+}
+
+/// [`read_tlog`], the AQWUA messages by their own names when `aqwua_names`.
+fn read_tlog_as(bytes: &[u8], aqwua_names: bool) -> (Vec<u64>, Vec<String>) {
     let mut rest = bytes;
     let mut stamps = Vec::new();
     let mut names = Vec::new();
@@ -66,7 +72,7 @@ fn read_tlog(bytes: &[u8]) -> (Vec<u64>, Vec<String>) {
             .expect("a valid frame after each stamp");
         let message = frame_message(&frame).unwrap();
         // pymavlink's common set names the project's own messages by id.
-        names.push(if message.message_name().starts_with("AQWUA_") {
+        names.push(if !aqwua_names && message.message_name().starts_with("AQWUA_") {
             format!("UNKNOWN_{}", message.message_id())
         } else {
             message.message_name().to_string()
@@ -322,5 +328,119 @@ print('|'.join(texts))
         "{texts:?}"
     );
     assert_eq!(texts.last(), Some(&"mission complete"), "{texts:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The dialect generates for pymavlink (issue 15, item 7: no field named after a Python
+/// keyword): `mavgen` builds a Python module from `shared/mavlink/aqwua.xml`, the module
+/// imports, and it decodes every frame of a cave mission's tlog, the AQWUA messages by name
+/// (none UNKNOWN, none BAD_DATA), each as often as this crate's reader counts it.
+#[test]
+fn pymavlink_mavgen_output_of_the_dialect_decodes_a_mission_tlog() {
+    let dir = temp("mavgen");
+    std::fs::create_dir_all(&dir).unwrap();
+    let module = dir.join("aqwua");
+    let out = Command::new(python())
+        .args([
+            "-m",
+            "pymavlink.tools.mavgen",
+            "--lang=Python3",
+            "--wire-protocol=2.0",
+        ])
+        .arg(format!("--output={}", module.display()))
+        .arg(workspace().join("shared/mavlink/aqwua.xml"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "mavgen: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = dir.join("mission-2-air-air");
+    let out = Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args([
+            "mission",
+            "--seed",
+            "2",
+            "--problem",
+            "air",
+            "--vehicle",
+            "air",
+            "--gcs",
+            "none",
+            "--out",
+        ])
+        .arg(&run)
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tlog = run.join("run.tlog");
+    let (_, names) = read_tlog_as(&std::fs::read(&tlog).unwrap(), true);
+    let script = r#"
+import importlib.util, json, struct, sys
+spec = importlib.util.spec_from_file_location('aqwua', sys.argv[1])
+aqwua = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(aqwua)
+mav = aqwua.MAVLink(None)
+mav.robust_parsing = True
+data = open(sys.argv[2], 'rb').read()
+i, counts, sweeps, sweeps_at_origin = 0, {}, 0, 0
+while i + 8 < len(data):
+    i += 8
+    magic, length = data[i], data[i + 1]
+    n = length + (12 + (13 if data[i + 2] & 1 else 0) if magic == 0xFD else 8)
+    for m in mav.parse_buffer(data[i:i + n]) or []:
+        name = m.get_type()
+        counts[name] = counts.get(name, 0) + 1
+        if name == 'AQWUA_RANGE_REQUEST' and m.kind == aqwua.AQWUA_RANGE_REQUEST_SWEEP:
+            sweeps += 1
+            sweeps_at_origin += list(m.origin) == list(m.to)
+    i += n
+print(json.dumps({'counts': counts, 'sweeps': sweeps, 'sweeps_at_origin': sweeps_at_origin}))
+"#;
+    let out = Command::new(python())
+        .args(["-c", script])
+        .arg(module.with_extension("py"))
+        .arg(&tlog)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).unwrap();
+    let counts = json["counts"].as_object().unwrap();
+    assert!(
+        counts
+            .keys()
+            .all(|k| !k.starts_with("UNKNOWN") && k != "BAD_DATA"),
+        "{counts:?}"
+    );
+    let ours = |name: &str| names.iter().filter(|n| *n == name).count() as u64;
+    let total: u64 = counts.values().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(total, names.len() as u64);
+    for name in [
+        "AQWUA_RANGE_REQUEST",
+        "AQWUA_RANGE_SCAN",
+        "AQWUA_RANGE_PROBE",
+        "AQWUA_PLANNER_STATUS",
+        "AQWUA_DEPTH",
+        "AQWUA_POWER",
+    ] {
+        assert!(ours(name) > 0, "{name} not in the mission's tlog");
+        assert_eq!(counts[name].as_u64(), Some(ours(name)), "{name}");
+    }
+    // The renamed field decodes: a sweep is taken at its origin (`to` equal to `origin`).
+    let sweeps = json["sweeps"].as_u64().unwrap();
+    assert!(sweeps > 0);
+    assert_eq!(json["sweeps_at_origin"].as_u64(), Some(sweeps));
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -50,7 +50,7 @@ pub struct RangeLinkStats {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Request {
     kind: AqwuaRangeRequestKind,
-    from: Voxel,
+    origin: Voxel,
     to: Voxel,
     seq: u16,
     waited: u32,
@@ -106,7 +106,7 @@ impl LinkRanges {
         };
         match self.request {
             Some(r) if r.kind == AqwuaRangeRequestKind::AQWUA_RANGE_REQUEST_SWEEP => {
-                self.sweep = Some((r.from, scan));
+                self.sweep = Some((r.origin, scan));
                 self.request = None;
                 self.stats.sweeps = self.stats.sweeps.wrapping_add(1);
             }
@@ -120,11 +120,11 @@ impl LinkRanges {
             Some(r)
                 if r.kind == AqwuaRangeRequestKind::AQWUA_RANGE_REQUEST_PROBE
                     && r.seq == answer.seq
-                    && wire(r.from) == answer.from
+                    && wire(r.origin) == answer.origin
                     && wire(r.to) == answer.to =>
             {
                 let rock = (answer.hit != 0).then(|| voxel(answer.obstacle));
-                self.probe = Some((r.from, r.to, rock));
+                self.probe = Some((r.origin, r.to, rock));
                 self.request = None;
                 self.stats.probes = self.stats.probes.wrapping_add(1);
             }
@@ -140,7 +140,7 @@ impl LinkRanges {
         let r = self.request?;
         Some(AQWUA_RANGE_REQUEST_DATA {
             time_usec: self.now_us,
-            from: wire(r.from),
+            origin: wire(r.origin),
             to: wire(r.to),
             seq: r.seq,
             kind: r.kind,
@@ -151,11 +151,11 @@ impl LinkRanges {
     fn ask(&mut self, kind: AqwuaRangeRequestKind, from: Voxel, to: Voxel) -> NotReady {
         let same = self
             .request
-            .is_some_and(|r| r.kind == kind && r.from == from && r.to == to);
+            .is_some_and(|r| r.kind == kind && r.origin == from && r.to == to);
         if !same {
             self.request = Some(Request {
                 kind,
-                from,
+                origin: from,
                 to,
                 seq: self.next_seq,
                 waited: 0,
@@ -406,7 +406,7 @@ mod tests {
             request.kind,
             AqwuaRangeRequestKind::AQWUA_RANGE_REQUEST_SWEEP
         );
-        assert_eq!((request.from, request.to), ([3, -4, 5], [3, -4, 5]));
+        assert_eq!((request.origin, request.to), ([3, -4, 5], [3, -4, 5]));
         assert_eq!(request.time_usec, 1000);
         assert!(ranges.take_request().is_none(), "asked for once");
         ranges.on_frame(&frame(2000, Some(scan_of(1.5))));
@@ -428,7 +428,7 @@ mod tests {
         let request = ranges.take_request().unwrap();
         let mut answer = AQWUA_RANGE_PROBE_DATA {
             time_usec: 0,
-            from: request.from,
+            origin: request.origin,
             to: request.to,
             obstacle: [3, 1, 1],
             seq: request.seq.wrapping_add(1),
@@ -447,7 +447,7 @@ mod tests {
         ranges.on_probe(&AQWUA_RANGE_PROBE_DATA {
             hit: 0,
             seq: clear.seq,
-            from: clear.from,
+            origin: clear.origin,
             to: clear.to,
             ..answer
         });
