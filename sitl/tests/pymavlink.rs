@@ -152,8 +152,18 @@ print(' '.join(sorted(types)))
 }
 
 /// Runs `tests/python/<script> PORT <script_args>` against `sitl maneuver --wait-for-gcs`
-/// (plus `sitl_args`) and asserts that it ends with `OK`; returns its output.
+/// in air (plus `sitl_args`) and asserts that it ends with `OK`; returns its output.
 fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]) -> String {
+    ground_station_session_in("air", script, sitl_args, script_args)
+}
+
+/// [`ground_station_session`] with `sitl maneuver --medium medium`.
+fn ground_station_session_in(
+    medium: &str,
+    script: &str,
+    sitl_args: &[&str],
+    script_args: &[&str],
+) -> String {
     let port = std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
@@ -165,7 +175,7 @@ fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]
         .args([
             "maneuver",
             "--medium",
-            "air",
+            medium,
             "--to",
             "0.2,0,0",
             "--speed",
@@ -175,7 +185,7 @@ fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]
             &gcs,
             "--tlog",
         ])
-        .arg(temp(&format!("{script}.tlog")))
+        .arg(temp(&format!("{script}-{medium}.tlog")))
         .args(sitl_args)
         .current_dir(temp(""))
         .stdout(Stdio::piped())
@@ -215,9 +225,19 @@ fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]
     text
 }
 
+/// The session in air: parameters, mission, arming, a disarm in flight refused unless
+/// forced, and no packet lost on the ground link.
 #[test]
 fn pymavlink_ground_station_session() {
-    ground_station_session("gcs_session.py", &[], &[]);
+    let text = ground_station_session("gcs_session.py", &[], &["air"]);
+    assert!(text.contains(", 0 lost"), "{text}");
+}
+
+/// The same session under water: the disarm refusal says so.
+#[test]
+fn pymavlink_ground_station_session_in_water() {
+    let text = ground_station_session_in("water", "gcs_session.py", &[], &["water"]);
+    assert!(text.contains("denied (disarm refused: in water"), "{text}");
 }
 
 /// MAVLink 2 signing end to end (docs/reliability.md, "Signing"): unsigned and wrongly

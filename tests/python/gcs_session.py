@@ -1,6 +1,9 @@
 """A pymavlink ground station session against `sitl maneuver --wait-for-gcs`.
 
-Usage: gcs_session.py PORT. Listens on udp 127.0.0.1:PORT for the simulator's telemetry.
+Usage: gcs_session.py PORT [MEDIUM]. Listens on udp 127.0.0.1:PORT for the simulator's
+telemetry; MEDIUM (air or water, default air) is where `sitl maneuver --medium` flies.
+Parameters, a mission upload, arming and the mission start; a disarm in flight refused
+unless forced; no packet lost on the ground link (pymavlink's sequence check).
 Every wait is bounded; any failure exits non-zero with a message.
 """
 import math
@@ -28,6 +31,7 @@ def wait(conn, kind, condition=lambda m: True, timeout=TIMEOUT):
 
 def main():
     port = int(sys.argv[1])
+    medium = sys.argv[2] if len(sys.argv) > 2 else "air"
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     hb = wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1)
     conn.target_system, conn.target_component = 1, 1
@@ -70,8 +74,8 @@ def main():
     if ack.type != mavutil.mavlink.MAV_MISSION_ACCEPTED:
         fail(f"mission ack {ack.type}")
 
-    def command(cmd, p1=0.0):
-        conn.mav.command_long_send(1, 1, cmd, 0, p1, 0, 0, 0, 0, 0, 0)
+    def command(cmd, p1=0.0, p2=0.0):
+        conn.mav.command_long_send(1, 1, cmd, 0, p1, p2, 0, 0, 0, 0, 0)
         return wait(conn, "COMMAND_ACK", lambda m: m.command == cmd and m.target_system == 255)
 
     unknown = 31999
@@ -90,6 +94,30 @@ def main():
         fail("mission start refused")
     moved = wait(conn, "LOCAL_POSITION_NED", lambda m: m.x - start.x > 0.25)
     print(f"moved to x = {moved.x:.3f}", flush=True)
+
+    # In flight a disarm is refused unless forced (param2 21196), as PX4 and ArduPilot do.
+    arm_disarm = mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+    if command(arm_disarm, 0.0).result != mavutil.mavlink.MAV_RESULT_DENIED:
+        fail("disarm in flight not denied")
+    refusal = wait(conn, "STATUSTEXT", lambda m: m.text.startswith("disarm refused"))
+    if refusal.text != f"disarm refused: in {medium} (force: param2 21196)":
+        fail(f"refusal text {refusal.text!r}")
+    wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1
+         and m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+    print(f"unforced disarm: denied ({refusal.text})", flush=True)
+    if command(arm_disarm, 0.0, 21196.0).result != mavutil.mavlink.MAV_RESULT_ACCEPTED:
+        fail("forced disarm refused")
+    wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1
+         and not m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+    print("forced disarm: accepted", flush=True)
+
+    # One sequence per link: the ground link numbers only what it sends here, so pymavlink's
+    # count of lost packets (gaps in the sequence) stays 0.
+    if conn.mav_count < 200:
+        fail(f"only {conn.mav_count} messages received")
+    print(f"link: {conn.mav_count} received, {conn.mav_loss} lost", flush=True)
+    if conn.mav_loss != 0:
+        fail(f"{conn.mav_loss} packets lost of {conn.mav_count}")
     print("OK", flush=True)
 
 

@@ -396,13 +396,24 @@ pub struct EncoderStats {
     pub dropped: u32,
 }
 
+/// The logical link a frame goes out on; each numbers its own frames (MAVLink's packet
+/// sequence is per link, and a receiver counts a gap as lost packets).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TxLink {
+    /// To the ground station (and every other peer): telemetry, replies, events.
+    Ground = 0,
+    /// To the simulator only, which keeps them: HIL_ACTUATOR_CONTROLS.
+    Hil = 1,
+}
+
 /// Encodes MAVLink 2 frames, one message type at a time, into a bounded transmit buffer that
 /// the board shell drains to its UART or socket; with a [`Signer`] every frame is signed.
+/// Each [`TxLink`] has its own sequence counter.
 #[derive(Debug)]
 pub struct FrameEncoder {
     system_id: u8,
     component_id: u8,
-    sequence: u8,
+    sequences: [u8; 2],
     buffer: Vec<u8, TX_CAPACITY>,
     stats: EncoderStats,
     signer: Option<Signer>,
@@ -414,7 +425,7 @@ impl FrameEncoder {
         Self {
             system_id,
             component_id,
-            sequence: 0,
+            sequences: [0; 2],
             buffer: Vec::new(),
             stats: EncoderStats {
                 frames: 0,
@@ -449,21 +460,39 @@ impl FrameEncoder {
         self.stats
     }
 
-    /// Queues one message.
+    /// Queues one message on [`TxLink::Ground`].
     pub fn send<M: MessageData>(&mut self, message: &M) -> Result<(), TxFull> {
+        self.send_on(TxLink::Ground, message)
+    }
+
+    /// Queues one message on `link`.
+    pub fn send_on<M: MessageData>(&mut self, link: TxLink, message: &M) -> Result<(), TxFull> {
         let mut payload = [0u8; MAX_PAYLOAD_LEN];
         // `ser` needs ENCODED_LEN bytes; no MAVLink message exceeds MAX_PAYLOAD_LEN.
         let len = message.ser(MavlinkVersion::V2, &mut payload);
-        self.send_payload(M::ID, M::EXTRA_CRC, payload.get(..len).unwrap_or(&[]))
+        self.send_payload_on(link, M::ID, M::EXTRA_CRC, payload.get(..len).unwrap_or(&[]))
     }
 
-    /// Queues a payload serialised by hand, trimming trailing zero bytes as MAVLink 2 requires.
+    /// Queues a payload serialised by hand on [`TxLink::Ground`], trimming trailing zero bytes
+    /// as MAVLink 2 requires.
     pub fn send_payload(
         &mut self,
         message_id: u32,
         crc_extra: u8,
         payload: &[u8],
     ) -> Result<(), TxFull> {
+        self.send_payload_on(TxLink::Ground, message_id, crc_extra, payload)
+    }
+
+    /// [`Self::send_payload`] on `link`.
+    pub fn send_payload_on(
+        &mut self,
+        link: TxLink,
+        message_id: u32,
+        crc_extra: u8,
+        payload: &[u8],
+    ) -> Result<(), TxFull> {
+        let sequence = self.sequences.get(link as usize).copied().unwrap_or(0);
         let trimmed = payload
             .iter()
             .rposition(|&b| b != 0)
@@ -493,7 +522,7 @@ impl FrameEncoder {
                 0
             },
             0,
-            self.sequence,
+            sequence,
             self.system_id,
             self.component_id,
             id0,
@@ -523,7 +552,9 @@ impl FrameEncoder {
             self.stats.dropped = self.stats.dropped.wrapping_add(1);
             return Err(TxFull);
         }
-        self.sequence = self.sequence.wrapping_add(1);
+        if let Some(slot) = self.sequences.get_mut(link as usize) {
+            *slot = sequence.wrapping_add(1);
+        }
         self.stats.frames = self.stats.frames.wrapping_add(1);
         Ok(())
     }

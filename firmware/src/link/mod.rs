@@ -57,7 +57,7 @@ mod vehicle_tests;
 
 pub use cave::{CaveProgram, LinkRanges, RangeLinkStats};
 pub use command::{CommandAck, CommandDecision, CommandRequest, PendingCommand, VehicleCommand};
-pub use frame::{Frame, FrameEncoder, FrameParser, MessageSpec, ParserStats, TxFull};
+pub use frame::{Frame, FrameEncoder, FrameParser, MessageSpec, ParserStats, TxFull, TxLink};
 pub use mission::{LocalWaypoint, MISSION_CAPACITY, MissionReply, MissionServer};
 pub use params::{ParamError, ParameterServer, ParameterTable};
 pub use signing::{Refusal, SecretKey, Signer, SigningStats, Verifier};
@@ -478,9 +478,15 @@ impl Endpoint {
         self.send_ack(&ack)
     }
 
-    /// Queues one message (e.g. telemetry at a rate the caller picks).
+    /// Queues one message (e.g. telemetry at a rate the caller picks) on the ground link.
     pub fn send<M: MessageData>(&mut self, message: &M) -> Result<(), TxFull> {
         self.encoder.send(message)
+    }
+
+    /// Queues one message for the simulator alone (HIL_ACTUATOR_CONTROLS), numbered on the
+    /// HIL link's own sequence so that the ground link's numbers have no gaps.
+    pub fn send_hil<M: MessageData>(&mut self, message: &M) -> Result<(), TxFull> {
+        self.encoder.send_on(TxLink::Hil, message)
     }
 
     /// Received frames rejected so far (bad checksum, oversize, unsupported flags,

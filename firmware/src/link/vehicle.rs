@@ -129,6 +129,11 @@ impl FlightProgram for FlightStack {
         None
     }
 }
+/// STATUSTEXT of a refused disarm in air (at most the 50 characters of STATUSTEXT).
+pub const DISARM_REFUSED_IN_AIR: &str = "disarm refused: in air (force: param2 21196)";
+/// STATUSTEXT of a refused disarm in water.
+pub const DISARM_REFUSED_IN_WATER: &str = "disarm refused: in water (force: param2 21196)";
+
 /// A sensor with no finite sample for this long is reported unhealthy, microseconds.
 pub const SENSOR_TIMEOUT_US: u64 = 500_000;
 
@@ -350,14 +355,14 @@ impl<P: FlightProgram> Vehicle<P> {
                 let command = self.program.step(frame, &mut self.endpoint);
                 let _dropped = self
                     .endpoint
-                    .send(&hil::actuator_controls(&command, frame.time_us));
+                    .send_hil(&hil::actuator_controls(&command, frame.time_us));
                 self.after_step(frame, command);
                 return;
             }
         };
         let _dropped = self
             .endpoint
-            .send(&hil::actuator_controls(&command, frame.time_us));
+            .send_hil(&hil::actuator_controls(&command, frame.time_us));
     }
 
     fn after_step(&mut self, frame: &SensorFrame, command: ActuatorFrame) {
@@ -530,8 +535,10 @@ impl<P: FlightProgram> Vehicle<P> {
 
     /// Executes a ground station command. Refusals of the stack map to: estimator not ready
     /// or a failsafe hold -> temporarily rejected (retry after alignment or once it
-    /// clears); not armed or an invalid goal -> denied; no trajectory -> failed. Disarming without force is denied while flying a
-    /// mission or returning (no landing detection); arming ignores the force flag (the only
+    /// clears); not armed or an invalid goal -> denied; no trajectory -> failed. Disarming
+    /// without force (param2 21196) is denied while armed, in air and in water, with a
+    /// STATUSTEXT warning (as PX4 and ArduPilot refuse it in flight: the vehicle leaves its
+    /// stand when armed and has no landing detection); arming ignores the force flag (the only
     /// pre-arm check is the estimator, which cannot be skipped).
     pub fn execute(&mut self, command: VehicleCommand) -> CommandDecision {
         match command {
@@ -549,11 +556,16 @@ impl<P: FlightProgram> Vehicle<P> {
                 CommandDecision::Accepted
             }
             VehicleCommand::Disarm { force } => {
-                let flying = matches!(
-                    self.state,
-                    FlightState::Mission | FlightState::ReturnToStart
-                );
-                if flying && !force {
+                // Armed is in flight: the vehicle leaves its stand when armed and never lands
+                // (no landing detection), in air as in water.
+                if self.state.is_armed() && !force {
+                    let _dropped = self.endpoint.report(
+                        MavSeverity::MAV_SEVERITY_WARNING,
+                        match self.medium {
+                            Medium::Air => DISARM_REFUSED_IN_AIR,
+                            Medium::Water => DISARM_REFUSED_IN_WATER,
+                        },
+                    );
                     return CommandDecision::Denied;
                 }
                 self.program.stack_mut().disarm();

@@ -512,3 +512,115 @@ fn a_retransmitted_mission_start_is_acked_without_restarting_the_mission() {
     assert_eq!(acks(&drain(&mut v)), accepted);
     assert_eq!(texts(&run(&mut v, 503_000, 1)), ["mission started"]);
 }
+
+/// Armed and at rest at `position` (with `depth` from the water pressure sensor, if any).
+fn armed_at(v: &mut Vehicle, position: [f32; 3], depth: Option<f32>) {
+    let tick = |v: &mut Vehicle, t: u64| {
+        let frame = SensorFrame {
+            depth: depth.filter(|_| t.is_multiple_of(10_000)),
+            ..resting_frame(t, position)
+        };
+        v.receive(&tick_bytes(&frame));
+        drain(v);
+    };
+    for k in 0..500 {
+        tick(v, k * 1000);
+    }
+    v.receive(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    assert_eq!(
+        acks(&drain(v)),
+        [(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
+    );
+    tick(v, 500_000);
+}
+
+/// A disarm without the force code is refused while armed (the vehicle is off its stand, in
+/// air or in water): DENIED with a STATUSTEXT warning; param2 = 21196 disarms.
+#[test]
+fn disarm_in_flight_is_refused_unless_forced_in_air_and_in_water() {
+    let water = FlightConfig {
+        water_level: 0.0,
+        ..FlightConfig::default()
+    };
+    for (config, position, depth, text) in [
+        (
+            FlightConfig::default(),
+            [0.0, 0.0, -1.0],
+            None,
+            vehicle::DISARM_REFUSED_IN_AIR,
+        ),
+        (water, [0.0, 0.0, 2.0], Some(2.0), vehicle::DISARM_REFUSED_IN_WATER),
+    ] {
+        let mut v = Vehicle::new(FlightStack::new(config, FlightParams::default()).unwrap());
+        armed_at(&mut v, position, depth);
+        assert_eq!(v.state(), FlightState::Hold);
+        let disarm = MavCmd::MAV_CMD_COMPONENT_ARM_DISARM;
+        v.receive(&command(disarm, 0.0, 0.0));
+        assert_eq!(
+            acks(&drain(&mut v)),
+            [(disarm, MavResult::MAV_RESULT_DENIED)]
+        );
+        assert_eq!(v.state(), FlightState::Hold, "{text}");
+        assert!(v.stack().status().mode != crate::flight::FlightMode::Disarmed);
+        let m = run(&mut v, 501_000, 1);
+        assert_eq!(texts(&m), [text]);
+        // A wrong force code is no force.
+        v.receive(&command(disarm, 0.0, 21195.0));
+        assert_eq!(
+            acks(&drain(&mut v)),
+            [(disarm, MavResult::MAV_RESULT_DENIED)]
+        );
+        v.receive(&command(
+            disarm,
+            0.0,
+            super::command::FORCE_ARM_DISARM_MAGIC,
+        ));
+        assert_eq!(
+            acks(&drain(&mut v)),
+            [(disarm, MavResult::MAV_RESULT_ACCEPTED)]
+        );
+        assert_eq!(v.state(), FlightState::Standby);
+        // Disarmed on the stand, a plain disarm is accepted (nothing to refuse).
+        v.receive(&command(disarm, 0.0, 0.0));
+        assert_eq!(
+            acks(&drain(&mut v)),
+            [(disarm, MavResult::MAV_RESULT_ACCEPTED)]
+        );
+    }
+}
+
+/// Each link numbers its own frames: the ground station's have no gap although the 1 kHz
+/// HIL_ACTUATOR_CONTROLS go out between them on the same byte stream (their own sequence).
+#[test]
+fn the_ground_link_and_the_hil_link_number_their_frames_apart() {
+    let mut v = vehicle();
+    let mut ground = Vec::new();
+    let mut hil_seq = Vec::new();
+    for k in 0..3000u64 {
+        if k == 600 {
+            v.receive(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+        }
+        v.receive(&tick_bytes(&resting_frame(k * 1000, [0.0, 0.0, -1.0])));
+        let bytes = v.pending_tx().to_vec();
+        v.consume_tx(bytes.len());
+        let mut reader = MavlinkReader::new(&bytes[..]);
+        while let Ok((header, message)) = reader.read_any_message::<MavMessage>() {
+            match message {
+                MavMessage::HIL_ACTUATOR_CONTROLS(_) => hil_seq.push(header.sequence),
+                _ => ground.push(header.sequence),
+            }
+        }
+    }
+    assert_eq!(hil_seq.len(), 3000);
+    assert!(ground.len() > 300, "{} ground frames (past one wrap)", ground.len());
+    let consecutive = |seqs: &[u8]| {
+        seqs.iter()
+            .enumerate()
+            .all(|(i, &s)| s == (i % 256) as u8)
+    };
+    assert!(consecutive(&ground), "{ground:?}");
+    assert!(consecutive(&hil_seq), "{hil_seq:?}");
+}
