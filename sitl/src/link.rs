@@ -55,10 +55,35 @@ pub const GCS_POLL_TICKS: u64 = 10;
 pub const MAX_RESENDS: u32 = 10;
 /// Default ground station address (QGroundControl and MAVProxy listen here).
 pub const DEFAULT_GCS: &str = "127.0.0.1:14550";
-/// Epoch of `.tlog` timestamps: 2024-01-01T00:00:00Z, microseconds since the Unix epoch.
-/// Frames are stamped with this plus the simulated time, so identical runs give identical
-/// logs.
+/// Epoch of `.tlog` timestamps of runs not paced at real time: 2024-01-01T00:00:00Z,
+/// microseconds since the Unix epoch. Frames are stamped with this plus the simulated time,
+/// so identical runs give identical logs. At `--speed 1` the epoch is the wall clock at the
+/// start instead ([`tlog_epoch_us`]).
 pub const TLOG_EPOCH_US: u64 = 1_704_067_200_000_000;
+
+/// Where telemetry goes: `gcs` as given (`none`: nowhere); without `--gcs`, to
+/// [`DEFAULT_GCS`] only when the run is paced at real time or slower (`speed` at most 1), so
+/// that a `--speed max` run does not flood a ground station listening there.
+pub fn ground_station(gcs: Option<&str>, speed: Option<f64>) -> Option<String> {
+    match gcs {
+        Some("none") => None,
+        Some(address) => Some(address.to_string()),
+        None => speed
+            .filter(|&s| s <= 1.0)
+            .map(|_| DEFAULT_GCS.to_string()),
+    }
+}
+
+/// The epoch of a run's `.tlog` stamps (stamp = epoch + simulated time): at `--speed 1` the
+/// wall clock at `start_unix_us`, so that the stamps are wall-clock time; otherwise
+/// [`TLOG_EPOCH_US`], where the stamps follow simulated time (identical runs, identical logs).
+pub fn tlog_epoch_us(speed: Option<f64>, start_unix_us: u64) -> u64 {
+    if speed == Some(1.0) {
+        start_unix_us
+    } else {
+        TLOG_EPOCH_US
+    }
+}
 /// Degrees (x 1e7) per metre of the flat-earth mapping of the local frame onto latitude and
 /// longitude in HIL_STATE_QUATERNION (origin at 0 N 0 E, WGS-84 equatorial radius).
 pub const DEGE7_PER_METRE: f64 = 1.0e7 * 180.0 / (std::f64::consts::PI * 6_378_137.0);
@@ -592,11 +617,18 @@ pub fn frame_message(frame: &[u8]) -> Option<MavMessage> {
 #[derive(Debug)]
 pub struct TlogWriter {
     out: std::io::BufWriter<std::fs::File>,
+    epoch_us: u64,
 }
 
 impl TlogWriter {
-    /// Creates (truncates) `path`, making its folder.
+    /// Creates (truncates) `path`, making its folder; stamps are [`TLOG_EPOCH_US`] plus the
+    /// simulated time.
     pub fn create(path: &Path) -> anyhow::Result<Self> {
+        Self::create_with_epoch(path, TLOG_EPOCH_US)
+    }
+
+    /// [`Self::create`] with stamps `epoch_us` plus the simulated time (see [`tlog_epoch_us`]).
+    pub fn create_with_epoch(path: &Path, epoch_us: u64) -> anyhow::Result<Self> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
@@ -604,13 +636,14 @@ impl TlogWriter {
             std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
         Ok(Self {
             out: std::io::BufWriter::new(file),
+            epoch_us,
         })
     }
 
     /// Records one frame at simulated time `sim_us`.
     pub fn record(&mut self, sim_us: u64, frame: &[u8]) -> anyhow::Result<()> {
         self.out
-            .write_all(&(TLOG_EPOCH_US + sim_us).to_be_bytes())?;
+            .write_all(&self.epoch_us.saturating_add(sim_us).to_be_bytes())?;
         self.out.write_all(frame)?;
         Ok(())
     }
@@ -678,12 +711,16 @@ pub struct LockstepCounters {
     pub gcs_frames: u64,
 }
 
+/// The wall clock now, microseconds since the Unix epoch.
+pub fn wall_clock_unix_us() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX))
+}
+
 /// The MAVLink signing timestamp of the wall clock now.
 pub fn wall_clock_timestamp() -> u64 {
-    let unix_us = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX));
-    timestamp_from_unix_us(unix_us)
+    timestamp_from_unix_us(wall_clock_unix_us())
 }
 
 /// A signing key from 64 hexadecimal digits (e.g. `sha256(passphrase)` as MAVProxy and

@@ -282,10 +282,12 @@ impl LinkedSimulation {
             .map(GcsLink::new)
             .transpose()
             .map_err(link_error)?;
+        let epoch_us =
+            crate::link::tlog_epoch_us(options.speed, crate::link::wall_clock_unix_us());
         let tlog = options
             .tlog
             .as_deref()
-            .map(TlogWriter::create)
+            .map(|path| TlogWriter::create_with_epoch(path, epoch_us))
             .transpose()
             .map_err(link_error)?;
         let csv = match &options.state_csv {

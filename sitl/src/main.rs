@@ -9,7 +9,7 @@ use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
 use sitl::crossing::{CrossingReport, LegReport, fly_crossing_with_faults};
 use sitl::faults::{FAULT_HELP, FaultPlan};
 use sitl::figures::{appendix_figure, write_trace_csv};
-use sitl::link::{DEFAULT_GCS, LinkSpec, parse_signing_key};
+use sitl::link::{LinkSpec, ground_station, parse_signing_key};
 use sitl::linked::LinkOptions;
 use sitl::maneuver::{
     ManeuverError, ManeuverResult, ManeuverSpec, ManeuverStart, fly, fly_linked_report,
@@ -54,9 +54,10 @@ struct Common {
     /// udp:ADDR, tcp:ADDR or serial:PATH[:BAUD].
     #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
     link: LinkSpec,
-    /// Ground station UDP address the telemetry goes to, or `none`.
-    #[arg(long, default_value = DEFAULT_GCS, value_name = "ADDR|none")]
-    gcs: String,
+    /// Ground station UDP address the telemetry goes to, or `none`. Without it, telemetry
+    /// goes to 127.0.0.1:14550 only at `--speed 1` or slower (docs/architecture.md).
+    #[arg(long, value_name = "ADDR|none")]
+    gcs: Option<String>,
     /// Simulated seconds per wall-clock second, or `max`.
     #[arg(long, value_parser = parse_speed, default_value = "max", value_name = "FACTOR|max")]
     speed: Speed,
@@ -108,7 +109,7 @@ fn link_options(common: &Common, run: &str) -> Option<LinkOptions> {
     }
     Some(LinkOptions {
         link: common.link.clone(),
-        gcs: (common.gcs != "none").then(|| common.gcs.clone()),
+        gcs: ground_station(common.gcs.as_deref(), common.speed.0),
         state_csv: Some(folder.join("state.csv")),
         tlog: Some(tlog),
         speed: common.speed.0,
@@ -197,24 +198,31 @@ struct MissionLinkArgs {
     /// directly, no MAVLink, no tlog: the campaign's runner). qemu and serial are refused.
     #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
     link: LinkSpec,
-    /// Ground station UDP address the telemetry goes to, or `none`.
-    #[arg(long, default_value = DEFAULT_GCS, value_name = "ADDR|none")]
-    gcs: String,
+    /// Ground station UDP address the telemetry goes to, or `none`. Without it, telemetry
+    /// goes to 127.0.0.1:14550 only at `--speed 1` or slower (docs/architecture.md).
+    #[arg(long, value_name = "ADDR|none")]
+    gcs: Option<String>,
     /// Simulated seconds per wall-clock second, or `max`.
     #[arg(long, value_parser = parse_speed, default_value = "max", value_name = "FACTOR|max")]
     speed: Speed,
     /// MAVLink log of the run (both directions); default `run.tlog` in the output folder.
     #[arg(long, value_name = "FILE")]
     tlog: Option<PathBuf>,
+    /// MAVLink 2 signing key, 64 hexadecimal digits, as for `maneuver`: the firmware requires
+    /// signed frames from the start, the simulator signs its own, and a ground station must
+    /// sign with the same key.
+    #[arg(long, value_parser = parse_signing_key, value_name = "HEX")]
+    signing_key: Option<SecretKey>,
 }
 
 impl Default for MissionLinkArgs {
     fn default() -> Self {
         MissionLinkArgs {
             link: LinkSpec::InProcess,
-            gcs: DEFAULT_GCS.to_string(),
+            gcs: None,
             speed: Speed(None),
             tlog: None,
+            signing_key: None,
         }
     }
 }
@@ -284,6 +292,9 @@ fn run_mission(args: &MissionArgs) {
     if link.link == LinkSpec::Direct && args.wait_for_gcs {
         exit_bad_input("--wait-for-gcs needs a MAVLink link, not direct");
     }
+    if link.link == LinkSpec::Direct && link.signing_key.is_some() {
+        exit_bad_input("--signing-key needs a MAVLink link, not direct");
+    }
     println!(
         "mission: cave {} , {} problem, {} vehicle",
         args.seed,
@@ -308,13 +319,12 @@ fn run_mission(args: &MissionArgs) {
         }
         let link_options = LinkOptions {
             link: link.link.clone(),
-            gcs: (link.gcs != "none").then(|| link.gcs.clone()),
+            gcs: ground_station(link.gcs.as_deref(), link.speed.0),
             tlog: Some(tlog.clone()),
             // The mission folder's state.csv is written from the trace below.
             state_csv: None,
             speed: link.speed.0,
-            // Cave missions fly unsigned (the cave vehicle is built without a key).
-            signing_key: None,
+            signing_key: link.signing_key.clone(),
         };
         let start = if args.wait_for_gcs {
             MissionStart::WaitForGcs

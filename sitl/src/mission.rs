@@ -829,7 +829,10 @@ pub fn run_linked(
         config,
         initial,
     } = prepare(spec, options)?;
-    let vehicle: Box<CaveVehicle> = Box::new(Vehicle::new(CaveProgram::new(*autopilot)));
+    let mut vehicle: Box<CaveVehicle> = Box::new(Vehicle::new(CaveProgram::new(*autopilot)));
+    if let Some(key) = &link.signing_key {
+        vehicle.set_signing_key(Some(key.clone()), crate::link::wall_clock_timestamp());
+    }
     let (transport, firmware) = FirmwareEnd::start(&link.link, vehicle)?;
     let sim_error = |e: SimError| MissionSetupError::Setup(e.to_string());
     let (mut sim, link_faults) =

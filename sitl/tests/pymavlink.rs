@@ -171,6 +171,8 @@ fn ground_station_session_in(
         .port();
     let gcs = format!("127.0.0.1:{port}");
     let python = python();
+    let tlog = temp(&format!("{script}-{medium}.tlog"));
+    let before = sitl::link::wall_clock_unix_us();
     let mut sitl = Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args([
             "maneuver",
@@ -185,7 +187,7 @@ fn ground_station_session_in(
             &gcs,
             "--tlog",
         ])
-        .arg(temp(&format!("{script}-{medium}.tlog")))
+        .arg(&tlog)
         .args(sitl_args)
         .current_dir(temp(""))
         .stdout(Stdio::piped())
@@ -216,13 +218,44 @@ fn ground_station_session_in(
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     sitl.kill().ok();
     let sim = sitl.wait_with_output().unwrap();
+    let after = sitl::link::wall_clock_unix_us();
     assert!(
         status.success() && text.contains("OK"),
         "session: {text} {} / sitl: {}",
         String::from_utf8_lossy(&out.stderr),
         String::from_utf8_lossy(&sim.stderr)
     );
+    // At --speed 1 the tlog is stamped with the wall clock (the run's start plus the paced
+    // simulated time): every stamp lies within the run.
+    let stamps = flushed_stamps(&std::fs::read(&tlog).unwrap());
+    assert!(stamps.len() > 100, "{} stamps", stamps.len());
+    assert!(stamps.windows(2).all(|w| w[0] <= w[1]));
+    assert!(
+        stamps[0] >= before && stamps[stamps.len() - 1] <= after,
+        "stamps {}..{} outside the run {before}..{after}",
+        stamps[0],
+        stamps[stamps.len() - 1]
+    );
     text
+}
+
+/// The stamps of the whole frames of a tlog whose writer was killed (its tail may be cut).
+fn flushed_stamps(bytes: &[u8]) -> Vec<u64> {
+    let mut rest = bytes;
+    let mut stamps = Vec::new();
+    while rest.len() > 10 {
+        let (stamp, tail) = rest.split_at(8);
+        let signed = tail[0] == 0xFD && tail[2] & 1 != 0;
+        let len = usize::from(tail[1])
+            + if tail[0] == 0xFD { 12 } else { 8 }
+            + if signed { 13 } else { 0 };
+        if tail.len() < len {
+            break;
+        }
+        stamps.push(u64::from_be_bytes(stamp.try_into().unwrap()));
+        rest = &tail[len..];
+    }
+    stamps
 }
 
 /// The session in air: parameters, mission, arming, a disarm in flight refused unless

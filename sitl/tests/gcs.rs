@@ -1,0 +1,121 @@
+//! The ground-station side of `sitl` runs: where telemetry goes by default, the `.tlog`
+//! clock, and `sitl mission --signing-key` (issue 15, items 8 and 9).
+
+use sitl::link::{
+    DEFAULT_GCS, FrameSplitter, TLOG_EPOCH_US, ground_station, tlog_epoch_us,
+};
+use std::path::PathBuf;
+use std::process::Command;
+
+/// Every test here writes into its own folder.
+fn folder(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("aqwua-gcs-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn telemetry_goes_to_the_default_port_only_when_paced_at_real_time_or_asked() {
+    // Not given: only at real time or slower.
+    assert_eq!(ground_station(None, None), None, "--speed max");
+    assert_eq!(ground_station(None, Some(10.0)), None);
+    assert_eq!(ground_station(None, Some(1.0)).as_deref(), Some(DEFAULT_GCS));
+    assert_eq!(ground_station(None, Some(0.5)).as_deref(), Some(DEFAULT_GCS));
+    // Given: as given, at any speed; `none` is nowhere.
+    assert_eq!(
+        ground_station(Some(DEFAULT_GCS), None).as_deref(),
+        Some(DEFAULT_GCS)
+    );
+    assert_eq!(
+        ground_station(Some("127.0.0.1:24550"), Some(1.0)).as_deref(),
+        Some("127.0.0.1:24550")
+    );
+    assert_eq!(ground_station(Some("none"), Some(1.0)), None);
+}
+
+#[test]
+fn tlog_stamps_are_the_wall_clock_at_real_time_and_simulated_time_otherwise() {
+    let start = 1_765_000_000_000_000;
+    assert_eq!(tlog_epoch_us(Some(1.0), start), start);
+    assert_eq!(tlog_epoch_us(None, start), TLOG_EPOCH_US);
+    assert_eq!(tlog_epoch_us(Some(2.0), start), TLOG_EPOCH_US);
+}
+
+/// The flags byte of each frame in a tlog, with its message id.
+fn tlog_frames(bytes: &[u8]) -> Vec<(u8, u8, u32)> {
+    let mut rest = bytes;
+    let mut frames = Vec::new();
+    while rest.len() > 8 {
+        let tail = &rest[8..];
+        let signed = tail[0] == 0xFD && tail[2] & 1 != 0;
+        let len = usize::from(tail[1])
+            + if tail[0] == 0xFD { 12 } else { 8 }
+            + if signed { 13 } else { 0 };
+        let mut splitter = FrameSplitter::default();
+        splitter.push(&tail[..len]);
+        assert!(splitter.next_frame_bytes().is_some(), "a whole frame");
+        let id = u32::from_le_bytes([tail[7], tail[8], tail[9], 0]);
+        frames.push((tail[5], tail[2], id));
+        rest = &tail[len..];
+    }
+    frames
+}
+
+/// `sitl mission --signing-key` flies a signed cave mission: the firmware signs every frame
+/// it sends (system 1), the simulator every frame it sends, and the mission is solved; a
+/// malformed key is an argument error (exit 2, one line).
+#[test]
+fn mission_takes_a_signing_key_like_maneuver() {
+    let dir = folder("signed-mission");
+    let key = "5f1d3a0c9b2e4f6a8c7d1e0b3a5c7e9f00112233445566778899aabbccddeeff";
+    let out = Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args([
+            "mission",
+            "--seed",
+            "2",
+            "--problem",
+            "air",
+            "--vehicle",
+            "air",
+            "--gcs",
+            "none",
+            "--signing-key",
+            key,
+            "--json",
+            "--out",
+        ])
+        .arg(&dir)
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let json: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(json["solved"], true, "{json}");
+    let frames = tlog_frames(&std::fs::read(dir.join("run.tlog")).unwrap());
+    let from_vehicle: Vec<_> = frames.iter().filter(|f| f.0 == 1).collect();
+    assert!(from_vehicle.len() > 1000);
+    assert!(
+        frames.iter().all(|&(_, flags, _)| flags & 1 == 1),
+        "every frame of the run is signed"
+    );
+    let bad = Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args(["mission", "--gcs", "none", "--signing-key", "12ab"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(stderr.contains("signing key must be 64 hexadecimal digits"), "{stderr}");
+    let direct = Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args(["mission", "--link", "direct", "--signing-key", key])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(direct.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).ok();
+}
