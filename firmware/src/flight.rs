@@ -223,7 +223,7 @@ impl FlightStack {
 
     /// Arms and holds the current estimated position.
     pub fn arm(&mut self) -> Result<(), CommandError> {
-        if self.estimator.state() != EstimatorState::Running {
+        if !self.armable() {
             return Err(CommandError::EstimatorNotReady);
         }
         if self.mode == FlightMode::Disarmed {
@@ -373,6 +373,11 @@ impl FlightStack {
     /// The trajectory being flown, if any.
     pub fn trajectory(&self) -> Option<&Trajectory> {
         self.trajectory.as_ref().map(|(t, _)| t)
+    }
+
+    /// True when [`Self::arm`] would be accepted: the pre-arm check (the estimator runs).
+    pub fn armable(&self) -> bool {
+        self.estimator.state() == EstimatorState::Running
     }
 
     /// Status for logs and telemetry.

@@ -68,9 +68,7 @@ pub fn ground_station(gcs: Option<&str>, speed: Option<f64>) -> Option<String> {
     match gcs {
         Some("none") => None,
         Some(address) => Some(address.to_string()),
-        None => speed
-            .filter(|&s| s <= 1.0)
-            .map(|_| DEFAULT_GCS.to_string()),
+        None => speed.filter(|&s| s <= 1.0).map(|_| DEFAULT_GCS.to_string()),
     }
 }
 

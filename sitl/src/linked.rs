@@ -282,8 +282,7 @@ impl LinkedSimulation {
             .map(GcsLink::new)
             .transpose()
             .map_err(link_error)?;
-        let epoch_us =
-            crate::link::tlog_epoch_us(options.speed, crate::link::wall_clock_unix_us());
+        let epoch_us = crate::link::tlog_epoch_us(options.speed, crate::link::wall_clock_unix_us());
         let tlog = options
             .tlog
             .as_deref()

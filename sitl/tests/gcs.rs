@@ -1,9 +1,7 @@
 //! The ground-station side of `sitl` runs: where telemetry goes by default, the `.tlog`
 //! clock, and `sitl mission --signing-key` (issue 15, items 8 and 9).
 
-use sitl::link::{
-    DEFAULT_GCS, FrameSplitter, TLOG_EPOCH_US, ground_station, tlog_epoch_us,
-};
+use sitl::link::{DEFAULT_GCS, FrameSplitter, TLOG_EPOCH_US, ground_station, tlog_epoch_us};
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -19,8 +17,14 @@ fn telemetry_goes_to_the_default_port_only_when_paced_at_real_time_or_asked() {
     // Not given: only at real time or slower.
     assert_eq!(ground_station(None, None), None, "--speed max");
     assert_eq!(ground_station(None, Some(10.0)), None);
-    assert_eq!(ground_station(None, Some(1.0)).as_deref(), Some(DEFAULT_GCS));
-    assert_eq!(ground_station(None, Some(0.5)).as_deref(), Some(DEFAULT_GCS));
+    assert_eq!(
+        ground_station(None, Some(1.0)).as_deref(),
+        Some(DEFAULT_GCS)
+    );
+    assert_eq!(
+        ground_station(None, Some(0.5)).as_deref(),
+        Some(DEFAULT_GCS)
+    );
     // Given: as given, at any speed; `none` is nowhere.
     assert_eq!(
         ground_station(Some(DEFAULT_GCS), None).as_deref(),
@@ -110,7 +114,10 @@ fn mission_takes_a_signing_key_like_maneuver() {
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&bad.stderr);
-    assert!(stderr.contains("signing key must be 64 hexadecimal digits"), "{stderr}");
+    assert!(
+        stderr.contains("signing key must be 64 hexadecimal digits"),
+        "{stderr}"
+    );
     let direct = Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args(["mission", "--link", "direct", "--signing-key", key])
         .current_dir(&dir)

@@ -72,11 +72,13 @@ fn read_tlog_as(bytes: &[u8], aqwua_names: bool) -> (Vec<u64>, Vec<String>) {
             .expect("a valid frame after each stamp");
         let message = frame_message(&frame).unwrap();
         // pymavlink's common set names the project's own messages by id.
-        names.push(if !aqwua_names && message.message_name().starts_with("AQWUA_") {
-            format!("UNKNOWN_{}", message.message_id())
-        } else {
-            message.message_name().to_string()
-        });
+        names.push(
+            if !aqwua_names && message.message_name().starts_with("AQWUA_") {
+                format!("UNKNOWN_{}", message.message_id())
+            } else {
+                message.message_name().to_string()
+            },
+        );
         rest = &tail[len..];
     }
     (stamps, names)

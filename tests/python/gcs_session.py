@@ -13,6 +13,9 @@ import time
 from pymavlink import mavutil
 
 TIMEOUT = 20.0
+# Messages the vehicle sends in this session that pymavlink 2.4.50's dialect does not define
+# (the one PROTOCOL_VERSION answer).
+UNKNOWN_TO_PYMAVLINK = 1
 
 
 def fail(why):
@@ -27,6 +30,40 @@ def wait(conn, kind, condition=lambda m: True, timeout=TIMEOUT):
         if m is not None and condition(m):
             return m
     fail(f"no {kind} within {timeout} s")
+
+
+def discovery(conn, command):
+    """PING, TIMESYNC, COMMAND_INT, MAV_CMD_REQUEST_MESSAGE and the MAVFTP NAK."""
+    conn.mav.ping_send(int(time.time() * 1e6), 41, 0, 0)
+    wait(conn, "PING", lambda m: m.seq == 41 and m.target_system == 255)
+    conn.mav.timesync_send(0, 123456789)
+    sync = wait(conn, "TIMESYNC", lambda m: m.ts1 == 123456789)
+    if sync.tc1 <= 0:
+        fail(f"timesync tc1 {sync.tc1}")
+    conn.mav.command_int_send(1, 1, 0, 31999, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    ack = wait(conn, "COMMAND_ACK", lambda m: m.command == 31999)
+    if ack.result != mavutil.mavlink.MAV_RESULT_UNSUPPORTED:
+        fail(f"COMMAND_INT ack {ack.result}")
+    request = mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE
+    if command(request, mavutil.mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result != 0:
+        fail("AUTOPILOT_VERSION request refused")
+    version = wait(conn, "AUTOPILOT_VERSION")
+    if not version.capabilities & mavutil.mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2:
+        fail(f"capabilities {version.capabilities:#x}")
+    # PROTOCOL_VERSION (300) is deprecated: pymavlink 2.4.50's dialects no longer define it.
+    if command(request, 300).result != 0:
+        fail("PROTOCOL_VERSION request refused")
+    wait(conn, "UNKNOWN_300")
+    if command(request, 33).result != mavutil.mavlink.MAV_RESULT_UNSUPPORTED:
+        fail("GLOBAL_POSITION_INT request not unsupported")
+    payload = [0] * 251
+    payload[3] = 3  # ListDirectory
+    conn.mav.file_transfer_protocol_send(0, 1, 1, payload)
+    nak = wait(conn, "FILE_TRANSFER_PROTOCOL", lambda m: m.target_system == 255)
+    if nak.payload[3] != 129 or nak.payload[5] != 3:
+        fail(f"FTP answer {list(nak.payload[:13])}")
+    print(f"discovery: ping, timesync, COMMAND_INT, versions (capabilities {version.capabilities:#x}), FTP NAK",
+          flush=True)
 
 
 def main():
@@ -62,14 +99,15 @@ def main():
     conn.mav.param_request_read_send(1, 1, b"AIR_VC", -1)
     wait(conn, "PARAM_VALUE", lambda m: m.param_id == "AIR_VC" and abs(m.param_value - 0.8) < 1e-6)
 
-    # One-item mission 0.5 m north of the start.
-    goal = (start.x + 0.5, start.y, start.z)
-    conn.mav.mission_count_send(1, 1, 1, mavutil.mavlink.MAV_MISSION_TYPE_MISSION)
-    wait(conn, "MISSION_REQUEST_INT", lambda m: m.seq == 0 and m.target_system == 255)
-    conn.mav.mission_item_int_send(
-        1, 1, 0, mavutil.mavlink.MAV_FRAME_LOCAL_NED, mavutil.mavlink.MAV_CMD_NAV_WAYPOINT,
-        0, 1, 0, 0, 0, 0, int(round(goal[0] * 1e4)), int(round(goal[1] * 1e4)), goal[2],
-        mavutil.mavlink.MAV_MISSION_TYPE_MISSION)
+    # Two-item mission 0.5 m and 1 m north of the start.
+    goals = [(start.x + 0.5, start.y, start.z), (start.x + 1.0, start.y, start.z)]
+    conn.mav.mission_count_send(1, 1, len(goals), mavutil.mavlink.MAV_MISSION_TYPE_MISSION)
+    for seq, goal in enumerate(goals):
+        wait(conn, "MISSION_REQUEST_INT", lambda m: m.seq == seq and m.target_system == 255)
+        conn.mav.mission_item_int_send(
+            1, 1, seq, mavutil.mavlink.MAV_FRAME_LOCAL_NED, mavutil.mavlink.MAV_CMD_NAV_WAYPOINT,
+            0, 1, 0, 0, 0, 0, int(round(goal[0] * 1e4)), int(round(goal[1] * 1e4)), goal[2],
+            mavutil.mavlink.MAV_MISSION_TYPE_MISSION)
     ack = wait(conn, "MISSION_ACK", lambda m: m.target_system == 255)
     if ack.type != mavutil.mavlink.MAV_MISSION_ACCEPTED:
         fail(f"mission ack {ack.type}")
@@ -81,6 +119,18 @@ def main():
     unknown = 31999
     if command(unknown).result != mavutil.mavlink.MAV_RESULT_UNSUPPORTED:
         fail("unknown command not acked unsupported")
+    discovery(conn, command)
+    on_stand = wait(conn, "EXTENDED_SYS_STATE")
+    if on_stand.landed_state != mavutil.mavlink.MAV_LANDED_STATE_ON_GROUND:
+        fail(f"landed state on the stand {on_stand.landed_state}")
+    prearm = mavutil.mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    status = wait(conn, "SYS_STATUS", lambda m: m.onboard_control_sensors_health & prearm)
+    if not 0 <= status.battery_remaining <= 100:
+        fail(f"battery_remaining {status.battery_remaining}")
+    attitude = wait(conn, "ATTITUDE")
+    if abs(attitude.roll) > 0.2 or abs(attitude.pitch) > 0.2:
+        fail(f"attitude on the stand {attitude}")
+    print(f"on the stand: pre-arm check passed, battery {status.battery_remaining} %", flush=True)
     end = time.time() + TIMEOUT
     while True:
         result = command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0).result
@@ -105,6 +155,16 @@ def main():
     wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1
          and m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
     print(f"unforced disarm: denied ({refusal.text})", flush=True)
+    in_air = wait(conn, "EXTENDED_SYS_STATE")
+    if in_air.landed_state != mavutil.mavlink.MAV_LANDED_STATE_IN_AIR:
+        fail(f"landed state in flight {in_air.landed_state}")
+
+    # Mission progress: item 0 reached, item 1 current.
+    wait(conn, "MISSION_ITEM_REACHED", lambda m: m.seq == 0)
+    current = wait(conn, "MISSION_CURRENT", lambda m: m.seq == 1)
+    if current.total != 2 or current.mission_state != mavutil.mavlink.MISSION_STATE_ACTIVE:
+        fail(f"mission current {current}")
+    print("mission: item 0 reached, item 1 of 2 current", flush=True)
     if command(arm_disarm, 0.0, 21196.0).result != mavutil.mavlink.MAV_RESULT_ACCEPTED:
         fail("forced disarm refused")
     wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1
@@ -112,12 +172,15 @@ def main():
     print("forced disarm: accepted", flush=True)
 
     # One sequence per link: the ground link numbers only what it sends here, so pymavlink's
-    # count of lost packets (gaps in the sequence) stays 0.
+    # count of lost packets (gaps in the sequence) stays 0, but for the one PROTOCOL_VERSION
+    # answer: pymavlink leaves messages its dialect does not define out of the sequence check,
+    # so that frame counts as one lost.
     if conn.mav_count < 200:
         fail(f"only {conn.mav_count} messages received")
-    print(f"link: {conn.mav_count} received, {conn.mav_loss} lost", flush=True)
-    if conn.mav_loss != 0:
-        fail(f"{conn.mav_loss} packets lost of {conn.mav_count}")
+    lost = conn.mav_loss - UNKNOWN_TO_PYMAVLINK
+    print(f"link: {conn.mav_count} received, {lost} lost", flush=True)
+    if lost != 0:
+        fail(f"{lost} packets lost of {conn.mav_count}")
     print("OK", flush=True)
 
 

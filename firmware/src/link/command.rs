@@ -1,11 +1,13 @@
-//! MAVLink command protocol (COMMAND_LONG -> COMMAND_ACK).
+//! MAVLink command protocol (COMMAND_LONG or COMMAND_INT -> COMMAND_ACK).
 //!
 //! COMMAND_LONG is decoded by hand rather than through the generated type so that a command
 //! id outside the dialect's `MAV_CMD` enum can still be echoed in its MAV_RESULT_UNSUPPORTED
 //! acknowledgement. Supported commands become a [`PendingCommand`] that the flight stack must
 //! resolve (accept or refuse) into the [`CommandAck`] that answers it.
 
-use shared::mavlink::aqwua::{COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavResult};
+use shared::mavlink::aqwua::{
+    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MavCmd, MavResult,
+};
 
 /// MAV_CMD_COMPONENT_ARM_DISARM param2 value that forces arming/disarming.
 pub const FORCE_ARM_DISARM_MAGIC: f32 = 21196.0;
@@ -45,6 +47,43 @@ impl CommandRequest {
             target_system,
             target_component,
             confirmation,
+        }
+    }
+}
+
+impl CommandRequest {
+    /// Decodes a COMMAND_INT payload (id 75: param1..4, x, y i32, z, command u16, target
+    /// system and component, frame, current, autocontinue) into the same request: `x` and `y`
+    /// become param5 and param6 (none of the commands here reads them), `z` param7.
+    pub fn decode_int(payload: &[u8]) -> Self {
+        let mut bytes = [0u8; COMMAND_INT_DATA::ENCODED_LEN];
+        for (slot, &byte) in bytes.iter_mut().zip(payload) {
+            *slot = byte;
+        }
+        let word = |at: usize| {
+            let mut w = [0u8; 4];
+            for (slot, &byte) in w.iter_mut().zip(bytes.iter().skip(at)) {
+                *slot = byte;
+            }
+            w
+        };
+        let float = |at: usize| f32::from_le_bytes(word(at));
+        let int = |at: usize| i32::from_le_bytes(word(at)) as f32;
+        let [c0, c1, target_system, target_component] = word(28);
+        Self {
+            command: u16::from_le_bytes([c0, c1]),
+            params: [
+                float(0),
+                float(4),
+                float(8),
+                float(12),
+                int(16),
+                int(20),
+                float(24),
+            ],
+            target_system,
+            target_component,
+            confirmation: 0,
         }
     }
 }

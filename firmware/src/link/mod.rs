@@ -3,7 +3,10 @@
 //!
 //! Layers, each a pure state machine with no IO:
 //! - [`frame`]: resynchronising byte-stream parser and bounded frame encoder;
-//! - [`params`], [`command`], [`mission`]: the parameter, command and mission protocols;
+//! - [`params`], [`command`], [`mission`]: the parameter, command (COMMAND_LONG and
+//!   COMMAND_INT) and mission protocols;
+//! - [`discovery`]: PING, TIMESYNC, the MAVFTP NAK, AUTOPILOT_VERSION and PROTOCOL_VERSION
+//!   (MAV_CMD_REQUEST_MESSAGE);
 //! - [`pil`]: the compact lockstep frames of processor-in-the-loop over a slow UART;
 //! - [`telemetry`]: HEARTBEAT, SYS_STATUS, ATTITUDE_QUATERNION, LOCAL_POSITION_NED,
 //!   BATTERY_STATUS, STATUSTEXT and AQWUA_PLANNER_STATUS from a [`TelemetrySnapshot`];
@@ -38,6 +41,7 @@
 
 pub mod cave;
 pub mod command;
+pub mod discovery;
 pub mod flight_params;
 pub mod frame;
 pub mod hil;
@@ -48,6 +52,8 @@ pub mod signing;
 pub mod telemetry;
 pub mod vehicle;
 
+#[cfg(test)]
+mod discovery_tests;
 #[cfg(test)]
 mod signing_tests;
 #[cfg(test)]
@@ -64,13 +70,16 @@ pub use signing::{Refusal, SecretKey, Signer, SigningStats, Verifier};
 pub use telemetry::{FlightState, PlannerTelemetry, StatusQueueFull, TelemetrySnapshot};
 pub use vehicle::{FlightProgram, LegProgress, Vehicle};
 
+// PING and PROTOCOL_VERSION are deprecated in common but still used (see [`discovery`]).
+#[allow(deprecated)]
 use shared::mavlink::aqwua::{
     AQWUA_DEPTH_DATA, AQWUA_POWER_DATA, AQWUA_RANGE_PROBE_DATA, AQWUA_RANGE_SCAN_DATA,
-    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, HIL_SENSOR_DATA,
-    HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA, MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA,
-    MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA, MavSeverity,
-    ODOMETRY_DATA, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
-    SETUP_SIGNING_DATA,
+    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    FILE_TRANSFER_PROTOCOL_DATA, HEARTBEAT_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA,
+    MISSION_ACK_DATA, MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
+    MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA, MavCmd, MavResult, MavSeverity,
+    ODOMETRY_DATA, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA, PING_DATA,
+    PROTOCOL_VERSION_DATA, SETUP_SIGNING_DATA, TIMESYNC_DATA,
 };
 use shared::mavlink::{MavlinkVersion, MessageData};
 
@@ -84,7 +93,8 @@ pub const VEHICLE_LINK_ID: u8 = 0;
 pub const PARAMS_PER_TICK: usize = 4;
 
 /// Messages the endpoint decodes; any other id is counted as unknown.
-pub static ACCEPTED_MESSAGES: [MessageSpec; 20] = [
+#[allow(deprecated)]
+pub static ACCEPTED_MESSAGES: [MessageSpec; 24] = [
     MessageSpec::of::<HEARTBEAT_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_LIST_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_READ_DATA>(),
@@ -105,9 +115,14 @@ pub static ACCEPTED_MESSAGES: [MessageSpec; 20] = [
     MessageSpec::of::<AQWUA_POWER_DATA>(),
     MessageSpec::of::<SETUP_SIGNING_DATA>(),
     MessageSpec::of::<AQWUA_RANGE_PROBE_DATA>(),
+    MessageSpec::of::<COMMAND_INT_DATA>(),
+    MessageSpec::of::<PING_DATA>(),
+    MessageSpec::of::<TIMESYNC_DATA>(),
+    MessageSpec::of::<FILE_TRANSFER_PROTOCOL_DATA>(),
 ];
 
 /// A decoded message of [`ACCEPTED_MESSAGES`].
+#[allow(deprecated)]
 #[derive(Debug, Clone, PartialEq)]
 #[allow(clippy::large_enum_variant)]
 pub enum Inbound {
@@ -151,6 +166,14 @@ pub enum Inbound {
     SetupSigning(SETUP_SIGNING_DATA),
     /// AQWUA_RANGE_PROBE (the pointed rangefinder's answer) from the simulator.
     RangeProbe(AQWUA_RANGE_PROBE_DATA),
+    /// COMMAND_INT (decoded by hand into the COMMAND_LONG request, see [`command`]).
+    CommandInt(CommandRequest),
+    /// PING (answered, see [`discovery`]).
+    Ping(PING_DATA),
+    /// TIMESYNC (answered, see [`discovery`]).
+    Timesync(TIMESYNC_DATA),
+    /// FILE_TRANSFER_PROTOCOL (MAVFTP; answered with a NAK, see [`discovery`]).
+    FileTransfer(FILE_TRANSFER_PROTOCOL_DATA),
 }
 
 /// A valid frame whose payload does not decode (e.g. an enum value outside the dialect).
@@ -168,6 +191,7 @@ fn deser<M: MessageData>(
 }
 
 /// Decodes a frame of [`ACCEPTED_MESSAGES`].
+#[allow(deprecated)]
 pub fn decode(frame: &Frame<'_>) -> Result<Inbound, DecodeError> {
     let version = frame.header.version;
     let payload = frame.payload;
@@ -192,6 +216,10 @@ pub fn decode(frame: &Frame<'_>) -> Result<Inbound, DecodeError> {
         AQWUA_POWER_DATA::ID => deser(version, payload, Inbound::Power),
         SETUP_SIGNING_DATA::ID => deser(version, payload, Inbound::SetupSigning),
         AQWUA_RANGE_PROBE_DATA::ID => deser(version, payload, Inbound::RangeProbe),
+        COMMAND_INT_DATA::ID => Ok(Inbound::CommandInt(CommandRequest::decode_int(payload))),
+        PING_DATA::ID => deser(version, payload, Inbound::Ping),
+        TIMESYNC_DATA::ID => deser(version, payload, Inbound::Timesync),
+        FILE_TRANSFER_PROTOCOL_DATA::ID => deser(version, payload, Inbound::FileTransfer),
         _ => Err(DecodeError),
     }
 }
@@ -370,13 +398,32 @@ impl Endpoint {
                     let _dropped = self.encoder.send(&value);
                 }
             }
-            Inbound::CommandLong(m) if self.addressed_to_us(m.target_system, m.target_component) => {
+            Inbound::CommandLong(m) | Inbound::CommandInt(m)
+                if self.addressed_to_us(m.target_system, m.target_component) =>
+            {
+                if m.command == MavCmd::MAV_CMD_REQUEST_MESSAGE as u16 {
+                    self.request_message(&m, sender);
+                    return None;
+                }
                 match command::interpret(&m, sender) {
                     Ok(pending) => return Some(LinkEvent::Command(pending)),
                     Err(ack) => {
                         let _dropped = self.send_ack(&ack);
                     }
                 }
+            }
+            Inbound::Ping(m) => {
+                if let Some(reply) = discovery::ping_reply(&m, sender) {
+                    let _dropped = self.encoder.send(&reply);
+                }
+            }
+            Inbound::Timesync(m) => {
+                if let Some(reply) = discovery::timesync_reply(&m, now_us, sender) {
+                    let _dropped = self.encoder.send(&reply);
+                }
+            }
+            Inbound::FileTransfer(m) if self.addressed_to_us(m.target_system, 0) => {
+                let _dropped = self.encoder.send(&discovery::ftp_nak(&m, sender));
             }
             Inbound::MissionCount(m) if self.addressed_to_us(m.target_system, m.target_component) => {
                 let reply = self.missions.count(&m, sender, now_us);
@@ -411,6 +458,8 @@ impl Endpoint {
             | Inbound::ParamRequestRead(_)
             | Inbound::ParamSet(_)
             | Inbound::CommandLong(_)
+            | Inbound::CommandInt(_)
+            | Inbound::FileTransfer(_)
             | Inbound::MissionCount(_)
             | Inbound::MissionItemInt(_)
             | Inbound::MissionRequestList(_)
@@ -449,6 +498,36 @@ impl Endpoint {
         };
         // A full queue counts the drop (LinkStats::status_dropped).
         let _dropped = self.status.push(MavSeverity::MAV_SEVERITY_NOTICE, text);
+    }
+
+    /// MAV_CMD_REQUEST_MESSAGE (param1 the message id): acknowledged, then the message, for
+    /// AUTOPILOT_VERSION and PROTOCOL_VERSION; UNSUPPORTED for any other message.
+    #[allow(deprecated)]
+    fn request_message(&mut self, request: &CommandRequest, sender: (u8, u8)) {
+        let [id, ..] = request.params;
+        let result =
+            if id == AUTOPILOT_VERSION_DATA::ID as f32 || id == PROTOCOL_VERSION_DATA::ID as f32 {
+                MavResult::MAV_RESULT_ACCEPTED
+            } else {
+                MavResult::MAV_RESULT_UNSUPPORTED
+            };
+        let ack = CommandAck {
+            command: request.command,
+            result,
+            target_system: sender.0,
+            target_component: sender.1,
+        };
+        // A full transmit buffer drops the answer (counted); the ground station asks again.
+        if self.send_ack(&ack).is_err() {
+            return;
+        }
+        let _dropped = if id == AUTOPILOT_VERSION_DATA::ID as f32 {
+            self.encoder.send(&discovery::autopilot_version())
+        } else if id == PROTOCOL_VERSION_DATA::ID as f32 {
+            self.encoder.send(&discovery::protocol_version())
+        } else {
+            Ok(())
+        };
     }
 
     fn send_ack(&mut self, ack: &CommandAck) -> Result<(), TxFull> {

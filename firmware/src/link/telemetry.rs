@@ -11,10 +11,11 @@
 use crate::failsafe::{Alarm, Failsafe, FailsafeSet};
 use heapless::{Deque, String};
 use shared::mavlink::aqwua::{
-    AQWUA_PLANNER_STATUS_DATA, ATTITUDE_QUATERNION_DATA, AqwuaMedium, AqwuaPlannerState,
-    BATTERY_STATUS_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot,
-    MavBatteryChargeState, MavBatteryFault, MavBatteryFunction, MavBatteryMode, MavBatteryType,
-    MavModeFlag, MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType,
+    AQWUA_PLANNER_STATUS_DATA, ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, AqwuaMedium,
+    AqwuaPlannerState, BATTERY_STATUS_DATA, EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA,
+    LOCAL_POSITION_NED_DATA, MavAutopilot, MavBatteryChargeState, MavBatteryFault,
+    MavBatteryFunction, MavBatteryMode, MavBatteryType, MavLandedState, MavModeFlag, MavSeverity,
+    MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
     STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 use shared::mavlink::mavlink_core::types::CharArray;
@@ -147,6 +148,8 @@ pub struct TelemetrySnapshot {
     pub load: f32,
     /// Active failsafes.
     pub failsafe: FailsafeSet,
+    /// The pre-arm check passes (SYS_STATUS's MAV_SYS_STATUS_PREARM_CHECK health bit).
+    pub armable: bool,
 }
 
 /// HEARTBEAT of the vehicle.
@@ -195,7 +198,8 @@ pub fn sys_status(snapshot: &TelemetrySnapshot, comm_errors: u32) -> SYS_STATUS_
         | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
         | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_VISION_POSITION
         | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_PROXIMITY
-        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY
+        | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
     let mut healthy = MavSysStatusSensor::empty();
     for (ok, sensor) in [
         (
@@ -218,6 +222,10 @@ pub fn sys_status(snapshot: &TelemetrySnapshot, comm_errors: u32) -> SYS_STATUS_
         (
             health.battery,
             MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY,
+        ),
+        (
+            snapshot.armable,
+            MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK,
         ),
     ] {
         if ok {
@@ -242,6 +250,36 @@ pub fn sys_status(snapshot: &TelemetrySnapshot, comm_errors: u32) -> SYS_STATUS_
         onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
         onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
         onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
+    }
+}
+
+/// ATTITUDE: the attitude as roll, pitch and yaw (Z-Y-X Euler angles of the body FRD to NED
+/// rotation, rad) with the body rates.
+pub fn attitude(snapshot: &TelemetrySnapshot) -> ATTITUDE_DATA {
+    let [w, x, y, z] = snapshot.attitude;
+    let [rollspeed, pitchspeed, yawspeed] = snapshot.body_rate;
+    ATTITUDE_DATA {
+        time_boot_ms: snapshot.time_boot_ms,
+        roll: libm::atan2f(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+        pitch: libm::asinf((2.0 * (w * y - z * x)).clamp(-1.0, 1.0)),
+        yaw: libm::atan2f(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+        rollspeed,
+        pitchspeed,
+        yawspeed,
+    }
+}
+
+/// EXTENDED_SYS_STATE: ON_GROUND while disarmed (on the stand), IN_AIR while armed, in air
+/// as in water and through the surface (the vehicle flies free in both; MAV_LANDED_STATE has
+/// no underwater state, the medium is in STATUSTEXT and AQWUA_PLANNER_STATUS). No VTOL state.
+pub fn extended_sys_state(snapshot: &TelemetrySnapshot) -> EXTENDED_SYS_STATE_DATA {
+    EXTENDED_SYS_STATE_DATA {
+        vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+        landed_state: if snapshot.state.is_armed() {
+            MavLandedState::MAV_LANDED_STATE_IN_AIR
+        } else {
+            MavLandedState::MAV_LANDED_STATE_ON_GROUND
+        },
     }
 }
 

@@ -9,8 +9,10 @@
 //!   (see [`Vehicle::execute`]).
 //! - Telemetry, paced by the sensor time: HEARTBEAT at [`HEARTBEAT_HZ`] and on every flight
 //!   state change; ATTITUDE_QUATERNION, LOCAL_POSITION_NED and POSITION_TARGET_LOCAL_NED
-//!   (the position controller's setpoint) at [`STATE_HZ`]; SYS_STATUS
-//!   and BATTERY_STATUS at [`SYSTEM_HZ`]; AQWUA_PLANNER_STATUS at [`PLANNER_HZ`] when the
+//!   (the position controller's setpoint) and ATTITUDE at [`STATE_HZ`]; SYS_STATUS (with
+//!   `battery_remaining` from the energy drawn and `FS_BATT_ENERGY`, and the pre-arm-check
+//!   bit), BATTERY_STATUS, EXTENDED_SYS_STATE and MISSION_CURRENT at [`SYSTEM_HZ`];
+//!   MISSION_ITEM_REACHED when a mission leg reaches its goal; AQWUA_PLANNER_STATUS at [`PLANNER_HZ`] when the
 //!   program plans; STATUSTEXT on arming, disarming, mission start and completion, return to
 //!   start, medium change and the program's own events.
 //! - Failsafes (`crate::failsafe`, docs/reliability.md): STATUSTEXT on every entry (severity
@@ -35,7 +37,8 @@ use crate::flight::{CommandError, FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, SensorFrame};
 use shared::Medium;
 use shared::mavlink::aqwua::{
-    MavFrame, MavSeverity, MavType, POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
+    MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MavFrame, MavSeverity, MavType, MissionState,
+    POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
 };
 
 /// HEARTBEAT rate, Hz.
@@ -217,6 +220,8 @@ pub struct Vehicle<P = FlightStack> {
     lockstep: LockstepStats,
     failsafes: FailsafeSet,
     gcs_heartbeat_us: Option<u64>,
+    /// The last mission flown was completed (MISSION_CURRENT's state until the next start).
+    mission_complete: bool,
 }
 
 impl<P: FlightProgram> Vehicle<P> {
@@ -241,6 +246,7 @@ impl<P: FlightProgram> Vehicle<P> {
             lockstep: LockstepStats::default(),
             failsafes: FailsafeSet::EMPTY,
             gcs_heartbeat_us: None,
+            mission_complete: false,
         }
     }
 
@@ -491,6 +497,13 @@ impl<P: FlightProgram> Vehicle<P> {
         if progress == LegProgress::Flying {
             return;
         }
+        if let (FlightState::Mission, Some(m), LegProgress::Reached) =
+            (self.state, self.mission, progress)
+        {
+            let _dropped = self.endpoint.send(&MISSION_ITEM_REACHED_DATA {
+                seq: m.current as u16,
+            });
+        }
         match (self.state, self.mission, progress) {
             (FlightState::Mission, _, LegProgress::Ended(reason)) => {
                 self.mission = None;
@@ -516,6 +529,7 @@ impl<P: FlightProgram> Vehicle<P> {
             }
             (FlightState::Mission, _, _) => {
                 self.mission = None;
+                self.mission_complete = true;
                 self.set_state(FlightState::Hold);
                 self.report("mission complete");
             }
@@ -614,6 +628,7 @@ impl<P: FlightProgram> Vehicle<P> {
                     current: first,
                     last,
                 });
+                self.mission_complete = false;
                 self.set_state(FlightState::Mission);
                 self.report("mission started");
                 CommandDecision::Accepted
@@ -661,6 +676,10 @@ impl<P: FlightProgram> Vehicle<P> {
             ],
             battery: BatteryTelemetry {
                 energy_consumed_j: status.energy_consumed,
+                remaining: battery_remaining(
+                    status.energy_consumed,
+                    self.program.stack().params().failsafe.battery_energy_j,
+                ),
                 ..self.battery
             },
             sensors: SensorHealth {
@@ -672,6 +691,26 @@ impl<P: FlightProgram> Vehicle<P> {
             },
             load: 0.0,
             failsafe: self.failsafes,
+            armable: self.program.stack().armable(),
+        }
+    }
+
+    /// MISSION_CURRENT: the item flown (or next to fly), the count, and the mission's state.
+    fn mission_current(&self) -> MISSION_CURRENT_DATA {
+        let total = self.endpoint.mission().len();
+        let mission_state = match (total, self.mission, self.mission_complete) {
+            (0, None, _) => MissionState::MISSION_STATE_NO_MISSION,
+            (_, Some(_), _) if self.state == FlightState::Mission => {
+                MissionState::MISSION_STATE_ACTIVE
+            }
+            (_, _, true) => MissionState::MISSION_STATE_COMPLETE,
+            _ => MissionState::MISSION_STATE_NOT_STARTED,
+        };
+        MISSION_CURRENT_DATA {
+            seq: self.mission.map_or(0, |m| m.current) as u16,
+            total: total as u16,
+            mission_state,
+            ..MISSION_CURRENT_DATA::DEFAULT
         }
     }
 
@@ -707,6 +746,7 @@ impl<P: FlightProgram> Vehicle<P> {
             let _dropped = self
                 .endpoint
                 .send(&telemetry::attitude_quaternion(&snapshot))
+                .and_then(|()| self.endpoint.send(&telemetry::attitude(&snapshot)))
                 .and_then(|()| {
                     self.endpoint
                         .send(&telemetry::local_position_ned(&snapshot))
@@ -718,7 +758,12 @@ impl<P: FlightProgram> Vehicle<P> {
             let _dropped = self
                 .endpoint
                 .send(&telemetry::sys_status(&snapshot, comm_errors))
-                .and_then(|()| self.endpoint.send(&telemetry::battery_status(&snapshot)));
+                .and_then(|()| self.endpoint.send(&telemetry::battery_status(&snapshot)))
+                .and_then(|()| {
+                    self.endpoint
+                        .send(&telemetry::extended_sys_state(&snapshot))
+                })
+                .and_then(|()| self.endpoint.send(&self.mission_current()));
         }
         if let Some(planner) = self.program.planner()
             && self.planner_stream.due(now)
@@ -728,6 +773,13 @@ impl<P: FlightProgram> Vehicle<P> {
                 .send(&telemetry::planner_status(snapshot.time_boot_ms, &planner));
         }
     }
+}
+
+/// SYS_STATUS / BATTERY_STATUS `battery_remaining`: the fraction of the usable battery
+/// energy (`FS_BATT_ENERGY`) not yet drawn; `None` without a usable energy.
+fn battery_remaining(consumed_j: f32, usable_j: f32) -> Option<f32> {
+    (usable_j > 0.0 && consumed_j.is_finite())
+        .then(|| (1.0 - consumed_j / usable_j).clamp(0.0, 1.0))
 }
 
 fn refusal(error: CommandError) -> CommandDecision {

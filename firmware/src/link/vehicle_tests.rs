@@ -552,7 +552,12 @@ fn disarm_in_flight_is_refused_unless_forced_in_air_and_in_water() {
             None,
             vehicle::DISARM_REFUSED_IN_AIR,
         ),
-        (water, [0.0, 0.0, 2.0], Some(2.0), vehicle::DISARM_REFUSED_IN_WATER),
+        (
+            water,
+            [0.0, 0.0, 2.0],
+            Some(2.0),
+            vehicle::DISARM_REFUSED_IN_WATER,
+        ),
     ] {
         let mut v = Vehicle::new(FlightStack::new(config, FlightParams::default()).unwrap());
         armed_at(&mut v, position, depth);
@@ -615,12 +620,12 @@ fn the_ground_link_and_the_hil_link_number_their_frames_apart() {
         }
     }
     assert_eq!(hil_seq.len(), 3000);
-    assert!(ground.len() > 300, "{} ground frames (past one wrap)", ground.len());
-    let consecutive = |seqs: &[u8]| {
-        seqs.iter()
-            .enumerate()
-            .all(|(i, &s)| s == (i % 256) as u8)
-    };
+    assert!(
+        ground.len() > 300,
+        "{} ground frames (past one wrap)",
+        ground.len()
+    );
+    let consecutive = |seqs: &[u8]| seqs.iter().enumerate().all(|(i, &s)| s == (i % 256) as u8);
     assert!(consecutive(&ground), "{ground:?}");
     assert!(consecutive(&hil_seq), "{hil_seq:?}");
 }
