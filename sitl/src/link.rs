@@ -62,13 +62,14 @@ pub const DEFAULT_GCS: &str = "127.0.0.1:14550";
 pub const TLOG_EPOCH_US: u64 = 1_704_067_200_000_000;
 
 /// Where telemetry goes: `gcs` as given (`none`: nowhere); without `--gcs`, to
-/// [`DEFAULT_GCS`] only when the run is paced at real time or slower (`speed` at most 1), so
-/// that a `--speed max` run does not flood a ground station listening there.
-pub fn ground_station(gcs: Option<&str>, speed: Option<f64>) -> Option<String> {
+/// [`DEFAULT_GCS`] only when the run is paced at real time or slower (`speed` at most 1) or
+/// waits for a ground station (`wait_for_gcs`), so that a `--speed max` run does not flood a
+/// ground station listening there.
+pub fn ground_station(gcs: Option<&str>, speed: Option<f64>, wait_for_gcs: bool) -> Option<String> {
     match gcs {
         Some("none") => None,
         Some(address) => Some(address.to_string()),
-        None => speed.filter(|&s| s <= 1.0).map(|_| DEFAULT_GCS.to_string()),
+        None => (wait_for_gcs || speed.is_some_and(|s| s <= 1.0)).then(|| DEFAULT_GCS.to_string()),
     }
 }
 

@@ -55,7 +55,8 @@ struct Common {
     #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
     link: LinkSpec,
     /// Ground station UDP address the telemetry goes to, or `none`. Without it, telemetry
-    /// goes to 127.0.0.1:14550 only at `--speed 1` or slower (docs/architecture.md).
+    /// goes to 127.0.0.1:14550 only at `--speed 1` or slower or with `--wait-for-gcs`
+    /// (docs/architecture.md).
     #[arg(long, value_name = "ADDR|none")]
     gcs: Option<String>,
     /// Simulated seconds per wall-clock second, or `max`.
@@ -91,7 +92,7 @@ fn parse_speed(text: &str) -> Result<Speed, String> {
 }
 
 /// The link options of a run whose output folder is `out/<run>`.
-fn link_options(common: &Common, run: &str) -> Option<LinkOptions> {
+fn link_options(common: &Common, run: &str, wait_for_gcs: bool) -> Option<LinkOptions> {
     if common.link == LinkSpec::Direct {
         if common.signing_key.is_some() {
             exit_bad_input("--signing-key needs a MAVLink link, not direct");
@@ -109,7 +110,7 @@ fn link_options(common: &Common, run: &str) -> Option<LinkOptions> {
     }
     Some(LinkOptions {
         link: common.link.clone(),
-        gcs: ground_station(common.gcs.as_deref(), common.speed.0),
+        gcs: ground_station(common.gcs.as_deref(), common.speed.0, wait_for_gcs),
         state_csv: Some(folder.join("state.csv")),
         tlog: Some(tlog),
         speed: common.speed.0,
@@ -199,7 +200,8 @@ struct MissionLinkArgs {
     #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
     link: LinkSpec,
     /// Ground station UDP address the telemetry goes to, or `none`. Without it, telemetry
-    /// goes to 127.0.0.1:14550 only at `--speed 1` or slower (docs/architecture.md).
+    /// goes to 127.0.0.1:14550 only at `--speed 1` or slower or with `--wait-for-gcs`
+    /// (docs/architecture.md).
     #[arg(long, value_name = "ADDR|none")]
     gcs: Option<String>,
     /// Simulated seconds per wall-clock second, or `max`.
@@ -319,7 +321,7 @@ fn run_mission(args: &MissionArgs) {
         }
         let link_options = LinkOptions {
             link: link.link.clone(),
-            gcs: ground_station(link.gcs.as_deref(), link.speed.0),
+            gcs: ground_station(link.gcs.as_deref(), link.speed.0, args.wait_for_gcs),
             tlog: Some(tlog.clone()),
             // The mission folder's state.csv is written from the trace below.
             state_csv: None,
@@ -492,7 +494,7 @@ fn run_maneuver(
         ManeuverStart::Scripted
     };
     let mut link_report = None;
-    let flown = match link_options(common, &format!("maneuver-{}", medium.name())) {
+    let flown = match link_options(common, &format!("maneuver-{}", medium.name()), wait_for_gcs) {
         Some(options) => fly_linked_report(&spec, &options, start).map(|flown| {
             link_report = Some((flown.lockstep, flown.faults));
             flown.result
@@ -671,7 +673,7 @@ fn leg_json(l: &LegReport) -> serde_json::Value {
 fn run_crossing(common: &Common) -> CrossingReport {
     let params = firmware::params::FlightParams::default();
     let faults = fault_plan(&common.faults);
-    let options = link_options(common, "crossing");
+    let options = link_options(common, "crossing", false);
     let flown = fly_crossing_with_faults(
         sensors(common),
         common.seed,

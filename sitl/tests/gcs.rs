@@ -14,27 +14,20 @@ fn folder(name: &str) -> PathBuf {
 
 #[test]
 fn telemetry_goes_to_the_default_port_only_when_paced_at_real_time_or_asked() {
-    // Not given: only at real time or slower.
-    assert_eq!(ground_station(None, None), None, "--speed max");
-    assert_eq!(ground_station(None, Some(10.0)), None);
-    assert_eq!(
-        ground_station(None, Some(1.0)).as_deref(),
-        Some(DEFAULT_GCS)
-    );
-    assert_eq!(
-        ground_station(None, Some(0.5)).as_deref(),
-        Some(DEFAULT_GCS)
-    );
+    let default = Some(DEFAULT_GCS.to_string());
+    // Not given: only at real time or slower, or when waiting for a ground station.
+    assert_eq!(ground_station(None, None, false), None, "--speed max");
+    assert_eq!(ground_station(None, Some(10.0), false), None);
+    assert_eq!(ground_station(None, Some(1.0), false), default);
+    assert_eq!(ground_station(None, Some(0.5), false), default);
+    assert_eq!(ground_station(None, None, true), default, "--wait-for-gcs");
     // Given: as given, at any speed; `none` is nowhere.
+    assert_eq!(ground_station(Some(DEFAULT_GCS), None, false), default);
     assert_eq!(
-        ground_station(Some(DEFAULT_GCS), None).as_deref(),
-        Some(DEFAULT_GCS)
-    );
-    assert_eq!(
-        ground_station(Some("127.0.0.1:24550"), Some(1.0)).as_deref(),
+        ground_station(Some("127.0.0.1:24550"), Some(1.0), false).as_deref(),
         Some("127.0.0.1:24550")
     );
-    assert_eq!(ground_station(Some("none"), Some(1.0)), None);
+    assert_eq!(ground_station(Some("none"), Some(1.0), true), None);
 }
 
 #[test]
