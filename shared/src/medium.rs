@@ -4,6 +4,9 @@
 pub const AIR_DENSITY: f64 = 1.225;
 /// Density of fresh water at 25 degC, kg/m^3 (design brief section 3).
 pub const WATER_DENSITY: f64 = 997.0;
+/// Air pressure at the water surface, Pa: the ISO 2533 standard atmosphere at sea level (the
+/// depth sensor's reading becomes SCALED_PRESSURE with it).
+pub const SURFACE_PRESSURE: f64 = 101_325.0;
 /// Buoyancy factor `b` in water: the motors carry `b m g` (paper Section II-C, b = 0.75).
 pub const WATER_BUOYANCY_FACTOR: f64 = 0.75;
 

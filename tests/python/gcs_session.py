@@ -130,7 +130,11 @@ def main():
     attitude = wait(conn, "ATTITUDE")
     if abs(attitude.roll) > 0.2 or abs(attitude.pitch) > 0.2:
         fail(f"attitude on the stand {attitude}")
-    print(f"on the stand: pre-arm check passed, battery {status.battery_remaining} %", flush=True)
+    pressure = wait(conn, "SCALED_PRESSURE")
+    if pressure.press_abs < 1013.2 or (medium == "water") != (pressure.press_diff > 1.0):
+        fail(f"pressure {pressure.press_abs} hPa ({pressure.press_diff} hPa of water) in {medium}")
+    print(f"on the stand: pre-arm check passed, battery {status.battery_remaining} %, "
+          f"{pressure.press_abs:.1f} hPa", flush=True)
     end = time.time() + TIMEOUT
     while True:
         result = command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0).result

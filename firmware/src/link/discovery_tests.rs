@@ -235,3 +235,14 @@ fn attitude_extended_state_and_system_status_follow_the_vehicle() {
             .contains(prearm)
     );
 }
+
+#[test]
+fn scaled_pressure_is_the_surface_pressure_plus_the_water_column() {
+    let at_2m = telemetry::scaled_pressure(5, 2.0);
+    // 101325 Pa + 997 kg/m^3 x 9.81 m/s^2 x 2 m = 120886.1 Pa.
+    assert!((at_2m.press_abs - 1208.861).abs() < 1e-2, "{at_2m:?}");
+    assert!((at_2m.press_diff - 195.611).abs() < 1e-2, "{at_2m:?}");
+    assert_eq!(at_2m.time_boot_ms, 5);
+    // Out of the water (a negative depth) the sensor reads the surface pressure.
+    assert!((telemetry::scaled_pressure(0, -0.5).press_abs - 1013.25).abs() < 1e-3);
+}

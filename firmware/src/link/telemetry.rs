@@ -16,7 +16,7 @@ use shared::mavlink::aqwua::{
     LOCAL_POSITION_NED_DATA, MavAutopilot, MavBatteryChargeState, MavBatteryFault,
     MavBatteryFunction, MavBatteryMode, MavBatteryType, MavLandedState, MavModeFlag, MavSeverity,
     MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
-    STATUSTEXT_DATA, SYS_STATUS_DATA,
+    SCALED_PRESSURE_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 use shared::mavlink::mavlink_core::types::CharArray;
 
@@ -184,6 +184,13 @@ pub fn failsafe_severity(kind: Failsafe) -> MavSeverity {
     }
 }
 
+/// SYS_STATUS / BATTERY_STATUS `battery_remaining`: the fraction of the usable battery
+/// energy (`FS_BATT_ENERGY`) not yet drawn; `None` without a usable energy.
+pub fn battery_remaining(consumed_j: f32, usable_j: f32) -> Option<f32> {
+    (usable_j > 0.0 && consumed_j.is_finite())
+        .then(|| (1.0 - consumed_j / usable_j).clamp(0.0, 1.0))
+}
+
 fn remaining_percent(battery: &BatteryTelemetry) -> i8 {
     battery
         .remaining
@@ -280,6 +287,21 @@ pub fn extended_sys_state(snapshot: &TelemetrySnapshot) -> EXTENDED_SYS_STATE_DA
         } else {
             MavLandedState::MAV_LANDED_STATE_ON_GROUND
         },
+    }
+}
+
+/// SCALED_PRESSURE from the water pressure (depth) sensor's depth below the surface, m:
+/// absolute pressure = surface pressure + rho g depth (hPa, `shared::medium`), the water
+/// column alone as the differential pressure; no temperature sensor (0).
+pub fn scaled_pressure(time_boot_ms: u32, depth_m: f32) -> SCALED_PRESSURE_DATA {
+    let water_pa =
+        shared::medium::WATER_DENSITY * shared::frames::GRAVITY * f64::from(depth_m.max(0.0));
+    SCALED_PRESSURE_DATA {
+        time_boot_ms,
+        press_abs: ((shared::medium::SURFACE_PRESSURE + water_pa) / 100.0) as f32,
+        press_diff: (water_pa / 100.0) as f32,
+        temperature: 0,
+        temperature_press_diff: 0,
     }
 }
 

@@ -11,7 +11,8 @@
 //!   state change; ATTITUDE_QUATERNION, LOCAL_POSITION_NED and POSITION_TARGET_LOCAL_NED
 //!   (the position controller's setpoint) and ATTITUDE at [`STATE_HZ`]; SYS_STATUS (with
 //!   `battery_remaining` from the energy drawn and `FS_BATT_ENERGY`, and the pre-arm-check
-//!   bit), BATTERY_STATUS, EXTENDED_SYS_STATE and MISSION_CURRENT at [`SYSTEM_HZ`];
+//!   bit), BATTERY_STATUS, EXTENDED_SYS_STATE, MISSION_CURRENT and (while the depth sensor
+//!   is fresh) SCALED_PRESSURE at [`SYSTEM_HZ`];
 //!   MISSION_ITEM_REACHED when a mission leg reaches its goal; AQWUA_PLANNER_STATUS at [`PLANNER_HZ`] when the
 //!   program plans; STATUSTEXT on arming, disarming, mission start and completion, return to
 //!   start, medium change and the program's own events.
@@ -222,6 +223,8 @@ pub struct Vehicle<P = FlightStack> {
     gcs_heartbeat_us: Option<u64>,
     /// The last mission flown was completed (MISSION_CURRENT's state until the next start).
     mission_complete: bool,
+    /// Last finite depth sample, m (SCALED_PRESSURE while the depth sensor is fresh).
+    depth_m: f32,
 }
 
 impl<P: FlightProgram> Vehicle<P> {
@@ -247,6 +250,7 @@ impl<P: FlightProgram> Vehicle<P> {
             failsafes: FailsafeSet::EMPTY,
             gcs_heartbeat_us: None,
             mission_complete: false,
+            depth_m: 0.0,
         }
     }
 
@@ -402,8 +406,9 @@ impl<P: FlightProgram> Vehicle<P> {
         {
             self.sensors.imu = Some(now);
         }
-        if frame.depth.is_some_and(f32::is_finite) {
+        if let Some(depth) = frame.depth.filter(|d| d.is_finite()) {
             self.sensors.depth = Some(now);
+            self.depth_m = depth;
         }
         if let Some(o) = &frame.odometry
             && finite(&o.position)
@@ -676,7 +681,7 @@ impl<P: FlightProgram> Vehicle<P> {
             ],
             battery: BatteryTelemetry {
                 energy_consumed_j: status.energy_consumed,
-                remaining: battery_remaining(
+                remaining: telemetry::battery_remaining(
                     status.energy_consumed,
                     self.program.stack().params().failsafe.battery_energy_j,
                 ),
@@ -763,7 +768,16 @@ impl<P: FlightProgram> Vehicle<P> {
                     self.endpoint
                         .send(&telemetry::extended_sys_state(&snapshot))
                 })
-                .and_then(|()| self.endpoint.send(&self.mission_current()));
+                .and_then(|()| self.endpoint.send(&self.mission_current()))
+                .and_then(|()| {
+                    if snapshot.sensors.depth {
+                        let depth = self.depth_m;
+                        self.endpoint
+                            .send(&telemetry::scaled_pressure(snapshot.time_boot_ms, depth))
+                    } else {
+                        Ok(())
+                    }
+                });
         }
         if let Some(planner) = self.program.planner()
             && self.planner_stream.due(now)
@@ -773,13 +787,6 @@ impl<P: FlightProgram> Vehicle<P> {
                 .send(&telemetry::planner_status(snapshot.time_boot_ms, &planner));
         }
     }
-}
-
-/// SYS_STATUS / BATTERY_STATUS `battery_remaining`: the fraction of the usable battery
-/// energy (`FS_BATT_ENERGY`) not yet drawn; `None` without a usable energy.
-fn battery_remaining(consumed_j: f32, usable_j: f32) -> Option<f32> {
-    (usable_j > 0.0 && consumed_j.is_finite())
-        .then(|| (1.0 - consumed_j / usable_j).clamp(0.0, 1.0))
 }
 
 fn refusal(error: CommandError) -> CommandDecision {
