@@ -25,16 +25,17 @@ use crate::planning::planner::{EdgeCaseStatus, Planner, PlannerError};
 use crate::planning::rays::DEFAULT_MAX_RANGE_M;
 use crate::planning::voxel::{Occupancy, Voxel, VoxelState};
 
-/// Nodes the complete edge-case procedure adds per planning tick.
-pub const EDGE_CASE_NODES_PER_TICK: usize = 8;
-
 /// What the mission does when no finite path to the goal exists (paper Section III-C).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EdgeCaseProcedure {
-    /// Add confirmed-free voxels as nodes until a finite path exists or every one is a
-    /// node (resolution complete), then conclude "no path" and return to the start.
+    /// Search the implicit voxel lattice (`planning::lattice`: every voxel a node) for a way
+    /// to the goal and put roadmap nodes along it, until a finite path exists or the map
+    /// proves that confirmed rock shuts every way (resolution complete), then conclude "no
+    /// path" and return to the start.
     Complete,
-    /// Conclude "no path" at once and return to the start (the paper's practical choice).
+    /// Conclude "no path" at once and return to the start (the paper's practical choice;
+    /// a roadmap that refused a node or an edge stops on the full container, as in
+    /// `Complete`).
     Practical,
 }
 
@@ -45,8 +46,6 @@ pub struct MissionConfig {
     pub sensor_range_m: f32,
     /// The edge-case procedure.
     pub edge_case: EdgeCaseProcedure,
-    /// Nodes the complete edge-case procedure adds per tick.
-    pub edge_case_nodes_per_tick: usize,
 }
 
 impl Default for MissionConfig {
@@ -54,7 +53,6 @@ impl Default for MissionConfig {
         Self {
             sensor_range_m: DEFAULT_MAX_RANGE_M,
             edge_case: EdgeCaseProcedure::Complete,
-            edge_case_nodes_per_tick: EDGE_CASE_NODES_PER_TICK,
         }
     }
 }
@@ -93,7 +91,9 @@ pub enum MissionError {
 impl From<PlannerError> for MissionError {
     fn from(e: PlannerError) -> Self {
         match e {
-            PlannerError::Insert(InsertError::Capacity(c)) => MissionError::Capacity(c),
+            PlannerError::Insert(InsertError::Capacity(c)) | PlannerError::Capacity(c) => {
+                MissionError::Capacity(c)
+            }
             other => MissionError::Planner(other),
         }
     }
@@ -117,7 +117,10 @@ pub enum MissionStatus {
     },
     /// The vehicle is at the goal.
     Arrived,
-    /// No path to the goal exists; `at_start` tells whether the vehicle made it back.
+    /// The way back is over: no path to the goal exists (proven: the edge case added every
+    /// sensed free voxel and the roadmap refused nothing), or [`Mission::return_to_start`]
+    /// turned the mission back (its caller knows why); `at_start` tells whether the vehicle
+    /// made it back (`crate::outcome::Outcome::of_mission`).
     NoPath {
         /// True when the vehicle is back at the start.
         at_start: bool,
@@ -207,7 +210,7 @@ impl<M: EdgeCostModel> Mission<M> {
         let (s, g) = planner.set_mission(start, goal)?;
         let expansions = planner.dstar().expansions();
         let stats = MissionStats {
-            nodes_initial: planner.roadmap().node_count(),
+            nodes_initial: planner.roadmap().live_node_count(),
             ..MissionStats::default()
         };
         let origin = Waypoint {
@@ -271,7 +274,7 @@ impl<M: EdgeCostModel> Mission<M> {
     pub fn stats(&self) -> MissionStats {
         MissionStats {
             expansions_total: self.planner.dstar().expansions() - self.expansions_at_begin,
-            nodes_final: self.planner.roadmap().node_count(),
+            nodes_final: self.planner.roadmap().live_node_count(),
             map_evidence: self.planner.map().evidence().stats(),
             ..self.stats
         }
@@ -290,9 +293,9 @@ impl<M: EdgeCostModel> Mission<M> {
     }
 
     /// One planning tick. Runs at most `budget + 1` D* Lite queue pops (a budget of 0 makes
-    /// no search progress) and, in the complete edge-case procedure, adds at most
-    /// [`MissionConfig::edge_case_nodes_per_tick`] nodes. Repeats the last answer while
-    /// nothing changed.
+    /// no search progress) and, in the complete edge-case procedure, at most one bounded step
+    /// of the lattice search or of its trace (`planning::lattice`). Repeats the last answer
+    /// while nothing changed.
     pub fn tick(&mut self, budget: u32) -> MissionStatus {
         let outcome = match self.phase {
             Phase::Done(status) => return status,
@@ -445,21 +448,12 @@ impl<M: EdgeCostModel> Mission<M> {
 
     fn edge_case_step(&mut self, budget: u32) -> Result<MissionStatus, MissionError> {
         self.stats.edge_case_ticks += 1;
-        // edge_case_step searches twice with this budget each.
-        let step = self
-            .planner
-            .edge_case_step(self.config.edge_case_nodes_per_tick, budget.div_ceil(2));
+        let step = self.planner.edge_case_step(budget);
         match step {
             Ok(EdgeCaseStatus::PathFound) => self.converged(),
             Ok(EdgeCaseStatus::Continue) => Ok(MissionStatus::Planning),
+            // The lattice proved it from the map: confirmed rock shuts every way.
             Ok(EdgeCaseStatus::NoPath) => self.turn_back(),
-            // The node is in the graph with the edges that fitted; go on with the next voxel.
-            Err(PlannerError::Insert(InsertError::Capacity(
-                c @ CapacityExceeded::Degree { .. },
-            ))) => {
-                self.note_capacity(c);
-                Ok(MissionStatus::Planning)
-            }
             Err(e) => Err(e.into()),
         }
     }
@@ -488,7 +482,7 @@ impl<M: EdgeCostModel> Mission<M> {
                 self.phase = Phase::EdgeCase;
                 Ok(MissionStatus::Planning)
             }
-            (Leg::Outbound, EdgeCaseProcedure::Practical) => self.turn_back(),
+            (Leg::Outbound, EdgeCaseProcedure::Practical) => self.conclude_no_path(),
             (Leg::Returning, _) => Ok(self.finish(MissionStatus::NoPath { at_start: false })),
         }
     }
@@ -501,6 +495,20 @@ impl<M: EdgeCostModel> Mission<M> {
             return Ok(());
         }
         self.turn_back().map(|_| ())
+    }
+
+    /// No finite path exists on the roadmap. That proves "no path" only on a roadmap that
+    /// never refused a node or an edge (`Roadmap::capacity_exceeded`): otherwise the way the
+    /// full container kept out may be the one that was missing, so the mission stops on that
+    /// container ([`MissionError::Capacity`]) and never reports "no path" for it.
+    fn conclude_no_path(&mut self) -> Result<MissionStatus, MissionError> {
+        match self.planner.roadmap().capacity_exceeded() {
+            Some(c) => {
+                self.note_capacity(c);
+                Err(MissionError::Capacity(c))
+            }
+            None => self.turn_back(),
+        }
     }
 
     /// "No path": plan back to the start (a new D* Lite search toward it).
@@ -735,8 +743,9 @@ mod tests {
 
     #[test]
     fn full_roadmap_stops_the_edge_case_with_a_capacity_failure() {
-        // Behind a wall at i = 8, every voxel holds a node: the roadmap is full, so
-        // neither PRM on the go nor the edge case can add the nodes the start side needs.
+        // Behind a wall at i = 8, every voxel holds a node: the roadmap is full, PRM on the go
+        // stays under its limit and adds nothing, and the edge case's chain finds no room and
+        // no node to recycle (none has all its edges blocked): "capacity", never "no path".
         let dims = [64, 32, 1];
         let truth = walled(dims, 0, 8, &[]);
         let map = map_with(dims, 0, &[]);
@@ -764,10 +773,48 @@ mod tests {
         );
         assert_eq!(
             m.stats().capacity_exceeded,
-            Some(CapacityExceeded::Nodes),
-            "PRM on the go met the full roadmap first"
+            None,
+            "PRM on the go stops at its limit, short of the full roadmap"
         );
         assert_eq!(m.planner().roadmap().node_count(), MAX_NODES);
+        assert_eq!(m.planner().nodes_recycled(), 0);
+    }
+
+    /// "No path" is what the map proves, not what the roadmap ran out of: with the prior
+    /// open and the truth walled off, the mission ends "no path" back at the start only
+    /// once every voxel of the wall is confirmed rock (the lattice then finds no way).
+    #[test]
+    fn no_path_is_concluded_only_when_confirmed_rock_shuts_every_way() {
+        let dims = [12, 5, 1];
+        let truth = walled(dims, 0, 7, &[]);
+        let map = map_with(dims, 0, &[]);
+        let mut roadmap = Box::new(Roadmap::new(
+            &map,
+            3.0,
+            VehicleMode::AirOnly,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        for index in 0..map.voxel_count() {
+            let v = map.voxel_at_index(index).expect("in map");
+            roadmap.insert_node(&map, &LinearModel, v).expect("fits");
+        }
+        let (start, goal) = (Voxel::new(1, 2, 0), Voxel::new(11, 2, 0));
+        let mut m = mission(map, roadmap, start, goal, MissionConfig::default());
+        let run = fly(&mut m, &truth, 50, |_, _| {});
+        assert_eq!(run.status, MissionStatus::NoPath { at_start: true });
+        for j in 0..5 {
+            assert_eq!(
+                m.planner().map().state(Voxel::new(7, j, 0)),
+                Some(VoxelState::ConfirmedObstacle),
+                "wall voxel j = {j} not confirmed"
+            );
+        }
+        let outcome = crate::outcome::Outcome::of_mission(run.status, true);
+        assert_eq!(
+            outcome,
+            Some(crate::outcome::Outcome::NoPath { at_start: true })
+        );
     }
 
     #[test]
@@ -814,8 +861,33 @@ mod tests {
         (map_with(dims, 2, &prior), truth)
     }
 
+    /// Flood fill of `truth` by face neighbours (the collision rule's connectivity).
+    fn face_connected(truth: &VoxelMap, start: Voxel, goal: Voxel) -> bool {
+        let mut seen = std::collections::BTreeSet::from([start]);
+        let mut queue = std::collections::VecDeque::from([start]);
+        while let Some(v) = queue.pop_front() {
+            if v == goal {
+                return true;
+            }
+            for d in [
+                [1, 0, 0],
+                [-1, 0, 0],
+                [0, 1, 0],
+                [0, -1, 0],
+                [0, 0, 1],
+                [0, 0, -1],
+            ] {
+                let w = Voxel::new(v.i + d[0], v.j + d[1], v.k + d[2]);
+                if truth.in_bounds(w) && !truth.is_obstacle(w) && seen.insert(w) {
+                    queue.push_back(w);
+                }
+            }
+        }
+        false
+    }
+
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(24))]
+        #![proptest_config(ProptestConfig::with_cases(64))]
         #[test]
         fn every_plan_equals_dijkstra_and_transitions_are_vertical(
             rock in proptest::collection::vec(proptest::array::uniform3(1i32..9), 0..80),
@@ -829,11 +901,7 @@ mod tests {
             let (map, truth) = hybrid_world(&rock, &false_prior);
             let mut roadmap = Box::new(Roadmap::new(&map, 2.0, VehicleMode::Hybrid, CostPolicy::Modified, &LinearModel));
             let mut rng = Pcg32::seed_from_u64(seed);
-            // A node left with fewer edges by a full neighbour is kept; go on sampling.
-            while let Err(e) = build_roadmap(&mut roadmap, &map, &LinearModel, 150, &mut rng) {
-                let degree = matches!(e, InsertError::Capacity(CapacityExceeded::Degree { .. }));
-                prop_assert!(degree, "{:?}", e);
-            }
+            build_roadmap(&mut roadmap, &map, &LinearModel, 150, &mut rng).expect("fits");
             let (start, goal) = (Voxel::new(0, 0, 1), Voxel::new(9, 7, 4));
             prop_assume!(!truth.is_obstacle(start) && !truth.is_obstacle(goal));
             let mut m = mission(map, roadmap, start, goal, MissionConfig::default());
@@ -862,7 +930,15 @@ mod tests {
                 }
             }
             prop_assert_eq!(changes, m.stats().medium_changes);
-            prop_assert!(matches!(run.status, MissionStatus::Arrived | MissionStatus::NoPath { .. }), "{:?}", run.status);
+            // The answer agrees with the flood fill of the truth: "goal reached" only where
+            // start and goal connect, "no path" only where they do not.
+            let connected = face_connected(&truth, start, goal);
+            match run.status {
+                MissionStatus::Arrived => prop_assert!(connected, "arrived through rock"),
+                MissionStatus::NoPath { .. } => prop_assert!(!connected, "false no path"),
+                MissionStatus::Failed(MissionError::Capacity(_)) => {}
+                other => prop_assert!(false, "{:?}", other),
+            }
         }
     }
 }

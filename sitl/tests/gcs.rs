@@ -1,16 +1,11 @@
 //! The ground-station side of `sitl` runs: where telemetry goes by default, the `.tlog`
 //! clock, and `sitl mission --signing-key` (issue 15, items 8 and 9).
 
-use sitl::link::{DEFAULT_GCS, FrameSplitter, TLOG_EPOCH_US, ground_station, tlog_epoch_us};
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-/// Every test here writes into its own folder.
-fn folder(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("aqwua-gcs-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+use common::TestDir;
+use sitl::link::{DEFAULT_GCS, FrameSplitter, TLOG_EPOCH_US, ground_station, tlog_epoch_us};
+use std::process::Command;
 
 #[test]
 fn telemetry_goes_to_the_default_port_only_when_paced_at_real_time_or_asked() {
@@ -63,7 +58,8 @@ fn tlog_frames(bytes: &[u8]) -> Vec<(u8, u8, u32)> {
 /// malformed key is an argument error (exit 2, one line).
 #[test]
 fn mission_takes_a_signing_key_like_maneuver() {
-    let dir = folder("signed-mission");
+    let work = TestDir::new("gcs-signed-mission");
+    let dir = work.path();
     let key = "5f1d3a0c9b2e4f6a8c7d1e0b3a5c7e9f00112233445566778899aabbccddeeff";
     let out = Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args([
@@ -81,8 +77,8 @@ fn mission_takes_a_signing_key_like_maneuver() {
             "--json",
             "--out",
         ])
-        .arg(&dir)
-        .current_dir(&dir)
+        .arg(dir)
+        .current_dir(dir)
         .output()
         .unwrap();
     assert!(
@@ -102,7 +98,7 @@ fn mission_takes_a_signing_key_like_maneuver() {
     );
     let bad = Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args(["mission", "--gcs", "none", "--signing-key", "12ab"])
-        .current_dir(&dir)
+        .current_dir(dir)
         .output()
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
@@ -113,9 +109,8 @@ fn mission_takes_a_signing_key_like_maneuver() {
     );
     let direct = Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args(["mission", "--link", "direct", "--signing-key", key])
-        .current_dir(&dir)
+        .current_dir(dir)
         .output()
         .unwrap();
     assert_eq!(direct.status.code(), Some(2));
-    std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,7 +1,8 @@
 """A pymavlink ground station session against `sitl maneuver --wait-for-gcs`.
 
-Usage: gcs_session.py PORT [MEDIUM]. Listens on udp 127.0.0.1:PORT for the simulator's
-telemetry; MEDIUM (air or water, default air) is where `sitl maneuver --medium` flies.
+Usage: gcs_session.py PORT [MEDIUM]. Listens on udp 127.0.0.1:PORT (0: a port the system
+picks) for the simulator's telemetry and prints `LISTENING <port>` once bound; MEDIUM (air or
+water, default air) is where `sitl maneuver --medium` flies.
 Parameters, a mission upload, arming and the mission start; a disarm in flight refused
 unless forced; no packet lost on the ground link (pymavlink's sequence check).
 Every wait is bounded; any failure exits non-zero with a message.
@@ -70,6 +71,9 @@ def main():
     port = int(sys.argv[1])
     medium = sys.argv[2] if len(sys.argv) > 2 else "air"
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    # The socket is bound (to the port the system picked, for PORT 0): say where, so that the
+    # simulator is started with this ground station address.
+    print(f"LISTENING {conn.port.getsockname()[1]}", flush=True)
     hb = wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1)
     conn.target_system, conn.target_component = 1, 1
     q = wait(conn, "ATTITUDE_QUATERNION")
@@ -142,7 +146,8 @@ def main():
             break
         if time.time() > end:
             fail(f"arming refused: {result}")
-        time.sleep(0.2)
+        # Arming is refused until the vehicle is ready: ask again at its next heartbeat.
+        wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1)
     wait(conn, "HEARTBEAT", lambda m: m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
     if command(mavutil.mavlink.MAV_CMD_MISSION_START).result != mavutil.mavlink.MAV_RESULT_ACCEPTED:
         fail("mission start refused")

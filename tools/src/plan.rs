@@ -16,11 +16,10 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use firmware::mission::{
-    EdgeCaseProcedure, Mission, MissionConfig, MissionError, MissionStats, MissionStatus,
-};
+use firmware::mission::{EdgeCaseProcedure, Mission, MissionConfig, MissionStats, MissionStatus};
+use firmware::outcome::Outcome;
 use firmware::planning::dstar::{NodeId, PlanningGraph};
-use firmware::planning::graph::{CapacityExceeded, EdgeCostModel};
+use firmware::planning::graph::EdgeCostModel;
 use firmware::planning::planner::{PATH_CAPACITY, Planner};
 use firmware::planning::rays::DEFAULT_MAX_RANGE_M;
 use firmware::planning::supercover::Supercover;
@@ -45,6 +44,32 @@ fn parse_vehicle(text: &str) -> Result<Vehicle, String> {
 
 /// Ticks after which a run is abandoned (a bug guard; real runs end far earlier).
 pub const TICK_LIMIT: u64 = 10_000_000;
+/// Longest `--r-max-edge`, m: the embedded stop-stop energy table spans
+/// +-[`shared::energy_table::PAPER_EXTENT`] voxels per axis, so longer edges have no cost.
+pub const MAX_R_MAX_EDGE_M: f32 =
+    shared::energy_table::PAPER_EXTENT as f32 * firmware::planning::voxel::VOXEL_SIZE_M;
+
+/// Parses `--hybrid-nodes`: 2 (start and goal) up to the roadmap's capacity
+/// ([`firmware::planning::graph::MAX_NODES`] in this build).
+pub fn parse_hybrid_nodes(text: &str) -> Result<usize, String> {
+    let capacity = firmware::planning::graph::MAX_NODES;
+    match text.parse::<usize>() {
+        Ok(n) if (2..=capacity).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "'{text}' is not a node count in 2..={capacity} (the roadmap's capacity)"
+        )),
+    }
+}
+
+/// Parses `--r-max-edge`: metres in (0, [`MAX_R_MAX_EDGE_M`]].
+pub fn parse_r_max_edge(text: &str) -> Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(r) if r > 0.0 && r <= MAX_R_MAX_EDGE_M => Ok(r),
+        _ => Err(format!(
+            "'{text}' is not a length in (0, {MAX_R_MAX_EDGE_M}] m (the energy table's extent)"
+        )),
+    }
+}
 
 /// Edge-case procedure on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -76,14 +101,15 @@ pub struct PlanArgs {
     /// Write the initial graph, endpoints and initial path as JSON to this file.
     #[arg(long, value_name = "FILE.json")]
     export_initial: Option<PathBuf>,
-    /// Nodes of a hybrid roadmap (single-medium roadmaps: same density).
-    #[arg(long, default_value_t = DEFAULT_HYBRID_NODES)]
+    /// Nodes of a hybrid roadmap (single-medium roadmaps: same density), 2 to the roadmap
+    /// capacity.
+    #[arg(long, default_value_t = DEFAULT_HYBRID_NODES, value_parser = parse_hybrid_nodes)]
     hybrid_nodes: usize,
-    /// r_MaxEdge, m.
-    #[arg(long, default_value_t = DEFAULT_R_MAX_EDGE_M)]
+    /// r_MaxEdge, m, in (0, 8].
+    #[arg(long, default_value_t = DEFAULT_R_MAX_EDGE_M, value_parser = parse_r_max_edge)]
     r_max_edge: f32,
-    /// D* Lite queue pops per planning tick.
-    #[arg(long, default_value_t = DEFAULT_TICK_BUDGET)]
+    /// D* Lite queue pops per planning tick, at least 1.
+    #[arg(long, default_value_t = DEFAULT_TICK_BUDGET, value_parser = clap::value_parser!(u32).range(1..))]
     budget: u32,
     /// Edge-case procedure when no finite path exists.
     #[arg(long, value_enum, default_value_t = EdgeCase::Complete)]
@@ -163,9 +189,10 @@ pub struct PlanReport {
     pub goal: [i32; 3],
     /// True when the vehicle reached the goal.
     pub solved: bool,
-    /// `arrived`, `no path` (back at the start), `no path, stranded`, `capacity: ...`,
-    /// `error: ...` or `tick limit`.
-    pub reason: String,
+    /// Why the run ended, as its words (`firmware::outcome`): `goal reached`, `no path
+    /// (returned to start)`, `capacity: roadmap nodes (stranded)`, `tick limit`, ...
+    #[serde(with = "sitl::mission::outcome_words")]
+    pub reason: Outcome,
     /// Stop-stop energy of the edges flown, J (table values, no cost modification).
     pub graph_cost_j: f64,
     /// Length of the flown path, m.
@@ -192,8 +219,8 @@ pub struct PlanReport {
     pub obstacles_en_route: u32,
     /// Ticks spent in the edge-case procedure.
     pub edge_case_ticks: u32,
-    /// First container that filled up without stopping the run.
-    pub capacity_exceeded: Option<String>,
+    /// First container that filled up without stopping the run (its name).
+    pub capacity_exceeded: Option<&'static str>,
     /// Air-water transitions along the flown path.
     pub medium_changes: u32,
     /// Planning ticks.
@@ -265,23 +292,17 @@ pub fn fly<M: EdgeCostModel + Clone>(
         }
     };
     let stats: MissionStats = mission.stats();
-    let reason = match status {
-        None => "tick limit".to_string(),
-        Some(MissionStatus::Arrived) => "arrived".to_string(),
-        Some(MissionStatus::NoPath { at_start: true }) => "no path".to_string(),
-        Some(MissionStatus::NoPath { at_start: false }) => "no path, stranded".to_string(),
-        Some(MissionStatus::Failed(MissionError::Capacity(c))) => {
-            format!("capacity: {}", capacity_name(c))
-        }
-        Some(other) => format!("error: {other:?}"),
-    };
+    let at_start = mission.current() == mission.origin();
+    let reason = status
+        .and_then(|s| Outcome::of_mission(s, at_start))
+        .unwrap_or(Outcome::TickLimit);
     Ok(PlanReport {
         seed: problem.cave.seed,
         problem: problem.problem.name(),
         vehicle: problem.vehicle.name(),
         start: problem.start.to_array(),
         goal: problem.goal.to_array(),
-        solved: status == Some(MissionStatus::Arrived),
+        solved: reason.solved(),
         reason,
         graph_cost_j,
         path_length_m,
@@ -296,21 +317,13 @@ pub fn fly<M: EdgeCostModel + Clone>(
         expansions_max_replan: stats.expansions_max_replan,
         obstacles_en_route: stats.obstacles_reported,
         edge_case_ticks: stats.edge_case_ticks,
-        capacity_exceeded: stats.capacity_exceeded.map(capacity_name),
+        capacity_exceeded: stats.capacity_exceeded.map(|c| c.name()),
         medium_changes: stats.medium_changes,
         ticks,
         max_replan_us,
         initial_plan_us: initial_plan_us.unwrap_or(0),
         flown: flown.iter().map(|v| v.to_array()).collect(),
     })
-}
-
-fn capacity_name(c: CapacityExceeded) -> String {
-    match c {
-        CapacityExceeded::Nodes => "nodes".to_string(),
-        CapacityExceeded::Edges => "edges".to_string(),
-        CapacityExceeded::Degree { node } => format!("degree of node {node}"),
-    }
 }
 
 /// The edge costs `tools plan` uses: the embedded stop-stop energy table.
@@ -324,9 +337,6 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
     let outputs = [&args.plot, &args.export_initial];
     if outputs[0].is_some() && outputs[0] == outputs[1] {
         sitl::cli::exit_bad_input("--plot and --export-initial name the same file");
-    }
-    if !(args.r_max_edge.is_finite() && args.r_max_edge > 0.0) {
-        sitl::cli::exit_bad_input("--r-max-edge must be a positive number of metres");
     }
     let problem = prepare(args.seed, args.problem, args.vehicle)
         .unwrap_or_else(|e| sitl::cli::exit_bad_input(&e.to_string()));

@@ -36,6 +36,8 @@ use super::{
 use crate::failsafe::{self, Failsafe, FailsafeSet, Reaction, Sensor};
 use crate::flight::{CommandError, FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, SensorFrame};
+use crate::outcome::Outcome;
+use core::fmt::Write as _;
 use shared::Medium;
 use shared::mavlink::aqwua::{
     MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MavFrame, MavSeverity, MavType, MissionState,
@@ -58,8 +60,9 @@ pub enum LegProgress {
     Flying,
     /// At the leg's goal, holding.
     Reached,
-    /// Over without reaching the goal, for the reason given (holding).
-    Ended(&'static str),
+    /// Over without reaching the goal, for the reason given (holding); its words
+    /// (`Outcome`'s `Display`) are the STATUSTEXT that reports it.
+    Ended(Outcome),
 }
 
 /// What flies behind the endpoint: one tick at a time, legs toward mission goals.
@@ -510,10 +513,14 @@ impl<P: FlightProgram> Vehicle<P> {
             });
         }
         match (self.state, self.mission, progress) {
-            (FlightState::Mission, _, LegProgress::Ended(reason)) => {
+            (FlightState::Mission, _, LegProgress::Ended(outcome)) => {
                 self.mission = None;
                 self.set_state(FlightState::Hold);
-                self.report(reason);
+                // Every outcome's words fit one STATUSTEXT (crate::outcome's tests).
+                let mut text: heapless::String<{ telemetry::STATUS_TEXT_LEN }> =
+                    heapless::String::new();
+                let _ = write!(text, "{outcome}");
+                self.report(&text);
             }
             (FlightState::Mission, Some(progress), _) if progress.current < progress.last => {
                 let next = progress.current + 1;

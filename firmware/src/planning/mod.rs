@@ -2,9 +2,11 @@
 
 pub mod dstar;
 pub mod dynamic_table;
+pub mod edge_pool;
 pub mod energy_table;
 pub mod evidence;
 pub mod graph;
+pub mod lattice;
 pub mod planner;
 pub mod prm;
 pub mod rays;

@@ -9,10 +9,12 @@ use rand_pcg::Pcg32;
 use super::dstar::{DStarError, DStarLite, INFINITE_COST, NodeId, PathError, SearchStatus};
 use super::graph::{
     CapacityExceeded, CostedRoadmap, EdgeClass, EdgeCostModel, InsertError, MAX_NODES, Roadmap,
+    classify_segment,
 };
-use super::prm::{ON_THE_GO_NODES, add_sensed_nodes};
+use super::lattice::{Lattice, LatticeStatus, Pass};
+use super::prm::{ON_THE_GO_NODES, add_sensed_nodes, insert_with_partner};
 use super::rays::{ScanUpdate, apply_scan};
-use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState};
+use super::voxel::{Voxel, VoxelMap, VoxelState};
 use crate::hal::RangeScan;
 
 /// Capacity of the list of edges re-priced by one map update.
@@ -27,6 +29,22 @@ pub enum PlannerError {
     Insert(InsertError),
     /// D* Lite refused an operation.
     DStar(DStarError),
+    /// A planner container is full.
+    Capacity(CapacityExceeded),
+    /// The edge case's chain is in the roadmap and D* Lite still finds no finite path (an
+    /// edge the cost model does not price).
+    EdgeCaseStalled,
+}
+
+impl core::fmt::Display for PlannerError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            PlannerError::Insert(e) => write!(f, "{e}"),
+            PlannerError::DStar(e) => write!(f, "D* Lite: {e:?}"),
+            PlannerError::Capacity(c) => write!(f, "capacity: {c}"),
+            PlannerError::EdgeCaseStalled => write!(f, "edge case stalled on an unpriced edge"),
+        }
+    }
 }
 
 impl From<InsertError> for PlannerError {
@@ -74,7 +92,12 @@ pub struct Planner<M> {
     dstar: DStarLite<MAX_NODES>,
     model: M,
     rng: Pcg32,
-    edge_case_cursor: usize,
+    lattice: Lattice,
+    trace: Option<Trace>,
+    /// The first mission's start and goal: never recycled.
+    pinned: [Option<NodeId>; 2],
+    recycle_cursor: usize,
+    stats_recycled: u32,
 }
 
 impl<M: EdgeCostModel> Planner<M> {
@@ -86,7 +109,11 @@ impl<M: EdgeCostModel> Planner<M> {
             dstar: DStarLite::new(),
             model,
             rng: Pcg32::seed_from_u64(seed),
-            edge_case_cursor: 0,
+            lattice: Lattice::new(),
+            trace: None,
+            pinned: [None; 2],
+            recycle_cursor: 0,
+            stats_recycled: 0,
         }
     }
 
@@ -126,15 +153,23 @@ impl<M: EdgeCostModel> Planner<M> {
             model: &self.model,
         };
         self.dstar.initialise(&graph, s, g)?;
-        self.edge_case_cursor = 0;
+        self.lattice.reset();
+        self.trace = None;
+        if self.pinned == [None; 2] {
+            self.pinned = [Some(s), Some(g)];
+        }
+        // Initialise saw every node: nothing is left to announce.
+        let _ = self.roadmap.take_fresh();
         Ok((s, g))
     }
 
-    /// The node at `v`, inserted when missing; a node whose edges did not all fit (a full
-    /// neighbour) is kept with the edges it got.
+    /// The node at `v`, inserted (with its surface partner, `prm::insert_with_partner`) when
+    /// missing; a node whose edges did not all fit (a full edge pool) is kept with the edges
+    /// it got.
     fn insert_endpoint(&mut self, v: Voxel) -> Result<NodeId, PlannerError> {
-        match self.roadmap.insert_node(&self.map, &self.model, v) {
-            Err(InsertError::Capacity(CapacityExceeded::Degree { .. })) => self
+        // D* Lite is initialised after the endpoints are in: no announcement needed.
+        match self.insert_recycling(v) {
+            Err(InsertError::Capacity(CapacityExceeded::Edges)) => self
                 .roadmap
                 .node_at(v)
                 .ok_or(PlannerError::Insert(InsertError::OutsideMap)),
@@ -179,12 +214,12 @@ impl<M: EdgeCostModel> Planner<M> {
         max_range_m: f32,
     ) -> Result<(GraphUpdate, ScanUpdate), PlannerError> {
         let scan_update = apply_scan(&mut self.map, sensor, scan, max_range_m);
+        self.lattice.reset();
         let mut update = if scan_update.changes_overflowed {
             self.reprice_all_edges()?
         } else {
             self.voxels_changed(&scan_update.changed)?
         };
-        let before = self.roadmap.node_count();
         let added = add_sensed_nodes::<ON_THE_GO_NODES>(
             &mut self.roadmap,
             &self.map,
@@ -194,9 +229,8 @@ impl<M: EdgeCostModel> Planner<M> {
             &mut self.rng,
         );
         update.insert_error = added.err();
-        // Node ids are handed out in order, so the new nodes are `before..node_count`; a
-        // node whose edges hit a full container is announced with the edges it got.
-        update.nodes_added = self.announce_nodes_from(before)?;
+        // A node whose edges hit a full container is announced with the edges it got.
+        update.nodes_added = self.announce_fresh()?;
         Ok((update, scan_update))
     }
 
@@ -208,16 +242,21 @@ impl<M: EdgeCostModel> Planner<M> {
         state: VoxelState,
     ) -> Result<GraphUpdate, PlannerError> {
         match self.map.set_state(voxel, state) {
-            Some(previous) if previous != state => self.voxels_changed(&[voxel]),
+            Some(previous) if previous != state => {
+                self.lattice.reset();
+                self.trace = None;
+                self.voxels_changed(&[voxel])
+            }
             _ => Ok(GraphUpdate::default()),
         }
     }
 
     /// Re-prices every edge whose supercover may touch one of `changed` (both ends within
-    /// `r_MaxEdge + 1` of it) and tells D* Lite about each directed cost that changed.
+    /// `r_MaxEdge + 1` of it, so the end with the lower id finds it) and tells D* Lite about
+    /// each directed cost that changed.
     pub fn voxels_changed(&mut self, changed: &[Voxel]) -> Result<GraphUpdate, PlannerError> {
         let reach = libm::ceilf(self.roadmap.r_max_edge_m()) as i64 + 1;
-        let mut repriced: Vec<(u16, EdgeClass), CHANGED_EDGES_CAPACITY> = Vec::new();
+        let mut repriced: Vec<([NodeId; 2], EdgeClass), CHANGED_EDGES_CAPACITY> = Vec::new();
         let mut overflow = false;
         for &voxel in changed {
             let mut near: Vec<NodeId, MAX_NODES> = Vec::new();
@@ -226,11 +265,14 @@ impl<M: EdgeCostModel> Planner<M> {
                     let _ = near.push(n); // at most MAX_NODES nodes exist
                 });
             for node in near {
-                let edges: Vec<u16, { super::graph::MAX_DEGREE }> =
-                    self.roadmap.incident_edges(node).iter().copied().collect();
-                for edge in edges {
-                    if let Some(old) = self.roadmap.reclassify_edge(&self.map, edge) {
-                        overflow |= repriced.push((edge, old)).is_err();
+                let mut i = 0;
+                while let Some((other, _)) = self.roadmap.neighbours(node).nth(i) {
+                    i += 1;
+                    if other < node {
+                        continue;
+                    }
+                    if let Some(old) = self.roadmap.reclassify_edge(&self.map, node, other) {
+                        overflow |= repriced.push(([node, other], old)).is_err();
                     }
                 }
             }
@@ -243,8 +285,8 @@ impl<M: EdgeCostModel> Planner<M> {
                 ..Default::default()
             });
         }
-        for &(edge, old) in &repriced {
-            self.announce_edge(edge, old)?;
+        for &([a, b], old) in &repriced {
+            self.announce_edge(a, b, old)?;
         }
         Ok(GraphUpdate {
             edges_repriced: repriced.len(),
@@ -254,8 +296,18 @@ impl<M: EdgeCostModel> Planner<M> {
 
     fn reprice_all_edges(&mut self) -> Result<GraphUpdate, PlannerError> {
         let mut count = 0;
-        for edge in 0..self.roadmap.edge_count() as u16 {
-            count += usize::from(self.roadmap.reclassify_edge(&self.map, edge).is_some());
+        for node in 0..self.roadmap.node_count() as NodeId {
+            let mut i = 0;
+            while let Some((other, _)) = self.roadmap.neighbours(node).nth(i) {
+                i += 1;
+                if other > node {
+                    count += usize::from(
+                        self.roadmap
+                            .reclassify_edge(&self.map, node, other)
+                            .is_some(),
+                    );
+                }
+            }
         }
         self.restart_search()?;
         Ok(GraphUpdate {
@@ -266,6 +318,7 @@ impl<M: EdgeCostModel> Planner<M> {
     }
 
     fn restart_search(&mut self) -> Result<(), PlannerError> {
+        let _ = self.roadmap.take_fresh(); // initialise sees every node
         let (start, goal) = (self.dstar.start(), self.dstar.goal());
         let graph = CostedRoadmap {
             roadmap: &self.roadmap,
@@ -274,11 +327,9 @@ impl<M: EdgeCostModel> Planner<M> {
         Ok(self.dstar.initialise(&graph, start, goal)?)
     }
 
-    /// Tells D* Lite both directed costs of `edge` changed from class `old`.
-    fn announce_edge(&mut self, edge: u16, old: EdgeClass) -> Result<(), PlannerError> {
-        let (Some([a, b]), Some(class)) =
-            (self.roadmap.edge_ends(edge), self.roadmap.edge_class(edge))
-        else {
+    /// Tells D* Lite both directed costs of the edge `a - b` changed from class `old`.
+    fn announce_edge(&mut self, a: NodeId, b: NodeId, old: EdgeClass) -> Result<(), PlannerError> {
+        let Some(class) = self.roadmap.edge_class(a, b) else {
             return Ok(());
         };
         let graph = CostedRoadmap {
@@ -286,8 +337,8 @@ impl<M: EdgeCostModel> Planner<M> {
             model: &self.model,
         };
         for (u, v) in [(a, b), (b, a)] {
-            let old_cost = self.roadmap.directed_cost(&self.model, edge, u, old);
-            let new_cost = self.roadmap.directed_cost(&self.model, edge, u, class);
+            let old_cost = self.roadmap.directed_cost(&self.model, u, v, old);
+            let new_cost = self.roadmap.directed_cost(&self.model, u, v, class);
             if old_cost != new_cost {
                 self.dstar
                     .edge_cost_changed(&graph, u, v, old_cost, new_cost)?;
@@ -296,13 +347,67 @@ impl<M: EdgeCostModel> Planner<M> {
         Ok(())
     }
 
-    /// Announces every node with an id from `first` on; returns how many there were.
-    fn announce_nodes_from(&mut self, first: usize) -> Result<usize, PlannerError> {
-        let last = self.roadmap.node_count();
-        for node in first..last {
-            self.announce_new_node(node as NodeId)?; // node < MAX_NODES <= u16::MAX
+    /// Announces every node inserted since the last announcement (a reused id is first
+    /// reset in D* Lite); returns how many there were. Too many to remember: the search
+    /// restarts from scratch instead.
+    fn announce_fresh(&mut self) -> Result<usize, PlannerError> {
+        let Some(fresh) = self.roadmap.take_fresh() else {
+            self.restart_search()?;
+            return Ok(super::graph::FRESH_CAPACITY + 1);
+        };
+        for &node in &fresh {
+            self.dstar.reset_vertex(node);
+            self.announce_new_node(node)?;
         }
-        Ok(last.saturating_sub(first))
+        Ok(fresh.len())
+    }
+
+    /// Makes room for one node when the roadmap is full: removes a recyclable node
+    /// (`Roadmap::is_recyclable`: every edge blocked, as inside confirmed rock) that is none
+    /// of the search's or the mission's endpoints. Scans at most [`MAX_NODES`] ids from where
+    /// the last scan stopped. Returns true when a node was removed.
+    fn recycle_one(&mut self) -> bool {
+        let count = self.roadmap.node_count();
+        if count == 0 {
+            return false;
+        }
+        let protected = [
+            Some(self.dstar.start()),
+            Some(self.dstar.goal()),
+            self.pinned[0],
+            self.pinned[1],
+        ];
+        for _ in 0..count.min(MAX_NODES) {
+            let node = (self.recycle_cursor % count) as NodeId;
+            self.recycle_cursor = self.recycle_cursor.wrapping_add(1);
+            if !protected.contains(&Some(node)) && self.roadmap.is_recyclable(node) {
+                self.roadmap.remove_node(node);
+                self.dstar.reset_vertex(node);
+                self.stats_recycled += 1;
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Nodes recycled to make room so far.
+    pub fn nodes_recycled(&self) -> u32 {
+        self.stats_recycled
+    }
+
+    /// Inserts a node at `v` (with its surface partner), recycling a node first when the
+    /// roadmap is full.
+    fn insert_recycling(&mut self, v: Voxel) -> Result<NodeId, InsertError> {
+        let full = InsertError::Capacity(CapacityExceeded::Nodes);
+        match insert_with_partner(&mut self.roadmap, &self.map, &self.model, v) {
+            Err(e) if e == full && self.recycle_one() => {
+                if self.roadmap.mode() == super::graph::VehicleMode::Hybrid {
+                    self.recycle_one(); // room for the partner too, if one can go
+                }
+                insert_with_partner(&mut self.roadmap, &self.map, &self.model, v)
+            }
+            other => other,
+        }
     }
 
     /// Tells D* Lite about every edge of a node just inserted (each was infinite before).
@@ -311,14 +416,9 @@ impl<M: EdgeCostModel> Planner<M> {
             roadmap: &self.roadmap,
             model: &self.model,
         };
-        for &edge in self.roadmap.incident_edges(node) {
-            let (Some([a, b]), Some(class)) =
-                (self.roadmap.edge_ends(edge), self.roadmap.edge_class(edge))
-            else {
-                continue;
-            };
-            for (u, v) in [(a, b), (b, a)] {
-                let cost = self.roadmap.directed_cost(&self.model, edge, u, class);
+        for (other, class) in self.roadmap.neighbours(node) {
+            for (u, v) in [(node, other), (other, node)] {
+                let cost = self.roadmap.directed_cost(&self.model, u, v, class);
                 self.dstar
                     .edge_cost_changed(&graph, u, v, INFINITE_COST, cost)?;
             }
@@ -326,75 +426,150 @@ impl<M: EdgeCostModel> Planner<M> {
         Ok(())
     }
 
-    /// True when a face neighbour of `v` inside the map has not been sensed yet.
-    fn borders_unsensed(&self, v: Voxel) -> bool {
-        const FACES: [[i32; 3]; 6] = [
-            [1, 0, 0],
-            [-1, 0, 0],
-            [0, 1, 0],
-            [0, -1, 0],
-            [0, 0, 1],
-            [0, 0, -1],
-        ];
-        FACES.iter().any(|[di, dj, dk]| {
-            matches!(
-                self.map.state(Voxel::new(v.i + di, v.j + dj, v.k + dk)),
-                Some(VoxelState::Free | VoxelState::AssumedObstacle)
-            )
-        })
-    }
-
-    /// One step of the edge-case procedure (paper Section III-C): while no finite path
-    /// exists, adds up to `max_new_nodes` confirmed-free voxels of the vehicle's media that
-    /// are not nodes yet, then searches with `max_expansions`. A full container is an error;
-    /// a node whose edges did not all fit is kept (and announced) and the next call goes on
-    /// with the following voxel.
-    ///
-    /// The voxels come in two sweeps over the map: first the frontier (a face neighbour not
-    /// sensed yet), where the way out of the sensed region into the rest of the roadmap must
-    /// start, then every other one. Both sweeps together add every voxel the paper's procedure
-    /// adds (resolution completeness is kept); the order only makes the roadmap's fixed node
-    /// capacity last: in index order the procedure filled the roadmap with nodes inside
-    /// well-sensed galleries before it reached the gap to the unexplored part.
-    pub fn edge_case_step(
-        &mut self,
-        max_new_nodes: usize,
-        max_expansions: u32,
-    ) -> Result<EdgeCaseStatus, PlannerError> {
-        if self.plan(max_expansions)? == SearchStatus::Converged && self.path_cost().is_finite() {
-            return Ok(EdgeCaseStatus::PathFound);
+    /// One step of the edge-case procedure (paper Section III-C) while no finite path exists:
+    /// the implicit voxel lattice ([`Lattice`]) searches from the vehicle's node to the goal,
+    /// a bounded amount per call; a chain it finds becomes roadmap nodes
+    /// ([`Self::trace_chain`]), so D* Lite then has a finite path; none found means every
+    /// way is shut by confirmed rock: "no path". `max_expansions` bounds the D* Lite work.
+    pub fn edge_case_step(&mut self, max_expansions: u32) -> Result<EdgeCaseStatus, PlannerError> {
+        match self.plan(max_expansions)? {
+            SearchStatus::BudgetExhausted => return Ok(EdgeCaseStatus::Continue),
+            SearchStatus::Converged if self.path_cost().is_finite() => {
+                self.trace = None;
+                return Ok(EdgeCaseStatus::PathFound);
+            }
+            SearchStatus::Converged => {}
         }
-        let level = self.map.water_level();
-        let mut added = 0;
-        let count = self.map.voxel_count();
-        while added < max_new_nodes && self.edge_case_cursor < 2 * count {
-            let frontier_sweep = self.edge_case_cursor < count;
-            let index = self.edge_case_cursor % count.max(1);
-            self.edge_case_cursor += 1;
-            let Some(v) = self.map.voxel_at_index(index) else {
-                continue;
-            };
-            let eligible = self.map.state(v) == Some(VoxelState::ConfirmedFree)
-                && self.roadmap.mode().allows(level.medium_of(v))
-                && self.roadmap.node_at(v).is_none()
-                && (!frontier_sweep || self.borders_unsensed(v));
-            if eligible {
-                let before = self.roadmap.node_count();
-                let inserted = self.roadmap.insert_node(&self.map, &self.model, v);
-                self.announce_nodes_from(before)?;
-                inserted?;
-                added += 1;
+        if let Some(trace) = self.trace {
+            return self.trace_chain(trace);
+        }
+        let (Some(source), Some(target)) = (
+            self.roadmap.voxel(self.dstar.start()),
+            self.roadmap.voxel(self.dstar.goal()),
+        ) else {
+            return Ok(EdgeCaseStatus::NoPath);
+        };
+        if !self.lattice.is_for(source, target) {
+            self.lattice
+                .begin(&self.map, source, target, self.roadmap.mode());
+        }
+        match self.lattice.step(&self.map) {
+            LatticeStatus::Searching => Ok(EdgeCaseStatus::Continue),
+            LatticeStatus::Unreachable => Ok(EdgeCaseStatus::NoPath),
+            LatticeStatus::QueueFull => Err(PlannerError::Capacity(CapacityExceeded::LatticeQueue)),
+            LatticeStatus::Found(pass) => {
+                let trace = Trace {
+                    pass,
+                    anchor: self.dstar.goal(),
+                    cursor: target,
+                    last_ok: None,
+                    changed: false,
+                };
+                self.trace = Some(trace);
+                self.trace_chain(trace)
             }
         }
-        let converged = self.plan(max_expansions)? == SearchStatus::Converged;
-        Ok(if converged && self.path_cost().is_finite() {
-            EdgeCaseStatus::PathFound
-        } else if converged && self.edge_case_cursor >= 2 * count {
-            EdgeCaseStatus::NoPath
-        } else {
-            EdgeCaseStatus::Continue
-        })
     }
+
+    /// Puts roadmap nodes along the lattice's chain from the goal back to the vehicle, at most
+    /// [`LATTICE_TRACE_STEPS_PER_STEP`] chain voxels per call: each node as far along the
+    /// chain from the previous one as a straight edge stays acceptable to the pass (free, or
+    /// not blocked), within `r_MaxEdge` and vertical across the surface. Face neighbours
+    /// always qualify, so the walk always advances.
+    fn trace_chain(&mut self, mut trace: Trace) -> Result<EdgeCaseStatus, PlannerError> {
+        let source = self.lattice.source();
+        for _ in 0..LATTICE_TRACE_STEPS_PER_STEP {
+            let Some(anchor) = self.roadmap.voxel(trace.anchor) else {
+                break;
+            };
+            let next = if trace.cursor == source {
+                None
+            } else {
+                self.lattice.toward_source(&self.map, trace.cursor)
+            };
+            let Some(next) = next else {
+                // At the vehicle: join the last node to the vehicle's.
+                let node = self.dstar.start();
+                if let Some(v) = trace.last_ok.filter(|&v| v != source) {
+                    let made = self.chain_node(v, trace.anchor)?;
+                    trace.anchor = made;
+                }
+                trace.changed |=
+                    self.roadmap
+                        .connect(&self.map, &self.model, trace.anchor, node)?;
+                return self.finish_trace(trace);
+            };
+            if self.acceptable(trace.pass, anchor, next) {
+                trace.last_ok = Some(next);
+                trace.cursor = next;
+                continue;
+            }
+            // `next` is too far or not clear from the anchor: a node at the last good voxel.
+            let Some(v) = trace.last_ok else {
+                return Err(PlannerError::EdgeCaseStalled);
+            };
+            trace.anchor = self.chain_node(v, trace.anchor)?;
+            trace.changed = true;
+            trace.last_ok = None;
+        }
+        self.trace = Some(trace);
+        Ok(EdgeCaseStatus::Continue)
+    }
+
+    fn finish_trace(&mut self, trace: Trace) -> Result<EdgeCaseStatus, PlannerError> {
+        self.trace = None;
+        self.lattice.reset();
+        if !trace.changed {
+            // The roadmap already holds the whole chain and still no finite path: a chain edge
+            // the model does not price. Report it rather than loop.
+            return Err(PlannerError::EdgeCaseStalled);
+        }
+        self.restart_search()?;
+        Ok(EdgeCaseStatus::Continue)
+    }
+
+    /// The node at `v` (inserted with its surface partner when missing), joined to `anchor`.
+    fn chain_node(&mut self, v: Voxel, anchor: NodeId) -> Result<NodeId, PlannerError> {
+        let node = match self.insert_recycling(v) {
+            Err(InsertError::Capacity(CapacityExceeded::Edges)) => self.roadmap.node_at(v),
+            other => Some(other?),
+        }
+        .ok_or(PlannerError::Insert(InsertError::OutsideMap))?;
+        self.roadmap.connect(&self.map, &self.model, anchor, node)?;
+        Ok(node)
+    }
+
+    /// True when a straight edge `a - b` suits a chain of `pass`.
+    fn acceptable(&self, pass: Pass, a: Voxel, b: Voxel) -> bool {
+        if !self.roadmap.may_connect(a, b)
+            || self.roadmap.base_cost(&self.model, a, b).is_none()
+            || self.roadmap.base_cost(&self.model, b, a).is_none()
+        {
+            return false;
+        }
+        match (classify_segment(&self.map, a, b), pass) {
+            (EdgeClass::Free, _) => true,
+            (EdgeClass::ThroughAssumedObstacle { .. }, Pass::ThroughAssumed) => true,
+            _ => false,
+        }
+    }
+}
+
+/// Chain voxels the edge case's trace walks per call (bounded work).
+pub const LATTICE_TRACE_STEPS_PER_STEP: usize = 256;
+
+/// Where the trace of a lattice chain stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Trace {
+    pass: Pass,
+    /// The node the next one joins.
+    anchor: NodeId,
+    /// The chain voxel reached.
+    cursor: Voxel,
+    /// The farthest chain voxel a straight edge from the anchor reaches so far.
+    last_ok: Option<Voxel>,
+    /// True once a node or edge was added.
+    changed: bool,
 }
 
 #[cfg(test)]
@@ -405,6 +580,7 @@ mod tests {
     use crate::planning::graph::{CostPolicy, VehicleMode};
     use crate::planning::prm::{build_roadmap, equal_density_node_count};
     use crate::planning::test_support::{LinearModel, close, dijkstra, map_with};
+    use crate::planning::voxel::Occupancy;
     use proptest::prelude::*;
     use std::boxed::Box;
     use std::vec;
@@ -419,8 +595,11 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(60))]
+        /// Every node is joined to its `MAX_NEW_EDGES` nearest admissible earlier nodes (within
+        /// the radius, in the vehicle's media, vertical across the surface; ties by id) and
+        /// to nothing else; surface nodes of a hybrid roadmap come with their partner.
         #[test]
-        fn prm_joins_exactly_the_admissible_pairs(
+        fn prm_joins_each_node_to_its_nearest_admissible_predecessors(
             nodes in 2usize..60, r in 1.0f32..3.0, mode in 0u8..3, last_air in 0i32..7, seed in any::<u64>(),
         ) {
             let map = map_with([12, 12, 8], last_air, &[]);
@@ -432,26 +611,40 @@ mod tests {
             let level = map.water_level();
             let n = roadmap.node_count();
             let mut joined = vec![vec![false; n]; n];
-            for e in 0..roadmap.edge_count() as u16 {
-                let [a, b] = roadmap.edge_ends(e).expect("edge");
-                prop_assert!(!joined[usize::from(a)][usize::from(b)], "edge twice");
-                joined[usize::from(a)][usize::from(b)] = true;
-                joined[usize::from(b)][usize::from(a)] = true;
+            let mut edges = 0;
+            for a in 0..n {
+                for (b, _) in roadmap.neighbours(a as NodeId) {
+                    prop_assert!(!joined[a][usize::from(b)], "edge twice");
+                    joined[a][usize::from(b)] = true;
+                    edges += 1;
+                }
             }
+            prop_assert_eq!(edges, 2 * roadmap.edge_count());
+            let admissible = |va: Voxel, vb: Voxel| {
+                let d = va.displacement_to(vb);
+                let within = ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64) <= f64::from(r) * f64::from(r);
+                let same_medium = level.medium_of(va) == level.medium_of(vb);
+                within && (same_medium || (d[0] == 0 && d[1] == 0))
+            };
+            let mut expected = vec![vec![false; n]; n];
             for a in 0..n {
                 let va = roadmap.voxel(a as NodeId).expect("node");
                 prop_assert!(mode.allows(level.medium_of(va)));
-                for b in 0..n {
-                    let vb = roadmap.voxel(b as NodeId).expect("node");
-                    if a == b { continue; }
-                    prop_assert_ne!(va, vb, "nodes not unique");
-                    let d = va.displacement_to(vb);
-                    let within = ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) as f64) <= f64::from(r) * f64::from(r);
-                    let same_medium = level.medium_of(va) == level.medium_of(vb);
-                    let expected = within && (same_medium || (d[0] == 0 && d[1] == 0));
-                    prop_assert_eq!(joined[a][b], expected, "{:?} {:?}", va, vb);
+                let mut earlier: std::vec::Vec<(i64, usize)> = (0..a)
+                    .map(|b| (roadmap.voxel(b as NodeId).expect("node"), b))
+                    .filter(|&(vb, _)| vb != va && admissible(va, vb))
+                    .map(|(vb, b)| (va.distance_squared(vb), b))
+                    .collect();
+                earlier.sort_unstable();
+                for &(_, b) in earlier.iter().take(crate::planning::graph::MAX_NEW_EDGES) {
+                    expected[a][b] = true;
+                    expected[b][a] = true;
+                }
+                if mode == VehicleMode::Hybrid && let Some(w) = crate::planning::prm::transition_partner(level, va) {
+                    prop_assert!(roadmap.node_at(w).is_some(), "{:?} has no partner", va);
                 }
             }
+            prop_assert_eq!(joined, expected);
         }
 
         #[test]
@@ -626,6 +819,8 @@ mod tests {
         assert_eq!(roadmap.capacity_exceeded(), Some(CapacityExceeded::Nodes));
         assert_eq!(roadmap.node_count(), MAX_NODES);
 
+        // Every voxel of a dense block joined to its nearest within 3 m: the shared edge pool
+        // fills; the node that met the full pool is kept with the edges it got, reported.
         let mut dense = Box::new(Roadmap::new(
             &map,
             3.0,
@@ -634,24 +829,62 @@ mod tests {
             &LinearModel,
         ));
         let mut last = Ok(0);
-        for i in 0..4 {
-            for j in 0..4 {
-                for k in 0..2 {
-                    last = last.and(dense.insert_node(&map, &LinearModel, Voxel::new(i, j, k)));
-                }
+        for index in 0..MAX_NODES {
+            last = dense.insert_node(
+                &map,
+                &LinearModel,
+                map.voxel_at_index(index).expect("in map"),
+            );
+            if last.is_err() {
+                break;
             }
         }
-        assert!(matches!(
-            last,
-            Err(InsertError::Capacity(CapacityExceeded::Degree { .. }))
-        ));
-        assert!(matches!(
-            dense.capacity_exceeded(),
-            Some(CapacityExceeded::Degree { .. })
-        ));
+        assert_eq!(last, Err(InsertError::Capacity(CapacityExceeded::Edges)));
+        assert_eq!(dense.capacity_exceeded(), Some(CapacityExceeded::Edges));
+        assert!(
+            dense.free_edge_chunks() <= 1,
+            "an edge needs at most 2 chunks"
+        );
         assert_eq!(
             roadmap.insert_node(&map, &LinearModel, Voxel::new(64, 0, 0)),
             Err(InsertError::OutsideMap)
+        );
+    }
+
+    /// The issue's corridor: a 3 x 3 corridor 48 voxels long with every voxel a node. With a
+    /// per-node degree cap and edges refused at a full end, 118 of its 432 nodes were stranded;
+    /// with the shared pool every node has edges and all form one component.
+    #[test]
+    fn corridor_with_every_voxel_a_node_strands_none() {
+        let map = map_with([48, 3, 3], 2, &[]);
+        let mut roadmap = Box::new(Roadmap::new(
+            &map,
+            4.0,
+            VehicleMode::AirOnly,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        for index in 0..map.voxel_count() {
+            let v = map.voxel_at_index(index).expect("in map");
+            roadmap.insert_node(&map, &LinearModel, v).expect("fits");
+        }
+        let n = roadmap.node_count();
+        assert_eq!(n, 432);
+        let mut seen = vec![false; n];
+        let mut stack = vec![0u16];
+        seen[0] = true;
+        while let Some(u) = stack.pop() {
+            for (v, class) in roadmap.neighbours(u) {
+                assert_eq!(class, EdgeClass::Free);
+                if !seen[usize::from(v)] {
+                    seen[usize::from(v)] = true;
+                    stack.push(v);
+                }
+            }
+        }
+        assert!(seen.iter().all(|&s| s), "stranded nodes");
+        assert!(
+            (0..n).all(|u| roadmap.degree(u as NodeId) >= crate::planning::graph::MAX_NEW_EDGES)
         );
     }
 
@@ -688,7 +921,7 @@ mod tests {
             let mut status = EdgeCaseStatus::Continue;
             let mut steps = 0;
             while status == EdgeCaseStatus::Continue {
-                status = planner.edge_case_step(4, u32::MAX).expect("fits");
+                status = planner.edge_case_step(u32::MAX).expect("fits");
                 steps += 1;
                 assert!(steps < 100);
             }
@@ -703,9 +936,21 @@ mod tests {
         }
     }
 
+    fn run_edge_case(planner: &mut Planner<LinearModel>) -> EdgeCaseStatus {
+        for _ in 0..1000 {
+            let status = planner.edge_case_step(u32::MAX).expect("fits");
+            if status != EdgeCaseStatus::Continue {
+                return status;
+            }
+        }
+        panic!("the edge case did not end");
+    }
+
+    /// Sensed: i <= 5 free, the wall i = 6 confirmed except its unsensed gap at j = 1; beyond,
+    /// nothing sensed and no node. The lattice goes on past the sensed set through the gap
+    /// (S_all grows as the vehicle moves), and the chain it leaves in the roadmap is the path.
     #[test]
-    fn edge_case_adds_the_frontier_first_and_then_every_other_sensed_voxel() {
-        // Sensed: i <= 5 free, the wall i = 6 except its unsensed gap at j = 1. Beyond: unsensed.
+    fn edge_case_finds_the_way_through_an_unsensed_gap() {
         let mut planner = corridor_planner();
         for index in 0..planner.map().voxel_count() {
             let v = planner.map().voxel_at_index(index).expect("in map");
@@ -716,26 +961,72 @@ mod tests {
             };
             planner.set_voxel(v, state).expect("updates");
         }
-        let status = planner.edge_case_step(1, u32::MAX).expect("fits");
-        assert_eq!(status, EdgeCaseStatus::Continue);
-        // The only sensed voxel next to an unsensed one is the gap's neighbour (5, 1).
-        assert_eq!(planner.roadmap().node_count(), 3);
-        assert!(planner.roadmap().node_at(Voxel::new(5, 1, 0)).is_some());
-        let mut status = status;
-        for _ in 0..100 {
-            if status != EdgeCaseStatus::Continue {
-                break;
-            }
-            status = planner.edge_case_step(4, u32::MAX).expect("fits");
+        assert_eq!(run_edge_case(&mut planner), EdgeCaseStatus::PathFound);
+        let mut path = Vec::new();
+        planner.path(&mut path).expect("path");
+        let voxels: std::vec::Vec<Voxel> = path
+            .iter()
+            .filter_map(|&n| planner.roadmap().voxel(n))
+            .collect();
+        assert!(voxels.contains(&Voxel::new(6, 1, 0)), "{voxels:?}");
+        assert!(planner.path_cost() < planner.roadmap().c_large());
+        let expected = dijkstra(
+            &planner.graph(),
+            planner.roadmap().node_count(),
+            planner.dstar().start(),
+            planner.dstar().goal(),
+        );
+        assert!(close(planner.path_cost(), expected));
+        // Confirm the gap as rock too: now the map proves that no way exists.
+        planner
+            .set_voxel(Voxel::new(6, 1, 0), VoxelState::ConfirmedObstacle)
+            .expect("updates");
+        assert_eq!(run_edge_case(&mut planner), EdgeCaseStatus::NoPath);
+    }
+
+    /// The issue's sealed shallow start: the vehicle starts two voxels under water in a
+    /// pocket of confirmed rock whose only way out is straight up through the surface. No
+    /// roadmap node is near; the lattice finds the way up and the path crosses vertically.
+    #[test]
+    fn sealed_shallow_start_finds_the_way_up() {
+        let mut map = map_with([8, 1, 4], 1, &[]);
+        for v in [Voxel::new(1, 0, 2), Voxel::new(1, 0, 3)] {
+            map.set_state(v, VoxelState::ConfirmedObstacle);
         }
-        // Nothing sensed reaches the goal: "no path" once every sensed free voxel is a node.
-        assert_eq!(status, EdgeCaseStatus::NoPath);
-        for index in 0..planner.map().voxel_count() {
-            let v = planner.map().voxel_at_index(index).expect("in map");
-            if planner.map().state(v) == Some(VoxelState::ConfirmedFree) {
-                assert!(planner.roadmap().node_at(v).is_some(), "{v:?} left out");
+        for i in 2..8 {
+            for k in 2..4 {
+                map.set_state(Voxel::new(i, 0, k), VoxelState::ConfirmedObstacle);
             }
         }
+        let roadmap = Box::new(Roadmap::new(
+            &map,
+            1.5,
+            VehicleMode::Hybrid,
+            CostPolicy::Modified,
+            &LinearModel,
+        ));
+        let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, 5));
+        planner
+            .set_mission(Voxel::new(0, 0, 3), Voxel::new(7, 0, 0))
+            .expect("fits");
+        assert_eq!(run_edge_case(&mut planner), EdgeCaseStatus::PathFound);
+        let mut path = Vec::new();
+        planner.path(&mut path).expect("path");
+        let voxels: std::vec::Vec<Voxel> = path
+            .iter()
+            .filter_map(|&n| planner.roadmap().voxel(n))
+            .collect();
+        let level = planner.map().water_level();
+        let crossings: std::vec::Vec<_> = voxels
+            .windows(2)
+            .filter(|w| level.medium_of(w[0]) != level.medium_of(w[1]))
+            .collect();
+        assert_eq!(crossings.len(), 1, "{voxels:?}");
+        assert_eq!(
+            (crossings[0][0].i, crossings[0][1].i),
+            (0, 0),
+            "vertical at i = 0"
+        );
     }
 
     #[test]
@@ -760,17 +1051,26 @@ mod tests {
 mod ram_budget {
     extern crate std;
     use super::*;
+    use crate::planning::energy_table::EnergyTable;
+
+    /// The planner's static RAM budget on the STM32F405: 112 KiB of its 128 KiB SRAM, the
+    /// other 16 KiB left for DMA buffers (the flight stack and the stacks live in CCM).
+    pub const PLANNER_RAM_BUDGET_BYTES: usize = 112 * 1024;
 
     /// Static RAM of the planner's structures at the default capacities.
     #[test]
-    fn map_graph_and_dstar_fit_in_160_kib() {
+    fn map_graph_lattice_and_dstar_fit_the_planner_budget() {
         let map = core::mem::size_of::<VoxelMap>();
         let roadmap = core::mem::size_of::<Roadmap>();
         let dstar = core::mem::size_of::<DStarLite<MAX_NODES>>();
+        let lattice = core::mem::size_of::<Lattice>();
+        let planner = core::mem::size_of::<Planner<EnergyTable<'static>>>();
+        let mission = core::mem::size_of::<crate::mission::Mission<EnergyTable<'static>>>();
         std::println!(
-            "RAM: map {map} B, roadmap {roadmap} B, D* Lite {dstar} B, total {} B",
-            map + roadmap + dstar
+            "RAM: map {map} B, roadmap {roadmap} B, D* Lite {dstar} B, lattice {lattice} B, \
+             planner {planner} B, mission {mission} B"
         );
-        assert!(map + roadmap + dstar <= 160 * 1024);
+        assert!(map + roadmap + dstar + lattice <= planner);
+        assert!(mission <= PLANNER_RAM_BUDGET_BYTES, "{mission} B");
     }
 }
