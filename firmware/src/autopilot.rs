@@ -500,7 +500,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
             MissionStatus::Failed(MissionError::Capacity(c))
                 if self.mission.leg() == MissionLeg::Outbound =>
             {
-                self.turn_back(TurnBack::Capacity(c.into()));
+                self.turn_back(TurnBack::Capacity(c));
             }
             MissionStatus::Failed(e) => self.fail(e),
         }

@@ -350,7 +350,6 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
                 EdgeCase::Complete => EdgeCaseProcedure::Complete,
                 EdgeCase::Practical => EdgeCaseProcedure::Practical,
             },
-            ..MissionConfig::default()
         },
     };
     let model = energy_table()?;

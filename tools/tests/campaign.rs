@@ -758,7 +758,7 @@ fn report_counts_outcomes_beside_the_flood_fill() {
         ..solved_result(10.0, 10.0, 1.0, 10.0)
     };
     let full = Outcome::Capacity {
-        container: Container::RoadmapNodes,
+        container: Container::Nodes,
         at_start: true,
     };
     let (back, stranded) = (

@@ -150,7 +150,7 @@ impl<const N: usize, const C: usize> EdgePool<N, C> {
 
     /// Chunks `node` needs for one more half-edge (0 or 1).
     fn chunks_needed(&self, node: NodeId) -> usize {
-        usize::from(self.degree(node) % CHUNK_SLOTS == 0)
+        usize::from(self.degree(node).is_multiple_of(CHUNK_SLOTS))
     }
 
     /// True when one half-edge more fits into each of `a`'s and `b`'s lists.

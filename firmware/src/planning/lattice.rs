@@ -125,11 +125,11 @@ impl Lattice {
     fn enterable(&self, map: &VoxelMap, v: Voxel) -> bool {
         let medium_ok = self.mode.allows(map.water_level().medium_of(v));
         medium_ok
-            && match (map.state(v), self.pass) {
-                (Some(VoxelState::Free | VoxelState::ConfirmedFree), _) => true,
-                (Some(VoxelState::AssumedObstacle), Pass::ThroughAssumed) => true,
-                _ => false,
-            }
+            && matches!(
+                (map.state(v), self.pass),
+                (Some(VoxelState::Free | VoxelState::ConfirmedFree), _)
+                    | (Some(VoxelState::AssumedObstacle), Pass::ThroughAssumed)
+            )
     }
 
     fn label(&self, index: usize) -> Option<u8> {

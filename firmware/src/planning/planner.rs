@@ -547,11 +547,14 @@ impl<M: EdgeCostModel> Planner<M> {
         {
             return false;
         }
-        match (classify_segment(&self.map, a, b), pass) {
-            (EdgeClass::Free, _) => true,
-            (EdgeClass::ThroughAssumedObstacle { .. }, Pass::ThroughAssumed) => true,
-            _ => false,
-        }
+        matches!(
+            (classify_segment(&self.map, a, b), pass),
+            (EdgeClass::Free, _)
+                | (
+                    EdgeClass::ThroughAssumedObstacle { .. },
+                    Pass::ThroughAssumed
+                )
+        )
     }
 }
 
