@@ -388,6 +388,43 @@ mod tests {
         assert_eq!(server.mission().len(), 3);
     }
 
+    /// The shrunk case of `link::tests::stored_mission_is_always_the_last_complete_upload`
+    /// (Count 2, Item 0, Item 0 with a NaN height, Item 1): a repeat of a stored item is not
+    /// looked at, whatever it carries; the upload goes on and stores the items as first sent.
+    #[test]
+    fn a_repeated_item_with_a_nan_height_is_ignored_like_any_repeat() {
+        let mut server = MissionServer::default();
+        let _ = server.count(&count(2), GCS, 0);
+        assert_eq!(requested(server.item(&item(0, 1.0), GCS, 10).0), Some(1));
+        let repeat = MISSION_ITEM_INT_DATA {
+            z: f32::NAN,
+            ..item(0, 1.0)
+        };
+        assert_eq!(requested(server.item(&repeat, GCS, 20).0), Some(1));
+        assert!(server.is_receiving(), "the upload goes on");
+        let (reply, complete) = server.item(&item(1, 2.0), GCS, 30);
+        assert_eq!(acked(reply), Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+        assert!(complete);
+        let goal = |x| LocalWaypoint {
+            position: [x, 0.0, 0.0],
+        };
+        assert_eq!(server.mission(), [goal(1.0), goal(2.0)]);
+        // The requested item with a NaN height still ends the upload (PARAM7).
+        let _ = server.count(&count(2), GCS, 40);
+        let _ = server.item(&item(0, 1.0), GCS, 50);
+        let bad = MISSION_ITEM_INT_DATA {
+            z: f32::NAN,
+            ..item(1, 2.0)
+        };
+        let (reply, complete) = server.item(&bad, GCS, 60);
+        assert_eq!(
+            acked(reply),
+            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM7)
+        );
+        assert!(!complete && !server.is_receiving());
+        assert_eq!(server.mission().len(), 2, "the stored mission is kept");
+    }
+
     #[test]
     fn the_final_item_again_after_a_lost_ack_is_acknowledged_again_not_stored_again() {
         let mut server = MissionServer::default();

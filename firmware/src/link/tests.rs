@@ -572,13 +572,16 @@ proptest! {
                     let (_, complete) = server.item(&message, SENDERS[sender], now_us);
                     if let Some((n, stored)) = &mut uploads[sender] {
                         let next = stored.len() as u16;
+                        // An item already stored (seq below the next) is a repeat that
+                        // crossed the request: ignored whatever it carries, NaN included; only
+                        // the requested item is checked, and a skipped one ends the upload.
                         if seq == next && z.is_finite() {
                             stored.push([message.x as f32 / 1e4, message.y as f32 / 1e4, z]);
                             if stored.len() as u16 == *n {
                                 expected = stored.clone();
                                 uploads[sender] = None;
                             }
-                        } else if seq > next || !z.is_finite() {
+                        } else if seq >= next {
                             uploads[sender] = None;
                         }
                     }
