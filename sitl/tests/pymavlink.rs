@@ -49,8 +49,14 @@ fn python() -> PathBuf {
         .clone()
 }
 
-/// Message names in a tlog, read by this crate: (timestamps, names).
+/// Message names in a tlog, read by this crate: (timestamps, names), the AQWUA messages
+/// named `UNKNOWN_<id>` as pymavlink's common set names them.
 fn read_tlog(bytes: &[u8]) -> (Vec<u64>, Vec<String>) {
+    read_tlog_as(bytes, false)
+}
+
+/// [`read_tlog`], the AQWUA messages by their own names when `aqwua_names`.
+fn read_tlog_as(bytes: &[u8], aqwua_names: bool) -> (Vec<u64>, Vec<String>) {
     let mut rest = bytes;
     let mut stamps = Vec::new();
     let mut names = Vec::new();
@@ -65,11 +71,13 @@ fn read_tlog(bytes: &[u8]) -> (Vec<u64>, Vec<String>) {
             .expect("a valid frame after each stamp");
         let message = frame_message(&frame).unwrap();
         // pymavlink's common set names the project's own messages by id.
-        names.push(if message.message_name().starts_with("AQWUA_") {
-            format!("UNKNOWN_{}", message.message_id())
-        } else {
-            message.message_name().to_string()
-        });
+        names.push(
+            if !aqwua_names && message.message_name().starts_with("AQWUA_") {
+                format!("UNKNOWN_{}", message.message_id())
+            } else {
+                message.message_name().to_string()
+            },
+        );
         rest = &tail[len..];
     }
     (stamps, names)
@@ -174,10 +182,21 @@ fn text_of(mut source: impl Read + Send + 'static) -> std::thread::JoinHandle<St
 }
 
 /// Runs `tests/python/<script> 0 <script_args>` (the script binds a port the system picks and
-/// prints `LISTENING <port>`), then `sitl maneuver --wait-for-gcs` (plus `sitl_args`) with
-/// that ground station, and asserts that the script ends with `OK`; returns its output.
+/// prints `LISTENING <port>`), then `sitl maneuver --wait-for-gcs` in air (plus `sitl_args`)
+/// with that ground station, and asserts that the script ends with `OK` and that the tlog is
+/// stamped with the wall clock; returns the script's output.
 fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]) -> String {
-    let dir = TestDir::new(&format!("pymavlink-{script}"));
+    ground_station_session_in("air", script, sitl_args, script_args)
+}
+
+/// [`ground_station_session`] with `sitl maneuver --medium medium`.
+fn ground_station_session_in(
+    medium: &str,
+    script: &str,
+    sitl_args: &[&str],
+    script_args: &[&str],
+) -> String {
+    let dir = TestDir::new(&format!("pymavlink-{script}-{medium}"));
     let mut session = Command::new(python())
         .arg(workspace().join("tests/python").join(script))
         .arg("0")
@@ -206,11 +225,14 @@ fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]
         }
     };
     let gcs = format!("127.0.0.1:{port}");
+    let tlog = dir.join(&format!("{script}.tlog"));
+    // The run reads the wall clock for its tlog epoch after this.
+    let before = sitl::link::wall_clock_unix_us();
     let mut sitl = Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args([
             "maneuver",
             "--medium",
-            "air",
+            medium,
             "--to",
             "0.2,0,0",
             "--speed",
@@ -220,7 +242,7 @@ fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]
             &gcs,
             "--tlog",
         ])
-        .arg(dir.join(&format!("{script}.tlog")))
+        .arg(&tlog)
         .args(sitl_args)
         .current_dir(dir.path())
         .stdout(Stdio::null())
@@ -247,18 +269,63 @@ fn ground_station_session(script: &str, sitl_args: &[&str], script_args: &[&str]
     let status = session.wait().unwrap();
     sitl.kill().ok();
     sitl.wait().ok();
+    let after = sitl::link::wall_clock_unix_us();
     assert!(
         status.success() && text.contains("OK"),
         "session: {text} {} / sitl: {}",
         errors.join().unwrap(),
         sim_errors.join().unwrap()
     );
+    // At --speed 1 the tlog is stamped with the wall clock (the run's start plus the paced
+    // simulated time): the first stamp is no earlier than the run's start and the last no
+    // later than its end. Bounds a slow machine cannot break (it makes the simulated time lag
+    // the wall clock, never lead it); the second allows the one tick a frame's stamp may lead
+    // the pacing by, with margin for the wall clock being slewed.
+    const LEAD_US: u64 = 1_000_000;
+    let stamps = flushed_stamps(&std::fs::read(&tlog).unwrap());
+    assert!(stamps.len() > 100, "{} stamps", stamps.len());
+    assert!(stamps.windows(2).all(|w| w[0] <= w[1]));
+    assert!(
+        stamps[0] >= before && stamps[stamps.len() - 1] <= after + LEAD_US,
+        "stamps {}..{} outside the run {before}..{after}",
+        stamps[0],
+        stamps[stamps.len() - 1]
+    );
     text
 }
 
+/// The stamps of the whole frames of a tlog whose writer was killed (its tail may be cut).
+fn flushed_stamps(bytes: &[u8]) -> Vec<u64> {
+    let mut rest = bytes;
+    let mut stamps = Vec::new();
+    while rest.len() > 10 {
+        let (stamp, tail) = rest.split_at(8);
+        let signed = tail[0] == 0xFD && tail[2] & 1 != 0;
+        let len = usize::from(tail[1])
+            + if tail[0] == 0xFD { 12 } else { 8 }
+            + if signed { 13 } else { 0 };
+        if tail.len() < len {
+            break;
+        }
+        stamps.push(u64::from_be_bytes(stamp.try_into().unwrap()));
+        rest = &tail[len..];
+    }
+    stamps
+}
+
+/// The session in air: parameters, mission, arming, a disarm in flight refused unless
+/// forced, and no packet lost on the ground link.
 #[test]
 fn pymavlink_ground_station_session() {
-    ground_station_session("gcs_session.py", &[], &[]);
+    let text = ground_station_session("gcs_session.py", &[], &["air"]);
+    assert!(text.contains(", 0 lost"), "{text}");
+}
+
+/// The same session under water: the disarm refusal says so.
+#[test]
+fn pymavlink_ground_station_session_in_water() {
+    let text = ground_station_session_in("water", "gcs_session.py", &[], &["water"]);
+    assert!(text.contains("denied (disarm refused: in water"), "{text}");
 }
 
 /// MAVLink 2 signing end to end (docs/reliability.md, "Signing"): unsigned and wrongly
@@ -370,4 +437,117 @@ print('|'.join(texts))
         "{texts:?}"
     );
     assert_eq!(texts.last(), Some(&"mission complete"), "{texts:?}");
+}
+
+/// The dialect generates for pymavlink (issue 15, item 7: no field named after a Python
+/// keyword): `mavgen` builds a Python module from `shared/mavlink/aqwua.xml`, the module
+/// imports, and it decodes every frame of a cave mission's tlog, the AQWUA messages by name
+/// (none UNKNOWN, none BAD_DATA), each as often as this crate's reader counts it.
+#[test]
+fn pymavlink_mavgen_output_of_the_dialect_decodes_a_mission_tlog() {
+    let work = TestDir::new("pymavlink-mavgen");
+    let dir = work.path();
+    let module = dir.join("aqwua");
+    let out = Command::new(python())
+        .args([
+            "-m",
+            "pymavlink.tools.mavgen",
+            "--lang=Python3",
+            "--wire-protocol=2.0",
+        ])
+        .arg(format!("--output={}", module.display()))
+        .arg(workspace().join("shared/mavlink/aqwua.xml"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "mavgen: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = dir.join("mission-2-air-air");
+    let out = Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args([
+            "mission",
+            "--seed",
+            "2",
+            "--problem",
+            "air",
+            "--vehicle",
+            "air",
+            "--gcs",
+            "none",
+            "--out",
+        ])
+        .arg(&run)
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tlog = run.join("run.tlog");
+    let (_, names) = read_tlog_as(&std::fs::read(&tlog).unwrap(), true);
+    let script = r#"
+import importlib.util, json, struct, sys
+spec = importlib.util.spec_from_file_location('aqwua', sys.argv[1])
+aqwua = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(aqwua)
+mav = aqwua.MAVLink(None)
+mav.robust_parsing = True
+data = open(sys.argv[2], 'rb').read()
+i, counts, sweeps, sweeps_at_origin = 0, {}, 0, 0
+while i + 8 < len(data):
+    i += 8
+    magic, length = data[i], data[i + 1]
+    n = length + (12 + (13 if data[i + 2] & 1 else 0) if magic == 0xFD else 8)
+    for m in mav.parse_buffer(data[i:i + n]) or []:
+        name = m.get_type()
+        counts[name] = counts.get(name, 0) + 1
+        if name == 'AQWUA_RANGE_REQUEST' and m.kind == aqwua.AQWUA_RANGE_REQUEST_SWEEP:
+            sweeps += 1
+            sweeps_at_origin += list(m.origin) == list(m.to)
+    i += n
+print(json.dumps({'counts': counts, 'sweeps': sweeps, 'sweeps_at_origin': sweeps_at_origin}))
+"#;
+    let out = Command::new(python())
+        .args(["-c", script])
+        .arg(module.with_extension("py"))
+        .arg(&tlog)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).unwrap();
+    let counts = json["counts"].as_object().unwrap();
+    assert!(
+        counts
+            .keys()
+            .all(|k| !k.starts_with("UNKNOWN") && k != "BAD_DATA"),
+        "{counts:?}"
+    );
+    let ours = |name: &str| names.iter().filter(|n| *n == name).count() as u64;
+    let total: u64 = counts.values().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(total, names.len() as u64);
+    for name in [
+        "AQWUA_RANGE_REQUEST",
+        "AQWUA_RANGE_SCAN",
+        "AQWUA_RANGE_PROBE",
+        "AQWUA_PLANNER_STATUS",
+        "AQWUA_DEPTH",
+        "AQWUA_POWER",
+    ] {
+        assert!(ours(name) > 0, "{name} not in the mission's tlog");
+        assert_eq!(counts[name].as_u64(), Some(ours(name)), "{name}");
+    }
+    // The renamed field decodes: a sweep is taken at its origin (`to` equal to `origin`).
+    let sweeps = json["sweeps"].as_u64().unwrap();
+    assert!(sweeps > 0);
+    assert_eq!(json["sweeps_at_origin"].as_u64(), Some(sweeps));
 }

@@ -9,8 +9,11 @@
 //!   (see [`Vehicle::execute`]).
 //! - Telemetry, paced by the sensor time: HEARTBEAT at [`HEARTBEAT_HZ`] and on every flight
 //!   state change; ATTITUDE_QUATERNION, LOCAL_POSITION_NED and POSITION_TARGET_LOCAL_NED
-//!   (the position controller's setpoint) at [`STATE_HZ`]; SYS_STATUS
-//!   and BATTERY_STATUS at [`SYSTEM_HZ`]; AQWUA_PLANNER_STATUS at [`PLANNER_HZ`] when the
+//!   (the position controller's setpoint) and ATTITUDE at [`STATE_HZ`]; SYS_STATUS (with
+//!   `battery_remaining` from the energy drawn and `FS_BATT_ENERGY`, and the pre-arm-check
+//!   bit), BATTERY_STATUS, EXTENDED_SYS_STATE, MISSION_CURRENT and (while the depth sensor
+//!   is fresh) SCALED_PRESSURE at [`SYSTEM_HZ`];
+//!   MISSION_ITEM_REACHED when a mission leg reaches its goal; AQWUA_PLANNER_STATUS at [`PLANNER_HZ`] when the
 //!   program plans; STATUSTEXT on arming, disarming, mission start and completion, return to
 //!   start, medium change and the program's own events.
 //! - Failsafes (`crate::failsafe`, docs/reliability.md): STATUSTEXT on every entry (severity
@@ -37,7 +40,8 @@ use crate::outcome::Outcome;
 use core::fmt::Write as _;
 use shared::Medium;
 use shared::mavlink::aqwua::{
-    MavFrame, MavSeverity, MavType, POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
+    MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MavFrame, MavSeverity, MavType, MissionState,
+    POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
 };
 
 /// HEARTBEAT rate, Hz.
@@ -132,6 +136,11 @@ impl FlightProgram for FlightStack {
         None
     }
 }
+/// STATUSTEXT of a refused disarm in air (at most the 50 characters of STATUSTEXT).
+pub const DISARM_REFUSED_IN_AIR: &str = "disarm refused: in air (force: param2 21196)";
+/// STATUSTEXT of a refused disarm in water.
+pub const DISARM_REFUSED_IN_WATER: &str = "disarm refused: in water (force: param2 21196)";
+
 /// A sensor with no finite sample for this long is reported unhealthy, microseconds.
 pub const SENSOR_TIMEOUT_US: u64 = 500_000;
 
@@ -215,6 +224,10 @@ pub struct Vehicle<P = FlightStack> {
     lockstep: LockstepStats,
     failsafes: FailsafeSet,
     gcs_heartbeat_us: Option<u64>,
+    /// The last mission flown was completed (MISSION_CURRENT's state until the next start).
+    mission_complete: bool,
+    /// Last finite depth sample, m (SCALED_PRESSURE while the depth sensor is fresh).
+    depth_m: f32,
 }
 
 impl<P: FlightProgram> Vehicle<P> {
@@ -239,6 +252,8 @@ impl<P: FlightProgram> Vehicle<P> {
             lockstep: LockstepStats::default(),
             failsafes: FailsafeSet::EMPTY,
             gcs_heartbeat_us: None,
+            mission_complete: false,
+            depth_m: 0.0,
         }
     }
 
@@ -353,14 +368,14 @@ impl<P: FlightProgram> Vehicle<P> {
                 let command = self.program.step(frame, &mut self.endpoint);
                 let _dropped = self
                     .endpoint
-                    .send(&hil::actuator_controls(&command, frame.time_us));
+                    .send_hil(&hil::actuator_controls(&command, frame.time_us));
                 self.after_step(frame, command);
                 return;
             }
         };
         let _dropped = self
             .endpoint
-            .send(&hil::actuator_controls(&command, frame.time_us));
+            .send_hil(&hil::actuator_controls(&command, frame.time_us));
     }
 
     fn after_step(&mut self, frame: &SensorFrame, command: ActuatorFrame) {
@@ -394,8 +409,9 @@ impl<P: FlightProgram> Vehicle<P> {
         {
             self.sensors.imu = Some(now);
         }
-        if frame.depth.is_some_and(f32::is_finite) {
+        if let Some(depth) = frame.depth.filter(|d| d.is_finite()) {
             self.sensors.depth = Some(now);
+            self.depth_m = depth;
         }
         if let Some(o) = &frame.odometry
             && finite(&o.position)
@@ -489,6 +505,13 @@ impl<P: FlightProgram> Vehicle<P> {
         if progress == LegProgress::Flying {
             return;
         }
+        if let (FlightState::Mission, Some(m), LegProgress::Reached) =
+            (self.state, self.mission, progress)
+        {
+            let _dropped = self.endpoint.send(&MISSION_ITEM_REACHED_DATA {
+                seq: m.current as u16,
+            });
+        }
         match (self.state, self.mission, progress) {
             (FlightState::Mission, _, LegProgress::Ended(outcome)) => {
                 self.mission = None;
@@ -518,6 +541,7 @@ impl<P: FlightProgram> Vehicle<P> {
             }
             (FlightState::Mission, _, _) => {
                 self.mission = None;
+                self.mission_complete = true;
                 self.set_state(FlightState::Hold);
                 self.report("mission complete");
             }
@@ -537,8 +561,10 @@ impl<P: FlightProgram> Vehicle<P> {
 
     /// Executes a ground station command. Refusals of the stack map to: estimator not ready
     /// or a failsafe hold -> temporarily rejected (retry after alignment or once it
-    /// clears); not armed or an invalid goal -> denied; no trajectory -> failed. Disarming without force is denied while flying a
-    /// mission or returning (no landing detection); arming ignores the force flag (the only
+    /// clears); not armed or an invalid goal -> denied; no trajectory -> failed. Disarming
+    /// without force (param2 21196) is denied while armed, in air and in water, with a
+    /// STATUSTEXT warning (as PX4 and ArduPilot refuse it in flight: the vehicle leaves its
+    /// stand when armed and has no landing detection); arming ignores the force flag (the only
     /// pre-arm check is the estimator, which cannot be skipped).
     pub fn execute(&mut self, command: VehicleCommand) -> CommandDecision {
         match command {
@@ -556,11 +582,16 @@ impl<P: FlightProgram> Vehicle<P> {
                 CommandDecision::Accepted
             }
             VehicleCommand::Disarm { force } => {
-                let flying = matches!(
-                    self.state,
-                    FlightState::Mission | FlightState::ReturnToStart
-                );
-                if flying && !force {
+                // Armed is in flight: the vehicle leaves its stand when armed and never lands
+                // (no landing detection), in air as in water.
+                if self.state.is_armed() && !force {
+                    let _dropped = self.endpoint.report(
+                        MavSeverity::MAV_SEVERITY_WARNING,
+                        match self.medium {
+                            Medium::Air => DISARM_REFUSED_IN_AIR,
+                            Medium::Water => DISARM_REFUSED_IN_WATER,
+                        },
+                    );
                     return CommandDecision::Denied;
                 }
                 self.program.stack_mut().disarm();
@@ -609,6 +640,7 @@ impl<P: FlightProgram> Vehicle<P> {
                     current: first,
                     last,
                 });
+                self.mission_complete = false;
                 self.set_state(FlightState::Mission);
                 self.report("mission started");
                 CommandDecision::Accepted
@@ -656,6 +688,10 @@ impl<P: FlightProgram> Vehicle<P> {
             ],
             battery: BatteryTelemetry {
                 energy_consumed_j: status.energy_consumed,
+                remaining: telemetry::battery_remaining(
+                    status.energy_consumed,
+                    self.program.stack().params().failsafe.battery_energy_j,
+                ),
                 ..self.battery
             },
             sensors: SensorHealth {
@@ -667,6 +703,26 @@ impl<P: FlightProgram> Vehicle<P> {
             },
             load: 0.0,
             failsafe: self.failsafes,
+            armable: self.program.stack().armable(),
+        }
+    }
+
+    /// MISSION_CURRENT: the item flown (or next to fly), the count, and the mission's state.
+    fn mission_current(&self) -> MISSION_CURRENT_DATA {
+        let total = self.endpoint.mission().len();
+        let mission_state = match (total, self.mission, self.mission_complete) {
+            (0, None, _) => MissionState::MISSION_STATE_NO_MISSION,
+            (_, Some(_), _) if self.state == FlightState::Mission => {
+                MissionState::MISSION_STATE_ACTIVE
+            }
+            (_, _, true) => MissionState::MISSION_STATE_COMPLETE,
+            _ => MissionState::MISSION_STATE_NOT_STARTED,
+        };
+        MISSION_CURRENT_DATA {
+            seq: self.mission.map_or(0, |m| m.current) as u16,
+            total: total as u16,
+            mission_state,
+            ..MISSION_CURRENT_DATA::DEFAULT
         }
     }
 
@@ -702,6 +758,7 @@ impl<P: FlightProgram> Vehicle<P> {
             let _dropped = self
                 .endpoint
                 .send(&telemetry::attitude_quaternion(&snapshot))
+                .and_then(|()| self.endpoint.send(&telemetry::attitude(&snapshot)))
                 .and_then(|()| {
                     self.endpoint
                         .send(&telemetry::local_position_ned(&snapshot))
@@ -713,7 +770,21 @@ impl<P: FlightProgram> Vehicle<P> {
             let _dropped = self
                 .endpoint
                 .send(&telemetry::sys_status(&snapshot, comm_errors))
-                .and_then(|()| self.endpoint.send(&telemetry::battery_status(&snapshot)));
+                .and_then(|()| self.endpoint.send(&telemetry::battery_status(&snapshot)))
+                .and_then(|()| {
+                    self.endpoint
+                        .send(&telemetry::extended_sys_state(&snapshot))
+                })
+                .and_then(|()| self.endpoint.send(&self.mission_current()))
+                .and_then(|()| {
+                    if snapshot.sensors.depth {
+                        let depth = self.depth_m;
+                        self.endpoint
+                            .send(&telemetry::scaled_pressure(snapshot.time_boot_ms, depth))
+                    } else {
+                        Ok(())
+                    }
+                });
         }
         if let Some(planner) = self.program.planner()
             && self.planner_stream.due(now)
