@@ -226,6 +226,22 @@ impl Outcome {
         matches!(self, Outcome::NoPath { .. })
     }
 
+    /// Whether the mission logic ended the mission by its own decision: the goal, "no path",
+    /// a full planner container or the energy reserve (never the wall, a time limit, a stop
+    /// or another failsafe).
+    pub fn is_planned_end(self) -> bool {
+        matches!(
+            self,
+            Outcome::GoalReached
+                | Outcome::NoPath { .. }
+                | Outcome::Capacity { .. }
+                | Outcome::Failsafe {
+                    failsafe: Failsafe::EnergyReserve,
+                    ..
+                }
+        )
+    }
+
     /// Every outcome, in the order reports list them.
     pub fn all() -> impl Iterator<Item = Outcome> {
         let ends = [true, false];
@@ -374,6 +390,25 @@ mod tests {
                 ..
             }
         )));
+    }
+
+    #[test]
+    fn planned_ends_are_the_mission_logics_own_decisions() {
+        let planned: Vec<Outcome> = Outcome::all().filter(|o| o.is_planned_end()).collect();
+        assert!(planned.contains(&Outcome::GoalReached));
+        assert!(planned.contains(&Outcome::NoPath { at_start: false }));
+        assert!(planned.contains(&Outcome::Capacity {
+            container: Container::Edges,
+            at_start: true
+        }));
+        for o in [Outcome::Collision, Outcome::TimeLimit, Outcome::Stopped] {
+            assert!(!o.is_planned_end(), "{o}");
+        }
+        assert!(
+            planned
+                .iter()
+                .all(|o| !matches!(o, Outcome::Failsafe { failsafe, .. } if *failsafe != Failsafe::EnergyReserve))
+        );
     }
 
     #[test]

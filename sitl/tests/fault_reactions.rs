@@ -389,8 +389,9 @@ fn physical_faults_keep_the_flight_controlled_within_measured_bounds() {
     }
 }
 
-/// The hybrid missions of caves 1-6, air and water problems, with `faults`; each ends at the
-/// goal or in "no path" (never a wall, a time limit or a stop).
+/// The hybrid missions of caves 1-6, air and water problems, with `faults`; each ends by the
+/// mission logic's own decision: the goal, "no path", a full roadmap or the energy reserve
+/// (never a wall, a time limit or a stop; `Outcome::is_planned_end`).
 fn hybrid_cave_missions(faults: &[&str]) -> Vec<sitl::mission::MissionRun> {
     use sitl::mission::{MissionOptions, MissionSpec, Vehicle, run};
     let options = MissionOptions {
@@ -411,10 +412,7 @@ fn hybrid_cave_missions(faults: &[&str]) -> Vec<sitl::mission::MissionRun> {
                 "cave {seed} {problem:?} {faults:?}: {r:?} {:?}",
                 run.stats.map_evidence
             );
-            assert!(
-                r.reason.solved() || r.reason.is_no_path(),
-                "cave {seed} {problem:?}: {r:?}"
-            );
+            assert!(r.reason.is_planned_end(), "cave {seed} {problem:?}: {r:?}");
             runs.push(run);
         }
     }

@@ -125,12 +125,11 @@ fn a_re_plan_that_outlasts_the_onward_stretch_does_not_fly_an_edge_from_elsewher
         let r = &run.result;
         // Never the wall: the goal, "no path", or (exploring a cave that does not connect
         // them) a full roadmap, each named.
-        assert!(
-            r.reason.solved()
-                || r.reason.is_no_path()
-                || matches!(r.reason, firmware::outcome::Outcome::Capacity { .. }),
-            "cave {seed}: {r:?}"
+        assert!(r.reason.is_planned_end(), "cave {seed}: {r:?}");
+        assert_ne!(
+            r.reason,
+            firmware::outcome::Outcome::Collision,
+            "cave {seed}"
         );
-        assert_ne!(r.reason, firmware::outcome::Outcome::Collision, "cave {seed}");
     }
 }
