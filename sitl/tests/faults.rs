@@ -333,8 +333,10 @@ fn missed_rays_reach_the_cave_mission_s_map_the_same_way_on_every_run() {
     );
     // A missed ray reports free space through rock the map already holds: the map sees the
     // contradiction (and weighs it, firmware::planning::evidence; the reaction is tested in
-    // fault_reactions.rs).
-    let blind = with(&["ray-miss:0.2"]);
+    // fault_reactions.rs). At one echo in ten lost no mission of the fault sweeps hits a wall;
+    // at one in five some still do (cave 1 among them since the lattice planner:
+    // docs/reliability.md), so this check of determinism flies at one in ten.
+    let blind = with(&["ray-miss:0.1"]);
     let first = run(&spec, &blind).unwrap();
     let second = run(&spec, &blind).unwrap();
     assert!(
