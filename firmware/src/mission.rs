@@ -869,15 +869,7 @@ mod tests {
             if v == goal {
                 return true;
             }
-            for d in [
-                [1, 0, 0],
-                [-1, 0, 0],
-                [0, 1, 0],
-                [0, -1, 0],
-                [0, 0, 1],
-                [0, 0, -1],
-            ] {
-                let w = Voxel::new(v.i + d[0], v.j + d[1], v.k + d[2]);
+            for w in v.face_neighbours() {
                 if truth.in_bounds(w) && !truth.is_obstacle(w) && seen.insert(w) {
                     queue.push_back(w);
                 }

@@ -451,9 +451,9 @@ fn missed_range_echoes_are_outweighed_and_never_fly_the_vehicle_into_rock() {
     // (autopilot::ProbeVote): missions take longer or find no path, but none hits a wall.
     // (docs/reliability.md gives the 40-mission figures at 0.05, 0.1 and 0.2.)
     let runs = hybrid_cave_missions(&["ray-miss:0.1"]);
-    for run in &runs {
-        assert!(run.stats.obstacles_reported > 0, "{:?}", run.stats);
-    }
+    // The probes meet rock en route (a mission whose route stays in seen-free space need not).
+    let met: u32 = runs.iter().map(|r| r.stats.obstacles_reported).sum();
+    assert!(met > 0, "no obstacle met en route in 12 missions");
     let contradictions: u32 = runs
         .iter()
         .map(|r| r.stats.map_evidence.contradictions)

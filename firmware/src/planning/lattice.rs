@@ -22,15 +22,6 @@ pub const LATTICE_VISITS_PER_STEP: usize = 2048;
 /// Capacity of the search queue, voxels.
 pub const LATTICE_QUEUE_CAPACITY: usize = 4096;
 
-const FACES: [[i32; 3]; 6] = [
-    [1, 0, 0],
-    [-1, 0, 0],
-    [0, 1, 0],
-    [0, -1, 0],
-    [0, 0, 1],
-    [0, 0, -1],
-];
-
 /// Which voxels a pass may step through.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pass {
@@ -173,8 +164,7 @@ impl Lattice {
                 self.status = Some(LatticeStatus::Found(self.pass));
                 return LatticeStatus::Found(self.pass);
             }
-            for f in FACES {
-                let w = Voxel::new(v.i + f[0], v.j + f[1], v.k + f[2]);
+            for w in v.face_neighbours() {
                 let Some(wi) = map.index_of(w) else { continue };
                 if self.label(wi).is_some() || !self.enterable(map, w) {
                     continue;
@@ -196,8 +186,7 @@ impl Lattice {
             return None;
         }
         let d = self.label(map.index_of(v)?)?;
-        FACES.iter().find_map(|f| {
-            let w = Voxel::new(v.i + f[0], v.j + f[1], v.k + f[2]);
+        v.face_neighbours().find_map(|w| {
             let wi = map.index_of(w)?;
             (self.label(wi)? == (d + 2) % 3).then_some(w)
         })

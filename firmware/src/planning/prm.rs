@@ -42,14 +42,6 @@ pub const SAMPLE_ATTEMPTS: usize = 256;
 /// one-voxel shell of the prior's rock, so a phantom wall can still be probed). Confirmed
 /// rock and assumed rock deeper than the shell are never sampled.
 pub fn is_node_candidate(map: &VoxelMap, mode: VehicleMode, v: Voxel) -> bool {
-    const FACES: [[i32; 3]; 6] = [
-        [1, 0, 0],
-        [-1, 0, 0],
-        [0, 1, 0],
-        [0, -1, 0],
-        [0, 0, 1],
-        [0, 0, -1],
-    ];
     let believed_free = |w: Voxel| {
         matches!(
             map.state(w),
@@ -61,9 +53,7 @@ pub fn is_node_candidate(map: &VoxelMap, mode: VehicleMode, v: Voxel) -> bool {
     }
     match map.state(v) {
         Some(VoxelState::Free | VoxelState::ConfirmedFree) => true,
-        Some(VoxelState::AssumedObstacle) => FACES
-            .iter()
-            .any(|d| believed_free(Voxel::new(v.i + d[0], v.j + d[1], v.k + d[2]))),
+        Some(VoxelState::AssumedObstacle) => v.face_neighbours().any(believed_free),
         _ => false,
     }
 }

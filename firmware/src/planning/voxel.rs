@@ -61,7 +61,25 @@ impl Voxel {
     pub fn distance_m(self, other: Voxel) -> f32 {
         libm::sqrtf(self.distance_squared(other) as f32) * VOXEL_SIZE_M
     }
+
+    /// The six voxels sharing a face with this one (the steps that obey the collision rule
+    /// alone: a segment between face neighbours touches only the two of them).
+    pub fn face_neighbours(self) -> impl Iterator<Item = Voxel> {
+        FACE_STEPS
+            .into_iter()
+            .map(move |d| Voxel::new(self.i + d[0], self.j + d[1], self.k + d[2]))
+    }
 }
+
+/// Displacements to the six face neighbours of a voxel.
+pub const FACE_STEPS: [[i32; 3]; 6] = [
+    [1, 0, 0],
+    [-1, 0, 0],
+    [0, 1, 0],
+    [0, -1, 0],
+    [0, 0, 1],
+    [0, 0, -1],
+];
 
 /// Where the water surface is: between layer `last_air_layer` (air) and the next (water).
 /// The surface's h in voxel coordinates is `last_air_layer + 0.5`; voxels with
