@@ -30,8 +30,8 @@ pub const COLUMNS: [(Medium, Vehicle); 4] = [
 /// Arguments of `tools completeness`.
 #[derive(Debug, Args)]
 pub struct CompletenessArgs {
-    /// First cave seed.
-    #[arg(long, default_value_t = 1)]
+    /// First cave seed (at most 2^63 - 1, as the campaign's).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
     first_seed: u64,
     /// Number of caves (seeds `first_seed..first_seed + caves`).
     #[arg(long, default_value_t = 40, value_parser = clap::value_parser!(u64).range(1..=100_000))]

@@ -269,3 +269,55 @@ fn a_full_roadmap_reports_capacity_not_no_path() {
     assert_eq!(full["solved"], false);
     assert_eq!(full["nodes_final"], 1024);
 }
+
+/// `tools completeness` over caves 2-3: every problem's row, each solved one connected by the
+/// flood fill, and the four columns' table with solved never above connected.
+#[test]
+fn completeness_sets_solved_beside_connected() {
+    let dir = scratch("completeness");
+    let rows = dir.join("rows.jsonl");
+    let out = tools(&[
+        "completeness",
+        "--first-seed",
+        "2",
+        "--caves",
+        "2",
+        "--rows",
+        rows.to_str().unwrap_or_default(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&rows).unwrap_or_else(|e| panic!("{e}"));
+    let rows: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}")))
+        .collect();
+    assert_eq!(rows.len(), 8, "2 caves x 4 columns");
+    for row in &rows {
+        if row["run"]["solved"] == true {
+            assert!(
+                row["free_distance_m"].is_u64(),
+                "solved but not connected: {row}"
+            );
+        }
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    for column in ["hybrid air", "air air", "hybrid water", "water water"] {
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with(column))
+            .unwrap_or_else(|| panic!("no row for {column}: {stdout}"));
+        let numbers: Vec<u64> = line[column.len()..]
+            .split_whitespace()
+            .take(2)
+            .map(|n| n.parse().unwrap_or_else(|e| panic!("{line}: {e}")))
+            .collect();
+        assert!(numbers[1] <= numbers[0], "{line}");
+    }
+    let bad = tools(&["completeness", "--caves", "0"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert_eq!(String::from_utf8_lossy(&bad.stderr).lines().count(), 1);
+}
