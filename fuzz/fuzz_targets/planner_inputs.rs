@@ -113,8 +113,8 @@ fuzz_target!(|data: &[u8]| {
                 let _ = planner.voxels_changed(&changed);
             }
             _ => {
-                let nodes = usize::from(args.first().copied().unwrap_or(0) % 8);
-                let _ = planner.edge_case_step(nodes, 256);
+                let budget = 16 * u32::from(args.first().copied().unwrap_or(1));
+                let _ = planner.edge_case_step(budget);
             }
         }
         assert!(planner.roadmap().node_count() <= MAX_NODES);
