@@ -595,12 +595,10 @@ impl Roadmap {
         let mut nearest: Vec<(i64, NodeId), MAX_NEW_EDGES> = Vec::new();
         self.for_each_node_within(v, self.r_max_edge_sq, |other| {
             let Some(w) = self.voxel(other) else { return };
-            if !self.may_connect(v, w) || !self.priced(model, v, w) {
-                return;
-            }
             let candidate = (v.distance_squared(w), other);
             let at = nearest.partition_point(|&c| c < candidate);
-            if at < MAX_NEW_EDGES {
+            // The table lookups only for a candidate that would be kept.
+            if at < MAX_NEW_EDGES && self.may_connect(v, w) && self.priced(model, v, w) {
                 if nearest.is_full() {
                     nearest.pop();
                 }

@@ -221,6 +221,17 @@ mod tests {
         panic!("no end");
     }
 
+    /// A whole air-only search from (0, 0, 0) to (9, 0, 0).
+    fn across(lattice: &mut Lattice, map: &VoxelMap) -> LatticeStatus {
+        lattice.begin(
+            map,
+            Voxel::new(0, 0, 0),
+            Voxel::new(9, 0, 0),
+            VehicleMode::AirOnly,
+        );
+        run(lattice, map)
+    }
+
     fn chain(lattice: &Lattice, map: &VoxelMap) -> std::vec::Vec<Voxel> {
         let mut v = lattice.target();
         let mut out = std::vec![v];
@@ -244,14 +255,8 @@ mod tests {
             map.set_state(Voxel::new(5, j, 0), state);
         }
         let mut lattice = Box::new(Lattice::new());
-        lattice.begin(
-            &map,
-            Voxel::new(0, 0, 0),
-            Voxel::new(9, 0, 0),
-            VehicleMode::AirOnly,
-        );
         assert_eq!(
-            run(&mut lattice, &map),
+            across(&mut lattice, &map),
             LatticeStatus::Found(Pass::BelievedFree)
         );
         let c = chain(&lattice, &map);
@@ -263,26 +268,14 @@ mod tests {
         }
         // Close the free gap: the assumed one is the way.
         map.set_state(Voxel::new(5, 4, 0), VoxelState::ConfirmedObstacle);
-        lattice.begin(
-            &map,
-            Voxel::new(0, 0, 0),
-            Voxel::new(9, 0, 0),
-            VehicleMode::AirOnly,
-        );
         assert_eq!(
-            run(&mut lattice, &map),
+            across(&mut lattice, &map),
             LatticeStatus::Found(Pass::ThroughAssumed)
         );
         assert_eq!(chain(&lattice, &map).len(), 10);
         // Confirm it too: unreachable, proven by the map.
         map.set_state(Voxel::new(5, 0, 0), VoxelState::ConfirmedObstacle);
-        lattice.begin(
-            &map,
-            Voxel::new(0, 0, 0),
-            Voxel::new(9, 0, 0),
-            VehicleMode::AirOnly,
-        );
-        assert_eq!(run(&mut lattice, &map), LatticeStatus::Unreachable);
+        assert_eq!(across(&mut lattice, &map), LatticeStatus::Unreachable);
     }
 
     #[test]

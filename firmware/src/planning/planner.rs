@@ -939,6 +939,15 @@ mod tests {
         }
     }
 
+    /// The voxels of the planner's current path, start first.
+    fn path_voxels(planner: &Planner<LinearModel>) -> std::vec::Vec<Voxel> {
+        let mut path = Vec::new();
+        planner.path(&mut path).expect("path");
+        path.iter()
+            .filter_map(|&n| planner.roadmap().voxel(n))
+            .collect()
+    }
+
     fn run_edge_case(planner: &mut Planner<LinearModel>) -> EdgeCaseStatus {
         for _ in 0..1000 {
             let status = planner.edge_case_step(u32::MAX).expect("fits");
@@ -965,12 +974,7 @@ mod tests {
             planner.set_voxel(v, state).expect("updates");
         }
         assert_eq!(run_edge_case(&mut planner), EdgeCaseStatus::PathFound);
-        let mut path = Vec::new();
-        planner.path(&mut path).expect("path");
-        let voxels: std::vec::Vec<Voxel> = path
-            .iter()
-            .filter_map(|&n| planner.roadmap().voxel(n))
-            .collect();
+        let voxels = path_voxels(&planner);
         assert!(voxels.contains(&Voxel::new(6, 1, 0)), "{voxels:?}");
         assert!(planner.path_cost() < planner.roadmap().c_large());
         let expected = dijkstra(
@@ -1013,12 +1017,7 @@ mod tests {
             .set_mission(Voxel::new(0, 0, 3), Voxel::new(7, 0, 0))
             .expect("fits");
         assert_eq!(run_edge_case(&mut planner), EdgeCaseStatus::PathFound);
-        let mut path = Vec::new();
-        planner.path(&mut path).expect("path");
-        let voxels: std::vec::Vec<Voxel> = path
-            .iter()
-            .filter_map(|&n| planner.roadmap().voxel(n))
-            .collect();
+        let voxels = path_voxels(&planner);
         let level = planner.map().water_level();
         let crossings: std::vec::Vec<_> = voxels
             .windows(2)

@@ -55,7 +55,8 @@ pub fn bound_udp() -> (Udp, String) {
 }
 
 /// A ground station of the test's own: a UDP socket bound on a loopback port the system
-/// picks (never 14550), and its address for `--gcs`.
+/// picks from its ephemeral range (never the ground-station default), and its address for
+/// `--gcs`.
 pub fn ground_station() -> (UdpSocket, String) {
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"));
     let addr = socket
