@@ -133,3 +133,71 @@ fn a_re_plan_that_outlasts_the_onward_stretch_does_not_fly_an_edge_from_elsewher
         );
     }
 }
+
+/// Issue 11: on caves drawn at random (from a fixed, recorded generator seed, so the same
+/// caves every run), a closed-loop mission concludes `no path` only where the flood fill of
+/// the true cave says start and goal are not connected, and reaches its goal only where they
+/// are. The caves carry the generator's prior-map errors (phantom rock, unknown rock).
+#[test]
+fn closed_loop_missions_conclude_no_path_only_where_the_cave_is_not_connected() {
+    use firmware::outcome::Outcome;
+    use sitl::cave::{Cave, CaveParams};
+    /// The draw's seed: change it only together with the recorded caves below.
+    const DRAW_SEED: u64 = 0x11_c0_a1_e5;
+    const CAVES: usize = 5;
+    let mut state = DRAW_SEED;
+    let mut next_seed = move || {
+        // SplitMix64 over the whole 32-bit cave seed range, far from the campaign's seeds.
+        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        (z ^ (z >> 31)) >> 32
+    };
+    let mut flown = Vec::new();
+    let mut verdicts = Vec::new();
+    while flown.len() < CAVES {
+        let seed = next_seed();
+        let Ok(summary) = Cave::generate(seed, &CaveParams::default()).and_then(|c| c.summary())
+        else {
+            continue;
+        };
+        flown.push(seed);
+        for (problem, connection) in [(Medium::Air, &summary.air), (Medium::Water, &summary.water)]
+        {
+            let single = if problem == Medium::Air {
+                Vehicle::Air
+            } else {
+                Vehicle::Water
+            };
+            for (vehicle, connected) in [
+                (Vehicle::Hybrid, connection.hybrid),
+                (single, connection.single_medium),
+            ] {
+                let reason = fly(seed, problem, vehicle).result.reason;
+                let line = format!(
+                    "cave {seed} {problem:?} {vehicle:?}: {reason} (connected: {connected})"
+                );
+                if matches!(reason, Outcome::NoPath { .. }) {
+                    assert!(!connected, "false no path: {line}");
+                }
+                if reason == Outcome::GoalReached {
+                    assert!(connected, "goal reached through rock: {line}");
+                }
+                assert!(reason != Outcome::Collision, "{line}");
+                verdicts.push((connected, reason.solved(), line));
+            }
+        }
+    }
+    let text: Vec<&str> = verdicts.iter().map(|(_, _, l)| l.as_str()).collect();
+    // The draw must exercise both sides of the property, and nearly every connected problem is
+    // solved (issue 11's goal is 97 % over many caves; here at most one miss in the sample).
+    assert!(verdicts.iter().any(|v| v.0), "{text:#?}");
+    assert!(verdicts.iter().any(|v| !v.0), "{text:#?}");
+    let missed = verdicts.iter().filter(|v| v.0 && !v.1).count();
+    assert!(
+        missed <= 1,
+        "{missed} connected problems not solved: {text:#?}"
+    );
+    eprintln!("caves {flown:?}:\n{}", text.join("\n"));
+}
