@@ -1246,9 +1246,13 @@ mod tests {
     fn frames(plan: &FaultPlan, seed: u64, ticks: u64) -> Vec<SensorFrame> {
         let physics = hovering();
         let mut sensors = Sensors::new(SensorConfig::ideal(), seed);
-        sensors.inject_faults(plan.sensor_faults(seed));
+        let mut faults = plan.sensor_faults(seed);
         (0..ticks)
-            .map(|k| sensors.sample(&physics, k * 1000))
+            .map(|k| {
+                let mut frame = sensors.sample(&physics, k * 1000);
+                faults.apply(&mut frame);
+                frame
+            })
             .collect()
     }
 
@@ -1304,9 +1308,13 @@ mod tests {
         let run = |faults: &[&str]| {
             let p = plan(faults);
             let mut sensors = Sensors::new(SensorConfig::ideal(), 3);
-            sensors.inject_faults(p.sensor_faults(3));
+            let mut faults = p.sensor_faults(3);
             (0..300u64)
-                .map(|k| sensors.sample(&moving(k * 1000), k * 1000))
+                .map(|k| {
+                    let mut frame = sensors.sample(&moving(k * 1000), k * 1000);
+                    faults.apply(&mut frame);
+                    frame
+                })
                 .collect::<Vec<_>>()
         };
         let inside = |f: &SensorFrame| (100_000..160_000).contains(&f.time_us);

@@ -23,3 +23,4 @@ pub mod range_sensor;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;
+pub mod vehicle;

@@ -11,7 +11,7 @@ use crate::physics::{Physics, RigidBodyState};
 use crate::sensors::Sensors;
 use crate::sim::{FirmwareView, Pilot, SimConfig, SimError, SimulatedHardware};
 use firmware::flight::FlightStack;
-use firmware::hal::{MotorOutputs, RangeScan, SensorBus, SensorFrame};
+use firmware::hal::{MotorOutputs, RangeScan, SensorBus};
 use firmware::link::frame::FrameEncoder;
 use firmware::link::mission::LOCAL_POSITION_SCALE;
 use firmware::link::{
@@ -338,15 +338,12 @@ impl LinkedSimulation {
             )));
         }
         Ok(Self {
-            hardware: SimulatedHardware {
+            hardware: SimulatedHardware::from_parts(
                 physics,
-                sensors: Sensors::new(config.sensors, config.seed),
+                Sensors::new(config.sensors, config.seed),
                 energy,
-                commands: initial.rotor_speeds,
-                armed: false,
-                time_us: 0,
-                last_frame: SensorFrame::default(),
-            },
+                initial.rotor_speeds,
+            ),
             link,
             step_us: (tick * 1e6).round() as u64,
             telemetry: Telemetry::default(),

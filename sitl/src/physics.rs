@@ -231,7 +231,6 @@ pub struct Physics {
     /// Faults acting now.
     disturbance: Disturbance,
     /// Where the disturbance comes from.
-    faults: crate::faults::PhysicalFaults,
     /// `exp(-dt / (2 tau))`: rotor lag decay over half a step.
     half_step_decay: f64,
     /// `exp(-dt / tau)`: rotor lag decay over a whole step.
@@ -301,7 +300,6 @@ impl Physics {
                 &state.rotor_speeds,
             ),
             disturbance: Disturbance::NONE,
-            faults: crate::faults::PhysicalFaults::default(),
             half_step_decay: (-0.5 * ratio).exp(),
             full_step_decay: (-ratio).exp(),
             dry_and_wet_speed_limits: [0.0, 1.0]
@@ -329,24 +327,6 @@ impl Physics {
             &Kinematics::from_state(&state),
             &state.rotor_speeds,
         );
-    }
-
-    /// Installs the vehicle and environment faults of a run; [`Physics::update_faults`]
-    /// applies them.
-    pub fn inject_faults(&mut self, faults: crate::faults::PhysicalFaults) {
-        self.faults = faults;
-    }
-
-    /// Sets the disturbance of the faults at `time_us` (simulated microseconds since boot;
-    /// the simulated hardware calls this every tick) and re-evaluates the forces if it changed.
-    pub fn update_faults(&mut self, time_us: u64) {
-        if self.faults.is_empty() {
-            return;
-        }
-        let disturbance = self.faults.disturbance_at(time_us);
-        if disturbance != self.disturbance {
-            self.set_disturbance(disturbance);
-        }
     }
 
     /// Replaces the disturbance and re-evaluates the forces.

@@ -452,15 +452,7 @@ impl PilSimulation {
         );
         let sim = PilSimulation {
             board,
-            hardware: SimulatedHardware {
-                physics: world,
-                sensors,
-                energy,
-                commands: initial.rotor_speeds,
-                armed: false,
-                time_us: 0,
-                last_frame: SensorFrame::default(),
-            },
+            hardware: SimulatedHardware::from_parts(world, sensors, energy, initial.rotor_speeds),
             last: None,
             ticks_per_exchange: config
                 .ticks_per_exchange

@@ -4,7 +4,7 @@
 //! planner run (`tools plan`) and the closed-loop mission (`sitl mission`).
 
 use crate::cave::{Cave, CaveParams};
-use crate::mission::Vehicle;
+use crate::vehicle::Vehicle;
 use firmware::mission::MissionConfig;
 use firmware::planning::graph::{CostPolicy, EdgeCostModel, Roadmap};
 use firmware::planning::planner::Planner;

@@ -184,8 +184,6 @@ pub struct Sensors {
     depth: Schedule,
     odometry: Schedule,
     battery: Schedule,
-    /// Injected sensor faults (none by default).
-    faults: crate::faults::SensorFaults,
 }
 
 impl Sensors {
@@ -203,14 +201,7 @@ impl Sensors {
             depth: Schedule::new(config.depth_rate_hz),
             odometry: Schedule::new(config.odometry_rate_hz),
             battery: Schedule::new(config.battery_rate_hz),
-            faults: crate::faults::SensorFaults::default(),
         }
-    }
-
-    /// Installs the sensor faults of a run: they act on every frame [`Sensors::sample`]
-    /// returns from now on.
-    pub fn inject_faults(&mut self, faults: crate::faults::SensorFaults) {
-        self.faults = faults;
     }
 
     /// The settings.
@@ -272,9 +263,6 @@ impl Sensors {
                 voltage: (BATTERY_VOLTAGE + self.noise(self.config.voltage_noise_std)) as f32,
                 current: (current + self.noise(self.config.current_noise_std)) as f32,
             });
-        }
-        if !self.faults.is_empty() {
-            self.faults.apply(&mut frame);
         }
         frame
     }

@@ -5,6 +5,7 @@
 //! advances the physics by one step: the firmware never sees a world that ran ahead of it.
 
 use crate::energy::EnergyMeter;
+use crate::faults::{FaultPlan, PhysicalFaults, SensorFaults};
 use crate::physics::{Physics, PhysicsConfig, RigidBodyState};
 use crate::sensors::{SensorConfig, Sensors};
 use firmware::flight::{FlightConfig, FlightStack};
@@ -28,13 +29,26 @@ pub struct SimulatedHardware {
     pub time_us: u64,
     /// Last frame delivered (for logs).
     pub last_frame: SensorFrame,
+    /// Injected sensor faults, applied to every frame after the sensor model (none by default).
+    sensor_faults: SensorFaults,
+    /// Injected vehicle and environment faults: the physics' disturbance at each tick.
+    physical_faults: PhysicalFaults,
 }
 
 impl SensorBus for SimulatedHardware {
     fn read(&mut self) -> SensorFrame {
-        self.physics.update_faults(self.time_us);
-        self.last_frame = self.sensors.sample(&self.physics, self.time_us);
-        self.last_frame
+        if !self.physical_faults.is_empty() {
+            let disturbance = self.physical_faults.disturbance_at(self.time_us);
+            if disturbance != *self.physics.disturbance() {
+                self.physics.set_disturbance(disturbance);
+            }
+        }
+        let mut frame = self.sensors.sample(&self.physics, self.time_us);
+        if !self.sensor_faults.is_empty() {
+            self.sensor_faults.apply(&mut frame);
+        }
+        self.last_frame = frame;
+        frame
     }
 }
 
@@ -53,22 +67,41 @@ impl SimulatedHardware {
         let mut physics = Physics::new(config.physics);
         physics.set_state(initial);
         let energy = EnergyMeter::new(&physics);
-        Ok(SimulatedHardware {
+        let sensors = Sensors::new(config.sensors, config.seed);
+        Ok(Self::from_parts(
             physics,
-            sensors: Sensors::new(config.sensors, config.seed),
+            sensors,
             energy,
-            commands: initial.rotor_speeds,
+            initial.rotor_speeds,
+        ))
+    }
+
+    /// Hardware over built parts, disarmed at time zero, without faults; `commands` are the
+    /// rotor speeds held until the firmware writes its first frame, rad/s.
+    pub fn from_parts(
+        physics: Physics,
+        sensors: Sensors,
+        energy: EnergyMeter,
+        commands: [f64; 4],
+    ) -> Self {
+        SimulatedHardware {
+            physics,
+            sensors,
+            energy,
+            commands,
             armed: false,
             time_us: 0,
             last_frame: SensorFrame::default(),
-        })
+            sensor_faults: SensorFaults::default(),
+            physical_faults: PhysicalFaults::default(),
+        }
     }
 
     /// Installs the sensor and physical faults of `plan`, realised from `seed` (the range and
     /// link faults act in the mission's range sensors and the link).
-    pub fn inject_faults(&mut self, plan: &crate::faults::FaultPlan, seed: u64) {
-        self.sensors.inject_faults(plan.sensor_faults(seed));
-        self.physics.inject_faults(plan.physical_faults(seed));
+    pub fn inject_faults(&mut self, plan: &FaultPlan, seed: u64) {
+        self.sensor_faults = plan.sensor_faults(seed);
+        self.physical_faults = plan.physical_faults(seed);
     }
 
     /// Microseconds per lockstep tick (the physics step).

@@ -17,7 +17,7 @@
 
 use heapless::Vec;
 
-use super::voxel::VoxelState;
+use super::voxel_state::VoxelState;
 
 /// Disputed voxels the ledger tracks at once.
 pub const EVIDENCE_CAPACITY: usize = 64;

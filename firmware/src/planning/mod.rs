@@ -12,6 +12,7 @@ pub mod prm;
 pub mod rays;
 pub mod supercover;
 pub mod voxel;
+pub mod voxel_state;
 
 #[cfg(test)]
 #[allow(clippy::expect_used)] // a test reports failure by panicking
