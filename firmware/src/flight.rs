@@ -83,6 +83,12 @@ pub enum CommandError {
     FailsafeHold,
 }
 
+impl core::fmt::Display for CommandError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl CommandError {
     /// Every refusal.
     pub const ALL: [CommandError; 5] = [

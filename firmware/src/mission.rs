@@ -88,6 +88,17 @@ pub enum MissionError {
     UnknownNode(NodeId),
 }
 
+impl core::fmt::Display for MissionError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            MissionError::Capacity(container) => write!(f, "capacity: {}", container.name()),
+            MissionError::Planner(e) => write!(f, "planner: {e}"),
+            MissionError::Path(e) => write!(f, "path: {e}"),
+            MissionError::UnknownNode(node) => write!(f, "unknown roadmap node {node}"),
+        }
+    }
+}
+
 impl From<PlannerError> for MissionError {
     fn from(e: PlannerError) -> Self {
         match e {

@@ -49,6 +49,12 @@ pub enum PlannerFault {
     EdgeCaseStalled,
 }
 
+impl fmt::Display for PlannerFault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl PlannerFault {
     /// Every fault.
     pub const ALL: [PlannerFault; 8] = [

@@ -40,6 +40,16 @@ pub struct RateError {
     pub base_hz: u32,
 }
 
+impl core::fmt::Display for RateError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "loop rate {} Hz is zero, above or not a divisor of the base rate {} Hz",
+            self.rate_hz, self.base_hz
+        )
+    }
+}
+
 /// Which loops run on this tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct DueLoops {

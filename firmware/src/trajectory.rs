@@ -91,6 +91,16 @@ pub enum TrajectoryError {
     SingularSystem,
 }
 
+impl core::fmt::Display for TrajectoryError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            TrajectoryError::NonFiniteInput => "a node, the start state or a duration is not finite",
+            TrajectoryError::InvalidCruiseSpeed => "the cruise speed is not a finite positive number",
+            TrajectoryError::SingularSystem => "the trajectory's linear system is singular",
+        })
+    }
+}
+
 /// One polynomial segment per axis in normalised time `tau = t / duration`:
 /// `p(tau) = sum c_i tau^i`.
 #[derive(Debug, Clone, Copy, PartialEq)]

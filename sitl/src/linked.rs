@@ -106,7 +106,7 @@ fn open_transport(
             Some(remote) => remote,
             None => {
                 let stack = FlightStack::new(config.flight, config.params)
-                    .map_err(|e| SimError::Rates(format!("{e:?}")))?;
+                    .map_err(|e| SimError::Rates(format!("{e}")))?;
                 let mut vehicle = Vehicle::new(stack);
                 if let Some(key) = &options.signing_key {
                     vehicle.set_signing_key(Some(key.clone()), wall_clock_timestamp());

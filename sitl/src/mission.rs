@@ -299,7 +299,7 @@ fn prepare(spec: &MissionSpec, options: &MissionOptions) -> Result<Prepared, Mis
         scenario.goal,
         options.scenario.mission,
     )
-    .map_err(|e| MissionSetupError::Setup(format!("start and goal nodes: {e:?}")))?;
+    .map_err(|e| MissionSetupError::Setup(format!("start and goal nodes: {e}")))?;
 
     let water_level = scenario.cave.water_level;
     let physics = PhysicsConfig::with_surface(water_level);
@@ -321,7 +321,7 @@ fn prepare(spec: &MissionSpec, options: &MissionOptions) -> Result<Prepared, Mis
         ..RigidBodyState::default()
     };
     let flight = FlightStack::new(flight_config, options.params)
-        .map_err(|e| MissionSetupError::Setup(format!("{e:?}")))?;
+        .map_err(|e| MissionSetupError::Setup(format!("{e}")))?;
     let autopilot = Box::new(Autopilot::new(flight, mission, table));
     Ok(Prepared {
         scenario,
@@ -524,7 +524,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
     autopilot
         .flight_mut()
         .arm()
-        .map_err(|e| MissionSetupError::Setup(format!("arming refused: {e:?}")))?;
+        .map_err(|e| MissionSetupError::Setup(format!("arming refused: {e}")))?;
     autopilot.start(&mut ranges);
 
     let mut recorder = Recorder::new(&hardware, options);

@@ -60,7 +60,7 @@ pub fn chain_energies(
         let node_time = sim
             .firmware
             .follow(f32s(node(k)), f32s(node(k + 1)))
-            .map_err(|e| ManeuverError::Refused(format!("follow: {e:?}")))?;
+            .map_err(|e| ManeuverError::Refused(format!("follow: {e}")))?;
         let arrival = sim.firmware.time() + node_time;
         let deadline = arrival + NODE_TIMEOUT_S;
         while sim.firmware.time() < arrival && sim.firmware.time() < deadline {
@@ -72,7 +72,7 @@ pub fn chain_energies(
     // is at rest, the end of a cave mission.
     sim.firmware
         .follow(f32s(node(3)), f32s(node(3)))
-        .map_err(|e| ManeuverError::Refused(format!("follow: {e:?}")))?;
+        .map_err(|e| ManeuverError::Refused(format!("follow: {e}")))?;
     let energy_at_start = sim.hardware().energy.energy();
     let deadline = sim.firmware.time() + NODE_TIMEOUT_S;
     while sim.firmware.time() < deadline {

@@ -135,7 +135,7 @@ fn cave_map(
     let level = WaterLevel::below_layer(cave.water_level.floor() as i32);
     let mut map = Box::new(
         VoxelMap::new(dims, [0.0; 3], level)
-            .map_err(|e| ScenarioError::Cave(format!("cave does not fit the map: {e:?}")))?,
+            .map_err(|e| ScenarioError::Cave(format!("cave does not fit the map: {e}")))?,
     );
     let [nx, ny, nh] = cave.dims;
     for k in 0..nh {

@@ -205,7 +205,7 @@ impl Simulation {
     pub fn new(config: &SimConfig, initial: RigidBodyState) -> Result<Self, SimError> {
         let hardware = SimulatedHardware::new(config, initial)?;
         let firmware = FlightStack::new(config.flight, config.params)
-            .map_err(|e| SimError::Rates(format!("{e:?}")))?;
+            .map_err(|e| SimError::Rates(format!("{e}")))?;
         Ok(Simulation { firmware, hardware })
     }
 
@@ -298,19 +298,19 @@ impl Pilot for Simulation {
     fn arm(&mut self) -> Result<(), SimError> {
         self.firmware
             .arm()
-            .map_err(|e| SimError::Refused(format!("arm: {e:?}")))
+            .map_err(|e| SimError::Refused(format!("arm: {e}")))
     }
 
     fn hold(&mut self, target: [f64; 3]) -> Result<(), SimError> {
         self.firmware
             .hold(target.map(|c| c as f32))
-            .map_err(|e| SimError::Refused(format!("hold: {e:?}")))
+            .map_err(|e| SimError::Refused(format!("hold: {e}")))
     }
 
     fn fly_to(&mut self, target: [f64; 3]) -> Result<(), SimError> {
         self.firmware
             .fly_to(target.map(|c| c as f32))
-            .map_err(|e| SimError::Refused(format!("fly_to: {e:?}")))
+            .map_err(|e| SimError::Refused(format!("fly_to: {e}")))
     }
 
     fn view(&self) -> FirmwareView {

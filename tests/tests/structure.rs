@@ -368,6 +368,44 @@ fn long_functions(code: &[String]) -> Vec<(String, usize)> {
     out
 }
 
+/// Error types (`pub enum ...Error`, `pub struct ...Error`) of a crate with neither a `Display` impl nor a
+/// `thiserror` derive.
+fn errors_without_display(modules: &BTreeMap<Vec<String>, PathBuf>) -> Vec<String> {
+    let texts: Vec<String> = modules
+        .values()
+        .map(|f| std::fs::read_to_string(f).unwrap_or_default())
+        .collect();
+    let mut out = Vec::new();
+    for text in &texts {
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, line) in lines.iter().enumerate() {
+            let trimmed = line.trim_start();
+            let Some(rest) = trimmed
+                .strip_prefix("pub enum ")
+                .or_else(|| trimmed.strip_prefix("pub struct "))
+            else {
+                continue;
+            };
+            let name: String = rest
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            if !name.ends_with("Error") {
+                continue;
+            }
+            let derived = lines[i.saturating_sub(4)..i]
+                .iter()
+                .any(|l| l.contains("derive(") && l.contains("Error"));
+            let display = format!("Display for {name} ");
+            let implemented = texts.iter().any(|t| t.contains(&display));
+            if !derived && !implemented {
+                out.push(name);
+            }
+        }
+    }
+    out
+}
+
 fn rel(path: &Path) -> String {
     path.strip_prefix(workspace())
         .unwrap_or(path)
@@ -415,6 +453,9 @@ fn findings() -> BTreeSet<String> {
             if !first.starts_with("//!") {
                 found.insert(format!("doc {}", rel(file)));
             }
+        }
+        for name in errors_without_display(&modules) {
+            found.insert(format!("display {krate}::{name}"));
         }
         for component in circles(&edges) {
             let names: Vec<String> = component

@@ -144,10 +144,10 @@ pub fn initial_graph<M: EdgeCostModel + Clone>(
     let mut probe = Box::new(planner.clone());
     let (s, g) = probe
         .set_mission(start, goal)
-        .map_err(|e| anyhow::anyhow!("start and goal nodes: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("start and goal nodes: {e}"))?;
     probe
         .plan(u32::MAX)
-        .map_err(|e| anyhow::anyhow!("initial search: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("initial search: {e}"))?;
     let roadmap = probe.roadmap();
     let nodes = (0..roadmap.node_count())
         .filter_map(|n| roadmap.voxel(n as NodeId).map(Voxel::to_array))
@@ -243,7 +243,7 @@ pub fn fly<M: EdgeCostModel + Clone>(
 ) -> anyhow::Result<PlanReport> {
     let mut mission = Box::new(
         Mission::new(*planner, problem.start, problem.goal, settings.mission)
-            .map_err(|e| anyhow::anyhow!("start and goal nodes: {e:?}"))?,
+            .map_err(|e| anyhow::anyhow!("start and goal nodes: {e}"))?,
     );
     let truth = &*problem.truth;
     let range = settings.mission.sensor_range_m;

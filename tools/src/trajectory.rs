@@ -185,7 +185,7 @@ impl Profile {
             cruise_speed,
             prefilter,
         )
-        .map_err(|e| anyhow::anyhow!("trajectory generator: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("trajectory generator: {e}"))?;
         let mut profile = Self {
             trajectory,
             correction: [0.0; NULL_SPACE],

@@ -181,6 +181,12 @@ pub enum Inbound {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DecodeError;
 
+impl core::fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("payload does not decode as its message")
+    }
+}
+
 fn deser<M: MessageData>(
     version: MavlinkVersion,
     payload: &[u8],

@@ -25,6 +25,16 @@ pub enum ParamError {
     ReadOnly,
 }
 
+impl core::fmt::Display for ParamError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            ParamError::UnknownIndex => "no parameter at this index",
+            ParamError::OutOfRange => "value out of the parameter's range",
+            ParamError::ReadOnly => "the parameter cannot be changed now",
+        })
+    }
+}
+
 /// The flight stack's parameters, addressed by a dense index `0..count()`.
 pub trait ParameterTable {
     /// Number of parameters.

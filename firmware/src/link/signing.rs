@@ -182,6 +182,17 @@ pub enum Refusal {
     StreamTableFull,
 }
 
+impl core::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Refusal::Unsigned => "unsigned frame while a key is set",
+            Refusal::BadSignature => "signature does not match the key",
+            Refusal::Replay => "replayed or stale timestamp",
+            Refusal::StreamTableFull => "no room for a new signing stream",
+        })
+    }
+}
+
 /// Counters of the signature checks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct SigningStats {

@@ -49,6 +49,17 @@ pub enum DStarError {
     NotInitialised,
 }
 
+impl core::fmt::Display for DStarError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            DStarError::NodeOutOfCapacity { node } => {
+                write!(f, "node {node} is beyond the search's node capacity")
+            }
+            DStarError::NotInitialised => f.write_str("the search is not initialised"),
+        }
+    }
+}
+
 /// Outcome of one bounded call to [`DStarLite::compute_shortest_path`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SearchStatus {
@@ -67,6 +78,16 @@ pub enum PathError {
     TooLong,
     /// A node on the way has no successor with a finite cost (search not converged).
     Stalled,
+}
+
+impl core::fmt::Display for PathError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            PathError::NoPath => "no known path (the start's cost is infinite)",
+            PathError::TooLong => "the path is longer than its buffer",
+            PathError::Stalled => "a node on the way has no successor of finite cost",
+        })
+    }
 }
 
 const NOT_QUEUED: u16 = u16::MAX;

@@ -139,6 +139,18 @@ pub enum MapError {
     },
 }
 
+impl core::fmt::Display for MapError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            MapError::EmptyDimension => f.write_str("a map dimension is zero"),
+            MapError::TooLarge { voxels } => write!(
+                f,
+                "the map needs {voxels} voxels, more than its capacity of {MAP_CAPACITY_VOXELS}"
+            ),
+        }
+    }
+}
+
 /// The onboard map `M`: dimensions, origin, water level and 2 bits of [`VoxelState`] per
 /// voxel in a fixed array. Voxels run over `0..dims[axis]` on each axis.
 #[derive(Debug, Clone)]
