@@ -217,14 +217,15 @@ fn main() -> ! {
 
 fn run_all() -> Result<(), Failure> {
     hprintln!(
-        "planner_stack: board=mps2-an386 cave={}x{}x{} last_air_layer={} r_max_edge_m={} tick_budget={} mission_bytes={}",
+        "planner_stack: board=mps2-an386 cave={}x{}x{} last_air_layer={} r_max_edge_m={} tick_budget={} mission_bytes={} flight_stack_bytes={}",
         cave::DIMS[0],
         cave::DIMS[1],
         cave::DIMS[2],
         cave::LAST_AIR_LAYER,
         R_MAX_EDGE_M,
         TICK_BUDGET,
-        core::mem::size_of::<Mission<EnergyTable<'static>>>()
+        core::mem::size_of::<Mission<EnergyTable<'static>>>(),
+        core::mem::size_of::<firmware::flight::FlightStack>()
     );
     clock::start();
     let model = EnergyTable::parse(ENERGY_TABLE).map_err(Failure::EnergyTable)?;
