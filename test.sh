@@ -6,7 +6,7 @@
 #   - qemu-system-arm and socat from Debian's packages (when root or in CI);
 #   - pymavlink in a venv under target/pyenv (created by the tests that use it);
 #   - cargo-fuzz (cargo install) for the bounded fuzz runs;
-# then builds the firmware for the Cortex-M4F, the QEMU board binary, runs every host test and
+# then builds the firmware for the Cortex-M4F, the QEMU board binaries, runs every host test and
 # a short run of each fuzz target (cargo-fuzz, installed when missing).
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -42,9 +42,12 @@ cargo build -p firmware --release --target thumbv7em-none-eabihf
 step "QEMU board binary (firmware/boards/qemu-stm32f405, docs/qemu.md)"
 cargo build -p board-qemu --release --target thumbv7em-none-eabihf --target-dir target/board
 
+step "QEMU measurement board (firmware/boards/qemu-mps2-an386: the planner's stack, docs/qemu.md)"
+cargo build -p board-measure --release --target thumbv7em-none-eabihf --target-dir target/board
+
 step "host tests (every host crate of the workspace)"
-# board-qemu is bare metal only; it was built above.
-cargo test --workspace --exclude board-qemu
+# board-qemu and board-measure are bare metal only; they were built above.
+cargo test --workspace --exclude board-qemu --exclude board-measure
 
 step "fuzz targets (fuzz/, docs/reliability.md): a short bounded run of each from its seed corpus"
 # cargo-fuzz drives libFuzzer; `--sanitizer none` lets the pinned stable toolchain build the
