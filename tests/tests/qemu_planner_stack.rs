@@ -76,8 +76,8 @@ fn planner_stack_elf() -> Result<PathBuf, String> {
     Ok(elf)
 }
 
-/// Runs `elf` on QEMU's mps2-an386 with semihosting and `-icount shift=0` (virtual time counts
-/// instructions, so the whole report repeats exactly); its stdout once QEMU exited with success.
+/// Runs `elf` on QEMU's mps2-an386 with semihosting and `-icount shift=0` (one virtual ns per
+/// instruction, so the whole report repeats exactly); its stdout once QEMU exited with success.
 fn run_on_qemu(elf: &Path) -> Result<String, String> {
     let mut child = Command::new(QEMU_PROGRAM)
         .args([
@@ -161,6 +161,8 @@ impl Run {
 struct Report {
     runs: BTreeMap<String, Run>,
     overall: BTreeMap<String, usize>,
+    /// The virtual clock's yardstick: `instructions` executed, `ns` measured.
+    calibration: BTreeMap<String, usize>,
 }
 
 fn parse(output: &str) -> Result<Report, String> {
@@ -188,6 +190,10 @@ fn parse(output: &str) -> Result<Report, String> {
         };
         if line.starts_with("overall ") {
             report.overall = numbers().map(|(k, v)| (k, v as usize)).collect();
+            continue;
+        }
+        if line.starts_with("calibration ") {
+            report.calibration = numbers().map(|(k, v)| (k, v as usize)).collect();
             continue;
         }
         let Some(&name) = fields.get("run") else {
@@ -273,6 +279,7 @@ fn planner_worst_stack_on_the_emulated_m4f_is_within_its_ccm_budget() -> Result<
             let bytes = mark.get("stack_bytes").copied().unwrap_or(0) as usize;
             assert!(calls > 0, "{name}: {step} never ran");
             assert!(bytes > 0, "{name}: {step} measured no stack");
+            assert!(mark.contains_key("max_ns"), "{name}: {step} not timed");
             worst = worst.max(bytes);
         }
         let run_worst = run
@@ -294,6 +301,19 @@ fn planner_worst_stack_on_the_emulated_m4f_is_within_its_ccm_budget() -> Result<
         .copied()
         .ok_or_else(|| format!("no overall line in the report:\n{output}"))?;
     assert_eq!(overall, worst, "overall is the worst step");
+    // Under `-icount shift=0` a virtual ns is one instruction: the step times count them.
+    let calibration = |key: &str| {
+        report
+            .calibration
+            .get(key)
+            .copied()
+            .ok_or_else(|| format!("no calibration {key} in the report:\n{output}"))
+    };
+    let (instructions, ns) = (calibration("instructions")?, calibration("ns")?);
+    assert!(
+        instructions.abs_diff(ns) <= instructions / 100,
+        "{instructions} instructions took {ns} virtual ns"
+    );
     assert!(
         overall <= PLANNER_STACK_BUDGET_BYTES,
         "the planner's worst stack use {overall} B exceeds its budget of \

@@ -49,3 +49,25 @@ pub fn now() -> u32 {
 pub fn elapsed_ns(from: u32, to: u32) -> u64 {
     u64::from(to.wrapping_sub(from)) * NS_PER_COUNT
 }
+
+/// Executes exactly `2 * iterations` instructions (a `subs`/`bne` loop), `iterations >= 1`:
+/// a yardstick for the reading of virtual time as instructions.
+#[cfg(target_arch = "arm")]
+pub fn spin(iterations: u32) {
+    #[allow(unsafe_code)]
+    // SAFETY: a register-only loop: no memory, no stack, flags are clobbered (no
+    // `preserves_flags`).
+    unsafe {
+        core::arch::asm!(
+            "2:",
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            n = inout(reg) iterations.max(1) => _,
+            options(nomem, nostack),
+        );
+    }
+}
+
+/// Host builds (clippy) have no Thumb loop; the board never runs on the host.
+#[cfg(not(target_arch = "arm"))]
+pub fn spin(_iterations: u32) {}

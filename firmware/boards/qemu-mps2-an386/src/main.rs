@@ -47,6 +47,8 @@ const TICK_BUDGET: u32 = 2_000;
 const SEED: u64 = 2;
 /// Planning ticks after which a run is abandoned (a bug guard).
 const TICK_LIMIT: u32 = 100_000;
+/// Iterations of the two-instruction loop that calibrates the virtual clock.
+const CALIBRATION_ITERATIONS: u32 = 1_000_000;
 /// Painted window for the construction, bytes (it moves the ~110 KB planner by value).
 const CONSTRUCTION_WINDOW: usize = 1024 * 1024;
 /// Painted window for every mission call, bytes (twice the STM32F405's 64 KiB CCM).
@@ -228,6 +230,14 @@ fn run_all() -> Result<(), Failure> {
         core::mem::size_of::<firmware::flight::FlightStack>()
     );
     clock::start();
+    // The yardstick: under `-icount shift=0` one virtual ns per instruction.
+    let begin = clock::now();
+    clock::spin(CALIBRATION_ITERATIONS);
+    hprintln!(
+        "planner_stack: calibration instructions={} ns={}",
+        2 * CALIBRATION_ITERATIONS,
+        clock::elapsed_ns(begin, clock::now())
+    );
     let model = EnergyTable::parse(ENERGY_TABLE).map_err(Failure::EnergyTable)?;
     let storage = mission_storage().ok_or(Failure::StorageTaken)?;
     let (mut worst, mut construction) = (0, 0);
