@@ -342,7 +342,7 @@ impl<M: EdgeCostModel> Mission<M> {
         self.stats.nodes_visited += 1;
         self.current = Waypoint { node, voxel };
         self.planner.advance_to(node)?;
-        let (update, _) = self
+        let update = self
             .planner
             .sense(voxel, scan, self.config.sensor_range_m)?;
         if let Some(InsertError::Capacity(c)) = update.insert_error {

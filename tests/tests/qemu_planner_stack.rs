@@ -22,11 +22,11 @@ use sitl::qemu::{QEMU_PROGRAM, qemu_available};
 /// The measurement ELF under the workspace root.
 const PLANNER_STACK_ELF: &str = "target/board/thumbv7em-none-eabihf/release/planner_stack";
 
-/// The planner's stack budget on the STM32F405: 24 KiB of its 64 KiB CCM, which also holds the
+/// The planner's stack budget on the STM32F405: 16 KiB of its 64 KiB CCM, which also holds the
 /// flight stack's state (1,704 B), the 1 kHz loop's and the interrupts' stacks and the
-/// autopilot's own frames around the planner calls. Measured worst: 20,388 B (a scan update);
-/// the budget leaves 4,188 B (17 %) for changes that do not add a buffer.
-const PLANNER_STACK_BUDGET_BYTES: usize = 24 * 1024;
+/// autopilot's own frames around the planner calls. Measured worst: 14,228 B (a scan update);
+/// the budget leaves 2,156 B (13 %) for changes that do not add a buffer.
+const PLANNER_STACK_BUDGET_BYTES: usize = 16 * 1024;
 
 /// Longest the emulated run may take (about 3.5 s on this machine's 2 shared cores).
 const RUN_TIMEOUT: Duration = Duration::from_secs(120);

@@ -13,7 +13,7 @@ use super::graph::{
 };
 use super::lattice::{Lattice, LatticeStatus, Pass};
 use super::prm::{ON_THE_GO_NODES, add_sensed_nodes, insert_with_partner};
-use super::rays::{ScanUpdate, apply_scan};
+use super::rays::apply_scan;
 use super::voxel::{Voxel, VoxelMap, VoxelState};
 use crate::hal::RangeScan;
 
@@ -212,7 +212,9 @@ impl<M: EdgeCostModel> Planner<M> {
         sensor: Voxel,
         scan: &RangeScan,
         max_range_m: f32,
-    ) -> Result<(GraphUpdate, ScanUpdate), PlannerError> {
+    ) -> Result<GraphUpdate, PlannerError> {
+        // The scan's update (about 6 KB) stays in this frame: returning it doubled the
+        // planner's worst stack use (docs/performance.md, "Stack").
         let scan_update = apply_scan(&mut self.map, sensor, scan, max_range_m);
         self.lattice.reset();
         let mut update = if scan_update.changes_overflowed {
@@ -231,7 +233,7 @@ impl<M: EdgeCostModel> Planner<M> {
         update.insert_error = added.err();
         // A node whose edges hit a full container is announced with the edges it got.
         update.nodes_added = self.announce_fresh()?;
-        Ok((update, scan_update))
+        Ok(update)
     }
 
     /// Sets `voxel` to `state` in the map and re-prices the edges it affects (for map
