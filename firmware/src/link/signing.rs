@@ -9,15 +9,21 @@
 //! - [`Signer`] signs outgoing frames with strictly increasing timestamps.
 //! - [`Verifier`] checks incoming frames once a key is set: unsigned, wrongly signed and
 //!   replayed frames (a timestamp not above the last one accepted on its stream, or a new
-//!   stream more than [`NEW_STREAM_WINDOW`] behind the local clock) are refused, by reason in
+//!   stream more than [`NEW_STREAM_WINDOW`] behind the local clock) are refused, and so are
+//!   implausible ones (a timestamp at or beyond [`TIMESTAMP_CEILING`], or, once the clock is
+//!   synchronised, more than [`FORWARD_JUMP_LIMIT`] ahead of it), by reason in
 //!   [`SigningStats`]. Streams are keyed by (link id, system id, component id) in a table of
-//!   [`STREAM_CAPACITY`] entries; a frame opening a stream into a full table is refused and
-//!   counted.
+//!   [`STREAM_CAPACITY`] entries; a new stream into a full table evicts the least recently used
+//!   one, and the evicted stream's last timestamp becomes a floor every new stream must be
+//!   above, so an evicted stream's frames cannot be replayed.
 //!
 //! The local clock is the timestamp of the key's installation (SETUP_SIGNING's
-//! `initial_timestamp`), advanced by the boot time elapsed since and by every correctly signed
-//! frame received whose timestamp is ahead (the spec's rule for a system without a real-time
-//! clock).
+//! `initial_timestamp`, or the timestamp a key store restored at boot), advanced by the boot
+//! time elapsed since and by every correctly signed frame received whose timestamp is ahead
+//! (the spec's rule for a system without a real-time clock). A key installed by SETUP_SIGNING
+//! comes with its sender's clock, so the clock is synchronised; a key restored at boot is not,
+//! and the first correctly signed frame may move the clock forward by any plausible amount
+//! (the vehicle may have been off for months).
 
 use heapless::Vec;
 use sha2::{Digest, Sha256};
@@ -38,6 +44,13 @@ pub const TIMESTAMP_UNIT_US: u64 = 10;
 pub const NEW_STREAM_WINDOW: u64 = 60 * 1_000_000 / TIMESTAMP_UNIT_US;
 /// 2015-01-01 00:00:00 UTC in microseconds since the Unix epoch.
 pub const SIGNING_EPOCH_UNIX_US: u64 = 1_420_070_400 * 1_000_000;
+/// Timestamps at or above this (2^47 units: about 44.6 years after 2015) are refused as
+/// implausible, so one frame can never push the clock to the end of the 48-bit field, where
+/// every later frame would read as a replay.
+pub const TIMESTAMP_CEILING: u64 = 1 << 47;
+/// Largest forward jump of the local clock one frame may cause once the clock is
+/// synchronised: one day, in timestamp units.
+pub const FORWARD_JUMP_LIMIT: u64 = 24 * 3600 * 1_000_000 / TIMESTAMP_UNIT_US;
 /// Largest timestamp the 48-bit field holds.
 pub const MAX_TIMESTAMP: u64 = (1 << (8 * TIMESTAMP_LEN)) - 1;
 
@@ -176,10 +189,12 @@ pub enum Refusal {
     Unsigned,
     /// The signature does not match the key.
     BadSignature,
-    /// A timestamp not above its stream's last, or a new stream too far in the past.
+    /// A timestamp not above its stream's last, or a new stream too far in the past (or not
+    /// above the floor the evicted streams left).
     Replay,
-    /// A new stream and no room in the stream table.
-    StreamTableFull,
+    /// A timestamp at or beyond [`TIMESTAMP_CEILING`], or more than [`FORWARD_JUMP_LIMIT`]
+    /// ahead of the synchronised clock.
+    FutureTimestamp,
 }
 
 impl core::fmt::Display for Refusal {
@@ -188,7 +203,7 @@ impl core::fmt::Display for Refusal {
             Refusal::Unsigned => "unsigned frame while a key is set",
             Refusal::BadSignature => "signature does not match the key",
             Refusal::Replay => "replayed or stale timestamp",
-            Refusal::StreamTableFull => "no room for a new signing stream",
+            Refusal::FutureTimestamp => "timestamp implausibly far ahead of the clock",
         })
     }
 }
@@ -204,8 +219,10 @@ pub struct SigningStats {
     pub bad_signature: u32,
     /// Frames refused as replays (old timestamp).
     pub replayed: u32,
-    /// Frames refused because the stream table was full.
-    pub stream_table_full: u32,
+    /// Frames refused for a timestamp implausibly far ahead.
+    pub future_timestamp: u32,
+    /// Streams evicted (least recently used) to make room for a new one; not a refusal.
+    pub streams_evicted: u32,
 }
 
 impl SigningStats {
@@ -214,7 +231,7 @@ impl SigningStats {
         self.unsigned
             .saturating_add(self.bad_signature)
             .saturating_add(self.replayed)
-            .saturating_add(self.stream_table_full)
+            .saturating_add(self.future_timestamp)
     }
 
     fn count(&mut self, refusal: Refusal) {
@@ -222,7 +239,7 @@ impl SigningStats {
             Refusal::Unsigned => &mut self.unsigned,
             Refusal::BadSignature => &mut self.bad_signature,
             Refusal::Replay => &mut self.replayed,
-            Refusal::StreamTableFull => &mut self.stream_table_full,
+            Refusal::FutureTimestamp => &mut self.future_timestamp,
         };
         *counter = counter.wrapping_add(1);
     }
@@ -235,6 +252,8 @@ struct StreamTimestamp {
     system_id: u8,
     component_id: u8,
     timestamp: u64,
+    /// The verifier's use count when the stream last had a frame accepted.
+    last_used: u32,
 }
 
 /// Checks incoming frames against the key (if any).
@@ -243,7 +262,14 @@ pub struct Verifier {
     key: Option<SecretKey>,
     clock: u64,
     clock_at_us: Option<u64>,
+    /// True once the clock came from a sender's clock (SETUP_SIGNING or a signed frame).
+    synchronised: bool,
     streams: Vec<StreamTimestamp, STREAM_CAPACITY>,
+    /// Every new stream's timestamp must be above this: the last timestamp of the streams
+    /// evicted so far.
+    evicted_floor: u64,
+    /// Accepted frames so far, the streams' recency clock.
+    uses: u32,
     stats: SigningStats,
 }
 
@@ -260,13 +286,17 @@ impl Verifier {
             key: None,
             clock: 0,
             clock_at_us: None,
+            synchronised: false,
             streams: Vec::new(),
+            evicted_floor: 0,
+            uses: 0,
             stats: SigningStats {
                 accepted: 0,
                 unsigned: 0,
                 bad_signature: 0,
                 replayed: 0,
-                stream_table_full: 0,
+                future_timestamp: 0,
+                streams_evicted: 0,
             },
         }
     }
@@ -277,11 +307,34 @@ impl Verifier {
     }
 
     /// Installs `key` (or removes it with `None`) and moves the clock forward to
-    /// `timestamp`; the stream table starts empty.
+    /// `timestamp`, a sender's clock (SETUP_SIGNING's `initial_timestamp`): the clock is
+    /// synchronised. The stream table starts empty. A timestamp at or beyond
+    /// [`TIMESTAMP_CEILING`] does not move the clock.
     pub fn set_key(&mut self, key: Option<SecretKey>, timestamp: u64) {
+        self.install(key, timestamp);
+        self.synchronised = true;
+    }
+
+    /// Installs `key` as a key store restored it at boot, with the clock at least at the
+    /// stored `timestamp`. The clock is not synchronised: the first correctly signed frame
+    /// may move it forward by any amount below [`TIMESTAMP_CEILING`].
+    pub fn restore_key(&mut self, key: SecretKey, timestamp: u64) {
+        self.install(Some(key), timestamp);
+        self.synchronised = false;
+    }
+
+    fn install(&mut self, key: Option<SecretKey>, timestamp: u64) {
         self.key = key;
-        self.clock = self.clock.max(timestamp);
+        if timestamp < TIMESTAMP_CEILING {
+            self.clock = self.clock.max(timestamp);
+        }
         self.streams.clear();
+        self.evicted_floor = 0;
+    }
+
+    /// True once the clock has come from a sender's clock since the key was installed.
+    pub fn synchronised(&self) -> bool {
+        self.synchronised
     }
 
     /// Counters so far.
@@ -351,31 +404,68 @@ impl Verifier {
         if difference != 0 {
             return Err(Refusal::BadSignature);
         }
+        let timestamp = signature.timestamp;
+        let jump_limit = if self.synchronised {
+            self.clock.saturating_add(FORWARD_JUMP_LIMIT)
+        } else {
+            TIMESTAMP_CEILING
+        };
+        if timestamp >= TIMESTAMP_CEILING || timestamp > jump_limit {
+            return Err(Refusal::FutureTimestamp);
+        }
+        let uses = self.uses.wrapping_add(1);
         let same_stream = |s: &&mut StreamTimestamp| {
             s.link_id == signature.link_id
                 && s.system_id == system_id
                 && s.component_id == component_id
         };
         match self.streams.iter_mut().find(same_stream) {
-            Some(stream) if signature.timestamp <= stream.timestamp => {
+            Some(stream) if timestamp <= stream.timestamp => {
                 return Err(Refusal::Replay);
             }
-            Some(stream) => stream.timestamp = signature.timestamp,
+            Some(stream) => {
+                stream.timestamp = timestamp;
+                stream.last_used = uses;
+            }
             None => {
-                if signature.timestamp.saturating_add(NEW_STREAM_WINDOW) < self.clock {
+                if timestamp.saturating_add(NEW_STREAM_WINDOW) < self.clock
+                    || timestamp <= self.evicted_floor
+                {
                     return Err(Refusal::Replay);
                 }
-                self.streams
-                    .push(StreamTimestamp {
-                        link_id: signature.link_id,
-                        system_id,
-                        component_id,
-                        timestamp: signature.timestamp,
-                    })
-                    .map_err(|_| Refusal::StreamTableFull)?;
+                self.open_stream(StreamTimestamp {
+                    link_id: signature.link_id,
+                    system_id,
+                    component_id,
+                    timestamp,
+                    last_used: uses,
+                });
             }
         }
-        self.clock = self.clock.max(signature.timestamp);
+        self.uses = uses;
+        self.synchronised = true;
+        self.clock = self.clock.max(timestamp);
         Ok(true)
+    }
+
+    /// Adds `stream`, evicting the least recently used one when the table is full (its last
+    /// timestamp raises the floor new streams must be above).
+    fn open_stream(&mut self, stream: StreamTimestamp) {
+        if self.streams.is_full() {
+            let uses = self.uses;
+            let oldest = self
+                .streams
+                .iter()
+                .enumerate()
+                .max_by_key(|(_, s)| uses.wrapping_sub(s.last_used))
+                .map(|(i, _)| i);
+            if let Some(i) = oldest {
+                let evicted = self.streams.swap_remove(i);
+                self.evicted_floor = self.evicted_floor.max(evicted.timestamp);
+                self.stats.streams_evicted = self.stats.streams_evicted.wrapping_add(1);
+            }
+        }
+        // Cannot fail: a slot was freed above when the table was full.
+        let _ = self.streams.push(stream);
     }
 }

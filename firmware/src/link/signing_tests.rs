@@ -379,34 +379,124 @@ fn unsigned_wrongly_signed_and_replayed_frames_are_refused_and_counted() {
     assert_eq!(stats.refused(), 9);
 }
 
-#[test]
-fn a_full_stream_table_refuses_new_streams_and_counts_them() {
+/// A signed COMMAND_LONG from (255, `component`) on link `link` at `timestamp`, signed by
+/// the firmware's own signer (the oracle tests cover the signature itself).
+fn signed_by_us(component: u8, link: u8, timestamp: u64) -> Vec<u8> {
+    let mut signer = Signer::new(SecretKey::new(KEY), link, timestamp);
+    let mut frame = unsigned(&arm(), (255, component));
+    frame[2] |= frame::INCOMPAT_FLAG_SIGNED;
+    let crc_end = frame.len() - frame::CHECKSUM_LEN;
+    let crc = calculate_crc(&frame[1..crc_end], COMMAND_LONG_DATA::EXTRA_CRC);
+    frame[crc_end..].copy_from_slice(&crc.to_le_bytes());
+    let trailer = signer.sign(&frame);
+    frame.extend_from_slice(&trailer);
+    frame
+}
+
+fn keyed_verifier() -> Verifier {
     let mut verifier = Verifier::new();
     verifier.set_key(Some(SecretKey::new(KEY)), START_TIMESTAMP);
-    let mut signer = Signer::new(SecretKey::new(KEY), 0, START_TIMESTAMP);
-    let mut frame_of = |component: u8| {
-        let mut frame = unsigned(&arm(), (255, component));
-        frame[2] |= frame::INCOMPAT_FLAG_SIGNED;
-        let crc_end = frame.len() - frame::CHECKSUM_LEN;
-        let crc = calculate_crc(&frame[1..crc_end], COMMAND_LONG_DATA::EXTRA_CRC);
-        frame[crc_end..].copy_from_slice(&crc.to_le_bytes());
-        let trailer = signer.sign(&frame);
-        frame.extend_from_slice(&trailer);
-        frame
-    };
-    let streams: Vec<Vec<u8>> = (0..=STREAM_CAPACITY as u8).map(&mut frame_of).collect();
-    for (component, frame) in streams.iter().enumerate().take(STREAM_CAPACITY) {
-        assert_eq!(verifier.check(frame, true, 255, component as u8), Ok(()));
+    verifier
+}
+
+#[test]
+fn a_full_stream_table_evicts_its_least_recently_used_stream() {
+    let mut verifier = keyed_verifier();
+    let t = START_TIMESTAMP + 100;
+    for component in 0..STREAM_CAPACITY as u8 {
+        let frame = signed_by_us(component, 0, t + u64::from(component));
+        assert_eq!(verifier.check(&frame, true, 255, component), Ok(()));
     }
-    let last = STREAM_CAPACITY as u8;
+    // Stream 0 is used again, so stream 1 is now the least recently used.
+    let again = signed_by_us(0, 0, t + 50);
+    assert_eq!(verifier.check(&again, true, 255, 0), Ok(()));
+    let newcomer = STREAM_CAPACITY as u8;
+    let frame = signed_by_us(newcomer, 0, t + 60);
+    assert_eq!(verifier.check(&frame, true, 255, newcomer), Ok(()));
+    assert_eq!(verifier.stats().streams_evicted, 1);
+    // Stream 0 was kept: its old frame is still a replay on its stream.
+    assert_eq!(verifier.check(&again, true, 255, 0), Err(Refusal::Replay));
+    // Stream 1 was evicted: replaying its last frame opens a new stream, but the frame is not
+    // above the floor the eviction left, so it is still a replay.
+    let evicted = signed_by_us(1, 0, t + 1);
+    assert_eq!(verifier.check(&evicted, true, 255, 1), Err(Refusal::Replay));
+    // Stream 1 with a fresh timestamp is welcome back (evicting stream 2).
+    let back = signed_by_us(1, 0, t + 70);
+    assert_eq!(verifier.check(&back, true, 255, 1), Ok(()));
+    assert_eq!(verifier.stats().streams_evicted, 2);
+    assert_eq!(verifier.stats().refused(), 2);
+}
+
+#[test]
+fn a_ground_station_that_reconnects_on_a_new_link_id_every_time_is_never_locked_out() {
+    // pymavlink's setup_signing picks a new link id on every call: 100 reconnects, each a new
+    // stream, are all accepted (the table evicts the oldest).
+    let mut verifier = keyed_verifier();
+    for reconnect in 0..100u64 {
+        let link = (reconnect % 256) as u8;
+        let frame = signed_by_us(190, link, START_TIMESTAMP + 1 + reconnect);
+        assert_eq!(
+            verifier.check(&frame, true, 255, 190),
+            Ok(()),
+            "{reconnect}"
+        );
+    }
+    assert_eq!(verifier.stats().accepted, 100);
     assert_eq!(
-        verifier.check(&streams[STREAM_CAPACITY], true, 255, last),
-        Err(Refusal::StreamTableFull)
+        verifier.stats().streams_evicted,
+        100 - STREAM_CAPACITY as u32
     );
-    // Known streams go on.
-    assert_eq!(verifier.check(&frame_of(0), true, 255, 0), Ok(()));
-    assert_eq!(verifier.stats().stream_table_full, 1);
-    assert_eq!(verifier.stats().accepted, STREAM_CAPACITY as u32 + 1);
+}
+
+#[test]
+fn a_timestamp_near_the_end_of_the_field_is_refused_and_the_link_lives_on() {
+    let mut verifier = keyed_verifier();
+    let far = signed_by_us(190, 3, MAX_TIMESTAMP - 5);
+    assert_eq!(
+        verifier.check(&far, true, 255, 190),
+        Err(Refusal::FutureTimestamp)
+    );
+    assert_eq!(verifier.timestamp(), START_TIMESTAMP);
+    // More than a day ahead of the synchronised clock: refused too; within the day: accepted.
+    let jump = signed_by_us(190, 4, START_TIMESTAMP + FORWARD_JUMP_LIMIT + 1);
+    assert_eq!(
+        verifier.check(&jump, true, 255, 190),
+        Err(Refusal::FutureTimestamp)
+    );
+    let ahead = signed_by_us(190, 5, START_TIMESTAMP + FORWARD_JUMP_LIMIT);
+    assert_eq!(verifier.check(&ahead, true, 255, 190), Ok(()));
+    assert_eq!(verifier.stats().future_timestamp, 2);
+    // The ground station's ordinary frames keep working on its stream.
+    let next = signed_by_us(190, 5, START_TIMESTAMP + FORWARD_JUMP_LIMIT + 10);
+    assert_eq!(verifier.check(&next, true, 255, 190), Ok(()));
+}
+
+#[test]
+fn a_key_restored_at_boot_lets_the_first_signed_frame_set_the_clock() {
+    // The vehicle was off for a month: the stored timestamp is far behind the ground
+    // station's clock. Unsynchronised, the first correctly signed frame moves the clock.
+    let mut verifier = Verifier::new();
+    verifier.restore_key(SecretKey::new(KEY), START_TIMESTAMP);
+    assert!(!verifier.synchronised());
+    let month = 30 * FORWARD_JUMP_LIMIT;
+    let first = signed_by_us(190, 0, START_TIMESTAMP + month);
+    assert_eq!(verifier.check(&first, true, 255, 190), Ok(()));
+    assert!(verifier.synchronised());
+    assert_eq!(verifier.timestamp(), START_TIMESTAMP + month);
+    // From then on the forward bound holds.
+    let jump = signed_by_us(190, 0, START_TIMESTAMP + month + FORWARD_JUMP_LIMIT + 1);
+    assert_eq!(
+        verifier.check(&jump, true, 255, 190),
+        Err(Refusal::FutureTimestamp)
+    );
+    // The ceiling holds even unsynchronised.
+    let mut fresh = Verifier::new();
+    fresh.restore_key(SecretKey::new(KEY), START_TIMESTAMP);
+    let beyond = signed_by_us(190, 0, TIMESTAMP_CEILING);
+    assert_eq!(
+        fresh.check(&beyond, true, 255, 190),
+        Err(Refusal::FutureTimestamp)
+    );
 }
 
 #[test]
