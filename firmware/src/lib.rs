@@ -47,4 +47,5 @@ pub mod outcome;
 pub mod params;
 pub mod planning;
 pub mod scheduler;
+pub mod storage;
 pub mod trajectory;

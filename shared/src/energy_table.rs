@@ -46,11 +46,20 @@ pub const PAPER_EXTENT: u16 = 8;
 /// Largest extent the format accepts (keeps every count far inside `u32`).
 pub const MAX_EXTENT: u16 = 64;
 
+/// FNV-1a 32-bit offset basis: the hash of no bytes.
+pub const FNV1A32_BASIS: u32 = 0x811c_9dc5;
+
 /// FNV-1a 32-bit hash of `bytes` (the table checksum).
 pub fn fnv1a32(bytes: &[u8]) -> u32 {
-    bytes.iter().fold(0x811c_9dc5u32, |h, &b| {
-        (h ^ u32::from(b)).wrapping_mul(0x0100_0193)
-    })
+    fnv1a32_extend(FNV1A32_BASIS, bytes)
+}
+
+/// Continues an FNV-1a 32-bit hash `hash` over more `bytes` (`fnv1a32(a ‖ b)` is
+/// `fnv1a32_extend(fnv1a32(a), b)`).
+pub fn fnv1a32_extend(hash: u32, bytes: &[u8]) -> u32 {
+    bytes
+        .iter()
+        .fold(hash, |h, &b| (h ^ u32::from(b)).wrapping_mul(0x0100_0193))
 }
 
 /// FNV-1a 64-bit hasher over words: the parameter hash that tells a stale table.
@@ -630,6 +639,7 @@ mod tests {
         assert_eq!(fnv1a32(b""), 0x811c_9dc5);
         assert_eq!(fnv1a32(b"a"), 0xe40c_292c);
         assert_eq!(fnv1a32(b"foobar"), 0xbf9c_f968);
+        assert_eq!(fnv1a32_extend(fnv1a32(b"foo"), b"bar"), 0xbf9c_f968);
         let mut h = ParameterHasher::new();
         h.write_bytes(b"foobar");
         assert_eq!(h.finish(), 0x8594_4171_f739_67e8);

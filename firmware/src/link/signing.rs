@@ -75,6 +75,11 @@ impl SecretKey {
         Self(bytes)
     }
 
+    /// The key's bytes (for the persistent record, `crate::storage`).
+    pub fn bytes(&self) -> &[u8; SECRET_KEY_LEN] {
+        &self.0
+    }
+
     /// True for the all-zero key, which SETUP_SIGNING uses to disable signing.
     pub fn is_zero(&self) -> bool {
         self.0.iter().all(|&b| b == 0)
