@@ -23,4 +23,5 @@ pub mod range_sensor;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;
+pub mod storage;
 pub mod vehicle;
