@@ -39,6 +39,7 @@ pub mod control;
 pub mod estimator;
 pub mod failsafe;
 pub mod flight;
+pub mod geo;
 pub mod hal;
 pub mod link;
 pub mod math;
