@@ -34,6 +34,10 @@
     )
 )]
 
+// The host-only `clap` feature derives `clap::ValueEnum`, whose code names `std`.
+#[cfg(feature = "clap")]
+extern crate std;
+
 pub mod autopilot;
 pub mod control;
 pub mod estimator;

@@ -9,6 +9,10 @@
 //! `[0, 0, -1]`; quaternions Hamilton, scalar first, body to inertial.
 #![no_std]
 
+// The host-only `clap` feature derives `clap::ValueEnum`, whose code names `std`.
+#[cfg(feature = "clap")]
+extern crate std;
+
 pub mod energy_table;
 pub mod frames;
 pub mod mavlink;

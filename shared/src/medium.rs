@@ -10,8 +10,9 @@ pub const SURFACE_PRESSURE: f64 = 101_325.0;
 /// Buoyancy factor `b` in water: the motors carry `b m g` (paper Section II-C, b = 0.75).
 pub const WATER_BUOYANCY_FACTOR: f64 = 0.75;
 
-/// The medium the vehicle (or one of its rotors) is in.
+/// The medium the vehicle (or one of its rotors) is in (`--problem air|water`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Medium {
     /// Above the water surface.
     Air,

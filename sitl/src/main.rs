@@ -117,7 +117,7 @@ enum Command {
     /// A stop-stop maneuver from rest in open air or open water (paper appendix).
     Maneuver {
         /// Medium: air or water.
-        #[arg(long, value_parser = parse_medium)]
+        #[arg(long)]
         medium: Medium,
         /// Start position X,Y,Z in m (h down).
         #[arg(long, value_parser = parse_vec3, default_value = "0,0,0", allow_hyphen_values = true)]
@@ -157,10 +157,10 @@ struct MissionArgs {
     #[arg(long, default_value_t = DEFAULT_MISSION_SEED)]
     seed: u64,
     /// Endpoints: the air or the water problem of the cave.
-    #[arg(long, value_parser = parse_medium, default_value = "air")]
+    #[arg(long, default_value = "air")]
     problem: Medium,
     /// Vehicle: hybrid, air (air-only) or water (water-only).
-    #[arg(long, value_parser = parse_vehicle, default_value = "hybrid")]
+    #[arg(long, default_value = "hybrid")]
     vehicle: Vehicle,
     /// Turn sensor noise and bias off.
     #[arg(long)]
@@ -184,7 +184,7 @@ struct MissionArgs {
     link: MissionLinkArgs,
     /// Edge cost of the planner: stop-stop (the paper's) or dynamic (the speed at each end
     /// of an edge). Both predictions of the flown path are reported.
-    #[arg(long, value_parser = parse_edge_cost, default_value = "stop-stop")]
+    #[arg(long, default_value = "stop-stop")]
     edge_cost: EdgeCost,
 }
 
@@ -253,16 +253,6 @@ fn fault_plan(items: &[String]) -> FaultPlan {
         std::process::exit(0);
     }
     FaultPlan::parse(items).unwrap_or_else(|e| exit_bad_input(&e))
-}
-
-fn parse_edge_cost(text: &str) -> Result<EdgeCost, String> {
-    EdgeCost::from_name(text)
-        .ok_or_else(|| format!("unknown edge cost '{text}' (expected stop-stop or dynamic)"))
-}
-
-fn parse_vehicle(text: &str) -> Result<Vehicle, String> {
-    Vehicle::from_name(text)
-        .ok_or_else(|| format!("unknown vehicle '{text}' (expected hybrid, air or water)"))
 }
 
 fn run_mission(args: &MissionArgs) {
@@ -444,11 +434,6 @@ fn link_name(link: &LinkSpec) -> &'static str {
         LinkSpec::Qemu => "qemu",
         LinkSpec::Serial { .. } => "serial",
     }
-}
-
-fn parse_medium(text: &str) -> Result<Medium, String> {
-    Medium::from_name(text)
-        .ok_or_else(|| format!("unknown medium '{text}' (expected air or water)"))
 }
 
 fn sensors(common: &Common) -> SensorConfig {

@@ -4,7 +4,7 @@ use shared::Medium;
 
 /// Which planner/vehicle flies (paper Section IV: hybrid, air-only, water-only on graphs of
 /// equal node density).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, clap::ValueEnum)]
 pub enum Vehicle {
     /// Air and water, crossing the surface along vertical edges.
     Hybrid,

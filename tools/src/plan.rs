@@ -32,16 +32,6 @@ use sitl::scenario::{
     build_planner, prepare,
 };
 
-fn parse_problem(text: &str) -> Result<Medium, String> {
-    Medium::from_name(text)
-        .ok_or_else(|| format!("unknown problem '{text}' (expected air or water)"))
-}
-
-fn parse_vehicle(text: &str) -> Result<Vehicle, String> {
-    Vehicle::from_name(text)
-        .ok_or_else(|| format!("unknown vehicle '{text}' (expected hybrid, air or water)"))
-}
-
 /// Ticks after which a run is abandoned (a bug guard; real runs end far earlier).
 pub const TICK_LIMIT: u64 = 10_000_000;
 /// Longest `--r-max-edge`, m: the embedded stop-stop energy table spans
@@ -87,10 +77,10 @@ pub struct PlanArgs {
     #[arg(long)]
     seed: u64,
     /// Endpoints: the air or the water problem of the cave.
-    #[arg(long, value_parser = parse_problem)]
+    #[arg(long)]
     problem: Medium,
     /// Planner: hybrid, air (air-only) or water (water-only).
-    #[arg(long, value_parser = parse_vehicle)]
+    #[arg(long)]
     vehicle: Vehicle,
     /// Print the result as one JSON line (the last line on stdout).
     #[arg(long)]

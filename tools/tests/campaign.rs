@@ -1307,7 +1307,13 @@ fn real_campaign_with_the_dynamic_edge_cost_records_both_predictions() {
         .arg(dir.join("never.sqlite"))
         .output()
         .unwrap();
-    assert!(!bad.status.success());
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown edge cost"));
+    assert_eq!(bad.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        stderr.contains("invalid value 'fast' for '--edge-cost")
+            && stderr.contains("stop-stop, dynamic")
+            && stderr.lines().count() == 1,
+        "{stderr}"
+    );
     assert!(!dir.join("never.sqlite").exists());
 }

@@ -74,8 +74,9 @@ pub fn mission_factor(medium: Medium) -> f32 {
 /// Largest [`mission_factor`].
 const GREATEST_MISSION_FACTOR: f32 = 1.17;
 
-/// Which edge cost the planner uses.
+/// Which edge cost the planner uses (`--edge-cost stop-stop|dynamic`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum EdgeCost {
     /// Every edge from rest to rest (the paper's).
     #[default]

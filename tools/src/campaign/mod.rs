@@ -312,7 +312,7 @@ pub struct RunArgs {
     pub failure_energy: f64,
     /// Edge cost of the planner: stop-stop (the paper's) or dynamic. Recorded in the
     /// parameters; both predictions are recorded for every run.
-    #[arg(long, value_parser = parse_edge_cost, default_value = "stop-stop")]
+    #[arg(long, default_value = "stop-stop")]
     pub edge_cost: EdgeCost,
     /// Inject the faults of this file into every mission: one fault per line,
     /// KIND[:PARAMS][@START[+DURATION]], `#` comments (docs/reliability.md). They are
@@ -337,11 +337,6 @@ pub fn fault_plan(args: &RunArgs) -> anyhow::Result<sitl::faults::FaultPlan> {
         .with_context(|| format!("reading the fault file {}", path.display()))?;
     sitl::faults::FaultPlan::parse_file_text(&text)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
-}
-
-fn parse_edge_cost(text: &str) -> Result<EdgeCost, String> {
-    EdgeCost::from_name(text)
-        .ok_or_else(|| format!("unknown edge cost '{text}' (expected stop-stop or dynamic)"))
 }
 
 /// Arguments of `tools campaign merge`.
