@@ -142,6 +142,145 @@ pub struct FrameHeader {
     pub signed: bool,
 }
 
+impl FrameHeader {
+    /// The header of the candidate frame at the start of `bytes` (which must start with a
+    /// magic byte); `None` while the header is incomplete. The checksum is not looked at.
+    pub fn read(bytes: &[u8]) -> Option<Self> {
+        match *bytes {
+            [
+                MAGIC_V2,
+                _len,
+                incompat,
+                _compat,
+                sequence,
+                system_id,
+                component_id,
+                id0,
+                id1,
+                id2,
+                ..,
+            ] => Some(Self {
+                version: MavlinkVersion::V2,
+                sequence,
+                system_id,
+                component_id,
+                message_id: u32::from_le_bytes([id0, id1, id2, 0]),
+                signed: incompat & INCOMPAT_FLAG_SIGNED != 0,
+            }),
+            [MAGIC_V1, _len, sequence, system_id, component_id, id, ..] => Some(Self {
+                version: MavlinkVersion::V1,
+                sequence,
+                system_id,
+                component_id,
+                message_id: u32::from(id),
+                signed: false,
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// Bytes at the start of a candidate frame that fix its length: the magic byte, the payload
+/// length and (MAVLink 2) the incompatibility flags.
+pub const LAYOUT_PREFIX_LEN: usize = 3;
+
+/// Where the parts of a frame lie, known from its first [`LAYOUT_PREFIX_LEN`] bytes: header,
+/// payload, checksum, then the signature of a signed MAVLink 2 frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameLayout {
+    /// Wire protocol version (from the magic byte).
+    pub version: MavlinkVersion,
+    /// Payload bytes on the wire.
+    pub payload_len: usize,
+    /// Incompatibility flags (MAVLink 2; zero for MAVLink 1).
+    pub incompat_flags: u8,
+}
+
+impl FrameLayout {
+    /// The layout of the candidate frame at the start of `bytes`: `None` unless `bytes` starts
+    /// with a magic byte and holds the payload length (and, for MAVLink 2, the
+    /// incompatibility flags) after it.
+    pub fn of_prefix(bytes: &[u8]) -> Option<Self> {
+        match *bytes {
+            [MAGIC_V2, len, incompat_flags, ..] => Some(Self {
+                version: MavlinkVersion::V2,
+                payload_len: usize::from(len),
+                incompat_flags,
+            }),
+            [MAGIC_V1, len, ..] => Some(Self {
+                version: MavlinkVersion::V1,
+                payload_len: usize::from(len),
+                incompat_flags: 0,
+            }),
+            _ => None,
+        }
+    }
+
+    /// The layout of an unsigned (`signed` false) or signed MAVLink 2 frame with
+    /// `payload_len` payload bytes.
+    pub const fn v2(payload_len: usize, signed: bool) -> Self {
+        Self {
+            version: MavlinkVersion::V2,
+            payload_len,
+            incompat_flags: if signed { INCOMPAT_FLAG_SIGNED } else { 0 },
+        }
+    }
+
+    /// True when a signature follows the checksum.
+    pub const fn signed(&self) -> bool {
+        matches!(self.version, MavlinkVersion::V2)
+            && self.incompat_flags & INCOMPAT_FLAG_SIGNED != 0
+    }
+
+    /// Header bytes, magic included.
+    pub const fn header_len(&self) -> usize {
+        match self.version {
+            MavlinkVersion::V1 => V1_HEADER_LEN,
+            MavlinkVersion::V2 => V2_HEADER_LEN,
+        }
+    }
+
+    /// Offset of the checksum: the end of the payload, and of the bytes it covers.
+    pub const fn checksum_offset(&self) -> usize {
+        self.header_len() + self.payload_len
+    }
+
+    /// Signature bytes after the checksum.
+    pub const fn signature_len(&self) -> usize {
+        if self.signed() { SIGNATURE_LEN } else { 0 }
+    }
+
+    /// Bytes of the whole frame, magic byte through checksum and signature.
+    pub const fn total_len(&self) -> usize {
+        self.checksum_offset() + CHECKSUM_LEN + self.signature_len()
+    }
+
+    /// Where the payload lies in the frame.
+    pub const fn payload(&self) -> core::ops::Range<usize> {
+        self.header_len()..self.checksum_offset()
+    }
+
+    /// Whether the checksum of the frame at the start of `bytes`, laid out as `self`, matches
+    /// with the message's `crc_extra`; `None` while `bytes` is shorter than the whole frame.
+    pub fn checksum_matches(&self, bytes: &[u8], crc_extra: u8) -> Option<bool> {
+        if bytes.len() < self.total_len() {
+            return None;
+        }
+        let crc_end = self.checksum_offset();
+        let covered = bytes.get(1..crc_end)?;
+        let &[crc_lo, crc_hi] = bytes.get(crc_end..crc_end + CHECKSUM_LEN)? else {
+            return None;
+        };
+        Some(Checksum::of_frame(covered, crc_extra) == u16::from_le_bytes([crc_lo, crc_hi]))
+    }
+}
+
+/// Total length of the candidate frame at the start of `bytes`, from its first
+/// [`LAYOUT_PREFIX_LEN`] bytes ([`FrameLayout::of_prefix`]); `None` if they are not there.
+pub fn frame_len(bytes: &[u8]) -> Option<usize> {
+    FrameLayout::of_prefix(bytes).map(|layout| layout.total_len())
+}
+
 /// A frame whose checksum matched, borrowed from the parser's buffer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Frame<'a> {
@@ -175,8 +314,8 @@ pub struct ParserStats {
 
 /// What the buffered bytes amount to.
 enum Examination {
-    /// A valid frame of this many bytes starts the buffer.
-    Frame(FrameHeader, usize),
+    /// A valid frame of this header and layout starts the buffer.
+    Frame(FrameHeader, FrameLayout),
     /// The candidate at the start of the buffer cannot be a valid frame.
     Reject,
     /// More bytes are needed to decide: nothing is decided before the buffer holds this many.
@@ -230,18 +369,13 @@ impl FrameParser {
         self.returned_frame_len = 0;
         loop {
             match self.examine() {
-                Examination::Frame(header, len) => {
+                Examination::Frame(header, layout) => {
+                    let len = layout.total_len();
                     self.returned_frame_len = len;
                     self.stats.frames = self.stats.frames.wrapping_add(1);
                     self.stats.bytes_in_frames =
                         self.stats.bytes_in_frames.wrapping_add(len as u32);
-                    let payload_start = match header.version {
-                        MavlinkVersion::V1 => V1_HEADER_LEN,
-                        MavlinkVersion::V2 => V2_HEADER_LEN,
-                    };
-                    let signature = if header.signed { SIGNATURE_LEN } else { 0 };
-                    let payload_end = len.saturating_sub(CHECKSUM_LEN + signature);
-                    let payload = self.buffer.get(payload_start..payload_end).unwrap_or(&[]);
+                    let payload = self.buffer.get(layout.payload()).unwrap_or(&[]);
                     let bytes = self.buffer.get(..len).unwrap_or(&[]);
                     return Some(Frame {
                         header,
@@ -304,81 +438,35 @@ impl FrameParser {
             .position(|&b| b == MAGIC_V2 || b == MAGIC_V1)
             .unwrap_or(self.buffer.len());
         self.discard(garbage);
-        let buffered = self.buffer.len();
-        let (header, payload_len, header_len, trailer_len) = match self.buffer.as_slice() {
-            [
-                MAGIC_V2,
-                len,
-                incompat,
-                _compat,
-                sequence,
-                system_id,
-                component_id,
-                id0,
-                id1,
-                id2,
-                ..,
-            ] => {
-                let signed = incompat & INCOMPAT_FLAG_SIGNED != 0;
-                if incompat & !INCOMPAT_FLAG_SIGNED != 0 {
-                    self.stats.incompatible_flags = self.stats.incompatible_flags.wrapping_add(1);
-                    return Examination::Reject;
-                }
-                let header = FrameHeader {
-                    version: MavlinkVersion::V2,
-                    sequence: *sequence,
-                    system_id: *system_id,
-                    component_id: *component_id,
-                    message_id: u32::from_le_bytes([*id0, *id1, *id2, 0]),
-                    signed,
-                };
-                let signature = if signed { SIGNATURE_LEN } else { 0 };
-                (
-                    header,
-                    usize::from(*len),
-                    V2_HEADER_LEN,
-                    CHECKSUM_LEN + signature,
-                )
-            }
-            [MAGIC_V1, len, sequence, system_id, component_id, id, ..] => {
-                let header = FrameHeader {
-                    version: MavlinkVersion::V1,
-                    sequence: *sequence,
-                    system_id: *system_id,
-                    component_id: *component_id,
-                    message_id: u32::from(*id),
-                    signed: false,
-                };
-                (header, usize::from(*len), V1_HEADER_LEN, CHECKSUM_LEN)
-            }
-            [MAGIC_V2, ..] => return Examination::NeedMore(V2_HEADER_LEN),
-            [MAGIC_V1, ..] => return Examination::NeedMore(V1_HEADER_LEN),
-            _ => return Examination::NeedMore(1),
+        let (Some(layout), Some(header)) = (
+            FrameLayout::of_prefix(&self.buffer),
+            FrameHeader::read(&self.buffer),
+        ) else {
+            return match self.buffer.first() {
+                Some(&MAGIC_V2) => Examination::NeedMore(V2_HEADER_LEN),
+                Some(&MAGIC_V1) => Examination::NeedMore(V1_HEADER_LEN),
+                _ => Examination::NeedMore(1),
+            };
         };
+        if layout.incompat_flags & !INCOMPAT_FLAG_SIGNED != 0 {
+            self.stats.incompatible_flags = self.stats.incompatible_flags.wrapping_add(1);
+            return Examination::Reject;
+        }
         let Some(spec) = self.spec(header.message_id) else {
             self.stats.unknown_message = self.stats.unknown_message.wrapping_add(1);
             return Examination::Reject;
         };
-        if payload_len > spec.max_payload_len {
+        if layout.payload_len > spec.max_payload_len {
             self.stats.oversize_length = self.stats.oversize_length.wrapping_add(1);
             return Examination::Reject;
         }
-        let crc_end = header_len + payload_len;
-        let frame_len = crc_end + trailer_len;
-        if buffered < frame_len {
-            return Examination::NeedMore(frame_len);
-        }
-        let (Some(covered), Some(&[crc_lo, crc_hi])) = (
-            self.buffer.get(1..crc_end),
-            self.buffer.get(crc_end..crc_end + CHECKSUM_LEN),
-        ) else {
-            return Examination::NeedMore(frame_len);
-        };
-        if Checksum::of_frame(covered, spec.crc_extra) == u16::from_le_bytes([crc_lo, crc_hi]) {
-            Examination::Frame(header, frame_len)
-        } else {
-            self.stats.bad_crc = self.stats.bad_crc.wrapping_add(1);
-            Examination::Reject
+        match layout.checksum_matches(&self.buffer, spec.crc_extra) {
+            None => Examination::NeedMore(layout.total_len()),
+            Some(true) => Examination::Frame(header, layout),
+            Some(false) => {
+                self.stats.bad_crc = self.stats.bad_crc.wrapping_add(1);
+                Examination::Reject
+            }
         }
     }
 }
@@ -502,12 +590,8 @@ impl FrameEncoder {
             self.stats.dropped = self.stats.dropped.wrapping_add(1);
             return Err(TxFull);
         };
-        let signature_len = if self.signer.is_some() {
-            SIGNATURE_LEN
-        } else {
-            0
-        };
-        let frame_len = V2_HEADER_LEN + payload.len() + CHECKSUM_LEN + signature_len;
+        let layout = FrameLayout::v2(payload.len(), self.signer.is_some());
+        let frame_len = layout.total_len();
         if self.buffer.capacity() - self.buffer.len() < frame_len {
             self.stats.dropped = self.stats.dropped.wrapping_add(1);
             return Err(TxFull);
@@ -516,11 +600,7 @@ impl FrameEncoder {
         let header = [
             MAGIC_V2,
             payload_len,
-            if self.signer.is_some() {
-                INCOMPAT_FLAG_SIGNED
-            } else {
-                0
-            },
+            layout.incompat_flags,
             0,
             sequence,
             self.system_id,

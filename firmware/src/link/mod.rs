@@ -56,6 +56,8 @@ pub mod vehicle;
 #[cfg(test)]
 mod discovery_tests;
 #[cfg(test)]
+mod frame_tests;
+#[cfg(test)]
 mod signing_tests;
 #[cfg(test)]
 mod tests;
