@@ -222,8 +222,9 @@ impl std::fmt::Debug for LinkedSimulation {
     }
 }
 
-fn link_error(e: anyhow::Error) -> SimError {
-    SimError::Link(format!("{e:#}"))
+/// A link error as the simulation's (each link error's message names its cause).
+fn link_error(e: impl std::error::Error) -> SimError {
+    SimError::Link(e.to_string())
 }
 
 impl LinkedSimulation {

@@ -736,20 +736,20 @@ impl FirmwareEnd {
         link: &crate::link::LinkSpec,
         vehicle: Box<CaveVehicle>,
     ) -> Result<(Box<dyn crate::link::Transport>, FirmwareEnd), MissionSetupError> {
-        use crate::link::{InProcess, LinkSpec, Tcp, Transport, Udp};
+        use crate::link::{InProcess, LinkSpec, Tcp, Transport, TransportError, Udp};
         use crate::linked::CONNECT_TIMEOUT;
-        let setup = |e: anyhow::Error| MissionSetupError::Setup(format!("{e:#}"));
-        let thread = |connect: Box<dyn FnOnce() -> anyhow::Result<Box<dyn Transport>> + Send>,
-                      mut vehicle: Box<CaveVehicle>| {
+        let setup = |e: TransportError| MissionSetupError::Setup(e.to_string());
+        type Connect = Box<dyn FnOnce() -> Result<Box<dyn Transport>, TransportError> + Send>;
+        let thread = |connect: Connect, mut vehicle: Box<CaveVehicle>| {
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             let flag = stop.clone();
             let handle = std::thread::Builder::new()
                 .name("firmware".into())
                 .stack_size(FIRMWARE_THREAD_STACK)
                 .spawn(move || {
-                    let mut transport = connect().map_err(|e| format!("{e:#}"))?;
+                    let mut transport = connect().map_err(|e| e.to_string())?;
                     crate::link::serve_vehicle(&mut *vehicle, transport.as_mut(), &flag)
-                        .map_err(|e| format!("{e:#}"))?;
+                        .map_err(|e| e.to_string())?;
                     Ok(FirmwareRecord::of(&vehicle))
                 })
                 .map_err(|e| MissionSetupError::Setup(format!("firmware thread: {e}")))?;

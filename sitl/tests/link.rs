@@ -389,7 +389,7 @@ fn the_cave_vehicle_rides_out_a_hold_failsafe_over_the_link() {
 struct DeafToTheGroundStation(Box<dyn Transport>);
 
 impl Transport for DeafToTheGroundStation {
-    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+    fn send(&mut self, bytes: &[u8]) -> Result<(), sitl::link::TransportError> {
         let mut splitter = sitl::link::FrameSplitter::default();
         splitter.push(bytes);
         let mut passed = Vec::new();
@@ -409,7 +409,7 @@ impl Transport for DeafToTheGroundStation {
         &mut self,
         buffer: &mut Vec<u8>,
         timeout: std::time::Duration,
-    ) -> anyhow::Result<usize> {
+    ) -> Result<usize, sitl::link::TransportError> {
         self.0.receive(buffer, timeout)
     }
 }
