@@ -4,7 +4,8 @@
 mod common;
 
 use common::TestDir;
-use sitl::link::{DEFAULT_GCS, FrameSplitter, TLOG_EPOCH_US, ground_station, tlog_epoch_us};
+use firmware::link::frame::{FrameHeader, FrameLayout};
+use sitl::link::{DEFAULT_GCS, TLOG_EPOCH_US, TlogReader, ground_station, tlog_epoch_us};
 use std::process::Command;
 
 #[test]
@@ -33,22 +34,14 @@ fn tlog_stamps_are_the_wall_clock_at_real_time_and_simulated_time_otherwise() {
     assert_eq!(tlog_epoch_us(Some(2.0), start), TLOG_EPOCH_US);
 }
 
-/// The flags byte of each frame in a tlog, with its message id.
+/// The sender, incompatibility flags and message id of each frame in a tlog.
 fn tlog_frames(bytes: &[u8]) -> Vec<(u8, u8, u32)> {
-    let mut rest = bytes;
+    let mut log = TlogReader::new(bytes);
     let mut frames = Vec::new();
-    while rest.len() > 8 {
-        let tail = &rest[8..];
-        let signed = tail[0] == 0xFD && tail[2] & 1 != 0;
-        let len = usize::from(tail[1])
-            + if tail[0] == 0xFD { 12 } else { 8 }
-            + if signed { 13 } else { 0 };
-        let mut splitter = FrameSplitter::default();
-        splitter.push(&tail[..len]);
-        assert!(splitter.next_frame_bytes().is_some(), "a whole frame");
-        let id = u32::from_le_bytes([tail[7], tail[8], tail[9], 0]);
-        frames.push((tail[5], tail[2], id));
-        rest = &tail[len..];
+    while let Some(record) = log.next_record().unwrap() {
+        let layout = FrameLayout::of_prefix(record.frame).unwrap();
+        let header = FrameHeader::read(record.frame).unwrap();
+        frames.push((header.system_id, layout.incompat_flags, header.message_id));
     }
     frames
 }

@@ -6,7 +6,7 @@ mod common;
 
 use common::{READY_TIMEOUT, TestDir};
 use shared::mavlink::Message;
-use sitl::link::{FrameSplitter, TLOG_EPOCH_US, frame_message};
+use sitl::link::{TLOG_EPOCH_US, TlogReader, frame_message};
 use std::io::{BufRead, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -57,19 +57,12 @@ fn read_tlog(bytes: &[u8]) -> (Vec<u64>, Vec<String>) {
 
 /// [`read_tlog`], the AQWUA messages by their own names when `aqwua_names`.
 fn read_tlog_as(bytes: &[u8], aqwua_names: bool) -> (Vec<u64>, Vec<String>) {
-    let mut rest = bytes;
+    let mut log = TlogReader::new(bytes);
     let mut stamps = Vec::new();
     let mut names = Vec::new();
-    while rest.len() > 8 {
-        let (stamp, tail) = rest.split_at(8);
-        stamps.push(u64::from_be_bytes(stamp.try_into().unwrap()));
-        let mut splitter = FrameSplitter::default();
-        let len = usize::from(tail[1]) + if tail[0] == 0xFD { 12 } else { 8 };
-        splitter.push(&tail[..len]);
-        let frame = splitter
-            .next_frame()
-            .expect("a valid frame after each stamp");
-        let message = frame_message(&frame).unwrap();
+    while let Some(record) = log.next_record().unwrap() {
+        stamps.push(record.stamp_us);
+        let message = frame_message(record.frame).unwrap();
         // pymavlink's common set names the project's own messages by id.
         names.push(
             if !aqwua_names && message.message_name().starts_with("AQWUA_") {
@@ -78,7 +71,6 @@ fn read_tlog_as(bytes: &[u8], aqwua_names: bool) -> (Vec<u64>, Vec<String>) {
                 message.message_name().to_string()
             },
         );
-        rest = &tail[len..];
     }
     (stamps, names)
 }
@@ -296,19 +288,10 @@ fn ground_station_session_in(
 
 /// The stamps of the whole frames of a tlog whose writer was killed (its tail may be cut).
 fn flushed_stamps(bytes: &[u8]) -> Vec<u64> {
-    let mut rest = bytes;
+    let mut log = TlogReader::new(bytes);
     let mut stamps = Vec::new();
-    while rest.len() > 10 {
-        let (stamp, tail) = rest.split_at(8);
-        let signed = tail[0] == 0xFD && tail[2] & 1 != 0;
-        let len = usize::from(tail[1])
-            + if tail[0] == 0xFD { 12 } else { 8 }
-            + if signed { 13 } else { 0 };
-        if tail.len() < len {
-            break;
-        }
-        stamps.push(u64::from_be_bytes(stamp.try_into().unwrap()));
-        rest = &tail[len..];
+    while let Ok(Some(record)) = log.next_record() {
+        stamps.push(record.stamp_us);
     }
     stamps
 }

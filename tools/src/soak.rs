@@ -13,15 +13,12 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use firmware::link::frame::V2_HEADER_LEN;
-use firmware::link::frame::{CHECKSUM_LEN, INCOMPAT_FLAG_SIGNED, SIGNATURE_LEN, V1_HEADER_LEN};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
 use serde::Serialize;
-use shared::mavlink::{MAGIC_V1, MAGIC_V2};
-use sitl::link::{FrameSplitter, LinkSpec};
+use sitl::link::{LinkSpec, TlogReader};
 use sitl::linked::LinkOptions;
 use sitl::mission::{MissionOptions, MissionRun, MissionSetupError, MissionSpec, MissionStart};
 
@@ -284,86 +281,32 @@ pub struct TlogSummary {
     pub bytes: u64,
 }
 
-/// Reads until `buf` is full or the input ends; returns the bytes read.
-fn read_up_to(reader: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
-    let mut filled = 0;
-    while filled < buf.len() {
-        match reader.read(buf.get_mut(filled..).unwrap_or(&mut [])) {
-            Ok(0) => break,
-            Ok(n) => filled += n,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(filled)
-}
-
 /// Checks a MAVProxy-style `.tlog` (per record: 8 bytes big-endian microseconds, then one
-/// whole MAVLink frame, `sitl::link::TlogWriter`): every frame's checksum matches the
-/// dialect (checked by the simulator's own `FrameSplitter`), no trailing partial record, the
-/// timestamps never go back, and there is at least one frame. The error names the record
+/// whole MAVLink frame): it reads back whole with the simulator's own reader
+/// ([`TlogReader`]: every frame's checksum matches the dialect, no trailing partial record),
+/// the timestamps never go back, and there is at least one frame. The error names the record
 /// and its byte offset.
 pub fn check_tlog(reader: impl Read) -> Result<TlogSummary, String> {
-    let mut reader = std::io::BufReader::new(reader);
-    let mut splitter = FrameSplitter::default();
-    let mut summary = TlogSummary::default();
+    let mut log = TlogReader::new(reader);
     let mut last_stamp = 0u64;
-    let mut frame = Vec::new();
-    loop {
-        let offset = summary.bytes;
-        let record = summary.frames;
-        let at = |what: &str| format!("record {record} at byte {offset}: {what}");
-        let io = |e: std::io::Error| at(&format!("read error: {e}"));
-        let mut stamp = [0u8; 8];
-        match read_up_to(&mut reader, &mut stamp).map_err(io)? {
-            0 => break,
-            8 => {}
-            n => return Err(at(&format!("truncated timestamp ({n} of 8 bytes)"))),
+    let mut frames = 0;
+    while let Some(record) = log.next_record().map_err(|e| e.to_string())? {
+        if record.stamp_us < last_stamp {
+            return Err(format!(
+                "record {} at byte {}: timestamp {} us goes back from {last_stamp} us",
+                record.index, record.offset, record.stamp_us
+            ));
         }
-        let stamp = u64::from_be_bytes(stamp);
-        if stamp < last_stamp {
-            return Err(at(&format!(
-                "timestamp {stamp} us goes back from {last_stamp} us"
-            )));
-        }
-        last_stamp = stamp;
-        let mut start = [0u8; 3];
-        let got = read_up_to(&mut reader, &mut start).map_err(io)?;
-        let len = match start {
-            [MAGIC_V2, payload, incompat] if got == 3 => {
-                let signature = if incompat & INCOMPAT_FLAG_SIGNED != 0 {
-                    SIGNATURE_LEN
-                } else {
-                    0
-                };
-                V2_HEADER_LEN + usize::from(payload) + CHECKSUM_LEN + signature
-            }
-            [MAGIC_V1, payload, _] if got == 3 => {
-                V1_HEADER_LEN + usize::from(payload) + CHECKSUM_LEN
-            }
-            _ if got < 3 => return Err(at("truncated frame header")),
-            _ => return Err(at("no MAVLink magic byte after the timestamp")),
-        };
-        frame.clear();
-        frame.extend_from_slice(&start);
-        frame.resize(len, 0);
-        let got = read_up_to(&mut reader, frame.get_mut(3..).unwrap_or(&mut [])).map_err(io)?;
-        if got + 3 < len {
-            return Err(at(&format!("truncated frame ({} of {len} bytes)", got + 3)));
-        }
-        let skipped = splitter.skipped;
-        splitter.push(&frame);
-        let whole = splitter.next_frame_bytes().map(<[u8]>::len);
-        if whole != Some(len) || splitter.skipped != skipped {
-            return Err(at("frame checksum does not match"));
-        }
-        summary.frames += 1;
-        summary.bytes += 8 + len as u64;
+        last_stamp = record.stamp_us;
+        frames += 1;
     }
-    if summary.frames == 0 {
+    if frames == 0 {
         return Err("the log holds no frame".to_string());
     }
-    Ok(summary)
+    Ok(TlogSummary {
+        frames,
+        bytes: log.bytes_read(),
+    })
 }
 
 /// [`check_tlog`] of a file.
@@ -922,7 +865,7 @@ mod tests {
         };
         // A flipped payload byte of record 5.
         let mut corrupt = log.clone();
-        corrupt[5 * record + 8 + V2_HEADER_LEN + 1] ^= 0x40;
+        corrupt[5 * record + 8 + firmware::link::frame::V2_HEADER_LEN + 1] ^= 0x40;
         fails(&corrupt, "record 5 at byte");
         fails(&corrupt, "checksum");
         // A log cut in the middle of its last frame, or of its last timestamp.
