@@ -4,7 +4,9 @@
 //! Wire format per the MAVLink serialisation spec: `0xFD len incompat compat seq sysid compid
 //! msgid[3] payload crc[2] (signature[13])` for v2, `0xFE len seq sysid compid msgid payload
 //! crc[2]` for v1; the checksum is CRC-16/MCRF4XX over everything after the magic byte, then
-//! the message's CRC_EXTRA.
+//! the message's CRC_EXTRA. [`FrameLayout`] and [`FrameHeader::read`] are that layout, once:
+//! the parser and the encoder here use them, and so do the host's frame splitter and `.tlog`
+//! reader (`sitl::link`).
 
 use super::signing::Signer;
 use heapless::Vec;
@@ -143,8 +145,8 @@ pub struct FrameHeader {
 }
 
 impl FrameHeader {
-    /// The header of the candidate frame at the start of `bytes` (which must start with a
-    /// magic byte); `None` while the header is incomplete. The checksum is not looked at.
+    /// The header of the candidate frame at the start of `bytes`; `None` unless `bytes`
+    /// starts with a magic byte and holds the whole header. The checksum is not looked at.
     pub fn read(bytes: &[u8]) -> Option<Self> {
         match *bytes {
             [
