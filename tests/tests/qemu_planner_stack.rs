@@ -24,8 +24,8 @@ const PLANNER_STACK_ELF: &str = "target/board/thumbv7em-none-eabihf/release/plan
 
 /// The planner's stack budget on the STM32F405: 16 KiB of its 64 KiB CCM, which also holds the
 /// flight stack's state (1,704 B), the 1 kHz loop's and the interrupts' stacks and the
-/// autopilot's own frames around the planner calls. Measured worst: 14,228 B (a scan update);
-/// the budget leaves 2,156 B (13 %) for changes that do not add a buffer.
+/// autopilot's own frames around the planner calls. Measured worst: 14,284 B (a scan update);
+/// the budget leaves 2,100 B (13 %) for changes that do not add a buffer.
 const PLANNER_STACK_BUDGET_BYTES: usize = 16 * 1024;
 
 /// Longest the emulated run may take (about 3.5 s on this machine's 2 shared cores).

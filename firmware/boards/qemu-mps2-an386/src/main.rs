@@ -23,7 +23,7 @@ use core::sync::atomic::{AtomicBool, Ordering};
 
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
-use firmware::mission::{Mission, MissionConfig, MissionStatus};
+use firmware::mission::{Mission, MissionConfig, MissionStatus, Waypoint};
 use firmware::outcome::Outcome;
 use firmware::planning::dstar::NodeId;
 use firmware::planning::energy_table::EnergyTable;
@@ -326,78 +326,103 @@ fn fly(
         if report.ticks > TICK_LIMIT {
             return Err(Failure::TickLimit);
         }
-        let edge_ticks = mission.stats().edge_case_ticks;
-        let nodes = mission.planner().roadmap().live_node_count();
-        let (status, edge_case) = measured(
-            &marks,
-            &mut report,
-            |&(_, edge_case)| match (edge_case, planned) {
-                (true, _) => Step::EdgeCase,
-                (false, false) => Step::InitialSearch,
-                (false, true) => Step::Replan,
-            },
-            || {
-                let status = mission.tick(TICK_BUDGET);
-                (status, mission.stats().edge_case_ticks > edge_ticks)
-            },
-        )?;
-        if edge_case {
-            report.nodes_added_by_edge_case += mission
-                .planner()
-                .roadmap()
-                .live_node_count()
-                .saturating_sub(nodes);
-            if !in_edge_case {
-                report.edge_case_runs += 1;
-            }
-        }
-        in_edge_case = edge_case;
+        let status = plan_tick(&marks, &mut report, mission, planned, &mut in_edge_case)?;
         let next = match status {
             MissionStatus::Planning => continue,
             MissionStatus::Ready { next } | MissionStatus::Returning { next } => next,
             done => break done,
         };
         planned = true;
-        let path = measured(
-            &marks,
-            &mut report,
-            |_| Step::PathExtraction,
-            || {
-                let mut path: Vec<NodeId, PATH_CAPACITY> = Vec::new();
-                mission.planner().path(&mut path).map(|()| path.len())
-            },
-        )?;
-        if let Ok(len) = path {
-            report.paths_extracted += 1;
-            report.longest_path = report.longest_path.max(len);
-        }
-        let (from, to) = (mission.current().voxel, next[0].voxel);
-        match cave::rock_between(from, to) {
-            Some(rock) => measured(
-                &marks,
-                &mut report,
-                |_| Step::ObstacleReport,
-                || mission.obstacle_seen(rock),
-            )?,
-            None => {
-                let at = cave::scan(to, range);
-                let nodes = mission.planner().roadmap().live_node_count();
-                measured(
-                    &marks,
-                    &mut report,
-                    |_| Step::ScanUpdate,
-                    || mission.reached(next[0].node, &at),
-                )?;
-                report.nodes_added_on_the_go += mission
-                    .planner()
-                    .roadmap()
-                    .live_node_count()
-                    .saturating_sub(nodes);
-            }
-        }
+        fly_leg(&marks, &mut report, mission, next[0], range)?;
     };
     print_run(spec, mission, status, &report);
     Ok(report)
+}
+
+/// One planning tick, measured as the initial search, a re-plan or an edge-case step.
+fn plan_tick(
+    marks: &Watermark,
+    report: &mut Report,
+    mission: &mut Mission<EnergyTable<'static>>,
+    planned: bool,
+    in_edge_case: &mut bool,
+) -> Result<MissionStatus, Failure> {
+    let edge_ticks = mission.stats().edge_case_ticks;
+    let nodes = mission.planner().roadmap().live_node_count();
+    let (status, edge_case) = measured(
+        marks,
+        report,
+        |&(_, edge_case)| match (edge_case, planned) {
+            (true, _) => Step::EdgeCase,
+            (false, false) => Step::InitialSearch,
+            (false, true) => Step::Replan,
+        },
+        || {
+            let status = mission.tick(TICK_BUDGET);
+            (status, mission.stats().edge_case_ticks > edge_ticks)
+        },
+    )?;
+    if edge_case {
+        report.nodes_added_by_edge_case += mission
+            .planner()
+            .roadmap()
+            .live_node_count()
+            .saturating_sub(nodes);
+        if !*in_edge_case {
+            report.edge_case_runs += 1;
+        }
+    }
+    *in_edge_case = edge_case;
+    Ok(status)
+}
+
+/// Extracts the path, then flies to `next`: an obstacle report when rock lies between, else a
+/// scan update at the node reached.
+fn fly_leg(
+    marks: &Watermark,
+    report: &mut Report,
+    mission: &mut Mission<EnergyTable<'static>>,
+    next: Waypoint,
+    range: f32,
+) -> Result<(), Failure> {
+    let path = measured(
+        marks,
+        report,
+        |_| Step::PathExtraction,
+        || {
+            let mut path: Vec<NodeId, PATH_CAPACITY> = Vec::new();
+            mission.planner().path(&mut path).map(|()| path.len())
+        },
+    )?;
+    if let Ok(len) = path {
+        report.paths_extracted += 1;
+        report.longest_path = report.longest_path.max(len);
+    }
+    let (from, to) = (mission.current().voxel, next.voxel);
+    match cave::rock_between(from, to) {
+        Some(rock) => measured(
+            marks,
+            report,
+            |_| Step::ObstacleReport,
+            || mission.obstacle_seen(rock),
+        )?,
+        None => {
+            let at = cave::scan(to, range);
+            let nodes = mission.planner().roadmap().live_node_count();
+            measured(
+                marks,
+                report,
+                |_| Step::ScanUpdate,
+                || mission.reached(next.node, &at),
+            )?;
+            report.nodes_added_on_the_go += mission
+                .planner()
+                .roadmap()
+                .live_node_count()
+                .saturating_sub(nodes);
+        }
+    }
+    Ok(())
 }
 
 fn print_run(
