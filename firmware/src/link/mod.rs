@@ -45,6 +45,7 @@ pub mod command;
 pub mod discovery;
 pub mod flight_params;
 pub mod frame;
+pub mod global;
 pub mod hil;
 pub mod mission;
 pub mod params;
