@@ -134,7 +134,9 @@ impl core::fmt::Display for ItemFrameError {
 /// The local NED target of a MISSION_ITEM_INT / COMMAND_INT position: `x`, `y` as sent (1e-7
 /// degree in the global frames, 1e-4 m in MAV_FRAME_LOCAL_NED), `z` in metres (altitude above
 /// mean sea level in MAV_FRAME_GLOBAL_INT, above home in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, down
-/// in MAV_FRAME_LOCAL_NED).
+/// in MAV_FRAME_LOCAL_NED). The `_INT` frames are deprecated synonyms that ground stations
+/// still send, so both spellings are read.
+#[allow(deprecated)]
 pub fn item_target(
     origin: &GeoOrigin,
     home: &Home,
@@ -225,6 +227,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(deprecated)]
     fn global_mission_items_land_on_their_local_points() {
         let origin = GeoOrigin::default();
         let home = Home::at(&origin, [0.0, 0.0, -2.0]).unwrap();
