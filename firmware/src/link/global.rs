@@ -45,8 +45,8 @@ pub fn heading_cdeg(attitude: [f32; 4]) -> u16 {
     if !yaw.is_finite() {
         return HEADING_UNKNOWN;
     }
-    let cdeg = libm::roundf(yaw.to_degrees() * 100.0);
-    (cdeg.rem_euclid(36_000.0) as u16) % 36_000
+    let cdeg = libm::roundf(yaw.to_degrees() * 100.0) as i32;
+    cdeg.rem_euclid(36_000) as u16
 }
 
 /// Centimetres per second of a velocity component, saturated to `i16`.
@@ -258,17 +258,18 @@ mod tests {
                 assert!((a - b).abs() < 0.01, "{got:?}");
             }
         }
-        assert_eq!(
-            item_target(
-                &origin,
-                &home,
-                MavFrame::MAV_FRAME_LOCAL_NED,
-                12_000,
-                -75_000,
-                -1.0
-            ),
-            Ok([1.2, -7.5, -1.0])
-        );
+        let local = item_target(
+            &origin,
+            &home,
+            MavFrame::MAV_FRAME_LOCAL_NED,
+            12_000,
+            -75_000,
+            -1.0,
+        )
+        .unwrap();
+        for (a, b) in local.iter().zip([1.2, -7.5, -1.0]) {
+            assert!((a - b).abs() < 1e-5, "{local:?}");
+        }
         assert_eq!(
             item_target(&origin, &home, MavFrame::MAV_FRAME_BODY_FRD, 0, 0, 0.0),
             Err(ItemFrameError::Unsupported)
