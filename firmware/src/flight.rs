@@ -412,6 +412,21 @@ impl FlightStack {
         self.trajectory.as_ref().map(|(t, _)| t)
     }
 
+    /// What the vehicle is doing.
+    pub fn mode(&self) -> FlightMode {
+        self.mode
+    }
+
+    /// True once the current trajectory has ended (holding at its goal).
+    pub fn trajectory_complete(&self) -> bool {
+        self.trajectory_complete
+    }
+
+    /// Which medium the vehicle is in.
+    pub fn medium(&self) -> Medium {
+        self.medium
+    }
+
     /// True when [`Self::arm`] would be accepted: the pre-arm check (the estimator runs).
     pub fn armable(&self) -> bool {
         self.estimator.state() == EstimatorState::Running

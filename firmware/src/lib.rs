@@ -17,8 +17,10 @@
 //! | state estimation (not in the paper) | [`estimator`] |
 //! | failsafes (not in the paper) | [`failsafe`] |
 //! | fixed-rate loops | [`scheduler`], [`flight`] |
+//! | the vehicle's state machine: commands in, events out (not in the paper) | [`commander`] |
 //! | III planning | [`planning`] |
-//! | III online loop, III-D hand-over to the trajectory generator | [`mission`] |
+//! | III online loop, III-D hand-over to the trajectory generator | [`mission`], [`autopilot`] |
+//! | the cave application (the autopilot as the commander's program) | [`cave`] |
 //! | why a mission ended (the words every caller prints) | [`outcome`] |
 #![no_std]
 // Flight code never panics: a full buffer or bad input is a returned error or a reported state.
@@ -35,6 +37,8 @@
 )]
 
 pub mod autopilot;
+pub mod cave;
+pub mod commander;
 pub mod control;
 pub mod estimator;
 pub mod failsafe;

@@ -94,8 +94,12 @@ pub enum TrajectoryError {
 impl core::fmt::Display for TrajectoryError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(match self {
-            TrajectoryError::NonFiniteInput => "a node, the start state or a duration is not finite",
-            TrajectoryError::InvalidCruiseSpeed => "the cruise speed is not a finite positive number",
+            TrajectoryError::NonFiniteInput => {
+                "a node, the start state or a duration is not finite"
+            }
+            TrajectoryError::InvalidCruiseSpeed => {
+                "the cruise speed is not a finite positive number"
+            }
             TrajectoryError::SingularSystem => "the trajectory's linear system is singular",
         })
     }

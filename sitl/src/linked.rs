@@ -10,6 +10,7 @@ use crate::link::{
 use crate::physics::{Physics, RigidBodyState};
 use crate::sensors::Sensors;
 use crate::sim::{FirmwareView, Pilot, SimConfig, SimError, SimulatedHardware};
+use firmware::commander::Command;
 use firmware::flight::FlightStack;
 use firmware::hal::{MotorOutputs, RangeScan, SensorBus};
 use firmware::link::frame::FrameEncoder;
@@ -367,7 +368,7 @@ impl LinkedSimulation {
         &self.link
     }
 
-    /// What the scripted ground station ([`Pilot::arm`], [`Pilot::fly_to`],
+    /// What the scripted ground station ([`Pilot::command`],
     /// [`Self::upload_mission`]) had to repeat so far.
     pub fn script_counters(&self) -> ScriptCounters {
         self.script_counters
@@ -576,7 +577,7 @@ impl LinkedSimulation {
     /// [`COMMAND_MAX_ATTEMPTS`] transmissions. Before a resend the HEARTBEAT is read, as a
     /// ground station's operator would: if it shows the command's effect (a state change to
     /// the one the command leads to), the ack was lost, and the command is not sent again.
-    fn command(&mut self, command: MavCmd, param1: f32) -> Result<(), SimError> {
+    fn command_long(&mut self, command: MavCmd, param1: f32) -> Result<(), SimError> {
         self.acks.clear();
         let id = command as u16;
         let before = self.telemetry.custom_mode;
@@ -741,18 +742,22 @@ impl Pilot for LinkedSimulation {
         self.tick(false)
     }
 
-    fn arm(&mut self) -> Result<(), SimError> {
-        self.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-    }
-
-    /// Arming over MAVLink holds the estimated position; there is no hold command.
-    fn hold(&mut self, _target: [f64; 3]) -> Result<(), SimError> {
-        Ok(())
-    }
-
-    fn fly_to(&mut self, target: [f64; 3]) -> Result<(), SimError> {
-        self.upload_mission(&[target])?;
-        self.command(MavCmd::MAV_CMD_MISSION_START, 0.0)
+    /// The command as a ground station sends it: COMMAND_LONG, a goal as a mission of one
+    /// uploaded and started. Arming over MAVLink holds the estimated position; there is no
+    /// hold command (a hold is accepted as done), and the forced disarm and the item range of
+    /// a start are not sent (the scenarios use neither).
+    fn command(&mut self, command: Command) -> Result<(), SimError> {
+        match command {
+            Command::Arm { .. } => self.command_long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0),
+            Command::Disarm { .. } => self.command_long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0),
+            Command::StartMission { .. } => self.command_long(MavCmd::MAV_CMD_MISSION_START, 0.0),
+            Command::ReturnToStart => self.command_long(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0),
+            Command::Hold { .. } => Ok(()),
+            Command::FlyTo { target } => {
+                self.upload_mission(&[target.map(f64::from)])?;
+                self.command_long(MavCmd::MAV_CMD_MISSION_START, 0.0)
+            }
+        }
     }
 
     fn view(&self) -> FirmwareView {

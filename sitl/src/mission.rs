@@ -489,11 +489,14 @@ impl Recorder {
 /// campaign's runner; [`run_linked`] flies the same mission behind MAVLink).
 pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, MissionSetupError> {
     use crate::sim::SimulatedHardware;
+    use firmware::cave::CaveMission;
+    use firmware::commander::{Command, Commander};
     use firmware::hal::{MotorOutputs, SensorBus};
+    const NO_GOALS: &[[f32; 3]] = &[];
 
     let Prepared {
         scenario,
-        mut autopilot,
+        autopilot,
         config,
         initial,
     } = prepare(spec, options)?;
@@ -506,36 +509,44 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
         .map_err(|e| MissionSetupError::Setup(e.to_string()))?;
     hardware.inject_faults(&options.faults, spec.seed);
     let truth = &*scenario.truth;
-    let mut ranges = TruthSensors {
+    let ranges = TruthSensors {
         truth,
         range_m: options.scenario.mission.sensor_range_m,
         faults: options.faults.range_faults(spec.seed),
         time_us: 0,
     };
+    let mut cave = Box::new(CaveMission::new(*autopilot, ranges));
+    let mut commander = Commander::new();
 
     let wall = std::time::Instant::now();
     for _ in 0..ALIGNMENT_TICKS {
         let frame = hardware.read();
-        ranges.time_us = frame.time_us;
-        let command = autopilot.step(&frame, &mut ranges);
+        cave.ranges_mut().time_us = frame.time_us;
+        let command = cave.step(&frame);
         hardware.write(&command);
         hardware.advance_clamped();
     }
-    autopilot
-        .flight_mut()
-        .arm()
-        .map_err(|e| MissionSetupError::Setup(format!("arming refused: {e}")))?;
-    autopilot.start(&mut ranges);
+    let (armed, _) = commander.command(Command::Arm { force: false }, &mut *cave, NO_GOALS);
+    armed.map_err(|e| MissionSetupError::Setup(format!("arming refused: {e}")))?;
+    let start = Command::StartMission {
+        first_item: 0,
+        last_item: 0,
+        resent: false,
+    };
+    let (started, _) = commander.command(start, &mut *cave, NO_GOALS);
+    started.map_err(|e| MissionSetupError::Setup(format!("mission start refused: {e}")))?;
 
     let mut recorder = Recorder::new(&hardware, options);
     let mut nodes = vec![scenario.start.to_array()];
     let mut reached_count = 0u32;
     let reason = loop {
         let frame = hardware.read();
-        ranges.time_us = frame.time_us;
-        let command = autopilot.step(&frame, &mut ranges);
+        cave.ranges_mut().time_us = frame.time_us;
+        let command = cave.step(&frame);
+        let _events = commander.follow(&mut *cave, NO_GOALS);
         hardware.write(&command);
         hardware.advance();
+        let autopilot = cave.autopilot();
         let sample = || {
             let status = autopilot.flight().status();
             let f = |v: firmware::math::Vec3| [f64::from(v.x), f64::from(v.y), f64::from(v.z)];
@@ -563,6 +574,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
             }
         }
     };
+    let autopilot = cave.autopilot();
     let result = recorder.result(
         &hardware,
         reason,
@@ -570,13 +582,16 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
         autopilot.mission().stats(),
         wall,
     );
+    let failsafes = autopilot.flight().failsafe().entered();
+    let stats = autopilot.mission().stats();
+    drop(cave);
     Ok(MissionRun {
         result,
         trace: std::mem::take(&mut recorder.trace),
         scenario,
         nodes,
-        failsafes: autopilot.flight().failsafe().entered(),
-        stats: autopilot.mission().stats(),
+        failsafes,
+        stats,
     })
 }
 
@@ -640,7 +655,7 @@ impl FirmwareRecord {
             outcome: autopilot.outcome(),
             flown: autopilot.flown(),
             stats: autopilot.mission().stats(),
-            ranges: program.range_stats(),
+            ranges: program.ranges().stats(),
             lockstep: vehicle.lockstep_stats(),
             link: vehicle.link_stats(),
             failsafes: vehicle.stack().failsafe().entered(),
@@ -780,7 +795,8 @@ pub fn run_linked(
 ) -> Result<LinkedMissionRun, MissionSetupError> {
     use crate::linked::LinkedSimulation;
     use crate::sim::{Pilot, SimError};
-    use firmware::link::{CaveProgram, FlightState, Vehicle};
+    use firmware::cave::CaveMission;
+    use firmware::link::{FlightState, LinkRanges, Vehicle};
     use shared::mavlink::aqwua::{AQWUA_RANGE_PROBE_DATA, AqwuaRangeRequestKind};
 
     if let Some(why) = unsupported_link(&link.link) {
@@ -792,7 +808,10 @@ pub fn run_linked(
         config,
         initial,
     } = prepare(spec, options)?;
-    let mut vehicle: Box<CaveVehicle> = Box::new(Vehicle::new(CaveProgram::new(*autopilot)));
+    let mut vehicle: Box<CaveVehicle> = Box::new(Vehicle::new(CaveMission::new(
+        *autopilot,
+        LinkRanges::default(),
+    )));
     if let Some(key) = &link.signing_key {
         vehicle.set_signing_key(Some(key.clone()), crate::link::wall_clock_timestamp());
     }

@@ -8,6 +8,7 @@ use crate::energy::EnergyMeter;
 use crate::faults::{FaultPlan, PhysicalFaults, SensorFaults};
 use crate::physics::{Physics, PhysicsConfig, RigidBodyState};
 use crate::sensors::{SensorConfig, Sensors};
+use firmware::commander::{Command, Commander};
 use firmware::flight::{FlightConfig, FlightStack};
 use firmware::hal::{ActuatorFrame, MotorOutputs, SensorBus, SensorFrame};
 use firmware::params::FlightParams;
@@ -196,9 +197,14 @@ impl std::error::Error for SimError {}
 pub struct Simulation {
     /// The flight software.
     pub firmware: FlightStack,
+    /// Its commander: every command of a scenario goes through it ([`Pilot::command`]).
+    pub commander: Commander,
     /// The world around it.
     pub hardware: SimulatedHardware,
 }
+
+/// The direct loop has no uploaded goal list: goals come one at a time.
+const NO_GOALS: &[[f32; 3]] = &[];
 
 impl Simulation {
     /// A simulation with the vehicle in `initial` state.
@@ -206,7 +212,11 @@ impl Simulation {
         let hardware = SimulatedHardware::new(config, initial)?;
         let firmware = FlightStack::new(config.flight, config.params)
             .map_err(|e| SimError::Rates(format!("{e}")))?;
-        Ok(Simulation { firmware, hardware })
+        Ok(Simulation {
+            firmware,
+            commander: Commander::new(),
+            hardware,
+        })
     }
 
     /// Simulated time, s.
@@ -214,9 +224,11 @@ impl Simulation {
         self.hardware.time_us as f64 * 1e-6
     }
 
-    /// One lockstep tick: firmware reads, commands; then physics and meter advance.
+    /// One lockstep tick: firmware reads, commands (the commander follows the goal); then
+    /// physics and meter advance.
     pub fn step(&mut self) {
         self.firmware.run_tick(&mut self.hardware);
+        let _events = self.commander.follow(&mut self.firmware, NO_GOALS);
         self.hardware.advance();
     }
 
@@ -224,6 +236,7 @@ impl Simulation {
     /// firmware runs and reads sensors; the physics does not move.
     pub fn step_clamped(&mut self) {
         self.firmware.run_tick(&mut self.hardware);
+        let _events = self.commander.follow(&mut self.firmware, NO_GOALS);
         self.hardware.advance_clamped();
     }
 }
@@ -253,17 +266,42 @@ pub trait Pilot {
     fn advance(&mut self) -> Result<(), SimError>;
     /// One tick on the stand: the firmware runs, the physics does not move.
     fn advance_clamped(&mut self) -> Result<(), SimError>;
+    /// Hands `command` to the firmware's commander (directly, or as a ground station would
+    /// over MAVLink); a refusal is [`SimError::Refused`].
+    fn command(&mut self, command: Command) -> Result<(), SimError>;
     /// Arms (holding the estimated position).
-    fn arm(&mut self) -> Result<(), SimError>;
+    fn arm(&mut self) -> Result<(), SimError> {
+        self.command(Command::Arm { force: false })
+    }
     /// Holds `target` exactly where the firmware allows it; over MAVLink arming already holds.
-    fn hold(&mut self, target: [f64; 3]) -> Result<(), SimError>;
+    fn hold(&mut self, target: [f64; 3]) -> Result<(), SimError> {
+        self.command(Command::Hold {
+            target: target.map(|c| c as f32),
+        })
+    }
     /// Starts the stop-stop maneuver to `target`.
-    fn fly_to(&mut self, target: [f64; 3]) -> Result<(), SimError>;
+    fn fly_to(&mut self, target: [f64; 3]) -> Result<(), SimError> {
+        self.command(Command::FlyTo {
+            target: target.map(|c| c as f32),
+        })
+    }
     /// The firmware's state.
     fn view(&self) -> FirmwareView;
     /// Simulated time, s.
     fn time(&self) -> f64 {
         self.hardware().time_us as f64 * 1e-6
+    }
+}
+
+/// The name a refusal of `command` is reported under.
+fn command_name(command: Command) -> &'static str {
+    match command {
+        Command::Arm { .. } => "arm",
+        Command::Disarm { .. } => "disarm",
+        Command::StartMission { .. } => "start mission",
+        Command::ReturnToStart => "return to start",
+        Command::Hold { .. } => "hold",
+        Command::FlyTo { .. } => "fly_to",
     }
 }
 
@@ -295,22 +333,11 @@ impl Pilot for Simulation {
         Ok(())
     }
 
-    fn arm(&mut self) -> Result<(), SimError> {
-        self.firmware
-            .arm()
-            .map_err(|e| SimError::Refused(format!("arm: {e}")))
-    }
-
-    fn hold(&mut self, target: [f64; 3]) -> Result<(), SimError> {
-        self.firmware
-            .hold(target.map(|c| c as f32))
-            .map_err(|e| SimError::Refused(format!("hold: {e}")))
-    }
-
-    fn fly_to(&mut self, target: [f64; 3]) -> Result<(), SimError> {
-        self.firmware
-            .fly_to(target.map(|c| c as f32))
-            .map_err(|e| SimError::Refused(format!("fly_to: {e}")))
+    fn command(&mut self, command: Command) -> Result<(), SimError> {
+        let (result, _events) = self
+            .commander
+            .command(command, &mut self.firmware, NO_GOALS);
+        result.map_err(|e| SimError::Refused(format!("{}: {e}", command_name(command))))
     }
 
     fn view(&self) -> FirmwareView {

@@ -3,6 +3,7 @@
 //! firmware's reaction checked against docs/reliability.md "Failsafes", and the vehicle kept
 //! within measured bounds (true tilt, true position).
 
+use firmware::commander::Command;
 use firmware::estimator::INCONSISTENCY_ENTER;
 use firmware::failsafe::{
     DEPTH_TIMEOUT_US, Failsafe, FailsafeSet, IMU_TIMEOUT_US, ODOMETRY_TIMEOUT_US, RejectionCounts,
@@ -16,7 +17,7 @@ use sitl::faults::FaultPlan;
 use sitl::maneuver::{World, tilt_deg};
 use sitl::physics::{PhysicsConfig, RigidBodyState};
 use sitl::sensors::SensorConfig;
-use sitl::sim::{SimConfig, Simulation};
+use sitl::sim::{Pilot, SimConfig, Simulation};
 
 /// The fault window of every flight: it opens half a second into a 2 m leg, under way.
 const FAULT_START_S: f64 = 2.5;
@@ -92,7 +93,7 @@ fn armed(world: World, from: [f64; 3], faults: &[&str]) -> Simulation {
     while sim.time() < 1.0 {
         sim.step_clamped();
     }
-    sim.firmware.arm().unwrap();
+    sim.arm().unwrap();
     sim
 }
 
@@ -151,7 +152,7 @@ fn fly_leg(world: World, from: [f64; 3], to: [f64; 3], faults: &[&str], end_s: f
     let mut reference = Vector3::from(from);
     fly_until(&mut sim, LEG_START_S, &mut record, &mut reference);
     let goal = to.map(|c| c as f32);
-    sim.firmware.fly_to(goal).unwrap();
+    sim.command(Command::FlyTo { target: goal }).unwrap();
     fly_until(&mut sim, end_s, &mut record, &mut reference);
     if record.held {
         // A failsafe still active (the gyro-consistency monitor re-learning a bias) is waited
@@ -162,7 +163,7 @@ fn fly_leg(world: World, from: [f64; 3], to: [f64; 3], faults: &[&str], end_s: f
             fly_until(&mut sim, waited_until, &mut record, &mut reference);
         }
         assert!(record.active_at_end.is_empty(), "not recovered: {record:?}");
-        sim.firmware.fly_to(goal).unwrap();
+        sim.command(Command::FlyTo { target: goal }).unwrap();
         fly_until(&mut sim, end_s + 8.0, &mut record, &mut reference);
     }
     assert_eq!(sim.firmware.status().mode, FlightMode::Hold);
@@ -526,7 +527,6 @@ fn over_mavlink_the_ground_station_is_told_of_the_loss_the_hold_and_the_recovery
     use firmware::link::FlightState;
     use sitl::link::LinkSpec;
     use sitl::linked::{LinkOptions, LinkedSimulation};
-    use sitl::sim::Pilot;
     let (config, initial) = setup(World::OpenAir, AIR_FROM);
     let options = LinkOptions {
         link: LinkSpec::InProcess,

@@ -1,5 +1,6 @@
 //! Issue 6: a failsafe in closed loop (firmware + sitl physics and sensor noise).
 
+use firmware::commander::Command;
 use firmware::failsafe::{Failsafe, ODOMETRY_TIMEOUT_US, RECOVERY_US};
 use firmware::flight::{FlightConfig, FlightMode};
 use firmware::hal::{MotorOutputs, SensorBus};
@@ -10,7 +11,7 @@ use shared::Medium;
 use shared::rotor::RotorConstants;
 use sitl::physics::{PhysicsConfig, RigidBodyState};
 use sitl::sensors::SensorConfig;
-use sitl::sim::{SimConfig, Simulation};
+use sitl::sim::{Pilot, SimConfig, Simulation};
 
 /// One lockstep tick; the odometry sample is withheld when `drop_odometry`.
 fn step(sim: &mut Simulation, drop_odometry: bool) {
@@ -47,9 +48,9 @@ fn an_odometry_dropout_mid_flight_holds_position_under_control_and_recovers() {
     for _ in 0..1000 {
         sim.step_clamped();
     }
-    sim.firmware.arm().expect("arm");
+    sim.arm().expect("arm");
     let goal = [4.0f32, 0.0, -1.0];
-    sim.firmware.fly_to(goal).expect("fly");
+    sim.command(Command::FlyTo { target: goal }).expect("fly");
     // Cruising: 1.5 s into the leg, then the odometry goes silent for 3 s.
     for _ in 0..1500 {
         step(&mut sim, false);
@@ -110,7 +111,8 @@ fn an_odometry_dropout_mid_flight_holds_position_under_control_and_recovers() {
         "estimate back on the odometry"
     );
     // The mission layer resumes: the leg to the goal is flown to its end.
-    sim.firmware.fly_to(goal).expect("accepted after recovery");
+    sim.command(Command::FlyTo { target: goal })
+        .expect("accepted after recovery");
     for _ in 0..12_000 {
         step(&mut sim, false);
     }

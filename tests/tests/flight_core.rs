@@ -9,7 +9,7 @@ use sitl::crossing::fly_crossing;
 use sitl::maneuver::{ManeuverSpec, fly, settling_bands};
 use sitl::physics::{PhysicsConfig, RigidBodyState};
 use sitl::sensors::SensorConfig;
-use sitl::sim::{SimConfig, Simulation};
+use sitl::sim::{Pilot, SimConfig, Simulation};
 
 /// Hovers for `seconds` after alignment; returns (largest deviation from the start, rotor
 /// speeds at the end).
@@ -39,7 +39,7 @@ fn hover(medium: Medium, sensors: SensorConfig, seconds: f64) -> (f64, [f64; 4])
     for _ in 0..1000 {
         sim.step_clamped();
     }
-    sim.firmware.arm().expect("arm");
+    sim.arm().expect("arm");
     assert_eq!(sim.firmware.status().mode, FlightMode::Hold);
     let mut worst = 0.0f64;
     for _ in 0..(seconds * 1000.0) as usize {
@@ -193,7 +193,7 @@ fn a_leg_started_from_a_stop_starts_at_rest_and_stays_on_its_line() {
     for _ in 0..1000 {
         sim.step_clamped();
     }
-    sim.firmware.arm().expect("arm");
+    sim.arm().expect("arm");
     let stop = [3.0f32, -2.0, -1.0];
     let node_time = sim.firmware.follow(stop, stop).expect("stop leg");
     let handover = sim.time() + node_time;

@@ -3,8 +3,11 @@
 //! COMMAND_LONG is decoded by hand rather than through the generated type so that a command
 //! id outside the dialect's `MAV_CMD` enum can still be echoed in its MAV_RESULT_UNSUPPORTED
 //! acknowledgement. Supported commands become a [`PendingCommand`] that the flight stack must
-//! resolve (accept or refuse) into the [`CommandAck`] that answers it.
+//! resolve (accept or refuse) into the [`CommandAck`] that answers it: a translator between
+//! MAVLink and the commander's [`Command`] (`crate::commander`).
 
+use crate::commander::{Command, Refusal};
+use crate::flight::CommandError;
 use shared::mavlink::aqwua::{
     COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MavCmd, MavResult,
 };
@@ -88,34 +91,7 @@ impl CommandRequest {
     }
 }
 
-/// The commands the vehicle acts on.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum VehicleCommand {
-    /// MAV_CMD_COMPONENT_ARM_DISARM, param1 = 1.
-    Arm {
-        /// param2 = 21196: skip the pre-arm checks.
-        force: bool,
-    },
-    /// MAV_CMD_COMPONENT_ARM_DISARM, param1 = 0.
-    Disarm {
-        /// param2 = 21196: disarm even in flight.
-        force: bool,
-    },
-    /// MAV_CMD_MISSION_START: fly the uploaded mission.
-    StartMission {
-        /// param1: first item (0 = start).
-        first_item: u16,
-        /// param2: last item (0 = the last).
-        last_item: u16,
-        /// A retransmission (`confirmation > 0`, MAVLink command protocol): the first copy
-        /// may have been executed and only its ack lost.
-        resent: bool,
-    },
-    /// MAV_CMD_NAV_RETURN_TO_LAUNCH: return to the start position.
-    ReturnToStart,
-}
-
-/// The flight stack's answer to a [`VehicleCommand`].
+/// The answer to a [`Command`], as COMMAND_ACK gives it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CommandDecision {
     /// Executed or started.
@@ -126,6 +102,30 @@ pub enum CommandDecision {
     TemporarilyRejected,
     /// Executing failed.
     Failed,
+}
+
+impl CommandDecision {
+    /// The answer to the commander's decision. Refusals of the stack map to: estimator not
+    /// ready or a failsafe hold -> temporarily rejected (retry after alignment or once it
+    /// clears); not armed or an invalid goal -> denied; no trajectory -> failed. The
+    /// commander's own refusals (a disarm in flight, no start position, no goal, items out
+    /// of range) are denied.
+    pub fn of(decision: Result<(), Refusal>) -> Self {
+        match decision {
+            Ok(()) => CommandDecision::Accepted,
+            Err(Refusal::Flight(CommandError::EstimatorNotReady | CommandError::FailsafeHold)) => {
+                CommandDecision::TemporarilyRejected
+            }
+            Err(Refusal::Flight(CommandError::TrajectoryFailed)) => CommandDecision::Failed,
+            Err(
+                Refusal::Flight(CommandError::NotArmed | CommandError::InvalidTarget)
+                | Refusal::InFlight(_)
+                | Refusal::NotArmed
+                | Refusal::NoMission
+                | Refusal::ItemRange,
+            ) => CommandDecision::Denied,
+        }
+    }
 }
 
 /// A COMMAND_ACK to send, addressed to the command's sender.
@@ -165,14 +165,14 @@ impl CommandAck {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[must_use = "a pending command must be resolved into its COMMAND_ACK"]
 pub struct PendingCommand {
-    command: VehicleCommand,
+    command: Command,
     command_id: u16,
     sender: (u8, u8),
 }
 
 impl PendingCommand {
     /// What the ground station asked for.
-    pub fn command(&self) -> VehicleCommand {
+    pub fn command(&self) -> Command {
         self.command
     }
 
@@ -204,21 +204,21 @@ pub fn interpret(request: &CommandRequest, sender: (u8, u8)) -> Result<PendingCo
     let command = if request.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM as u16 {
         let force = p2 == FORCE_ARM_DISARM_MAGIC;
         if p1 == 1.0 {
-            VehicleCommand::Arm { force }
+            Command::Arm { force }
         } else if p1 == 0.0 {
-            VehicleCommand::Disarm { force }
+            Command::Disarm { force }
         } else {
             return Err(ack(request.command, MavResult::MAV_RESULT_DENIED, sender));
         }
     } else if request.command == MavCmd::MAV_CMD_MISSION_START as u16 {
         // `as` saturates and maps NaN to 0, the protocol's "default".
-        VehicleCommand::StartMission {
+        Command::StartMission {
             first_item: p1 as u16,
             last_item: p2 as u16,
             resent: request.confirmation > 0,
         }
     } else if request.command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH as u16 {
-        VehicleCommand::ReturnToStart
+        Command::ReturnToStart
     } else {
         return Err(ack(
             request.command,

@@ -16,10 +16,12 @@
 //! - [`flight_params`]: the flight stack's gains as a [`ParameterTable`];
 //! - [`signing`]: MAVLink 2 message signing (see "Signing" below);
 //! - [`vehicle`]: [`Vehicle`], a [`FlightProgram`] (the flight stack alone, or the cave
-//!   autopilot of [`cave`]) behind the endpoint, which a board binary (or the simulator) runs
-//!   over any byte stream;
-//! - [`cave`]: [`CaveProgram`], the cave-mission autopilot with its range sensors read over
-//!   the link (AQWUA_RANGE_REQUEST out, AQWUA_RANGE_SCAN and AQWUA_RANGE_PROBE in).
+//!   mission of `crate::cave`) and its commander (`crate::commander`) behind the endpoint,
+//!   which a board binary (or the simulator) runs over any byte stream; it translates
+//!   MAVLink commands into the commander's and its events into telemetry;
+//! - [`ranges`]: [`LinkRanges`], the range sensors read over the link (AQWUA_RANGE_REQUEST
+//!   out, AQWUA_RANGE_SCAN and AQWUA_RANGE_PROBE in), and [`CaveProgram`], the cave mission
+//!   reading them.
 //!
 //! [`Endpoint`] ties them together: the board shell (or the simulator) feeds received bytes
 //! and the time, acts on the returned [`LinkEvent`]s and drains [`Endpoint::pending_tx`].
@@ -40,7 +42,6 @@
 //! it (the spec's "disable signing"). Every frame sent while a key is set is signed on
 //! [`VEHICLE_LINK_ID`].
 
-pub mod cave;
 pub mod command;
 pub mod discovery;
 pub mod flight_params;
@@ -49,6 +50,7 @@ pub mod hil;
 pub mod mission;
 pub mod params;
 pub mod pil;
+pub mod ranges;
 pub mod signing;
 pub mod telemetry;
 pub mod vehicle;
@@ -62,14 +64,14 @@ mod tests;
 #[cfg(test)]
 mod vehicle_tests;
 
-pub use cave::{CaveProgram, LinkRanges, RangeLinkStats};
-pub use command::{CommandAck, CommandDecision, CommandRequest, PendingCommand, VehicleCommand};
+pub use command::{CommandAck, CommandDecision, CommandRequest, PendingCommand};
 pub use frame::{Frame, FrameEncoder, FrameParser, MessageSpec, ParserStats, TxFull, TxLink};
 pub use mission::{LocalWaypoint, MISSION_CAPACITY, MissionReply, MissionServer};
 pub use params::{ParamError, ParameterServer, ParameterTable};
+pub use ranges::{CaveProgram, LinkRanges, RangeLinkStats};
 pub use signing::{Refusal, SecretKey, Signer, SigningStats, Verifier};
 pub use telemetry::{FlightState, PlannerTelemetry, StatusQueueFull, TelemetrySnapshot};
-pub use vehicle::{FlightProgram, LegProgress, Vehicle};
+pub use vehicle::{FlightProgram, Vehicle};
 
 // PING and PROTOCOL_VERSION are deprecated in common but still used (see [`discovery`]).
 #[allow(deprecated)]

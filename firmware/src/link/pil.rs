@@ -14,10 +14,12 @@
 //! The firmware opens the link with one HEARTBEAT once its UART receives ([`PilLink::announce`]):
 //! bytes sent to an emulated UART before the firmware has enabled it are lost.
 //!
-//! Pure and IO-free: the board shell moves bytes between the UART and [`PilLink`], and calls
-//! [`FlightStack::run_tick`] on the [`Batch`] it returns; the simulator side uses
-//! [`encode_sample`] and [`Answer::decode`].
+//! Pure and IO-free: the board shell moves bytes between the UART and [`PilLink`], hands
+//! commands to [`apply_command`] (the commander decides them) and runs the [`Batch`] it
+//! returns on its [`PilVehicle`]; the simulator side uses [`encode_sample`] and
+//! [`Answer::decode`].
 
+use crate::commander::{Command, Commander, Refusal};
 use crate::flight::{CommandError, FlightConfig, FlightMode, FlightStack, FlightStatus};
 use crate::hal::{
     ActuatorFrame, BatterySample, ImuSample, MotorOutputs, OdometrySample, SensorBus, SensorFrame,
@@ -229,7 +231,7 @@ impl MotorOutputs for Batch {
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum PilRequest {
-    /// Run the stack's base ticks on this batch, then [`PilLink::answer`] it.
+    /// Run the base ticks of this batch ([`PilVehicle::run`]), then [`PilLink::answer`] it.
     Batch(Batch),
     /// Apply with [`apply_command`], then report with [`PilLink::set_command_result`].
     Command(AQWUA_HIL_COMMAND_DATA),
@@ -350,27 +352,69 @@ fn mode_code(mode: FlightMode) -> u8 {
     }
 }
 
-fn refusal(error: CommandError) -> AqwuaHilCommandResult {
-    match error {
-        CommandError::EstimatorNotReady => {
+fn refusal(refusal: Refusal) -> AqwuaHilCommandResult {
+    match refusal {
+        Refusal::Flight(CommandError::EstimatorNotReady) => {
             AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_ESTIMATOR_NOT_READY
         }
-        CommandError::NotArmed => AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_NOT_ARMED,
-        CommandError::InvalidTarget => AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_INVALID,
-        CommandError::TrajectoryFailed | CommandError::FailsafeHold => {
-            AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_FAILED
+        Refusal::Flight(CommandError::NotArmed) | Refusal::NotArmed => {
+            AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_NOT_ARMED
         }
+        Refusal::Flight(CommandError::InvalidTarget) | Refusal::NoMission | Refusal::ItemRange => {
+            AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_INVALID
+        }
+        Refusal::Flight(CommandError::TrajectoryFailed | CommandError::FailsafeHold)
+        | Refusal::InFlight(_) => AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_FAILED,
     }
 }
 
-/// Applies a command to the stack; START replaces it with a fresh, disarmed one (default
-/// loop rates and parameters, the water surface at the command's `water_level`).
+/// The flight stack a board flies over the link, and its commander.
+#[derive(Debug)]
+pub struct PilVehicle {
+    /// The flight stack.
+    pub stack: FlightStack,
+    /// Its commander.
+    pub commander: Commander,
+}
+
+impl PilVehicle {
+    /// Runs every tick of `batch`, then follows the commanded goal.
+    pub fn run(&mut self, batch: &mut Batch) {
+        while !batch.is_done() {
+            self.stack.run_tick(batch);
+        }
+        let _events = self.commander.follow(&mut self.stack, NO_GOALS);
+    }
+}
+
+/// The link carries no goal list: goals come one at a time (FLY_TO).
+const NO_GOALS: &[[f32; 3]] = &[];
+
+/// The commander's command of a link command (`None` for START, which is the link's own).
+/// A DISARM is forced: the simulator stops a run in flight.
+pub fn command_of(command: &AQWUA_HIL_COMMAND_DATA) -> Option<Command> {
+    match command.command {
+        AqwuaHilCommandKind::AQWUA_HIL_COMMAND_ARM => Some(Command::Arm { force: false }),
+        AqwuaHilCommandKind::AQWUA_HIL_COMMAND_DISARM => Some(Command::Disarm { force: true }),
+        AqwuaHilCommandKind::AQWUA_HIL_COMMAND_HOLD => Some(Command::Hold {
+            target: command.target,
+        }),
+        AqwuaHilCommandKind::AQWUA_HIL_COMMAND_FLY_TO => Some(Command::FlyTo {
+            target: command.target,
+        }),
+        AqwuaHilCommandKind::AQWUA_HIL_COMMAND_START => None,
+    }
+}
+
+/// Applies a link command: START replaces the vehicle with a fresh, disarmed one (default
+/// loop rates and parameters, the water surface at the command's `water_level`); the others
+/// go to its commander.
 pub fn apply_command(
-    stack: &mut Option<FlightStack>,
+    vehicle: &mut Option<PilVehicle>,
     command: &AQWUA_HIL_COMMAND_DATA,
 ) -> AqwuaHilCommandResult {
     let accepted = AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_ACCEPTED;
-    if command.command == AqwuaHilCommandKind::AQWUA_HIL_COMMAND_START {
+    let Some(decided) = command_of(command) else {
         if !command.water_level.is_finite() {
             return AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_INVALID;
         }
@@ -379,27 +423,21 @@ pub fn apply_command(
             ..FlightConfig::default()
         };
         return match FlightStack::new(config, FlightParams::default()) {
-            Ok(fresh) => {
-                *stack = Some(fresh);
+            Ok(stack) => {
+                *vehicle = Some(PilVehicle {
+                    stack,
+                    commander: Commander::new(),
+                });
                 accepted
             }
             Err(_) => AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_FAILED,
         };
-    }
-    let Some(stack) = stack.as_mut() else {
+    };
+    let Some(PilVehicle { stack, commander }) = vehicle.as_mut() else {
         return AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_NOT_STARTED;
     };
-    let outcome = match command.command {
-        AqwuaHilCommandKind::AQWUA_HIL_COMMAND_ARM => stack.arm(),
-        AqwuaHilCommandKind::AQWUA_HIL_COMMAND_DISARM => {
-            stack.disarm();
-            Ok(())
-        }
-        AqwuaHilCommandKind::AQWUA_HIL_COMMAND_HOLD => stack.hold(command.target),
-        AqwuaHilCommandKind::AQWUA_HIL_COMMAND_FLY_TO => stack.fly_to(command.target),
-        AqwuaHilCommandKind::AQWUA_HIL_COMMAND_START => Ok(()),
-    };
-    outcome.map_or_else(refusal, |()| accepted)
+    let (result, _events) = commander.command(decided, stack, NO_GOALS);
+    result.map_or_else(refusal, |()| accepted)
 }
 
 /// The firmware's answer to one sample, decoded on the simulator side.
@@ -616,11 +654,9 @@ mod tests {
                         link.set_command_result(result);
                     }
                     PilRequest::Batch(mut batch) => {
-                        let stack = stack.as_mut().unwrap();
-                        while !batch.is_done() {
-                            stack.run_tick(&mut batch);
-                        }
-                        link.answer(&batch, Some(&stack.status())).unwrap();
+                        let vehicle = stack.as_mut().unwrap();
+                        vehicle.run(&mut batch);
+                        link.answer(&batch, Some(&vehicle.stack.status())).unwrap();
                         answered = true;
                     }
                 }

@@ -14,6 +14,7 @@ use shared::mavlink::mavlink_core::{
 use shared::mavlink::{MavHeader, MavMessage, MessageData};
 
 use super::*;
+use crate::commander::Command;
 
 const GCS: (u8, u8) = (255, 190);
 
@@ -426,14 +427,14 @@ fn vehicle_commands_wait_for_the_flight_stack_decision() {
     assert_eq!(
         commands,
         [
-            VehicleCommand::Arm { force: false },
-            VehicleCommand::Disarm { force: true },
-            VehicleCommand::StartMission {
+            Command::Arm { force: false },
+            Command::Disarm { force: true },
+            Command::StartMission {
                 first_item: 0,
                 last_item: 0,
                 resent: false,
             },
-            VehicleCommand::ReturnToStart,
+            Command::ReturnToStart,
         ]
     );
     assert!(link.pending_tx().is_empty(), "no ack before the decision");

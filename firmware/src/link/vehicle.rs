@@ -1,12 +1,11 @@
-//! The vehicle: a [`FlightProgram`] behind its MAVLink endpoint. This is what a board binary
-//! (or the simulator, in process) runs; it only moves data between the program and the link.
-//! The program is the flight stack alone ([`FlightStack`]: fly to each uploaded goal in turn)
-//! or the cave-mission autopilot ([`CaveProgram`](super::CaveProgram)).
+//! The vehicle: a [`FlightProgram`] and its [`Commander`] behind their MAVLink endpoint. This
+//! is what a board binary (or the simulator, in process) runs; it only translates between the
+//! link and the commander. The program is the flight stack alone ([`FlightStack`]: fly to each
+//! uploaded goal in turn) or the cave mission ([`CaveProgram`](super::CaveProgram)).
 //!
-//! - Commands: arm, disarm, start mission (fly to each uploaded goal in turn, or to the
-//!   program's own goal when none is uploaded), return to start (fly to the position where
-//!   the vehicle was armed). Each is answered with COMMAND_ACK from the program's decision
-//!   (see [`Vehicle::execute`]).
+//! - Commands: arm, disarm, start mission, return to start, decided by the commander
+//!   (`crate::commander`) and answered with COMMAND_ACK (see [`Vehicle::execute`]); its
+//!   events become HEARTBEAT (a state change), STATUSTEXT and MISSION_ITEM_REACHED.
 //! - Telemetry, paced by the sensor time: HEARTBEAT at [`HEARTBEAT_HZ`] and on every flight
 //!   state change; ATTITUDE_QUATERNION, LOCAL_POSITION_NED and POSITION_TARGET_LOCAL_NED
 //!   (the position controller's setpoint) and ATTITUDE at [`STATE_HZ`]; SYS_STATUS (with
@@ -19,10 +18,9 @@
 //! - Failsafes (`crate::failsafe`, docs/reliability.md): STATUSTEXT on every entry (severity
 //!   from [`telemetry::failsafe_severity`]) and exit (NOTICE); HEARTBEAT `system_status`
 //!   CRITICAL or EMERGENCY while one is active and armed; SYS_STATUS clears the health bit of
-//!   a sensor whose samples were rejected. A hold failsafe ends a mission or return (the state
-//!   becomes Hold; the ground station restarts the mission once it clears), the energy reserve
-//!   turns a mission into a return to start, and a lost ground station (no GCS HEARTBEAT for
-//!   `FS_GCS_TIMEOUT`) does what `FS_GCS_ACTION` says (continue by default).
+//!   a sensor whose samples were rejected. The reactions are the commander's
+//!   ([`Commander::react`]); a lost ground station (no GCS HEARTBEAT for `FS_GCS_TIMEOUT`) is
+//!   reported to the failsafe monitor here and does what `FS_GCS_ACTION` says.
 //! - HIL: every HIL_SENSOR steps the stack once and is answered by one
 //!   HIL_ACTUATOR_CONTROLS with its time ([`hil`](super::hil)); a repeated HIL_SENSOR (the
 //!   simulator retrying after a lost answer) is answered again without stepping.
@@ -31,12 +29,12 @@ use super::hil::{self, HilAdapter, HilStats};
 use super::telemetry::{self, BatteryTelemetry, FlightState, SensorHealth, TelemetrySnapshot};
 use super::{
     AUTOPILOT_COMPONENT_ID, CommandDecision, Endpoint, Inbound, LinkEvent, LinkStats,
-    LocalWaypoint, PendingCommand, PlannerTelemetry, SecretKey, VEHICLE_SYSTEM_ID, VehicleCommand,
+    LocalWaypoint, PendingCommand, PlannerTelemetry, SecretKey, VEHICLE_SYSTEM_ID,
 };
-use crate::failsafe::{self, Failsafe, FailsafeSet, Reaction, Sensor};
-use crate::flight::{CommandError, FlightMode, FlightStack};
+use crate::commander::{Command, Commander, Event, Events, GoalList, Program, Refusal, State};
+use crate::failsafe::{self, Failsafe, FailsafeSet, Sensor};
+use crate::flight::FlightStack;
 use crate::hal::{ActuatorFrame, SensorFrame};
-use crate::outcome::Outcome;
 use core::fmt::Write as _;
 use shared::Medium;
 use shared::mavlink::aqwua::{
@@ -53,49 +51,22 @@ pub const SYSTEM_HZ: u64 = 2;
 /// AQWUA_PLANNER_STATUS rate, Hz.
 pub const PLANNER_HZ: u64 = 1;
 
-/// How the leg a [`FlightProgram`] flies is going.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LegProgress {
-    /// Under way.
-    Flying,
-    /// At the leg's goal, holding.
-    Reached,
-    /// Over without reaching the goal, for the reason given (holding); its words
-    /// (`Outcome`'s `Display`) are the STATUSTEXT that reports it.
-    Ended(Outcome),
-}
-
-/// What flies behind the endpoint: one tick at a time, legs toward mission goals.
-pub trait FlightProgram {
+/// What flies behind the endpoint, on the link's side: the commander's [`Program`] with its
+/// flight stack, one tick at a time, and what it sends and receives over the link.
+pub trait FlightProgram: Program {
     /// The flight stack.
     fn stack(&self) -> &FlightStack;
-    /// The flight stack, mutable (arming, parameters).
+    /// The flight stack, mutable (parameters, the failsafe monitor's link input).
     fn stack_mut(&mut self) -> &mut FlightStack;
-    /// One base tick; messages and events of the program go to `endpoint` (before the
-    /// tick's answer).
+    /// One base tick; messages of the program go to `endpoint` (before the tick's answer).
     fn step(&mut self, frame: &SensorFrame, endpoint: &mut Endpoint) -> ActuatorFrame;
     /// A received message neither the endpoint's protocols nor the HIL adapter consumed.
     fn accept(&mut self, message: &Inbound);
-    /// The goal flown when a mission starts with none uploaded.
-    fn own_goal(&self) -> Option<[f32; 3]>;
-    /// Starts a leg toward `goal`.
-    fn begin_leg(&mut self, goal: [f32; 3]) -> Result<(), CommandError>;
-    /// Flies back to `start`, the position where the vehicle was armed.
-    fn return_to_start(&mut self, start: [f32; 3]) -> Result<(), CommandError>;
-    /// How the current leg is going.
-    fn leg(&self) -> LegProgress;
     /// Planner status for AQWUA_PLANNER_STATUS, if the program plans.
     fn planner(&self) -> Option<PlannerTelemetry>;
-    /// Whether the program rides out a hold failsafe by itself: it holds while the failsafe
-    /// lasts and flies on once it clears, so its mission goes on (a cave mission, with no
-    /// ground station to restart it). Otherwise a hold failsafe ends the mission and the
-    /// ground station restarts it.
-    fn resumes_after_hold(&self) -> bool {
-        false
-    }
 }
 
-/// The flight stack alone: each leg is the stop-stop maneuver of [`FlightStack::fly_to`].
+/// The flight stack alone: no messages of its own.
 impl FlightProgram for FlightStack {
     fn stack(&self) -> &FlightStack {
         self
@@ -111,35 +82,31 @@ impl FlightProgram for FlightStack {
 
     fn accept(&mut self, _message: &Inbound) {}
 
-    fn own_goal(&self) -> Option<[f32; 3]> {
-        None
-    }
-
-    fn begin_leg(&mut self, goal: [f32; 3]) -> Result<(), CommandError> {
-        self.fly_to(goal)
-    }
-
-    fn return_to_start(&mut self, start: [f32; 3]) -> Result<(), CommandError> {
-        self.fly_to(start)
-    }
-
-    fn leg(&self) -> LegProgress {
-        let status = self.status();
-        if status.trajectory_complete && status.mode == FlightMode::Hold {
-            LegProgress::Reached
-        } else {
-            LegProgress::Flying
-        }
-    }
-
     fn planner(&self) -> Option<PlannerTelemetry> {
         None
     }
 }
-/// STATUSTEXT of a refused disarm in air (at most the 50 characters of STATUSTEXT).
-pub const DISARM_REFUSED_IN_AIR: &str = "disarm refused: in air (force: param2 21196)";
-/// STATUSTEXT of a refused disarm in water.
-pub const DISARM_REFUSED_IN_WATER: &str = "disarm refused: in water (force: param2 21196)";
+
+/// The uploaded mission as the commander's goal list.
+impl GoalList for [LocalWaypoint] {
+    fn count(&self) -> usize {
+        self.len()
+    }
+
+    fn goal(&self, index: usize) -> Option<[f32; 3]> {
+        self.get(index).map(|w| w.position)
+    }
+}
+
+/// The flight state a ground station sees of the commander's state.
+pub fn flight_state(state: State) -> FlightState {
+    match state {
+        State::OnStand => FlightState::Standby,
+        State::FlyingGoals(_) | State::FlyingCave(_) => FlightState::Mission,
+        State::Returning => FlightState::ReturnToStart,
+        State::Armed | State::Holding(_) | State::Arrived | State::Failed(_) => FlightState::Hold,
+    }
+}
 
 /// A sensor with no finite sample for this long is reported unhealthy, microseconds.
 pub const SENSOR_TIMEOUT_US: u64 = 500_000;
@@ -195,23 +162,15 @@ pub struct LockstepStats {
     pub stale: u32,
 }
 
-/// Progress through the uploaded mission.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct MissionProgress {
-    first: usize,
-    current: usize,
-    last: usize,
-}
-
-/// A flight program and its MAVLink endpoint.
+/// A flight program, its commander and their MAVLink endpoint.
 #[derive(Debug)]
 pub struct Vehicle<P = FlightStack> {
     program: P,
+    commander: Commander,
     endpoint: Endpoint,
     hil: HilAdapter,
+    /// The flight state reported (Boot until the first tick, then the commander's).
     state: FlightState,
-    start_position: Option<[f32; 3]>,
-    mission: Option<MissionProgress>,
     medium: Medium,
     now_us: u64,
     last_step: Option<(u64, ActuatorFrame)>,
@@ -224,8 +183,6 @@ pub struct Vehicle<P = FlightStack> {
     lockstep: LockstepStats,
     failsafes: FailsafeSet,
     gcs_heartbeat_us: Option<u64>,
-    /// The last mission flown was completed (MISSION_CURRENT's state until the next start).
-    mission_complete: bool,
     /// Last finite depth sample, m (SCALED_PRESSURE while the depth sensor is fresh).
     depth_m: f32,
 }
@@ -235,11 +192,10 @@ impl<P: FlightProgram> Vehicle<P> {
     pub fn new(program: P) -> Self {
         Self {
             program,
+            commander: Commander::new(),
             endpoint: Endpoint::new(VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID),
             hil: HilAdapter::default(),
             state: FlightState::Boot,
-            start_position: None,
-            mission: None,
             medium: Medium::Air,
             now_us: 0,
             last_step: None,
@@ -252,7 +208,6 @@ impl<P: FlightProgram> Vehicle<P> {
             lockstep: LockstepStats::default(),
             failsafes: FailsafeSet::EMPTY,
             gcs_heartbeat_us: None,
-            mission_complete: false,
             depth_m: 0.0,
         }
     }
@@ -272,9 +227,14 @@ impl<P: FlightProgram> Vehicle<P> {
         self.state
     }
 
+    /// The commander (its state, the start position).
+    pub fn commander(&self) -> &Commander {
+        &self.commander
+    }
+
     /// The position where the vehicle was armed (the return-to-start goal).
     pub fn start_position(&self) -> Option<[f32; 3]> {
-        self.start_position
+        self.commander.start_position()
     }
 
     /// The stored mission.
@@ -470,20 +430,10 @@ impl<P: FlightProgram> Vehicle<P> {
         if entered.is_empty() || !self.state.is_armed() {
             return;
         }
-        match entered.reaction(&params) {
-            // The stack holds by itself (FlightStack::failsafe_holding); an autonomous program
-            // flies on once the failsafe clears, so its mission stays the state.
-            Reaction::Hold if self.program.resumes_after_hold() => {}
-            Reaction::Hold => {
-                self.mission = None;
-                self.set_state(FlightState::Hold);
-            }
-            Reaction::ReturnToStart if self.state == FlightState::Mission => {
-                // A refusal (a hold failsafe at the same time) leaves the state as it is.
-                let _decision = self.execute(VehicleCommand::ReturnToStart);
-            }
-            Reaction::ReturnToStart | Reaction::Continue => {}
-        }
+        let events = self
+            .commander
+            .react(entered.reaction(&params), &mut self.program);
+        self.publish(&events);
     }
 
     fn report(&mut self, text: &str) {
@@ -499,57 +449,33 @@ impl<P: FlightProgram> Vehicle<P> {
         }
     }
 
-    /// Advances through the mission when a leg ends; reports completion.
+    /// Advances through the mission when a leg ends (the commander's follower).
     fn follow_mission(&mut self) {
-        let progress = self.program.leg();
-        if progress == LegProgress::Flying {
-            return;
-        }
-        if let (FlightState::Mission, Some(m), LegProgress::Reached) =
-            (self.state, self.mission, progress)
-        {
-            let _dropped = self.endpoint.send(&MISSION_ITEM_REACHED_DATA {
-                seq: m.current as u16,
-            });
-        }
-        match (self.state, self.mission, progress) {
-            (FlightState::Mission, _, LegProgress::Ended(outcome)) => {
-                self.mission = None;
-                self.set_state(FlightState::Hold);
-                // Every outcome's words fit one STATUSTEXT (crate::outcome's tests).
-                let mut text: heapless::String<{ telemetry::STATUS_TEXT_LEN }> =
-                    heapless::String::new();
-                let _ = write!(text, "{outcome}");
-                self.report(&text);
-            }
-            (FlightState::Mission, Some(progress), _) if progress.current < progress.last => {
-                let next = progress.current + 1;
-                let goal = self.endpoint.mission().get(next).map(|w| w.position);
-                match goal.map(|g| self.program.begin_leg(g)) {
-                    Some(Ok(())) => {
-                        self.mission = Some(MissionProgress {
-                            current: next,
-                            ..progress
-                        });
-                    }
-                    _ => {
-                        self.mission = None;
-                        self.set_state(FlightState::Hold);
-                        self.report("mission aborted");
-                    }
+        let events = self
+            .commander
+            .follow(&mut self.program, self.endpoint.mission());
+        self.publish(&events);
+    }
+
+    /// Reports the commander's events: a state change in HEARTBEAT (at once), a leg's goal
+    /// in MISSION_ITEM_REACHED, the rest in STATUSTEXT.
+    fn publish(&mut self, events: &Events) {
+        for event in events {
+            match *event {
+                Event::State(state) => self.set_state(flight_state(state)),
+                Event::ItemReached(item) => {
+                    let _dropped = self
+                        .endpoint
+                        .send(&MISSION_ITEM_REACHED_DATA { seq: item as u16 });
+                }
+                event => {
+                    // Every event's words fit one STATUSTEXT (crate::outcome's tests).
+                    let mut text: heapless::String<{ telemetry::STATUS_TEXT_LEN }> =
+                        heapless::String::new();
+                    let _ = write!(text, "{event}");
+                    self.report(&text);
                 }
             }
-            (FlightState::Mission, _, _) => {
-                self.mission = None;
-                self.mission_complete = true;
-                self.set_state(FlightState::Hold);
-                self.report("mission complete");
-            }
-            (FlightState::ReturnToStart, _, _) => {
-                self.set_state(FlightState::Hold);
-                self.report("returned to start");
-            }
-            _ => {}
         }
     }
 
@@ -559,105 +485,23 @@ impl<P: FlightProgram> Vehicle<P> {
         let _dropped = self.endpoint.acknowledge(pending, decision);
     }
 
-    /// Executes a ground station command. Refusals of the stack map to: estimator not ready
-    /// or a failsafe hold -> temporarily rejected (retry after alignment or once it
-    /// clears); not armed or an invalid goal -> denied; no trajectory -> failed. Disarming
-    /// without force (param2 21196) is denied while armed, in air and in water, with a
-    /// STATUSTEXT warning (as PX4 and ArduPilot refuse it in flight: the vehicle leaves its
-    /// stand when armed and has no landing detection); arming ignores the force flag (the only
-    /// pre-arm check is the estimator, which cannot be skipped).
-    pub fn execute(&mut self, command: VehicleCommand) -> CommandDecision {
-        match command {
-            VehicleCommand::Arm { .. } => {
-                let was_armed = self.state.is_armed();
-                if let Err(error) = self.program.stack_mut().arm() {
-                    return refusal(error);
-                }
-                if !was_armed {
-                    let p = self.program.stack().status().estimate.position;
-                    self.start_position = Some([p.x, p.y, p.z]);
-                    self.set_state(FlightState::Hold);
-                    self.report("armed");
-                }
-                CommandDecision::Accepted
-            }
-            VehicleCommand::Disarm { force } => {
-                // Armed is in flight: the vehicle leaves its stand when armed and never lands
-                // (no landing detection), in air as in water.
-                if self.state.is_armed() && !force {
-                    let _dropped = self.endpoint.report(
-                        MavSeverity::MAV_SEVERITY_WARNING,
-                        match self.medium {
-                            Medium::Air => DISARM_REFUSED_IN_AIR,
-                            Medium::Water => DISARM_REFUSED_IN_WATER,
-                        },
-                    );
-                    return CommandDecision::Denied;
-                }
-                self.program.stack_mut().disarm();
-                self.mission = None;
-                self.set_state(FlightState::Standby);
-                self.report("disarmed");
-                CommandDecision::Accepted
-            }
-            VehicleCommand::StartMission {
-                first_item,
-                last_item,
-                resent,
-            } => {
-                let count = self.endpoint.mission().len();
-                let first = usize::from(first_item);
-                let last = if last_item == 0 {
-                    count.saturating_sub(1)
-                } else {
-                    usize::from(last_item)
-                };
-                let already_flying = self.state == FlightState::Mission
-                    && self
-                        .mission
-                        .as_ref()
-                        .is_some_and(|m| m.first == first && m.last == last);
-                if resent && already_flying {
-                    // The retransmission of a start already obeyed: ack it, do not restart.
-                    return CommandDecision::Accepted;
-                }
-                // With no mission uploaded, a program with a goal of its own flies there.
-                let uploaded = self.endpoint.mission().get(first).map(|w| w.position);
-                let own = (count == 0 && first == 0 && last == 0)
-                    .then(|| self.program.own_goal())
-                    .flatten();
-                let Some(goal) = uploaded.or(own) else {
-                    return CommandDecision::Denied;
-                };
-                if uploaded.is_some() && (last < first || last >= count) {
-                    return CommandDecision::Denied;
-                }
-                if let Err(error) = self.program.begin_leg(goal) {
-                    return refusal(error);
-                }
-                self.mission = Some(MissionProgress {
-                    first,
-                    current: first,
-                    last,
-                });
-                self.mission_complete = false;
-                self.set_state(FlightState::Mission);
-                self.report("mission started");
-                CommandDecision::Accepted
-            }
-            VehicleCommand::ReturnToStart => {
-                let Some(start) = self.start_position.filter(|_| self.state.is_armed()) else {
-                    return CommandDecision::Denied;
-                };
-                if let Err(error) = self.program.return_to_start(start) {
-                    return refusal(error);
-                }
-                self.mission = None;
-                self.set_state(FlightState::ReturnToStart);
-                self.report("returning to start");
-                CommandDecision::Accepted
-            }
+    /// Executes a ground station command: the commander decides, and its refusal maps to
+    /// the ack ([`CommandDecision::of`]). A refused disarm in flight is also said in a
+    /// STATUSTEXT warning.
+    pub fn execute(&mut self, command: Command) -> CommandDecision {
+        let (result, events) =
+            self.commander
+                .command(command, &mut self.program, self.endpoint.mission());
+        if let Err(refusal @ Refusal::InFlight(_)) = result {
+            let mut text: heapless::String<{ telemetry::STATUS_TEXT_LEN }> =
+                heapless::String::new();
+            let _ = write!(text, "{refusal}");
+            let _dropped = self
+                .endpoint
+                .report(MavSeverity::MAV_SEVERITY_WARNING, &text);
         }
+        self.publish(&events);
+        CommandDecision::of(result)
     }
 
     /// The telemetry view of the current state.
@@ -710,7 +554,8 @@ impl<P: FlightProgram> Vehicle<P> {
     /// MISSION_CURRENT: the item flown (or next to fly), the count, and the mission's state.
     fn mission_current(&self) -> MISSION_CURRENT_DATA {
         let total = self.endpoint.mission().len();
-        let mission_state = match (total, self.mission, self.mission_complete) {
+        let progress = self.commander.state().progress();
+        let mission_state = match (total, progress, self.commander.mission_completed()) {
             (0, None, _) => MissionState::MISSION_STATE_NO_MISSION,
             (_, Some(_), _) if self.state == FlightState::Mission => {
                 MissionState::MISSION_STATE_ACTIVE
@@ -719,7 +564,7 @@ impl<P: FlightProgram> Vehicle<P> {
             _ => MissionState::MISSION_STATE_NOT_STARTED,
         };
         MISSION_CURRENT_DATA {
-            seq: self.mission.map_or(0, |m| m.current) as u16,
+            seq: progress.map_or(0, |m| m.current) as u16,
             total: total as u16,
             mission_state,
             ..MISSION_CURRENT_DATA::DEFAULT
@@ -793,15 +638,5 @@ impl<P: FlightProgram> Vehicle<P> {
                 .endpoint
                 .send(&telemetry::planner_status(snapshot.time_boot_ms, &planner));
         }
-    }
-}
-
-fn refusal(error: CommandError) -> CommandDecision {
-    match error {
-        CommandError::EstimatorNotReady | CommandError::FailsafeHold => {
-            CommandDecision::TemporarilyRejected
-        }
-        CommandError::NotArmed | CommandError::InvalidTarget => CommandDecision::Denied,
-        CommandError::TrajectoryFailed => CommandDecision::Failed,
     }
 }

@@ -550,13 +550,13 @@ fn disarm_in_flight_is_refused_unless_forced_in_air_and_in_water() {
             FlightConfig::default(),
             [0.0, 0.0, -1.0],
             None,
-            vehicle::DISARM_REFUSED_IN_AIR,
+            crate::commander::DISARM_REFUSED_IN_AIR,
         ),
         (
             water,
             [0.0, 0.0, 2.0],
             Some(2.0),
-            vehicle::DISARM_REFUSED_IN_WATER,
+            crate::commander::DISARM_REFUSED_IN_WATER,
         ),
     ] {
         let mut v = Vehicle::new(FlightStack::new(config, FlightParams::default()).unwrap());

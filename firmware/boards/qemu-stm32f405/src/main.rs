@@ -1,18 +1,17 @@
 //! The AQWUA flight stack on an emulated STM32F405 (QEMU `netduinoplus2`), flown by the
 //! simulator through USART1 in lockstep (processor-in-the-loop, `docs/qemu.md`).
 //!
-//! A thin shell: bytes from the UART go to the library's [`PilLink`]; every sample it
-//! decodes becomes a [`Batch`](firmware::link::pil::Batch) of base ticks on which the main
-//! loop calls [`FlightStack::run_tick`] exactly as the simulator does; the answer goes back
-//! out of the UART.
+//! A thin shell: bytes from the UART go to the library's [`PilLink`]; every command goes to
+//! the commander ([`apply_command`]) and every sample it decodes becomes a
+//! [`Batch`](firmware::link::pil::Batch) of base ticks the [`PilVehicle`] runs exactly as
+//! the simulator does; the answer goes back out of the UART.
 #![no_std]
 #![no_main]
 
 mod usart;
 
 use cortex_m_rt::{entry, exception};
-use firmware::flight::FlightStack;
-use firmware::link::pil::{PilLink, PilRequest, apply_command};
+use firmware::link::pil::{PilLink, PilRequest, PilVehicle, apply_command};
 use firmware::link::{AUTOPILOT_COMPONENT_ID, VEHICLE_SYSTEM_ID};
 use firmware::scheduler::LoopRates;
 use panic_semihosting as _;
@@ -30,7 +29,7 @@ fn main() -> ! {
     let mut serial = usart::Usart1::init();
     let base_hz = LoopRates::default().base_hz;
     let mut link = PilLink::new(base_hz, VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID);
-    let mut stack: Option<FlightStack> = None;
+    let mut vehicle: Option<PilVehicle> = None;
     let mut tx_dropped: u32 = 0;
     let mut rx_dropped: u32 = 0;
     log!(
@@ -50,16 +49,14 @@ fn main() -> ! {
         while let Some(request) = link.receive(&mut input) {
             match request {
                 PilRequest::Command(command) => {
-                    let result = apply_command(&mut stack, &command);
+                    let result = apply_command(&mut vehicle, &command);
                     link.set_command_result(result);
                 }
                 PilRequest::Batch(mut batch) => {
-                    if let Some(stack) = stack.as_mut() {
-                        while !batch.is_done() {
-                            stack.run_tick(&mut batch);
-                        }
+                    if let Some(vehicle) = vehicle.as_mut() {
+                        vehicle.run(&mut batch);
                     }
-                    let status = stack.as_ref().map(FlightStack::status);
+                    let status = vehicle.as_ref().map(|v| v.stack.status());
                     if link.answer(&batch, status.as_ref()).is_err() {
                         tx_dropped = tx_dropped.wrapping_add(1);
                         log!("board-qemu: answer dropped ({} so far)", tx_dropped);

@@ -1,6 +1,6 @@
-//! The cave-mission autopilot behind the MAVLink endpoint (paper Sections III-C and III-D):
-//! [`CaveProgram`] is the [`FlightProgram`] a [`Vehicle`](super::Vehicle) runs for a cave
-//! mission, and [`LinkRanges`] its range sensors, read over the link.
+//! The range sensors behind the link, and the cave mission flown over it: [`LinkRanges`]
+//! reads the vehicle's range sensors over MAVLink, and [`CaveProgram`] is the cave mission
+//! (`crate::cave`) with them as the [`FlightProgram`] a [`Vehicle`](super::Vehicle) runs.
 //!
 //! Range readings are asked for and answered in lockstep: when the mission logic needs the
 //! array sweep at a node or the pointed rangefinder along an edge, [`LinkRanges`] queues an
@@ -12,10 +12,11 @@
 //! a reading it does not have.
 
 use super::telemetry::PlannerTelemetry;
-use super::vehicle::{FlightProgram, LegProgress};
+use super::vehicle::FlightProgram;
 use super::{Endpoint, Inbound};
-use crate::autopilot::{Autopilot, NotReady, RangeSensors};
-use crate::flight::{CommandError, FlightMode, FlightStack};
+use crate::autopilot::{NotReady, RangeSensors};
+use crate::cave::{CaveEvent, CaveMission};
+use crate::flight::{FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
 use crate::mission::Leg;
 use crate::outcome::Outcome;
@@ -191,163 +192,71 @@ impl RangeSensors for LinkRanges {
     }
 }
 
-/// What has been reported of the mission so far.
-#[derive(Debug, Clone, Copy, Default)]
-struct Reported {
-    replans: u32,
-    returning: bool,
-    resent: u32,
-}
+/// The cave mission behind the link: the [`FlightProgram`] a [`Vehicle`](super::Vehicle)
+/// runs for a cave mission, its range sensors read over the link.
+pub type CaveProgram<M> = CaveMission<M, LinkRanges>;
 
-/// The cave-mission autopilot as a [`FlightProgram`]: it flies to the goal its mission was
-/// built with (a mission upload must name that goal, or be empty), reporting re-plans, the
-/// decision that no path exists, overdue range readings and the outcome as STATUSTEXT.
-#[derive(Debug)]
-pub struct CaveProgram<M> {
-    autopilot: Autopilot<M>,
-    ranges: LinkRanges,
-    reported: Reported,
-}
+/// The link side of the cave mission: range requests out, probe answers in, its events and
+/// overdue readings as STATUSTEXT, its state as AQWUA_PLANNER_STATUS.
+impl<M: EdgeCostModel> FlightProgram for CaveMission<M, LinkRanges> {
+    fn stack(&self) -> &FlightStack {
+        self.flight()
+    }
 
-impl<M: EdgeCostModel> CaveProgram<M> {
-    /// The program around `autopilot` (not started; a mission start command starts it).
-    pub fn new(autopilot: Autopilot<M>) -> Self {
-        Self {
-            autopilot,
-            ranges: LinkRanges::default(),
-            reported: Reported::default(),
+    fn stack_mut(&mut self) -> &mut FlightStack {
+        self.flight_mut()
+    }
+
+    fn step(&mut self, frame: &SensorFrame, endpoint: &mut Endpoint) -> ActuatorFrame {
+        let resent = self.ranges().stats().resent;
+        self.ranges_mut().on_frame(frame);
+        let command = CaveMission::step(self, frame);
+        if let Some(request) = self.ranges_mut().take_request() {
+            // A full transmit buffer drops the request (counted); it is sent again after
+            // RANGE_RETRY_TICKS.
+            let _dropped = endpoint.send(&request);
         }
-    }
-
-    /// The autopilot.
-    pub fn autopilot(&self) -> &Autopilot<M> {
-        &self.autopilot
-    }
-
-    /// The range sensors' link counters.
-    pub fn range_stats(&self) -> RangeLinkStats {
-        self.ranges.stats()
-    }
-
-    fn goal_position(&self) -> [f32; 3] {
-        let mission = self.autopilot.mission();
-        mission.position_m(mission.goal())
-    }
-
-    fn report(&mut self, endpoint: &mut Endpoint) {
-        let mission = self.autopilot.mission();
-        let replans = mission.stats().replans;
-        let returning = mission.leg() == Leg::Returning;
-        let resent = self.ranges.stats().resent;
         let mut text: heapless::String<EVENT_TEXT_LEN> = heapless::String::new();
         // A full queue or a cut text is counted or harmless; the events are informational.
-        if replans > self.reported.replans {
-            self.reported.replans = replans;
-            let _ = write!(text, "re-plan {replans}");
-            let _ = endpoint.report(MavSeverity::MAV_SEVERITY_INFO, &text);
-        }
-        if returning && !self.reported.returning {
-            self.reported.returning = true;
-            text.clear();
-            let _ = match self.autopilot.turned_back() {
-                Some(cause) => write!(text, "{cause}, returning to start"),
-                None => write!(text, "returning to start"),
+        while let Some(event) = self.next_event() {
+            let severity = match event {
+                CaveEvent::Replanned(_) => MavSeverity::MAV_SEVERITY_INFO,
+                CaveEvent::TurnedBack(_) => MavSeverity::MAV_SEVERITY_WARNING,
             };
-            let _ = endpoint.report(MavSeverity::MAV_SEVERITY_WARNING, &text);
+            text.clear();
+            let _ = write!(text, "{event}");
+            let _ = endpoint.report(severity, &text);
         }
-        if resent > self.reported.resent {
-            self.reported.resent = resent;
+        if self.ranges().stats().resent > resent {
             let _ = endpoint.report(
                 MavSeverity::MAV_SEVERITY_WARNING,
                 "range reading overdue: asked again",
             );
         }
-    }
-}
-
-impl<M: EdgeCostModel> FlightProgram for CaveProgram<M> {
-    fn stack(&self) -> &FlightStack {
-        self.autopilot.flight()
-    }
-
-    fn stack_mut(&mut self) -> &mut FlightStack {
-        self.autopilot.flight_mut()
-    }
-
-    fn step(&mut self, frame: &SensorFrame, endpoint: &mut Endpoint) -> ActuatorFrame {
-        self.ranges.on_frame(frame);
-        let command = self.autopilot.step(frame, &mut self.ranges);
-        if let Some(request) = self.ranges.take_request() {
-            // A full transmit buffer drops the request (counted); it is sent again after
-            // RANGE_RETRY_TICKS.
-            let _dropped = endpoint.send(&request);
-        }
-        self.report(endpoint);
         command
     }
 
     fn accept(&mut self, message: &Inbound) {
         if let Inbound::RangeProbe(answer) = message {
-            self.ranges.on_probe(answer);
+            self.ranges_mut().on_probe(answer);
         }
-    }
-
-    fn own_goal(&self) -> Option<[f32; 3]> {
-        Some(self.goal_position())
-    }
-
-    /// Starts the mission toward its goal; another goal is refused (the roadmap and the
-    /// goal node are built before take-off), as is a goal more than half a voxel off.
-    fn begin_leg(&mut self, goal: [f32; 3]) -> Result<(), CommandError> {
-        let own = self.goal_position();
-        if !own.iter().zip(goal).all(|(a, b)| (a - b).abs() <= 0.5) {
-            return Err(CommandError::InvalidTarget);
-        }
-        self.autopilot.start(&mut self.ranges);
-        Ok(())
-    }
-
-    /// The cave vehicle returns only along its roadmap (when no path exists), never in a
-    /// straight line through the cave.
-    fn return_to_start(&mut self, _start: [f32; 3]) -> Result<(), CommandError> {
-        Err(CommandError::InvalidTarget)
-    }
-
-    fn leg(&self) -> LegProgress {
-        match self.autopilot.outcome() {
-            None => LegProgress::Flying,
-            // The autopilot holds at the goal node once it has arrived.
-            Some(Outcome::GoalReached) => {
-                if self.autopilot.flight().status().mode == FlightMode::Hold {
-                    LegProgress::Reached
-                } else {
-                    LegProgress::Flying
-                }
-            }
-            Some(outcome) => LegProgress::Ended(outcome),
-        }
-    }
-
-    /// The autopilot drops its leg during a hold failsafe and re-plans from the hold once it
-    /// clears: a cave has no ground station to restart the mission.
-    fn resumes_after_hold(&self) -> bool {
-        true
     }
 
     fn planner(&self) -> Option<PlannerTelemetry> {
-        let state = match self.autopilot.outcome() {
+        let autopilot = self.autopilot();
+        let state = match autopilot.outcome() {
             Some(Outcome::GoalReached) => AqwuaPlannerState::AQWUA_PLANNER_STATE_GOAL_REACHED,
             Some(Outcome::NoPath { .. }) => AqwuaPlannerState::AQWUA_PLANNER_STATE_NO_PATH,
             Some(_) => AqwuaPlannerState::AQWUA_PLANNER_STATE_IDLE,
-            None if self.autopilot.mission().leg() == Leg::Returning => {
+            None if autopilot.mission().leg() == Leg::Returning => {
                 AqwuaPlannerState::AQWUA_PLANNER_STATE_NO_PATH
             }
-            None if self.autopilot.flight().status().mode == FlightMode::Trajectory => {
+            None if autopilot.flight().mode() == FlightMode::Trajectory => {
                 AqwuaPlannerState::AQWUA_PLANNER_STATE_FOLLOWING
             }
             None => AqwuaPlannerState::AQWUA_PLANNER_STATE_PLANNING,
         };
-        let wet = self.autopilot.flight().status().body_water_fraction;
+        let wet = autopilot.flight().status().body_water_fraction;
         let medium = if wet <= 0.0 {
             AqwuaMedium::AQWUA_MEDIUM_AIR
         } else if wet >= 1.0 {
