@@ -315,7 +315,7 @@ fn long_functions(code: &[String]) -> Vec<(String, usize)> {
         let trimmed = line.trim_start();
         let mut words = trimmed.split_whitespace().peekable();
         let mut saw_fn = false;
-        while let Some(w) = words.next() {
+        for w in words.by_ref() {
             if w == "fn" {
                 saw_fn = true;
                 break;
