@@ -190,8 +190,6 @@ pub struct Autopilot<M> {
     mission: Mission<M>,
     model: M,
     budget: u32,
-    planning_divider: u64,
-    ticks: u64,
     start_requested: bool,
     started: bool,
     plan_due: bool,
@@ -208,15 +206,11 @@ pub struct Autopilot<M> {
 impl<M: EdgeCostModel> Autopilot<M> {
     /// An autopilot flying `mission` with `flight`; `model` prices the flown edges.
     pub fn new(flight: FlightStack, mission: Mission<M>, model: M) -> Self {
-        let rates = flight.config().rates;
-        let planning_divider = u64::from((rates.base_hz / rates.planning_hz.max(1)).max(1));
         Autopilot {
             flight,
             mission,
             model,
             budget: DEFAULT_PLANNING_BUDGET,
-            planning_divider,
-            ticks: 0,
             start_requested: false,
             started: false,
             plan_due: false,
@@ -295,7 +289,6 @@ impl<M: EdgeCostModel> Autopilot<M> {
     /// One base tick.
     pub fn step<R: RangeSensors>(&mut self, frame: &SensorFrame, ranges: &mut R) -> ActuatorFrame {
         let command = self.flight.step(frame);
-        self.ticks = self.ticks.wrapping_add(1);
         if self.start_requested && command.armed {
             self.try_start(ranges);
         }
@@ -323,7 +316,8 @@ impl<M: EdgeCostModel> Autopilot<M> {
         if let Some(leg) = self.onward_check {
             self.check_onward(leg, ranges);
         }
-        if self.ticks.is_multiple_of(self.planning_divider) {
+        // The planning tick is the scheduler's (the last tick of each planning period).
+        if self.flight.due().planning {
             self.plan_due = true;
             self.free_where_the_vehicle_is();
         }

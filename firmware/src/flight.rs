@@ -15,7 +15,7 @@ use crate::failsafe::{
 use crate::hal::{ActuatorFrame, MotorOutputs, SensorBus, SensorFrame};
 use crate::math::{Quat, Vec3, rotate, vec3};
 use crate::params::{FlightParams, MediumGains, RotorLimits, VehicleModel};
-use crate::scheduler::{LoopRates, RateError, Scheduler};
+use crate::scheduler::{DueLoops, LoopRates, RateError, Scheduler};
 use crate::trajectory::{KinematicState, Trajectory};
 use shared::Medium;
 
@@ -145,6 +145,8 @@ pub struct FlightStack {
     params: FlightParams,
     config: FlightConfig,
     scheduler: Scheduler,
+    /// The loops due on the last tick stepped.
+    due: DueLoops,
     estimator: Estimator,
     position_controller: PositionController,
     mixer: Mixer,
@@ -177,6 +179,7 @@ impl FlightStack {
             params,
             config,
             scheduler,
+            due: DueLoops::default(),
             estimator: Estimator::new(config.estimator),
             position_controller: PositionController::new(model, params.force_rate_filter),
             mixer: Mixer::new(&model),
@@ -412,6 +415,11 @@ impl FlightStack {
         self.trajectory.as_ref().map(|(t, _)| t)
     }
 
+    /// The loops that were due on the last tick stepped (its `planning`: the planning tick).
+    pub fn due(&self) -> DueLoops {
+        self.due
+    }
+
     /// What the vehicle is doing.
     pub fn mode(&self) -> FlightMode {
         self.mode
@@ -467,6 +475,7 @@ impl FlightStack {
     /// One base tick: consume the sensor frame, run the loops that are due, command rotors.
     pub fn step(&mut self, frame: &SensorFrame) -> ActuatorFrame {
         let due = self.scheduler.advance();
+        self.due = due;
         let dt = self.scheduler.base_period();
         let frame = self.failsafe.screen(frame);
         self.fuse_sensors(&frame, dt);

@@ -141,14 +141,17 @@ impl Scheduler {
         self.period(self.dividers[3])
     }
 
-    /// The loops due on the current tick; then advances to the next tick.
+    /// The loops due on the current tick; then advances to the next tick. The control loops
+    /// run on the first tick of their period; planning on the last, after the control loops
+    /// of its period have run (the planning tick of the autopilot: `crate::autopilot`).
     pub fn advance(&mut self) -> DueLoops {
         let due = |d: u32| self.tick.is_multiple_of(u64::from(d));
+        let last_of_period = |d: u32| self.tick.wrapping_add(1).is_multiple_of(u64::from(d));
         let loops = DueLoops {
             attitude: due(self.dividers[0]),
             position: due(self.dividers[1]),
             navigation: due(self.dividers[2]),
-            planning: due(self.dividers[3]),
+            planning: last_of_period(self.dividers[3]),
         };
         self.tick = self.tick.wrapping_add(1);
         loops
@@ -172,6 +175,20 @@ mod tests {
         }
         assert_eq!(counts, [1000, 250, 50, 10]);
         assert!((s.position_period() - 0.004).abs() < 1e-9);
+    }
+
+    #[test]
+    fn planning_runs_on_the_last_tick_of_its_period() {
+        let mut s = Scheduler::new(LoopRates::default()).unwrap_or_else(|e| panic!("{e:?}"));
+        let mut due = [0u64; 3];
+        let mut n = 0;
+        for tick in 0..300u64 {
+            if s.advance().planning {
+                due[n] = tick;
+                n += 1;
+            }
+        }
+        assert_eq!((n, due), (3, [99, 199, 299]));
     }
 
     #[test]
