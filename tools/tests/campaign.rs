@@ -781,6 +781,8 @@ fn report_counts_outcomes_beside_the_flood_fill() {
             Connected {
                 single_medium: true,
                 hybrid: true,
+                single_medium_m: Some(20),
+                hybrid_m: Some(8),
             },
         ),
         (
@@ -788,6 +790,8 @@ fn report_counts_outcomes_beside_the_flood_fill() {
             Connected {
                 single_medium: false,
                 hybrid: true,
+                single_medium_m: None,
+                hybrid_m: Some(25),
             },
         ),
     ]);
@@ -829,6 +833,10 @@ fn report_counts_outcomes_beside_the_flood_fill() {
         "| no path (returned to start) | 0 | 1 | 0 | 0 |",
         "| no path (stranded) | 0 | 1 | 0 | 0 |",
         "| capacity: roadmap nodes (returned to start) | 1 | 0 | 0 | 0 |",
+        // Cave 1's hybrid flew 10 m where the shortest free path is 8 m; nothing else solved
+        // is connected and known.
+        "| flown / shortest free path, solved: median | 1.25 | n/a | n/a | n/a |",
+        "| flown / shortest free path, solved: 90th percentile | 1.25 | n/a | n/a | n/a |",
     ] {
         assert!(md.contains(line), "report.md lacks '{line}':\n{md}");
     }
@@ -843,13 +851,21 @@ fn connectivity_is_the_flood_fill_of_the_true_cave() {
         .summary()
         .unwrap();
     for (medium, p) in [("air", &summary.air), ("water", &summary.water)] {
+        let got = connectivity.get(&(3, medium)).copied().unwrap_or_default();
         assert_eq!(
-            connectivity.get(&(3, medium)),
-            Some(&Connected {
-                single_medium: p.single_medium,
-                hybrid: p.hybrid
-            }),
+            (got.single_medium, got.hybrid),
+            (p.single_medium, p.hybrid),
             "{medium}"
+        );
+        // A path length exactly where connected, at least the straight distance.
+        assert_eq!(got.single_medium_m.is_some(), p.single_medium, "{medium}");
+        assert_eq!(got.hybrid_m.is_some(), p.hybrid, "{medium}");
+        let straight = (0..3)
+            .map(|a| p.goal[a].abs_diff(p.start[a]))
+            .sum();
+        assert!(
+            got.hybrid_m.is_none_or(|d| d >= straight),
+            "{medium} {got:?}"
         );
     }
 }

@@ -13,13 +13,18 @@ use sitl::cave::{Cave, CaveParams, Domain, Neighbourhood};
 use sitl::mission::{MissionResult, Vehicle};
 
 /// Whether a problem's start and goal connect in the true cave (flood fill over face
-/// neighbours, `Cave::connects`), for the single-medium vehicle and for the hybrid.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// neighbours, `Cave::connects`), for the single-medium vehicle and for the hybrid, and the
+/// shortest free path's length where they do (`Cave::free_distance`, m).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Connected {
     /// Through voxels of the problem's medium only.
     pub single_medium: bool,
     /// Through voxels of both media.
     pub hybrid: bool,
+    /// Shortest free path through the problem's medium, m (face steps of 1 m voxels).
+    pub single_medium_m: Option<usize>,
+    /// Shortest free path through both media, m.
+    pub hybrid_m: Option<usize>,
 }
 
 impl Connected {
@@ -29,6 +34,15 @@ impl Connected {
             self.hybrid
         } else {
             self.single_medium
+        }
+    }
+
+    /// The shortest free path for `vehicle`, m, where connected.
+    pub fn shortest_m(self, vehicle: Vehicle) -> Option<usize> {
+        if vehicle == Vehicle::Hybrid {
+            self.hybrid_m
+        } else {
+            self.single_medium_m
         }
     }
 }
@@ -46,9 +60,12 @@ pub fn connectivity(problems: &[(u64, Medium)]) -> Connectivity {
             let cave = Cave::generate(seed, &CaveParams::default()).ok()?;
             let (start, goal) = cave.endpoints(medium).ok()?;
             let connects = |domain| cave.connects(start, goal, domain, Neighbourhood::Face);
+            let distance = |domain| cave.free_distance(start, goal, domain, Neighbourhood::Face);
             let connected = Connected {
                 single_medium: connects(Domain::Only(medium)),
                 hybrid: connects(Domain::Hybrid),
+                single_medium_m: distance(Domain::Only(medium)),
+                hybrid_m: distance(Domain::Hybrid),
             };
             Some(((seed, medium.name()), connected))
         })
@@ -56,7 +73,7 @@ pub fn connectivity(problems: &[(u64, Medium)]) -> Connectivity {
 }
 
 /// The outcomes of one column's counted problems.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct ColumnOutcomes {
     /// Problems whose connectivity is known.
     pub known: usize,
@@ -71,6 +88,8 @@ pub struct ColumnOutcomes {
     /// Count of each outcome over every counted problem, in [`Outcome::all`] order (only
     /// outcomes that occurred).
     pub counts: Vec<(Outcome, usize)>,
+    /// Flown length over the shortest free path of each solved connected problem, sorted.
+    pub length_ratios: Vec<f64>,
 }
 
 /// Counts the outcomes of `runs` (cave seed and result of each counted problem of the
@@ -92,10 +111,18 @@ pub fn column_outcomes(
             column.connected += 1;
             column.solved_connected += usize::from(result.solved);
             column.false_no_path += usize::from(no_path);
+            if let Some(shortest) = connected.shortest_m(vehicle).filter(|&d| d > 0)
+                && result.solved
+            {
+                column
+                    .length_ratios
+                    .push(result.path_length_m / shortest as f64);
+            }
         } else {
             column.true_no_path += usize::from(no_path);
         }
     }
+    column.length_ratios.sort_by(f64::total_cmp);
     column.counts = Outcome::all()
         .map(|outcome| {
             let n = runs.iter().filter(|(_, r)| r.reason == outcome).count();
@@ -104,6 +131,15 @@ pub fn column_outcomes(
         .filter(|&(_, n)| n > 0)
         .collect();
     column
+}
+
+/// The `q` quantile of sorted `values` (nearest rank), two decimals; `n/a` when empty.
+fn quantile(values: &[f64], q: f64) -> String {
+    if values.is_empty() {
+        return "n/a".to_string();
+    }
+    let rank = ((q * values.len() as f64).ceil() as usize).clamp(1, values.len());
+    format!("{:.2}", values[rank - 1])
 }
 
 /// Writes the section "Outcomes per column": connected, solved of connected, false and true
@@ -140,6 +176,14 @@ pub fn write_outcomes(md: &mut String, labels: &[&str], columns: &[(usize, &Colu
     row(md, "true \"no path\" (not connected)", &|_, c| {
         c.true_no_path.to_string()
     });
+    row(md, "flown / shortest free path, solved: median", &|_, c| {
+        quantile(&c.length_ratios, 0.5)
+    });
+    row(
+        md,
+        "flown / shortest free path, solved: 90th percentile",
+        &|_, c| quantile(&c.length_ratios, 0.9),
+    );
     let seen: Vec<Outcome> = Outcome::all()
         .filter(|o| {
             columns
