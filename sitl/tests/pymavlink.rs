@@ -302,6 +302,8 @@ fn flushed_stamps(bytes: &[u8]) -> Vec<u64> {
 fn pymavlink_ground_station_session() {
     let text = ground_station_session("gcs_session.py", &[], &["air"]);
     assert!(text.contains(", 0 lost"), "{text}");
+    // On the map: the default origin (ArduPilot SITL's CMAC), the vehicle on the stand there.
+    assert!(text.contains("at -35.36"), "{text}");
 }
 
 /// The same session under water: the disarm refusal says so.

@@ -137,8 +137,16 @@ def main():
     pressure = wait(conn, "SCALED_PRESSURE")
     if pressure.press_abs < 1013.2 or (medium == "water") != (pressure.press_diff > 1.0):
         fail(f"pressure {pressure.press_abs} hPa ({pressure.press_diff} hPa of water) in {medium}")
+    origin = wait(conn, "GPS_GLOBAL_ORIGIN")
+    home = wait(conn, "HOME_POSITION")
+    if (home.latitude, home.longitude, home.altitude) != (origin.latitude, origin.longitude, origin.altitude):
+        fail(f"home before arming {home} is not the origin {origin}")
+    where = wait(conn, "GLOBAL_POSITION_INT")
+    # On the stand the vehicle is within metres of the origin (1e-7 degree is 11 mm).
+    if abs(where.lat - origin.latitude) > 1000 or abs(where.lon - origin.longitude) > 2000:
+        fail(f"global position {where} far from the origin {origin}")
     print(f"on the stand: pre-arm check passed, battery {status.battery_remaining} %, "
-          f"{pressure.press_abs:.1f} hPa", flush=True)
+          f"{pressure.press_abs:.1f} hPa, at {where.lat / 1e7:.7f}, {where.lon / 1e7:.7f}", flush=True)
     end = time.time() + TIMEOUT
     while True:
         result = command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0).result

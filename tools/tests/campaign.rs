@@ -860,9 +860,7 @@ fn connectivity_is_the_flood_fill_of_the_true_cave() {
         // A path length exactly where connected, at least the straight distance.
         assert_eq!(got.single_medium_m.is_some(), p.single_medium, "{medium}");
         assert_eq!(got.hybrid_m.is_some(), p.hybrid, "{medium}");
-        let straight = (0..3)
-            .map(|a| p.goal[a].abs_diff(p.start[a]))
-            .sum();
+        let straight = (0..3).map(|a| p.goal[a].abs_diff(p.start[a])).sum();
         assert!(
             got.hybrid_m.is_none_or(|d| d >= straight),
             "{medium} {got:?}"

@@ -9,7 +9,8 @@
 //!   (MAV_CMD_REQUEST_MESSAGE);
 //! - [`pil`]: the compact lockstep frames of processor-in-the-loop over a slow UART;
 //! - [`telemetry`]: HEARTBEAT, SYS_STATUS, ATTITUDE_QUATERNION, ATTITUDE,
-//!   LOCAL_POSITION_NED, BATTERY_STATUS, EXTENDED_SYS_STATE, STATUSTEXT and
+//!   LOCAL_POSITION_NED, GLOBAL_POSITION_INT, GPS_GLOBAL_ORIGIN, HOME_POSITION (`global`),
+//!   BATTERY_STATUS, EXTENDED_SYS_STATE, STATUSTEXT and
 //!   AQWUA_PLANNER_STATUS from a [`TelemetrySnapshot`];
 //! - [`hil`]: HIL_SENSOR (+ AQWUA_DEPTH, ODOMETRY, AQWUA_POWER, AQWUA_RANGE_SCAN) to a
 //!   sensor frame and rotor commands to HIL_ACTUATOR_CONTROLS, in lockstep;

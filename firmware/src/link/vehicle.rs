@@ -25,6 +25,7 @@
 //!   HIL_ACTUATOR_CONTROLS with its time ([`hil`](super::hil)); a repeated HIL_SENSOR (the
 //!   simulator retrying after a lost answer) is answered again without stepping.
 
+use super::global::{self, Home};
 use super::hil::{self, HilAdapter, HilStats};
 use super::telemetry::{self, BatteryTelemetry, FlightState, SensorHealth, TelemetrySnapshot};
 use super::{
@@ -34,6 +35,7 @@ use super::{
 use crate::commander::{Command, Commander, Event, Events, GoalList, Program, Refusal, State};
 use crate::failsafe::{self, Failsafe, FailsafeSet, Sensor};
 use crate::flight::FlightStack;
+use crate::geo::GeoOrigin;
 use crate::hal::{ActuatorFrame, SensorFrame};
 use core::fmt::Write as _;
 use shared::Medium;
@@ -185,6 +187,10 @@ pub struct Vehicle<P = FlightStack> {
     gcs_heartbeat_us: Option<u64>,
     /// Last finite depth sample, m (SCALED_PRESSURE while the depth sensor is fresh).
     depth_m: f32,
+    /// Where the local frame sits on the earth (GLOBAL_POSITION_INT, GPS_GLOBAL_ORIGIN).
+    origin: GeoOrigin,
+    /// Where the vehicle was last armed (the origin before that): HOME_POSITION.
+    home: Home,
 }
 
 impl<P: FlightProgram> Vehicle<P> {
@@ -209,7 +215,19 @@ impl<P: FlightProgram> Vehicle<P> {
             failsafes: FailsafeSet::EMPTY,
             gcs_heartbeat_us: None,
             depth_m: 0.0,
+            origin: GeoOrigin::DEFAULT,
+            home: Home::origin(&GeoOrigin::DEFAULT),
         }
+    }
+
+    /// The geodetic origin of the local frame.
+    pub fn origin(&self) -> &GeoOrigin {
+        &self.origin
+    }
+
+    /// The home position (set at arming).
+    pub fn home(&self) -> &Home {
+        &self.home
     }
 
     /// The flight stack.
@@ -463,6 +481,14 @@ impl<P: FlightProgram> Vehicle<P> {
         for event in events {
             match *event {
                 Event::State(state) => self.set_state(flight_state(state)),
+                Event::Armed => {
+                    // Home is where the vehicle arms (a position beyond the map keeps the old).
+                    let position = self.snapshot().position;
+                    if let Ok(home) = Home::at(&self.origin, position) {
+                        self.home = home;
+                    }
+                    self.report("armed");
+                }
                 Event::ItemReached(item) => {
                     let _dropped = self
                         .endpoint
@@ -608,7 +634,18 @@ impl<P: FlightProgram> Vehicle<P> {
                     self.endpoint
                         .send(&telemetry::local_position_ned(&snapshot))
                 })
-                .and_then(|()| self.endpoint.send(&self.position_target()));
+                .and_then(|()| self.endpoint.send(&self.position_target()))
+                .and_then(|()| {
+                    global::global_position_int(
+                        snapshot.time_boot_ms,
+                        &self.origin,
+                        &self.home,
+                        snapshot.position,
+                        snapshot.velocity,
+                        snapshot.attitude,
+                    )
+                    .map_or(Ok(()), |m| self.endpoint.send(&m))
+                });
         }
         if self.system_stream.due(now) {
             let comm_errors = self.endpoint.comm_errors();
@@ -621,6 +658,11 @@ impl<P: FlightProgram> Vehicle<P> {
                         .send(&telemetry::extended_sys_state(&snapshot))
                 })
                 .and_then(|()| self.endpoint.send(&self.mission_current()))
+                .and_then(|()| {
+                    self.endpoint
+                        .send(&global::gps_global_origin(&self.origin, now))
+                })
+                .and_then(|()| self.endpoint.send(&global::home_position(&self.home, now)))
                 .and_then(|()| {
                     if snapshot.sensors.depth {
                         let depth = self.depth_m;

@@ -428,6 +428,34 @@ fn telemetry_streams_at_the_documented_rates() {
     );
     assert_eq!(count(|x| matches!(x, MavMessage::SYS_STATUS(_))), 4);
     assert_eq!(count(|x| matches!(x, MavMessage::BATTERY_STATUS(_))), 4);
+    // The global frame (issue 15): the estimate on the map at the state rate, the origin and
+    // home (the origin until the first arming) at the system rate.
+    assert_eq!(
+        count(|x| matches!(x, MavMessage::GLOBAL_POSITION_INT(_))),
+        100
+    );
+    assert_eq!(count(|x| matches!(x, MavMessage::GPS_GLOBAL_ORIGIN(_))), 4);
+    assert_eq!(count(|x| matches!(x, MavMessage::HOME_POSITION(_))), 4);
+    let origin = v.origin().position();
+    let estimate = v.snapshot().position;
+    let last_global = m.iter().rev().find_map(|x| match x {
+        MavMessage::GLOBAL_POSITION_INT(g) => Some(g.clone()),
+        _ => None,
+    });
+    let expected_global = v.origin().to_global(estimate).ok();
+    assert_eq!(
+        last_global.map(|g| (g.lat, g.lon, g.alt)),
+        expected_global.map(|g| (g.lat_e7, g.lon_e7, g.alt_mm)),
+        "origin {origin:?}"
+    );
+    let home = m.iter().find_map(|x| match x {
+        MavMessage::HOME_POSITION(h) => Some(h.clone()),
+        _ => None,
+    });
+    assert_eq!(
+        home.map(|h| (h.latitude, h.longitude, h.altitude)),
+        Some((origin.lat_e7, origin.lon_e7, origin.alt_mm))
+    );
     let energy: Vec<i32> = m
         .iter()
         .filter_map(|x| match x {
