@@ -8,6 +8,8 @@ use shared::mavlink::aqwua::{
     GLOBAL_POSITION_INT_DATA, GPS_GLOBAL_ORIGIN_DATA, HOME_POSITION_DATA, MavFrame,
 };
 
+/// Scale of local-frame x, y in MISSION_ITEM_INT and COMMAND_INT: int32 = metres * 1e4.
+pub const LOCAL_POSITION_SCALE: f32 = 1.0e4;
 /// GLOBAL_POSITION_INT's `hdg` when the heading is unknown.
 pub const HEADING_UNKNOWN: u16 = u16::MAX;
 
@@ -155,7 +157,11 @@ pub fn item_target(
         alt_mm,
     };
     match frame {
-        MavFrame::MAV_FRAME_LOCAL_NED => Ok([x as f32 * 1e-4, y as f32 * 1e-4, z]),
+        MavFrame::MAV_FRAME_LOCAL_NED => Ok([
+            x as f32 / LOCAL_POSITION_SCALE,
+            y as f32 / LOCAL_POSITION_SCALE,
+            z,
+        ]),
         MavFrame::MAV_FRAME_GLOBAL_INT | MavFrame::MAV_FRAME_GLOBAL => origin
             .to_local(global(altitude_mm(z)))
             .map_err(ItemFrameError::Geo),

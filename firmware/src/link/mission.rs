@@ -2,14 +2,20 @@
 //! MISSION_ITEM_INT -> MISSION_ACK), download (MISSION_REQUEST_LIST -> MISSION_COUNT ->
 //! MISSION_REQUEST_INT -> MISSION_ITEM_INT -> MISSION_ACK from the ground) and clear.
 //!
-//! A mission is a list of goals, each a MAV_CMD_NAV_WAYPOINT in MAV_FRAME_LOCAL_NED; the
-//! onboard planner (paper Section III) finds the path to each. In a local frame the int32
-//! `x`, `y` of MISSION_ITEM_INT are metres * 1e4 and `z` is metres (positive down).
+//! A mission is a list of goals, each a MAV_CMD_NAV_WAYPOINT; the onboard planner (paper
+//! Section III) finds the path to each. In MAV_FRAME_LOCAL_NED the int32 `x`, `y` of
+//! MISSION_ITEM_INT are metres * 1e4 and `z` is metres (positive down); in the global frames
+//! (MAV_FRAME_GLOBAL(_INT), altitude above mean sea level, and
+//! MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT), altitude above home) they are latitude and longitude
+//! in 1e-7 degree, placed on the local frame by the geodetic origin ([`super::global`]), as
+//! QGroundControl plans. Other frames end the upload with MAV_MISSION_UNSUPPORTED_FRAME.
 //! Only the MISSION mission type is stored; fence and rally requests get an empty list,
 //! uploads of them MAV_MISSION_UNSUPPORTED. A goal coordinate beyond
 //! [`crate::flight::MAX_GOAL_COORDINATE_M`] (or not finite) ends the upload with
 //! MAV_MISSION_INVALID_PARAM5_X, PARAM6_Y or PARAM7.
 
+use super::global::{self, Home, ItemFrameError};
+use crate::geo::GeoOrigin;
 use heapless::Vec;
 use shared::mavlink::aqwua::{
     MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MavCmd,
@@ -22,8 +28,7 @@ pub const MISSION_CAPACITY: usize = 16;
 pub const ITEM_TIMEOUT_US: u64 = 1_500_000;
 /// Repeated requests before an upload is cancelled.
 pub const MAX_RETRIES: u8 = 4;
-/// Scale of local-frame x, y in MISSION_ITEM_INT: int32 = metres * 1e4.
-pub const LOCAL_POSITION_SCALE: f32 = 1.0e4;
+pub use super::global::LOCAL_POSITION_SCALE;
 
 /// One goal: a position in the local NED frame, metres (x north, y east, z = h down).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -62,6 +67,62 @@ pub struct MissionServer {
     /// Sender and item count of the last upload accepted, until another upload or a clear:
     /// its final item sent again (the sender missed the MISSION_ACK) is acknowledged again.
     completed: Option<((u8, u8), u16)>,
+    /// Where global-frame items land: the origin and home.
+    geodetic: Geodetic,
+}
+
+/// The geodetic origin and the home position global-frame items are read against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Geodetic {
+    /// The local frame's origin on the earth.
+    pub origin: GeoOrigin,
+    /// Home (MAV_FRAME_GLOBAL_RELATIVE_ALT altitudes are above it).
+    pub home: Home,
+}
+
+impl Default for Geodetic {
+    fn default() -> Self {
+        Self {
+            origin: GeoOrigin::DEFAULT,
+            home: Home::origin(&GeoOrigin::DEFAULT),
+        }
+    }
+}
+
+/// The local goal of an upload's item, or the MISSION_ACK result that refuses it.
+fn goal_of(
+    item: &MISSION_ITEM_INT_DATA,
+    geodetic: &Geodetic,
+) -> Result<LocalWaypoint, MavMissionResult> {
+    if item.command != MavCmd::MAV_CMD_NAV_WAYPOINT {
+        return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED);
+    }
+    if !item.z.is_finite() {
+        return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM7);
+    }
+    let position = global::item_target(
+        &geodetic.origin,
+        &geodetic.home,
+        item.frame,
+        item.x,
+        item.y,
+        item.z,
+    )
+    .map_err(|e| match e {
+        ItemFrameError::Unsupported => MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
+        // Off the map's earth (out of range, too far): the latitude is named.
+        ItemFrameError::Geo(_) => MavMissionResult::MAV_MISSION_INVALID_PARAM5_X,
+    })?;
+    let [x, y, z] = position;
+    if !within_range(x) {
+        Err(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X)
+    } else if !within_range(y) {
+        Err(MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y)
+    } else if !within_range(z) {
+        Err(MavMissionResult::MAV_MISSION_INVALID_PARAM7)
+    } else {
+        Ok(LocalWaypoint { position })
+    }
 }
 
 /// Whether a goal coordinate, m, is finite and within
@@ -90,6 +151,12 @@ fn ack(result: MavMissionResult, mission_type: MavMissionType, partner: (u8, u8)
 }
 
 impl MissionServer {
+    /// Sets the origin and home that global-frame items are read against (the vehicle's, on
+    /// every change).
+    pub fn set_geodetic(&mut self, geodetic: Geodetic) {
+        self.geodetic = geodetic;
+    }
+
     /// The stored mission.
     pub fn mission(&self) -> &[LocalWaypoint] {
         &self.mission
@@ -172,31 +239,17 @@ impl MissionServer {
             // A repeat of an item already stored: our request crossed it; ask again.
             return (Some(request(expected, partner)), false);
         }
-        let refusal = if item.seq > expected || item.mission_type != mission_type {
-            Some(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)
-        } else if item.frame != MavFrame::MAV_FRAME_LOCAL_NED {
-            Some(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME)
-        } else if item.command != MavCmd::MAV_CMD_NAV_WAYPOINT {
-            Some(MavMissionResult::MAV_MISSION_UNSUPPORTED)
-        } else if !within_range(item.x as f32 / LOCAL_POSITION_SCALE) {
-            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X)
-        } else if !within_range(item.y as f32 / LOCAL_POSITION_SCALE) {
-            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y)
-        } else if !within_range(item.z) {
-            Some(MavMissionResult::MAV_MISSION_INVALID_PARAM7)
+        let goal = if item.seq > expected || item.mission_type != mission_type {
+            Err(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)
         } else {
-            None
+            goal_of(item, &self.geodetic)
         };
-        if let Some(result) = refusal {
-            self.upload = None;
-            return (Some(ack(result, mission_type, partner)), false);
-        }
-        let waypoint = LocalWaypoint {
-            position: [
-                item.x as f32 / LOCAL_POSITION_SCALE,
-                item.y as f32 / LOCAL_POSITION_SCALE,
-                item.z,
-            ],
+        let waypoint = match goal {
+            Ok(waypoint) => waypoint,
+            Err(result) => {
+                self.upload = None;
+                return (Some(ack(result, mission_type, partner)), false);
+            }
         };
         if self.staging.push(waypoint).is_err() {
             self.upload = None;
@@ -358,6 +411,82 @@ mod tests {
             Some(MissionReply::Ack(a)) => Some(a.mavtype),
             _ => None,
         }
+    }
+
+    /// A waypoint at `ned` placed on the earth by the default origin, in `frame`.
+    #[allow(deprecated)]
+    fn global_item(seq: u16, ned: [f32; 3], frame: MavFrame, home: &Home) -> MISSION_ITEM_INT_DATA {
+        let g = GeoOrigin::DEFAULT.to_global(ned).unwrap();
+        let z = match frame {
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT => {
+                (g.alt_mm - home.global.alt_mm) as f32 / 1000.0
+            }
+            _ => g.alt_mm as f32 / 1000.0,
+        };
+        MISSION_ITEM_INT_DATA {
+            x: g.lat_e7,
+            y: g.lon_e7,
+            z,
+            frame,
+            ..item(seq, 0.0)
+        }
+    }
+
+    #[test]
+    #[allow(deprecated)]
+    fn global_frame_items_land_on_their_local_points_and_other_frames_are_refused() {
+        let mut server = MissionServer::default();
+        let home = Home::at(&GeoOrigin::DEFAULT, [1.0, 1.0, -2.0]).unwrap();
+        server.set_geodetic(Geodetic {
+            origin: GeoOrigin::DEFAULT,
+            home,
+        });
+        let goals = [[10.0, -4.0, -1.0], [20.0, 3.0, 2.0]];
+        let _ = server.count(&count(2), GCS, 0);
+        let first = global_item(0, goals[0], MavFrame::MAV_FRAME_GLOBAL_INT, &home);
+        assert_eq!(requested(server.item(&first, GCS, 10).0), Some(1));
+        let second = global_item(
+            1,
+            goals[1],
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            &home,
+        );
+        let (reply, complete) = server.item(&second, GCS, 20);
+        assert_eq!(acked(reply), Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+        assert!(complete);
+        for (stored, goal) in server.mission().iter().zip(goals) {
+            for (a, b) in stored.position.iter().zip(goal) {
+                assert!((a - b).abs() < 0.01, "{stored:?} vs {goal:?}");
+            }
+        }
+        // A body frame has no fixed point: refused. A goal 200 km away: refused by latitude.
+        for (frame, x, expected) in [
+            (
+                MavFrame::MAV_FRAME_BODY_FRD,
+                0,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
+            ),
+            (
+                MavFrame::MAV_FRAME_GLOBAL_INT,
+                GeoOrigin::DEFAULT.position().lat_e7 + 18_000_000,
+                MavMissionResult::MAV_MISSION_INVALID_PARAM5_X,
+            ),
+        ] {
+            let _ = server.count(&count(1), GCS, 30);
+            let bad = MISSION_ITEM_INT_DATA {
+                frame,
+                x,
+                y: GeoOrigin::DEFAULT.position().lon_e7,
+                ..item(0, 0.0)
+            };
+            assert_eq!(
+                acked(server.item(&bad, GCS, 40).0),
+                Some(expected),
+                "{frame:?}"
+            );
+        }
+        // The refused uploads left the stored mission as it was.
+        assert_eq!(server.mission().len(), 2);
     }
 
     #[test]

@@ -325,6 +325,11 @@ impl Endpoint {
         }
     }
 
+    /// Sets the origin and home that global-frame mission items are read against.
+    pub fn set_geodetic(&mut self, geodetic: mission::Geodetic) {
+        self.missions.set_geodetic(geodetic);
+    }
+
     /// Installs `key` (or removes it with `None`) with the signing clock at least at
     /// `timestamp` (10 us units since 2015, see [`signing::timestamp_from_unix_us`]): from now
     /// on received frames must be signed with it and sent frames are signed.

@@ -716,8 +716,9 @@ fn mission_upload_errors_are_acked() {
     // Unsupported frame and command.
     for (bad, expected) in [
         (
+            // A body frame has no fixed point (the global frames are read, link::global).
             MISSION_ITEM_INT_DATA {
-                frame: MavFrame::MAV_FRAME_GLOBAL,
+                frame: MavFrame::MAV_FRAME_BODY_FRD,
                 ..item(0, [0.0; 3])
             },
             MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,

@@ -486,6 +486,10 @@ impl<P: FlightProgram> Vehicle<P> {
                     let position = self.snapshot().position;
                     if let Ok(home) = Home::at(&self.origin, position) {
                         self.home = home;
+                        self.endpoint.set_geodetic(super::mission::Geodetic {
+                            origin: self.origin,
+                            home,
+                        });
                     }
                     self.report("armed");
                 }
