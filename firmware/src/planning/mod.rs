@@ -9,6 +9,7 @@ pub mod graph;
 pub mod lattice;
 pub mod planner;
 pub mod prm;
+pub mod ray_cast;
 pub mod rays;
 pub mod supercover;
 pub mod voxel;

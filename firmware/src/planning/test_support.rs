@@ -10,8 +10,6 @@ use shared::Medium;
 
 use super::dstar::{NodeId, PlanningGraph};
 use super::graph::EdgeCostModel;
-use super::rays::{RAY_DIRECTIONS, RayExtent, ray_steps};
-use super::supercover::Supercover;
 use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState, WaterLevel};
 use crate::hal::RangeScan;
 
@@ -74,38 +72,7 @@ pub fn map_with(dims: [u32; 3], last_air: i32, assumed: &[Voxel]) -> VoxelMap {
     m
 }
 
-/// A scan of `truth` from `sensor` by the ray rules of `rays` (a test stand-in for the
-/// simulator's caster): a ray stops at the first touch group holding an obstacle of its
-/// own side of the surface, and ends before a group that reaches the other side.
+/// A scan of `truth` from `sensor`: the ideal caster ([`super::ray_cast::scan`]).
 pub fn scan_truth(truth: &impl Occupancy, sensor: Voxel, max_range_m: f32) -> RangeScan {
-    let level = truth.water_level();
-    let side = level.medium_of(sensor);
-    let mut scan = RangeScan::default();
-    for (reading, direction) in scan.rays.iter_mut().zip(RAY_DIRECTIONS) {
-        let steps = ray_steps(direction, max_range_m);
-        let mut extent = RayExtent::Clear { last_group: steps };
-        for group in 1..=steps {
-            let touched = Supercover::ray(sensor, direction, steps).filter(|c| c.group == group);
-            let (mut obstacle, mut crosses) = (false, false);
-            for c in touched {
-                if level.medium_of(c.voxel) == side {
-                    obstacle |= truth.is_obstacle(c.voxel);
-                } else {
-                    crosses = true;
-                }
-            }
-            if obstacle {
-                extent = RayExtent::Hit { group };
-                break;
-            }
-            if crosses {
-                extent = RayExtent::Clear {
-                    last_group: group - 1,
-                };
-                break;
-            }
-        }
-        *reading = extent.to_reading(direction);
-    }
-    scan
+    super::ray_cast::scan(truth, sensor, max_range_m)
 }

@@ -15,7 +15,6 @@
 //!   the prior believes free, met by the scans or on the way).
 
 use firmware::hal::RangeScan;
-use firmware::planning::rays::{RAY_DIRECTIONS, RayExtent, ray_steps};
 use firmware::planning::supercover::Supercover;
 use firmware::planning::voxel::{MapError, Occupancy, Voxel, VoxelMap, VoxelState, WaterLevel};
 
@@ -127,41 +126,10 @@ pub fn prior_map() -> Result<VoxelMap, MapError> {
     Ok(map)
 }
 
-/// One sweep of the 26 rays from the centre of `sensor` against the truth, by the rules of
-/// `firmware::planning::rays` (as the simulator's caster): a ray stops at the first touch
-/// group holding rock on its own side of the surface and ends before a group that reaches
-/// the other side.
+/// One sweep of the 26 rays from the centre of `sensor` against the truth, by the
+/// firmware's ideal caster (`firmware::planning::ray_cast`, the simulator's).
 pub fn scan(sensor: Voxel, max_range_m: f32) -> RangeScan {
-    let truth = Truth;
-    let level = truth.water_level();
-    let side = level.medium_of(sensor);
-    let mut out = RangeScan::default();
-    for (reading, direction) in out.rays.iter_mut().zip(RAY_DIRECTIONS) {
-        let steps = ray_steps(direction, max_range_m);
-        let mut extent = RayExtent::Clear { last_group: steps };
-        for group in 1..=steps {
-            let (mut rock, mut crosses) = (false, false);
-            for c in Supercover::ray(sensor, direction, steps).filter(|c| c.group == group) {
-                if level.medium_of(c.voxel) == side {
-                    rock |= truth.is_obstacle(c.voxel);
-                } else {
-                    crosses = true;
-                }
-            }
-            if rock {
-                extent = RayExtent::Hit { group };
-                break;
-            }
-            if crosses {
-                extent = RayExtent::Clear {
-                    last_group: group - 1,
-                };
-                break;
-            }
-        }
-        *reading = extent.to_reading(direction);
-    }
-    out
+    firmware::planning::ray_cast::scan(&Truth, sensor, max_range_m)
 }
 
 /// The first rock voxel on the straight flight from `from` to `to` (the collision rule's
