@@ -127,6 +127,8 @@
       <field type="uint8_t" name="planner_state" enum="AQWUA_PLANNER_STATE">Planner state.</field>
       <field type="float" name="remaining_energy" units="J">Estimated energy of the remaining planned path (the planner's cost), NaN when unknown.</field>
       <field type="float" name="remaining_length" units="m">Length of the remaining planned path, NaN when unknown.</field>
+      <extensions/>
+      <field type="uint32_t" name="replans">Re-plans of the mission so far (the mission logic's count).</field>
     </message>
     <message id="44003" name="AQWUA_POWER">
       <description>Battery power monitor reading for hardware/software-in-the-loop (HIL_SENSOR has no battery fields). Sent by the simulator before the HIL_SENSOR of the same tick.</description>

@@ -7,7 +7,6 @@
 //! `cargo bench -p sitl --bench closed_loop`
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use firmware::flight::FlightConfig;
 use firmware::params::FlightParams;
 use shared::Medium;
 use shared::rotor::RotorConstants;
@@ -22,15 +21,10 @@ fn config(medium: Medium) -> (SimConfig, RigidBodyState) {
         Medium::Air => PhysicsConfig::open_air(),
         Medium::Water => PhysicsConfig::open_water(),
     };
-    let flight = FlightConfig {
-        water_level: physics.water_surface as f32,
-        ..FlightConfig::default()
-    };
     let config = SimConfig {
         physics,
         sensors: SensorConfig::default(),
         seed: 1,
-        flight,
         params: FlightParams::default(),
     };
     let initial = RigidBodyState {

@@ -6,10 +6,9 @@
 
 use crate::linked::{LinkOptions, LinkedSimulation};
 use crate::maneuver::{ALIGNMENT_TIME, PRE_MOVE_HOVER, TraceSample, sample, tilt_deg};
-use crate::physics::{PhysicsConfig, RigidBodyState};
+use crate::physics::{ForceBreakdown, PhysicsConfig, RigidBodyState};
 use crate::sensors::SensorConfig;
-use crate::sim::{Pilot, SimConfig, SimError, Simulation};
-use firmware::flight::FlightConfig;
+use crate::sim::{FirmwareView, Pilot, SimConfig, SimError, Simulation};
 use firmware::params::FlightParams;
 use nalgebra::Vector3;
 use shared::Medium;
@@ -65,15 +64,10 @@ pub struct CrossingReport {
 /// The world of a crossing: the surface at h = 0, the vehicle hovering 2 m above it.
 fn setup(sensors: SensorConfig, seed: u64, params: FlightParams) -> (SimConfig, RigidBodyState) {
     let physics = PhysicsConfig::with_surface(0.0);
-    let flight = FlightConfig {
-        water_level: 0.0,
-        ..FlightConfig::default()
-    };
     let config = SimConfig {
         physics,
         sensors,
         seed,
-        flight,
         params,
     };
     let initial = RigidBodyState {
@@ -141,7 +135,6 @@ pub fn fly_crossing_with_faults(
 }
 
 fn cross<P: Pilot>(sim: &mut P) -> Result<CrossingReport, SimError> {
-    let start = START;
     let wall = std::time::Instant::now();
     let hz = 1e6 / sim.hardware().step_us() as f64;
     for _ in 0..(ALIGNMENT_TIME * hz) as u32 {
@@ -155,76 +148,11 @@ fn cross<P: Pilot>(sim: &mut P) -> Result<CrossingReport, SimError> {
     let t0 = sim.time();
     let mut non_finite = false;
     let mut legs = Vec::new();
-    for (direction, target) in [("down", [0.0, 0.0, CROSSING_DEPTH]), ("up", start)] {
-        sim.fly_to(target)?;
-        let leg_start = sim.time();
-        let energy_start = sim.hardware().energy.energy();
-        let mut report = LegReport {
-            direction,
-            max_height_error_m: 0.0,
-            max_tilt_deg: 0.0,
-            max_horizontal_error_m: 0.0,
-            max_buoyancy_step_n: 0.0,
-            max_drag_step_n: 0.0,
-            max_thrust_step_n: 0.0,
-            reached: false,
-            duration_s: 0.0,
-            energy_j: 0.0,
-        };
-        let mut previous = *sim.hardware().physics.forces();
-        let mut hold_since: Option<f64> = None;
-        let limit = ((2.0 * CROSSING_DEPTH + LEG_TIMEOUT) * hz) as u64;
-        for tick in 0..limit {
-            sim.advance()?;
-            let state = *sim.hardware().physics.state();
-            let forces = *sim.hardware().physics.forces();
-            if !state
-                .position
-                .iter()
-                .chain(state.velocity.iter())
-                .all(|c| c.is_finite())
-            {
-                non_finite = true;
-                break;
-            }
-            let view = sim.view();
-            if let Some([setpoint, _, _]) = view.setpoint {
-                report.max_height_error_m = report
-                    .max_height_error_m
-                    .max((state.position.z - setpoint[2]).abs());
-            }
-            report.max_tilt_deg = report.max_tilt_deg.max(tilt_deg(&state));
-            report.max_horizontal_error_m = report
-                .max_horizontal_error_m
-                .max(state.position.xy().norm());
-            report.max_buoyancy_step_n = report
-                .max_buoyancy_step_n
-                .max((forces.buoyancy - previous.buoyancy).norm());
-            report.max_drag_step_n = report
-                .max_drag_step_n
-                .max((forces.drag - previous.drag).norm());
-            report.max_thrust_step_n = report
-                .max_thrust_step_n
-                .max((forces.thrust - previous.thrust).norm());
-            previous = forces;
-            if tick % 10 == 0 {
-                trace.push(sample(sim, sim.time() - t0, 0.0));
-            }
-            let close = (state.position - Vector3::from(target)).norm() < 0.05;
-            match (view.holding && close, hold_since) {
-                (true, None) => hold_since = Some(sim.time()),
-                (false, _) => hold_since = None,
-                _ => {}
-            }
-            if hold_since.is_some_and(|since| sim.time() - since >= END_HOLD) {
-                report.reached = true;
-                break;
-            }
-        }
-        report.duration_s = sim.time() - leg_start;
-        report.energy_j = sim.hardware().energy.energy() - energy_start;
+    for (direction, target) in [("down", [0.0, 0.0, CROSSING_DEPTH]), ("up", START)] {
+        let (report, finite) = fly_leg(sim, direction, target, &mut trace, t0)?;
         legs.push(report);
-        if non_finite {
+        if !finite {
+            non_finite = true;
             break;
         }
     }
@@ -241,4 +169,102 @@ fn cross<P: Pilot>(sim: &mut P) -> Result<CrossingReport, SimError> {
         real_time_factor: sim_time_s / wall.elapsed().as_secs_f64().max(1e-9),
         trace,
     })
+}
+
+impl LegReport {
+    /// A leg `direction` not flown yet.
+    fn new(direction: &'static str) -> Self {
+        LegReport {
+            direction,
+            max_height_error_m: 0.0,
+            max_tilt_deg: 0.0,
+            max_horizontal_error_m: 0.0,
+            max_buoyancy_step_n: 0.0,
+            max_drag_step_n: 0.0,
+            max_thrust_step_n: 0.0,
+            reached: false,
+            duration_s: 0.0,
+            energy_j: 0.0,
+        }
+    }
+
+    /// Books one tick: the state, the forces and those of the tick before, the firmware's view.
+    fn observe(
+        &mut self,
+        state: &RigidBodyState,
+        forces: &ForceBreakdown,
+        previous: &ForceBreakdown,
+        view: &FirmwareView,
+    ) {
+        if let Some([setpoint, _, _]) = view.setpoint {
+            self.max_height_error_m = self
+                .max_height_error_m
+                .max((state.position.z - setpoint[2]).abs());
+        }
+        self.max_tilt_deg = self.max_tilt_deg.max(tilt_deg(state));
+        self.max_horizontal_error_m = self.max_horizontal_error_m.max(state.position.xy().norm());
+        self.max_buoyancy_step_n = self
+            .max_buoyancy_step_n
+            .max((forces.buoyancy - previous.buoyancy).norm());
+        self.max_drag_step_n = self
+            .max_drag_step_n
+            .max((forces.drag - previous.drag).norm());
+        self.max_thrust_step_n = self
+            .max_thrust_step_n
+            .max((forces.thrust - previous.thrust).norm());
+    }
+}
+
+/// Flies one leg to `target` until the vehicle holds there for [`END_HOLD`] or the leg times
+/// out, tracing every 10 ticks from `t0`; the leg's report, and whether the state stayed
+/// finite.
+fn fly_leg<P: Pilot>(
+    sim: &mut P,
+    direction: &'static str,
+    target: [f64; 3],
+    trace: &mut Vec<TraceSample>,
+    t0: f64,
+) -> Result<(LegReport, bool), SimError> {
+    let hz = 1e6 / sim.hardware().step_us() as f64;
+    sim.fly_to(target)?;
+    let leg_start = sim.time();
+    let energy_start = sim.hardware().energy.energy();
+    let mut report = LegReport::new(direction);
+    let mut previous = *sim.hardware().physics.forces();
+    let mut hold_since: Option<f64> = None;
+    let mut finite = true;
+    let limit = ((2.0 * CROSSING_DEPTH + LEG_TIMEOUT) * hz) as u64;
+    for tick in 0..limit {
+        sim.advance()?;
+        let state = *sim.hardware().physics.state();
+        let forces = *sim.hardware().physics.forces();
+        if !state
+            .position
+            .iter()
+            .chain(state.velocity.iter())
+            .all(|c| c.is_finite())
+        {
+            finite = false;
+            break;
+        }
+        let view = sim.view();
+        report.observe(&state, &forces, &previous, &view);
+        previous = forces;
+        if tick % 10 == 0 {
+            trace.push(sample(sim, sim.time() - t0, 0.0));
+        }
+        let close = (state.position - Vector3::from(target)).norm() < 0.05;
+        match (view.holding && close, hold_since) {
+            (true, None) => hold_since = Some(sim.time()),
+            (false, _) => hold_since = None,
+            _ => {}
+        }
+        if hold_since.is_some_and(|since| sim.time() - since >= END_HOLD) {
+            report.reached = true;
+            break;
+        }
+    }
+    report.duration_s = sim.time() - leg_start;
+    report.energy_j = sim.hardware().energy.energy() - energy_start;
+    Ok((report, finite))
 }

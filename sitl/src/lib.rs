@@ -20,6 +20,7 @@ pub mod physics;
 pub mod plot;
 pub mod qemu;
 pub mod range_sensor;
+pub mod report;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;

@@ -106,7 +106,7 @@ fn open_transport(
         {
             Some(remote) => remote,
             None => {
-                let stack = FlightStack::new(config.flight, config.params)
+                let stack = FlightStack::new(config.flight(), config.params)
                     .map_err(|e| SimError::Rates(format!("{e}")))?;
                 let mut vehicle = Vehicle::new(stack);
                 if let Some(key) = &options.signing_key {
@@ -192,6 +192,7 @@ struct Telemetry {
     position: Option<[f64; 3]>,
     attitude: Option<UnitQuaternion<f64>>,
     setpoint: Option<[[f64; 3]; 3]>,
+    replans: u32,
 }
 
 /// Firmware behind a MAVLink link plus the simulated hardware.
@@ -291,7 +292,7 @@ impl LinkedSimulation {
         options: &LinkOptions,
     ) -> Result<Self, SimError> {
         config.physics.validate().map_err(SimError::Physics)?;
-        let tick = 1.0 / f64::from(config.flight.rates.base_hz);
+        let tick = 1.0 / f64::from(config.flight().rates.base_hz);
         if (config.physics.time_step - tick).abs() > 1e-12 {
             return Err(SimError::StepMismatch {
                 physics: config.physics.time_step,
@@ -485,6 +486,7 @@ impl LinkedSimulation {
                     ]);
                 }
                 MavMessage::AQWUA_RANGE_REQUEST(r) => self.range_requests.push(r),
+                MavMessage::AQWUA_PLANNER_STATUS(p) => self.telemetry.replans = p.replans,
                 MavMessage::STATUSTEXT(t) => {
                     let text = t.text.to_str().unwrap_or_default().to_string();
                     self.status_texts.push(text);
@@ -524,6 +526,11 @@ impl LinkedSimulation {
         message: &M,
     ) -> Result<(), SimError> {
         self.link.queue_message(message).map_err(link_error)
+    }
+
+    /// The mission's re-plans from the last AQWUA_PLANNER_STATUS (0 before the first).
+    pub fn planner_replans(&self) -> u32 {
+        self.telemetry.replans
     }
 
     /// The flight state from the last HEARTBEAT.

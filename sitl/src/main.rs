@@ -6,7 +6,7 @@ use firmware::planning::dynamic_table::EdgeCost;
 use serde_json::json;
 use shared::Medium;
 use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};
-use sitl::crossing::{CrossingReport, LegReport, fly_crossing_with_faults};
+use sitl::crossing::{CrossingReport, fly_crossing_with_faults};
 use sitl::faults::{FAULT_HELP, FaultPlan};
 use sitl::figures::{appendix_figure, write_trace_csv};
 use sitl::link::{LinkSpec, ground_station, parse_gcs_address, parse_signing_key};
@@ -16,6 +16,9 @@ use sitl::maneuver::{
 };
 use sitl::mission::{MissionOptions, MissionSetupError, MissionSpec, MissionStart, Vehicle};
 use sitl::qemu::{QemuConfig, QemuError, fly_qemu};
+use sitl::report::{
+    leg_json, link_json, maneuver_json, print_link_report, print_maneuver, print_mission_link,
+};
 use sitl::sensors::SensorConfig;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -300,40 +303,7 @@ fn run_mission(args: &MissionArgs) {
         ))
     });
     ensure_dir(&dir);
-    let flown = if link.link == LinkSpec::Direct {
-        sitl::mission::run(&spec, &options).map(|run| (run, None))
-    } else {
-        let tlog = link.tlog.clone().unwrap_or_else(|| dir.join("run.tlog"));
-        if let Some(parent) = tlog.parent().filter(|d| !d.as_os_str().is_empty()) {
-            ensure_dir(parent);
-        }
-        let link_options = LinkOptions {
-            link: link.link.clone(),
-            gcs: ground_station(link.gcs.as_deref(), link.speed.0, args.wait_for_gcs),
-            tlog: Some(tlog.clone()),
-            // The mission folder's state.csv is written from the trace below.
-            state_csv: None,
-            speed: link.speed.0,
-            signing_key: link.signing_key.clone(),
-        };
-        let start = if args.wait_for_gcs {
-            MissionStart::WaitForGcs
-        } else {
-            MissionStart::Scripted
-        };
-        sitl::mission::run_linked(&spec, &options, &link_options, start).map(|linked| {
-            if let Some(why) = &linked.link_error {
-                eprintln!("link failed: {why}");
-            }
-            (linked.run, Some((linked.lockstep, linked.firmware, tlog)))
-        })
-    };
-    let (run, linked) = match flown {
-        Ok(flown) => flown,
-        Err(MissionSetupError::Scenario(e)) => exit_bad_input(&e.to_string()),
-        Err(MissionSetupError::Unsupported(why)) => exit_bad_input(&why),
-        Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
-    };
+    let (run, linked) = fly_mission(args, &spec, &options, &dir);
     if let Err(e) = sitl::mission_output::write_all(&dir, &run) {
         exit_failure(&e.context(format!("writing {}", dir.display())));
     }
@@ -353,16 +323,83 @@ fn run_mission(args: &MissionArgs) {
         r.nodes_final,
         r.real_time_factor
     );
-    let cave = &run.scenario.cave;
+    print_cave_truth(args.vehicle, &run.scenario);
+    let mut json = serde_json::to_value(r).unwrap_or_default();
+    if let Some((lockstep, firmware, tlog)) = &linked {
+        json["link"] = print_mission_link(&args.link.link, lockstep, firmware, tlog);
+    }
+    println!("output: {}", dir.display());
+    if !options.faults.is_empty() {
+        println!("faults: {}", options.faults);
+    }
+    if args.json {
+        println!("{json}");
+    }
+}
+
+/// A linked mission's counters and its tlog.
+type LinkRecord = (
+    sitl::link::LockstepCounters,
+    sitl::mission::FirmwareRecord,
+    PathBuf,
+);
+
+/// Flies the mission over the link `args` name (exits on a setup error).
+fn fly_mission(
+    args: &MissionArgs,
+    spec: &MissionSpec,
+    options: &MissionOptions,
+    dir: &Path,
+) -> (sitl::mission::MissionRun, Option<LinkRecord>) {
+    let link = &args.link;
+    let flown = if link.link == LinkSpec::Direct {
+        sitl::mission::run(spec, options).map(|run| (run, None))
+    } else {
+        let tlog = link.tlog.clone().unwrap_or_else(|| dir.join("run.tlog"));
+        if let Some(parent) = tlog.parent().filter(|d| !d.as_os_str().is_empty()) {
+            ensure_dir(parent);
+        }
+        let link_options = LinkOptions {
+            link: link.link.clone(),
+            gcs: ground_station(link.gcs.as_deref(), link.speed.0, args.wait_for_gcs),
+            tlog: Some(tlog.clone()),
+            // The mission folder's state.csv is written from the trace below.
+            state_csv: None,
+            speed: link.speed.0,
+            signing_key: link.signing_key.clone(),
+        };
+        let start = if args.wait_for_gcs {
+            MissionStart::WaitForGcs
+        } else {
+            MissionStart::Scripted
+        };
+        sitl::mission::run_linked(spec, options, &link_options, start).map(|linked| {
+            if let Some(why) = &linked.link_error {
+                eprintln!("link failed: {why}");
+            }
+            (linked.run, Some((linked.lockstep, linked.firmware, tlog)))
+        })
+    };
+    match flown {
+        Ok(flown) => flown,
+        Err(MissionSetupError::Scenario(e)) => exit_bad_input(&e.to_string()),
+        Err(MissionSetupError::Unsupported(why)) => exit_bad_input(&why),
+        Err(e) => exit_failure(&anyhow::anyhow!("{e}")),
+    }
+}
+
+/// Whether the cave's truth connects the start and the goal (for the record).
+fn print_cave_truth(vehicle: Vehicle, scenario: &sitl::scenario::Scenario) {
+    let cave = &scenario.cave;
     let to_cave = |v: firmware::planning::voxel::Voxel| [v.i as usize, v.j as usize, v.k as usize];
-    let domain = match args.vehicle {
+    let domain = match vehicle {
         Vehicle::Hybrid => sitl::cave::Domain::Hybrid,
         Vehicle::Air => sitl::cave::Domain::Only(Medium::Air),
         Vehicle::Water => sitl::cave::Domain::Only(Medium::Water),
     };
     let connected = cave.connects(
-        to_cave(run.scenario.start),
-        to_cave(run.scenario.goal),
+        to_cave(scenario.start),
+        to_cave(scenario.goal),
         domain,
         sitl::cave::Neighbourhood::Face,
     );
@@ -374,66 +411,6 @@ fn run_mission(args: &MissionArgs) {
             "NOT connected, so 'no path' is the right answer"
         }
     );
-    let mut json = serde_json::to_value(r).unwrap_or_default();
-    if let Some((lockstep, firmware, tlog)) = &linked {
-        println!(
-            "  MAVLink link: {} lockstep ticks ({} lost, {} late, {} duplicated), {} telemetry frames, {} range requests ({} resent), tlog {}",
-            lockstep.ticks,
-            lockstep.lost,
-            lockstep.late,
-            lockstep.duplicated,
-            lockstep.telemetry_frames,
-            firmware.ranges.requests,
-            firmware.ranges.resent,
-            tlog.display()
-        );
-        println!(
-            "  dropped: {} frames refused and {} bytes skipped from the firmware, {} and {} from the ground station; firmware errors_comm {}, {} commands unanswered",
-            lockstep.rejected_frames,
-            lockstep.skipped_bytes,
-            lockstep.gcs_rejected_frames,
-            lockstep.gcs_skipped_bytes,
-            firmware.link.comm_errors(),
-            firmware.link.commands_dropped
-        );
-        json["link"] = json!({
-            "kind": link_name(&args.link.link),
-            "ticks": lockstep.ticks,
-            "lost": lockstep.lost,
-            "late": lockstep.late,
-            "duplicated": lockstep.duplicated,
-            "telemetry_frames": lockstep.telemetry_frames,
-            "gcs_frames": lockstep.gcs_frames,
-            "range_requests": firmware.ranges.requests,
-            "range_requests_resent": firmware.ranges.resent,
-            "firmware_tx_dropped": firmware.link.tx_dropped,
-            "firmware_status_dropped": firmware.link.status_dropped,
-            "firmware_commands_dropped": firmware.link.commands_dropped,
-            "firmware_comm_errors": firmware.link.comm_errors(),
-            "rejected_frames": lockstep.rejected_frames,
-            "skipped_bytes": lockstep.skipped_bytes,
-            "gcs_rejected_frames": lockstep.gcs_rejected_frames,
-            "gcs_skipped_bytes": lockstep.gcs_skipped_bytes,
-        });
-    }
-    println!("output: {}", dir.display());
-    if !options.faults.is_empty() {
-        println!("faults: {}", options.faults);
-    }
-    if args.json {
-        println!("{json}");
-    }
-}
-
-fn link_name(link: &LinkSpec) -> &'static str {
-    match link {
-        LinkSpec::Direct => "direct",
-        LinkSpec::InProcess => "inproc",
-        LinkSpec::Udp(_) => "udp",
-        LinkSpec::Tcp(_) => "tcp",
-        LinkSpec::Qemu => "qemu",
-        LinkSpec::Serial { .. } => "serial",
-    }
 }
 
 fn sensors(common: &Common) -> SensorConfig {
@@ -448,27 +425,6 @@ fn ensure_dir(dir: &Path) {
     if let Err(e) = std::fs::create_dir_all(dir) {
         exit_failure(&anyhow::anyhow!("cannot create {}: {e}", dir.display()));
     }
-}
-
-fn maneuver_json(r: &ManeuverResult) -> serde_json::Value {
-    json!({
-        "medium": r.medium.name(),
-        "from": r.from,
-        "target": r.target,
-        "settled": r.settled,
-        "settling_time_s": r.settling_time_s,
-        "overshoot_pct": r.overshoot_pct,
-        "final_position": r.final_position,
-        "energy_j": r.energy_j,
-        "rotor_rpm": r.rotor_rpm,
-        "max_tilt_deg": r.max_tilt_deg,
-        "max_attitude_error_deg": r.max_attitude_error_deg,
-        "max_position_error_m": r.max_position_error_m,
-        "trajectory_duration_s": r.trajectory_duration_s,
-        "sim_time_s": r.sim_time_s,
-        "real_time_factor": r.real_time_factor,
-        "non_finite": r.non_finite,
-    })
 }
 
 /// The lockstep and link-fault counters of a linked run.
@@ -584,98 +540,6 @@ fn run_qemu_maneuver(
         "to_firmware_bytes_per_s": stats.to_firmware_rate(),
     });
     (r, json)
-}
-
-fn print_link_report(l: &sitl::link::LockstepCounters, f: &sitl::link::FaultCounters) {
-    println!(
-        "  link: {} ticks, {} resent, {} late, {} duplicated answers, {} + {} frames refused (firmware + ground station); faults: {} of {} + {} packets lost, {} duplicated, {} reordered, {} corrupted, {} delayed",
-        l.ticks,
-        l.lost,
-        l.late,
-        l.duplicated,
-        l.rejected_frames,
-        l.gcs_rejected_frames,
-        f.lost,
-        f.packets_out,
-        f.packets_in,
-        f.duplicated,
-        f.reordered,
-        f.corrupted,
-        f.delayed
-    );
-}
-
-fn link_json(l: &sitl::link::LockstepCounters, f: &sitl::link::FaultCounters) -> serde_json::Value {
-    json!({
-        "ticks": l.ticks,
-        "resent": l.lost,
-        "late": l.late,
-        "duplicated_answers": l.duplicated,
-        "telemetry_frames": l.telemetry_frames,
-        "rejected_frames": l.rejected_frames,
-        "skipped_bytes": l.skipped_bytes,
-        "gcs_rejected_frames": l.gcs_rejected_frames,
-        "gcs_skipped_bytes": l.gcs_skipped_bytes,
-        "faults": {
-            "packets_out": f.packets_out,
-            "packets_in": f.packets_in,
-            "lost": f.lost,
-            "duplicated": f.duplicated,
-            "reordered": f.reordered,
-            "corrupted": f.corrupted,
-            "delayed": f.delayed,
-        },
-    })
-}
-
-fn print_maneuver(r: &ManeuverResult) {
-    println!(
-        "{} maneuver ({:.2}, {:.2}, {:.2}) -> ({:.2}, {:.2}, {:.2}): {} in {:.2} s, overshoot {:.2} %, energy {:.1} J, max tilt {:.1} deg",
-        r.medium.name(),
-        r.from[0],
-        r.from[1],
-        r.from[2],
-        r.target[0],
-        r.target[1],
-        r.target[2],
-        if r.settled {
-            "settled (2 % criterion)"
-        } else {
-            "NOT settled"
-        },
-        r.settling_time_s,
-        r.overshoot_pct,
-        r.energy_j,
-        r.max_tilt_deg
-    );
-    println!(
-        "  final position ({:.3}, {:.3}, {:.3}) m, rotors {:.0} {:.0} {:.0} {:.0} rpm, estimator error <= {:.2} deg / {:.3} m, {:.0}x real time",
-        r.final_position[0],
-        r.final_position[1],
-        r.final_position[2],
-        r.rotor_rpm[0],
-        r.rotor_rpm[1],
-        r.rotor_rpm[2],
-        r.rotor_rpm[3],
-        r.max_attitude_error_deg,
-        r.max_position_error_m,
-        r.real_time_factor
-    );
-}
-
-fn leg_json(l: &LegReport) -> serde_json::Value {
-    json!({
-        "direction": l.direction,
-        "max_height_error_m": l.max_height_error_m,
-        "max_tilt_deg": l.max_tilt_deg,
-        "max_horizontal_error_m": l.max_horizontal_error_m,
-        "max_buoyancy_step_n": l.max_buoyancy_step_n,
-        "max_drag_step_n": l.max_drag_step_n,
-        "max_thrust_step_n": l.max_thrust_step_n,
-        "reached": l.reached,
-        "duration_s": l.duration_s,
-        "energy_j": l.energy_j,
-    })
 }
 
 fn run_crossing(common: &Common) -> CrossingReport {

@@ -10,8 +10,7 @@
 use crate::linked::{LinkOptions, LinkedSimulation};
 use crate::physics::{OPEN_MEDIUM_SURFACE_DISTANCE, PhysicsConfig, RigidBodyState};
 use crate::sensors::SensorConfig;
-use crate::sim::{Pilot, SimConfig, SimError, Simulation};
-use firmware::flight::FlightConfig;
+use crate::sim::{FirmwareView, Pilot, SimConfig, SimError, Simulation};
 use firmware::params::FlightParams;
 use nalgebra::Vector3;
 use shared::Medium;
@@ -458,15 +457,10 @@ pub(crate) fn setup(spec: &ManeuverSpec) -> (SimConfig, RigidBodyState) {
     let medium = spec.world.medium_at(spec.from[2]);
     // The firmware's water level is the physics surface.
     let physics = PhysicsConfig::with_surface(spec.world.water_surface());
-    let flight = FlightConfig {
-        water_level: physics.water_surface as f32,
-        ..FlightConfig::default()
-    };
     let config = SimConfig {
         physics,
         sensors: spec.sensors,
         seed: spec.seed,
-        flight,
         params: spec.params,
     };
     let hover = RotorConstants::hover_speed(medium);
@@ -487,7 +481,7 @@ pub(crate) fn refused(e: SimError) -> ManeuverError {
 
 /// Alignment on the stand, arming, the pre-move hover and the start of the move; returns
 /// the trace of the hover.
-fn scripted_start<P: Pilot>(
+pub(crate) fn scripted_start<P: Pilot>(
     spec: &ManeuverSpec,
     sim: &mut P,
 ) -> Result<Vec<TraceSample>, ManeuverError> {
@@ -513,12 +507,99 @@ fn scripted_start<P: Pilot>(
     Ok(trace)
 }
 
+/// The settling and error bookkeeping of a maneuver, tick by tick from the start of the move.
+#[derive(Debug)]
+struct Settling {
+    target: [f64; 3],
+    delta: [f64; 3],
+    bands: [f64; 3],
+    hold_s: f64,
+    /// When the firmware first reported holding again after the move started, s.
+    trajectory_end: Option<f64>,
+    /// Since when the vehicle is inside the bands (time, energy), s and J.
+    inside_since: Option<(f64, f64)>,
+    /// When it entered the bands for good (time, energy), s and J.
+    settled_at: Option<(f64, f64)>,
+    peak: [f64; 3],
+    max_tilt: f64,
+    max_attitude_error: f64,
+    max_position_error: f64,
+    non_finite: bool,
+}
+
+impl Settling {
+    fn new(spec: &ManeuverSpec) -> Self {
+        let delta = [0, 1, 2].map(|a| spec.to[a] - spec.from[a]);
+        Settling {
+            target: spec.to,
+            delta,
+            bands: settling_bands(delta),
+            hold_s: spec.timing.settling_hold_s,
+            trajectory_end: None,
+            inside_since: None,
+            settled_at: None,
+            peak: [0.0; 3],
+            max_tilt: 0.0,
+            max_attitude_error: 0.0,
+            max_position_error: 0.0,
+            non_finite: false,
+        }
+    }
+
+    /// Books the tick at `t` s after the start of the move, with the energy used since the
+    /// start, J; true when the maneuver is over (settled, or the state is not finite).
+    fn observe(
+        &mut self,
+        t: f64,
+        state: &RigidBodyState,
+        view: &FirmwareView,
+        energy: f64,
+    ) -> bool {
+        if !(state.position.iter().chain(state.velocity.iter()))
+            .chain(state.attitude.coords.iter())
+            .all(|c| c.is_finite())
+        {
+            self.non_finite = true;
+            return true;
+        }
+        if view.holding && self.trajectory_end.is_none() {
+            self.trajectory_end = Some(t);
+        }
+        self.max_tilt = self.max_tilt.max(tilt_deg(state));
+        self.max_attitude_error = self
+            .max_attitude_error
+            .max(view.attitude.angle_to(&state.attitude).to_degrees());
+        let err = Vector3::from(view.position) - state.position;
+        self.max_position_error = self.max_position_error.max(err.norm());
+        for axis in 0..3 {
+            if self.delta[axis].abs() > 1e-9 {
+                let beyond = (state.position[axis] - self.target[axis]) * self.delta[axis].signum();
+                self.peak[axis] = self.peak[axis].max(beyond / self.delta[axis].abs());
+            }
+        }
+        let inside = (0..3).all(|a| (state.position[a] - self.target[a]).abs() <= self.bands[a]);
+        match (inside, self.inside_since) {
+            (true, None) => self.inside_since = Some((t, energy)),
+            (false, Some(_)) => self.inside_since = None,
+            _ => {}
+        }
+        if let Some((since, e)) = self.inside_since
+            && self.trajectory_end.is_some()
+            && t - since >= self.hold_s
+        {
+            self.settled_at = Some((since, e));
+            return true;
+        }
+        false
+    }
+}
+
 /// Flies from the start of the move until the 2 % criterion holds or time runs out.
 ///
 /// The trajectory is the firmware's: the runner learns its end from the firmware reporting
 /// that it holds again, and gives up `SETTLING_TIMEOUT` after the slowest cruise could have
 /// covered the move four times.
-fn settle<P: Pilot>(
+pub(crate) fn settle<P: Pilot>(
     spec: &ManeuverSpec,
     sim: &mut P,
     mut trace: Vec<TraceSample>,
@@ -527,13 +608,8 @@ fn settle<P: Pilot>(
     let ticks_per_s = 1e6 / sim.hardware().step_us() as f64;
     let energy_at_start = sim.hardware().energy.energy();
     let start_time = sim.time();
-    let delta = [
-        spec.to[0] - spec.from[0],
-        spec.to[1] - spec.from[1],
-        spec.to[2] - spec.from[2],
-    ];
-    let bands = settling_bands(delta);
-    let distance = (delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]).sqrt();
+    let mut settling = Settling::new(spec);
+    let distance = settling.delta.iter().map(|d| d * d).sum::<f64>().sqrt();
     let slowest = f64::from(
         spec.params
             .air
@@ -542,84 +618,44 @@ fn settle<P: Pilot>(
     )
     .max(0.01);
     let max_ticks = ((4.0 * distance / slowest + SETTLING_TIMEOUT) * ticks_per_s) as u64;
-    let mut trajectory_end: Option<f64> = None;
-
-    let mut inside_since: Option<(f64, f64)> = None;
-    let mut settled_at: Option<(f64, f64)> = None;
-    let mut peak = [0.0f64; 3];
-    let mut max_tilt = 0.0f64;
-    let mut max_att_err = 0.0f64;
-    let mut max_pos_err = 0.0f64;
-    let mut non_finite = false;
     for tick in 0..max_ticks {
         sim.advance().map_err(refused)?;
         let t = sim.time() - start_time;
         let state = *sim.hardware().physics.state();
-        if !(state
-            .position
-            .iter()
-            .chain(state.velocity.iter())
-            .all(|c| c.is_finite()))
-            || !state.attitude.coords.iter().all(|c| c.is_finite())
-        {
-            non_finite = true;
-            break;
-        }
+        let energy = sim.hardware().energy.energy() - energy_at_start;
         let view = sim.view();
-        if view.holding && trajectory_end.is_none() {
-            trajectory_end = Some(t);
-        }
-        max_tilt = max_tilt.max(tilt_deg(&state));
-        max_att_err = max_att_err.max(view.attitude.angle_to(&state.attitude).to_degrees());
-        let err = Vector3::from(view.position) - state.position;
-        max_pos_err = max_pos_err.max(err.norm());
-        for axis in 0..3 {
-            if delta[axis].abs() > 1e-9 {
-                let beyond = (state.position[axis] - spec.to[axis]) * delta[axis].signum();
-                peak[axis] = peak[axis].max(beyond / delta[axis].abs());
-            }
-        }
-        if spec.trace_every > 0 && tick % u64::from(spec.trace_every) == 0 {
+        let over = settling.observe(t, &state, &view, energy);
+        if spec.trace_every > 0 && tick % u64::from(spec.trace_every) == 0 && !settling.non_finite {
             trace.push(sample(sim, t, energy_at_start));
         }
-        let inside = (0..3).all(|a| (state.position[a] - spec.to[a]).abs() <= bands[a]);
-        let energy = sim.hardware().energy.energy() - energy_at_start;
-        match (inside, inside_since) {
-            (true, None) => inside_since = Some((t, energy)),
-            (false, Some(_)) => inside_since = None,
-            _ => {}
-        }
-        if let Some((since, e)) = inside_since
-            && trajectory_end.is_some()
-            && t - since >= spec.timing.settling_hold_s
-        {
-            settled_at = Some((since, e));
+        if over {
             break;
         }
     }
     let state = *sim.hardware().physics.state();
     let end = sim.time() - start_time;
-    let (settling_time_s, energy_j) =
-        settled_at.unwrap_or((end, sim.hardware().energy.energy() - energy_at_start));
+    let (settling_time_s, energy_j) = settling
+        .settled_at
+        .unwrap_or((end, sim.hardware().energy.energy() - energy_at_start));
     let sim_time_s = sim.time();
     let wall_s = wall.elapsed().as_secs_f64().max(1e-9);
     Ok(ManeuverResult {
         medium: spec.world.medium_at(spec.from[2]),
         from: spec.from,
         target: spec.to,
-        settled: settled_at.is_some() && !non_finite,
+        settled: settling.settled_at.is_some() && !settling.non_finite,
         settling_time_s,
-        overshoot_pct: 100.0 * peak.iter().copied().fold(0.0, f64::max),
+        overshoot_pct: 100.0 * settling.peak.iter().copied().fold(0.0, f64::max),
         final_position: [state.position.x, state.position.y, state.position.z],
         energy_j,
         rotor_rpm: state.rotor_speeds.map(shared::frames::rad_s_to_rpm),
-        max_tilt_deg: max_tilt,
-        max_attitude_error_deg: max_att_err,
-        max_position_error_m: max_pos_err,
-        trajectory_duration_s: trajectory_end.unwrap_or(end),
+        max_tilt_deg: settling.max_tilt,
+        max_attitude_error_deg: settling.max_attitude_error,
+        max_position_error_m: settling.max_position_error,
+        trajectory_duration_s: settling.trajectory_end.unwrap_or(end),
         sim_time_s,
         real_time_factor: sim_time_s / wall_s,
-        non_finite,
+        non_finite: settling.non_finite,
         trace,
     })
 }

@@ -87,6 +87,16 @@ impl PhysicsConfig {
         }
     }
 
+    /// The firmware configuration flown in this world: the default one with its water level
+    /// at this physics' surface. The one place the two are made equal: every closed loop,
+    /// test and bench takes the firmware's configuration from here.
+    pub fn flight_config(&self) -> firmware::flight::FlightConfig {
+        firmware::flight::FlightConfig {
+            water_level: self.water_surface as f32,
+            ..firmware::flight::FlightConfig::default()
+        }
+    }
+
     /// Checks that the settings describe a physics that can be integrated.
     pub fn validate(&self) -> Result<(), &'static str> {
         if !(self.time_step.is_finite() && self.time_step > 0.0) {

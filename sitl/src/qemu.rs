@@ -11,27 +11,24 @@
 //! code included, is the same. `docs/qemu.md` has the details and the measured rates.
 
 use crate::energy::EnergyMeter;
-use crate::maneuver::{
-    ALIGNMENT_TIME, ManeuverError, ManeuverResult, ManeuverSpec, PRE_MOVE_HOVER, SETTLING_HOLD,
-    SETTLING_TIMEOUT, settling_bands, tilt_deg,
-};
+use crate::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, scripted_start, settle};
 use crate::physics::{Physics, PhysicsConfig, RigidBodyState};
 use crate::sensors::Sensors;
-use crate::sim::SimulatedHardware;
-use firmware::flight::{FlightConfig, FlightMode};
+use crate::sim::{FirmwareView, Pilot, SimError, SimulatedHardware};
+use firmware::commander::Command as VehicleCommand;
+use firmware::flight::FlightMode;
 use firmware::hal::{ActuatorFrame, MotorOutputs, SensorBus, SensorFrame};
 use firmware::link::frame::{FrameEncoder, FrameParser};
 use firmware::link::pil::{
     Answer, MAX_TICKS_PER_SAMPLE, POSITION_RANGE, SIMULATOR_INBOUND, encode_sample,
 };
 use firmware::params::FlightParams;
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion};
 use shared::mavlink::MessageData;
 use shared::mavlink::aqwua::{
     AQWUA_HIL_ACTUATORS_DATA, AQWUA_HIL_COMMAND_DATA, AqwuaHilCommandKind, AqwuaHilCommandResult,
     HEARTBEAT_DATA,
 };
-use shared::rotor::RotorConstants;
 use std::io::{Read, Write};
 use std::net::{Ipv4Addr, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
@@ -418,7 +415,9 @@ impl QemuBoard {
     }
 }
 
-/// The simulated world around the firmware in QEMU, stepped in lockstep batches.
+/// The simulated world around the firmware in QEMU, stepped in lockstep batches: one
+/// exchange (a sample, the firmware's rows of rotor commands) every
+/// [`QemuConfig::ticks_per_exchange`] ticks, the physics stepping one row per tick.
 #[derive(Debug)]
 pub struct PilSimulation {
     /// The emulated board.
@@ -427,6 +426,10 @@ pub struct PilSimulation {
     pub hardware: SimulatedHardware,
     /// The firmware's last answer.
     pub last: Option<Answer>,
+    /// The next row of `last` to fly.
+    row: usize,
+    /// What the commands queued for the next exchange were (checked in its answer).
+    awaiting: Option<&'static str>,
     ticks_per_exchange: u8,
     tick: u32,
     step_us: u64,
@@ -441,76 +444,159 @@ impl PilSimulation {
         initial: RigidBodyState,
     ) -> Result<Self, QemuError> {
         let mut board = QemuBoard::launch(&config.elf)?;
+        let flight = physics.flight_config();
         let mut world = Physics::new(physics);
         world.set_state(initial);
         let energy = EnergyMeter::new(&world);
-        let rates = FlightConfig::default().rates;
         board.command(
             AqwuaHilCommandKind::AQWUA_HIL_COMMAND_START,
             [0.0; 3],
-            physics.water_surface as f32,
+            flight.water_level,
         );
         let sim = PilSimulation {
             board,
             hardware: SimulatedHardware::from_parts(world, sensors, energy, initial.rotor_speeds),
             last: None,
+            row: 0,
+            awaiting: Some("start"),
             ticks_per_exchange: config
                 .ticks_per_exchange
                 .clamp(1, MAX_TICKS_PER_SAMPLE as u8),
             tick: 0,
-            step_us: 1_000_000 / u64::from(rates.base_hz),
+            step_us: 1_000_000 / u64::from(flight.rates.base_hz),
         };
         Ok(sim)
     }
 
-    /// Simulated time, s.
-    pub fn time(&self) -> f64 {
-        self.hardware.time_us as f64 * 1e-6
-    }
-
-    /// One exchange: sample the sensors, let the firmware run its ticks, then step the
-    /// physics through them with its commands (`clamped`: on the stand, the physics holds).
-    /// `each_tick` sees the world after every physics tick.
-    pub fn exchange(
-        &mut self,
-        clamped: bool,
-        mut each_tick: impl FnMut(&SimulatedHardware, &Answer),
-    ) -> Result<(), QemuError> {
+    /// One exchange: sample the sensors and let the firmware run its ticks; a refusal of
+    /// the commands sent with it is an error.
+    fn exchange(&mut self) -> Result<(), QemuError> {
         let frame = self.hardware.read();
         let answer = self
             .board
             .exchange(&frame, self.tick, self.ticks_per_exchange)?;
-        let armed = answer.mode != FlightMode::Disarmed;
-        let dt = self.hardware.physics.config().time_step;
-        for row in &answer.rotor_speed {
-            self.hardware.write(&ActuatorFrame {
-                rotor_speed: *row,
-                armed,
-            });
-            if !clamped {
-                self.hardware.physics.step(&self.hardware.commands);
-                self.hardware.energy.update(&self.hardware.physics, dt);
-            }
-            self.hardware.time_us += self.step_us;
-            self.tick += 1;
-            each_tick(&self.hardware, &answer);
-        }
+        let result = answer.command_result;
         self.last = Some(answer);
+        self.row = 0;
+        if let Some(what) = self.awaiting.take()
+            && result != AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_ACCEPTED
+        {
+            return Err(QemuError::Maneuver(ManeuverError::Refused(format!(
+                "{what}: {result:?}"
+            ))));
+        }
         Ok(())
     }
 
-    /// Queues a command for the next exchange.
-    pub fn command(&mut self, command: AqwuaHilCommandKind, target: [f64; 3]) {
-        self.board.command(command, target.map(|c| c as f32), 0.0);
+    /// One tick: the next row of the last answer (exchanging first when all are flown);
+    /// `clamped`: on the stand, the physics holds.
+    fn step(&mut self, clamped: bool) -> Result<(), QemuError> {
+        let flown = self
+            .last
+            .as_ref()
+            .is_none_or(|a| self.row >= a.rotor_speed.len());
+        if flown {
+            self.exchange()?;
+        }
+        let Some(answer) = &self.last else {
+            return Err(self.board.link_error("no answer"));
+        };
+        let Some(row) = answer.rotor_speed.get(self.row) else {
+            return Err(self.board.link_error("an answer without rotor commands"));
+        };
+        self.hardware.write(&ActuatorFrame {
+            rotor_speed: *row,
+            armed: answer.mode != FlightMode::Disarmed,
+        });
+        self.row += 1;
+        if clamped {
+            self.hardware.time_us += self.step_us;
+        } else {
+            self.hardware.advance();
+        }
+        self.tick += 1;
+        Ok(())
+    }
+}
+
+/// The compact link's command for `command`, if it carries it.
+fn hil_command(command: VehicleCommand) -> Option<(AqwuaHilCommandKind, [f32; 3], &'static str)> {
+    match command {
+        VehicleCommand::Arm { force: false } => {
+            Some((AqwuaHilCommandKind::AQWUA_HIL_COMMAND_ARM, [0.0; 3], "arm"))
+        }
+        VehicleCommand::Disarm { force: false } => Some((
+            AqwuaHilCommandKind::AQWUA_HIL_COMMAND_DISARM,
+            [0.0; 3],
+            "disarm",
+        )),
+        VehicleCommand::Hold { target } => {
+            Some((AqwuaHilCommandKind::AQWUA_HIL_COMMAND_HOLD, target, "hold"))
+        }
+        VehicleCommand::FlyTo { target } => Some((
+            AqwuaHilCommandKind::AQWUA_HIL_COMMAND_FLY_TO,
+            target,
+            "fly_to",
+        )),
+        _ => None,
+    }
+}
+
+fn pil_error(e: QemuError) -> SimError {
+    match e {
+        QemuError::Maneuver(ManeuverError::Refused(why)) => SimError::Refused(why),
+        QemuError::Link(why) => SimError::Link(why),
+        other => SimError::Link(other.to_string()),
+    }
+}
+
+/// The firmware on the emulated board as a closed loop: commands go with the next exchange
+/// and their refusal is reported at its tick; the view is the last answer's (its estimate
+/// and mode after the batch).
+impl Pilot for PilSimulation {
+    fn hardware(&self) -> &SimulatedHardware {
+        &self.hardware
     }
 
-    /// Fails unless the firmware accepted every command sent with the last exchange.
-    fn check_accepted(&self, what: &str) -> Result<(), QemuError> {
-        match self.last.as_ref().map(|a| a.command_result) {
-            Some(AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_ACCEPTED) => Ok(()),
-            other => Err(QemuError::Maneuver(ManeuverError::Refused(format!(
-                "{what}: {other:?}"
-            )))),
+    fn advance(&mut self) -> Result<(), SimError> {
+        self.step(false).map_err(pil_error)
+    }
+
+    fn advance_clamped(&mut self) -> Result<(), SimError> {
+        self.step(true).map_err(pil_error)
+    }
+
+    fn command(&mut self, command: VehicleCommand) -> Result<(), SimError> {
+        let Some((kind, target, name)) = hil_command(command) else {
+            return Err(SimError::Refused(format!(
+                "{command:?} is not carried by the compact PIL link"
+            )));
+        };
+        self.board.command(kind, target, 0.0);
+        self.awaiting = Some(match self.awaiting {
+            Some(earlier) if earlier != name => "commands",
+            _ => name,
+        });
+        Ok(())
+    }
+
+    fn view(&self) -> FirmwareView {
+        let Some(answer) = &self.last else {
+            return FirmwareView {
+                holding: false,
+                position: [f64::NAN; 3],
+                attitude: UnitQuaternion::identity(),
+                setpoint: None,
+                attitude_target: None,
+            };
+        };
+        let [w, x, y, z] = answer.attitude.map(f64::from);
+        FirmwareView {
+            holding: answer.mode == FlightMode::Hold,
+            position: answer.position.map(f64::from),
+            attitude: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+            setpoint: None,
+            attitude_target: None,
         }
     }
 }
@@ -527,107 +613,10 @@ fn check_point(name: &str, p: [f64; 3]) -> Result<(), QemuError> {
     Ok(())
 }
 
-/// The settling and error bookkeeping of a maneuver, per physics tick.
-#[derive(Debug)]
-struct SettlingMonitor {
-    target: [f64; 3],
-    delta: [f64; 3],
-    bands: [f64; 3],
-    /// When the firmware first reported holding again after the move started, s.
-    trajectory_end: Option<f64>,
-    start_time: f64,
-    energy_at_start: f64,
-    inside_since: Option<(f64, f64)>,
-    settled_at: Option<(f64, f64)>,
-    peak: [f64; 3],
-    max_tilt: f64,
-    max_attitude_error: f64,
-    max_position_error: f64,
-    non_finite: bool,
-}
-
-impl SettlingMonitor {
-    fn new(spec: &ManeuverSpec, start_time: f64, energy: f64) -> Self {
-        let delta = [0, 1, 2].map(|a| spec.to[a] - spec.from[a]);
-        SettlingMonitor {
-            target: spec.to,
-            delta,
-            bands: settling_bands(delta),
-            trajectory_end: None,
-            start_time,
-            energy_at_start: energy,
-            inside_since: None,
-            settled_at: None,
-            peak: [0.0; 3],
-            max_tilt: 0.0,
-            max_attitude_error: 0.0,
-            max_position_error: 0.0,
-            non_finite: false,
-        }
-    }
-
-    fn finished(&self) -> bool {
-        self.settled_at.is_some() || self.non_finite
-    }
-
-    /// The world after one physics tick, with the firmware's mode from its last answer.
-    fn observe(&mut self, hardware: &SimulatedHardware, answer: &Answer) {
-        if self.finished() {
-            return;
-        }
-        let t = hardware.time_us as f64 * 1e-6 - self.start_time;
-        let state = hardware.physics.state();
-        if !(state.position.iter().chain(state.velocity.iter()))
-            .chain(state.attitude.coords.iter())
-            .all(|c| c.is_finite())
-        {
-            self.non_finite = true;
-            return;
-        }
-        self.max_tilt = self.max_tilt.max(tilt_deg(state));
-        for axis in 0..3 {
-            if self.delta[axis].abs() > 1e-9 {
-                let beyond = (state.position[axis] - self.target[axis]) * self.delta[axis].signum();
-                self.peak[axis] = self.peak[axis].max(beyond / self.delta[axis].abs());
-            }
-        }
-        if answer.mode == FlightMode::Hold && self.trajectory_end.is_none() {
-            self.trajectory_end = Some(t);
-        }
-        let inside = (0..3).all(|a| (state.position[a] - self.target[a]).abs() <= self.bands[a]);
-        let energy = hardware.energy.energy() - self.energy_at_start;
-        match (inside, self.inside_since) {
-            (true, None) => self.inside_since = Some((t, energy)),
-            (false, Some(_)) => self.inside_since = None,
-            _ => {}
-        }
-        if let Some((since, e)) = self.inside_since
-            && answer.mode == FlightMode::Hold
-            && t - since >= SETTLING_HOLD
-        {
-            self.settled_at = Some((since, e));
-        }
-    }
-
-    /// The firmware's estimate at the end of a batch against the world at that tick.
-    fn observe_estimate(&mut self, hardware: &SimulatedHardware, answer: &Answer) {
-        let state = hardware.physics.state();
-        let [w, x, y, z] = answer.attitude.map(f64::from);
-        let estimate = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
-        let [px, py, pz] = answer.position.map(f64::from);
-        self.max_attitude_error = self
-            .max_attitude_error
-            .max(estimate.angle_to(&state.attitude).to_degrees());
-        self.max_position_error = self
-            .max_position_error
-            .max((Vector3::new(px, py, pz) - state.position).norm());
-    }
-}
-
-/// Flies one maneuver with the firmware under QEMU, with the protocol of
-/// [`crate::maneuver::fly`] (stand alignment, arm, hover, move, the 2 % settling criterion).
-/// The firmware flies its default parameters, so `spec.params` must be the default; no trace
-/// is recorded.
+/// Flies one maneuver with the firmware under QEMU, by the protocol of
+/// [`crate::maneuver::fly`] itself (stand alignment, arm, hover, move, the 2 % settling
+/// criterion) over a [`PilSimulation`]. The firmware flies its default parameters, so
+/// `spec.params` must be the default; no trace is recorded.
 pub fn fly_qemu(
     spec: &ManeuverSpec,
     config: &QemuConfig,
@@ -639,83 +628,21 @@ pub fn fly_qemu(
             "the QEMU link flies the firmware's default parameters".to_string(),
         )));
     }
-    let medium = spec.world.medium_at(spec.from[2]);
-    let physics = PhysicsConfig::with_surface(spec.world.water_surface());
-    let initial = RigidBodyState {
-        position: Vector3::from(spec.from),
-        rotor_speeds: [RotorConstants::hover_speed(medium); 4],
-        ..RigidBodyState::default()
-    };
+    let mut spec = *spec;
+    spec.trace_every = 0;
+    let (sim_config, initial) = crate::maneuver::setup(&spec);
     let wall = Instant::now();
     let mut sim = PilSimulation::new(
         config,
-        physics,
+        sim_config.physics,
         Sensors::new(spec.sensors, spec.seed),
         initial,
     )?;
-    let ticks_per_s = f64::from(FlightConfig::default().rates.base_hz);
-    let per_exchange = u32::from(sim.ticks_per_exchange);
-    let exchanges = |seconds: f64| ((seconds * ticks_per_s) as u32).div_ceil(per_exchange);
-    for exchange in 0..exchanges(ALIGNMENT_TIME) {
-        sim.exchange(true, |_, _| ())?;
-        if exchange == 0 {
-            sim.check_accepted("start")?;
-        }
-    }
-    sim.command(AqwuaHilCommandKind::AQWUA_HIL_COMMAND_ARM, [0.0; 3]);
-    sim.command(AqwuaHilCommandKind::AQWUA_HIL_COMMAND_HOLD, spec.from);
-    for exchange in 0..exchanges(PRE_MOVE_HOVER) {
-        sim.exchange(false, |_, _| ())?;
-        if exchange == 0 {
-            sim.check_accepted("arm and hold")?;
-        }
-    }
-    let mut monitor = SettlingMonitor::new(spec, sim.time(), sim.hardware.energy.energy());
-    sim.command(AqwuaHilCommandKind::AQWUA_HIL_COMMAND_FLY_TO, spec.to);
-    let distance = monitor.delta.iter().map(|d| d * d).sum::<f64>().sqrt();
-    let slowest = f64::from(
-        spec.params
-            .air
-            .cruise_speed
-            .min(spec.params.water.cruise_speed),
-    )
-    .max(0.01);
-    let max_time = 4.0 * distance / slowest + SETTLING_TIMEOUT;
-    let mut first = true;
-    while sim.time() - monitor.start_time < max_time && !monitor.finished() {
-        sim.exchange(false, |hardware, answer| monitor.observe(hardware, answer))?;
-        if first {
-            sim.check_accepted("fly_to")?;
-            first = false;
-        }
-        if let Some(answer) = &sim.last {
-            monitor.observe_estimate(&sim.hardware, answer);
-        }
-    }
-    let state = *sim.hardware.physics.state();
-    let end = sim.time() - monitor.start_time;
-    let (settling_time_s, energy_j) = monitor
-        .settled_at
-        .unwrap_or((end, sim.hardware.energy.energy() - monitor.energy_at_start));
-    let sim_time_s = sim.time();
-    let result = ManeuverResult {
-        medium,
-        from: spec.from,
-        target: spec.to,
-        settled: monitor.settled_at.is_some() && !monitor.non_finite,
-        settling_time_s,
-        overshoot_pct: 100.0 * monitor.peak.iter().copied().fold(0.0, f64::max),
-        final_position: state.position.into(),
-        energy_j,
-        rotor_rpm: state.rotor_speeds.map(shared::frames::rad_s_to_rpm),
-        max_tilt_deg: monitor.max_tilt,
-        max_attitude_error_deg: monitor.max_attitude_error,
-        max_position_error_m: monitor.max_position_error,
-        trajectory_duration_s: monitor.trajectory_end.unwrap_or(end),
-        sim_time_s,
-        real_time_factor: sim_time_s / wall.elapsed().as_secs_f64().max(1e-9),
-        non_finite: monitor.non_finite,
-        trace: Vec::new(),
+    let maneuver_error = |e: ManeuverError| match e {
+        ManeuverError::Setup(SimError::Link(why)) => QemuError::Link(why),
+        other => QemuError::Maneuver(other),
     };
+    let trace = scripted_start(&spec, &mut sim).map_err(maneuver_error)?;
+    let result = settle(&spec, &mut sim, trace, wall).map_err(maneuver_error)?;
     Ok((result, sim.board.stats()))
 }

@@ -8,7 +8,7 @@ use crate::energy::EnergyMeter;
 use crate::faults::{FaultPlan, PhysicalFaults, SensorFaults};
 use crate::physics::{Physics, PhysicsConfig, RigidBodyState};
 use crate::sensors::{SensorConfig, Sensors};
-use firmware::commander::{Command, Commander};
+use firmware::commander::{Command, Commander, Program};
 use firmware::flight::{FlightConfig, FlightStack};
 use firmware::hal::{ActuatorFrame, MotorOutputs, SensorBus, SensorFrame};
 use firmware::params::FlightParams;
@@ -58,7 +58,7 @@ impl SimulatedHardware {
     /// step equals the firmware's tick.
     pub fn new(config: &SimConfig, initial: RigidBodyState) -> Result<Self, SimError> {
         config.physics.validate().map_err(SimError::Physics)?;
-        let tick = 1.0 / f64::from(config.flight.rates.base_hz);
+        let tick = 1.0 / f64::from(config.flight().rates.base_hz);
         if (config.physics.time_step - tick).abs() > 1e-12 {
             return Err(SimError::StepMismatch {
                 physics: config.physics.time_step,
@@ -147,10 +147,16 @@ pub struct SimConfig {
     pub sensors: SensorConfig,
     /// Seed of the sensor noise.
     pub seed: u64,
-    /// Firmware configuration.
-    pub flight: FlightConfig,
     /// Firmware parameters.
     pub params: FlightParams,
+}
+
+impl SimConfig {
+    /// The firmware configuration of this world ([`PhysicsConfig::flight_config`]: the water
+    /// level is the physics surface).
+    pub fn flight(&self) -> FlightConfig {
+        self.physics.flight_config()
+    }
 }
 
 /// A simulation that could not be set up.
@@ -192,11 +198,41 @@ impl core::fmt::Display for SimError {
 
 impl std::error::Error for SimError {}
 
-/// Firmware plus simulated hardware, stepped in lockstep.
+/// The firmware end of a direct closed loop: a program the commander drives, called tick by
+/// tick on the simulated hardware through the firmware's `SensorBus` and `MotorOutputs`.
+pub trait DirectProgram {
+    /// The program the commander drives.
+    type Program: Program + ?Sized;
+    /// The program, for the commander.
+    fn program(&mut self) -> &mut Self::Program;
+    /// One base tick: read the sensors, run the program, command the rotors.
+    fn tick(&mut self, hardware: &mut SimulatedHardware);
+    /// The flight stack under the program.
+    fn flight(&self) -> &FlightStack;
+}
+
+/// The flight stack alone (maneuvers, crossings).
+impl DirectProgram for FlightStack {
+    type Program = FlightStack;
+
+    fn program(&mut self) -> &mut FlightStack {
+        self
+    }
+
+    fn tick(&mut self, hardware: &mut SimulatedHardware) {
+        self.run_tick(hardware);
+    }
+
+    fn flight(&self) -> &FlightStack {
+        self
+    }
+}
+
+/// Firmware plus simulated hardware, stepped in lockstep: the firmware called directly.
 #[derive(Debug)]
-pub struct Simulation {
+pub struct Simulation<P = FlightStack> {
     /// The flight software.
-    pub firmware: FlightStack,
+    pub firmware: P,
     /// Its commander: every command of a scenario goes through it ([`Pilot::command`]).
     pub commander: Commander,
     /// The world around it.
@@ -207,16 +243,23 @@ pub struct Simulation {
 const NO_GOALS: &[[f32; 3]] = &[];
 
 impl Simulation {
-    /// A simulation with the vehicle in `initial` state.
+    /// A simulation of the flight stack with the vehicle in `initial` state.
     pub fn new(config: &SimConfig, initial: RigidBodyState) -> Result<Self, SimError> {
         let hardware = SimulatedHardware::new(config, initial)?;
-        let firmware = FlightStack::new(config.flight, config.params)
+        let firmware = FlightStack::new(config.flight(), config.params)
             .map_err(|e| SimError::Rates(format!("{e}")))?;
-        Ok(Simulation {
+        Ok(Simulation::with_program(firmware, hardware))
+    }
+}
+
+impl<P: DirectProgram> Simulation<P> {
+    /// `firmware` flying in `hardware`, with a fresh commander.
+    pub fn with_program(firmware: P, hardware: SimulatedHardware) -> Self {
+        Simulation {
             firmware,
             commander: Commander::new(),
             hardware,
-        })
+        }
     }
 
     /// Simulated time, s.
@@ -227,16 +270,16 @@ impl Simulation {
     /// One lockstep tick: firmware reads, commands (the commander follows the goal); then
     /// physics and meter advance.
     pub fn step(&mut self) {
-        self.firmware.run_tick(&mut self.hardware);
-        let _events = self.commander.follow(&mut self.firmware, NO_GOALS);
+        self.firmware.tick(&mut self.hardware);
+        let _events = self.commander.follow(self.firmware.program(), NO_GOALS);
         self.hardware.advance();
     }
 
     /// One tick with the vehicle held still (on a stand: alignment before take-off). The
     /// firmware runs and reads sensors; the physics does not move.
     pub fn step_clamped(&mut self) {
-        self.firmware.run_tick(&mut self.hardware);
-        let _events = self.commander.follow(&mut self.firmware, NO_GOALS);
+        self.firmware.tick(&mut self.hardware);
+        let _events = self.commander.follow(self.firmware.program(), NO_GOALS);
         self.hardware.advance_clamped();
     }
 }
@@ -318,7 +361,7 @@ fn vec64(v: &firmware::math::Vec3) -> [f64; 3] {
     [f64::from(v.x), f64::from(v.y), f64::from(v.z)]
 }
 
-impl Pilot for Simulation {
+impl<P: DirectProgram> Pilot for Simulation<P> {
     fn hardware(&self) -> &SimulatedHardware {
         &self.hardware
     }
@@ -336,12 +379,12 @@ impl Pilot for Simulation {
     fn command(&mut self, command: Command) -> Result<(), SimError> {
         let (result, _events) = self
             .commander
-            .command(command, &mut self.firmware, NO_GOALS);
+            .command(command, self.firmware.program(), NO_GOALS);
         result.map_err(|e| SimError::Refused(format!("{}: {e}", command_name(command))))
     }
 
     fn view(&self) -> FirmwareView {
-        let status = self.firmware.status();
+        let status = self.firmware.flight().status();
         FirmwareView {
             holding: status.mode == firmware::flight::FlightMode::Hold,
             position: vec64(&status.estimate.position),

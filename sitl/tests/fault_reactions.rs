@@ -70,10 +70,6 @@ fn setup(world: World, from: [f64; 3]) -> (SimConfig, RigidBodyState) {
         physics,
         sensors: SensorConfig::default(),
         seed: SEED,
-        flight: firmware::flight::FlightConfig {
-            water_level: physics.water_surface as f32,
-            ..Default::default()
-        },
         params: FlightParams::default(),
     };
     let initial = RigidBodyState {

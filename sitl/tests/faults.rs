@@ -4,7 +4,7 @@
 mod common;
 
 use common::{TestDir, bound_udp};
-use firmware::flight::{FlightConfig, FlightStack};
+use firmware::flight::FlightStack;
 use firmware::link::Vehicle;
 use firmware::params::FlightParams;
 use shared::Medium;
@@ -159,10 +159,7 @@ fn a_linked_maneuver_completes_through_loss_duplication_reordering_and_corruptio
 
 /// The air firmware as the maneuver configures it.
 fn air_vehicle() -> Vehicle {
-    let flight = FlightConfig {
-        water_level: PhysicsConfig::open_air().water_surface as f32,
-        ..FlightConfig::default()
-    };
+    let flight = PhysicsConfig::open_air().flight_config();
     Vehicle::new(FlightStack::new(flight, FlightParams::default()).unwrap())
 }
 

@@ -3,7 +3,7 @@
 mod common;
 
 use common::{READY_TIMEOUT, TestDir, bound_udp};
-use firmware::flight::{FlightConfig, FlightStack};
+use firmware::flight::FlightStack;
 use firmware::link::{SecretKey, SigningStats, Vehicle};
 use firmware::params::FlightParams;
 use shared::Medium;
@@ -39,10 +39,7 @@ fn options(link: LinkSpec, tlog: Option<PathBuf>) -> LinkOptions {
 
 /// The air firmware as the maneuver configures it.
 fn air_vehicle() -> Vehicle {
-    let flight = FlightConfig {
-        water_level: PhysicsConfig::open_air().water_surface as f32,
-        ..FlightConfig::default()
-    };
+    let flight = PhysicsConfig::open_air().flight_config();
     Vehicle::new(FlightStack::new(flight, FlightParams::default()).unwrap())
 }
 
@@ -315,7 +312,10 @@ fn cave_mission_over_inproc_mavlink_is_deterministic_and_flies_like_the_direct_c
     assert_eq!((ra.lockstep.lost, ra.lockstep.late), (0, 0));
     // A sweep at the start and at every node reached.
     assert_eq!(ranges.sweeps as usize, ra.run.nodes.len());
-    assert_eq!(ra.firmware.flown.nodes as usize + 1, ra.run.nodes.len());
+    assert_eq!(
+        ra.firmware.mission.flown.nodes as usize + 1,
+        ra.run.nodes.len()
+    );
     // Over MAVLink the mission flies the direct call's path: the readings arrive a tick
     // later, so the energy and duration agree closely, not exactly.
     let direct = sitl::mission::run(&cave_spec(), &sitl::mission::MissionOptions::default())
@@ -425,10 +425,6 @@ fn scripted(
         physics,
         sensors: SensorConfig::ideal(),
         seed: 5,
-        flight: FlightConfig {
-            water_level: physics.water_surface as f32,
-            ..FlightConfig::default()
-        },
         params: FlightParams::default(),
     };
     let initial = sitl::physics::RigidBodyState {

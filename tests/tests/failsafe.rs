@@ -2,7 +2,7 @@
 
 use firmware::commander::Command;
 use firmware::failsafe::{Failsafe, ODOMETRY_TIMEOUT_US, RECOVERY_US};
-use firmware::flight::{FlightConfig, FlightMode};
+use firmware::flight::FlightMode;
 use firmware::hal::{MotorOutputs, SensorBus};
 use firmware::math::tilt_angle;
 use firmware::params::FlightParams;
@@ -27,15 +27,10 @@ fn step(sim: &mut Simulation, drop_odometry: bool) {
 #[test]
 fn an_odometry_dropout_mid_flight_holds_position_under_control_and_recovers() {
     let physics = PhysicsConfig::open_air();
-    let flight = FlightConfig {
-        water_level: physics.water_surface as f32,
-        ..FlightConfig::default()
-    };
     let config = SimConfig {
         physics,
         sensors: SensorConfig::default(),
         seed: 11,
-        flight,
         params: FlightParams::default(),
     };
     let start = Vector3::new(0.0, 0.0, -1.0);

@@ -1,6 +1,6 @@
 //! Issue 2: the flight core in closed loop (firmware control chain + sitl physics).
 
-use firmware::flight::{FlightConfig, FlightMode};
+use firmware::flight::FlightMode;
 use firmware::params::FlightParams;
 use nalgebra::Vector3;
 use shared::Medium;
@@ -18,15 +18,10 @@ fn hover(medium: Medium, sensors: SensorConfig, seconds: f64) -> (f64, [f64; 4])
         Medium::Air => PhysicsConfig::open_air(),
         Medium::Water => PhysicsConfig::open_water(),
     };
-    let flight = FlightConfig {
-        water_level: physics.water_surface as f32,
-        ..FlightConfig::default()
-    };
     let config = SimConfig {
         physics,
         sensors,
         seed: 3,
-        flight,
         params: FlightParams::default(),
     };
     let start = Vector3::new(1.0, -2.0, 0.5);
@@ -178,10 +173,6 @@ fn a_leg_started_from_a_stop_starts_at_rest_and_stays_on_its_line() {
         physics,
         sensors: SensorConfig::default(),
         seed: 5,
-        flight: FlightConfig {
-            water_level: physics.water_surface as f32,
-            ..FlightConfig::default()
-        },
         params: FlightParams::default(),
     };
     let initial = RigidBodyState {

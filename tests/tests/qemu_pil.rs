@@ -75,11 +75,12 @@ fn appendix_maneuver_settles_with_the_firmware_under_qemu() {
         for (got, want) in result.final_position.iter().zip(spec.to) {
             assert!((got - want).abs() < 0.06, "{medium:?}: {got} vs {want}");
         }
-        // Every simulated tick went through the link, one sample per exchange.
+        // Every simulated tick went through the link, one sample per exchange (the last
+        // exchange's rows flown up to the settling tick).
         let ticks = (result.sim_time_s * 1000.0).round() as u64;
         assert_eq!(
-            stats.exchanges * u64::from(config.ticks_per_exchange),
-            ticks
+            stats.exchanges,
+            ticks.div_ceil(u64::from(config.ticks_per_exchange))
         );
         // 50-byte samples plus four 29-byte commands (start, arm, hold, fly_to): 12 bytes of
         // MAVLink 2 framing around 38- and 17-byte payloads.

@@ -269,6 +269,7 @@ impl<M: EdgeCostModel> FlightProgram for CaveMission<M, LinkRanges> {
             state,
             remaining_energy_j: f32::NAN,
             remaining_length_m: f32::NAN,
+            replans: autopilot.mission().stats().replans,
         })
     }
 }

@@ -123,6 +123,8 @@ pub struct PlannerTelemetry {
     pub remaining_energy_j: f32,
     /// Length of the remaining planned path, m (NaN if unknown).
     pub remaining_length_m: f32,
+    /// Re-plans of the mission so far.
+    pub replans: u32,
 }
 
 /// What the flight stack reports, in the firmware's own units and frames.
@@ -368,6 +370,7 @@ pub fn planner_status(time_boot_ms: u32, planner: &PlannerTelemetry) -> AQWUA_PL
         planner_state: planner.state,
         remaining_energy: planner.remaining_energy_j,
         remaining_length: planner.remaining_length_m,
+        replans: planner.replans,
     }
 }
 

@@ -797,6 +797,7 @@ fn telemetry_reports_state_and_battery_in_mavlink_units() {
         state: AqwuaPlannerState::AQWUA_PLANNER_STATE_FOLLOWING,
         remaining_energy_j: 900.0,
         remaining_length_m: 12.0,
+        replans: 3,
     };
     link.send_telemetry(&snapshot, Some(&planner)).unwrap();
     link.report(MavSeverity::MAV_SEVERITY_WARNING, "entering water")
@@ -838,8 +839,8 @@ fn telemetry_reports_state_and_battery_in_mavlink_units() {
         panic!()
     };
     assert_eq!(
-        (status.medium, status.remaining_length),
-        (AqwuaMedium::AQWUA_MEDIUM_WATER, 12.0)
+        (status.medium, status.remaining_length, status.replans),
+        (AqwuaMedium::AQWUA_MEDIUM_WATER, 12.0, 3)
     );
     let MavMessage::STATUSTEXT(text) = &messages[6] else {
         panic!()

@@ -1,0 +1,151 @@
+//! The cave mission with the firmware called directly: the cave autopilot as a
+//! [`DirectProgram`] in a [`Simulation`], its range sensors cast against the cave's truth.
+//! No MAVLink, no tlog: the campaign's runner.
+
+use super::harness::{self, CaveEnd, CaveProgress, CaveRecord, MissionStart};
+use super::setup::{Prepared, TruthSensors, prepare};
+use super::{MissionOptions, MissionRun, MissionSetupError, MissionSpec};
+use crate::sim::{DirectProgram, FirmwareView, Pilot, SimError, SimulatedHardware, Simulation};
+use firmware::cave::CaveMission;
+use firmware::commander::Command;
+use firmware::flight::{FlightMode, FlightStack};
+use firmware::hal::{MotorOutputs, SensorBus};
+use firmware::planning::dynamic_table::EdgeEnergy;
+
+/// The cave application over the truth's range sensors.
+type DirectCaveMission<'a> = CaveMission<EdgeEnergy<'static>, TruthSensors<'a>>;
+
+/// Boxed: the autopilot (planner, map, roadmap) is too large to move around on the stack.
+impl<'a> DirectProgram for Box<DirectCaveMission<'a>> {
+    type Program = DirectCaveMission<'a>;
+
+    fn program(&mut self) -> &mut DirectCaveMission<'a> {
+        self
+    }
+
+    fn tick(&mut self, hardware: &mut SimulatedHardware) {
+        let frame = hardware.read();
+        self.ranges_mut().time_us = frame.time_us;
+        let command = self.step(&frame);
+        hardware.write(&command);
+    }
+
+    fn flight(&self) -> &FlightStack {
+        CaveMission::flight(self)
+    }
+}
+
+/// The direct firmware end of a cave mission.
+struct DirectCave<'a> {
+    sim: Simulation<Box<DirectCaveMission<'a>>>,
+    /// Nodes the autopilot reported flown so far.
+    reached: u32,
+    /// The start node, reported at the first poll.
+    start: Option<[i32; 3]>,
+}
+
+impl Pilot for DirectCave<'_> {
+    fn hardware(&self) -> &SimulatedHardware {
+        &self.sim.hardware
+    }
+
+    fn advance(&mut self) -> Result<(), SimError> {
+        self.sim.advance()
+    }
+
+    fn advance_clamped(&mut self) -> Result<(), SimError> {
+        self.sim.advance_clamped()
+    }
+
+    fn command(&mut self, command: Command) -> Result<(), SimError> {
+        self.sim.command(command)
+    }
+
+    fn view(&self) -> FirmwareView {
+        self.sim.view()
+    }
+}
+
+impl CaveEnd for DirectCave<'_> {
+    /// Arms and starts the autopilot's own mission (its goal was built in before take-off);
+    /// there is no ground station to wait for.
+    fn start_mission(&mut self, _goal: [f64; 3], start: MissionStart) -> Result<(), SimError> {
+        if start == MissionStart::WaitForGcs {
+            return Err(SimError::Refused(
+                "waiting for a ground station needs a MAVLink link".into(),
+            ));
+        }
+        self.command(Command::Arm { force: false })?;
+        self.command(Command::StartMission {
+            first_item: 0,
+            last_item: 0,
+            resent: false,
+        })
+    }
+
+    fn poll(&mut self, nodes: &mut Vec<[i32; 3]>) -> CaveProgress {
+        nodes.extend(self.start.take());
+        let autopilot = self.sim.firmware.autopilot();
+        let flown = autopilot.flown();
+        if flown.nodes > self.reached {
+            self.reached = flown.nodes;
+            nodes.push(autopilot.mission().current().voxel.to_array());
+        }
+        CaveProgress {
+            replans: autopilot.mission().stats().replans,
+            over: autopilot.outcome().is_some() && autopilot.flight().mode() == FlightMode::Hold,
+        }
+    }
+
+    fn finish(&mut self) -> Result<CaveRecord, MissionSetupError> {
+        Ok(CaveRecord::of(self.sim.firmware.autopilot()))
+    }
+}
+
+/// Flies one cave mission in closed loop: the firmware's autopilot (mission logic, D* Lite,
+/// trajectory, control) called directly against the simulated vehicle in the cave (the
+/// campaign's runner; [`super::run_linked`] flies the same mission behind MAVLink).
+pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, MissionSetupError> {
+    let Prepared {
+        scenario,
+        autopilot,
+        config,
+        initial,
+    } = prepare(spec, options)?;
+    if options.faults.has(crate::faults::FaultLayer::Link) {
+        return Err(MissionSetupError::Setup(
+            "link faults need a MAVLink link (--link inproc|udp|tcp), not --link direct".into(),
+        ));
+    }
+    let mut hardware = SimulatedHardware::new(&config, initial)
+        .map_err(|e| MissionSetupError::Setup(e.to_string()))?;
+    hardware.inject_faults(&options.faults, spec.seed);
+    let ranges = TruthSensors {
+        truth: &scenario.truth,
+        range_m: options.scenario.mission.sensor_range_m,
+        faults: options.faults.range_faults(spec.seed),
+        time_us: 0,
+    };
+    let mut end = DirectCave {
+        sim: Simulation::with_program(Box::new(CaveMission::new(*autopilot, ranges)), hardware),
+        reached: 0,
+        start: Some(scenario.start.to_array()),
+    };
+    let goal = scenario.prior.voxel_centre_m(scenario.goal).map(f64::from);
+    let flown = harness::fly(
+        &mut end,
+        &scenario.truth,
+        goal,
+        MissionStart::Scripted,
+        options,
+    )?;
+    drop(end);
+    Ok(MissionRun {
+        result: flown.result,
+        trace: flown.trace,
+        scenario,
+        nodes: flown.nodes,
+        failsafes: flown.record.failsafes,
+        stats: flown.record.stats,
+    })
+}
