@@ -26,13 +26,17 @@ pub fn print_mission_link(
         tlog.display()
     );
     println!(
-        "  dropped: {} frames refused and {} bytes skipped from the firmware, {} and {} from the ground station; firmware errors_comm {}, {} commands unanswered",
+        "  dropped: {} frames refused and {} bytes skipped from the firmware, {} and {} from the ground station, {} of its frames not forwarded (not a ground-station message) and {} datagrams from other addresses; firmware errors_comm {}, {} commands unanswered, {} HIL frames from other senders and {} HIL time jumps refused",
         lockstep.rejected_frames,
         lockstep.skipped_bytes,
         lockstep.gcs_rejected_frames,
         lockstep.gcs_skipped_bytes,
+        lockstep.gcs_refused_messages,
+        lockstep.gcs_foreign_datagrams,
         firmware.link.comm_errors(),
-        firmware.link.commands_dropped
+        firmware.link.commands_dropped,
+        firmware.lockstep.foreign_input,
+        firmware.lockstep.time_jumps
     );
     json!({
         "kind": link_name(link),
@@ -52,6 +56,10 @@ pub fn print_mission_link(
         "skipped_bytes": lockstep.skipped_bytes,
         "gcs_rejected_frames": lockstep.gcs_rejected_frames,
         "gcs_skipped_bytes": lockstep.gcs_skipped_bytes,
+        "gcs_refused_messages": lockstep.gcs_refused_messages,
+        "gcs_foreign_datagrams": lockstep.gcs_foreign_datagrams,
+        "firmware_hil_foreign_input": firmware.lockstep.foreign_input,
+        "firmware_hil_time_jumps": firmware.lockstep.time_jumps,
     })
 }
 

@@ -264,3 +264,56 @@ fn a_goal_200_km_away_is_refused_by_the_mission_upload_and_by_fly_to() {
         Err(firmware::flight::CommandError::InvalidTarget)
     );
 }
+
+/// A HIL_SENSOR far in the future, as an attacker on the local network would send it.
+fn forged_hil_sensor() -> Vec<u8> {
+    let mut encoder = FrameEncoder::new(GCS_IDS.0, GCS_IDS.1);
+    encoder
+        .send(&shared::mavlink::aqwua::HIL_SENSOR_DATA {
+            time_usec: 1 << 62,
+            ..shared::mavlink::aqwua::HIL_SENSOR_DATA::DEFAULT
+        })
+        .unwrap();
+    encoder.pending().to_vec()
+}
+
+#[test]
+fn hil_input_sent_to_the_ground_station_port_never_reaches_the_firmware() {
+    let firmware = std::sync::Arc::new(std::sync::Mutex::new(vehicle()));
+    let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
+    gcs.set_nonblocking(true).unwrap();
+    let address = gcs.local_addr().unwrap().to_string();
+    let mut bench = Bench {
+        link: HilLink::new(
+            Box::new(InProcess::shared(firmware.clone())),
+            Some(GcsLink::new(&address).unwrap()),
+            None,
+        ),
+        gcs,
+        simulator: None,
+        time_us: 0,
+    };
+    let simulator = bench.connect();
+    // From the ground station's own address: not a ground-station message, not forwarded.
+    bench.gcs.send_to(&forged_hil_sensor(), simulator).unwrap();
+    // From any other local socket: dropped unread.
+    let stranger = UdpSocket::bind("127.0.0.1:0").unwrap();
+    stranger.send_to(&forged_hil_sensor(), simulator).unwrap();
+    stranger.send_to(&command_frame(0), simulator).unwrap();
+    for _ in 0..3 * GCS_POLL_TICKS {
+        bench.tick();
+    }
+    let counters = bench.link.counters();
+    assert_eq!(counters.gcs_refused_messages, 1);
+    assert_eq!(counters.gcs_foreign_datagrams, 2);
+    assert_eq!(counters.gcs_frames, 0);
+    let vehicle = firmware.lock().unwrap();
+    let lockstep = vehicle.lockstep_stats();
+    // Every tick of the simulator stepped the firmware once; nothing else reached it.
+    assert_eq!(u64::from(lockstep.steps), counters.ticks);
+    assert_eq!(
+        (lockstep.stale, lockstep.time_jumps, lockstep.foreign_input),
+        (0, 0, 0)
+    );
+    assert_eq!(vehicle.stack().time(), bench.time_us as f64 * 1e-6);
+}

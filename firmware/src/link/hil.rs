@@ -166,6 +166,16 @@ pub fn actuator_frame(message: &HIL_ACTUATOR_CONTROLS_DATA) -> ActuatorFrame {
     }
 }
 
+/// The simulator's (system, component) ids: HIL input is accepted from it alone. The
+/// vehicle's own system (the simulator stands in for its sensors), component
+/// MAV_COMP_ID_USER1.
+pub const SIMULATOR_ID: (u8, u8) = (1, 25);
+/// Longest forward jump of HIL time from one step to the next, us: a HIL_SENSOR further
+/// ahead is refused and counted ([`crate::link::vehicle::LockstepStats::time_jumps`]). The
+/// simulator steps one base tick (1 ms) at a time and resends a tick until it is answered,
+/// so anything beyond 100 ticks is not its input.
+pub const HIL_TIME_JUMP_LIMIT_US: u64 = 100_000;
+
 /// Counters of the HIL input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct HilStats {

@@ -99,7 +99,9 @@ pub const VEHICLE_LINK_ID: u8 = 0;
 /// PARAM_VALUE messages streamed per [`Endpoint::tick`] while a list is requested.
 pub const PARAMS_PER_TICK: usize = 4;
 
-/// Messages the endpoint decodes; any other id is counted as unknown.
+/// Messages the endpoint decodes; any other id is counted as unknown. The first
+/// [`GROUND_STATION_MESSAGE_COUNT`] are what a ground station sends (the simulator's router
+/// forwards those ids only); the rest are HIL input, accepted from the simulator alone.
 #[allow(deprecated)]
 pub static ACCEPTED_MESSAGES: [MessageSpec; 24] = [
     MessageSpec::of::<HEARTBEAT_DATA>(),
@@ -114,19 +116,36 @@ pub static ACCEPTED_MESSAGES: [MessageSpec; 24] = [
     MessageSpec::of::<MISSION_ACK_DATA>(),
     MessageSpec::of::<MISSION_CLEAR_ALL_DATA>(),
     MessageSpec::of::<COMMAND_ACK_DATA>(),
+    MessageSpec::of::<SETUP_SIGNING_DATA>(),
+    MessageSpec::of::<COMMAND_INT_DATA>(),
+    MessageSpec::of::<PING_DATA>(),
+    MessageSpec::of::<TIMESYNC_DATA>(),
+    MessageSpec::of::<FILE_TRANSFER_PROTOCOL_DATA>(),
+    // HIL input from here on.
     MessageSpec::of::<HIL_SENSOR_DATA>(),
     MessageSpec::of::<HIL_STATE_QUATERNION_DATA>(),
     MessageSpec::of::<AQWUA_RANGE_SCAN_DATA>(),
     MessageSpec::of::<AQWUA_DEPTH_DATA>(),
     MessageSpec::of::<ODOMETRY_DATA>(),
     MessageSpec::of::<AQWUA_POWER_DATA>(),
-    MessageSpec::of::<SETUP_SIGNING_DATA>(),
     MessageSpec::of::<AQWUA_RANGE_PROBE_DATA>(),
-    MessageSpec::of::<COMMAND_INT_DATA>(),
-    MessageSpec::of::<PING_DATA>(),
-    MessageSpec::of::<TIMESYNC_DATA>(),
-    MessageSpec::of::<FILE_TRANSFER_PROTOCOL_DATA>(),
 ];
+
+/// How many of [`ACCEPTED_MESSAGES`], from the first, a ground station sends.
+pub const GROUND_STATION_MESSAGE_COUNT: usize = 17;
+
+/// The messages a ground station sends the vehicle (the front of [`ACCEPTED_MESSAGES`]).
+pub fn ground_station_messages() -> &'static [MessageSpec] {
+    ACCEPTED_MESSAGES
+        .get(..GROUND_STATION_MESSAGE_COUNT)
+        .unwrap_or(&[])
+}
+
+/// Whether message `id` is one a ground station sends the vehicle (anything else from a
+/// ground station's address is not forwarded to the firmware).
+pub fn is_ground_station_message(id: u32) -> bool {
+    ground_station_messages().iter().any(|spec| spec.id == id)
+}
 
 /// A decoded message of [`ACCEPTED_MESSAGES`].
 #[allow(deprecated)]
@@ -181,6 +200,23 @@ pub enum Inbound {
     Timesync(TIMESYNC_DATA),
     /// FILE_TRANSFER_PROTOCOL (MAVFTP; answered with a NAK, see [`discovery`]).
     FileTransfer(FILE_TRANSFER_PROTOCOL_DATA),
+}
+
+impl Inbound {
+    /// Whether this is HIL input (the simulator's sensor messages), accepted from the
+    /// simulator alone ([`hil::SIMULATOR_ID`]).
+    pub fn is_hil_input(&self) -> bool {
+        matches!(
+            self,
+            Inbound::HilSensor(_)
+                | Inbound::HilStateQuaternion(_)
+                | Inbound::RangeScan(_)
+                | Inbound::Depth(_)
+                | Inbound::Odometry(_)
+                | Inbound::Power(_)
+                | Inbound::RangeProbe(_)
+        )
+    }
 }
 
 /// A valid frame whose payload does not decode (e.g. an enum value outside the dialect).

@@ -162,6 +162,10 @@ pub struct LockstepStats {
     pub repeated: u32,
     /// HIL_SENSOR older than the last step, answered with the last command.
     pub stale: u32,
+    /// HIL_SENSOR more than [`hil::HIL_TIME_JUMP_LIMIT_US`] ahead of the last step, refused.
+    pub time_jumps: u32,
+    /// HIL input from another sender than the simulator, or with HIL off, refused.
+    pub foreign_input: u32,
 }
 
 /// A flight program, its commander and their MAVLink endpoint.
@@ -171,6 +175,8 @@ pub struct Vehicle<P = FlightStack> {
     commander: Commander,
     endpoint: Endpoint,
     hil: HilAdapter,
+    /// Who HIL input is accepted from (`None`: a board reading its own sensors, no HIL).
+    hil_source: Option<(u8, u8)>,
     /// The flight state reported (Boot until the first tick, then the commander's).
     state: FlightState,
     medium: Medium,
@@ -201,6 +207,7 @@ impl<P: FlightProgram> Vehicle<P> {
             commander: Commander::new(),
             endpoint: Endpoint::new(VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID),
             hil: HilAdapter::default(),
+            hil_source: Some(hil::SIMULATOR_ID),
             state: FlightState::Boot,
             medium: Medium::Air,
             now_us: 0,
@@ -217,6 +224,15 @@ impl<P: FlightProgram> Vehicle<P> {
             depth_m: 0.0,
             origin: GeoOrigin::DEFAULT,
             home: Home::origin(&GeoOrigin::DEFAULT),
+        }
+    }
+
+    /// The vehicle of a board that reads its own sensors: no HIL input is accepted at all
+    /// (counted as foreign).
+    pub fn without_hil(program: P) -> Self {
+        Self {
+            hil_source: None,
+            ..Self::new(program)
         }
     }
 
@@ -312,8 +328,15 @@ impl<P: FlightProgram> Vehicle<P> {
                 } if beat.mavtype == MavType::MAV_TYPE_GCS => {
                     self.gcs_heartbeat_us = Some(self.now_us);
                 }
-                LinkEvent::Message { message, .. } => {
-                    if let Some(frame) = self.hil.accept(&message) {
+                LinkEvent::Message {
+                    message,
+                    system_id,
+                    component_id,
+                } => {
+                    if message.is_hil_input() && self.hil_source != Some((system_id, component_id))
+                    {
+                        self.lockstep.foreign_input = self.lockstep.foreign_input.wrapping_add(1);
+                    } else if let Some(frame) = self.hil.accept(&message) {
                         self.hil_tick(&frame);
                     } else {
                         self.program.accept(&message);
@@ -340,6 +363,10 @@ impl<P: FlightProgram> Vehicle<P> {
             Some((time, command)) if time > frame.time_us => {
                 self.lockstep.stale = self.lockstep.stale.wrapping_add(1);
                 command
+            }
+            Some((time, _)) if frame.time_us - time > hil::HIL_TIME_JUMP_LIMIT_US => {
+                self.lockstep.time_jumps = self.lockstep.time_jumps.wrapping_add(1);
+                return;
             }
             _ => {
                 self.lockstep.steps = self.lockstep.steps.wrapping_add(1);

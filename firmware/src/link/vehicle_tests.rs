@@ -19,7 +19,7 @@ use crate::hal::{
 };
 use crate::params::FlightParams;
 
-const SIM: (u8, u8) = (1, 51);
+const SIM: (u8, u8) = hil::SIMULATOR_ID;
 const GCS: (u8, u8) = (255, 190);
 
 fn frame_bytes<M: MessageData>(message: &M, sender: (u8, u8)) -> Vec<u8> {
@@ -656,4 +656,80 @@ fn the_ground_link_and_the_hil_link_number_their_frames_apart() {
     let consecutive = |seqs: &[u8]| seqs.iter().enumerate().all(|(i, &s)| s == (i % 256) as u8);
     assert!(consecutive(&ground), "{ground:?}");
     assert!(consecutive(&hil_seq), "{hil_seq:?}");
+}
+
+#[test]
+fn hil_input_from_another_sender_is_refused_and_counted() {
+    let mut v = vehicle();
+    run(&mut v, 0, 10);
+    let time = v.stack().time();
+    // A HIL_SENSOR as a ground station (or any other sender) would inject it, far ahead.
+    let mut forged = hil::sensor_messages(&resting_frame(1 << 62, [0.0; 3])).sensor;
+    forged.time_usec = 1 << 62;
+    v.receive(&frame_bytes(&forged, GCS));
+    assert!(actuator_times(&drain(&mut v)).is_empty(), "not answered");
+    assert_eq!(v.stack().time(), time, "the stack did not step");
+    assert_eq!(v.lockstep_stats().foreign_input, 1);
+    // The simulator's next tick flies on.
+    run(&mut v, 10_000, 5);
+    assert_eq!(v.lockstep_stats().steps, 15);
+}
+
+#[test]
+fn a_forward_jump_of_hil_time_beyond_the_bound_is_refused_and_the_next_tick_flies() {
+    let mut v = vehicle();
+    run(&mut v, 0, 10);
+    let jump = 9_000 + hil::HIL_TIME_JUMP_LIMIT_US + 1_000;
+    v.receive(&tick_bytes(&resting_frame(jump, [0.0, 0.0, -1.0])));
+    assert!(actuator_times(&drain(&mut v)).is_empty());
+    assert_eq!(v.lockstep_stats().time_jumps, 1);
+    assert_eq!(v.lockstep_stats().steps, 10);
+    // Within the bound is a step (a simulator may skip ticks it never sent).
+    let within = 9_000 + hil::HIL_TIME_JUMP_LIMIT_US;
+    v.receive(&tick_bytes(&resting_frame(within, [0.0, 0.0, -1.0])));
+    assert_eq!(actuator_times(&drain(&mut v)), [within]);
+    assert_eq!(v.lockstep_stats().steps, 11);
+}
+
+#[test]
+fn a_board_vehicle_takes_no_hil_input_at_all() {
+    let stack = FlightStack::new(FlightConfig::default(), FlightParams::default()).unwrap();
+    let mut v = Vehicle::without_hil(stack);
+    v.receive(&tick_bytes(&full_frame(1_000)));
+    assert!(actuator_times(&drain(&mut v)).is_empty());
+    // HIL_SENSOR, ODOMETRY, AQWUA_DEPTH, AQWUA_POWER and AQWUA_RANGE_SCAN: each refused.
+    assert_eq!(v.lockstep_stats().foreign_input, 5);
+    assert_eq!(v.lockstep_stats().steps, 0);
+}
+
+#[test]
+fn the_ground_station_table_holds_what_a_ground_station_sends_and_no_hil_input() {
+    for id in [
+        HEARTBEAT_DATA::ID,
+        COMMAND_LONG_DATA::ID,
+        COMMAND_INT_DATA::ID,
+        PARAM_SET_DATA::ID,
+        MISSION_ITEM_INT_DATA::ID,
+        SETUP_SIGNING_DATA::ID,
+        TIMESYNC_DATA::ID,
+    ] {
+        assert!(is_ground_station_message(id), "{id}");
+    }
+    for id in [
+        HIL_SENSOR_DATA::ID,
+        HIL_STATE_QUATERNION_DATA::ID,
+        ODOMETRY_DATA::ID,
+        AQWUA_DEPTH_DATA::ID,
+        AQWUA_POWER_DATA::ID,
+        AQWUA_RANGE_SCAN_DATA::ID,
+        AQWUA_RANGE_PROBE_DATA::ID,
+        HIL_ACTUATOR_CONTROLS_DATA::ID,
+    ] {
+        assert!(!is_ground_station_message(id), "{id}");
+    }
+    assert_eq!(
+        ACCEPTED_MESSAGES.len() - ground_station_messages().len(),
+        7,
+        "the HIL input after the ground-station messages"
+    );
 }

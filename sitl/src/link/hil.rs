@@ -21,7 +21,7 @@ use super::splitter::{FrameSplitter, frame_message, own_frames};
 use super::tlog::{TlogError, TlogWriter};
 use super::transport::{Transport, TransportError};
 use firmware::hal::{ActuatorFrame, SensorFrame};
-use firmware::link::frame::{FrameEncoder, FrameLayout};
+use firmware::link::frame::{FrameEncoder, FrameHeader, FrameLayout};
 use firmware::link::hil;
 use firmware::link::mission::{LOCAL_POSITION_SCALE, LocalWaypoint};
 use firmware::link::signing::{SecretKey, Signature, Signer};
@@ -33,10 +33,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// System id the simulator sends HIL messages as: the vehicle's own system (the simulator
-/// stands in for its sensors), a separate component.
-pub const SIMULATOR_SYSTEM_ID: u8 = 1;
+/// stands in for its sensors), a separate component (`firmware::link::hil::SIMULATOR_ID`, the
+/// only sender the firmware takes HIL input from).
+pub const SIMULATOR_SYSTEM_ID: u8 = firmware::link::hil::SIMULATOR_ID.0;
 /// Component id of the simulator (MAV_COMP_ID_USER1).
-pub const SIMULATOR_COMPONENT_ID: u8 = 25;
+pub const SIMULATOR_COMPONENT_ID: u8 = firmware::link::hil::SIMULATOR_ID.1;
 /// Signing link id of the simulator's HIL frames.
 pub const SIMULATOR_LINK_ID: u8 = 1;
 /// Default wait for one HIL_ACTUATOR_CONTROLS answer before the tick is resent.
@@ -100,6 +101,12 @@ pub struct LockstepCounters {
     /// Candidate frames from the ground station refused (bad checksum, or cut off by the end
     /// of their datagram).
     pub gcs_rejected_frames: u64,
+    /// Frames from the ground station's address not forwarded: not a message a ground
+    /// station sends (`firmware::link::is_ground_station_message`; HIL input, say).
+    pub gcs_refused_messages: u64,
+    /// Datagrams on the ground-station socket from another address than the ground
+    /// station's, dropped unread.
+    pub gcs_foreign_datagrams: u64,
 }
 
 /// The simulator's end of the HIL link.
@@ -311,12 +318,18 @@ impl HilLink {
         if let Some(gcs) = &mut self.gcs
             && self.counters.ticks.is_multiple_of(GCS_POLL_TICKS)
         {
-            gcs.poll(&mut self.gcs_splitter);
+            self.counters.gcs_foreign_datagrams += gcs.poll(&mut self.gcs_splitter);
         }
         self.to_firmware.clear();
         record_own(&mut self.tlog, now, &self.outgoing)?;
         self.to_firmware.append(&mut self.outgoing);
         while let Some(f) = self.gcs_splitter.next_frame_bytes() {
+            let ground_station_message = FrameHeader::read(f)
+                .is_some_and(|h| firmware::link::is_ground_station_message(h.message_id));
+            if !ground_station_message {
+                self.counters.gcs_refused_messages += 1;
+                continue;
+            }
             self.counters.gcs_frames += 1;
             if let Some(MavMessage::MISSION_ITEM_INT(item)) = frame_message(f)
                 && item.seq == 0

@@ -64,10 +64,18 @@ impl GcsLink {
         let _ = self.socket.send_to(frames, self.gcs);
     }
 
-    /// Splits every datagram waiting on the socket, each on its own.
-    pub fn poll(&mut self, splitter: &mut FrameSplitter) {
-        while let Ok((n, _)) = self.socket.recv_from(&mut self.datagram) {
-            splitter.push_datagram(self.datagram.get(..n).unwrap_or(&[]));
+    /// Splits every datagram waiting on the socket that came from the ground station's
+    /// address, each on its own; returns how many came from elsewhere (dropped unread: any
+    /// local process can send to this port).
+    pub fn poll(&mut self, splitter: &mut FrameSplitter) -> u64 {
+        let mut foreign = 0;
+        while let Ok((n, from)) = self.socket.recv_from(&mut self.datagram) {
+            if from == self.gcs {
+                splitter.push_datagram(self.datagram.get(..n).unwrap_or(&[]));
+            } else {
+                foreign += 1;
+            }
         }
+        foreign
     }
 }
