@@ -271,15 +271,23 @@ impl<P: DirectProgram> Simulation<P> {
     /// physics and meter advance.
     pub fn step(&mut self) {
         self.firmware.tick(&mut self.hardware);
-        let _events = self.commander.follow(self.firmware.program(), NO_GOALS);
+        self.follow();
         self.hardware.advance();
+    }
+
+    /// The commander's mission-level decisions, at the planning tick (the flight stack's own
+    /// reactions, a hold on a failsafe, were taken in the control tick itself).
+    fn follow(&mut self) {
+        if self.firmware.flight().due().planning {
+            let _events = self.commander.follow(self.firmware.program(), NO_GOALS);
+        }
     }
 
     /// One tick with the vehicle held still (on a stand: alignment before take-off). The
     /// firmware runs and reads sensors; the physics does not move.
     pub fn step_clamped(&mut self) {
         self.firmware.tick(&mut self.hardware);
-        let _events = self.commander.follow(self.firmware.program(), NO_GOALS);
+        self.follow();
         self.hardware.advance_clamped();
     }
 }

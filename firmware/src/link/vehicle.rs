@@ -495,7 +495,12 @@ impl<P: FlightProgram> Vehicle<P> {
     }
 
     /// Advances through the mission when a leg ends (the commander's follower).
+    /// The commander's mission-level decisions, at the planning tick (the flight stack's own
+    /// reactions, a hold on a failsafe, were taken in the control tick itself).
     fn follow_mission(&mut self) {
+        if !self.program.stack().due().planning {
+            return;
+        }
         let events = self
             .commander
             .follow(&mut self.program, self.endpoint.mission());
