@@ -394,96 +394,15 @@ impl<M: EdgeCostModel> Autopilot<M> {
         self.flown.stops += u32::from(self.at_rest);
     }
 
+    /// One step of the mission logic, and what the flight stack does with its answer.
     fn plan<R: RangeSensors>(&mut self, ranges: &mut R) {
         let status = self.mission.tick(self.budget);
         match status {
             MissionStatus::Planning => self.plan_due = false,
-            MissionStatus::Ready { next } | MissionStatus::Returning { next } => {
-                if matches!(status, MissionStatus::Returning { .. }) {
-                    self.note_no_path();
-                }
-                let here = self.mission.current().voxel;
-                // Surface transitions are flown from rest to rest: the vehicle stops above (or
-                // below) the transition edge and at its end, so it crosses straight up or down.
-                let level = self.mission.planner().map().water_level();
-                let crossing = |a: Voxel, b: Voxel| level.medium_of(a) != level.medium_of(b);
-                let stop_at_next =
-                    crossing(here, next[0].voxel) || crossing(next[0].voxel, next[1].voxel);
-                let here_m = self.mission.position_m(self.mission.current());
-                let setpoint = self.flight.status().setpoint.position;
-                // A NaN setpoint is "away": the plan waits rather than fly from it.
-                let away = !within_box(
-                    [setpoint.x, setpoint.y, setpoint.z],
-                    here_m,
-                    0.5 * VOXEL_SIZE_M,
-                );
-                if away {
-                    // The re-plan outlasted the onward stretch: the vehicle flew on along it
-                    // (voted clear) out of the node every planned edge starts from. Back to the
-                    // node first (again after a failsafe hold dropped the way back); the plan
-                    // resumes once the setpoint is in the node's voxel.
-                    let heading_back = self
-                        .flight
-                        .trajectory()
-                        .is_some_and(|t| within_box(t.goal().map(|c| c as f32), here_m, 1e-3));
-                    if !heading_back {
-                        self.flown.returns_to_node += 1;
-                        let _ = self.flight.fly_to(here_m);
-                    }
-                    return;
-                }
-                if crossing(here, next[0].voxel) && !self.at_rest {
-                    // Flying on past this node toward a stretch that changed into a crossing:
-                    // stop here first (a slow crossing started from a turning state would
-                    // swing metres off its vertical line); it starts from rest next tick.
-                    let _ = self
-                        .flight
-                        .hold(self.mission.position_m(self.mission.current()));
-                    self.at_rest = true;
-                    self.flown.stops += 1;
-                    return;
-                }
-                match self.probes.probe(ranges, here, next[0].voxel) {
-                    Err(NotReady) => return,
-                    Ok(Some(rock)) => {
-                        self.plan_due = false;
-                        self.mission.obstacle_seen(rock);
-                        if !self.at_rest {
-                            // Still flying on toward the previous plan's following node, which
-                            // may lie behind the rock: stop here until the re-plan.
-                            let _ = self
-                                .flight
-                                .hold(self.mission.position_m(self.mission.current()));
-                            self.at_rest = true;
-                            self.flown.stops += 1;
-                        }
-                        return;
-                    }
-                    Ok(None) => self.plan_due = false,
-                }
-                let n1 = self.mission.position_m(next[0]);
-                let n2 = if stop_at_next {
-                    n1
-                } else {
-                    self.mission.position_m(next[1])
-                };
-                let state = |rest: bool| if rest { EndState::Rest } else { EndState::Pass };
-                let ends = EdgeEnds {
-                    entry: state(self.at_rest),
-                    exit: state(stop_at_next || next[0].voxel == next[1].voxel),
-                };
-                match self.flight.follow(n1, n2) {
-                    Ok(node_time) => {
-                        self.leg = Some(Leg {
-                            from: self.mission.current().voxel,
-                            target: next[0],
-                            following: next[1],
-                            arrival: self.flight.time() + node_time,
-                            ends,
-                        });
-                    }
-                    Err(e) => self.finish(Outcome::FlightRefused(e)),
-                }
+            MissionStatus::Ready { next } => self.fly_next(next, ranges),
+            MissionStatus::Returning { next } => {
+                self.note_no_path();
+                self.fly_next(next, ranges);
             }
             MissionStatus::Arrived => self.finish(Outcome::GoalReached),
             MissionStatus::NoPath { at_start } => {
@@ -497,6 +416,111 @@ impl<M: EdgeCostModel> Autopilot<M> {
                 self.turn_back(TurnBack::Capacity(c));
             }
             MissionStatus::Failed(e) => self.fail(e),
+        }
+    }
+
+    /// Flies the plan's next two nodes from the current node: once the vehicle is back in the
+    /// node and at rest before a crossing, and once the probe votes the first edge clear.
+    fn fly_next<R: RangeSensors>(&mut self, next: [Waypoint; 2], ranges: &mut R) {
+        let here = self.mission.current().voxel;
+        if self.return_to_node_if_away() {
+            return;
+        }
+        if self.crosses_surface(here, next[0].voxel) && !self.at_rest {
+            // Flying on past this node toward a stretch that changed into a crossing:
+            // stop here first (a slow crossing started from a turning state would
+            // swing metres off its vertical line); it starts from rest next tick.
+            self.stop_at_current_node();
+            return;
+        }
+        match self.probes.probe(ranges, here, next[0].voxel) {
+            Err(NotReady) => return,
+            Ok(Some(rock)) => {
+                self.plan_due = false;
+                self.mission.obstacle_seen(rock);
+                if !self.at_rest {
+                    // Still flying on toward the previous plan's following node, which
+                    // may lie behind the rock: stop here until the re-plan.
+                    self.stop_at_current_node();
+                }
+                return;
+            }
+            Ok(None) => self.plan_due = false,
+        }
+        self.start_leg(next);
+    }
+
+    /// Whether the edge from `a` to `b` crosses the water surface.
+    fn crosses_surface(&self, a: Voxel, b: Voxel) -> bool {
+        let level = self.mission.planner().map().water_level();
+        level.medium_of(a) != level.medium_of(b)
+    }
+
+    /// When the setpoint has left the current node, flies back to it and returns true.
+    ///
+    /// The re-plan outlasted the onward stretch: the vehicle flew on along it (voted clear)
+    /// out of the node every planned edge starts from. Back to the node first (again after a
+    /// failsafe hold dropped the way back); the plan resumes once the setpoint is in the
+    /// node's voxel. A NaN setpoint is "away": the plan waits rather than fly from it.
+    fn return_to_node_if_away(&mut self) -> bool {
+        let here_m = self.mission.position_m(self.mission.current());
+        let setpoint = self.flight.status().setpoint.position;
+        let away = !within_box(
+            [setpoint.x, setpoint.y, setpoint.z],
+            here_m,
+            0.5 * VOXEL_SIZE_M,
+        );
+        if away {
+            let heading_back = self
+                .flight
+                .trajectory()
+                .is_some_and(|t| within_box(t.goal().map(|c| c as f32), here_m, 1e-3));
+            if !heading_back {
+                self.flown.returns_to_node += 1;
+                let _ = self.flight.fly_to(here_m);
+            }
+        }
+        away
+    }
+
+    /// Holds at the current node and counts the stop.
+    fn stop_at_current_node(&mut self) {
+        let _ = self
+            .flight
+            .hold(self.mission.position_m(self.mission.current()));
+        self.at_rest = true;
+        self.flown.stops += 1;
+    }
+
+    /// Starts the leg through `next[0]` toward `next[1]`. Surface transitions are flown from
+    /// rest to rest: the vehicle stops above (or below) the transition edge and at its end,
+    /// so it crosses straight up or down.
+    fn start_leg(&mut self, next: [Waypoint; 2]) {
+        let here = self.mission.current().voxel;
+        let stop_at_next = self.crosses_surface(here, next[0].voxel)
+            || self.crosses_surface(next[0].voxel, next[1].voxel);
+        let n1 = self.mission.position_m(next[0]);
+        let n2 = if stop_at_next {
+            n1
+        } else {
+            self.mission.position_m(next[1])
+        };
+        let state = |rest: bool| if rest { EndState::Rest } else { EndState::Pass };
+        let ends = EdgeEnds {
+            entry: state(self.at_rest),
+            exit: state(stop_at_next || next[0].voxel == next[1].voxel),
+        };
+        match self.flight.follow(n1, n2) {
+            Ok(node_time) => {
+                self.leg = Some(Leg {
+                    from: here,
+                    target: next[0],
+                    following: next[1],
+                    arrival: self.flight.time() + node_time,
+                    ends,
+                });
+            }
+            Err(e) => self.finish(Outcome::FlightRefused(e)),
         }
     }
 
