@@ -237,6 +237,42 @@ pub fn decode(frame: &Frame<'_>) -> Result<Inbound, DecodeError> {
     }
 }
 
+/// The system and component (0: any) a request is addressed to, for the requests the
+/// endpoint answers only when they are its own. `None` for the messages taken whatever their
+/// target: PING and TIMESYNC (answered by their own rules, [`discovery`]), the MISSION_ACK
+/// ending a download, simulator input and peer messages.
+#[allow(deprecated)]
+fn addressee(message: &Inbound) -> Option<(u8, u8)> {
+    match message {
+        Inbound::ParamRequestList(m) => Some((m.target_system, m.target_component)),
+        Inbound::ParamRequestRead(m) => Some((m.target_system, m.target_component)),
+        Inbound::ParamSet(m) => Some((m.target_system, m.target_component)),
+        Inbound::CommandLong(m) | Inbound::CommandInt(m) => {
+            Some((m.target_system, m.target_component))
+        }
+        Inbound::MissionCount(m) => Some((m.target_system, m.target_component)),
+        Inbound::MissionItemInt(m) => Some((m.target_system, m.target_component)),
+        Inbound::MissionRequestList(m) => Some((m.target_system, m.target_component)),
+        Inbound::MissionRequestInt(m) => Some((m.target_system, m.target_component)),
+        Inbound::MissionClearAll(m) => Some((m.target_system, m.target_component)),
+        Inbound::SetupSigning(m) => Some((m.target_system, m.target_component)),
+        // MAVFTP names no component.
+        Inbound::FileTransfer(m) => Some((m.target_system, 0)),
+        Inbound::MissionAck(_)
+        | Inbound::Ping(_)
+        | Inbound::Timesync(_)
+        | Inbound::Heartbeat(_)
+        | Inbound::CommandAck(_)
+        | Inbound::HilSensor(_)
+        | Inbound::HilStateQuaternion(_)
+        | Inbound::RangeScan(_)
+        | Inbound::Depth(_)
+        | Inbound::Odometry(_)
+        | Inbound::Power(_)
+        | Inbound::RangeProbe(_) => None,
+    }
+}
+
 /// What the flight stack must act on.
 #[derive(Debug, Clone, PartialEq)]
 #[allow(clippy::large_enum_variant)]
@@ -418,6 +454,8 @@ impl Endpoint {
         }
     }
 
+    /// Answers one decoded message into the transmit buffer, or returns what the flight
+    /// stack must act on. Requests addressed to another system or component are ignored.
     fn handle<P: ParameterTable>(
         &mut self,
         message: Inbound,
@@ -425,89 +463,31 @@ impl Endpoint {
         now_us: u64,
         params: &mut P,
     ) -> Option<LinkEvent> {
+        if addressee(&message)
+            .is_some_and(|(system, component)| !self.addressed_to_us(system, component))
+        {
+            return None;
+        }
         match message {
-            Inbound::ParamRequestList(m) if self.addressed_to_us(m.target_system, m.target_component) => {
-                self.params.request_list();
+            Inbound::ParamRequestList(_) | Inbound::ParamRequestRead(_) | Inbound::ParamSet(_) => {
+                self.parameter_request(&message, params);
+                None
             }
-            Inbound::ParamRequestRead(m) if self.addressed_to_us(m.target_system, m.target_component) => {
-                if let Some(value) = self.params.request_read(&m, params) {
-                    let _dropped = self.encoder.send(&value);
-                }
-            }
-            Inbound::ParamSet(m) if self.addressed_to_us(m.target_system, m.target_component) => {
-                if let Some(value) = self.params.set(&m, params) {
-                    let _dropped = self.encoder.send(&value);
-                }
-            }
-            Inbound::CommandLong(m) | Inbound::CommandInt(m)
-                if self.addressed_to_us(m.target_system, m.target_component) =>
-            {
-                if m.command == MavCmd::MAV_CMD_REQUEST_MESSAGE as u16 {
-                    self.request_message(&m, sender);
-                    return None;
-                }
-                match command::interpret(&m, sender) {
-                    Ok(pending) => return Some(LinkEvent::Command(pending)),
-                    Err(ack) => {
-                        let _dropped = self.send_ack(&ack);
-                    }
-                }
-            }
-            Inbound::Ping(m) => {
-                if let Some(reply) = discovery::ping_reply(&m, sender) {
-                    let _dropped = self.encoder.send(&reply);
-                }
-            }
-            Inbound::Timesync(m) => {
-                if let Some(reply) = discovery::timesync_reply(&m, now_us, sender) {
-                    let _dropped = self.encoder.send(&reply);
-                }
-            }
-            Inbound::FileTransfer(m) if self.addressed_to_us(m.target_system, 0) => {
-                let _dropped = self.encoder.send(&discovery::ftp_nak(&m, sender));
-            }
-            Inbound::MissionCount(m) if self.addressed_to_us(m.target_system, m.target_component) => {
-                let reply = self.missions.count(&m, sender, now_us);
-                self.send_mission(&reply);
-            }
-            Inbound::MissionItemInt(m) if self.addressed_to_us(m.target_system, m.target_component) => {
-                let (reply, uploaded) = self.missions.item(&m, sender, now_us);
-                if let Some(reply) = reply {
-                    self.send_mission(&reply);
-                }
-                if uploaded {
-                    return Some(LinkEvent::MissionUploaded);
-                }
-            }
-            Inbound::MissionRequestList(m) if self.addressed_to_us(m.target_system, m.target_component) => {
-                let reply = self.missions.request_list(m.mission_type, sender);
-                self.send_mission(&reply);
-            }
-            Inbound::MissionRequestInt(m) if self.addressed_to_us(m.target_system, m.target_component) => {
-                let reply = self.missions.request_item(&m, sender);
-                self.send_mission(&reply);
-            }
-            Inbound::MissionClearAll(m) if self.addressed_to_us(m.target_system, m.target_component) => {
-                let reply = self.missions.clear(m.mission_type, sender);
-                self.send_mission(&reply);
-            }
-            Inbound::SetupSigning(m) if self.addressed_to_us(m.target_system, m.target_component) => {
-                self.setup_signing(&m);
-            }
-            Inbound::ParamRequestList(_)
-            | Inbound::SetupSigning(_)
-            | Inbound::ParamRequestRead(_)
-            | Inbound::ParamSet(_)
-            | Inbound::CommandLong(_)
-            | Inbound::CommandInt(_)
-            | Inbound::FileTransfer(_)
-            | Inbound::MissionCount(_)
+            Inbound::CommandLong(m) | Inbound::CommandInt(m) => self.command(&m, sender),
+            Inbound::MissionCount(_)
             | Inbound::MissionItemInt(_)
             | Inbound::MissionRequestList(_)
             | Inbound::MissionRequestInt(_)
             | Inbound::MissionClearAll(_)
-            // End of a download: nothing to do.
-            | Inbound::MissionAck(_) => {}
+            | Inbound::MissionAck(_) => self.mission_request(&message, sender, now_us),
+            Inbound::Ping(_) | Inbound::Timesync(_) | Inbound::FileTransfer(_) => {
+                self.discovery_request(&message, sender, now_us);
+                None
+            }
+            Inbound::SetupSigning(m) => {
+                self.setup_signing(&m);
+                None
+            }
             message @ (Inbound::Heartbeat(_)
             | Inbound::CommandAck(_)
             | Inbound::HilSensor(_)
@@ -516,15 +496,87 @@ impl Endpoint {
             | Inbound::Depth(_)
             | Inbound::Odometry(_)
             | Inbound::Power(_)
-            | Inbound::RangeProbe(_)) => {
-                return Some(LinkEvent::Message {
-                    system_id: sender.0,
-                    component_id: sender.1,
-                    message,
-                });
+            | Inbound::RangeProbe(_)) => Some(LinkEvent::Message {
+                system_id: sender.0,
+                component_id: sender.1,
+                message,
+            }),
+        }
+    }
+
+    /// PARAM_REQUEST_LIST (streamed by [`Endpoint::tick`]), PARAM_REQUEST_READ and
+    /// PARAM_SET (answered with the PARAM_VALUE at once).
+    fn parameter_request<P: ParameterTable>(&mut self, message: &Inbound, params: &mut P) {
+        let value = match message {
+            Inbound::ParamRequestList(_) => {
+                self.params.request_list();
+                None
+            }
+            Inbound::ParamRequestRead(m) => self.params.request_read(m, params),
+            Inbound::ParamSet(m) => self.params.set(m, params),
+            _ => None,
+        };
+        if let Some(value) = value {
+            let _dropped = self.encoder.send(&value);
+        }
+    }
+
+    /// COMMAND_LONG or COMMAND_INT: MAV_CMD_REQUEST_MESSAGE is answered here, a supported
+    /// command goes to the flight stack, any other is refused with its COMMAND_ACK.
+    fn command(&mut self, m: &CommandRequest, sender: (u8, u8)) -> Option<LinkEvent> {
+        if m.command == MavCmd::MAV_CMD_REQUEST_MESSAGE as u16 {
+            self.request_message(m, sender);
+            return None;
+        }
+        match command::interpret(m, sender) {
+            Ok(pending) => Some(LinkEvent::Command(pending)),
+            Err(ack) => {
+                let _dropped = self.send_ack(&ack);
+                None
             }
         }
+    }
+
+    /// The mission protocol's messages: uploads, downloads and clearing; a completed upload
+    /// is the flight stack's to read. The MISSION_ACK ending a download needs nothing.
+    fn mission_request(
+        &mut self,
+        message: &Inbound,
+        sender: (u8, u8),
+        now_us: u64,
+    ) -> Option<LinkEvent> {
+        let reply = match message {
+            Inbound::MissionCount(m) => Some(self.missions.count(m, sender, now_us)),
+            Inbound::MissionItemInt(m) => {
+                let (reply, uploaded) = self.missions.item(m, sender, now_us);
+                if let Some(reply) = reply {
+                    self.send_mission(&reply);
+                }
+                return uploaded.then_some(LinkEvent::MissionUploaded);
+            }
+            Inbound::MissionRequestList(m) => {
+                Some(self.missions.request_list(m.mission_type, sender))
+            }
+            Inbound::MissionRequestInt(m) => Some(self.missions.request_item(m, sender)),
+            Inbound::MissionClearAll(m) => Some(self.missions.clear(m.mission_type, sender)),
+            _ => None,
+        };
+        if let Some(reply) = reply {
+            self.send_mission(&reply);
+        }
         None
+    }
+
+    /// PING, TIMESYNC and MAVFTP (see [`discovery`]), answered when they ask for an answer.
+    fn discovery_request(&mut self, message: &Inbound, sender: (u8, u8), now_us: u64) {
+        let _dropped = match message {
+            Inbound::Ping(m) => discovery::ping_reply(m, sender).map(|r| self.encoder.send(&r)),
+            Inbound::Timesync(m) => {
+                discovery::timesync_reply(m, now_us, sender).map(|r| self.encoder.send(&r))
+            }
+            Inbound::FileTransfer(m) => Some(self.encoder.send(&discovery::ftp_nak(m, sender))),
+            _ => None,
+        };
     }
 
     /// SETUP_SIGNING that passed the signature check (see [`signing`] for the policy).
