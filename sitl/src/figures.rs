@@ -8,31 +8,45 @@ use std::path::Path;
 /// Reads one 3-vector out of a trace sample.
 type Field<'a> = &'a dyn Fn(&TraceSample) -> [f64; 3];
 
+/// Legend names of the x, y and h series (the legend has always written them after a space).
+const XYH: [&str; 3] = [" x", " y", " h"];
+
+/// The observed (solid) and target (dashed) series of three axes named `names`, one colour
+/// per axis; a target is labelled "`name` target".
 fn axis_series(
     trace: &[TraceSample],
-    label: &str,
+    names: [&str; 3],
     observed: Field<'_>,
-    target: Option<Field<'_>>,
+    target: Field<'_>,
 ) -> Vec<Series> {
-    let names = ["x", "y", "h"];
     let mut out = Vec::new();
     for (axis, name) in names.iter().enumerate() {
         out.push(Series {
-            label: format!("{label} {name}"),
+            label: (*name).to_string(),
             colour: axis,
             dashed: false,
             points: trace.iter().map(|s| (s.time, observed(s)[axis])).collect(),
         });
-        if let Some(target) = target {
-            out.push(Series {
-                label: format!("{label} {name} target"),
-                colour: axis,
-                dashed: true,
-                points: trace.iter().map(|s| (s.time, target(s)[axis])).collect(),
-            });
-        }
+        out.push(Series {
+            label: format!("{name} target"),
+            colour: axis,
+            dashed: true,
+            points: trace.iter().map(|s| (s.time, target(s)[axis])).collect(),
+        });
     }
     out
+}
+
+/// The speed of each motor, one colour per motor.
+fn motor_series(trace: &[TraceSample]) -> Vec<Series> {
+    (0..4)
+        .map(|motor| Series {
+            label: format!("motor {}", motor + 1),
+            colour: motor,
+            dashed: false,
+            points: trace.iter().map(|s| (s.time, s.rotor_rpm[motor])).collect(),
+        })
+        .collect()
 }
 
 fn panel(title: &str, y_label: &str, series: Vec<Series>) -> Panel {
@@ -47,53 +61,6 @@ fn panel(title: &str, y_label: &str, series: Vec<Series>) -> Panel {
 /// Draws the seven panels of the appendix figure (position, orientation, velocity, body
 /// rates, acceleration, motor RPM, energy; observed solid, target dashed) into `path`.
 pub fn appendix_figure(path: &Path, title: &str, trace: &[TraceSample]) -> anyhow::Result<()> {
-    let euler = |s: &TraceSample| s.euler_deg;
-    let euler_t = |s: &TraceSample| s.euler_target_deg;
-    let mut orientation = Vec::new();
-    for (axis, name) in ["roll", "pitch", "yaw"].iter().enumerate() {
-        orientation.push(Series {
-            label: (*name).to_string(),
-            colour: axis,
-            dashed: false,
-            points: trace.iter().map(|s| (s.time, euler(s)[axis])).collect(),
-        });
-        orientation.push(Series {
-            label: format!("{name} target"),
-            colour: axis,
-            dashed: true,
-            points: trace.iter().map(|s| (s.time, euler_t(s)[axis])).collect(),
-        });
-    }
-    let mut rates = Vec::new();
-    for (axis, name) in ["p", "q", "r"].iter().enumerate() {
-        rates.push(Series {
-            label: (*name).to_string(),
-            colour: axis,
-            dashed: false,
-            points: trace
-                .iter()
-                .map(|s| (s.time, s.body_rates_deg[axis]))
-                .collect(),
-        });
-        rates.push(Series {
-            label: format!("{name} target"),
-            colour: axis,
-            dashed: true,
-            points: trace
-                .iter()
-                .map(|s| (s.time, s.body_rates_target_deg[axis]))
-                .collect(),
-        });
-    }
-    let mut rpm = Vec::new();
-    for motor in 0..4 {
-        rpm.push(Series {
-            label: format!("motor {}", motor + 1),
-            colour: motor,
-            dashed: false,
-            points: trace.iter().map(|s| (s.time, s.rotor_rpm[motor])).collect(),
-        });
-    }
     let energy = vec![Series {
         label: "energy".to_string(),
         colour: 0,
@@ -104,36 +71,33 @@ pub fn appendix_figure(path: &Path, title: &str, trace: &[TraceSample]) -> anyho
         panel(
             "Position",
             "m",
-            axis_series(
-                trace,
-                "",
-                &|s: &TraceSample| s.position,
-                Some(&|s: &TraceSample| s.position_target),
-            ),
+            axis_series(trace, XYH, &|s| s.position, &|s| s.position_target),
         ),
-        panel("Orientation", "deg", orientation),
+        panel(
+            "Orientation",
+            "deg",
+            axis_series(trace, ["roll", "pitch", "yaw"], &|s| s.euler_deg, &|s| {
+                s.euler_target_deg
+            }),
+        ),
         panel(
             "Velocity",
             "m/s",
-            axis_series(
-                trace,
-                "",
-                &|s: &TraceSample| s.velocity,
-                Some(&|s: &TraceSample| s.velocity_target),
-            ),
+            axis_series(trace, XYH, &|s| s.velocity, &|s| s.velocity_target),
         ),
-        panel("Body rates", "deg/s", rates),
+        panel(
+            "Body rates",
+            "deg/s",
+            axis_series(trace, ["p", "q", "r"], &|s| s.body_rates_deg, &|s| {
+                s.body_rates_target_deg
+            }),
+        ),
         panel(
             "Acceleration",
             "m/s^2",
-            axis_series(
-                trace,
-                "",
-                &|s: &TraceSample| s.acceleration,
-                Some(&|s: &TraceSample| s.acceleration_target),
-            ),
+            axis_series(trace, XYH, &|s| s.acceleration, &|s| s.acceleration_target),
         ),
-        panel("Motor RPM", "rpm", rpm),
+        panel("Motor RPM", "rpm", motor_series(trace)),
         panel("Energy", "J", energy),
     ];
     draw_panels(path, title, &panels, 2, (640, 300))

@@ -1,6 +1,7 @@
 //! The files of a mission's output folder: the true and estimated state as CSV, the cave as
 //! PLY, the flown route over the cave slices and a 3D picture of the trajectory (paper Fig. 7).
 
+use crate::cave::Cave;
 use crate::mission::MissionRun;
 use crate::plot::{FONT_FAMILY, ensure_font};
 use plotters::prelude::*;
@@ -79,42 +80,8 @@ fn trajectory_3d(path: &Path, run: &MissionRun) -> anyhow::Result<()> {
         .configure_axes()
         .label_style((FONT_FAMILY, 12))
         .draw()?;
-    // Free voxels next to rock: the cave's walls, air grey, water blue.
-    let mut wall_air = Vec::new();
-    let mut wall_water = Vec::new();
-    for k in 0..nh {
-        for j in 0..ny {
-            for i in 0..nx {
-                if cave.is_obstacle_truth(i, j, k) {
-                    continue;
-                }
-                let next_to_rock = [
-                    (1i64, 0i64, 0i64),
-                    (-1, 0, 0),
-                    (0, 1, 0),
-                    (0, -1, 0),
-                    (0, 0, 1),
-                    (0, 0, -1),
-                ]
-                .iter()
-                .any(|(di, dj, dk)| {
-                    let (a, b, c) = (i as i64 + di, j as i64 + dj, k as i64 + dk);
-                    a < 0
-                        || b < 0
-                        || c < 0
-                        || cave.is_obstacle_truth(a as usize, b as usize, c as usize)
-                });
-                if next_to_rock {
-                    let p = (i as f64, -(k as f64), j as f64);
-                    if (k as f64) > cave.water_level {
-                        wall_water.push(p)
-                    } else {
-                        wall_air.push(p)
-                    }
-                }
-            }
-        }
-    }
+    // The cave's walls: air grey, water blue.
+    let (wall_air, wall_water) = walls(cave);
     chart.draw_series(
         wall_air
             .iter()
@@ -142,4 +109,48 @@ fn trajectory_3d(path: &Path, run: &MissionRun) -> anyhow::Result<()> {
     chart.draw_series(nodes.iter().map(|&p| Circle::new(p, 3, BLACK.filled())))?;
     root.present()?;
     Ok(())
+}
+
+/// A 3D chart point of voxel `(i, j, k)`: x, h drawn upward, y.
+type WallPoint = (f64, f64, f64);
+
+/// The cave's walls, its free voxels next to rock, as chart points: those in air, those in
+/// water.
+fn walls(cave: &Cave) -> (Vec<WallPoint>, Vec<WallPoint>) {
+    let [nx, ny, nh] = cave.dims;
+    let mut wall_air = Vec::new();
+    let mut wall_water = Vec::new();
+    for k in 0..nh {
+        for j in 0..ny {
+            for i in 0..nx {
+                if cave.is_obstacle_truth(i, j, k) || !next_to_rock(cave, i, j, k) {
+                    continue;
+                }
+                let p = (i as f64, -(k as f64), j as f64);
+                if (k as f64) > cave.water_level {
+                    wall_water.push(p)
+                } else {
+                    wall_air.push(p)
+                }
+            }
+        }
+    }
+    (wall_air, wall_water)
+}
+
+/// Whether a face neighbour of voxel `(i, j, k)` is rock (outside the grid counts as rock).
+fn next_to_rock(cave: &Cave, i: usize, j: usize, k: usize) -> bool {
+    [
+        (1i64, 0i64, 0i64),
+        (-1, 0, 0),
+        (0, 1, 0),
+        (0, -1, 0),
+        (0, 0, 1),
+        (0, 0, -1),
+    ]
+    .iter()
+    .any(|(di, dj, dk)| {
+        let (a, b, c) = (i as i64 + di, j as i64 + dj, k as i64 + dk);
+        a < 0 || b < 0 || c < 0 || cave.is_obstacle_truth(a as usize, b as usize, c as usize)
+    })
 }
