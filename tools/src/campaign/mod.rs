@@ -198,8 +198,23 @@ pub fn run_campaign(
         flown: 0,
         errors: 0,
     };
-    let bar = if progress {
-        ProgressBar::new(pending.len() as u64)
+    let bar = progress_bar(pending.len(), progress)?;
+    let pool = worker_pool(jobs)?;
+    let flights = Flights {
+        runner,
+        identity: &identity,
+        shard: plan.shard.to_string(),
+    };
+    let recorded = fly_and_record(&mut db, &pending, &flights, &pool, &bar, &mut outcome);
+    bar.finish_and_clear();
+    recorded?;
+    Ok(outcome)
+}
+
+/// The bar of `missions` flights with ETA on stderr, hidden unless `visible`.
+fn progress_bar(missions: usize, visible: bool) -> anyhow::Result<ProgressBar> {
+    let bar = if visible {
+        ProgressBar::new(missions as u64)
     } else {
         ProgressBar::hidden()
     };
@@ -210,59 +225,98 @@ pub fn run_campaign(
         .context("progress bar template")?
         .progress_chars("=> "),
     );
+    Ok(bar)
+}
+
+/// The worker threads: `jobs` of them, or one per core when `None`.
+fn worker_pool(jobs: Option<usize>) -> anyhow::Result<rayon::ThreadPool> {
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(jobs) = jobs {
         pool = pool.num_threads(jobs.max(1));
     }
-    let pool = pool.build().context("starting the worker threads")?;
+    pool.build().context("starting the worker threads")
+}
+
+/// Flies `pending` on the workers of `pool` while this thread commits each run as it
+/// arrives, counting them in `outcome` and on `bar`. A run that cannot be committed stops
+/// the workers: missions not started yet are not flown.
+fn fly_and_record(
+    db: &mut CampaignDb,
+    pending: &[MissionSpec],
+    flights: &Flights<'_>,
+    pool: &rayon::ThreadPool,
+    bar: &ProgressBar,
+    outcome: &mut CampaignProgress,
+) -> anyhow::Result<()> {
     let stop = AtomicBool::new(false);
-    let shard = plan.shard.to_string();
     let (sender, receiver) = mpsc::channel::<RunRecord>();
-    let recorded = std::thread::scope(|scope| -> anyhow::Result<()> {
+    std::thread::scope(|scope| -> anyhow::Result<()> {
         let workers = scope.spawn(|| {
             pool.install(|| {
                 pending.par_iter().for_each_with(sender, |sender, spec| {
                     if stop.load(Ordering::Relaxed) {
                         return;
                     }
-                    let started = Instant::now();
-                    let run_outcome = fly(runner, spec);
-                    let record = RunRecord {
-                        spec: *spec,
-                        outcome: run_outcome,
-                        identity: identity.clone(),
-                        shard: shard.clone(),
-                        wall_time_s: started.elapsed().as_secs_f64(),
-                        finished_at_ms: 0,
-                    };
-                    if sender.send(record).is_err() {
+                    if sender.send(flights.fly_timed(spec)).is_err() {
                         stop.store(true, Ordering::Relaxed);
                     }
                 });
             });
         });
-        let mut result = Ok(());
-        for record in receiver {
-            let failed = record.outcome.is_err();
-            if let Err(e) = db.record(record) {
-                stop.store(true, Ordering::Relaxed);
-                result = Err(e.context("recording a run"));
-                break;
-            }
-            outcome.flown += 1;
-            outcome.errors += usize::from(failed);
-            bar.inc(1);
-        }
-        // On an early stop the receiver is dropped here, so pending sends fail and end the
+        let result = record_all(db, receiver, &stop, bar, outcome);
+        // On an early stop the receiver has been dropped, so pending sends fail and end the
         // workers.
         if workers.join().is_err() {
             bail!("a worker thread panicked");
         }
         result
-    });
-    bar.finish_and_clear();
-    recorded?;
-    Ok(outcome)
+    })
+}
+
+/// The flights of one campaign run: the runner and what each run's record carries besides
+/// its outcome.
+struct Flights<'a> {
+    runner: &'a dyn MissionRunner,
+    identity: &'a Identity,
+    shard: String,
+}
+
+impl Flights<'_> {
+    /// Flies one spec ([`fly`]) and times it: the run's record for the database.
+    fn fly_timed(&self, spec: &MissionSpec) -> RunRecord {
+        let started = Instant::now();
+        let outcome = fly(self.runner, spec);
+        RunRecord {
+            spec: *spec,
+            outcome,
+            identity: self.identity.clone(),
+            shard: self.shard.clone(),
+            wall_time_s: started.elapsed().as_secs_f64(),
+            finished_at_ms: 0,
+        }
+    }
+}
+
+/// Commits the runs arriving on `receiver` until the workers are done, counting them in
+/// `outcome` and on `bar`; the first that cannot be committed raises `stop` and ends it.
+fn record_all(
+    db: &mut CampaignDb,
+    receiver: mpsc::Receiver<RunRecord>,
+    stop: &AtomicBool,
+    bar: &ProgressBar,
+    outcome: &mut CampaignProgress,
+) -> anyhow::Result<()> {
+    for record in receiver {
+        let failed = record.outcome.is_err();
+        if let Err(e) = db.record(record) {
+            stop.store(true, Ordering::Relaxed);
+            return Err(e.context("recording a run"));
+        }
+        outcome.flown += 1;
+        outcome.errors += usize::from(failed);
+        bar.inc(1);
+    }
+    Ok(())
 }
 
 /// Arguments of `tools campaign`.
