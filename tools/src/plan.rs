@@ -16,14 +16,16 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use firmware::mission::{EdgeCaseProcedure, Mission, MissionConfig, MissionStats, MissionStatus};
+use firmware::mission::{
+    EdgeCaseProcedure, Mission, MissionConfig, MissionStats, MissionStatus, Waypoint,
+};
 use firmware::outcome::Outcome;
 use firmware::planning::dstar::{NodeId, PlanningGraph};
 use firmware::planning::graph::EdgeCostModel;
 use firmware::planning::planner::{PATH_CAPACITY, Planner};
 use firmware::planning::rays::DEFAULT_MAX_RANGE_M;
 use firmware::planning::supercover::Supercover;
-use firmware::planning::voxel::{Occupancy, Voxel};
+use firmware::planning::voxel::{Occupancy, Voxel, VoxelMap};
 use serde::Serialize;
 use shared::Medium;
 use sitl::mission::Vehicle;
@@ -235,58 +237,123 @@ pub fn fly<M: EdgeCostModel + Clone>(
         Mission::new(*planner, problem.start, problem.goal, settings.mission)
             .map_err(|e| anyhow::anyhow!("start and goal nodes: {e}"))?,
     );
-    let truth = &*problem.truth;
+    let (status, flown) = fly_mission(&mut mission, &problem.truth, model, settings)?;
+    let at_start = mission.current() == mission.origin();
+    let reason = status
+        .and_then(|s| Outcome::of_mission(s, at_start))
+        .unwrap_or(Outcome::TickLimit);
+    Ok(plan_report(problem, &mission.stats(), reason, &flown))
+}
+
+/// What the executor measured along the flight.
+#[derive(Debug)]
+struct Flown {
+    /// Voxels reached, start first.
+    voxels: Vec<Voxel>,
+    /// Stop-stop energy of the edges flown, J.
+    graph_cost_j: f64,
+    /// Length of the edges flown, m.
+    path_length_m: f64,
+    /// Planning ticks.
+    ticks: u64,
+    /// When the current search began: at the start, then after each edge's rock check.
+    search_started: Instant,
+    /// Wall time of the first search, us (`None` until it ends).
+    initial_plan_us: Option<u64>,
+    /// Wall time of the longest later search, us.
+    max_replan_us: u64,
+}
+
+impl Flown {
+    /// Times the search that just ended.
+    fn search_ended(&mut self) {
+        let spent = self.search_started.elapsed().as_micros() as u64;
+        match self.initial_plan_us {
+            None => self.initial_plan_us = Some(spent),
+            Some(_) => self.max_replan_us = self.max_replan_us.max(spent),
+        }
+    }
+}
+
+/// Ticks `mission` from its start scan until it ends, flying each edge it hands out; the
+/// final status is `None` when the run hit [`TICK_LIMIT`].
+fn fly_mission<M: EdgeCostModel + Clone>(
+    mission: &mut Mission<M>,
+    truth: &VoxelMap,
+    model: &M,
+    settings: &ScenarioSettings,
+) -> anyhow::Result<(Option<MissionStatus>, Flown)> {
     let range = settings.mission.sensor_range_m;
     let origin = mission.origin();
-    let mut flown = vec![origin.voxel];
-    let (mut graph_cost_j, mut path_length_m) = (0.0f64, 0.0f64);
-    let (mut ticks, mut max_replan_us, mut initial_plan_us) = (0u64, 0u64, None);
-    let mut clock = Instant::now();
+    let mut flown = Flown {
+        voxels: vec![origin.voxel],
+        graph_cost_j: 0.0,
+        path_length_m: 0.0,
+        ticks: 0,
+        search_started: Instant::now(),
+        initial_plan_us: None,
+        max_replan_us: 0,
+    };
     mission.reached(
         origin.node,
         &sitl::range_sensor::scan(truth, origin.voxel, range),
     );
     let status = loop {
-        ticks += 1;
-        if ticks > TICK_LIMIT {
+        flown.ticks += 1;
+        if flown.ticks > TICK_LIMIT {
             break None;
         }
         let status = mission.tick(settings.tick_budget);
         if status == MissionStatus::Planning {
             continue;
         }
-        let spent = clock.elapsed().as_micros() as u64;
-        match initial_plan_us {
-            None => initial_plan_us = Some(spent),
-            Some(_) => max_replan_us = max_replan_us.max(spent),
-        }
+        flown.search_ended();
         let (MissionStatus::Ready { next } | MissionStatus::Returning { next }) = status else {
             break Some(status);
         };
-        let (from, to) = (mission.current().voxel, next[0].voxel);
-        let rock = Supercover::new(from, to).find(|c| truth.is_obstacle(c.voxel));
-        clock = Instant::now();
-        match rock {
-            Some(rock) => mission.obstacle_seen(rock.voxel),
-            None => {
-                let energy = mission
-                    .planner()
-                    .roadmap()
-                    .base_cost(model, from, to)
-                    .context("a flown edge has no stop-stop energy")?;
-                graph_cost_j += f64::from(energy);
-                path_length_m += f64::from(from.distance_m(to));
-                flown.push(to);
-                mission.reached(next[0].node, &sitl::range_sensor::scan(truth, to, range));
-            }
-        }
+        fly_edge(mission, truth, model, range, next[0], &mut flown)?;
     };
-    let stats: MissionStats = mission.stats();
-    let at_start = mission.current() == mission.origin();
-    let reason = status
-        .and_then(|s| Outcome::of_mission(s, at_start))
-        .unwrap_or(Outcome::TickLimit);
-    Ok(PlanReport {
+    Ok((status, flown))
+}
+
+/// Flies the edge from the current node to `to` unless its supercover meets rock: then the
+/// mission learns of the first rock voxel. Either way the next search starts.
+fn fly_edge<M: EdgeCostModel + Clone>(
+    mission: &mut Mission<M>,
+    truth: &VoxelMap,
+    model: &M,
+    range: f32,
+    to: Waypoint,
+    flown: &mut Flown,
+) -> anyhow::Result<()> {
+    let from = mission.current().voxel;
+    let rock = Supercover::new(from, to.voxel).find(|c| truth.is_obstacle(c.voxel));
+    flown.search_started = Instant::now();
+    match rock {
+        Some(rock) => mission.obstacle_seen(rock.voxel),
+        None => {
+            let energy = mission
+                .planner()
+                .roadmap()
+                .base_cost(model, from, to.voxel)
+                .context("a flown edge has no stop-stop energy")?;
+            flown.graph_cost_j += f64::from(energy);
+            flown.path_length_m += f64::from(from.distance_m(to.voxel));
+            flown.voxels.push(to.voxel);
+            mission.reached(to.node, &sitl::range_sensor::scan(truth, to.voxel, range));
+        }
+    }
+    Ok(())
+}
+
+/// The report of a flight of `problem` that ended for `reason`.
+fn plan_report(
+    problem: &Scenario,
+    stats: &MissionStats,
+    reason: Outcome,
+    flown: &Flown,
+) -> PlanReport {
+    PlanReport {
         seed: problem.cave.seed,
         problem: problem.problem.name(),
         vehicle: problem.vehicle.name(),
@@ -294,8 +361,8 @@ pub fn fly<M: EdgeCostModel + Clone>(
         goal: problem.goal.to_array(),
         solved: reason.solved(),
         reason,
-        graph_cost_j,
-        path_length_m,
+        graph_cost_j: flown.graph_cost_j,
+        path_length_m: flown.path_length_m,
         initial_cost_j: None,
         replans: stats.replans,
         path_changes: stats.path_changes,
@@ -309,11 +376,11 @@ pub fn fly<M: EdgeCostModel + Clone>(
         edge_case_ticks: stats.edge_case_ticks,
         capacity_exceeded: stats.capacity_exceeded.map(|c| c.name()),
         medium_changes: stats.medium_changes,
-        ticks,
-        max_replan_us,
-        initial_plan_us: initial_plan_us.unwrap_or(0),
-        flown: flown.iter().map(|v| v.to_array()).collect(),
-    })
+        ticks: flown.ticks,
+        max_replan_us: flown.max_replan_us,
+        initial_plan_us: flown.initial_plan_us.unwrap_or(0),
+        flown: flown.voxels.iter().map(|v| v.to_array()).collect(),
+    }
 }
 
 /// The edge costs `tools plan` uses: the embedded stop-stop energy table.
