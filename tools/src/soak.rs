@@ -388,23 +388,7 @@ pub struct MissionReport {
 /// Flies `plan`, catching a panic.
 fn fly(plan: &SoakMission, link: SoakLink, out: &Path, keep_logs: bool) -> MissionReport {
     let started = Instant::now();
-    let mut report = MissionReport {
-        index: plan.index,
-        cave: plan.spec.seed,
-        problem: plan.spec.problem.name(),
-        vehicle: plan.spec.vehicle.name(),
-        faults: plan.faults.clone(),
-        command: plan.command(link),
-        solved: false,
-        reason: String::new(),
-        panic: None,
-        setup_error: None,
-        non_finite: NonFiniteCount::default(),
-        failsafes: Vec::new(),
-        duration_s: 0.0,
-        wall_s: 0.0,
-        log: None,
-    };
+    let mut report = MissionReport::unflown(plan, link);
     let faults = match sitl::faults::FaultPlan::parse(&plan.faults) {
         Ok(faults) => faults,
         Err(e) => {
@@ -419,49 +403,13 @@ fn fly(plan: &SoakMission, link: SoakLink, out: &Path, keep_logs: bool) -> Missi
         ..MissionOptions::default()
     };
     let tlog = out.join(format!("mission-{}.tlog", plan.index));
-    let flown = catch_unwind(AssertUnwindSafe(|| match link {
-        SoakLink::Direct => sitl::mission::run(&plan.spec, &options).map(|run| (run, None)),
-        SoakLink::Inproc => {
-            let link_options = LinkOptions {
-                link: LinkSpec::InProcess,
-                gcs: None,
-                tlog: Some(tlog.clone()),
-                state_csv: None,
-                speed: None,
-                signing_key: None,
-            };
-            sitl::mission::run_linked(&plan.spec, &options, &link_options, MissionStart::Scripted)
-                .map(|linked| (linked.run, linked.link_error))
-        }
+    let flown = catch_unwind(AssertUnwindSafe(|| {
+        fly_on(link, &plan.spec, &options, &tlog)
     }));
     match flown {
-        Ok(Ok((run, link_error))) => {
-            report.solved = run.result.solved;
-            report.reason = match link_error {
-                Some(why) => format!("{}: {why}", run.result.reason),
-                None => run.result.reason.to_string(),
-            };
-            report.duration_s = run.result.duration_s;
-            report.non_finite = count_non_finite(&run, link == SoakLink::Inproc);
-            report.failsafes = run.failsafes.iter().map(|k| format!("{k:?}")).collect();
-        }
-        Ok(Err(e)) => {
-            let why = match &e {
-                MissionSetupError::Scenario(e) => e.to_string(),
-                other => other.to_string(),
-            };
-            report.reason = format!("setup: {why}");
-            report.setup_error = Some(why);
-        }
-        Err(payload) => {
-            let message = payload
-                .downcast_ref::<&str>()
-                .map(|s| (*s).to_string())
-                .or_else(|| payload.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".to_string());
-            report.reason = format!("panic: {message}");
-            report.panic = Some(message);
-        }
+        Ok(Ok((run, link_error))) => report.flew(&run, link_error, link),
+        Ok(Err(e)) => report.not_flown(&e),
+        Err(payload) => report.panicked(panic_message(payload.as_ref())),
     }
     if link == SoakLink::Inproc && tlog.exists() {
         report.log = Some(check_tlog_file(&tlog));
@@ -472,6 +420,91 @@ fn fly(plan: &SoakMission, link: SoakLink, out: &Path, keep_logs: bool) -> Missi
     }
     report.wall_s = started.elapsed().as_secs_f64();
     report
+}
+
+/// Flies `spec` with `options` over `link` (the in-process link logs to `tlog`): the run
+/// and, when the link failed, why.
+fn fly_on(
+    link: SoakLink,
+    spec: &MissionSpec,
+    options: &MissionOptions,
+    tlog: &Path,
+) -> Result<(MissionRun, Option<String>), MissionSetupError> {
+    match link {
+        SoakLink::Direct => sitl::mission::run(spec, options).map(|run| (run, None)),
+        SoakLink::Inproc => {
+            let link_options = LinkOptions {
+                link: LinkSpec::InProcess,
+                gcs: None,
+                tlog: Some(tlog.to_path_buf()),
+                state_csv: None,
+                speed: None,
+                signing_key: None,
+            };
+            sitl::mission::run_linked(spec, options, &link_options, MissionStart::Scripted)
+                .map(|linked| (linked.run, linked.link_error))
+        }
+    }
+}
+
+/// The text of a caught panic's payload.
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".to_string())
+}
+
+impl MissionReport {
+    /// The report of `plan` before it flies: nothing solved, measured or logged yet.
+    fn unflown(plan: &SoakMission, link: SoakLink) -> MissionReport {
+        MissionReport {
+            index: plan.index,
+            cave: plan.spec.seed,
+            problem: plan.spec.problem.name(),
+            vehicle: plan.spec.vehicle.name(),
+            faults: plan.faults.clone(),
+            command: plan.command(link),
+            solved: false,
+            reason: String::new(),
+            panic: None,
+            setup_error: None,
+            non_finite: NonFiniteCount::default(),
+            failsafes: Vec::new(),
+            duration_s: 0.0,
+            wall_s: 0.0,
+            log: None,
+        }
+    }
+
+    /// The mission flew to an end over `link` (which failed when `link_error` says why).
+    fn flew(&mut self, run: &MissionRun, link_error: Option<String>, link: SoakLink) {
+        self.solved = run.result.solved;
+        self.reason = match link_error {
+            Some(why) => format!("{}: {why}", run.result.reason),
+            None => run.result.reason.to_string(),
+        };
+        self.duration_s = run.result.duration_s;
+        self.non_finite = count_non_finite(run, link == SoakLink::Inproc);
+        self.failsafes = run.failsafes.iter().map(|k| format!("{k:?}")).collect();
+    }
+
+    /// The mission could not be flown.
+    fn not_flown(&mut self, e: &MissionSetupError) {
+        let why = match e {
+            MissionSetupError::Scenario(e) => e.to_string(),
+            other => other.to_string(),
+        };
+        self.reason = format!("setup: {why}");
+        self.setup_error = Some(why);
+    }
+
+    /// The mission panicked with `message`.
+    fn panicked(&mut self, message: String) {
+        self.reason = format!("panic: {message}");
+        self.panic = Some(message);
+    }
 }
 
 /// The figures of a soak.
