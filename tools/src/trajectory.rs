@@ -350,23 +350,19 @@ impl Profile {
     }
 }
 
+/// Points of x(t) and xdot(t) drawn per plot.
+const PLOT_SAMPLES: usize = 1000;
+
+/// A plot being drawn.
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
 /// Draws x(t) above xdot(t).
 fn plot(profile: &Profile, summary: &Summary, path: &Path) -> Result<()> {
     if !sitl::plot::ensure_font() {
         anyhow::bail!("the bundled plot font does not parse");
     }
-    const SAMPLES: usize = 1000;
     let duration = profile.trajectory.duration();
-    let samples: Vec<(f64, f64, f64)> = (0..=SAMPLES)
-        .map(|k| {
-            let t = duration * k as f64 / SAMPLES as f64;
-            let (x, v) = profile.position_velocity(t);
-            (t, x, v)
-        })
-        .collect();
-    let (x_min, x_max) = range(samples.iter().map(|s| s.1).chain([NODE_X]));
-    let (v_min, v_max) = range(samples.iter().map(|s| s.2));
-
+    let samples = sample(profile);
     let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
     root.fill(&WHITE)?;
     let title = format!(
@@ -381,8 +377,29 @@ fn plot(profile: &Profile, summary: &Summary, path: &Path) -> Result<()> {
     let [top, bottom] = panels.as_slice() else {
         bail!("expected two plot panels");
     };
+    draw_position(top, &samples, duration)?;
+    draw_velocity(bottom, &samples, duration)?;
+    root.present()?;
+    Ok(())
+}
 
-    let mut chart = ChartBuilder::on(top)
+/// `(t, x, xdot)` at [`PLOT_SAMPLES`] even steps over the whole trajectory, both ends
+/// included.
+fn sample(profile: &Profile) -> Vec<(f64, f64, f64)> {
+    let duration = profile.trajectory.duration();
+    (0..=PLOT_SAMPLES)
+        .map(|k| {
+            let t = duration * k as f64 / PLOT_SAMPLES as f64;
+            let (x, v) = profile.position_velocity(t);
+            (t, x, v)
+        })
+        .collect()
+}
+
+/// The upper panel: x(t) against the node's x, with a legend.
+fn draw_position(area: &Area<'_>, samples: &[(f64, f64, f64)], duration: f64) -> Result<()> {
+    let (x_min, x_max) = range(samples.iter().map(|s| s.1).chain([NODE_X]));
+    let mut chart = ChartBuilder::on(area)
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(60)
@@ -413,8 +430,13 @@ fn plot(profile: &Profile, summary: &Summary, path: &Path) -> Result<()> {
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()?;
+    Ok(())
+}
 
-    let mut chart = ChartBuilder::on(bottom)
+/// The lower panel: xdot(t).
+fn draw_velocity(area: &Area<'_>, samples: &[(f64, f64, f64)], duration: f64) -> Result<()> {
+    let (v_min, v_max) = range(samples.iter().map(|s| s.2));
+    let mut chart = ChartBuilder::on(area)
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(60)
@@ -429,7 +451,6 @@ fn plot(profile: &Profile, summary: &Summary, path: &Path) -> Result<()> {
         samples.iter().map(|s| (s.0, s.2)),
         RED.stroke_width(2),
     ))?;
-    root.present()?;
     Ok(())
 }
 
