@@ -58,25 +58,27 @@ pub const MAX_TURBULENCE_STD_MPS: f64 = 10.0;
 /// shorter; `MISSION_TIME_LIMIT_S` is two hours).
 pub const MAX_FAULT_TIME_S: f64 = 86_400.0;
 
-/// A sensor of the `SensorFrame`.
+/// The sensor of the frame a fault acts on: the firmware's own [`Sensor`] names them (the
+/// failsafe monitor's), so the two sides never disagree.
+pub use firmware::failsafe::Sensor;
+
+/// What a sensor fault acts on: one sensor of the frame, or all of them. The range array has
+/// faults of its own (`ray-miss`, `ray-false`), so `Sensor::Range` is not a target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Sensor {
-    /// Gyro and accelerometer.
-    Imu,
-    /// Pressure depth.
-    Depth,
-    /// Odometry position and velocity.
-    Odometry,
-    /// Battery power monitor.
-    Battery,
-    /// Every sensor above.
+pub enum SensorTarget {
+    /// One sensor.
+    One(Sensor),
+    /// Every sensor a fault of this kind can act on (IMU, depth, odometry, battery).
     All,
 }
 
-impl Sensor {
-    /// Whether this names `one` (a single sensor).
+impl SensorTarget {
+    /// Whether this names `one`.
     fn covers(self, one: Sensor) -> bool {
-        self == Sensor::All || self == one
+        match self {
+            SensorTarget::All => true,
+            SensorTarget::One(sensor) => sensor == one,
+        }
     }
 }
 
@@ -108,17 +110,17 @@ pub enum Fault {
     /// The sensor delivers no samples (`None` in the `SensorFrame`).
     Dropout {
         /// Sensor.
-        sensor: Sensor,
+        sensor: SensorTarget,
     },
     /// The sensor repeats the last sample it gave before the window, at its own rate.
     Stale {
         /// Sensor.
-        sensor: Sensor,
+        sensor: SensorTarget,
     },
     /// The sensor delivers NaN in every value.
     NonFinite {
         /// Sensor.
-        sensor: Sensor,
+        sensor: SensorTarget,
     },
     /// A ray that hits reports clear to its maximum range (no echo).
     RayMiss {

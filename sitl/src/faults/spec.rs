@@ -5,7 +5,7 @@
 use super::{
     Fault, FaultPlan, ImuChannel, MAX_BUOYANCY_ERROR_N, MAX_CURRENT_MPS, MAX_FAULT_TIME_S,
     MAX_IMU_NOISE_SCALE, MAX_LATENCY_MS, MAX_TURBULENCE_STD_MPS, MAX_WIND_MPS, ScheduledFault,
-    Sensor, Window,
+    Sensor, SensorTarget, Window,
 };
 
 /// The grammar and the fault kinds, one line each, printed by `--fault help`.
@@ -28,14 +28,14 @@ fault grammar: KIND[:PARAMS][@START[+DURATION]]  (times in simulated s since boo
   reorder:P                each link packet is held back behind the next one with probability P
   corrupt:P                each link packet has one byte flipped with probability P";
 
-impl Sensor {
+impl SensorTarget {
     fn parse(text: &str) -> Result<Self, String> {
         Ok(match text {
-            "imu" => Sensor::Imu,
-            "depth" => Sensor::Depth,
-            "odometry" => Sensor::Odometry,
-            "battery" => Sensor::Battery,
-            "all" => Sensor::All,
+            "imu" => SensorTarget::One(Sensor::Imu),
+            "depth" => SensorTarget::One(Sensor::Depth),
+            "odometry" => SensorTarget::One(Sensor::Odometry),
+            "battery" => SensorTarget::One(Sensor::Battery),
+            "all" => SensorTarget::All,
             _ => {
                 return Err(format!(
                     "unknown sensor '{text}' (expected imu, depth, odometry, battery or all)"
@@ -46,11 +46,13 @@ impl Sensor {
 
     fn name(self) -> &'static str {
         match self {
-            Sensor::Imu => "imu",
-            Sensor::Depth => "depth",
-            Sensor::Odometry => "odometry",
-            Sensor::Battery => "battery",
-            Sensor::All => "all",
+            SensorTarget::One(Sensor::Imu) => "imu",
+            SensorTarget::One(Sensor::Depth) => "depth",
+            SensorTarget::One(Sensor::Odometry) => "odometry",
+            SensorTarget::One(Sensor::Battery) => "battery",
+            // Not a fault target (the parser never makes it); named for completeness.
+            SensorTarget::One(Sensor::Range) => "range",
+            SensorTarget::All => "all",
         }
     }
 }
@@ -115,7 +117,7 @@ impl Fault {
 
 /// A fault of the `SensorFrame`, or `None` for a kind of another layer.
 fn sensor_fault(body: Body<'_>) -> Option<Result<Fault, String>> {
-    let sensor = || Sensor::parse(body.need("SENSOR")?);
+    let sensor = || SensorTarget::parse(body.need("SENSOR")?);
     Some(match body.kind {
         "imu-noise" => body.need("SCALE").and_then(imu_noise),
         "imu-bias" => body.need("CH=VALUE").and_then(imu_bias),
