@@ -59,6 +59,8 @@ fn closed_loop(c: &mut Criterion) {
             state_csv: None,
             speed: None,
             signing_key: None,
+            storage: None,
+            trusted_link: false,
         };
         let linked = LinkedSimulation::open(&config, initial, &options).expect("linked simulation");
         let mut linked = flying(linked);

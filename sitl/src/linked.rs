@@ -109,13 +109,31 @@ fn open_transport(
                 let stack = FlightStack::new(config.flight(), config.params)
                     .map_err(|e| SimError::Rates(format!("{e}")))?;
                 let mut vehicle = Vehicle::new(stack);
-                if let Some(key) = &options.signing_key {
-                    vehicle.set_signing_key(Some(key.clone()), wall_clock_timestamp());
-                }
-                Box::new(InProcess::new(vehicle))
+                let store = configure_firmware(&mut vehicle, options)?;
+                Box::new(InProcess::new(vehicle).with_store(store))
             }
         },
     )
+}
+
+/// Configures a firmware of this process as `options` say: its persistent record restored
+/// (`--storage`; the store it persists to is returned), then the signing key given at start
+/// (`--signing-key`, which wins over a stored one), and the link's trust (`--trusted-link`).
+pub fn configure_firmware<P: firmware::link::FlightProgram>(
+    vehicle: &mut Vehicle<P>,
+    options: &LinkOptions,
+) -> Result<Option<crate::storage::FileStore>, SimError> {
+    let store = options
+        .storage
+        .as_deref()
+        .map(|path| crate::storage::restore_into(vehicle, path))
+        .transpose()
+        .map_err(|e| SimError::Storage(e.to_string()))?;
+    if let Some(key) = &options.signing_key {
+        vehicle.set_signing_key(Some(key.clone()), wall_clock_timestamp());
+    }
+    vehicle.set_link_trusted(options.trusted_link);
+    Ok(store)
 }
 
 /// The resend timeout of a tick over a faulty link: twice the latency in force at the tick's
@@ -169,6 +187,13 @@ pub struct LinkOptions {
     /// MAVLink 2 signing key: the in-process firmware gets it at start, and the simulator's
     /// HIL frames and script commands are signed with it (`firmware::link::signing`).
     pub signing_key: Option<SecretKey>,
+    /// The firmware's persistent record (`--storage FILE`, mode 0600): restored at start,
+    /// written while disarmed after a key or a parameter changed.
+    pub storage: Option<PathBuf>,
+    /// The link is trusted (`--trusted-link`): a ground station may install the signing key
+    /// with SETUP_SIGNING while the vehicle is disarmed. Off by default: any local process can
+    /// reach the simulator's ground-station port.
+    pub trusted_link: bool,
 }
 
 /// What the scripted ground station had to repeat.

@@ -78,6 +78,42 @@ struct Common {
     /// the kinds (docs/reliability.md).
     #[arg(long = "fault", value_name = "FAULT")]
     faults: Vec<String>,
+    #[command(flatten)]
+    firmware: FirmwareArgs,
+}
+
+/// The in-process firmware's storage and the link's trust (MAVLink links only).
+#[derive(Debug, Clone, Default, clap::Args)]
+struct FirmwareArgs {
+    /// The firmware's persistent record (signing key, signing clock, parameters) in FILE,
+    /// created with mode 0600: restored at start, written while disarmed after a change, as
+    /// a flight controller keeps them in a flash sector (docs/reliability.md).
+    #[arg(long, value_name = "FILE")]
+    storage: Option<PathBuf>,
+    /// Mark the link trusted: a ground station may then install or remove the signing key
+    /// with SETUP_SIGNING while the vehicle is disarmed (refused and counted otherwise).
+    #[arg(long)]
+    trusted_link: bool,
+}
+
+impl FirmwareArgs {
+    /// Exits 2 when a flag is given but the firmware this process runs behind MAVLink is not
+    /// on `link` (`direct` has no MAVLink; a remote firmware keeps its own storage).
+    fn check_link(&self, link: &LinkSpec, firmware_here: bool) {
+        let why = if *link == LinkSpec::Direct {
+            "a MAVLink link, not direct"
+        } else if !firmware_here {
+            "the firmware in this process (inproc), not one at the far end of the link"
+        } else {
+            return;
+        };
+        if self.storage.is_some() {
+            exit_bad_input(&format!("--storage needs {why}"));
+        }
+        if self.trusted_link {
+            exit_bad_input(&format!("--trusted-link needs {why}"));
+        }
+    }
 }
 
 /// Pacing of a linked run.
@@ -90,6 +126,9 @@ fn parse_speed(text: &str) -> Result<Speed, String> {
 
 /// The link options of a run whose output folder is `out/<run>`.
 fn link_options(common: &Common, run: &str, wait_for_gcs: bool) -> Option<LinkOptions> {
+    common
+        .firmware
+        .check_link(&common.link, common.link == LinkSpec::InProcess);
     if common.link == LinkSpec::Direct {
         if common.signing_key.is_some() {
             exit_bad_input("--signing-key needs a MAVLink link, not direct");
@@ -112,6 +151,8 @@ fn link_options(common: &Common, run: &str, wait_for_gcs: bool) -> Option<LinkOp
         tlog: Some(tlog),
         speed: common.speed.0,
         signing_key: common.signing_key.clone(),
+        storage: common.firmware.storage.clone(),
+        trusted_link: common.firmware.trusted_link,
     })
 }
 
@@ -216,6 +257,8 @@ struct MissionLinkArgs {
     /// sign with the same key.
     #[arg(long, value_parser = parse_signing_key, value_name = "HEX")]
     signing_key: Option<SecretKey>,
+    #[command(flatten)]
+    firmware: FirmwareArgs,
 }
 
 impl Default for MissionLinkArgs {
@@ -226,6 +269,7 @@ impl Default for MissionLinkArgs {
             speed: Speed(None),
             tlog: None,
             signing_key: None,
+            firmware: FirmwareArgs::default(),
         }
     }
 }
@@ -288,6 +332,8 @@ fn run_mission(args: &MissionArgs) {
     if link.link == LinkSpec::Direct && link.signing_key.is_some() {
         exit_bad_input("--signing-key needs a MAVLink link, not direct");
     }
+    // A mission's firmware runs in this process (inproc) or in a thread of it (udp, tcp).
+    link.firmware.check_link(&link.link, true);
     println!(
         "mission: cave {} , {} problem, {} vehicle",
         args.seed,
@@ -367,6 +413,8 @@ fn fly_mission(
             state_csv: None,
             speed: link.speed.0,
             signing_key: link.signing_key.clone(),
+            storage: link.firmware.storage.clone(),
+            trusted_link: link.firmware.trusted_link,
         };
         let start = if args.wait_for_gcs {
             MissionStart::WaitForGcs
@@ -608,6 +656,7 @@ fn main() {
                         "--signing-key needs a MAVLink link; qemu exchanges compact lockstep frames",
                     );
                 }
+                common.firmware.check_link(&common.link, false);
                 run_qemu_maneuver(medium, from, to, &qemu, &common)
             } else {
                 let (r, link) = run_maneuver(medium, from, to, wait_for_gcs, &common);

@@ -170,6 +170,8 @@ pub enum SimError {
     Refused(String),
     /// The link to the firmware failed.
     Link(String),
+    /// The firmware's persistent record could not be restored (`--storage`).
+    Storage(String),
     /// The physics step does not match the firmware tick.
     StepMismatch {
         /// Physics time step, s.
@@ -186,6 +188,7 @@ impl core::fmt::Display for SimError {
             SimError::Rates(why) => write!(f, "loop rates: {why}"),
             SimError::Refused(why) => write!(f, "firmware refused: {why}"),
             SimError::Link(why) => write!(f, "link: {why}"),
+            SimError::Storage(why) => write!(f, "{why}"),
             SimError::StepMismatch { physics, firmware } => {
                 write!(
                     f,

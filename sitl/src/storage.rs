@@ -76,6 +76,36 @@ impl RecordSink for FileStore {
     }
 }
 
+/// Why the firmware's record could not be restored (the run does not start).
+#[derive(Debug, thiserror::Error)]
+pub enum StorageError {
+    /// The record holds the signing key: like ssh with a private key, a file others can read
+    /// is refused.
+    #[error("storage {0}: readable by other users (it holds the signing key); chmod 600 it")]
+    ReadableByOthers(PathBuf),
+    /// The file is there but is not a record this firmware reads.
+    #[error("storage {0}: {1}")]
+    Unreadable(PathBuf, firmware::link::vehicle::RestoreError),
+}
+
+/// Restores the firmware's persistent record from `path` into `vehicle` (a missing file is
+/// a first run: nothing to restore) and returns the store the vehicle persists to.
+pub fn restore_into<P: firmware::link::FlightProgram>(
+    vehicle: &mut firmware::link::Vehicle<P>,
+    path: &Path,
+) -> Result<FileStore, StorageError> {
+    use firmware::link::vehicle::RestoreError;
+    use firmware::storage::RecordError;
+    let mut store = FileStore::new(path);
+    if store.readable_by_others() {
+        return Err(StorageError::ReadableByOthers(path.to_path_buf()));
+    }
+    match vehicle.restore(&mut store) {
+        Ok(_) | Err(RestoreError::Record(RecordError::Erased)) => Ok(store),
+        Err(e) => Err(StorageError::Unreadable(path.to_path_buf(), e)),
+    }
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
@@ -140,6 +170,68 @@ mod tests {
             FileStore::new(&dir).read_record(&mut buffer),
             Err(StoreError::Io)
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A PARAM_SET from a ground station, as bytes.
+    fn param_set(value: f32) -> Vec<u8> {
+        use shared::mavlink::aqwua::{MavParamType, PARAM_SET_DATA};
+        let mut encoder = firmware::link::frame::FrameEncoder::new(255, 190);
+        encoder
+            .send(&PARAM_SET_DATA {
+                param_value: value,
+                target_system: firmware::link::VEHICLE_SYSTEM_ID,
+                target_component: firmware::link::AUTOPILOT_COMPONENT_ID,
+                param_id: "AIR_POS_KP_Z".into(),
+                param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+            })
+            .unwrap();
+        encoder.pending().to_vec()
+    }
+
+    fn vehicle() -> firmware::link::Vehicle {
+        let stack = firmware::flight::FlightStack::new(
+            firmware::flight::FlightConfig::default(),
+            firmware::params::FlightParams::default(),
+        )
+        .unwrap();
+        firmware::link::Vehicle::new(stack)
+    }
+
+    #[test]
+    fn a_parameter_set_over_the_link_survives_a_restart_of_the_simulator() {
+        use crate::link::{InProcess, Transport};
+        let dir = scratch("restart");
+        let path = dir.join("vehicle.record");
+        let mut first = vehicle();
+        let store = restore_into(&mut first, &path).unwrap();
+        let mut link = InProcess::new(first).with_store(Some(store));
+        link.send(&param_set(2.25)).unwrap();
+        assert!(path.exists(), "written at once: the vehicle is disarmed");
+        drop(link);
+        let mut second = vehicle();
+        restore_into(&mut second, &path).unwrap();
+        assert_eq!(second.stack().params().air.position.kp[2], 2.25);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_record_others_can_read_or_a_corrupt_one_is_refused_with_its_path() {
+        let dir = scratch("refused");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("vehicle.record");
+        std::fs::write(&path, b"not a record").unwrap();
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+            let e = restore_into(&mut vehicle(), &path).unwrap_err();
+            assert!(matches!(e, StorageError::ReadableByOthers(_)), "{e}");
+            assert!(e.to_string().contains("vehicle.record"), "{e}");
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+        }
+        let e = restore_into(&mut vehicle(), &path).unwrap_err();
+        assert!(matches!(e, StorageError::Unreadable(..)), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

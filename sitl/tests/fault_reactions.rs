@@ -491,6 +491,8 @@ fn a_cave_mission_over_udp_recovers_from_loss_and_latency_and_completes() {
         state_csv: None,
         speed: None,
         signing_key: None,
+        storage: None,
+        trusted_link: false,
     };
     let wall = std::time::Instant::now();
     let run = run_linked(&spec, &options, &link, MissionStart::Scripted).unwrap();
@@ -531,6 +533,8 @@ fn over_mavlink_the_ground_station_is_told_of_the_loss_the_hold_and_the_recovery
         state_csv: None,
         speed: None,
         signing_key: None,
+        storage: None,
+        trusted_link: false,
     };
     let plan = FaultPlan::parse(&["dropout:odometry@2.5+1"]).unwrap();
     let (mut sim, _) =

@@ -141,6 +141,8 @@ fn a_linked_maneuver_completes_through_loss_duplication_reordering_and_corruptio
         state_csv: None,
         speed: None,
         signing_key: None,
+        storage: None,
+        trusted_link: false,
     };
     let flown = fly_linked_report(&spec, &options, ManeuverStart::Scripted).unwrap();
     let (l, f) = (flown.lockstep, flown.faults);
@@ -181,7 +183,7 @@ fn fly_udp(
         std::thread::spawn(move || {
             let mut transport: Box<dyn Transport> = Box::new(Udp::connect(&target).unwrap());
             let mut vehicle = air_vehicle();
-            serve_vehicle(&mut vehicle, transport.as_mut(), &stop).unwrap();
+            serve_vehicle(&mut vehicle, transport.as_mut(), &stop, None).unwrap();
             (vehicle.lockstep_stats(), vehicle.link_stats())
         })
     };
@@ -192,6 +194,8 @@ fn fly_udp(
         state_csv: None,
         speed: None,
         signing_key: None,
+        storage: None,
+        trusted_link: false,
     };
     let flown = udp
         .wait_for_peer(CONNECT_TIMEOUT)

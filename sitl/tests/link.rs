@@ -34,6 +34,8 @@ fn options(link: LinkSpec, tlog: Option<PathBuf>) -> LinkOptions {
         state_csv: None,
         speed: None,
         signing_key: None,
+        storage: None,
+        trusted_link: false,
     }
 }
 
@@ -95,7 +97,7 @@ fn fly_remote(
         std::thread::spawn(move || {
             let mut transport = connect();
             let mut vehicle = air_vehicle();
-            let served = serve_vehicle(&mut vehicle, transport.as_mut(), &stop);
+            let served = serve_vehicle(&mut vehicle, transport.as_mut(), &stop, None);
             (served.is_ok(), vehicle.lockstep_stats())
         })
     };
@@ -220,7 +222,7 @@ fn fly_signed(
             let mut transport = Tcp::connect(&target).unwrap();
             let mut vehicle = air_vehicle();
             vehicle.set_signing_key(Some(SecretKey::new(vehicle_key)), wall_clock_timestamp());
-            let _served = serve_vehicle(&mut vehicle, &mut transport, &stop);
+            let _served = serve_vehicle(&mut vehicle, &mut transport, &stop, None);
             vehicle.link_stats().signing
         })
     };

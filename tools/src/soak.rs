@@ -440,6 +440,8 @@ fn fly_on(
                 state_csv: None,
                 speed: None,
                 signing_key: None,
+                storage: None,
+                trusted_link: false,
             };
             sitl::mission::run_linked(spec, options, &link_options, MissionStart::Scripted)
                 .map(|linked| (linked.run, linked.link_error))

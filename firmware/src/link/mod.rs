@@ -346,6 +346,8 @@ pub struct LinkStats {
     /// COMMAND_LONG addressed to this vehicle whose COMMAND_ACK did not fit the transmit
     /// buffer (the command was executed or refused, but the sender hears nothing and retries).
     pub commands_dropped: u32,
+    /// SETUP_SIGNING refused: over a link not marked trusted, or while armed.
+    pub setup_signing_refused: u32,
 }
 
 impl LinkStats {
@@ -362,6 +364,7 @@ impl LinkStats {
             .saturating_add(self.decode_errors)
             .saturating_add(self.signing.refused())
             .saturating_add(self.commands_dropped)
+            .saturating_add(self.setup_signing_refused)
     }
 }
 
@@ -378,6 +381,15 @@ pub struct Endpoint {
     decode_errors: u32,
     commands_dropped: u32,
     verifier: Verifier,
+    /// Keys may be installed over this link (SETUP_SIGNING): a cable on the bench, not a
+    /// radio or a network a stranger can reach. Off unless the owner says so.
+    trusted: bool,
+    /// The vehicle is armed (no key changes in flight).
+    armed: bool,
+    setup_signing_refused: u32,
+    /// Something the vehicle persists changed (a key, a parameter) since the last call to
+    /// [`Endpoint::take_persistent_change`].
+    persistent_change: bool,
 }
 
 impl Endpoint {
@@ -394,7 +406,43 @@ impl Endpoint {
             decode_errors: 0,
             commands_dropped: 0,
             verifier: Verifier::new(),
+            trusted: false,
+            armed: false,
+            setup_signing_refused: 0,
+            persistent_change: false,
         }
+    }
+
+    /// Marks the link trusted (SETUP_SIGNING accepted while disarmed) or not (refused and
+    /// counted, [`LinkStats::setup_signing_refused`]). A new endpoint is not trusted.
+    pub fn set_link_trusted(&mut self, trusted: bool) {
+        self.trusted = trusted;
+    }
+
+    /// Tells the endpoint whether the vehicle is armed (SETUP_SIGNING is refused in flight).
+    pub fn set_armed(&mut self, armed: bool) {
+        self.armed = armed;
+    }
+
+    /// True once after a change of what the vehicle persists: a key installed or removed by
+    /// SETUP_SIGNING, a parameter set by PARAM_SET.
+    pub fn take_persistent_change(&mut self) -> bool {
+        core::mem::take(&mut self.persistent_change)
+    }
+
+    /// The signing key in force and the signing clock (10 us units since 2015), as the
+    /// persistent record stores them.
+    pub fn signing_state(&self) -> (Option<&SecretKey>, u64) {
+        (self.verifier.key(), self.verifier.timestamp())
+    }
+
+    /// Installs a key the persistent record restored at boot, the clock at least at the
+    /// stored `timestamp` and not synchronised (`Verifier::restore_key`).
+    pub fn restore_signing_key(&mut self, key: SecretKey, timestamp: u64) {
+        self.verifier.restore_key(key.clone(), timestamp);
+        let clock = self.verifier.timestamp();
+        self.encoder
+            .set_signer(Some(Signer::new(key, VEHICLE_LINK_ID, clock)));
     }
 
     /// Sets the origin and home that global-frame mission items are read against.
@@ -434,6 +482,7 @@ impl Endpoint {
             status_dropped: self.status.dropped(),
             signing: self.verifier.stats(),
             commands_dropped: self.commands_dropped,
+            setup_signing_refused: self.setup_signing_refused,
         }
     }
 
@@ -549,7 +598,11 @@ impl Endpoint {
                 None
             }
             Inbound::ParamRequestRead(m) => self.params.request_read(m, params),
-            Inbound::ParamSet(m) => self.params.set(m, params),
+            Inbound::ParamSet(m) => {
+                let value = self.params.set(m, params);
+                self.persistent_change |= value.is_some();
+                value
+            }
             _ => None,
         };
         if let Some(value) = value {
@@ -617,6 +670,19 @@ impl Endpoint {
 
     /// SETUP_SIGNING that passed the signature check (see [`signing`] for the policy).
     fn setup_signing(&mut self, m: &SETUP_SIGNING_DATA) {
+        let refusal = if !self.trusted {
+            Some("SETUP_SIGNING refused: link not trusted")
+        } else if self.armed {
+            Some("SETUP_SIGNING refused: armed")
+        } else {
+            None
+        };
+        if let Some(text) = refusal {
+            self.setup_signing_refused = self.setup_signing_refused.wrapping_add(1);
+            let _dropped = self.status.push(MavSeverity::MAV_SEVERITY_WARNING, text);
+            return;
+        }
+        self.persistent_change = true;
         let key = SecretKey::new(m.secret_key);
         let text = if key.is_zero() {
             self.set_signing_key(None, 0);

@@ -502,6 +502,8 @@ fn a_key_restored_at_boot_lets_the_first_signed_frame_set_the_clock() {
 #[test]
 fn setup_signing_installs_the_first_key_then_must_be_signed() {
     let mut endpoint = Endpoint::new(VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID);
+    // A cable on the bench: keys may be installed over this link.
+    endpoint.set_link_trusted(true);
     let mut table = OneParam(0.5);
     // No key: unsigned frames are obeyed as without signing.
     assert!(is_command(&feed(
@@ -637,4 +639,35 @@ fn a_new_key_goes_on_above_the_last_timestamp_sent() {
     assert!(old.iter().all(|v| v.2) && new.iter().all(|v| v.2));
     assert_eq!(old.len(), 5);
     assert_eq!(new[0].1, old[4].1 + 1);
+}
+
+#[test]
+fn setup_signing_is_refused_over_an_untrusted_link_and_while_armed() {
+    let mut endpoint = Endpoint::new(VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID);
+    let mut table = OneParam(0.5);
+    // Any local sender on an untrusted link (the default): refused, counted, no lockout.
+    let install = unsigned(&setup_signing(KEY, START_TIMESTAMP), GCS);
+    feed(&mut endpoint, &install, 0, &mut table);
+    assert!(!endpoint.signing_enabled());
+    assert_eq!(endpoint.stats().setup_signing_refused, 1);
+    assert!(endpoint.stats().comm_errors() >= 1);
+    assert!(!endpoint.take_persistent_change());
+    assert!(is_command(&feed(
+        &mut endpoint,
+        &unsigned(&arm(), GCS),
+        0,
+        &mut table
+    )));
+    // Trusted, but armed: refused.
+    endpoint.set_link_trusted(true);
+    endpoint.set_armed(true);
+    feed(&mut endpoint, &install, 0, &mut table);
+    assert!(!endpoint.signing_enabled());
+    assert_eq!(endpoint.stats().setup_signing_refused, 2);
+    // Trusted and disarmed: installed, and a change to persist.
+    endpoint.set_armed(false);
+    feed(&mut endpoint, &install, 0, &mut table);
+    assert!(endpoint.signing_enabled());
+    assert!(endpoint.take_persistent_change());
+    assert!(!endpoint.take_persistent_change(), "told once");
 }

@@ -177,6 +177,10 @@ pub struct Vehicle<P = FlightStack> {
     hil: HilAdapter,
     /// Who HIL input is accepted from (`None`: a board reading its own sensors, no HIL).
     hil_source: Option<(u8, u8)>,
+    /// When the persistent record is written (`persist`).
+    save: crate::storage::SavePolicy,
+    /// Sequence number of the last record read or written.
+    record_sequence: u32,
     /// The flight state reported (Boot until the first tick, then the commander's).
     state: FlightState,
     medium: Medium,
@@ -208,6 +212,8 @@ impl<P: FlightProgram> Vehicle<P> {
             endpoint: Endpoint::new(VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID),
             hil: HilAdapter::default(),
             hil_source: Some(hil::SIMULATOR_ID),
+            save: crate::storage::SavePolicy::default(),
+            record_sequence: 0,
             state: FlightState::Boot,
             medium: Medium::Air,
             now_us: 0,
@@ -384,6 +390,7 @@ impl<P: FlightProgram> Vehicle<P> {
     }
 
     fn after_step(&mut self, frame: &SensorFrame, command: ActuatorFrame) {
+        self.endpoint.set_armed(command.armed);
         self.now_us = frame.time_us;
         self.last_step = Some((frame.time_us, command));
         self.note_sensors(frame);
@@ -718,3 +725,7 @@ impl<P: FlightProgram> Vehicle<P> {
         }
     }
 }
+
+#[path = "vehicle_persist.rs"]
+mod persist;
+pub use persist::{PersistStats, RestoreError, Restored};

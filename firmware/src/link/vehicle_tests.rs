@@ -501,6 +501,10 @@ fn parameters_are_listed_and_set_through_the_stack() {
 #[path = "vehicle_failsafe_tests.rs"]
 mod failsafe_tests;
 
+#[cfg(test)]
+#[path = "vehicle_persist_tests.rs"]
+mod persist_tests;
+
 #[test]
 fn a_retransmitted_mission_start_is_acked_without_restarting_the_mission() {
     let mut v = vehicle();

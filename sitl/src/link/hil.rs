@@ -482,6 +482,7 @@ pub fn serve_vehicle<P: FlightProgram>(
     vehicle: &mut Vehicle<P>,
     transport: &mut dyn Transport,
     stop: &Arc<AtomicBool>,
+    mut store: Option<&mut crate::storage::FileStore>,
 ) -> Result<(), TransportError> {
     let mut buffer = Vec::new();
     while !stop.load(Ordering::Relaxed) {
@@ -492,6 +493,9 @@ pub fn serve_vehicle<P: FlightProgram>(
             if !pending.is_empty() {
                 transport.send(&pending)?;
                 vehicle.consume_tx(pending.len());
+            }
+            if let Some(store) = store.as_deref_mut() {
+                vehicle.persist(store);
             }
         }
     }

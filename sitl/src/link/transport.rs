@@ -94,6 +94,8 @@ pub fn parse_socket_address(text: &str) -> Result<String, String> {
 pub struct InProcess<P = FlightStack> {
     vehicle: Arc<Mutex<Vehicle<P>>>,
     received: Vec<u8>,
+    /// Where the firmware persists its record, if anywhere.
+    store: Option<crate::storage::FileStore>,
 }
 
 impl<P> InProcess<P> {
@@ -107,7 +109,15 @@ impl<P> InProcess<P> {
         Self {
             vehicle,
             received: Vec::new(),
+            store: None,
         }
+    }
+
+    /// The same link with the firmware persisting its record to `store` after each exchange
+    /// (`Vehicle::persist`: written while disarmed after a change).
+    pub fn with_store(mut self, store: Option<crate::storage::FileStore>) -> Self {
+        self.store = store;
+        self
     }
 
     /// The firmware.
@@ -127,6 +137,9 @@ impl<P: FlightProgram + Send> Transport for InProcess<P> {
         self.received.extend_from_slice(pending);
         let sent = pending.len();
         vehicle.consume_tx(sent);
+        if let Some(store) = &mut self.store {
+            vehicle.persist(store);
+        }
         Ok(())
     }
 

@@ -82,12 +82,15 @@ impl FirmwareEnd {
     fn start(
         link: &crate::link::LinkSpec,
         vehicle: Box<CaveVehicle>,
+        store: Option<crate::storage::FileStore>,
     ) -> Result<(Box<dyn crate::link::Transport>, FirmwareEnd), MissionSetupError> {
         use crate::link::{InProcess, LinkSpec, Tcp, Transport, TransportError, Udp};
         use crate::linked::CONNECT_TIMEOUT;
         let setup = |e: TransportError| MissionSetupError::Setup(e.to_string());
         type Connect = Box<dyn FnOnce() -> Result<Box<dyn Transport>, TransportError> + Send>;
-        let thread = |connect: Connect, mut vehicle: Box<CaveVehicle>| {
+        let thread = |connect: Connect,
+                      mut vehicle: Box<CaveVehicle>,
+                      mut store: Option<crate::storage::FileStore>| {
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             let flag = stop.clone();
             let handle = std::thread::Builder::new()
@@ -95,8 +98,13 @@ impl FirmwareEnd {
                 .stack_size(FIRMWARE_THREAD_STACK)
                 .spawn(move || {
                     let mut transport = connect().map_err(|e| e.to_string())?;
-                    crate::link::serve_vehicle(&mut *vehicle, transport.as_mut(), &flag)
-                        .map_err(|e| e.to_string())?;
+                    crate::link::serve_vehicle(
+                        &mut *vehicle,
+                        transport.as_mut(),
+                        &flag,
+                        store.as_mut(),
+                    )
+                    .map_err(|e| e.to_string())?;
                     Ok(FirmwareRecord::of(&vehicle))
                 })
                 .map_err(|e| MissionSetupError::Setup(format!("firmware thread: {e}")))?;
@@ -106,7 +114,7 @@ impl FirmwareEnd {
             LinkSpec::InProcess => {
                 let shared = std::sync::Arc::new(std::sync::Mutex::new(*vehicle));
                 Ok((
-                    Box::new(InProcess::shared(shared.clone())),
+                    Box::new(InProcess::shared(shared.clone()).with_store(store)),
                     FirmwareEnd::InProcess(shared),
                 ))
             }
@@ -116,6 +124,7 @@ impl FirmwareEnd {
                 let end = thread(
                     Box::new(move || Ok(Box::new(Udp::connect(&local)?) as Box<dyn Transport>)),
                     vehicle,
+                    store,
                 )?;
                 udp.wait_for_peer(CONNECT_TIMEOUT).map_err(setup)?;
                 Ok((Box::new(udp), end))
@@ -130,6 +139,7 @@ impl FirmwareEnd {
                 let end = thread(
                     Box::new(move || Ok(Box::new(Tcp::connect(&local)?) as Box<dyn Transport>)),
                     vehicle,
+                    store,
                 )?;
                 let tcp = Tcp::accept(&listener, CONNECT_TIMEOUT).map_err(setup)?;
                 Ok((Box::new(tcp), end))
@@ -307,10 +317,9 @@ pub fn run_linked(
         *autopilot,
         LinkRanges::default(),
     )));
-    if let Some(key) = &link.signing_key {
-        vehicle.set_signing_key(Some(key.clone()), crate::link::wall_clock_timestamp());
-    }
-    let (transport, firmware) = FirmwareEnd::start(&link.link, vehicle)?;
+    let store = crate::linked::configure_firmware(&mut *vehicle, link)
+        .map_err(|e| MissionSetupError::Setup(e.to_string()))?;
+    let (transport, firmware) = FirmwareEnd::start(&link.link, vehicle, store)?;
     let (sim, link_faults) =
         LinkedSimulation::new_with_faults(&config, initial, transport, link, &options.faults)
             .map_err(|e| MissionSetupError::Setup(e.to_string()))?;
