@@ -139,6 +139,27 @@ fn bad_input_exits_2_with_one_line() {
         ],
         &["maneuver", "--medium", "air"],
         &["fly-to-the-moon"],
+        &[
+            "maneuver",
+            "--medium",
+            "air",
+            "--to",
+            "1,2,3",
+            "--link",
+            "direct",
+            "--storage",
+            "x.record",
+        ],
+        &[
+            "maneuver",
+            "--medium",
+            "air",
+            "--to",
+            "1,2,3",
+            "--link",
+            "qemu",
+            "--trusted-link",
+        ],
     ] {
         let out = sitl(args);
         assert_eq!(
@@ -160,6 +181,8 @@ fn bad_mission_input_exits_2_with_one_line() {
         &["mission", "--problem", "lava"],
         &["mission", "--problem", "air", "--vehicle", "water"],
         &["mission", "--problem", "water", "--vehicle", "air"],
+        &["mission", "--link", "direct", "--storage", "x.record"],
+        &["mission", "--link", "direct", "--trusted-link"],
     ] {
         let out = sitl(args);
         assert_eq!(
