@@ -18,6 +18,7 @@ use crate::params::{FlightParams, MediumGains, RotorLimits, VehicleModel};
 use crate::scheduler::{DueLoops, LoopRates, RateError, Scheduler};
 use crate::trajectory::{KinematicState, Trajectory};
 use shared::Medium;
+use shared::energy_table::ParameterHasher;
 
 /// Depth above which the pressure sensor declares the vehicle in water, m.
 pub const WATER_ENTRY_DEPTH: f32 = 0.03;
@@ -55,6 +56,61 @@ impl Default for FlightConfig {
             prefilter: true,
         }
     }
+}
+
+/// Hash of everything a flown edge energy depends on: the flight parameters, the loop rates,
+/// the estimator and pre-filter settings of `config` (not its water level, a property of
+/// the world) and the physical constants of `shared`: the key of the energy tables
+/// (`crate::planning::energy::EnergyTable::is_built_for`). A table whose header carries
+/// another hash is stale.
+pub fn flight_parameter_hash(params: &FlightParams, config: &FlightConfig) -> u64 {
+    let mut h = ParameterHasher::new();
+    let gains = |h: &mut ParameterHasher, g: &MediumGains| {
+        for x in g
+            .position
+            .kp
+            .iter()
+            .chain(&g.position.kd)
+            .chain(core::iter::once(&g.attitude.kp))
+            .chain(&g.attitude.kd)
+            .chain([&g.cruise_speed, &g.max_tilt])
+        {
+            h.write_f32(*x);
+        }
+    };
+    gains(&mut h, &params.air);
+    gains(&mut h, &params.water);
+    h.write_f32(params.force_rate_filter);
+    h.write_f32(params.max_body_rate);
+    let r = config.rates;
+    for rate in [
+        r.base_hz,
+        r.attitude_hz,
+        r.position_hz,
+        r.navigation_hz,
+        r.planning_hz,
+    ] {
+        h.write_u32(rate);
+    }
+    let e = config.estimator;
+    for x in [
+        e.attitude_kp,
+        e.attitude_ki,
+        e.acceleration_filter,
+        e.accel_gate,
+        e.process_acceleration,
+        e.odometry_position_sigma,
+        e.odometry_velocity_sigma,
+        e.depth_sigma,
+        e.depth_min,
+    ] {
+        h.write_f32(x);
+    }
+    h.write_u32(u32::from(config.prefilter));
+    let m = VehicleModel::aqwua();
+    h.write_f32(m.torque_per_thrust);
+    h.write_physical_constants();
+    h.finish()
 }
 
 /// What the vehicle is doing.
@@ -718,4 +774,42 @@ fn to_f64(v: &Vec3) -> [f64; 3] {
 
 fn from_f64(v: [f64; 3]) -> Vec3 {
     Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planning::energy::{EdgeCost, EdgeEnergy};
+
+    #[test]
+    fn parameter_hash_changes_with_any_gain_and_rate_but_not_the_water_level() {
+        let params = FlightParams::default();
+        let config = FlightConfig::default();
+        let base = flight_parameter_hash(&params, &config);
+        let mut tuned = params;
+        tuned.water.attitude.kd[2] += 0.01;
+        assert_ne!(flight_parameter_hash(&tuned, &config), base);
+        let mut faster = config;
+        faster.rates.position_hz = 500;
+        assert_ne!(flight_parameter_hash(&params, &faster), base);
+        let moved = FlightConfig {
+            water_level: 3.0,
+            ..config
+        };
+        assert_eq!(flight_parameter_hash(&params, &moved), base);
+    }
+
+    #[test]
+    fn embedded_energy_tables_match_the_current_flight_parameters() {
+        let m = EdgeEnergy::embedded(EdgeCost::Dynamic).unwrap();
+        let key = flight_parameter_hash(&FlightParams::default(), &FlightConfig::default());
+        assert!(
+            m.pass_through().is_built_for(key),
+            "rebuild with `cargo run --release -p tools -- energy-table --dynamic`"
+        );
+        assert!(
+            m.stop_stop().is_built_for(key),
+            "rebuild with `cargo run --release -p tools -- energy-table`"
+        );
+    }
 }

@@ -7,7 +7,7 @@
 #![no_main]
 
 use firmware::hal::{RangeReading, RangeScan};
-use firmware::planning::energy_table::EnergyTable;
+use firmware::planning::energy::EnergyTable;
 use firmware::planning::graph::{CostPolicy, MAX_NODES, Roadmap, VehicleMode};
 use firmware::planning::planner::{PATH_CAPACITY, Planner};
 use firmware::planning::voxel::{Voxel, VoxelMap, VoxelState, WaterLevel};

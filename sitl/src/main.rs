@@ -2,7 +2,7 @@
 
 use clap::{Parser, Subcommand};
 use firmware::link::SecretKey;
-use firmware::planning::dynamic_table::EdgeCost;
+use firmware::planning::energy::EdgeCost;
 use serde_json::json;
 use shared::Medium;
 use sitl::cli::{exit_bad_input, exit_failure, parse_or_exit, parse_vec3};

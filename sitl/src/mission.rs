@@ -132,7 +132,7 @@ pub struct MissionOptions {
     /// Injected faults (none by default), realised from the cave seed.
     pub faults: crate::faults::FaultPlan,
     /// The edge cost the planner uses (both predictions are recorded whatever it is).
-    pub edge_cost: firmware::planning::dynamic_table::EdgeCost,
+    pub edge_cost: firmware::planning::energy::EdgeCost,
 }
 
 impl Default for MissionOptions {
@@ -145,7 +145,7 @@ impl Default for MissionOptions {
             trace: false,
             progress: false,
             faults: crate::faults::FaultPlan::NONE,
-            edge_cost: firmware::planning::dynamic_table::EdgeCost::StopStop,
+            edge_cost: firmware::planning::energy::EdgeCost::StopStop,
         }
     }
 }
@@ -268,7 +268,7 @@ impl firmware::autopilot::RangeSensors for TruthSensors<'_> {
 /// The firmware's mission program: the autopilot priced by the embedded energy tables
 /// (stop-stop, or dynamic with `--edge-cost dynamic`).
 pub type CaveAutopilot =
-    firmware::autopilot::Autopilot<firmware::planning::dynamic_table::EdgeEnergy<'static>>;
+    firmware::autopilot::Autopilot<firmware::planning::energy::EdgeEnergy<'static>>;
 
 /// A mission ready for take-off: the scenario, the firmware's autopilot (with its prior map
 /// and roadmap, as flashed before the flight), the simulated world and the start state.
@@ -285,7 +285,7 @@ fn prepare(spec: &MissionSpec, options: &MissionOptions) -> Result<Prepared, Mis
     use firmware::autopilot::Autopilot;
     use firmware::flight::{FlightConfig, FlightStack};
     use firmware::mission::Mission;
-    use firmware::planning::dynamic_table::EdgeEnergy;
+    use firmware::planning::energy::EdgeEnergy;
 
     let scenario = crate::scenario::prepare(spec.seed, spec.problem, spec.vehicle)
         .map_err(MissionSetupError::Scenario)?;
@@ -624,7 +624,7 @@ pub fn unsupported_link(link: &crate::link::LinkSpec) -> Option<&'static str> {
 
 /// The firmware vehicle of a cave mission.
 pub type CaveVehicle = firmware::link::Vehicle<
-    firmware::link::CaveProgram<firmware::planning::dynamic_table::EdgeEnergy<'static>>,
+    firmware::link::CaveProgram<firmware::planning::energy::EdgeEnergy<'static>>,
 >;
 
 /// What the firmware recorded of a linked mission, read from it after the flight (as from
@@ -969,7 +969,7 @@ impl MissionRunner for ClosedLoopRunner {
             "edge_cost": self.options.edge_cost.name(),
             "battery_j": self.options.battery_j,
             "sensors": if self.options.sensors == crate::sensors::SensorConfig::ideal() { "ideal" } else { "default" },
-            "flight_parameter_hash": firmware::planning::energy_table::flight_parameter_hash(&self.options.params, &firmware::flight::FlightConfig::default()),
+            "flight_parameter_hash": firmware::flight::flight_parameter_hash(&self.options.params, &firmware::flight::FlightConfig::default()),
         });
         // Recorded only when there are faults, so fault-free databases keep their identity.
         if !self.options.faults.is_empty()

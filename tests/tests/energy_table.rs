@@ -1,8 +1,8 @@
 //! Issue 3 item 5: the checked-in stop-stop energy table against the flight core that built it.
 
-use firmware::flight::FlightConfig;
+use firmware::flight::{FlightConfig, flight_parameter_hash};
 use firmware::params::FlightParams;
-use firmware::planning::energy_table::{EnergyTable, flight_parameter_hash};
+use firmware::planning::energy::EnergyTable;
 use firmware::planning::graph::EdgeCostModel;
 use firmware::planning::voxel::{VOXEL_SIZE_M, Voxel, WaterLevel};
 use shared::Medium;

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use firmware::planning::dstar::{Dijkstra, NodeId, PlanningGraph};
-use firmware::planning::energy_table::EnergyTable;
+use firmware::planning::energy::EnergyTable;
 use firmware::planning::graph::EdgeCostModel;
 use firmware::planning::graph::MAX_NODES;
 use firmware::planning::planner::Planner;

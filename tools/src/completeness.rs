@@ -102,7 +102,7 @@ pub fn fly_problem(seed: u64, problem: Medium, vehicle: Vehicle) -> ProblemRow {
         Neighbourhood::Face,
     );
     let settings = ScenarioSettings::default();
-    let flown = firmware::planning::energy_table::EnergyTable::embedded()
+    let flown = firmware::planning::energy::EnergyTable::embedded()
         .map_err(|e| anyhow::anyhow!("embedded energy table: {e}"))
         .and_then(|model| {
             let planner = build_planner(&scenario, &settings, &model)?;

@@ -5,15 +5,14 @@
 //! stored as NaN and counted. `--check N` re-flies N entries of an existing table instead.
 //!
 //! `--dynamic` builds the three pass-through tables of the dynamic edge cost instead
-//! (`firmware::planning::dynamic_table`): every displacement of the cube `-E..=E`
+//! (`firmware::planning::energy`): every displacement of the cube `-E..=E`
 //! (default [`DYNAMIC_EXTENT`]) flown as the chain `0 -> d -> 2d -> 3d`, written beside
 //! `--out` as `<stem>-rest-pass.bin`, `<stem>-pass-pass.bin` and `<stem>-pass-rest.bin`.
 
 use anyhow::{Context, bail};
-use firmware::flight::FlightConfig;
+use firmware::flight::{FlightConfig, flight_parameter_hash};
 use firmware::params::FlightParams;
-use firmware::planning::dynamic_table::{DYNAMIC_EXTENT, PASS_THROUGH_ENDS, ends_name};
-use firmware::planning::energy_table::{EnergyTable, flight_parameter_hash};
+use firmware::planning::energy::{DYNAMIC_EXTENT, EnergyTable, PASS_THROUGH_ENDS, ends_name};
 use firmware::planning::graph::EdgeCostModel;
 use firmware::planning::graph::EdgeEnds;
 use firmware::planning::voxel::VOXEL_SIZE_M;
@@ -321,7 +320,10 @@ fn check(args: &EnergyTableArgs, n: usize) -> anyhow::Result<()> {
     let table =
         EnergyTable::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.out.display()))?;
     let layout = table.view().layout();
-    if !table.is_built_for(&FlightParams::default(), &FlightConfig::default()) {
+    if !table.is_built_for(flight_parameter_hash(
+        &FlightParams::default(),
+        &FlightConfig::default(),
+    )) {
         eprintln!("warning: the table was built with other flight parameters (stale)");
     }
     let indices = spread_indices(layout.entry_count(), n);

@@ -317,8 +317,8 @@ pub fn fly<M: EdgeCostModel + Clone>(
 }
 
 /// The edge costs `tools plan` uses: the embedded stop-stop energy table.
-fn energy_table() -> anyhow::Result<firmware::planning::energy_table::EnergyTable<'static>> {
-    firmware::planning::energy_table::EnergyTable::embedded()
+fn energy_table() -> anyhow::Result<firmware::planning::energy::EnergyTable<'static>> {
+    firmware::planning::energy::EnergyTable::embedded()
         .map_err(|e| anyhow::anyhow!("embedded energy table: {e}"))
 }
 

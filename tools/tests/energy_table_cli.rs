@@ -1,6 +1,6 @@
 //! `tools energy-table` from the command line: a quick build and one-line usage errors.
 
-use firmware::planning::energy_table::EnergyTable;
+use firmware::planning::energy::EnergyTable;
 use std::process::Command;
 
 fn tools() -> Command {

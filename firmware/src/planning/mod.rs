@@ -1,9 +1,8 @@
 //! Motion planning for air and water (paper Section III).
 
 pub mod dstar;
-pub mod dynamic_table;
 pub mod edge_pool;
-pub mod energy_table;
+pub mod energy;
 pub mod evidence;
 pub mod graph;
 pub mod lattice;

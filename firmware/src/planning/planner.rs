@@ -1055,7 +1055,7 @@ mod tests {
 mod ram_budget {
     extern crate std;
     use super::*;
-    use crate::planning::energy_table::EnergyTable;
+    use crate::planning::energy::EnergyTable;
 
     /// The planner's static RAM budget on the STM32F405: 112 KiB of its 128 KiB SRAM, the
     /// other 16 KiB left for DMA buffers (the flight stack and the stacks live in CCM).

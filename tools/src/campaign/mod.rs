@@ -19,7 +19,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
-use firmware::planning::dynamic_table::EdgeCost;
+use firmware::planning::energy::EdgeCost;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use shared::Medium;

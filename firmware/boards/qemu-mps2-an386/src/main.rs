@@ -26,7 +26,7 @@ use cortex_m_semihosting::{debug, hprintln};
 use firmware::mission::{Mission, MissionConfig, MissionStatus, Waypoint};
 use firmware::outcome::Outcome;
 use firmware::planning::dstar::NodeId;
-use firmware::planning::energy_table::EnergyTable;
+use firmware::planning::energy::EnergyTable;
 use firmware::planning::graph::{CostPolicy, MAX_NODES, Roadmap, VehicleMode};
 use firmware::planning::planner::{PATH_CAPACITY, Planner};
 use firmware::planning::prm::build_roadmap;
@@ -168,7 +168,7 @@ impl Report {
 /// Why a run could not be measured.
 #[derive(Debug)]
 enum Failure {
-    EnergyTable(firmware::planning::energy_table::EnergyTableError),
+    EnergyTable(firmware::planning::energy::EnergyTableError),
     Map(firmware::planning::voxel::MapError),
     Roadmap(firmware::planning::graph::InsertError),
     Mission(firmware::mission::MissionError),

@@ -7,7 +7,7 @@
 use core::mem::MaybeUninit;
 use cortex_m_rt::entry;
 use firmware::mission::Mission;
-use firmware::planning::energy_table::EnergyTable;
+use firmware::planning::energy::EnergyTable;
 use panic_semihosting as _;
 
 /// The mission logic with its planner: map, roadmap and D* Lite (paper Section III).

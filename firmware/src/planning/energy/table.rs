@@ -6,12 +6,10 @@
 //! heuristic and `C_large` of the cost modification.
 
 use shared::Medium;
-use shared::energy_table::{Crossing, Entry, FormatError, ParameterHasher, TableView};
+use shared::energy_table::{Crossing, Entry, FormatError, TableView};
 
-use super::graph::EdgeCostModel;
-use super::voxel::{VOXEL_SIZE_M, Voxel, WaterLevel};
-use crate::flight::FlightConfig;
-use crate::params::{FlightParams, MediumGains, VehicleModel};
+use crate::planning::graph::EdgeCostModel;
+use crate::planning::voxel::{VOXEL_SIZE_M, Voxel, WaterLevel};
 
 /// Why a table cannot price the planner's edges.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,61 +54,7 @@ impl core::fmt::Display for EnergyTableError {
 
 /// The table checked in at `firmware/data/energy-table.bin`, built by
 /// `cargo run --release -p tools -- energy-table`.
-pub static EMBEDDED_TABLE: &[u8] = include_bytes!("../../data/energy-table.bin");
-
-/// Hash of everything a stop-stop energy depends on: the flight parameters, the loop rates,
-/// the estimator and pre-filter settings of `config` (not its water level, a property of
-/// the world) and the physical constants of `shared`. A table whose header carries another
-/// hash is stale.
-pub fn flight_parameter_hash(params: &FlightParams, config: &FlightConfig) -> u64 {
-    let mut h = ParameterHasher::new();
-    let gains = |h: &mut ParameterHasher, g: &MediumGains| {
-        for x in g
-            .position
-            .kp
-            .iter()
-            .chain(&g.position.kd)
-            .chain(core::iter::once(&g.attitude.kp))
-            .chain(&g.attitude.kd)
-            .chain([&g.cruise_speed, &g.max_tilt])
-        {
-            h.write_f32(*x);
-        }
-    };
-    gains(&mut h, &params.air);
-    gains(&mut h, &params.water);
-    h.write_f32(params.force_rate_filter);
-    h.write_f32(params.max_body_rate);
-    let r = config.rates;
-    for rate in [
-        r.base_hz,
-        r.attitude_hz,
-        r.position_hz,
-        r.navigation_hz,
-        r.planning_hz,
-    ] {
-        h.write_u32(rate);
-    }
-    let e = config.estimator;
-    for x in [
-        e.attitude_kp,
-        e.attitude_ki,
-        e.acceleration_filter,
-        e.accel_gate,
-        e.process_acceleration,
-        e.odometry_position_sigma,
-        e.odometry_velocity_sigma,
-        e.depth_sigma,
-        e.depth_min,
-    ] {
-        h.write_f32(x);
-    }
-    h.write_u32(u32::from(config.prefilter));
-    let m = VehicleModel::aqwua();
-    h.write_f32(m.torque_per_thrust);
-    h.write_physical_constants();
-    h.finish()
-}
+pub static EMBEDDED_TABLE: &[u8] = include_bytes!("../../../data/energy-table.bin");
 
 /// The stop-stop energy table over borrowed bytes: the planner's [`EdgeCostModel`].
 #[derive(Debug, Clone, Copy)]
@@ -174,9 +118,11 @@ impl<'a> EnergyTable<'a> {
         self.view.header().parameter_hash
     }
 
-    /// True when the table was flown with `params` and `config` (not stale).
-    pub fn is_built_for(&self, params: &FlightParams, config: &FlightConfig) -> bool {
-        self.parameter_hash() == flight_parameter_hash(params, config)
+    /// True when the table was flown with the flight parameters whose hash is
+    /// `parameter_hash` (not stale). The caller computes it from its flight stack
+    /// (`crate::flight::flight_parameter_hash`).
+    pub fn is_built_for(&self, parameter_hash: u64) -> bool {
+        self.parameter_hash() == parameter_hash
     }
 
     /// The transition entry of the vertical edge `from -> to` across the surface at `level`.
@@ -237,6 +183,9 @@ mod tests {
     use std::vec;
     use std::vec::Vec;
 
+    /// The parameter hash the synthetic test tables carry.
+    const TEST_PARAMETER_HASH: u64 = 0x0123_4567_89ab_cdef;
+
     /// Energy of the synthetic test table: 100 J + 50 J/m in air, 20 J + 10 J/m in water,
     /// 200 J + 30 J/m across the surface down, 300 J + 30 J/m up; NaN for entries `unsettled`.
     fn synthetic_energy(entry: Entry) -> f32 {
@@ -265,10 +214,7 @@ mod tests {
         let header = TableHeader {
             extent,
             voxel_size_m,
-            parameter_hash: flight_parameter_hash(
-                &FlightParams::default(),
-                &FlightConfig::default(),
-            ),
+            parameter_hash: TEST_PARAMETER_HASH,
         };
         encode(&header, &entries, &mut bytes).unwrap();
         bytes
@@ -401,24 +347,11 @@ mod tests {
     }
 
     #[test]
-    fn parameter_hash_changes_with_any_gain() {
-        let params = FlightParams::default();
-        let config = FlightConfig::default();
-        let base = flight_parameter_hash(&params, &config);
-        let mut tuned = params;
-        tuned.water.attitude.kd[2] += 0.01;
-        assert_ne!(flight_parameter_hash(&tuned, &config), base);
-        let mut faster = config;
-        faster.rates.position_hz = 500;
-        assert_ne!(flight_parameter_hash(&params, &faster), base);
-        let moved = FlightConfig {
-            water_level: 3.0,
-            ..config
-        };
-        assert_eq!(flight_parameter_hash(&params, &moved), base);
+    fn a_table_is_built_for_the_hash_in_its_header() {
         let bytes = table_bytes(1, 1.0, synthetic_energy);
         let t = EnergyTable::parse(&bytes).unwrap();
-        assert!(t.is_built_for(&params, &config));
-        assert!(!t.is_built_for(&tuned, &config));
+        assert_eq!(t.parameter_hash(), TEST_PARAMETER_HASH);
+        assert!(t.is_built_for(TEST_PARAMETER_HASH));
+        assert!(!t.is_built_for(TEST_PARAMETER_HASH ^ 1));
     }
 }

@@ -21,11 +21,9 @@
 
 use shared::Medium;
 
-use super::energy_table::{EnergyTable, EnergyTableError};
-use super::graph::{EdgeCostModel, EdgeEnds, EndState, stop_stop_edge_energy};
-use super::voxel::{Voxel, WaterLevel};
-use crate::flight::FlightConfig;
-use crate::params::FlightParams;
+use super::table::{EnergyTable, EnergyTableError};
+use crate::planning::graph::{EdgeCostModel, EdgeEnds, EndState, stop_stop_edge_energy};
+use crate::planning::voxel::{Voxel, WaterLevel};
 
 /// Extent of the embedded pass-through tables, voxels: the default connection radius
 /// `r_MaxEdge` of 4 m, beyond which no edge of a default roadmap reaches.
@@ -33,11 +31,11 @@ pub const DYNAMIC_EXTENT: u16 = 4;
 
 /// The pass-through tables checked in at `firmware/data/`, built by
 /// `cargo run --release -p tools -- energy-table --dynamic`.
-pub static EMBEDDED_REST_PASS: &[u8] = include_bytes!("../../data/energy-table-rest-pass.bin");
+pub static EMBEDDED_REST_PASS: &[u8] = include_bytes!("../../../data/energy-table-rest-pass.bin");
 /// See [`EMBEDDED_REST_PASS`].
-pub static EMBEDDED_PASS_PASS: &[u8] = include_bytes!("../../data/energy-table-pass-pass.bin");
+pub static EMBEDDED_PASS_PASS: &[u8] = include_bytes!("../../../data/energy-table-pass-pass.bin");
 /// See [`EMBEDDED_REST_PASS`].
-pub static EMBEDDED_PASS_REST: &[u8] = include_bytes!("../../data/energy-table-pass-rest.bin");
+pub static EMBEDDED_PASS_REST: &[u8] = include_bytes!("../../../data/energy-table-pass-rest.bin");
 
 /// The end states each pass-through table prices, in the order of
 /// [`PassThroughTables::parse`].
@@ -179,9 +177,10 @@ impl<'a> PassThroughTables<'a> {
         self.table(ends)?.stop_stop_energy(displacement, medium)
     }
 
-    /// True when all three tables were flown with `params` and `config`.
-    pub fn is_built_for(&self, params: &FlightParams, config: &FlightConfig) -> bool {
-        self.tables.iter().all(|t| t.is_built_for(params, config))
+    /// True when all three tables were flown with the flight parameters whose hash is
+    /// `parameter_hash` ([`EnergyTable::is_built_for`]).
+    pub fn is_built_for(&self, parameter_hash: u64) -> bool {
+        self.tables.iter().all(|t| t.is_built_for(parameter_hash))
     }
 
     /// Bytes of the three tables (what they take in flash).
@@ -328,10 +327,7 @@ mod tests {
         let header = TableHeader {
             extent,
             voxel_size_m: 1.0,
-            parameter_hash: crate::planning::energy_table::flight_parameter_hash(
-                &FlightParams::default(),
-                &FlightConfig::default(),
-            ),
+            parameter_hash: 0x0123_4567_89ab_cdef,
         };
         encode(&header, &entries, &mut bytes).unwrap();
         bytes
@@ -464,14 +460,12 @@ mod tests {
     }
 
     #[test]
-    fn embedded_tables_match_the_current_flight_parameters() {
+    fn embedded_pass_through_tables_span_the_dynamic_extent() {
         let m = embedded();
-        let (params, config) = (FlightParams::default(), FlightConfig::default());
         assert!(
-            m.pass_through().is_built_for(&params, &config),
-            "rebuild with `cargo run --release -p tools -- energy-table --dynamic`"
+            m.pass_through()
+                .is_built_for(m.stop_stop().parameter_hash())
         );
-        assert!(m.stop_stop().is_built_for(&params, &config));
         for ends in PASS_THROUGH_ENDS {
             let t = m.pass_through().table(ends).unwrap();
             assert_eq!(t.extent(), i32::from(DYNAMIC_EXTENT));
