@@ -7,8 +7,9 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use firmware::planning::dstar::{Dijkstra, NodeId, PlanningGraph};
-use firmware::planning::graph::MAX_NODES;
-use firmware::planning::graph::{CostPolicy, EdgeCostModel, Roadmap, VehicleMode};
+use firmware::planning::graph::{
+    BOARD_ROADMAP_NODES, BoardRoadmap, CostPolicy, EdgeCostModel, VehicleMode,
+};
 use firmware::planning::lattice::{Lattice, LatticeStatus};
 use firmware::planning::planner::Planner;
 use firmware::planning::prm::build_roadmap;
@@ -58,8 +59,8 @@ fn synthetic_map() -> VoxelMap {
     map
 }
 
-fn roadmap(map: &VoxelMap) -> Box<Roadmap> {
-    let mut roadmap = Box::new(Roadmap::new(
+fn roadmap(map: &VoxelMap) -> Box<BoardRoadmap> {
+    let mut roadmap = Box::new(BoardRoadmap::new(
         map,
         R_MAX_EDGE_M,
         VehicleMode::Hybrid,
@@ -74,7 +75,7 @@ fn roadmap(map: &VoxelMap) -> Box<Roadmap> {
 
 /// Dijkstra from scratch (the firmware's bounded search): cost and nodes settled.
 fn dijkstra(graph: &impl PlanningGraph, start: NodeId, goal: NodeId) -> (f32, u64) {
-    let mut search = Box::new(Dijkstra::<MAX_NODES>::new());
+    let mut search = Box::new(Dijkstra::<BOARD_ROADMAP_NODES>::new());
     let found = search
         .search(graph, start, goal)
         .unwrap_or_else(|e| panic!("{e:?}"));

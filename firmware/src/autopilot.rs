@@ -27,7 +27,9 @@ use crate::flight::FlightStack;
 use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
 use crate::mission::{Leg as MissionLeg, Mission, MissionError, MissionStatus, Waypoint};
 use crate::outcome::{Outcome, TurnBack};
-use crate::planning::graph::{EdgeCostModel, EdgeEnds, EndState};
+use crate::planning::graph::{
+    BOARD_ROADMAP_NODES, EdgeCostModel, EdgeEnds, EndState, dead_words, edge_pool_chunks,
+};
 use crate::planning::voxel::{Occupancy, VOXEL_SIZE_M, Voxel};
 
 /// D* Lite queue pops per planning tick (bounded work: the 1 kHz loops never wait).
@@ -183,11 +185,17 @@ pub struct FlownPath {
     pub returns_to_node: u32,
 }
 
-/// The flight stack and the mission logic, composed.
+/// The flight stack and the mission logic, composed; `N`, `E`, `D` are the roadmap's
+/// capacity (`planning::graph::Roadmap`; the board's by default).
 #[derive(Debug)]
-pub struct Autopilot<M> {
+pub struct Autopilot<
+    M,
+    const N: usize = BOARD_ROADMAP_NODES,
+    const E: usize = { edge_pool_chunks(BOARD_ROADMAP_NODES) },
+    const D: usize = { dead_words(BOARD_ROADMAP_NODES) },
+> {
     flight: FlightStack,
-    mission: Mission<M>,
+    mission: Mission<M, N, E, D>,
     model: M,
     budget: u32,
     start_requested: bool,
@@ -203,9 +211,9 @@ pub struct Autopilot<M> {
     turned_back: Option<TurnBack>,
 }
 
-impl<M: EdgeCostModel> Autopilot<M> {
+impl<M: EdgeCostModel, const N: usize, const E: usize, const D: usize> Autopilot<M, N, E, D> {
     /// An autopilot flying `mission` with `flight`; `model` prices the flown edges.
-    pub fn new(flight: FlightStack, mission: Mission<M>, model: M) -> Self {
+    pub fn new(flight: FlightStack, mission: Mission<M, N, E, D>, model: M) -> Self {
         Autopilot {
             flight,
             mission,
@@ -238,7 +246,7 @@ impl<M: EdgeCostModel> Autopilot<M> {
     }
 
     /// The mission logic.
-    pub fn mission(&self) -> &Mission<M> {
+    pub fn mission(&self) -> &Mission<M, N, E, D> {
         &self.mission
     }
 

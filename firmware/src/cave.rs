@@ -13,7 +13,7 @@ use crate::flight::{CommandError, FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, SensorFrame};
 use crate::mission::Leg;
 use crate::outcome::{Outcome, TurnBack};
-use crate::planning::graph::EdgeCostModel;
+use crate::planning::graph::{BOARD_ROADMAP_NODES, EdgeCostModel, dead_words, edge_pool_chunks};
 use shared::Medium;
 
 /// What the cave mission has to tell (each once, as it happens).
@@ -43,18 +43,27 @@ struct Told {
     returning: bool,
 }
 
-/// The cave-mission autopilot and its range sensors.
+/// The cave-mission autopilot and its range sensors (`N`, `E`, `D`: the roadmap's capacity,
+/// the board's by default).
 #[derive(Debug)]
-pub struct CaveMission<M, R> {
-    autopilot: Autopilot<M>,
+pub struct CaveMission<
+    M,
+    R,
+    const N: usize = BOARD_ROADMAP_NODES,
+    const E: usize = { edge_pool_chunks(BOARD_ROADMAP_NODES) },
+    const D: usize = { dead_words(BOARD_ROADMAP_NODES) },
+> {
+    autopilot: Autopilot<M, N, E, D>,
     ranges: R,
     told: Told,
 }
 
-impl<M: EdgeCostModel, R: RangeSensors> CaveMission<M, R> {
+impl<M: EdgeCostModel, R: RangeSensors, const N: usize, const E: usize, const D: usize>
+    CaveMission<M, R, N, E, D>
+{
     /// The mission around `autopilot` reading `ranges` (not started; a mission start command
     /// starts it).
-    pub fn new(autopilot: Autopilot<M>, ranges: R) -> Self {
+    pub fn new(autopilot: Autopilot<M, N, E, D>, ranges: R) -> Self {
         Self {
             autopilot,
             ranges,
@@ -63,7 +72,7 @@ impl<M: EdgeCostModel, R: RangeSensors> CaveMission<M, R> {
     }
 
     /// The autopilot.
-    pub fn autopilot(&self) -> &Autopilot<M> {
+    pub fn autopilot(&self) -> &Autopilot<M, N, E, D> {
         &self.autopilot
     }
 
@@ -113,7 +122,9 @@ impl<M: EdgeCostModel, R: RangeSensors> CaveMission<M, R> {
     }
 }
 
-impl<M: EdgeCostModel, R: RangeSensors> Program for CaveMission<M, R> {
+impl<M: EdgeCostModel, R: RangeSensors, const N: usize, const E: usize, const D: usize> Program
+    for CaveMission<M, R, N, E, D>
+{
     fn arm(&mut self) -> Result<(), CommandError> {
         self.autopilot.flight_mut().arm()
     }

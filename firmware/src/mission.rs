@@ -20,7 +20,9 @@
 
 use crate::hal::RangeScan;
 use crate::planning::dstar::{NodeId, PathError, SearchStatus};
-use crate::planning::graph::{CapacityExceeded, EdgeCostModel, InsertError};
+use crate::planning::graph::{
+    BOARD_ROADMAP_NODES, CapacityExceeded, EdgeCostModel, InsertError, dead_words, edge_pool_chunks,
+};
 use crate::planning::planner::{EdgeCaseStatus, Planner, PlannerError};
 use crate::planning::rays::DEFAULT_MAX_RANGE_M;
 use crate::planning::voxel::{Occupancy, Voxel, VoxelState};
@@ -193,10 +195,16 @@ enum SearchKind {
     Unchanged,
 }
 
-/// One mission from a start to a goal over a [`Planner`].
+/// One mission from a start to a goal over a [`Planner`] (of roadmap capacity `N`, `E`, `D`:
+/// `planning::graph::Roadmap`; the board's by default).
 #[derive(Debug, Clone)]
-pub struct Mission<M> {
-    planner: Planner<M>,
+pub struct Mission<
+    M,
+    const N: usize = BOARD_ROADMAP_NODES,
+    const E: usize = { edge_pool_chunks(BOARD_ROADMAP_NODES) },
+    const D: usize = { dead_words(BOARD_ROADMAP_NODES) },
+> {
+    planner: Planner<M, N, E, D>,
     config: MissionConfig,
     origin: Waypoint,
     goal: Waypoint,
@@ -209,11 +217,11 @@ pub struct Mission<M> {
     expansions_at_begin: u64,
 }
 
-impl<M: EdgeCostModel> Mission<M> {
+impl<M: EdgeCostModel, const N: usize, const E: usize, const D: usize> Mission<M, N, E, D> {
     /// A mission from `start` to `goal` (made nodes when missing) over `planner`'s map and
     /// roadmap. The first ticks run the initial search.
     pub fn new(
-        mut planner: Planner<M>,
+        mut planner: Planner<M, N, E, D>,
         start: Voxel,
         goal: Voxel,
         config: MissionConfig,
@@ -252,7 +260,7 @@ impl<M: EdgeCostModel> Mission<M> {
     }
 
     /// The planner (map, roadmap, D* Lite state).
-    pub fn planner(&self) -> &Planner<M> {
+    pub fn planner(&self) -> &Planner<M, N, E, D> {
         &self.planner
     }
 
@@ -566,7 +574,7 @@ mod tests {
     extern crate std;
     use super::*;
     use crate::planning::dstar::{INFINITE_COST, PlanningGraph};
-    use crate::planning::graph::{CostPolicy, MAX_NODES, Roadmap, VehicleMode};
+    use crate::planning::graph::{BOARD_ROADMAP_NODES, BoardRoadmap, CostPolicy, VehicleMode};
     use crate::planning::prm::build_roadmap;
     use crate::planning::supercover::Supercover;
     use crate::planning::test_support::{LinearModel, close, dijkstra, map_with, scan_truth};
@@ -578,8 +586,8 @@ mod tests {
     use std::vec::Vec as StdVec;
 
     /// A roadmap with a node on every voxel of `map` the mode allows.
-    fn full_roadmap(map: &VoxelMap, r: f32, mode: VehicleMode) -> Box<Roadmap> {
-        let mut roadmap = Box::new(Roadmap::new(
+    fn full_roadmap(map: &VoxelMap, r: f32, mode: VehicleMode) -> Box<BoardRoadmap> {
+        let mut roadmap = Box::new(BoardRoadmap::new(
             map,
             r,
             mode,
@@ -597,7 +605,7 @@ mod tests {
 
     fn mission(
         map: VoxelMap,
-        roadmap: Box<Roadmap>,
+        roadmap: Box<BoardRoadmap>,
         start: Voxel,
         goal: Voxel,
         config: MissionConfig,
@@ -760,7 +768,7 @@ mod tests {
         let dims = [64, 32, 1];
         let truth = walled(dims, 0, 8, &[]);
         let map = map_with(dims, 0, &[]);
-        let mut roadmap = Box::new(Roadmap::new(
+        let mut roadmap = Box::new(BoardRoadmap::new(
             &map,
             1.5,
             VehicleMode::AirOnly,
@@ -768,7 +776,7 @@ mod tests {
             &LinearModel,
         ));
         let mut index = 0;
-        while roadmap.node_count() < MAX_NODES - 2 {
+        while roadmap.node_count() < BOARD_ROADMAP_NODES - 2 {
             let v = map.voxel_at_index(index).expect("in map");
             if v.i > 9 {
                 roadmap.insert_node(&map, &LinearModel, v).expect("fits");
@@ -787,7 +795,7 @@ mod tests {
             None,
             "PRM on the go stops at its limit, short of the full roadmap"
         );
-        assert_eq!(m.planner().roadmap().node_count(), MAX_NODES);
+        assert_eq!(m.planner().roadmap().node_count(), BOARD_ROADMAP_NODES);
         assert_eq!(m.planner().nodes_recycled(), 0);
     }
 
@@ -799,7 +807,7 @@ mod tests {
         let dims = [12, 5, 1];
         let truth = walled(dims, 0, 7, &[]);
         let map = map_with(dims, 0, &[]);
-        let mut roadmap = Box::new(Roadmap::new(
+        let mut roadmap = Box::new(BoardRoadmap::new(
             &map,
             3.0,
             VehicleMode::AirOnly,
@@ -902,7 +910,7 @@ mod tests {
             let rock: StdVec<[i32; 3]> = rock.into_iter().map(fit).collect();
             let false_prior: StdVec<[i32; 3]> = false_prior.into_iter().map(fit).collect();
             let (map, truth) = hybrid_world(&rock, &false_prior);
-            let mut roadmap = Box::new(Roadmap::new(&map, 2.0, VehicleMode::Hybrid, CostPolicy::Modified, &LinearModel));
+            let mut roadmap = Box::new(BoardRoadmap::new(&map, 2.0, VehicleMode::Hybrid, CostPolicy::Modified, &LinearModel));
             let mut rng = Pcg32::seed_from_u64(seed);
             build_roadmap(&mut roadmap, &map, &LinearModel, 150, &mut rng).expect("fits");
             let (start, goal) = (Voxel::new(0, 0, 1), Voxel::new(9, 7, 4));

@@ -8,7 +8,7 @@
 
 use firmware::hal::{RangeReading, RangeScan};
 use firmware::planning::energy::EnergyTable;
-use firmware::planning::graph::{CostPolicy, MAX_NODES, Roadmap, VehicleMode};
+use firmware::planning::graph::{BOARD_ROADMAP_NODES, BoardRoadmap, CostPolicy, VehicleMode};
 use firmware::planning::planner::{PATH_CAPACITY, Planner};
 use firmware::planning::voxel::{Voxel, VoxelMap, VoxelState, WaterLevel};
 use heapless::Vec;
@@ -71,7 +71,7 @@ fuzz_target!(|data: &[u8]| {
     for bytes in prior.chunks(3) {
         map.set_state(voxel(bytes), VoxelState::AssumedObstacle);
     }
-    let roadmap = Roadmap::new(&map, R_MAX_EDGE_M, mode, CostPolicy::Modified, &model);
+    let roadmap = BoardRoadmap::new(&map, R_MAX_EDGE_M, mode, CostPolicy::Modified, &model);
     let mut planner = Box::new(Planner::new(map, roadmap, model, 7));
     let (start, goal) = match mode {
         VehicleMode::WaterOnly => (Voxel::new(1, 1, 8), Voxel::new(14, 14, 8)),
@@ -117,7 +117,7 @@ fuzz_target!(|data: &[u8]| {
                 let _ = planner.edge_case_step(budget);
             }
         }
-        assert!(planner.roadmap().node_count() <= MAX_NODES);
+        assert!(planner.roadmap().node_count() <= BOARD_ROADMAP_NODES);
         assert!(!planner.path_cost().is_nan());
         if planner.path(&mut path).is_ok() && !path.is_empty() {
             assert!(path.len() <= PATH_CAPACITY);

@@ -1,6 +1,9 @@
 //! Cave missions (paper Sections III-IV): what one mission is and what it produced.
 
 use firmware::outcome::Outcome;
+use firmware::planning::graph::{
+    BOARD_ROADMAP_NODES, LARGE_ROADMAP_NODES, dead_words, edge_pool_chunks,
+};
 use shared::Medium;
 
 pub use crate::vehicle::Vehicle;
@@ -97,9 +100,30 @@ pub trait MissionRunner: Sync {
     fn parameters_json(&self) -> String;
 }
 
-/// Roadmap node capacity of the flight controller's build (`firmware::planning::graph`
-/// without the `large-roadmap` feature).
-pub const BOARD_ROADMAP_NODES: usize = 1024;
+/// The roadmap capacity a mission plans with (`firmware::planning::graph::Roadmap`'s const
+/// parameters), picked at run time (`tools campaign --roadmap-nodes 1024|2048`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum)]
+pub enum RoadmapCapacity {
+    /// The flight controller's: [`BOARD_ROADMAP_NODES`] (1024) nodes.
+    #[default]
+    #[value(name = "1024")]
+    Board,
+    /// Twice the board's: [`LARGE_ROADMAP_NODES`] (2048) nodes and the edge pool to match,
+    /// for campaigns on a PC (the planner no longer fits the STM32F405's SRAM).
+    #[value(name = "2048")]
+    Large,
+}
+
+impl RoadmapCapacity {
+    /// Node capacity.
+    pub fn nodes(self) -> usize {
+        match self {
+            RoadmapCapacity::Board => BOARD_ROADMAP_NODES,
+            RoadmapCapacity::Large => LARGE_ROADMAP_NODES,
+        }
+    }
+}
+
 /// Ticks of the alignment on the stand before arming.
 pub const ALIGNMENT_TICKS: u32 = 1000;
 /// Longest simulated mission, s: far beyond any battery (the runs end on energy first).
@@ -133,6 +157,9 @@ pub struct MissionOptions {
     pub faults: crate::faults::FaultPlan,
     /// The edge cost the planner uses (both predictions are recorded whatever it is).
     pub edge_cost: firmware::planning::energy::EdgeCost,
+    /// The planner's roadmap capacity (the board's by default; a linked mission flies only
+    /// the board's).
+    pub roadmap: RoadmapCapacity,
 }
 
 impl Default for MissionOptions {
@@ -146,6 +173,7 @@ impl Default for MissionOptions {
             progress: false,
             faults: crate::faults::FaultPlan::NONE,
             edge_cost: firmware::planning::energy::EdgeCost::StopStop,
+            roadmap: RoadmapCapacity::Board,
         }
     }
 }
@@ -266,20 +294,24 @@ impl firmware::autopilot::RangeSensors for TruthSensors<'_> {
 }
 
 /// The firmware's mission program: the autopilot priced by the embedded energy tables
-/// (stop-stop, or dynamic with `--edge-cost dynamic`).
-pub type CaveAutopilot =
-    firmware::autopilot::Autopilot<firmware::planning::energy::EdgeEnergy<'static>>;
+/// (stop-stop, or dynamic with `--edge-cost dynamic`), with a roadmap of capacity `N`, `E`,
+/// `D` (`firmware::planning::graph::Roadmap`).
+pub type CaveAutopilot<const N: usize, const E: usize, const D: usize> =
+    firmware::autopilot::Autopilot<firmware::planning::energy::EdgeEnergy<'static>, N, E, D>;
 
 /// A mission ready for take-off: the scenario, the firmware's autopilot (with its prior map
 /// and roadmap, as flashed before the flight), the simulated world and the start state.
-struct Prepared {
+struct Prepared<const N: usize, const E: usize, const D: usize> {
     scenario: crate::scenario::Scenario,
-    autopilot: Box<CaveAutopilot>,
+    autopilot: Box<CaveAutopilot<N, E, D>>,
     config: crate::sim::SimConfig,
     initial: crate::physics::RigidBodyState,
 }
 
-fn prepare(spec: &MissionSpec, options: &MissionOptions) -> Result<Prepared, MissionSetupError> {
+fn prepare<const N: usize, const E: usize, const D: usize>(
+    spec: &MissionSpec,
+    options: &MissionOptions,
+) -> Result<Prepared<N, E, D>, MissionSetupError> {
     use crate::physics::{PhysicsConfig, RigidBodyState};
     use crate::sim::SimConfig;
     use firmware::autopilot::Autopilot;
@@ -486,39 +518,40 @@ impl Recorder {
 
 /// Flies one cave mission in closed loop: the firmware's autopilot (mission logic, D* Lite,
 /// trajectory, control) called directly against the simulated vehicle in the cave (the
-/// campaign's runner; [`run_linked`] flies the same mission behind MAVLink).
+/// campaign's runner; [`run_linked`] flies the same mission behind MAVLink), with the
+/// roadmap capacity of `options.roadmap`.
 pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, MissionSetupError> {
-    use crate::sim::SimulatedHardware;
-    use firmware::cave::CaveMission;
-    use firmware::commander::{Command, Commander};
+    const BOARD: usize = BOARD_ROADMAP_NODES;
+    const LARGE: usize = LARGE_ROADMAP_NODES;
+    match options.roadmap {
+        RoadmapCapacity::Board => {
+            fly_direct::<BOARD, { edge_pool_chunks(BOARD) }, { dead_words(BOARD) }>(spec, options)
+        }
+        RoadmapCapacity::Large => {
+            fly_direct::<LARGE, { edge_pool_chunks(LARGE) }, { dead_words(LARGE) }>(spec, options)
+        }
+    }
+}
+
+/// The cave mission [`run`] flies: the autopilot with the truth's range sensors.
+type DirectCave<'a, const N: usize, const E: usize, const D: usize> = firmware::cave::CaveMission<
+    firmware::planning::energy::EdgeEnergy<'static>,
+    TruthSensors<'a>,
+    N,
+    E,
+    D,
+>;
+
+/// Aligns the firmware on its stand, arms it and starts the cave mission, as [`run`] does
+/// before the flight.
+fn arm_and_start<const N: usize, const E: usize, const D: usize>(
+    hardware: &mut crate::sim::SimulatedHardware,
+    cave: &mut DirectCave<'_, N, E, D>,
+    commander: &mut firmware::commander::Commander,
+) -> Result<(), MissionSetupError> {
+    use firmware::commander::Command;
     use firmware::hal::{MotorOutputs, SensorBus};
     const NO_GOALS: &[[f32; 3]] = &[];
-
-    let Prepared {
-        scenario,
-        autopilot,
-        config,
-        initial,
-    } = prepare(spec, options)?;
-    if options.faults.has(crate::faults::FaultLayer::Link) {
-        return Err(MissionSetupError::Setup(
-            "link faults need a MAVLink link (--link inproc|udp|tcp), not --link direct".into(),
-        ));
-    }
-    let mut hardware = SimulatedHardware::new(&config, initial)
-        .map_err(|e| MissionSetupError::Setup(e.to_string()))?;
-    hardware.inject_faults(&options.faults, spec.seed);
-    let truth = &*scenario.truth;
-    let ranges = TruthSensors {
-        truth,
-        range_m: options.scenario.mission.sensor_range_m,
-        faults: options.faults.range_faults(spec.seed),
-        time_us: 0,
-    };
-    let mut cave = Box::new(CaveMission::new(*autopilot, ranges));
-    let mut commander = Commander::new();
-
-    let wall = std::time::Instant::now();
     for _ in 0..ALIGNMENT_TICKS {
         let frame = hardware.read();
         cave.ranges_mut().time_us = frame.time_us;
@@ -526,26 +559,39 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
         hardware.write(&command);
         hardware.advance_clamped();
     }
-    let (armed, _) = commander.command(Command::Arm { force: false }, &mut *cave, NO_GOALS);
+    let (armed, _) = commander.command(Command::Arm { force: false }, cave, NO_GOALS);
     armed.map_err(|e| MissionSetupError::Setup(format!("arming refused: {e}")))?;
     let start = Command::StartMission {
         first_item: 0,
         last_item: 0,
         resent: false,
     };
-    let (started, _) = commander.command(start, &mut *cave, NO_GOALS);
-    started.map_err(|e| MissionSetupError::Setup(format!("mission start refused: {e}")))?;
+    let (started, _) = commander.command(start, cave, NO_GOALS);
+    started.map_err(|e| MissionSetupError::Setup(format!("mission start refused: {e}")))
+}
 
-    let mut recorder = Recorder::new(&hardware, options);
-    let mut nodes = vec![scenario.start.to_array()];
+/// Flies the started mission of [`run`] tick by tick until the simulator stops it or the
+/// autopilot's outcome is in and the vehicle rests; returns why, and the nodes reached
+/// (`start` first).
+fn fly_until_over<const N: usize, const E: usize, const D: usize>(
+    hardware: &mut crate::sim::SimulatedHardware,
+    cave: &mut DirectCave<'_, N, E, D>,
+    commander: &mut firmware::commander::Commander,
+    recorder: &mut Recorder,
+    start: [i32; 3],
+) -> (Outcome, Vec<[i32; 3]>) {
+    use firmware::hal::{MotorOutputs, SensorBus};
+    const NO_GOALS: &[[f32; 3]] = &[];
+    let mut nodes = vec![start];
     let mut reached_count = 0u32;
     let reason = loop {
         let frame = hardware.read();
         cave.ranges_mut().time_us = frame.time_us;
         let command = cave.step(&frame);
-        let _events = commander.follow(&mut *cave, NO_GOALS);
+        let _events = commander.follow(cave, NO_GOALS);
         hardware.write(&command);
         hardware.advance();
+        let truth = cave.ranges().truth;
         let autopilot = cave.autopilot();
         let sample = || {
             let status = autopilot.flight().status();
@@ -556,7 +602,7 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
                 replans: autopilot.mission().stats().replans,
             }
         };
-        if let Some(reason) = recorder.after_tick(&hardware, truth, sample) {
+        if let Some(reason) = recorder.after_tick(hardware, truth, sample) {
             break reason;
         }
         let flown = autopilot.flown();
@@ -574,6 +620,54 @@ pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, M
             }
         }
     };
+    (reason, nodes)
+}
+
+/// [`run`] at the roadmap capacity `N`, `E`, `D`.
+fn fly_direct<const N: usize, const E: usize, const D: usize>(
+    spec: &MissionSpec,
+    options: &MissionOptions,
+) -> Result<MissionRun, MissionSetupError> {
+    use crate::sim::SimulatedHardware;
+    use firmware::cave::CaveMission;
+    use firmware::commander::Commander;
+
+    let Prepared {
+        scenario,
+        autopilot,
+        config,
+        initial,
+    } = prepare::<N, E, D>(spec, options)?;
+    if options.faults.has(crate::faults::FaultLayer::Link) {
+        return Err(MissionSetupError::Setup(
+            "link faults need a MAVLink link (--link inproc|udp|tcp), not --link direct".into(),
+        ));
+    }
+    let mut hardware = SimulatedHardware::new(&config, initial)
+        .map_err(|e| MissionSetupError::Setup(e.to_string()))?;
+    hardware.inject_faults(&options.faults, spec.seed);
+    let truth = &*scenario.truth;
+    let ranges = TruthSensors {
+        truth,
+        range_m: options.scenario.mission.sensor_range_m,
+        faults: options.faults.range_faults(spec.seed),
+        time_us: 0,
+    };
+    let mut cave: Box<DirectCave<'_, N, E, D>> = Box::new(CaveMission::new(*autopilot, ranges));
+    let mut commander = Commander::new();
+
+    let wall = std::time::Instant::now();
+    arm_and_start(&mut hardware, &mut cave, &mut commander)?;
+
+    let mut recorder = Recorder::new(&hardware, options);
+    let start = scenario.start.to_array();
+    let (reason, nodes) = fly_until_over(
+        &mut hardware,
+        &mut cave,
+        &mut commander,
+        &mut recorder,
+        start,
+    );
     let autopilot = cave.autopilot();
     let result = recorder.result(
         &hardware,
@@ -802,6 +896,11 @@ pub fn run_linked(
     if let Some(why) = unsupported_link(&link.link) {
         return Err(MissionSetupError::Unsupported(why.to_string()));
     }
+    if options.roadmap != RoadmapCapacity::Board {
+        return Err(MissionSetupError::Unsupported(format!(
+            "a mission over MAVLink flies the board's roadmap capacity ({BOARD_ROADMAP_NODES} nodes); use --link direct"
+        )));
+    }
     let Prepared {
         scenario,
         autopilot,
@@ -978,7 +1077,7 @@ impl MissionRunner for ClosedLoopRunner {
             map.insert("faults".into(), self.options.faults.to_string().into());
         }
         // Recorded only when it is not the board's, for the same reason.
-        let capacity = firmware::planning::graph::MAX_NODES;
+        let capacity = self.options.roadmap.nodes();
         if capacity != BOARD_ROADMAP_NODES
             && let Some(map) = parameters.as_object_mut()
         {

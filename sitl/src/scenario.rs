@@ -151,15 +151,16 @@ fn cave_map(
 }
 
 /// The planner with its pre-processed roadmap (paper Section III-B): a PRM of
-/// [`equal_density_node_count`] nodes for the vehicle's mode, seeded from the cave.
-pub fn build_planner<M: EdgeCostModel + Clone>(
+/// [`equal_density_node_count`] nodes for the vehicle's mode, seeded from the cave, in a
+/// roadmap of the capacity `N`, `E`, `D` asked for (`Planner<_>` is the board's).
+pub fn build_planner<M: EdgeCostModel + Clone, const N: usize, const E: usize, const D: usize>(
     problem: &Scenario,
     settings: &ScenarioSettings,
     model: &M,
-) -> anyhow::Result<Box<Planner<M>>> {
+) -> anyhow::Result<Box<Planner<M, N, E, D>>> {
     let map = &problem.prior;
     let mode = problem.vehicle.mode();
-    let mut roadmap = Box::new(Roadmap::new(
+    let mut roadmap = Box::new(Roadmap::<N, E, D>::new(
         map,
         settings.r_max_edge_m,
         mode,

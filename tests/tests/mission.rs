@@ -53,6 +53,25 @@ fn fixed_seeds_solve_in_air_and_in_water() {
     }
 }
 
+/// The large roadmap (`--roadmap-nodes 2048`) flies the same closed loop: the capacity is a
+/// run-time choice of the same binary.
+#[test]
+fn a_mission_flies_with_the_large_roadmap_capacity() {
+    let options = MissionOptions {
+        roadmap: sitl::mission::RoadmapCapacity::Large,
+        ..MissionOptions::default()
+    };
+    let spec = MissionSpec {
+        seed: 2,
+        problem: Medium::Air,
+        vehicle: Vehicle::Air,
+    };
+    let r = run(&spec, &options).expect("mission set up").result;
+    assert!(r.solved, "{r:?}");
+    assert_eq!(r.reason.to_string(), "goal reached");
+    assert!(r.nodes_final as usize <= sitl::mission::RoadmapCapacity::Large.nodes());
+}
+
 /// The metered energy equals the integral of the logged power.
 #[test]
 fn metered_energy_is_the_integral_of_the_logged_power() {

@@ -9,8 +9,8 @@ use std::time::Instant;
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use firmware::planning::dstar::{Dijkstra, NodeId, PlanningGraph};
 use firmware::planning::energy::EnergyTable;
+use firmware::planning::graph::BOARD_ROADMAP_NODES;
 use firmware::planning::graph::EdgeCostModel;
-use firmware::planning::graph::MAX_NODES;
 use firmware::planning::planner::Planner;
 use firmware::planning::rays::DEFAULT_MAX_RANGE_M;
 use firmware::planning::supercover::Supercover;
@@ -22,7 +22,7 @@ use tools::plan::fly;
 
 /// Dijkstra from scratch (the firmware's bounded search): cost and nodes settled.
 fn dijkstra(graph: &impl PlanningGraph, start: NodeId, goal: NodeId) -> (f32, u64) {
-    let mut search = Box::new(Dijkstra::<MAX_NODES>::new());
+    let mut search = Box::new(Dijkstra::<BOARD_ROADMAP_NODES>::new());
     let found = search
         .search(graph, start, goal)
         .unwrap_or_else(|e| panic!("{e:?}"));
@@ -84,7 +84,9 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     group.bench_function("prm_build", |b| {
         b.iter(|| {
-            black_box(build_planner(&problem, &settings, &model).map(|p| p.roadmap().edge_count()))
+            let planner: anyhow::Result<Box<Planner<_>>> =
+                build_planner(&problem, &settings, &model);
+            black_box(planner.map(|p| p.roadmap().edge_count()))
         })
     });
 

@@ -63,6 +63,7 @@ fn main() {
             let mut runner = sitl::mission::ClosedLoopRunner {
                 options: sitl::mission::MissionOptions {
                     edge_cost: args.run.edge_cost,
+                    roadmap: args.run.roadmap_nodes,
                     ..sitl::mission::MissionOptions::default()
                 },
             };

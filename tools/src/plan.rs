@@ -39,10 +39,11 @@ pub const TICK_LIMIT: u64 = 10_000_000;
 pub const MAX_R_MAX_EDGE_M: f32 =
     shared::energy_table::PAPER_EXTENT as f32 * firmware::planning::voxel::VOXEL_SIZE_M;
 
-/// Parses `--hybrid-nodes`: 2 (start and goal) up to the roadmap's capacity
-/// ([`firmware::planning::graph::MAX_NODES`] in this build).
+/// Parses `--hybrid-nodes`: 2 (start and goal) up to the roadmap's capacity (the board's,
+/// [`firmware::planning::graph::BOARD_ROADMAP_NODES`]: `tools plan` plans as the flight
+/// controller does).
 pub fn parse_hybrid_nodes(text: &str) -> Result<usize, String> {
-    let capacity = firmware::planning::graph::MAX_NODES;
+    let capacity = firmware::planning::graph::BOARD_ROADMAP_NODES;
     match text.parse::<usize>() {
         Ok(n) if (2..=capacity).contains(&n) => Ok(n),
         _ => Err(format!(

@@ -566,6 +566,33 @@ fn the_closed_loop_runner_records_a_hash_of_its_sources() {
     assert!(version.ends_with(&format!("sources {hash}")), "{version}");
 }
 
+/// `--roadmap-nodes`: the board's capacity by default, recorded in the parameters only when
+/// it is not the board's (so default databases keep their identity).
+#[test]
+fn the_roadmap_capacity_is_chosen_at_run_time_and_recorded_when_not_the_boards() {
+    use sitl::mission::{ClosedLoopRunner, MissionOptions, RoadmapCapacity};
+    assert_eq!(parse(&[]).run.roadmap_nodes, RoadmapCapacity::Board);
+    let large_args = parse(&["--roadmap-nodes", "2048"]);
+    assert_eq!(large_args.run.roadmap_nodes, RoadmapCapacity::Large);
+    assert_eq!(RoadmapCapacity::Large.nodes(), 2048);
+    let board = ClosedLoopRunner::default().parameters_json();
+    assert!(!board.contains("roadmap_capacity_nodes"), "{board}");
+    let large = ClosedLoopRunner {
+        options: MissionOptions {
+            roadmap: RoadmapCapacity::Large,
+            ..MissionOptions::default()
+        },
+    }
+    .parameters_json();
+    let mut large: serde_json::Value = serde_json::from_str(&large).unwrap();
+    let map = large.as_object_mut().unwrap();
+    assert_eq!(map.remove("roadmap_capacity_nodes"), Some(2048.into()));
+    assert_eq!(
+        large,
+        serde_json::from_str::<serde_json::Value>(&board).unwrap()
+    );
+}
+
 /// Checks the PNG signature, a non-empty IHDR and the IEND trailer.
 fn assert_png(path: &Path) {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -1029,6 +1056,7 @@ fn binary_reports_and_refuses_bad_input() {
         (&["campaign", "--jobs", "0"], "--jobs"),
         (&["campaign", "--jobs", "100000"], "--jobs"),
         (&["campaign", "--caves", "0"], "--caves"),
+        (&["campaign", "--roadmap-nodes", "1000"], "--roadmap-nodes"),
         (
             &["campaign", "--first-seed", "9223372036854775808"],
             "--first-seed",

@@ -12,7 +12,7 @@ use crate::math::{Quat, Vec3, quat_from_wxyz};
 use crate::mission::{Leg, Mission, MissionConfig};
 use crate::outcome::{Container, Outcome};
 use crate::params::FlightParams;
-use crate::planning::graph::{CostPolicy, MAX_NODES, Roadmap, VehicleMode};
+use crate::planning::graph::{BOARD_ROADMAP_NODES, BoardRoadmap, CostPolicy, VehicleMode};
 use crate::planning::planner::Planner;
 use crate::planning::supercover::Supercover;
 use crate::planning::test_support::{LinearModel, map_with, scan_truth};
@@ -664,7 +664,7 @@ fn walled(dims: [u32; 3], wall: i32) -> VoxelMap {
 /// An autopilot at rest at the start voxel's centre (the resting frames never move it: legs
 /// end on time), armed and started.
 fn autopilot(
-    roadmap: Box<Roadmap>,
+    roadmap: Box<BoardRoadmap>,
     map: VoxelMap,
     start: Voxel,
     goal: Voxel,
@@ -704,8 +704,8 @@ fn fly_out(
     panic!("mission does not end");
 }
 
-fn open_roadmap(map: &VoxelMap) -> Box<Roadmap> {
-    let mut roadmap = Box::new(Roadmap::new(
+fn open_roadmap(map: &VoxelMap) -> Box<BoardRoadmap> {
+    let mut roadmap = Box::new(BoardRoadmap::new(
         map,
         1.5,
         VehicleMode::AirOnly,
@@ -797,7 +797,7 @@ fn a_full_planner_turns_the_mission_back_and_reports_capacity_not_no_path() {
     let truth_map = walled(dims, 8);
     let mut truth = Truth { map: &truth_map };
     let map = map_with(dims, 0, &[]);
-    let mut roadmap = Box::new(Roadmap::new(
+    let mut roadmap = Box::new(BoardRoadmap::new(
         &map,
         1.5,
         VehicleMode::AirOnly,
@@ -805,7 +805,7 @@ fn a_full_planner_turns_the_mission_back_and_reports_capacity_not_no_path() {
         &LinearModel,
     ));
     let mut index = 0;
-    while roadmap.node_count() < MAX_NODES - 2 {
+    while roadmap.node_count() < BOARD_ROADMAP_NODES - 2 {
         let v = map.voxel_at_index(index).unwrap();
         if v.i > 9 {
             roadmap.insert_node(&map, &LinearModel, v).unwrap();

@@ -193,12 +193,15 @@ impl RangeSensors for LinkRanges {
 }
 
 /// The cave mission behind the link: the [`FlightProgram`] a [`Vehicle`](super::Vehicle)
-/// runs for a cave mission, its range sensors read over the link.
+/// runs for a cave mission, its range sensors read over the link (the board's roadmap
+/// capacity).
 pub type CaveProgram<M> = CaveMission<M, LinkRanges>;
 
 /// The link side of the cave mission: range requests out, probe answers in, its events and
 /// overdue readings as STATUSTEXT, its state as AQWUA_PLANNER_STATUS.
-impl<M: EdgeCostModel> FlightProgram for CaveMission<M, LinkRanges> {
+impl<M: EdgeCostModel, const N: usize, const E: usize, const D: usize> FlightProgram
+    for CaveMission<M, LinkRanges, N, E, D>
+{
     fn stack(&self) -> &FlightStack {
         self.flight()
     }

@@ -11,17 +11,37 @@ use super::edge_pool::{EdgePool, HalfEdge, HalfEdges};
 use super::supercover::visit_supercover;
 use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState, WaterLevel};
 
-/// Node capacity of the roadmap: 1024 on the flight controller (docs/performance.md has the
-/// planner's RAM on the STM32F405).
-#[cfg(not(feature = "large-roadmap"))]
-pub const MAX_NODES: usize = 1024;
-/// Node capacity of the roadmap with the `large-roadmap` feature: twice the board's, for the
-/// campaign on a PC, where RAM does not bound the paper's planner (docs/reproduction.md).
-#[cfg(feature = "large-roadmap")]
-pub const MAX_NODES: usize = 2048;
-/// Chunks of the shared half-edge pool (16 bytes each, 7 half-edges): 2.25 per node, room
-/// for about 7,900 undirected edges at 1024 nodes.
-pub const EDGE_POOL_CHUNKS: usize = MAX_NODES * 9 / 4;
+/// Node capacity of the flight controller's roadmap (docs/performance.md has the planner's
+/// RAM on the STM32F405): [`BoardRoadmap`], the default of every capacity parameter.
+pub const BOARD_ROADMAP_NODES: usize = 1024;
+/// Twice the board's node capacity: [`LargeRoadmap`], for campaigns on a PC, where RAM does
+/// not bound the paper's planner (`tools campaign --roadmap-nodes 2048`, docs/reproduction.md).
+pub const LARGE_ROADMAP_NODES: usize = 2048;
+
+/// Chunks of the shared half-edge pool of a roadmap of `nodes` nodes (16 bytes each, 7
+/// half-edges): 2.25 per node, room for about 7,900 undirected edges at 1024 nodes.
+pub const fn edge_pool_chunks(nodes: usize) -> usize {
+    nodes * 9 / 4
+}
+
+/// Words of the recycled-id bit set of a roadmap of `nodes` nodes (one bit per node id).
+pub const fn dead_words(nodes: usize) -> usize {
+    nodes.div_ceil(32)
+}
+
+/// The flight controller's roadmap: [`BOARD_ROADMAP_NODES`] nodes.
+pub type BoardRoadmap = Roadmap<
+    BOARD_ROADMAP_NODES,
+    { edge_pool_chunks(BOARD_ROADMAP_NODES) },
+    { dead_words(BOARD_ROADMAP_NODES) },
+>;
+/// The host campaigns' large roadmap: [`LARGE_ROADMAP_NODES`] nodes.
+pub type LargeRoadmap = Roadmap<
+    LARGE_ROADMAP_NODES,
+    { edge_pool_chunks(LARGE_ROADMAP_NODES) },
+    { dead_words(LARGE_ROADMAP_NODES) },
+>;
+
 /// Edges one node insertion makes at most: its nearest neighbours first (bounded work per
 /// insertion; later nodes join it too, so degrees are not capped).
 pub const MAX_NEW_EDGES: usize = 10;
@@ -168,9 +188,9 @@ pub fn classify_segment(map: &VoxelMap, a: Voxel, b: Voxel) -> EdgeClass {
 /// A roadmap container that ran out of room; the roadmap stays usable without the item.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CapacityExceeded {
-    /// [`MAX_NODES`] nodes already.
+    /// The roadmap's node capacity (`N` of [`Roadmap`]) is reached.
     Nodes,
-    /// The shared half-edge pool ([`EDGE_POOL_CHUNKS`] chunks) is full.
+    /// The shared half-edge pool (`E` chunks, [`edge_pool_chunks`]) is full.
     Edges,
     /// The edge case's lattice search queue is full
     /// ([`super::lattice::LATTICE_QUEUE_CAPACITY`]).
@@ -222,19 +242,30 @@ impl core::fmt::Display for InsertError {
 /// The roadmap: nodes (one voxel each, kept as the map index), undirected edges stored as a
 /// half-edge per direction with their [`EdgeClass`] in the shared pool, and the bucket grid.
 /// Costs are looked up from the cost model when D* Lite asks.
+///
+/// Its capacity is a const parameter, like [`super::dstar::DStarLite`]'s: `N` nodes, with
+/// the edge pool and the recycled-id set sized to match, `E` = [`edge_pool_chunks`]`(N)`
+/// chunks and `D` = [`dead_words`]`(N)` words (stable Rust cannot compute an array length
+/// from a type's const parameter, so they are parameters too, checked when a roadmap is
+/// made). The defaults are the board's; [`BoardRoadmap`] and [`LargeRoadmap`] name both
+/// capacities in use.
 #[derive(Debug, Clone)]
-pub struct Roadmap {
-    node_index: Vec<u16, MAX_NODES>,
+pub struct Roadmap<
+    const N: usize = BOARD_ROADMAP_NODES,
+    const E: usize = { edge_pool_chunks(BOARD_ROADMAP_NODES) },
+    const D: usize = { dead_words(BOARD_ROADMAP_NODES) },
+> {
+    node_index: Vec<u16, N>,
     /// One bit per node id: set while the id names no node (recycled, free for reuse).
-    dead: [u32; MAX_NODES.div_ceil(32)],
+    dead: [u32; D],
     dead_count: usize,
     /// Ids inserted since the planner last took them ([`Self::take_fresh`]).
     fresh: Vec<NodeId, FRESH_CAPACITY>,
     fresh_overflowed: bool,
-    edges: EdgePool<MAX_NODES, EDGE_POOL_CHUNKS>,
+    edges: EdgePool<N, E>,
     edge_count: usize,
     bucket_head: [u16; MAX_BUCKETS],
-    next_in_bucket: [u16; MAX_NODES],
+    next_in_bucket: [u16; N],
     bucket_edge: i32,
     bucket_dims: [i32; 3],
     dims: [u32; 3],
@@ -247,7 +278,13 @@ pub struct Roadmap {
     capacity_exceeded: Option<CapacityExceeded>,
 }
 
-impl Roadmap {
+impl<const N: usize, const E: usize, const D: usize> Roadmap<N, E, D> {
+    /// Node capacity.
+    pub const NODES: usize = N;
+
+    /// The edge pool and the recycled-id set are sized for `N` nodes.
+    const SIZED_TO_MATCH: () = assert!(E == edge_pool_chunks(N) && D == dead_words(N));
+
     /// An empty roadmap over `map` whose nodes connect within `r_max_edge_m` (m); `C_large`
     /// is 1.5 times twice the largest map dimension at the model's greatest energy per metre.
     pub fn new(
@@ -257,6 +294,7 @@ impl Roadmap {
         policy: CostPolicy,
         model: &impl EdgeCostModel,
     ) -> Self {
+        let () = Self::SIZED_TO_MATCH;
         let dims = map.dims();
         let r = if r_max_edge_m.is_finite() {
             r_max_edge_m.max(0.0)
@@ -278,14 +316,14 @@ impl Roadmap {
         let largest_m = dims.iter().copied().max().unwrap_or(1) as f32;
         Self {
             node_index: Vec::new(),
-            dead: [0; MAX_NODES.div_ceil(32)],
+            dead: [0; D],
             dead_count: 0,
             fresh: Vec::new(),
             fresh_overflowed: false,
             edges: EdgePool::new(),
             edge_count: 0,
             bucket_head: [NO_NODE; MAX_BUCKETS],
-            next_in_bucket: [NO_NODE; MAX_NODES],
+            next_in_bucket: [NO_NODE; N],
             bucket_edge,
             bucket_dims: bucket_dims(bucket_edge),
             dims,
@@ -723,14 +761,16 @@ impl Iterator for Neighbours<'_> {
 
 /// The roadmap with its cost model: the graph D* Lite searches.
 #[derive(Debug, Clone, Copy)]
-pub struct CostedRoadmap<'a, M> {
+pub struct CostedRoadmap<'a, M, const N: usize, const E: usize, const D: usize> {
     /// The roadmap.
-    pub roadmap: &'a Roadmap,
+    pub roadmap: &'a Roadmap<N, E, D>,
     /// The energy model.
     pub model: &'a M,
 }
 
-impl<M: EdgeCostModel> PlanningGraph for CostedRoadmap<'_, M> {
+impl<M: EdgeCostModel, const N: usize, const E: usize, const D: usize> PlanningGraph
+    for CostedRoadmap<'_, M, N, E, D>
+{
     fn for_each_successor(&self, u: NodeId, mut visit: impl FnMut(NodeId, f32)) {
         self.roadmap
             .for_each_neighbour(self.model, u, |v, out, _| visit(v, out));

@@ -8,8 +8,8 @@ use rand_pcg::Pcg32;
 
 use super::dstar::{DStarError, DStarLite, INFINITE_COST, NodeId, PathError, SearchStatus};
 use super::graph::{
-    CapacityExceeded, CostedRoadmap, EdgeClass, EdgeCostModel, InsertError, MAX_NODES, Roadmap,
-    classify_segment,
+    BOARD_ROADMAP_NODES, CapacityExceeded, CostedRoadmap, EdgeClass, EdgeCostModel, InsertError,
+    Roadmap, classify_segment, dead_words, edge_pool_chunks,
 };
 use super::lattice::{Lattice, LatticeStatus, Pass};
 use super::prm::{ON_THE_GO_NODES, add_sensed_nodes, insert_with_partner};
@@ -84,12 +84,18 @@ pub enum EdgeCaseStatus {
     NoPath,
 }
 
-/// Map, roadmap, D* Lite and cost model of one mission.
+/// Map, roadmap, D* Lite and cost model of one mission. `N`, `E` and `D` are the roadmap's
+/// capacity ([`Roadmap`]; the board's by default); D* Lite holds as many nodes.
 #[derive(Debug, Clone)]
-pub struct Planner<M> {
+pub struct Planner<
+    M,
+    const N: usize = BOARD_ROADMAP_NODES,
+    const E: usize = { edge_pool_chunks(BOARD_ROADMAP_NODES) },
+    const D: usize = { dead_words(BOARD_ROADMAP_NODES) },
+> {
     map: VoxelMap,
-    roadmap: Roadmap,
-    dstar: DStarLite<MAX_NODES>,
+    roadmap: Roadmap<N, E, D>,
+    dstar: DStarLite<N>,
     model: M,
     rng: Pcg32,
     lattice: Lattice,
@@ -100,9 +106,9 @@ pub struct Planner<M> {
     stats_recycled: u32,
 }
 
-impl<M: EdgeCostModel> Planner<M> {
+impl<M: EdgeCostModel, const N: usize, const E: usize, const D: usize> Planner<M, N, E, D> {
     /// A planner over `map` and the pre-processed `roadmap`; `seed` drives PRM on the go.
-    pub fn new(map: VoxelMap, roadmap: Roadmap, model: M, seed: u64) -> Self {
+    pub fn new(map: VoxelMap, roadmap: Roadmap<N, E, D>, model: M, seed: u64) -> Self {
         Self {
             map,
             roadmap,
@@ -123,17 +129,17 @@ impl<M: EdgeCostModel> Planner<M> {
     }
 
     /// The roadmap.
-    pub fn roadmap(&self) -> &Roadmap {
+    pub fn roadmap(&self) -> &Roadmap<N, E, D> {
         &self.roadmap
     }
 
     /// The D* Lite state.
-    pub fn dstar(&self) -> &DStarLite<MAX_NODES> {
+    pub fn dstar(&self) -> &DStarLite<N> {
         &self.dstar
     }
 
     /// The graph D* Lite searches.
-    pub fn graph(&self) -> CostedRoadmap<'_, M> {
+    pub fn graph(&self) -> CostedRoadmap<'_, M, N, E, D> {
         CostedRoadmap {
             roadmap: &self.roadmap,
             model: &self.model,
@@ -222,7 +228,7 @@ impl<M: EdgeCostModel> Planner<M> {
         } else {
             self.voxels_changed(&scan_update.changed)?
         };
-        let added = add_sensed_nodes::<ON_THE_GO_NODES>(
+        let added = add_sensed_nodes::<ON_THE_GO_NODES, N, E, D>(
             &mut self.roadmap,
             &self.map,
             &self.model,
@@ -261,10 +267,10 @@ impl<M: EdgeCostModel> Planner<M> {
         let mut repriced: Vec<([NodeId; 2], EdgeClass), CHANGED_EDGES_CAPACITY> = Vec::new();
         let mut overflow = false;
         for &voxel in changed {
-            let mut near: Vec<NodeId, MAX_NODES> = Vec::new();
+            let mut near: Vec<NodeId, N> = Vec::new();
             self.roadmap
                 .for_each_node_within(voxel, reach * reach, |n| {
-                    let _ = near.push(n); // at most MAX_NODES nodes exist
+                    let _ = near.push(n); // at most N nodes exist
                 });
             for node in near {
                 let mut i = 0;
@@ -366,7 +372,7 @@ impl<M: EdgeCostModel> Planner<M> {
 
     /// Makes room for one node when the roadmap is full: removes a recyclable node
     /// (`Roadmap::is_recyclable`: every edge blocked, as inside confirmed rock) that is none
-    /// of the search's or the mission's endpoints. Scans at most [`MAX_NODES`] ids from where
+    /// of the search's or the mission's endpoints. Scans at most `N` ids from where
     /// the last scan stopped. Returns true when a node was removed.
     fn recycle_one(&mut self) -> bool {
         let count = self.roadmap.node_count();
@@ -379,7 +385,7 @@ impl<M: EdgeCostModel> Planner<M> {
             self.pinned[0],
             self.pinned[1],
         ];
-        for _ in 0..count.min(MAX_NODES) {
+        for _ in 0..count.min(N) {
             let node = (self.recycle_cursor % count) as NodeId;
             self.recycle_cursor = self.recycle_cursor.wrapping_add(1);
             if !protected.contains(&Some(node)) && self.roadmap.is_recyclable(node) {
@@ -582,7 +588,7 @@ struct Trace {
 mod tests {
     extern crate std;
     use super::*;
-    use crate::planning::graph::{CostPolicy, VehicleMode};
+    use crate::planning::graph::{BoardRoadmap, CostPolicy, VehicleMode};
     use crate::planning::prm::{build_roadmap, equal_density_node_count};
     use crate::planning::test_support::{LinearModel, close, dijkstra, map_with};
     use crate::planning::voxel::Occupancy;
@@ -609,7 +615,7 @@ mod tests {
         ) {
             let map = map_with([12, 12, 8], last_air, &[]);
             let mode = mode_of(mode);
-            let mut roadmap = Box::new(Roadmap::new(&map, r, mode, CostPolicy::Modified, &LinearModel));
+            let mut roadmap = Box::new(BoardRoadmap::new(&map, r, mode, CostPolicy::Modified, &LinearModel));
             let mut rng = Pcg32::seed_from_u64(seed);
             build_roadmap(&mut roadmap, &map, &LinearModel, nodes, &mut rng).expect("fits");
             prop_assume!(roadmap.capacity_exceeded().is_none());
@@ -662,7 +668,7 @@ mod tests {
             let assumed: std::vec::Vec<Voxel> = assumed.into_iter().map(|c| Voxel::new(c[0], c[1], c[2] % 4)).collect();
             let map = map_with([10, 10, 4], 1, &assumed);
             let policy = if plain { CostPolicy::Plain } else { CostPolicy::Modified };
-            let mut roadmap = Box::new(Roadmap::new(&map, 2.0, VehicleMode::Hybrid, policy, &LinearModel));
+            let mut roadmap = Box::new(BoardRoadmap::new(&map, 2.0, VehicleMode::Hybrid, policy, &LinearModel));
             let mut rng = Pcg32::seed_from_u64(seed);
             build_roadmap(&mut roadmap, &map, &LinearModel, 40, &mut rng).expect("fits");
             let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, seed));
@@ -696,7 +702,7 @@ mod tests {
                 1..6),
         ) {
             let map = map_with([10, 10, 4], 1, &[]);
-            let mut roadmap = Box::new(Roadmap::new(&map, 2.0, VehicleMode::Hybrid, CostPolicy::Modified, &LinearModel));
+            let mut roadmap = Box::new(BoardRoadmap::new(&map, 2.0, VehicleMode::Hybrid, CostPolicy::Modified, &LinearModel));
             let mut rng = Pcg32::seed_from_u64(seed);
             build_roadmap(&mut roadmap, &map, &LinearModel, 40, &mut rng).expect("fits");
             let mut planner = Box::new(Planner::new(map, *roadmap, LinearModel, seed));
@@ -707,7 +713,7 @@ mod tests {
                     *reading = crate::hal::RangeReading { distance, hit };
                 }
                 let _ = planner.sense(Voxel::new(at[0], at[1], at[2]), &scan, 6.0);
-                prop_assert!(planner.roadmap().node_count() <= MAX_NODES);
+                prop_assert!(planner.roadmap().node_count() <= BOARD_ROADMAP_NODES);
                 planner.plan(u32::MAX).expect("plans");
                 prop_assert!(!planner.path_cost().is_nan());
                 let graph = planner.graph();
@@ -723,7 +729,7 @@ mod tests {
     fn fig5(policy: CostPolicy) -> Box<Planner<LinearModel>> {
         let wall: std::vec::Vec<Voxel> = (1..5).map(|j| Voxel::new(5, j, 0)).collect();
         let map = map_with([10, 5, 1], 0, &wall);
-        let mut roadmap = Box::new(Roadmap::new(
+        let mut roadmap = Box::new(BoardRoadmap::new(
             &map,
             1.5,
             VehicleMode::AirOnly,
@@ -796,17 +802,58 @@ mod tests {
         assert!(close(modified.path_cost(), expected));
     }
 
+    /// Fills `roadmap` (node radius 0: no edges) with as many nodes as it holds; the next one
+    /// is refused as a full container.
+    fn fill_to_capacity<const N: usize, const E: usize, const D: usize>(
+        roadmap: &mut Roadmap<N, E, D>,
+        map: &VoxelMap,
+    ) {
+        assert_eq!(Roadmap::<N, E, D>::NODES, N);
+        assert_eq!(roadmap.free_edge_chunks(), edge_pool_chunks(N));
+        for index in 0..N {
+            let v = map.voxel_at_index(index).expect("in map");
+            roadmap.insert_node(map, &LinearModel, v).expect("fits");
+        }
+        assert_eq!(roadmap.capacity_exceeded(), None);
+        let extra = map.voxel_at_index(N).expect("in map");
+        assert_eq!(
+            roadmap.insert_node(map, &LinearModel, extra),
+            Err(InsertError::Capacity(CapacityExceeded::Nodes))
+        );
+        assert_eq!(roadmap.node_count(), N);
+    }
+
+    /// The capacity is the roadmap's const parameter: the large roadmap holds twice the
+    /// board's nodes and edge chunks, the board's keeps its size.
+    #[test]
+    fn the_large_roadmap_holds_twice_the_boards_nodes() {
+        use crate::planning::graph::{LARGE_ROADMAP_NODES, LargeRoadmap};
+        let map = map_with([64, 64, 16], 7, &[]);
+        let (mode, policy) = (VehicleMode::Hybrid, CostPolicy::Modified);
+        let mut board = Box::new(BoardRoadmap::new(&map, 0.0, mode, policy, &LinearModel));
+        fill_to_capacity(&mut board, &map);
+        let mut large = Box::new(LargeRoadmap::new(&map, 0.0, mode, policy, &LinearModel));
+        fill_to_capacity(&mut large, &map);
+        assert_eq!(LARGE_ROADMAP_NODES, 2 * BOARD_ROADMAP_NODES);
+        // Everything but the bucket grid (2 KiB) and the fixed fields doubles.
+        let (b, l) = (
+            core::mem::size_of::<BoardRoadmap>(),
+            core::mem::size_of::<LargeRoadmap>(),
+        );
+        assert!(l > 2 * b - 4096 && l < 2 * b, "{b} B, {l} B");
+    }
+
     #[test]
     fn capacity_overflow_is_reported() {
         let map = map_with([64, 64, 16], 7, &[]);
-        let mut roadmap = Box::new(Roadmap::new(
+        let mut roadmap = Box::new(BoardRoadmap::new(
             &map,
             0.0,
             VehicleMode::Hybrid,
             CostPolicy::Modified,
             &LinearModel,
         ));
-        for index in 0..MAX_NODES {
+        for index in 0..BOARD_ROADMAP_NODES {
             roadmap
                 .insert_node(
                     &map,
@@ -816,17 +863,17 @@ mod tests {
                 .expect("fits");
         }
         assert_eq!(roadmap.capacity_exceeded(), None);
-        let extra = map.voxel_at_index(MAX_NODES).expect("in map");
+        let extra = map.voxel_at_index(BOARD_ROADMAP_NODES).expect("in map");
         assert_eq!(
             roadmap.insert_node(&map, &LinearModel, extra),
             Err(InsertError::Capacity(CapacityExceeded::Nodes))
         );
         assert_eq!(roadmap.capacity_exceeded(), Some(CapacityExceeded::Nodes));
-        assert_eq!(roadmap.node_count(), MAX_NODES);
+        assert_eq!(roadmap.node_count(), BOARD_ROADMAP_NODES);
 
         // Every voxel of a dense block joined to its nearest within 3 m: the shared edge pool
         // fills; the node that met the full pool is kept with the edges it got, reported.
-        let mut dense = Box::new(Roadmap::new(
+        let mut dense = Box::new(BoardRoadmap::new(
             &map,
             3.0,
             VehicleMode::AirOnly,
@@ -834,7 +881,7 @@ mod tests {
             &LinearModel,
         ));
         let mut last = Ok(0);
-        for index in 0..MAX_NODES {
+        for index in 0..BOARD_ROADMAP_NODES {
             last = dense.insert_node(
                 &map,
                 &LinearModel,
@@ -862,7 +909,7 @@ mod tests {
     #[test]
     fn corridor_with_every_voxel_a_node_strands_none() {
         let map = map_with([48, 3, 3], 2, &[]);
-        let mut roadmap = Box::new(Roadmap::new(
+        let mut roadmap = Box::new(BoardRoadmap::new(
             &map,
             4.0,
             VehicleMode::AirOnly,
@@ -896,7 +943,7 @@ mod tests {
     /// A 12 x 3 x 1 air corridor with an empty roadmap, mission from one end to the other.
     fn corridor_planner() -> Box<Planner<LinearModel>> {
         let map = map_with([12, 3, 1], 0, &[]);
-        let roadmap = Box::new(Roadmap::new(
+        let roadmap = Box::new(BoardRoadmap::new(
             &map,
             1.5,
             VehicleMode::AirOnly,
@@ -1007,7 +1054,7 @@ mod tests {
                 map.set_state(Voxel::new(i, 0, k), VoxelState::ConfirmedObstacle);
             }
         }
-        let roadmap = Box::new(Roadmap::new(
+        let roadmap = Box::new(BoardRoadmap::new(
             &map,
             1.5,
             VehicleMode::Hybrid,
@@ -1056,6 +1103,7 @@ mod ram_budget {
     extern crate std;
     use super::*;
     use crate::planning::energy::EnergyTable;
+    use crate::planning::graph::BoardRoadmap;
 
     /// The planner's static RAM budget on the STM32F405: 112 KiB of its 128 KiB SRAM, the
     /// other 16 KiB left for DMA buffers (the flight stack and the stacks live in CCM).
@@ -1065,8 +1113,8 @@ mod ram_budget {
     #[test]
     fn map_graph_lattice_and_dstar_fit_the_planner_budget() {
         let map = core::mem::size_of::<VoxelMap>();
-        let roadmap = core::mem::size_of::<Roadmap>();
-        let dstar = core::mem::size_of::<DStarLite<MAX_NODES>>();
+        let roadmap = core::mem::size_of::<BoardRoadmap>();
+        let dstar = core::mem::size_of::<DStarLite<BOARD_ROADMAP_NODES>>();
         let lattice = core::mem::size_of::<Lattice>();
         let planner = core::mem::size_of::<Planner<EnergyTable<'static>>>();
         let mission = core::mem::size_of::<crate::mission::Mission<EnergyTable<'static>>>();

@@ -8,7 +8,7 @@ use heapless::Vec;
 use rand::Rng;
 
 use super::dstar::NodeId;
-use super::graph::{EdgeCostModel, InsertError, MAX_NODES, Roadmap, VehicleMode};
+use super::graph::{EdgeCostModel, InsertError, Roadmap, VehicleMode};
 use super::voxel::{Occupancy, Voxel, VoxelMap, VoxelState, WaterLevel};
 
 /// Nodes PRM on the go adds per scan.
@@ -16,9 +16,11 @@ pub const ON_THE_GO_NODES: usize = 4;
 /// PRM on the go adds no node within this squared distance (voxels^2) of an existing node:
 /// a scan of ground already covered adds nothing, so revisits do not fill the roadmap.
 pub const ON_THE_GO_SPACING_SQ: i64 = 2;
-/// PRM on the go stops adding nodes once the roadmap holds this many, keeping the rest of
-/// [`MAX_NODES`] for the edge case's chains (`planning::lattice`).
-pub const ON_THE_GO_NODE_LIMIT: usize = MAX_NODES - MAX_NODES / 8;
+/// PRM on the go stops adding nodes once a roadmap of `capacity` nodes holds this many,
+/// keeping the last eighth for the edge case's chains (`planning::lattice`).
+pub const fn on_the_go_node_limit(capacity: usize) -> usize {
+    capacity - capacity / 8
+}
 
 /// Uniform integer in `0..bound` (rejection sampling, exact); 0 when `bound` is 0.
 pub fn uniform_below(rng: &mut impl Rng, bound: u32) -> u32 {
@@ -115,8 +117,8 @@ pub fn transition_partner(level: WaterLevel, v: Voxel) -> Option<Voxel> {
 /// when that is a node candidate, so every node at the surface can try the vertical
 /// crossing (paper Section III-B allows only vertical transitions; sampled independently,
 /// two nodes almost never share a column). Returns the node at `v`.
-pub fn insert_with_partner(
-    roadmap: &mut Roadmap,
+pub fn insert_with_partner<const N: usize, const E: usize, const D: usize>(
+    roadmap: &mut Roadmap<N, E, D>,
     map: &VoxelMap,
     model: &impl EdgeCostModel,
     v: Voxel,
@@ -148,8 +150,8 @@ pub struct BuildReport {
 /// and joins them (pre-processing of paper Section III-B; surface voxels come with their
 /// partner across the surface). A full container stops the build with the error, which the
 /// roadmap also keeps.
-pub fn build_roadmap(
-    roadmap: &mut Roadmap,
+pub fn build_roadmap<const N: usize, const E: usize, const D: usize>(
+    roadmap: &mut Roadmap<N, E, D>,
     map: &VoxelMap,
     model: &impl EdgeCostModel,
     node_count: usize,
@@ -174,9 +176,9 @@ pub fn build_roadmap(
 
 /// PRM on the go: adds up to `count` nodes drawn from `sensed` (voxels a scan saw free)
 /// that lie in the vehicle's media with no node within [`ON_THE_GO_SPACING_SQ`], while the
-/// roadmap holds fewer than [`ON_THE_GO_NODE_LIMIT`] nodes. Returns the new nodes.
-pub fn add_sensed_nodes<const C: usize>(
-    roadmap: &mut Roadmap,
+/// roadmap holds fewer than [`on_the_go_node_limit`] of its capacity. Returns the new nodes.
+pub fn add_sensed_nodes<const C: usize, const N: usize, const E: usize, const D: usize>(
+    roadmap: &mut Roadmap<N, E, D>,
     map: &VoxelMap,
     model: &impl EdgeCostModel,
     sensed: &[Voxel],
@@ -185,13 +187,13 @@ pub fn add_sensed_nodes<const C: usize>(
 ) -> Result<Vec<NodeId, C>, InsertError> {
     let mut added = Vec::new();
     let level = map.water_level();
-    let eligible = |r: &Roadmap, v: &Voxel| {
+    let eligible = |r: &Roadmap<N, E, D>, v: &Voxel| {
         let mut near = false;
         r.for_each_node_within(*v, ON_THE_GO_SPACING_SQ, |_| near = true);
         r.mode().allows(level.medium_of(*v)) && !near
     };
     for _ in 0..count.min(C) {
-        if roadmap.live_node_count() >= ON_THE_GO_NODE_LIMIT {
+        if roadmap.live_node_count() >= on_the_go_node_limit(N) {
             break;
         }
         let candidates = sensed.iter().filter(|v| eligible(roadmap, v)).count();

@@ -23,7 +23,7 @@ use firmware::planning::energy::EdgeCost;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use shared::Medium;
-use sitl::mission::{MissionRunner, MissionSpec, Vehicle};
+use sitl::mission::{MissionRunner, MissionSpec, RoadmapCapacity, Vehicle};
 
 use db::{CampaignDb, Definition, Identity, RunRecord};
 
@@ -314,6 +314,11 @@ pub struct RunArgs {
     /// parameters; both predictions are recorded for every run.
     #[arg(long, default_value = "stop-stop")]
     pub edge_cost: EdgeCost,
+    /// Roadmap node capacity of the planner: 1024 (the flight controller's) or 2048 (twice
+    /// that, with the edge pool to match; more than the STM32F405's SRAM holds). Recorded in
+    /// the parameters when it is not the board's.
+    #[arg(long, value_name = "NODES", default_value = "1024")]
+    pub roadmap_nodes: RoadmapCapacity,
     /// Inject the faults of this file into every mission: one fault per line,
     /// KIND[:PARAMS][@START[+DURATION]], `#` comments (docs/reliability.md). They are
     /// recorded in the campaign's parameters.

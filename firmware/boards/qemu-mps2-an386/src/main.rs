@@ -27,7 +27,7 @@ use firmware::mission::{Mission, MissionConfig, MissionStatus, Waypoint};
 use firmware::outcome::Outcome;
 use firmware::planning::dstar::NodeId;
 use firmware::planning::energy::EnergyTable;
-use firmware::planning::graph::{CostPolicy, MAX_NODES, Roadmap, VehicleMode};
+use firmware::planning::graph::{BOARD_ROADMAP_NODES, BoardRoadmap, CostPolicy, VehicleMode};
 use firmware::planning::planner::{PATH_CAPACITY, Planner};
 use firmware::planning::prm::build_roadmap;
 use heapless::Vec;
@@ -69,11 +69,11 @@ const RUNS: [RunSpec; 2] = [
         name: "default",
         roadmap_nodes: 640,
     },
-    // With the start and the goal the roadmap holds MAX_NODES: PRM on the go adds nothing and
+    // With the start and the goal the roadmap holds BOARD_ROADMAP_NODES: PRM on the go adds nothing and
     // every node of an edge-case chain has to recycle one inside confirmed rock.
     RunSpec {
         name: "full-roadmap",
-        roadmap_nodes: MAX_NODES - 2,
+        roadmap_nodes: BOARD_ROADMAP_NODES - 2,
     },
 ];
 
@@ -261,7 +261,7 @@ fn build_mission(
     roadmap_nodes: usize,
 ) -> Result<Mission<EnergyTable<'static>>, Failure> {
     let map = cave::prior_map().map_err(Failure::Map)?;
-    let mut roadmap = Roadmap::new(
+    let mut roadmap = BoardRoadmap::new(
         &map,
         R_MAX_EDGE_M,
         VehicleMode::Hybrid,
