@@ -4,22 +4,29 @@
 
 use super::harness::{self, CaveEnd, CaveProgress, CaveRecord, MissionStart};
 use super::setup::{Prepared, TruthSensors, prepare};
-use super::{MissionOptions, MissionRun, MissionSetupError, MissionSpec};
+use super::{MissionOptions, MissionRun, MissionSetupError, MissionSpec, RoadmapCapacity};
 use crate::sim::{DirectProgram, FirmwareView, Pilot, SimError, SimulatedHardware, Simulation};
 use firmware::cave::CaveMission;
 use firmware::commander::Command;
 use firmware::flight::{FlightMode, FlightStack};
 use firmware::hal::{MotorOutputs, SensorBus};
-use firmware::planning::dynamic_table::EdgeEnergy;
+use firmware::planning::energy::EdgeEnergy;
+use firmware::planning::graph::{
+    BOARD_ROADMAP_NODES, LARGE_ROADMAP_NODES, dead_words, edge_pool_chunks,
+};
 
-/// The cave application over the truth's range sensors.
-type DirectCaveMission<'a> = CaveMission<EdgeEnergy<'static>, TruthSensors<'a>>;
+/// The cave application over the truth's range sensors, with a roadmap of capacity `N`,
+/// `E`, `D` (`firmware::planning::graph::Roadmap`).
+type DirectCaveMission<'a, const N: usize, const E: usize, const D: usize> =
+    CaveMission<EdgeEnergy<'static>, TruthSensors<'a>, N, E, D>;
 
 /// Boxed: the autopilot (planner, map, roadmap) is too large to move around on the stack.
-impl<'a> DirectProgram for Box<DirectCaveMission<'a>> {
-    type Program = DirectCaveMission<'a>;
+impl<'a, const N: usize, const E: usize, const D: usize> DirectProgram
+    for Box<DirectCaveMission<'a, N, E, D>>
+{
+    type Program = DirectCaveMission<'a, N, E, D>;
 
-    fn program(&mut self) -> &mut DirectCaveMission<'a> {
+    fn program(&mut self) -> &mut DirectCaveMission<'a, N, E, D> {
         self
     }
 
@@ -36,15 +43,15 @@ impl<'a> DirectProgram for Box<DirectCaveMission<'a>> {
 }
 
 /// The direct firmware end of a cave mission.
-struct DirectCave<'a> {
-    sim: Simulation<Box<DirectCaveMission<'a>>>,
+struct DirectCave<'a, const N: usize, const E: usize, const D: usize> {
+    sim: Simulation<Box<DirectCaveMission<'a, N, E, D>>>,
     /// Nodes the autopilot reported flown so far.
     reached: u32,
     /// The start node, reported at the first poll.
     start: Option<[i32; 3]>,
 }
 
-impl Pilot for DirectCave<'_> {
+impl<const N: usize, const E: usize, const D: usize> Pilot for DirectCave<'_, N, E, D> {
     fn hardware(&self) -> &SimulatedHardware {
         &self.sim.hardware
     }
@@ -66,7 +73,7 @@ impl Pilot for DirectCave<'_> {
     }
 }
 
-impl CaveEnd for DirectCave<'_> {
+impl<const N: usize, const E: usize, const D: usize> CaveEnd for DirectCave<'_, N, E, D> {
     /// Arms and starts the autopilot's own mission (its goal was built in before take-off);
     /// there is no ground station to wait for.
     fn start_mission(&mut self, _goal: [f64; 3], start: MissionStart) -> Result<(), SimError> {
@@ -104,14 +111,32 @@ impl CaveEnd for DirectCave<'_> {
 
 /// Flies one cave mission in closed loop: the firmware's autopilot (mission logic, D* Lite,
 /// trajectory, control) called directly against the simulated vehicle in the cave (the
-/// campaign's runner; [`super::run_linked`] flies the same mission behind MAVLink).
+/// campaign's runner; [`super::run_linked`] flies the same mission behind MAVLink), with the
+/// roadmap capacity of `options.roadmap`.
 pub fn run(spec: &MissionSpec, options: &MissionOptions) -> Result<MissionRun, MissionSetupError> {
+    const BOARD: usize = BOARD_ROADMAP_NODES;
+    const LARGE: usize = LARGE_ROADMAP_NODES;
+    match options.roadmap {
+        RoadmapCapacity::Board => {
+            fly_direct::<BOARD, { edge_pool_chunks(BOARD) }, { dead_words(BOARD) }>(spec, options)
+        }
+        RoadmapCapacity::Large => {
+            fly_direct::<LARGE, { edge_pool_chunks(LARGE) }, { dead_words(LARGE) }>(spec, options)
+        }
+    }
+}
+
+/// [`run`] at the roadmap capacity `N`, `E`, `D`.
+fn fly_direct<const N: usize, const E: usize, const D: usize>(
+    spec: &MissionSpec,
+    options: &MissionOptions,
+) -> Result<MissionRun, MissionSetupError> {
     let Prepared {
         scenario,
         autopilot,
         config,
         initial,
-    } = prepare(spec, options)?;
+    } = prepare::<N, E, D>(spec, options)?;
     if options.faults.has(crate::faults::FaultLayer::Link) {
         return Err(MissionSetupError::Setup(
             "link faults need a MAVLink link (--link inproc|udp|tcp), not --link direct".into(),

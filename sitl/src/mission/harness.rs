@@ -59,8 +59,13 @@ pub trait CaveEnd: Pilot {
 
 impl CaveRecord {
     /// The records of `autopilot`.
-    pub fn of<M: firmware::planning::graph::EdgeCostModel>(
-        autopilot: &firmware::autopilot::Autopilot<M>,
+    pub fn of<
+        M: firmware::planning::graph::EdgeCostModel,
+        const N: usize,
+        const E: usize,
+        const D: usize,
+    >(
+        autopilot: &firmware::autopilot::Autopilot<M, N, E, D>,
     ) -> Self {
         CaveRecord {
             outcome: autopilot.outcome(),

@@ -14,7 +14,7 @@ use shared::mavlink::aqwua::{AQWUA_RANGE_PROBE_DATA, AqwuaRangeRequestKind};
 
 /// The firmware vehicle of a cave mission.
 pub type CaveVehicle = firmware::link::Vehicle<
-    firmware::link::CaveProgram<firmware::planning::dynamic_table::EdgeEnergy<'static>>,
+    firmware::link::CaveProgram<firmware::planning::energy::EdgeEnergy<'static>>,
 >;
 
 /// What the firmware recorded of a linked mission, read from it after the flight (as from
@@ -306,6 +306,12 @@ pub fn run_linked(
 
     if let Some(why) = unsupported_link(&link.link) {
         return Err(MissionSetupError::Unsupported(why.to_string()));
+    }
+    if options.roadmap != super::RoadmapCapacity::Board {
+        return Err(MissionSetupError::Unsupported(format!(
+            "a mission over MAVLink flies the board's roadmap capacity ({} nodes); use --link direct",
+            firmware::planning::graph::BOARD_ROADMAP_NODES
+        )));
     }
     let Prepared {
         scenario,

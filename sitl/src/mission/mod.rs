@@ -1,6 +1,7 @@
 //! Cave missions (paper Sections III-IV): what one mission is and what it produced.
 
 use firmware::outcome::Outcome;
+use firmware::planning::graph::{BOARD_ROADMAP_NODES, LARGE_ROADMAP_NODES};
 use shared::Medium;
 
 mod direct;
@@ -107,9 +108,30 @@ pub trait MissionRunner: Sync {
     fn parameters_json(&self) -> String;
 }
 
-/// Roadmap node capacity of the flight controller's build (`firmware::planning::graph`
-/// without the `large-roadmap` feature).
-pub const BOARD_ROADMAP_NODES: usize = 1024;
+/// The roadmap capacity a mission plans with (`firmware::planning::graph::Roadmap`'s const
+/// parameters), picked at run time (`tools campaign --roadmap-nodes 1024|2048`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum)]
+pub enum RoadmapCapacity {
+    /// The flight controller's: [`BOARD_ROADMAP_NODES`] (1024) nodes.
+    #[default]
+    #[value(name = "1024")]
+    Board,
+    /// Twice the board's: [`LARGE_ROADMAP_NODES`] (2048) nodes and the edge pool to match,
+    /// for campaigns on a PC (the planner no longer fits the STM32F405's SRAM).
+    #[value(name = "2048")]
+    Large,
+}
+
+impl RoadmapCapacity {
+    /// Node capacity.
+    pub fn nodes(self) -> usize {
+        match self {
+            RoadmapCapacity::Board => BOARD_ROADMAP_NODES,
+            RoadmapCapacity::Large => LARGE_ROADMAP_NODES,
+        }
+    }
+}
+
 /// Ticks of the alignment on the stand before arming.
 pub const ALIGNMENT_TICKS: u32 = 1000;
 /// Longest simulated mission, s: far beyond any battery (the runs end on energy first).
@@ -142,7 +164,10 @@ pub struct MissionOptions {
     /// Injected faults (none by default), realised from the cave seed.
     pub faults: crate::faults::FaultPlan,
     /// The edge cost the planner uses (both predictions are recorded whatever it is).
-    pub edge_cost: firmware::planning::dynamic_table::EdgeCost,
+    pub edge_cost: firmware::planning::energy::EdgeCost,
+    /// The planner's roadmap capacity (the board's by default; a linked mission flies only
+    /// the board's).
+    pub roadmap: RoadmapCapacity,
 }
 
 impl Default for MissionOptions {
@@ -155,7 +180,8 @@ impl Default for MissionOptions {
             trace: false,
             progress: false,
             faults: crate::faults::FaultPlan::NONE,
-            edge_cost: firmware::planning::dynamic_table::EdgeCost::StopStop,
+            edge_cost: firmware::planning::energy::EdgeCost::StopStop,
+            roadmap: RoadmapCapacity::Board,
         }
     }
 }
@@ -271,7 +297,7 @@ impl MissionRunner for ClosedLoopRunner {
             "edge_cost": self.options.edge_cost.name(),
             "battery_j": self.options.battery_j,
             "sensors": if self.options.sensors == crate::sensors::SensorConfig::ideal() { "ideal" } else { "default" },
-            "flight_parameter_hash": firmware::planning::energy_table::flight_parameter_hash(&self.options.params, &firmware::flight::FlightConfig::default()),
+            "flight_parameter_hash": firmware::flight::flight_parameter_hash(&self.options.params, &firmware::flight::FlightConfig::default()),
         });
         // Recorded only when there are faults, so fault-free databases keep their identity.
         if !self.options.faults.is_empty()
@@ -280,7 +306,7 @@ impl MissionRunner for ClosedLoopRunner {
             map.insert("faults".into(), self.options.faults.to_string().into());
         }
         // Recorded only when it is not the board's, for the same reason.
-        let capacity = firmware::planning::graph::MAX_NODES;
+        let capacity = self.options.roadmap.nodes();
         if capacity != BOARD_ROADMAP_NODES
             && let Some(map) = parameters.as_object_mut()
         {

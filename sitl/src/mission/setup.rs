@@ -60,29 +60,30 @@ impl firmware::autopilot::RangeSensors for TruthSensors<'_> {
 }
 
 /// The firmware's mission program: the autopilot priced by the embedded energy tables
-/// (stop-stop, or dynamic with `--edge-cost dynamic`).
-pub type CaveAutopilot =
-    firmware::autopilot::Autopilot<firmware::planning::dynamic_table::EdgeEnergy<'static>>;
+/// (stop-stop, or dynamic with `--edge-cost dynamic`), with a roadmap of capacity `N`, `E`,
+/// `D` (`firmware::planning::graph::Roadmap`).
+pub type CaveAutopilot<const N: usize, const E: usize, const D: usize> =
+    firmware::autopilot::Autopilot<firmware::planning::energy::EdgeEnergy<'static>, N, E, D>;
 
 /// A mission ready for take-off: the scenario, the firmware's autopilot (with its prior map
 /// and roadmap, as flashed before the flight), the simulated world and the start state.
-pub(crate) struct Prepared {
+pub(crate) struct Prepared<const N: usize, const E: usize, const D: usize> {
     pub(crate) scenario: crate::scenario::Scenario,
-    pub(crate) autopilot: Box<CaveAutopilot>,
+    pub(crate) autopilot: Box<CaveAutopilot<N, E, D>>,
     pub(crate) config: crate::sim::SimConfig,
     pub(crate) initial: crate::physics::RigidBodyState,
 }
 
-pub(crate) fn prepare(
+pub(crate) fn prepare<const N: usize, const E: usize, const D: usize>(
     spec: &MissionSpec,
     options: &MissionOptions,
-) -> Result<Prepared, MissionSetupError> {
+) -> Result<Prepared<N, E, D>, MissionSetupError> {
     use crate::physics::{PhysicsConfig, RigidBodyState};
     use crate::sim::SimConfig;
     use firmware::autopilot::Autopilot;
     use firmware::flight::FlightStack;
     use firmware::mission::Mission;
-    use firmware::planning::dynamic_table::EdgeEnergy;
+    use firmware::planning::energy::EdgeEnergy;
 
     let scenario = crate::scenario::prepare(spec.seed, spec.problem, spec.vehicle)
         .map_err(MissionSetupError::Scenario)?;
