@@ -60,7 +60,11 @@ fn panel(title: &str, y_label: &str, series: Vec<Series>) -> Panel {
 
 /// Draws the seven panels of the appendix figure (position, orientation, velocity, body
 /// rates, acceleration, motor RPM, energy; observed solid, target dashed) into `path`.
-pub fn appendix_figure(path: &Path, title: &str, trace: &[TraceSample]) -> anyhow::Result<()> {
+pub fn appendix_figure(
+    path: &Path,
+    title: &str,
+    trace: &[TraceSample],
+) -> Result<(), crate::output::OutputError> {
     let energy = vec![Series {
         label: "energy".to_string(),
         colour: 0,
@@ -104,7 +108,10 @@ pub fn appendix_figure(path: &Path, title: &str, trace: &[TraceSample]) -> anyho
 }
 
 /// Writes the trace as CSV with a header row.
-pub fn write_trace_csv(path: &Path, trace: &[TraceSample]) -> anyhow::Result<()> {
+pub fn write_trace_csv(
+    path: &Path,
+    trace: &[TraceSample],
+) -> Result<(), crate::output::OutputError> {
     let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(
         out,

@@ -15,6 +15,7 @@ pub mod linked;
 pub mod maneuver;
 pub mod mission;
 pub mod mission_output;
+pub mod output;
 pub mod pass_through;
 pub mod physics;
 pub mod plot;

@@ -351,7 +351,7 @@ fn run_mission(args: &MissionArgs) {
     ensure_dir(&dir);
     let (run, linked) = fly_mission(args, &spec, &options, &dir);
     if let Err(e) = sitl::mission_output::write_all(&dir, &run) {
-        exit_failure(&e.context(format!("writing {}", dir.display())));
+        exit_failure(&anyhow::Error::new(e).context(format!("writing {}", dir.display())));
     }
     let r = &run.result;
     println!(
@@ -527,13 +527,13 @@ fn run_maneuver(
             to[2]
         );
         if let Err(e) = appendix_figure(&path, &title, &result.trace) {
-            exit_failure(&e.context(format!("writing {}", path.display())));
+            exit_failure(&anyhow::Error::new(e).context(format!("writing {}", path.display())));
         }
         println!("figure: {}", path.display());
     }
     if let Some(csv) = &common.csv {
         if let Err(e) = write_trace_csv(csv, &result.trace) {
-            exit_failure(&e.context(format!("writing {}", csv.display())));
+            exit_failure(&anyhow::Error::new(e).context(format!("writing {}", csv.display())));
         }
         println!("trace: {}", csv.display());
     }
@@ -627,14 +627,14 @@ fn run_crossing(common: &Common) -> CrossingReport {
             "surface crossing: h = -2 m -> +2 m -> -2 m (surface at h = 0)",
             &report.trace,
         ) {
-            exit_failure(&e.context(format!("writing {}", path.display())));
+            exit_failure(&anyhow::Error::new(e).context(format!("writing {}", path.display())));
         }
         println!("figure: {}", path.display());
     }
     if let Some(csv) = &common.csv
         && let Err(e) = write_trace_csv(csv, &report.trace)
     {
-        exit_failure(&e.context(format!("writing {}", csv.display())));
+        exit_failure(&anyhow::Error::new(e).context(format!("writing {}", csv.display())));
     }
     report
 }

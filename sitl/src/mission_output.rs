@@ -9,7 +9,7 @@ use std::io::Write;
 use std::path::Path;
 
 /// Writes `state.csv`, `cave.ply`, `route-slices.png` and `trajectory-3d.png` into `dir`.
-pub fn write_all(dir: &Path, run: &MissionRun) -> anyhow::Result<()> {
+pub fn write_all(dir: &Path, run: &MissionRun) -> Result<(), crate::output::OutputError> {
     write_state_csv(&dir.join("state.csv"), run)?;
     let mut ply = std::io::BufWriter::new(std::fs::File::create(dir.join("cave.ply"))?);
     run.scenario.cave.to_ply(&mut ply)?;
@@ -22,7 +22,7 @@ pub fn write_all(dir: &Path, run: &MissionRun) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write_state_csv(path: &Path, run: &MissionRun) -> anyhow::Result<()> {
+fn write_state_csv(path: &Path, run: &MissionRun) -> Result<(), crate::output::OutputError> {
     let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(
         out,
@@ -53,7 +53,7 @@ fn write_state_csv(path: &Path, run: &MissionRun) -> anyhow::Result<()> {
 }
 
 /// The flown trajectory in 3D through the cave's free voxels (h drawn upward as -h).
-fn trajectory_3d(path: &Path, run: &MissionRun) -> anyhow::Result<()> {
+fn trajectory_3d(path: &Path, run: &MissionRun) -> Result<(), crate::output::OutputError> {
     ensure_font();
     let cave = &run.scenario.cave;
     let [nx, ny, nh] = cave.dims;

@@ -81,7 +81,7 @@ pub fn draw_panels(
     panels: &[Panel],
     columns: usize,
     panel_size: (u32, u32),
-) -> anyhow::Result<()> {
+) -> Result<(), crate::output::OutputError> {
     ensure_font();
     let columns = columns.max(1);
     let rows = panels.len().div_ceil(columns).max(1);

@@ -59,6 +59,8 @@ pub enum ScenarioError {
     },
     /// The cave cannot host the problem (generation or endpoints failed).
     Cave(String),
+    /// The roadmap could not be built (a node did not fit its capacity).
+    Roadmap(firmware::planning::graph::InsertError),
 }
 
 impl fmt::Display for ScenarioError {
@@ -71,6 +73,7 @@ impl fmt::Display for ScenarioError {
                 problem.name()
             ),
             ScenarioError::Cave(why) => write!(f, "{why}"),
+            ScenarioError::Roadmap(e) => write!(f, "building the roadmap: {e}"),
         }
     }
 }
@@ -157,7 +160,7 @@ pub fn build_planner<M: EdgeCostModel + Clone, const N: usize, const E: usize, c
     problem: &Scenario,
     settings: &ScenarioSettings,
     model: &M,
-) -> anyhow::Result<Box<Planner<M, N, E, D>>> {
+) -> Result<Box<Planner<M, N, E, D>>, ScenarioError> {
     let map = &problem.prior;
     let mode = problem.vehicle.mode();
     let mut roadmap = Box::new(Roadmap::<N, E, D>::new(
@@ -169,8 +172,7 @@ pub fn build_planner<M: EdgeCostModel + Clone, const N: usize, const E: usize, c
     ));
     let nodes = equal_density_node_count(map, mode, settings.hybrid_nodes);
     let mut rng = Pcg32::seed_from_u64(problem.cave.seed);
-    build_roadmap(&mut roadmap, map, model, nodes, &mut rng)
-        .map_err(|e| anyhow::anyhow!("building the roadmap: {e}"))?;
+    build_roadmap(&mut roadmap, map, model, nodes, &mut rng).map_err(ScenarioError::Roadmap)?;
     Ok(Box::new(Planner::new(
         (**map).clone(),
         *roadmap,

@@ -84,7 +84,7 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     group.bench_function("prm_build", |b| {
         b.iter(|| {
-            let planner: anyhow::Result<Box<Planner<_>>> =
+            let planner: Result<Box<Planner<_>>, sitl::scenario::ScenarioError> =
                 build_planner(&problem, &settings, &model);
             black_box(planner.map(|p| p.roadmap().edge_count()))
         })

@@ -10,7 +10,8 @@ use clap::Parser;
 use firmware::outcome::{Container, Outcome};
 use rusqlite::Connection;
 use shared::Medium;
-use sitl::mission::{MissionResult, MissionRunner, MissionSpec, Vehicle};
+use sitl::mission::{MissionResult, MissionRunner, MissionSetupError, MissionSpec, Vehicle};
+use sitl::scenario::ScenarioError;
 use tools::campaign::db::{CampaignDb, Identity, RunRecord, SCHEMA_VERSION, StoredRun, key_of};
 use tools::campaign::outcomes::{Connected, Connectivity, connectivity};
 use tools::campaign::report::{self, Report};
@@ -49,12 +50,12 @@ impl TestRunner {
 }
 
 impl MissionRunner for TestRunner {
-    fn run(&self, spec: &MissionSpec) -> Result<MissionResult, String> {
+    fn run(&self, spec: &MissionSpec) -> Result<MissionResult, MissionSetupError> {
         if spec.problem == Medium::Water && spec.seed.is_multiple_of(7) {
-            return Err(format!(
+            return Err(MissionSetupError::Scenario(ScenarioError::Cave(format!(
                 "cave {} has no free water near the x boundary",
                 spec.seed
-            ));
+            ))));
         }
         if spec.seed == 10 && spec.vehicle == Vehicle::Air {
             panic!("simulated crash");
@@ -227,7 +228,9 @@ fn schema_holds_one_row_per_run_with_every_field() {
         if record.outcome.is_ok() {
             assert_eq!(
                 record.outcome,
-                TestRunner::new().run(&record.spec),
+                TestRunner::new()
+                    .run(&record.spec)
+                    .map_err(|e| e.to_string()),
                 "stored result equals the runner's"
             );
         }

@@ -3,7 +3,6 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use anyhow::anyhow;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 use shared::Medium;
@@ -35,12 +34,11 @@ const TITLE: i32 = 18;
 /// Height of the legend strip, px.
 const LEGEND: i32 = 40;
 
-fn font_registered() -> anyhow::Result<()> {
+fn font_registered() -> Result<(), crate::output::OutputError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok =
         *REGISTERED.get_or_init(|| register_font(FONT_FAMILY, FontStyle::Normal, FONT).is_ok());
-    ok.then_some(())
-        .ok_or_else(|| anyhow!("the bundled font did not load"))
+    ok.then_some(()).ok_or(crate::output::OutputError::Font)
 }
 
 /// One slice: a title and a voxel lookup from panel cell (column, row) to `(i, j, k)`.
@@ -60,7 +58,7 @@ impl Cave {
     /// blue, the water line drawn on the vertical slices, and the voxels where the prior map
     /// differs from the truth in red (prior free, truly rock) or orange (prior rock, truly
     /// free). Writes a PNG to `path`.
-    pub fn write_slices_png(&self, path: &Path) -> anyhow::Result<()> {
+    pub fn write_slices_png(&self, path: &Path) -> Result<(), crate::output::OutputError> {
         self.write_slices_png_with_route(path, &[])
     }
 
@@ -71,7 +69,7 @@ impl Cave {
         &self,
         path: &Path,
         route: &[[f64; 3]],
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), crate::output::OutputError> {
         font_registered()?;
         let [nx, ny, nh] = self.dims;
         let cell = (300 / nx).clamp(2, 8) as i32;
@@ -121,7 +119,9 @@ impl Cave {
             .collect();
 
         let root = BitMapBackend::new(path, (width as u32, height as u32)).into_drawing_area();
-        let draw_err = |e| anyhow!("drawing {}: {e}", path.display());
+        let draw_err = |e: DrawingAreaErrorKind<_>| {
+            crate::output::OutputError::Draw(format!("{}: {e}", path.display()))
+        };
         root.fill(&WHITE).map_err(draw_err)?;
         let title_style = (FONT_FAMILY, 14).into_font().color(&BLACK);
         for (column, slices) in [left, right].iter().enumerate() {
@@ -187,8 +187,9 @@ impl Cave {
                 .map_err(draw_err)?;
             x += 24 + 8 * label.len() as i32;
         }
-        root.present()
-            .map_err(|e| anyhow!("writing {}: {e}", path.display()))
+        root.present().map_err(|e| {
+            crate::output::OutputError::Draw(format!("writing {}: {e}", path.display()))
+        })
     }
 
     fn voxel_colour(&self, i: usize, j: usize, k: usize) -> RGBColor {

@@ -101,7 +101,7 @@ impl MissionResult {
 pub trait MissionRunner: Sync {
     /// Flies one mission. `Err` when the mission could not be flown at all (a cave that cannot
     /// host the problem, a simulator failure); the campaign records it and goes on.
-    fn run(&self, spec: &MissionSpec) -> Result<MissionResult, String>;
+    fn run(&self, spec: &MissionSpec) -> Result<MissionResult, MissionSetupError>;
     /// Version of the code that flies, recorded with every run.
     fn code_version(&self) -> String;
     /// Every parameter that shapes a result, as JSON; one campaign database holds one set.
@@ -278,10 +278,8 @@ pub struct ClosedLoopRunner {
 }
 
 impl MissionRunner for ClosedLoopRunner {
-    fn run(&self, spec: &MissionSpec) -> Result<MissionResult, String> {
-        run(spec, &self.options)
-            .map(|r| r.result)
-            .map_err(|e| e.to_string())
+    fn run(&self, spec: &MissionSpec) -> Result<MissionResult, MissionSetupError> {
+        run(spec, &self.options).map(|r| r.result)
     }
 
     fn code_version(&self) -> String {

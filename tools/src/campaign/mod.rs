@@ -152,7 +152,8 @@ fn fly(
     spec: &MissionSpec,
 ) -> Result<sitl::mission::MissionResult, String> {
     match catch_unwind(AssertUnwindSafe(|| runner.run(spec))) {
-        Ok(outcome) => outcome,
+        // The database records why a mission could not be flown as its words.
+        Ok(outcome) => outcome.map_err(|e| e.to_string()),
         Err(payload) => {
             let message = payload
                 .downcast_ref::<&str>()
