@@ -8,7 +8,6 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -17,6 +16,7 @@ use sitl::cave::{Domain, Neighbourhood};
 use sitl::mission::Vehicle;
 use sitl::scenario::{ScenarioSettings, build_planner, prepare};
 
+use crate::error::Error;
 use crate::plan::{PlanReport, fly};
 
 /// The four columns of the paper's table: (problem, vehicle).
@@ -103,14 +103,14 @@ pub fn fly_problem(seed: u64, problem: Medium, vehicle: Vehicle) -> ProblemRow {
     );
     let settings = ScenarioSettings::default();
     let flown = firmware::planning::energy::EnergyTable::embedded()
-        .map_err(|e| anyhow::anyhow!("embedded energy table: {e}"))
+        .map_err(Error::EmbeddedTable)
         .and_then(|model| {
             let planner = build_planner(&scenario, &settings, &model)?;
             fly(&scenario, planner, &model, &settings)
         });
     match flown {
         Ok(run) => row.run = Some(run),
-        Err(e) => row.error = Some(format!("{e:#}")),
+        Err(e) => row.error = Some(crate::error::chain(&e)),
     }
     row
 }
@@ -207,11 +207,11 @@ pub fn paired_saving(a: &[&ProblemRow], b: &[&ProblemRow]) -> (f64, usize) {
 }
 
 /// Runs `tools completeness`.
-pub fn run(args: &CompletenessArgs) -> anyhow::Result<()> {
+pub fn run(args: &CompletenessArgs) -> crate::error::Result<()> {
     let last = args
         .first_seed
         .checked_add(args.caves)
-        .context("--first-seed + --caves overflows")?;
+        .ok_or(Error::SeedRangeOverflow)?;
     let jobs: Vec<(u64, Medium, Vehicle)> = (args.first_seed..last)
         .flat_map(|seed| COLUMNS.iter().map(move |&(p, v)| (seed, p, v)))
         .collect();
@@ -225,7 +225,10 @@ pub fn run(args: &CompletenessArgs) -> anyhow::Result<()> {
             text.push_str(&serde_json::to_string(row)?);
             text.push('\n');
         }
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(path, text).map_err(|source| Error::Write {
+            path: path.clone(),
+            source,
+        })?;
     }
     let column = |p: Medium, v: Vehicle| -> Vec<&ProblemRow> {
         rows.iter()

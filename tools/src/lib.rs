@@ -2,5 +2,8 @@
 
 pub mod campaign;
 pub mod completeness;
+pub mod error;
 pub mod plan;
 pub mod soak;
+
+pub use error::{DbError, Error, Result};

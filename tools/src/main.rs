@@ -45,11 +45,11 @@ enum Command {
 fn main() {
     let cli: Cli = sitl::cli::parse_or_exit();
     let outcome = match &cli.command {
-        Command::Trajectory(args) => trajectory::run(args),
-        Command::Cave(args) => cave::run(args),
-        Command::EnergyTable(args) => energy_table::run(args),
-        Command::Plan(args) => plan::run(args),
-        Command::Completeness(args) => tools::completeness::run(args),
+        Command::Trajectory(args) => trajectory::run(args).map_err(anyhow::Error::from),
+        Command::Cave(args) => cave::run(args).map_err(anyhow::Error::from),
+        Command::EnergyTable(args) => energy_table::run(args).map_err(anyhow::Error::from),
+        Command::Plan(args) => plan::run(args).map_err(anyhow::Error::from),
+        Command::Completeness(args) => tools::completeness::run(args).map_err(anyhow::Error::from),
         Command::Supercover(args) => {
             supercover::run(args);
             Ok(())
@@ -68,10 +68,10 @@ fn main() {
                 },
             };
             runner.options.faults = tools::campaign::fault_plan(&args.run)
-                .unwrap_or_else(|e| sitl::cli::exit_bad_input(&format!("{e:#}")));
-            tools::campaign::run(args, Some(&runner))
+                .unwrap_or_else(|e| sitl::cli::exit_bad_input(&tools::error::chain(&e)));
+            tools::campaign::run(args, Some(&runner)).map_err(anyhow::Error::from)
         }
-        Command::Soak(args) => tools::soak::run(args),
+        Command::Soak(args) => tools::soak::run(args).map_err(anyhow::Error::from),
     };
     if let Err(error) = outcome {
         sitl::cli::exit_failure(&error);

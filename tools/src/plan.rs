@@ -14,7 +14,6 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context;
 use clap::{Args, ValueEnum};
 use firmware::mission::{
     EdgeCaseProcedure, Mission, MissionConfig, MissionStats, MissionStatus, Waypoint,
@@ -33,6 +32,8 @@ use sitl::scenario::{
     DEFAULT_HYBRID_NODES, DEFAULT_R_MAX_EDGE_M, DEFAULT_TICK_BUDGET, Scenario, ScenarioSettings,
     build_planner, prepare,
 };
+
+use crate::error::Error;
 
 /// Ticks after which a run is abandoned (a bug guard; real runs end far earlier).
 pub const TICK_LIMIT: u64 = 10_000_000;
@@ -133,14 +134,10 @@ pub fn initial_graph<M: EdgeCostModel + Clone>(
     planner: &Planner<M>,
     start: Voxel,
     goal: Voxel,
-) -> anyhow::Result<InitialGraph> {
+) -> crate::error::Result<InitialGraph> {
     let mut probe = Box::new(planner.clone());
-    let (s, g) = probe
-        .set_mission(start, goal)
-        .map_err(|e| anyhow::anyhow!("start and goal nodes: {e}"))?;
-    probe
-        .plan(u32::MAX)
-        .map_err(|e| anyhow::anyhow!("initial search: {e}"))?;
+    let (s, g) = probe.set_mission(start, goal).map_err(Error::Endpoints)?;
+    probe.plan(u32::MAX).map_err(Error::InitialSearch)?;
     let roadmap = probe.roadmap();
     let nodes = (0..roadmap.node_count())
         .filter_map(|n| roadmap.voxel(n as NodeId).map(Voxel::to_array))
@@ -233,10 +230,10 @@ pub fn fly<M: EdgeCostModel + Clone>(
     planner: Box<Planner<M>>,
     model: &M,
     settings: &ScenarioSettings,
-) -> anyhow::Result<PlanReport> {
+) -> crate::error::Result<PlanReport> {
     let mut mission = Box::new(
         Mission::new(*planner, problem.start, problem.goal, settings.mission)
-            .map_err(|e| anyhow::anyhow!("start and goal nodes: {e}"))?,
+            .map_err(Error::MissionEndpoints)?,
     );
     let (status, flown) = fly_mission(&mut mission, &problem.truth, model, settings)?;
     let at_start = mission.current() == mission.origin();
@@ -283,7 +280,7 @@ fn fly_mission<M: EdgeCostModel + Clone>(
     truth: &VoxelMap,
     model: &M,
     settings: &ScenarioSettings,
-) -> anyhow::Result<(Option<MissionStatus>, Flown)> {
+) -> crate::error::Result<(Option<MissionStatus>, Flown)> {
     let range = settings.mission.sensor_range_m;
     let origin = mission.origin();
     let mut flown = Flown {
@@ -326,7 +323,7 @@ fn fly_edge<M: EdgeCostModel + Clone>(
     range: f32,
     to: Waypoint,
     flown: &mut Flown,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let from = mission.current().voxel;
     let rock = Supercover::new(from, to.voxel).find(|c| truth.is_obstacle(c.voxel));
     flown.search_started = Instant::now();
@@ -337,7 +334,7 @@ fn fly_edge<M: EdgeCostModel + Clone>(
                 .planner()
                 .roadmap()
                 .base_cost(model, from, to.voxel)
-                .context("a flown edge has no stop-stop energy")?;
+                .ok_or(Error::UnpricedEdge)?;
             flown.graph_cost_j += f64::from(energy);
             flown.path_length_m += f64::from(from.distance_m(to.voxel));
             flown.voxels.push(to.voxel);
@@ -385,13 +382,12 @@ fn plan_report(
 }
 
 /// The edge costs `tools plan` uses: the embedded stop-stop energy table.
-fn energy_table() -> anyhow::Result<firmware::planning::energy::EnergyTable<'static>> {
-    firmware::planning::energy::EnergyTable::embedded()
-        .map_err(|e| anyhow::anyhow!("embedded energy table: {e}"))
+fn energy_table() -> crate::error::Result<firmware::planning::energy::EnergyTable<'static>> {
+    firmware::planning::energy::EnergyTable::embedded().map_err(Error::EmbeddedTable)
 }
 
 /// Runs `tools plan`.
-pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
+pub fn run(args: &PlanArgs) -> crate::error::Result<()> {
     let outputs = [&args.plot, &args.export_initial];
     if outputs[0].is_some() && outputs[0] == outputs[1] {
         sitl::cli::exit_bad_input("--plot and --export-initial name the same file");
@@ -459,11 +455,17 @@ pub fn run(args: &PlanArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write_json(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
-    let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+fn write_json(path: &Path, value: &impl Serialize) -> crate::error::Result<()> {
+    let file = File::create(path).map_err(|source| Error::Create {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let mut writer = BufWriter::new(file);
     serde_json::to_writer(&mut writer, value)
-        .map_err(anyhow::Error::from)
-        .and_then(|()| writer.flush().map_err(anyhow::Error::from))
-        .with_context(|| format!("writing {}", path.display()))
+        .map_err(std::io::Error::from)
+        .and_then(|()| writer.flush())
+        .map_err(|source| Error::Write {
+            path: path.to_path_buf(),
+            source,
+        })
 }

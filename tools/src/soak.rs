@@ -11,7 +11,6 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{RngExt, SeedableRng};
@@ -23,6 +22,7 @@ use sitl::linked::LinkOptions;
 use sitl::mission::{MissionOptions, MissionRun, MissionSetupError, MissionSpec, MissionStart};
 
 use crate::campaign::RUNS_PER_CAVE;
+use crate::error::Error;
 
 /// Cave seeds a soak mission draws from: `1..=CAVE_SEEDS`.
 pub const CAVE_SEEDS: u64 = 100_000;
@@ -689,10 +689,12 @@ impl SoakSummary {
 }
 
 /// Flies the soak of `args`, `jobs` missions at a time, with a progress bar on stderr.
-pub fn soak(args: &SoakArgs) -> anyhow::Result<SoakSummary> {
+pub fn soak(args: &SoakArgs) -> crate::error::Result<SoakSummary> {
     if args.link == SoakLink::Inproc {
-        std::fs::create_dir_all(&args.out)
-            .with_context(|| format!("creating {}", args.out.display()))?;
+        std::fs::create_dir_all(&args.out).map_err(|source| Error::Create {
+            path: args.out.clone(),
+            source,
+        })?;
     }
     let plans: Vec<SoakMission> = (0..args.missions)
         .map(|i| plan_mission(args.seed, i, args.link))
@@ -702,14 +704,14 @@ pub fn soak(args: &SoakArgs) -> anyhow::Result<SoakSummary> {
         ProgressStyle::with_template(
             "{elapsed_precise} [{bar:40}] {pos}/{len} missions, ETA {eta_precise}",
         )
-        .context("progress bar template")?
+        .map_err(Error::ProgressTemplate)?
         .progress_chars("=> "),
     );
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(jobs) = args.jobs {
         pool = pool.num_threads(usize::try_from(jobs).unwrap_or(usize::MAX));
     }
-    let pool = pool.build().context("starting the worker threads")?;
+    let pool = pool.build().map_err(Error::WorkerThreads)?;
     let started = Instant::now();
     let runs: Vec<MissionReport> = pool.install(|| {
         plans
@@ -727,14 +729,14 @@ pub fn soak(args: &SoakArgs) -> anyhow::Result<SoakSummary> {
 
 /// `tools soak`: flies, prints the table (and the JSON line with `--json`), and fails with
 /// the one-line cause when a mission panicked, a value was non-finite or a log unreadable.
-pub fn run(args: &SoakArgs) -> anyhow::Result<()> {
+pub fn run(args: &SoakArgs) -> crate::error::Result<()> {
     let summary = soak(args)?;
     print!("{}", summary.table());
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
     }
     if let Some(why) = summary.failure() {
-        bail!(why);
+        return Err(Error::SoakFailed(why));
     }
     Ok(())
 }

@@ -443,8 +443,8 @@ fn foreign_databases_are_refused_untouched() {
 }
 
 /// The one-line error of a refused campaign run or merge.
-fn one_line(error: anyhow::Error) -> String {
-    let text = format!("{error:#}");
+fn one_line(error: impl Into<anyhow::Error>) -> String {
+    let text = format!("{:#}", error.into());
     assert!(!text.contains('\n'), "{text}");
     text
 }

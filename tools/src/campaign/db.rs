@@ -9,11 +9,12 @@
 use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
 
-use anyhow::{Context, bail};
 use firmware::outcome::Outcome;
 use rusqlite::{Connection, OpenFlags, OptionalExtension, Row, params};
 use shared::Medium;
 use sitl::mission::{MissionResult, MissionSpec, Vehicle};
+
+use crate::error::DbError;
 
 /// `PRAGMA user_version` of the current schema.
 pub const SCHEMA_VERSION: i64 = 3;
@@ -225,25 +226,35 @@ fn pragma(connection: &Connection, name: &str) -> rusqlite::Result<i64> {
     connection.query_row(&format!("PRAGMA {name}"), [], |row| row.get(0))
 }
 
-fn read_meta(connection: &Connection, path: &Path) -> anyhow::Result<(Identity, Definition)> {
-    let meta = |key: &str| -> anyhow::Result<String> {
+fn read_meta(connection: &Connection, path: &Path) -> Result<(Identity, Definition), DbError> {
+    let meta = |key: &'static str| -> Result<String, DbError> {
         connection
             .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
             .optional()?
-            .with_context(|| format!("{}: meta table lacks '{key}'", path.display()))
+            .ok_or_else(|| DbError::MetaMissing {
+                path: path.to_path_buf(),
+                key,
+            })
     };
-    let number = |key: &str| -> anyhow::Result<u64> {
+    let number = |key: &'static str| -> Result<u64, DbError> {
         let text = meta(key)?;
-        text.parse()
-            .with_context(|| format!("{}: meta '{key}' is '{text}'", path.display()))
+        text.parse().map_err(|source| DbError::MetaNumber {
+            path: path.to_path_buf(),
+            key,
+            text: text.clone(),
+            source,
+        })
     };
     let shards = meta("shards")?
         .split(',')
         .map(|k| {
-            k.parse::<u64>()
-                .with_context(|| format!("{}: meta 'shards' holds '{k}'", path.display()))
+            k.parse::<u64>().map_err(|source| DbError::MetaShards {
+                path: path.to_path_buf(),
+                text: k.to_owned(),
+                source,
+            })
         })
-        .collect::<anyhow::Result<BTreeSet<u64>>>()?;
+        .collect::<Result<BTreeSet<u64>, DbError>>()?;
     Ok((
         Identity {
             parameters_json: meta("parameters_json")?,
@@ -259,7 +270,7 @@ fn read_meta(connection: &Connection, path: &Path) -> anyhow::Result<(Identity, 
 }
 
 /// Writes the definition's keys into the meta table (inserting or replacing them).
-fn write_definition(connection: &Connection, definition: &Definition) -> anyhow::Result<()> {
+fn write_definition(connection: &Connection, definition: &Definition) -> rusqlite::Result<()> {
     let held: Vec<String> = definition.shards.iter().map(u64::to_string).collect();
     connection.execute(
         "INSERT OR REPLACE INTO meta (key, value) VALUES ('first_seed', ?1), ('caves', ?2), \
@@ -275,22 +286,25 @@ fn write_definition(connection: &Connection, definition: &Definition) -> anyhow:
 }
 
 /// Checks that `connection` holds a campaign database of the current schema.
-fn check_schema(connection: &Connection, path: &Path) -> anyhow::Result<()> {
-    let application_id = pragma(connection, "application_id")
-        .with_context(|| format!("{} is not an SQLite database", path.display()))?;
+fn check_schema(connection: &Connection, path: &Path) -> Result<(), DbError> {
+    let application_id =
+        pragma(connection, "application_id").map_err(|source| DbError::NotSqlite {
+            path: path.to_path_buf(),
+            source,
+        })?;
     if application_id != APPLICATION_ID {
-        bail!(
-            "{} is not an AQWUA campaign database (application_id {application_id:#x})",
-            path.display()
-        );
+        return Err(DbError::NotCampaign {
+            path: path.to_path_buf(),
+            application_id,
+        });
     }
     let version = pragma(connection, "user_version")?;
     if version != SCHEMA_VERSION {
-        bail!(
-            "{} has campaign schema version {version}, this build reads version {SCHEMA_VERSION}; \
-             use another database file",
-            path.display()
-        );
+        return Err(DbError::SchemaVersion {
+            path: path.to_path_buf(),
+            version,
+            reads: SCHEMA_VERSION,
+        });
     }
     Ok(())
 }
@@ -301,8 +315,8 @@ fn now_ms() -> i64 {
         .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
 }
 
-fn seed_to_sql(seed: u64) -> anyhow::Result<i64> {
-    i64::try_from(seed).with_context(|| format!("cave seed {seed} exceeds SQLite's i64"))
+fn seed_to_sql(seed: u64) -> Result<i64, DbError> {
+    i64::try_from(seed).map_err(|source| DbError::SeedRange { seed, source })
 }
 
 fn record_from_row(row: &Row<'_>) -> rusqlite::Result<StoredRun> {
@@ -363,7 +377,7 @@ fn record_from_row(row: &Row<'_>) -> rusqlite::Result<StoredRun> {
     })
 }
 
-fn insert_row(connection: &Connection, record: &RunRecord) -> anyhow::Result<()> {
+fn insert_row(connection: &Connection, record: &RunRecord) -> Result<(), DbError> {
     let spec = &record.spec;
     let result = record.outcome.as_ref().ok();
     connection.execute(
@@ -410,7 +424,7 @@ impl CampaignDb {
         path: &Path,
         identity: &Identity,
         definition: &Definition,
-    ) -> anyhow::Result<CampaignDb> {
+    ) -> Result<CampaignDb, DbError> {
         if path.exists() {
             let db = CampaignDb::open_existing(path, OpenFlags::SQLITE_OPEN_READ_WRITE)?;
             let difference = identity_difference(&db.identity, identity)
@@ -425,16 +439,17 @@ impl CampaignDb {
                     })
                 });
             if let Some(difference) = difference {
-                bail!(
-                    "{} belongs to another campaign ({difference}: the database's vs this run's); \
-                     use another database file",
-                    path.display()
-                );
+                return Err(DbError::AnotherCampaign {
+                    path: path.to_path_buf(),
+                    difference,
+                });
             }
             return Ok(db);
         }
-        let mut connection = Connection::open(path)
-            .with_context(|| format!("creating database {}", path.display()))?;
+        let mut connection = Connection::open(path).map_err(|source| DbError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let transaction = connection.transaction()?;
         transaction.execute_batch(SCHEMA)?;
         transaction.execute(
@@ -454,16 +469,21 @@ impl CampaignDb {
     }
 
     /// Opens an existing campaign database read-only (for reports and merges).
-    pub fn open_read_only(path: &Path) -> anyhow::Result<CampaignDb> {
+    pub fn open_read_only(path: &Path) -> Result<CampaignDb, DbError> {
         CampaignDb::open_existing(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
     }
 
-    fn open_existing(path: &Path, mode: OpenFlags) -> anyhow::Result<CampaignDb> {
+    fn open_existing(path: &Path, mode: OpenFlags) -> Result<CampaignDb, DbError> {
         if !path.is_file() {
-            bail!("{} does not exist", path.display());
+            return Err(DbError::Missing {
+                path: path.to_path_buf(),
+            });
         }
         let connection = Connection::open_with_flags(path, mode | OpenFlags::SQLITE_OPEN_NO_MUTEX)
-            .with_context(|| format!("opening {}", path.display()))?;
+            .map_err(|source| DbError::Open {
+                path: path.to_path_buf(),
+                source,
+            })?;
         check_schema(&connection, path)?;
         let (identity, definition) = read_meta(&connection, path)?;
         Ok(CampaignDb {
@@ -484,7 +504,7 @@ impl CampaignDb {
     }
 
     /// Keys of the runs already recorded.
-    pub fn finished_keys(&self) -> anyhow::Result<Vec<RunKey>> {
+    pub fn finished_keys(&self) -> Result<Vec<RunKey>, DbError> {
         Ok(self
             .stored_runs()?
             .iter()
@@ -493,9 +513,9 @@ impl CampaignDb {
     }
 
     /// Records one finished run in its own transaction, stamped with the current time.
-    pub fn record(&mut self, mut record: RunRecord) -> anyhow::Result<()> {
+    pub fn record(&mut self, mut record: RunRecord) -> Result<(), DbError> {
         if record.identity != self.identity {
-            bail!("run of another identity offered to the database");
+            return Err(DbError::ForeignRun);
         }
         record.finished_at_ms = now_ms();
         let transaction = self.connection.transaction()?;
@@ -505,7 +525,7 @@ impl CampaignDb {
     }
 
     /// Every row in rowid order.
-    pub fn stored_runs(&self) -> anyhow::Result<Vec<StoredRun>> {
+    pub fn stored_runs(&self) -> Result<Vec<StoredRun>, DbError> {
         let mut statement = self
             .connection
             .prepare(&format!("SELECT {COLUMNS} FROM runs ORDER BY id"))?;
@@ -514,7 +534,7 @@ impl CampaignDb {
     }
 
     /// Every record in rowid order.
-    pub fn records(&self) -> anyhow::Result<Vec<RunRecord>> {
+    pub fn records(&self) -> Result<Vec<RunRecord>, DbError> {
         Ok(self.stored_runs()?.into_iter().map(|s| s.record).collect())
     }
 
@@ -523,27 +543,29 @@ impl CampaignDb {
     /// mismatch is refused with one line naming it); `out` then holds the union of their
     /// shards. A run present twice must have the same content (shard and timing may differ);
     /// a conflict fails the merge and writes nothing. Returns the number of rows added.
-    pub fn merge(out: &Path, inputs: &[&Path]) -> anyhow::Result<usize> {
+    pub fn merge(out: &Path, inputs: &[&Path]) -> Result<usize, DbError> {
         let Some(first) = inputs.first() else {
-            bail!("merge needs at least one input database");
+            return Err(DbError::NoInputs);
         };
         let sources = inputs
             .iter()
             .map(|p| CampaignDb::open_read_only(p))
-            .collect::<anyhow::Result<Vec<_>>>()?;
+            .collect::<Result<Vec<_>, DbError>>()?;
         let (identity, mut definition) = sources
             .first()
             .map(|db| (db.identity.clone(), db.definition.clone()))
-            .with_context(|| format!("reading {}", first.display()))?;
+            .ok_or_else(|| DbError::FirstInput {
+                path: first.to_path_buf(),
+            })?;
         for (db, path) in sources.iter().zip(inputs) {
             if let Some(difference) = identity_difference(&identity, &db.identity)
                 .or_else(|| definition.scheme_difference(&db.definition))
             {
-                bail!(
-                    "{} and {} belong to different campaigns ({difference}); nothing merged",
-                    first.display(),
-                    path.display()
-                );
+                return Err(DbError::DifferentInputs {
+                    first: first.to_path_buf(),
+                    path: path.to_path_buf(),
+                    difference,
+                });
             }
             definition
                 .shards
@@ -554,11 +576,11 @@ impl CampaignDb {
             if let Some(difference) = identity_difference(&target.identity, &identity)
                 .or_else(|| target.definition.scheme_difference(&definition))
             {
-                bail!(
-                    "{} belongs to another campaign than {} ({difference}); nothing merged",
-                    out.display(),
-                    first.display()
-                );
+                return Err(DbError::DifferentOutput {
+                    out: out.to_path_buf(),
+                    first: first.to_path_buf(),
+                    difference,
+                });
             }
             definition
                 .shards
@@ -579,13 +601,14 @@ impl CampaignDb {
                 let key = key_of(&record.spec);
                 match present.get(&key) {
                     Some(existing) if existing.same_content(&record) => {}
-                    Some(_) => bail!(
-                        "{}: run (cave {}, {} problem, {} vehicle) conflicts with another input",
-                        path.display(),
-                        key.0,
-                        key.1,
-                        key.2
-                    ),
+                    Some(_) => {
+                        return Err(DbError::Conflict {
+                            path: path.to_path_buf(),
+                            seed: key.0,
+                            problem: key.1,
+                            vehicle: key.2,
+                        });
+                    }
                     None => {
                         insert_row(&transaction, &record)?;
                         present.insert(key, record);

@@ -17,7 +17,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::Instant;
 
-use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use firmware::planning::energy::EdgeCost;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -25,6 +24,7 @@ use rayon::prelude::*;
 use shared::Medium;
 use sitl::mission::{MissionRunner, MissionSpec, RoadmapCapacity, Vehicle};
 
+use crate::error::Error;
 use db::{CampaignDb, Definition, Identity, RunRecord};
 
 /// The four runs of one cave: (problem, vehicle), paper Section IV.
@@ -116,13 +116,13 @@ impl CampaignPlan {
     }
 
     /// The missions of this shard in seed order, four per cave ([`RUNS_PER_CAVE`]).
-    pub fn specs(&self) -> anyhow::Result<Vec<MissionSpec>> {
+    pub fn specs(&self) -> crate::error::Result<Vec<MissionSpec>> {
         let mut specs = Vec::new();
         for index in (0..self.caves).filter(|i| i % self.shard.count == self.shard.index) {
             let seed = self
                 .first_seed
                 .checked_add(index)
-                .context("cave seeds overflow u64")?;
+                .ok_or(Error::SeedsOverflow)?;
             specs.extend(RUNS_PER_CAVE.map(|(problem, vehicle)| MissionSpec {
                 seed,
                 problem,
@@ -174,7 +174,7 @@ pub fn run_campaign(
     runner: &dyn MissionRunner,
     jobs: Option<usize>,
     progress: bool,
-) -> anyhow::Result<CampaignProgress> {
+) -> crate::error::Result<CampaignProgress> {
     let identity = Identity {
         parameters_json: runner.parameters_json(),
         code_version: runner.code_version(),
@@ -213,7 +213,7 @@ pub fn run_campaign(
 }
 
 /// The bar of `missions` flights with ETA on stderr, hidden unless `visible`.
-fn progress_bar(missions: usize, visible: bool) -> anyhow::Result<ProgressBar> {
+fn progress_bar(missions: usize, visible: bool) -> crate::error::Result<ProgressBar> {
     let bar = if visible {
         ProgressBar::new(missions as u64)
     } else {
@@ -223,19 +223,19 @@ fn progress_bar(missions: usize, visible: bool) -> anyhow::Result<ProgressBar> {
         ProgressStyle::with_template(
             "{elapsed_precise} [{bar:40}] {pos}/{len} missions, ETA {eta_precise} {msg}",
         )
-        .context("progress bar template")?
+        .map_err(Error::ProgressTemplate)?
         .progress_chars("=> "),
     );
     Ok(bar)
 }
 
 /// The worker threads: `jobs` of them, or one per core when `None`.
-fn worker_pool(jobs: Option<usize>) -> anyhow::Result<rayon::ThreadPool> {
+fn worker_pool(jobs: Option<usize>) -> crate::error::Result<rayon::ThreadPool> {
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(jobs) = jobs {
         pool = pool.num_threads(jobs.max(1));
     }
-    pool.build().context("starting the worker threads")
+    pool.build().map_err(Error::WorkerThreads)
 }
 
 /// Flies `pending` on the workers of `pool` while this thread commits each run as it
@@ -248,10 +248,10 @@ fn fly_and_record(
     pool: &rayon::ThreadPool,
     bar: &ProgressBar,
     outcome: &mut CampaignProgress,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let stop = AtomicBool::new(false);
     let (sender, receiver) = mpsc::channel::<RunRecord>();
-    std::thread::scope(|scope| -> anyhow::Result<()> {
+    std::thread::scope(|scope| -> crate::error::Result<()> {
         let workers = scope.spawn(|| {
             pool.install(|| {
                 pending.par_iter().for_each_with(sender, |sender, spec| {
@@ -268,7 +268,7 @@ fn fly_and_record(
         // On an early stop the receiver has been dropped, so pending sends fail and end the
         // workers.
         if workers.join().is_err() {
-            bail!("a worker thread panicked");
+            return Err(Error::WorkerPanicked);
         }
         result
     })
@@ -306,12 +306,12 @@ fn record_all(
     stop: &AtomicBool,
     bar: &ProgressBar,
     outcome: &mut CampaignProgress,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     for record in receiver {
         let failed = record.outcome.is_err();
         if let Err(e) = db.record(record) {
             stop.store(true, Ordering::Relaxed);
-            return Err(e.context("recording a run"));
+            return Err(Error::RecordRun(e));
         }
         outcome.flown += 1;
         outcome.errors += usize::from(failed);
@@ -389,14 +389,18 @@ impl RunArgs {
 }
 
 /// The fault plan of `--faults FILE` (none without the flag).
-pub fn fault_plan(args: &RunArgs) -> anyhow::Result<sitl::faults::FaultPlan> {
+pub fn fault_plan(args: &RunArgs) -> crate::error::Result<sitl::faults::FaultPlan> {
     let Some(path) = &args.faults else {
         return Ok(sitl::faults::FaultPlan::NONE);
     };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading the fault file {}", path.display()))?;
-    sitl::faults::FaultPlan::parse_file_text(&text)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    let text = std::fs::read_to_string(path).map_err(|source| Error::FaultFile {
+        path: path.clone(),
+        source,
+    })?;
+    sitl::faults::FaultPlan::parse_file_text(&text).map_err(|message| Error::Faults {
+        path: path.clone(),
+        message,
+    })
 }
 
 /// Arguments of `tools campaign merge`.
@@ -432,7 +436,7 @@ fn parse_failure_energy(text: &str) -> Result<f64, String> {
     }
 }
 
-fn write_report_of(db_path: &Path, dir: &Path, failure_energy_j: f64) -> anyhow::Result<()> {
+fn write_report_of(db_path: &Path, dir: &Path, failure_energy_j: f64) -> crate::error::Result<()> {
     let records = CampaignDb::open_read_only(db_path)?.records()?;
     let path = report::write_report(&records, dir, failure_energy_j)?;
     println!("report: {}", path.display());
@@ -441,7 +445,7 @@ fn write_report_of(db_path: &Path, dir: &Path, failure_energy_j: f64) -> anyhow:
 
 /// Runs `tools campaign` (and its `merge` and `report` subcommands). Flying needs `runner`;
 /// merging and reporting do not.
-pub fn run(args: &CampaignArgs, runner: Option<&dyn MissionRunner>) -> anyhow::Result<()> {
+pub fn run(args: &CampaignArgs, runner: Option<&dyn MissionRunner>) -> crate::error::Result<()> {
     match &args.action {
         Some(CampaignAction::Merge(merge)) => {
             let inputs: Vec<&Path> = merge.inputs.iter().map(PathBuf::as_path).collect();
@@ -460,8 +464,8 @@ pub fn run(args: &CampaignArgs, runner: Option<&dyn MissionRunner>) -> anyhow::R
         ),
         None => {
             let run_args = &args.run;
-            let runner = runner.context("this build has no closed-loop mission runner linked")?;
-            let plan = run_args.plan().map_err(anyhow::Error::msg)?;
+            let runner = runner.ok_or(Error::NoRunner)?;
+            let plan = run_args.plan().map_err(Error::Arguments)?;
             let done = run_campaign(&run_args.db, &plan, runner, run_args.jobs, true)?;
             println!(
                 "campaign {}: {} missions planned, {} already recorded, {} flown ({} errors), db {}",

@@ -34,7 +34,7 @@ fn class_colour(hybrid: bool) -> RGBColor {
 }
 
 /// Fig. 8-like grouped bar chart with standard-error bars.
-pub(super) fn draw_energy_bars(path: &Path, table: &EnergyTable) -> anyhow::Result<()> {
+pub(super) fn draw_energy_bars(path: &Path, table: &EnergyTable) -> crate::error::Result<()> {
     ensure_font();
     let top = energy_axis_top(table);
     let root = BitMapBackend::new(path, (960, 560)).into_drawing_area();
@@ -110,7 +110,7 @@ fn draw_bar_series(
     table: &EnergyTable,
     bar: usize,
     name: &str,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let colour = class_colour(bar < 2);
     let style = if bar.is_multiple_of(2) {
         colour.mix(0.4).filled()
@@ -144,7 +144,7 @@ fn draw_bar_series(
 }
 
 /// The scenario names under the x axis, centred on their groups.
-fn label_scenarios(root: &Area<'_>, chart: &Chart<'_, '_>) -> anyhow::Result<()> {
+fn label_scenarios(root: &Area<'_>, chart: &Chart<'_, '_>) -> crate::error::Result<()> {
     let label_style =
         TextStyle::from((FONT_FAMILY, 16).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
     for (i, name) in SCENARIOS.iter().enumerate() {
@@ -183,7 +183,7 @@ const PREDICTION_AXES: [PredictionAxis; 2] = [
 ];
 
 /// Fig. 9-like scatter plots of the relative prediction difference with regression lines.
-pub(super) fn draw_prediction(path: &Path, columns: &[ColumnStats]) -> anyhow::Result<()> {
+pub(super) fn draw_prediction(path: &Path, columns: &[ColumnStats]) -> crate::error::Result<()> {
     ensure_font();
     let root = BitMapBackend::new(path, (1200, 520)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -224,7 +224,7 @@ fn draw_prediction_panel(
     area: &Area<'_>,
     columns: &[ColumnStats],
     axis: &PredictionAxis,
-) -> anyhow::Result<()> {
+) -> crate::error::Result<()> {
     let pick = axis.pick;
     let (x0, x1, y0, y1) = prediction_extent(columns, pick);
     let (xpad, ypad) = (((x1 - x0) * 0.05).max(1e-3), ((y1 - y0) * 0.08).max(1e-3));

@@ -17,9 +17,10 @@ mod markdown;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use shared::Medium;
 use sitl::mission::Vehicle;
+
+use crate::error::Error;
 
 use super::db::RunRecord;
 use super::outcomes::{self, ColumnOutcomes};
@@ -215,8 +216,11 @@ pub fn write_report(
     records: &[RunRecord],
     dir: &Path,
     failure_energy_j: f64,
-) -> anyhow::Result<PathBuf> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+) -> crate::error::Result<PathBuf> {
+    std::fs::create_dir_all(dir).map_err(|source| Error::Create {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let problems: BTreeMap<(u64, &str), (u64, Medium)> = records
         .iter()
         .map(|r| {
@@ -231,15 +235,25 @@ pub fn write_report(
         &outcomes::connectivity(&problems),
     );
     figures::draw_energy_bars(&dir.join("fig8_energy.png"), &report.energy_requested)
-        .context("drawing fig8_energy.png")?;
+        .map_err(|e| figure("fig8_energy.png", e))?;
     if let Some(table) = &report.energy_own_scale {
         figures::draw_energy_bars(&dir.join("fig8_energy_own_scale.png"), table)
-            .context("drawing fig8_energy_own_scale.png")?;
+            .map_err(|e| figure("fig8_energy_own_scale.png", e))?;
     }
     figures::draw_prediction(&dir.join("fig9_prediction.png"), &report.columns)
-        .context("drawing fig9_prediction.png")?;
+        .map_err(|e| figure("fig9_prediction.png", e))?;
     let path = dir.join("report.md");
-    std::fs::write(&path, report.to_markdown())
-        .with_context(|| format!("writing {}", path.display()))?;
+    std::fs::write(&path, report.to_markdown()).map_err(|source| Error::Write {
+        path: path.clone(),
+        source,
+    })?;
     Ok(path)
+}
+
+/// The error of drawing the report's figure `name`.
+fn figure(name: &'static str, source: Error) -> Error {
+    Error::Figure {
+        name,
+        source: Box::new(source),
+    }
 }
