@@ -4,9 +4,47 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
-use sitl::cave::{Cave, CaveParams};
+use sitl::cave::{Cave, CaveError, CaveParams};
+use sitl::output::OutputError;
+
+/// Why `tools cave` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CaveRunError {
+    /// The cave of a seed could not be generated.
+    #[error("generating cave {seed}")]
+    Generate {
+        /// The seed.
+        seed: u64,
+        /// Why.
+        source: CaveError,
+    },
+    /// The cave's summary could not be computed.
+    #[error("describing the cave")]
+    Describe(#[source] CaveError),
+    /// The PLY file could not be created.
+    #[error("creating {}", path.display())]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The PLY file could not be written.
+    #[error("writing {}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The slices could not be drawn.
+    #[error(transparent)]
+    Slices(#[from] OutputError),
+    /// The JSON line could not be serialised.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
 
 /// Arguments of `tools cave`.
 #[derive(Debug, Args)]
@@ -26,19 +64,29 @@ pub struct CaveArgs {
 }
 
 /// Runs `tools cave`. Naming one file for both outputs is bad input (exit 2).
-pub fn run(args: &CaveArgs) -> anyhow::Result<()> {
+pub fn run(args: &CaveArgs) -> Result<(), CaveRunError> {
     if args.out.is_some() && args.out == args.slices {
         sitl::cli::exit_bad_input("--out and --slices name the same file");
     }
-    let cave = Cave::generate(args.seed, &CaveParams::default())
-        .with_context(|| format!("generating cave {}", args.seed))?;
-    let summary = cave.summary().context("describing the cave")?;
+    let cave = Cave::generate(args.seed, &CaveParams::default()).map_err(|source| {
+        CaveRunError::Generate {
+            seed: args.seed,
+            source,
+        }
+    })?;
+    let summary = cave.summary().map_err(CaveRunError::Describe)?;
     if let Some(path) = &args.out {
-        let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let file = File::create(path).map_err(|source| CaveRunError::Create {
+            path: path.clone(),
+            source,
+        })?;
         let mut writer = BufWriter::new(file);
         cave.to_ply(&mut writer)
             .and_then(|()| writer.flush())
-            .with_context(|| format!("writing {}", path.display()))?;
+            .map_err(|source| CaveRunError::Write {
+                path: path.clone(),
+                source,
+            })?;
         println!("mesh: {}", path.display());
     }
     if let Some(path) = &args.slices {

@@ -9,20 +9,120 @@
 //! (default [`DYNAMIC_EXTENT`]) flown as the chain `0 -> d -> 2d -> 3d`, written beside
 //! `--out` as `<stem>-rest-pass.bin`, `<stem>-pass-pass.bin` and `<stem>-pass-rest.bin`.
 
-use anyhow::{Context, bail};
 use firmware::flight::{FlightConfig, flight_parameter_hash};
 use firmware::params::FlightParams;
-use firmware::planning::energy::{DYNAMIC_EXTENT, EnergyTable, PASS_THROUGH_ENDS, ends_name};
+use firmware::planning::energy::{
+    DYNAMIC_EXTENT, EnergyTable, EnergyTableError, PASS_THROUGH_ENDS, ends_name,
+};
 use firmware::planning::graph::EdgeCostModel;
 use firmware::planning::graph::EdgeEnds;
 use firmware::planning::voxel::VOXEL_SIZE_M;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
-use shared::energy_table::{Entry, Layout, MAX_EXTENT, PAPER_EXTENT, TableHeader, encode};
-use sitl::maneuver::table_entry_energy;
+use shared::Medium;
+use shared::energy_table::{
+    Entry, FormatError, Layout, MAX_EXTENT, PAPER_EXTENT, TableHeader, encode,
+};
+use sitl::maneuver::{ManeuverError, table_entry_energy};
 use sitl::pass_through::chain_energies;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+
+/// Why `tools energy-table` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TableRunError {
+    /// The worker threads did not start.
+    #[error("thread pool")]
+    ThreadPool(#[source] rayon::ThreadPoolBuildError),
+    /// No table layout has this extent.
+    #[error("extent")]
+    Extent,
+    /// An index past the table's entries.
+    #[error("entry {0} beyond the table")]
+    Beyond(usize),
+    /// An entry's maneuver could not be flown.
+    #[error("entry {index} ({entry:?})")]
+    Maneuver {
+        /// The entry's index.
+        index: usize,
+        /// The entry.
+        entry: Entry,
+        /// Why.
+        source: ManeuverError,
+    },
+    /// A pass-through chain asked of an entry that is not stop-stop.
+    #[error("entry {0} is not a stop-stop entry")]
+    NotStopStop(usize),
+    /// A pass-through chain could not be flown.
+    #[error("chain {} {displacement:?}", medium.name())]
+    Chain {
+        /// The medium.
+        medium: Medium,
+        /// The displacement, voxels.
+        displacement: [i32; 3],
+        /// Why.
+        source: ManeuverError,
+    },
+    /// The entries could not be encoded.
+    #[error("{0}")]
+    Encode(FormatError),
+    /// The encoded table does not parse back.
+    #[error("{0}")]
+    Parse(EnergyTableError),
+    /// A table file does not parse.
+    #[error("{}: {error}", path.display())]
+    ParseFile {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        error: EnergyTableError,
+    },
+    /// Creating a directory failed.
+    #[error("creating {}", path.display())]
+    Create {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Writing a table failed.
+    #[error("writing {}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Reading a table failed.
+    #[error("reading {}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// No pass-through table to check.
+    #[error("no pass-through table")]
+    NoPassThrough,
+    /// `--check --dynamic` found chains that differ.
+    #[error(
+        "{0} entries differ; rebuild with `cargo run --release -p tools -- energy-table --dynamic`"
+    )]
+    ChainsDiffer(usize),
+    /// `--check` found entries that differ.
+    #[error(
+        "{mismatches} of {of} entries differ; rebuild with `cargo run --release -p tools -- energy-table`"
+    )]
+    EntriesDiffer {
+        /// Entries that differ.
+        mismatches: usize,
+        /// Entries checked.
+        of: usize,
+    },
+}
+
+/// A result of this command.
+type Result<T> = std::result::Result<T, TableRunError>;
 use std::time::Instant;
 
 /// Where the firmware embeds the table from.
@@ -55,16 +155,18 @@ pub struct EnergyTableArgs {
 
 /// Flies `indices` of `layout` on the current thread pool, in parallel, with a progress bar;
 /// the energies come back in the order of `indices` whatever the number of threads.
-fn fly_entries(layout: Layout, indices: &[usize], bar: &ProgressBar) -> anyhow::Result<Vec<f32>> {
+fn fly_entries(layout: Layout, indices: &[usize], bar: &ProgressBar) -> Result<Vec<f32>> {
     let voxel = f64::from(VOXEL_SIZE_M);
     indices
         .par_iter()
         .map(|&i| {
-            let entry = layout
-                .entry(i)
-                .with_context(|| format!("entry {i} beyond the table"))?;
-            let energy = table_entry_energy(entry, voxel)
-                .with_context(|| format!("entry {i} ({entry:?})"))?;
+            let entry = layout.entry(i).ok_or(TableRunError::Beyond(i))?;
+            let energy =
+                table_entry_energy(entry, voxel).map_err(|source| TableRunError::Maneuver {
+                    index: i,
+                    entry,
+                    source,
+                })?;
             bar.inc(1);
             Ok(energy)
         })
@@ -99,12 +201,12 @@ fn describe(entry: &Entry) -> String {
 }
 
 /// Runs the command.
-pub fn run(args: &EnergyTableArgs) -> anyhow::Result<()> {
+pub fn run(args: &EnergyTableArgs) -> Result<()> {
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(jobs) = args.jobs {
         pool = pool.num_threads(usize::from(jobs));
     }
-    let pool = pool.build().context("thread pool")?;
+    let pool = pool.build().map_err(TableRunError::ThreadPool)?;
     match (args.check, args.dynamic) {
         (Some(n), false) => pool.install(|| check(args, n as usize)),
         (None, false) => pool.install(|| build(args)),
@@ -125,11 +227,7 @@ pub fn dynamic_path(out: &Path, ends: EdgeEnds) -> PathBuf {
 
 /// Flies the chains of the stop-stop block entries `indices` of `layout` in parallel; the
 /// energies come back in the order of `indices`.
-fn fly_chains(
-    layout: Layout,
-    indices: &[usize],
-    bar: &ProgressBar,
-) -> anyhow::Result<Vec<[f32; 3]>> {
+fn fly_chains(layout: Layout, indices: &[usize], bar: &ProgressBar) -> Result<Vec<[f32; 3]>> {
     let voxel = f64::from(VOXEL_SIZE_M);
     indices
         .par_iter()
@@ -139,10 +237,15 @@ fn fly_chains(
                 displacement,
             }) = layout.entry(i)
             else {
-                bail!("entry {i} is not a stop-stop entry");
+                return Err(TableRunError::NotStopStop(i));
             };
-            let energies = chain_energies(displacement, medium, voxel)
-                .with_context(|| format!("chain {} {displacement:?}", medium.name()))?;
+            let energies = chain_energies(displacement, medium, voxel).map_err(|source| {
+                TableRunError::Chain {
+                    medium,
+                    displacement,
+                    source,
+                }
+            })?;
             bar.inc(1);
             Ok(energies)
         })
@@ -158,9 +261,9 @@ fn table_header(extent: u16) -> TableHeader {
     }
 }
 
-fn build_dynamic(args: &EnergyTableArgs) -> anyhow::Result<()> {
+fn build_dynamic(args: &EnergyTableArgs) -> Result<()> {
     let extent = args.extent.unwrap_or(DYNAMIC_EXTENT);
-    let layout = Layout::new(extent).context("extent")?;
+    let layout = Layout::new(extent).ok_or(TableRunError::Extent)?;
     let stop_stop_entries = 2 * layout.stop_stop_per_medium();
     let indices: Vec<usize> = (0..stop_stop_entries).collect();
     eprintln!(
@@ -186,13 +289,19 @@ fn build_dynamic(args: &EnergyTableArgs) -> anyhow::Result<()> {
             })
             .collect();
         let mut bytes = vec![0u8; layout.byte_len()];
-        encode(&header, &entries, &mut bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let table = EnergyTable::parse(&bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
+        encode(&header, &entries, &mut bytes).map_err(TableRunError::Encode)?;
+        let table = EnergyTable::parse(&bytes).map_err(TableRunError::Parse)?;
         let path = dynamic_path(&args.out, ends);
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            std::fs::create_dir_all(dir).map_err(|source| TableRunError::Create {
+                path: dir.to_path_buf(),
+                source,
+            })?;
         }
-        std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(&path, &bytes).map_err(|source| TableRunError::Write {
+            path: path.clone(),
+            source,
+        })?;
         let unsettled = entries
             .iter()
             .take(stop_stop_entries)
@@ -214,21 +323,27 @@ fn build_dynamic(args: &EnergyTableArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn check_dynamic(args: &EnergyTableArgs, n: usize) -> anyhow::Result<()> {
+fn check_dynamic(args: &EnergyTableArgs, n: usize) -> Result<()> {
     let mut tables = Vec::new();
     for ends in PASS_THROUGH_ENDS {
         let path = dynamic_path(&args.out, ends);
-        let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        let bytes = std::fs::read(&path).map_err(|source| TableRunError::Read {
+            path: path.clone(),
+            source,
+        })?;
         tables.push((path, bytes));
     }
     let parsed: Vec<EnergyTable> = tables
         .iter()
         .map(|(path, bytes)| {
-            EnergyTable::parse(bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+            EnergyTable::parse(bytes).map_err(|error| TableRunError::ParseFile {
+                path: path.clone(),
+                error,
+            })
         })
-        .collect::<anyhow::Result<_>>()?;
+        .collect::<Result<_>>()?;
     let Some(layout) = parsed.first().map(|t| t.view().layout()) else {
-        bail!("no pass-through table");
+        return Err(TableRunError::NoPassThrough);
     };
     let indices = spread_indices(2 * layout.stop_stop_per_medium(), n);
     let bar = progress_bar(indices.len());
@@ -250,17 +365,15 @@ fn check_dynamic(args: &EnergyTableArgs, n: usize) -> anyhow::Result<()> {
         }
     }
     if mismatches > 0 {
-        bail!(
-            "{mismatches} entries differ; rebuild with `cargo run --release -p tools -- energy-table --dynamic`"
-        );
+        return Err(TableRunError::ChainsDiffer(mismatches));
     }
     println!("{} chains match", indices.len());
     Ok(())
 }
 
-fn build(args: &EnergyTableArgs) -> anyhow::Result<()> {
+fn build(args: &EnergyTableArgs) -> Result<()> {
     let extent = args.extent.unwrap_or(PAPER_EXTENT);
-    let layout = Layout::new(extent).context("extent")?;
+    let layout = Layout::new(extent).ok_or(TableRunError::Extent)?;
     let indices: Vec<usize> = (0..layout.entry_count()).collect();
     eprintln!(
         "flying {} maneuvers (extent {extent}) on {} threads",
@@ -275,12 +388,18 @@ fn build(args: &EnergyTableArgs) -> anyhow::Result<()> {
 
     let header = table_header(extent);
     let mut bytes = vec![0u8; layout.byte_len()];
-    encode(&header, &entries, &mut bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let table = EnergyTable::parse(&bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
+    encode(&header, &entries, &mut bytes).map_err(TableRunError::Encode)?;
+    let table = EnergyTable::parse(&bytes).map_err(TableRunError::Parse)?;
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(|source| TableRunError::Create {
+            path: dir.to_path_buf(),
+            source,
+        })?;
     }
-    std::fs::write(&args.out, &bytes).with_context(|| format!("writing {}", args.out.display()))?;
+    std::fs::write(&args.out, &bytes).map_err(|source| TableRunError::Write {
+        path: args.out.clone(),
+        source,
+    })?;
 
     let unsettled: Vec<usize> = (0..entries.len())
         .filter(|&i| entries.get(i).is_some_and(|e| e.is_nan()))
@@ -314,11 +433,15 @@ fn spread_indices(count: usize, n: usize) -> Vec<usize> {
     out
 }
 
-fn check(args: &EnergyTableArgs, n: usize) -> anyhow::Result<()> {
-    let bytes =
-        std::fs::read(&args.out).with_context(|| format!("reading {}", args.out.display()))?;
-    let table =
-        EnergyTable::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.out.display()))?;
+fn check(args: &EnergyTableArgs, n: usize) -> Result<()> {
+    let bytes = std::fs::read(&args.out).map_err(|source| TableRunError::Read {
+        path: args.out.clone(),
+        source,
+    })?;
+    let table = EnergyTable::parse(&bytes).map_err(|error| TableRunError::ParseFile {
+        path: args.out.clone(),
+        error,
+    })?;
     let layout = table.view().layout();
     if !table.is_built_for(flight_parameter_hash(
         &FlightParams::default(),
@@ -345,10 +468,10 @@ fn check(args: &EnergyTableArgs, n: usize) -> anyhow::Result<()> {
         );
     }
     if mismatches > 0 {
-        bail!(
-            "{mismatches} of {} entries differ; rebuild with `cargo run --release -p tools -- energy-table`",
-            indices.len()
-        );
+        return Err(TableRunError::EntriesDiffer {
+            mismatches,
+            of: indices.len(),
+        });
     }
     println!("{} entries match", indices.len());
     Ok(())

@@ -9,11 +9,53 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
-use firmware::trajectory::{KinematicState, Trajectory};
+use firmware::trajectory::{KinematicState, Trajectory, TrajectoryError};
 use nalgebra::{SMatrix, SVector};
 use plotters::prelude::*;
 use serde::Serialize;
+
+/// Why `tools trajectory` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrajectoryRunError {
+    /// The firmware's trajectory generator refused the example.
+    #[error("trajectory generator: {0}")]
+    Generator(TrajectoryError),
+    /// The arc-length Hessian has no Cholesky factor.
+    #[error("arc-length Hessian is not positive definite")]
+    NotPositiveDefinite,
+    /// Newton's method ran out of steps.
+    #[error("arc-length minimiser did not converge in {0} Newton steps")]
+    NotConverged(usize),
+    /// The plot could not be drawn.
+    #[error("plot {}", path.display())]
+    PlotFile {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: Box<TrajectoryRunError>,
+    },
+    /// The bundled font does not parse.
+    #[error("the bundled plot font does not parse")]
+    Font,
+    /// The plot did not split into two panels.
+    #[error("expected two plot panels")]
+    Panels,
+    /// plotters' message.
+    #[error("{0}")]
+    Draw(String),
+    /// The JSON line could not be serialised.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+impl<E: std::error::Error + Send + Sync> From<DrawingAreaErrorKind<E>> for TrajectoryRunError {
+    fn from(e: DrawingAreaErrorKind<E>) -> Self {
+        TrajectoryRunError::Draw(e.to_string())
+    }
+}
+
+/// A result of this command, [`TrajectoryRunError`] unless told otherwise.
+type Result<T, E = TrajectoryRunError> = std::result::Result<T, E>;
 
 /// The example's nodes along x: start, turn-around node, goal.
 const START_X: f64 = 0.0;
@@ -115,7 +157,10 @@ pub fn run(args: &TrajectoryArgs) -> Result<()> {
     let summary = profile.summary(prefilter, args.cruise_speed, args.cost);
     print_human(&summary);
     if let Some(path) = &args.plot {
-        plot(&profile, &summary, path).with_context(|| format!("plot {}", path.display()))?;
+        plot(&profile, &summary, path).map_err(|e| TrajectoryRunError::PlotFile {
+            path: path.clone(),
+            source: Box::new(e),
+        })?;
         println!("plot written to {}", path.display());
     }
     if args.json {
@@ -185,7 +230,7 @@ impl Profile {
             cruise_speed,
             prefilter,
         )
-        .map_err(|e| anyhow::anyhow!("trajectory generator: {e}"))?;
+        .map_err(TrajectoryRunError::Generator)?;
         let mut profile = Self {
             trajectory,
             correction: [0.0; NULL_SPACE],
@@ -297,7 +342,7 @@ impl Profile {
             }
             let step = hessian
                 .cholesky()
-                .context("arc-length Hessian is not positive definite")?
+                .ok_or(TrajectoryRunError::NotPositiveDefinite)?
                 .solve(&(-gradient));
             if -gradient.dot(&step) < NEWTON_DECREMENT_TOLERANCE * cost {
                 self.iterations = iteration;
@@ -318,7 +363,7 @@ impl Profile {
                 fraction *= 0.5;
             }
         }
-        bail!("arc-length minimiser did not converge in {NEWTON_MAX_ITERATIONS} Newton steps")
+        Err(TrajectoryRunError::NotConverged(NEWTON_MAX_ITERATIONS))
     }
 
     fn summary(&self, prefilter: bool, cruise_speed: f64, cost: Cost) -> Summary {
@@ -359,7 +404,7 @@ type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 /// Draws x(t) above xdot(t).
 fn plot(profile: &Profile, summary: &Summary, path: &Path) -> Result<()> {
     if !sitl::plot::ensure_font() {
-        anyhow::bail!("the bundled plot font does not parse");
+        return Err(TrajectoryRunError::Font);
     }
     let duration = profile.trajectory.duration();
     let samples = sample(profile);
@@ -375,7 +420,7 @@ fn plot(profile: &Profile, summary: &Summary, path: &Path) -> Result<()> {
     let root = root.titled(&title, (PLOT_FONT_FAMILY, 18))?;
     let panels = root.split_evenly((2, 1));
     let [top, bottom] = panels.as_slice() else {
-        bail!("expected two plot panels");
+        return Err(TrajectoryRunError::Panels);
     };
     draw_position(top, &samples, duration)?;
     draw_velocity(bottom, &samples, duration)?;
