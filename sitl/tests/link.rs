@@ -328,6 +328,47 @@ fn cave_mission_over_inproc_mavlink_is_deterministic_and_flies_like_the_direct_c
     assert_eq!(direct.replans, r.replans);
     assert!((direct.actual_energy_j - r.actual_energy_j).abs() / direct.actual_energy_j < 0.01);
     assert!((direct.duration_s - r.duration_s).abs() < 1.0);
+    check_planner_status(&a, r.replans);
+}
+
+/// AQWUA_PLANNER_STATUS in a mission's tlog: the remaining path's energy and length while
+/// the mission flies (finite, positive, shrinking toward the goal) and the re-plan count.
+fn check_planner_status(tlog: &std::path::Path, replans: u32) {
+    use shared::mavlink::aqwua::{AqwuaPlannerState, MavMessage};
+    let mut reader = sitl::link::TlogReader::open(tlog).unwrap();
+    let mut statuses = Vec::new();
+    while let Some(record) = reader.next_record().unwrap() {
+        if let Some(MavMessage::AQWUA_PLANNER_STATUS(s)) = sitl::link::frame_message(record.frame) {
+            statuses.push(s);
+        }
+    }
+    let flying: Vec<_> = statuses
+        .iter()
+        .filter(|s| s.planner_state == AqwuaPlannerState::AQWUA_PLANNER_STATE_FOLLOWING)
+        .collect();
+    assert!(!flying.is_empty(), "{} statuses", statuses.len());
+    for s in &flying {
+        assert!(
+            s.remaining_energy.is_finite() && s.remaining_energy > 0.0,
+            "{s:?}"
+        );
+        assert!(
+            s.remaining_length.is_finite() && s.remaining_length > 0.0,
+            "{s:?}"
+        );
+    }
+    // The first plan's remaining path is longer than the last leg's. (The run stops once the
+    // vehicle rests at the goal, before the next 1 Hz status could say so.)
+    assert!(flying[0].remaining_length > flying[flying.len() - 1].remaining_length);
+    assert!(flying[0].remaining_energy > flying[flying.len() - 1].remaining_energy);
+    // The re-plan count only grows, up to the mission's.
+    assert!(statuses.windows(2).all(|w| w[0].replans <= w[1].replans));
+    let last = statuses.last().unwrap();
+    assert!(
+        last.replans > 0 && last.replans <= replans,
+        "{} of {replans}",
+        last.replans
+    );
 }
 
 #[test]

@@ -20,7 +20,9 @@ use crate::flight::{FlightMode, FlightStack};
 use crate::hal::{ActuatorFrame, RangeScan, SensorFrame};
 use crate::mission::Leg;
 use crate::outcome::Outcome;
+use crate::planning::dstar::NodeId;
 use crate::planning::graph::EdgeCostModel;
+use crate::planning::planner::{PATH_CAPACITY, Planner};
 use crate::planning::voxel::Voxel;
 use core::fmt::Write;
 use shared::mavlink::aqwua::{
@@ -267,14 +269,44 @@ impl<M: EdgeCostModel, const N: usize, const E: usize, const D: usize> FlightPro
         } else {
             AqwuaMedium::AQWUA_MEDIUM_TRANSITION
         };
+        let (remaining_energy_j, remaining_length_m) =
+            remaining_path(autopilot.mission().planner());
         Some(PlannerTelemetry {
             medium,
             state,
-            remaining_energy_j: f32::NAN,
-            remaining_length_m: f32::NAN,
+            remaining_energy_j,
+            remaining_length_m,
             replans: autopilot.mission().stats().replans,
         })
     }
+}
+
+/// The planner's cost of its current best path to the goal, J, and the path's length along
+/// its nodes' centres, m; both NaN while no path is known (or the path cannot be read back).
+fn remaining_path<M: EdgeCostModel, const N: usize, const E: usize, const D: usize>(
+    planner: &Planner<M, N, E, D>,
+) -> (f32, f32) {
+    let cost = planner.path_cost();
+    let mut path: heapless::Vec<NodeId, PATH_CAPACITY> = heapless::Vec::new();
+    if !cost.is_finite() || planner.path(&mut path).is_err() {
+        return (f32::NAN, f32::NAN);
+    }
+    let map = planner.map();
+    let centre = |node: &NodeId| {
+        planner
+            .roadmap()
+            .voxel(*node)
+            .map(|v| map.voxel_centre_m(v))
+    };
+    let mut length = 0.0f32;
+    for pair in path.windows(2) {
+        let (Some(a), Some(b)) = (centre(&pair[0]), centre(&pair[1])) else {
+            return (cost, f32::NAN);
+        };
+        let [dx, dy, dz] = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        length += libm::sqrtf(dx * dx + dy * dy + dz * dz);
+    }
+    (cost, length)
 }
 
 #[cfg(test)]

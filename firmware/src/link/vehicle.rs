@@ -716,8 +716,9 @@ impl<P: FlightProgram> Vehicle<P> {
                     }
                 });
         }
-        if let Some(planner) = self.program.planner()
-            && self.planner_stream.due(now)
+        // The planner's status is read only when it is due (its path is walked for the length).
+        if self.planner_stream.due(now)
+            && let Some(planner) = self.program.planner()
         {
             let _dropped = self
                 .endpoint
