@@ -89,7 +89,7 @@ impl<P: FlightProgram> Vehicle<P> {
         if self.endpoint.take_persistent_change() {
             self.save.note_change();
         }
-        let armed = self.program.stack().status().mode != crate::flight::FlightMode::Disarmed;
+        let armed = self.program.stack().mode() != crate::flight::FlightMode::Disarmed;
         if !self.save.due(armed) {
             return;
         }
