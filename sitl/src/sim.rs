@@ -57,14 +57,7 @@ impl SimulatedHardware {
     /// The world of `config` with the vehicle in `initial` state; checks that the physics
     /// step equals the firmware's tick.
     pub fn new(config: &SimConfig, initial: RigidBodyState) -> Result<Self, SimError> {
-        config.physics.validate().map_err(SimError::Physics)?;
-        let tick = 1.0 / f64::from(config.flight().rates.base_hz);
-        if (config.physics.time_step - tick).abs() > 1e-12 {
-            return Err(SimError::StepMismatch {
-                physics: config.physics.time_step,
-                firmware: tick,
-            });
-        }
+        config.check()?;
         let mut physics = Physics::new(config.physics);
         physics.set_state(initial);
         let energy = EnergyMeter::new(&physics);
@@ -152,6 +145,20 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
+    /// Checks that the physics can be integrated and that its step equals the firmware's
+    /// tick (the lockstep's premise).
+    pub fn check(&self) -> Result<(), SimError> {
+        self.physics.validate().map_err(SimError::Physics)?;
+        let tick = 1.0 / f64::from(self.flight().rates.base_hz);
+        if (self.physics.time_step - tick).abs() > 1e-12 {
+            return Err(SimError::StepMismatch {
+                physics: self.physics.time_step,
+                firmware: tick,
+            });
+        }
+        Ok(())
+    }
+
     /// The firmware configuration of this world ([`PhysicsConfig::flight_config`]: the water
     /// level is the physics surface).
     pub fn flight(&self) -> FlightConfig {
@@ -348,7 +355,7 @@ pub trait Pilot {
 }
 
 /// The name a refusal of `command` is reported under.
-fn command_name(command: Command) -> &'static str {
+pub(crate) fn command_name(command: Command) -> &'static str {
     match command {
         Command::Arm { .. } => "arm",
         Command::Disarm { .. } => "disarm",

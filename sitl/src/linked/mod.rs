@@ -314,14 +314,7 @@ impl LinkedSimulation {
         transport: Box<dyn Transport>,
         options: &LinkOptions,
     ) -> Result<Self, SimError> {
-        config.physics.validate().map_err(SimError::Physics)?;
-        let tick = 1.0 / f64::from(config.flight().rates.base_hz);
-        if (config.physics.time_step - tick).abs() > 1e-12 {
-            return Err(SimError::StepMismatch {
-                physics: config.physics.time_step,
-                firmware: tick,
-            });
-        }
+        config.check()?;
         let gcs = options
             .gcs
             .as_deref()
@@ -371,7 +364,7 @@ impl LinkedSimulation {
                 initial.rotor_speeds,
             ),
             link,
-            step_us: (tick * 1e6).round() as u64,
+            step_us: (config.physics.time_step * 1e6).round() as u64,
             telemetry: Telemetry::default(),
             acks: Vec::new(),
             mission_requests: Vec::new(),
