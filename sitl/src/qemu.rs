@@ -519,29 +519,6 @@ impl PilSimulation {
     }
 }
 
-/// The compact link's command for `command`, if it carries it.
-fn hil_command(command: VehicleCommand) -> Option<(AqwuaHilCommandKind, [f32; 3], &'static str)> {
-    match command {
-        VehicleCommand::Arm { force: false } => {
-            Some((AqwuaHilCommandKind::AQWUA_HIL_COMMAND_ARM, [0.0; 3], "arm"))
-        }
-        VehicleCommand::Disarm { force: false } => Some((
-            AqwuaHilCommandKind::AQWUA_HIL_COMMAND_DISARM,
-            [0.0; 3],
-            "disarm",
-        )),
-        VehicleCommand::Hold { target } => {
-            Some((AqwuaHilCommandKind::AQWUA_HIL_COMMAND_HOLD, target, "hold"))
-        }
-        VehicleCommand::FlyTo { target } => Some((
-            AqwuaHilCommandKind::AQWUA_HIL_COMMAND_FLY_TO,
-            target,
-            "fly_to",
-        )),
-        _ => None,
-    }
-}
-
 fn pil_error(e: QemuError) -> SimError {
     match e {
         QemuError::Maneuver(ManeuverError::Refused(why)) => SimError::Refused(why),
@@ -567,7 +544,8 @@ impl Pilot for PilSimulation {
     }
 
     fn command(&mut self, command: VehicleCommand) -> Result<(), SimError> {
-        let Some((kind, target, name)) = hil_command(command) else {
+        let name = crate::sim::command_name(command);
+        let Some((kind, target)) = firmware::link::pil::link_command(command) else {
             return Err(SimError::Refused(format!(
                 "{command:?} is not carried by the compact PIL link"
             )));

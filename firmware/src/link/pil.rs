@@ -406,6 +406,23 @@ pub fn command_of(command: &AQWUA_HIL_COMMAND_DATA) -> Option<Command> {
     }
 }
 
+/// The link command that carries `command` from the simulator, with its target, m (the
+/// inverse of [`command_of`]; `None` for what the compact link does not carry: a forced
+/// arm or disarm, mission start and return).
+pub fn link_command(command: Command) -> Option<(AqwuaHilCommandKind, [f32; 3])> {
+    match command {
+        Command::Arm { force: false } => {
+            Some((AqwuaHilCommandKind::AQWUA_HIL_COMMAND_ARM, [0.0; 3]))
+        }
+        Command::Disarm { force: false } => {
+            Some((AqwuaHilCommandKind::AQWUA_HIL_COMMAND_DISARM, [0.0; 3]))
+        }
+        Command::Hold { target } => Some((AqwuaHilCommandKind::AQWUA_HIL_COMMAND_HOLD, target)),
+        Command::FlyTo { target } => Some((AqwuaHilCommandKind::AQWUA_HIL_COMMAND_FLY_TO, target)),
+        _ => None,
+    }
+}
+
 /// Applies a link command: START replaces the vehicle with a fresh, disarmed one (default
 /// loop rates and parameters, the water surface at the command's `water_level`); the others
 /// go to its commander.
@@ -519,6 +536,32 @@ mod tests {
             }),
             range: None,
         }
+    }
+
+    #[test]
+    fn link_commands_round_trip_through_command_of() {
+        for command in [
+            Command::Arm { force: false },
+            Command::Hold {
+                target: [1.0, -2.0, 3.0],
+            },
+            Command::FlyTo {
+                target: [0.5, 0.0, -1.5],
+            },
+        ] {
+            let (kind, target) = link_command(command).unwrap();
+            let message = AQWUA_HIL_COMMAND_DATA {
+                target,
+                water_level: 0.0,
+                command: kind,
+            };
+            assert_eq!(command_of(&message), Some(command));
+        }
+        // The link's DISARM stops the rotors whatever the state (a forced disarm).
+        let (kind, _) = link_command(Command::Disarm { force: false }).unwrap();
+        assert_eq!(kind, AqwuaHilCommandKind::AQWUA_HIL_COMMAND_DISARM);
+        assert_eq!(link_command(Command::Arm { force: true }), None);
+        assert_eq!(link_command(Command::ReturnToStart), None);
     }
 
     #[test]
