@@ -11,6 +11,9 @@ use sitl::output::OutputError;
 /// Why `tools cave` failed.
 #[derive(Debug, thiserror::Error)]
 pub enum CaveRunError {
+    /// A file or directory could not be created, written or read.
+    #[error(transparent)]
+    File(#[from] tools::error::FileError),
     /// The cave of a seed could not be generated.
     #[error("generating cave {seed}")]
     Generate {
@@ -22,22 +25,6 @@ pub enum CaveRunError {
     /// The cave's summary could not be computed.
     #[error("describing the cave")]
     Describe(#[source] CaveError),
-    /// The PLY file could not be created.
-    #[error("creating {}", path.display())]
-    Create {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The PLY file could not be written.
-    #[error("writing {}", path.display())]
-    Write {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
     /// The slices could not be drawn.
     #[error(transparent)]
     Slices(#[from] OutputError),
@@ -76,14 +63,14 @@ pub fn run(args: &CaveArgs) -> Result<(), CaveRunError> {
     })?;
     let summary = cave.summary().map_err(CaveRunError::Describe)?;
     if let Some(path) = &args.out {
-        let file = File::create(path).map_err(|source| CaveRunError::Create {
+        let file = File::create(path).map_err(|source| tools::error::FileError::Create {
             path: path.clone(),
             source,
         })?;
         let mut writer = BufWriter::new(file);
         cave.to_ply(&mut writer)
             .and_then(|()| writer.flush())
-            .map_err(|source| CaveRunError::Write {
+            .map_err(|source| tools::error::FileError::Write {
                 path: path.clone(),
                 source,
             })?;

@@ -225,7 +225,7 @@ pub fn run(args: &CompletenessArgs) -> crate::error::Result<()> {
             text.push_str(&serde_json::to_string(row)?);
             text.push('\n');
         }
-        std::fs::write(path, text).map_err(|source| Error::Write {
+        std::fs::write(path, text).map_err(|source| crate::error::FileError::Write {
             path: path.clone(),
             source,
         })?;

@@ -31,6 +31,9 @@ use std::path::{Path, PathBuf};
 /// Why `tools energy-table` failed.
 #[derive(Debug, thiserror::Error)]
 pub enum TableRunError {
+    /// A file or directory could not be created, written or read.
+    #[error(transparent)]
+    File(#[from] tools::error::FileError),
     /// The worker threads did not start.
     #[error("thread pool")]
     ThreadPool(#[source] rayon::ThreadPoolBuildError),
@@ -76,30 +79,6 @@ pub enum TableRunError {
         path: PathBuf,
         /// Why.
         error: EnergyTableError,
-    },
-    /// Creating a directory failed.
-    #[error("creating {}", path.display())]
-    Create {
-        /// The directory.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// Writing a table failed.
-    #[error("writing {}", path.display())]
-    Write {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// Reading a table failed.
-    #[error("reading {}", path.display())]
-    Read {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
     },
     /// No pass-through table to check.
     #[error("no pass-through table")]
@@ -293,12 +272,12 @@ fn build_dynamic(args: &EnergyTableArgs) -> Result<()> {
         let table = EnergyTable::parse(&bytes).map_err(TableRunError::Parse)?;
         let path = dynamic_path(&args.out, ends);
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|source| TableRunError::Create {
+            std::fs::create_dir_all(dir).map_err(|source| tools::error::FileError::Create {
                 path: dir.to_path_buf(),
                 source,
             })?;
         }
-        std::fs::write(&path, &bytes).map_err(|source| TableRunError::Write {
+        std::fs::write(&path, &bytes).map_err(|source| tools::error::FileError::Write {
             path: path.clone(),
             source,
         })?;
@@ -327,7 +306,7 @@ fn check_dynamic(args: &EnergyTableArgs, n: usize) -> Result<()> {
     let mut tables = Vec::new();
     for ends in PASS_THROUGH_ENDS {
         let path = dynamic_path(&args.out, ends);
-        let bytes = std::fs::read(&path).map_err(|source| TableRunError::Read {
+        let bytes = std::fs::read(&path).map_err(|source| tools::error::FileError::Read {
             path: path.clone(),
             source,
         })?;
@@ -391,12 +370,12 @@ fn build(args: &EnergyTableArgs) -> Result<()> {
     encode(&header, &entries, &mut bytes).map_err(TableRunError::Encode)?;
     let table = EnergyTable::parse(&bytes).map_err(TableRunError::Parse)?;
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| TableRunError::Create {
+        std::fs::create_dir_all(dir).map_err(|source| tools::error::FileError::Create {
             path: dir.to_path_buf(),
             source,
         })?;
     }
-    std::fs::write(&args.out, &bytes).map_err(|source| TableRunError::Write {
+    std::fs::write(&args.out, &bytes).map_err(|source| tools::error::FileError::Write {
         path: args.out.clone(),
         source,
     })?;
@@ -434,7 +413,7 @@ fn spread_indices(count: usize, n: usize) -> Vec<usize> {
 }
 
 fn check(args: &EnergyTableArgs, n: usize) -> Result<()> {
-    let bytes = std::fs::read(&args.out).map_err(|source| TableRunError::Read {
+    let bytes = std::fs::read(&args.out).map_err(|source| tools::error::FileError::Read {
         path: args.out.clone(),
         source,
     })?;

@@ -20,30 +20,9 @@ pub enum Error {
     /// A run could not be committed to the campaign database.
     #[error("recording a run")]
     RecordRun(#[source] DbError),
-    /// Creating a file or directory failed.
-    #[error("creating {}", path.display())]
-    Create {
-        /// The file or directory.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// Writing a file failed.
-    #[error("writing {}", path.display())]
-    Write {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// Reading a file failed.
-    #[error("reading {}", path.display())]
-    Read {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
+    /// A file or directory could not be created, written or read.
+    #[error(transparent)]
+    File(#[from] FileError),
     /// Serialising JSON failed.
     #[error(transparent)]
     Json(#[from] serde_json::Error),
@@ -292,4 +271,34 @@ pub fn chain(error: &(dyn std::error::Error + 'static)) -> String {
         cause = e.source();
     }
     text
+}
+
+/// A file or directory that could not be created, written or read: the one IO error of every
+/// `tools` command, naming the path (the cause is its source).
+#[derive(Debug, thiserror::Error)]
+pub enum FileError {
+    /// Creating a file or directory failed.
+    #[error("creating {}", path.display())]
+    Create {
+        /// The file or directory.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Writing a file failed.
+    #[error("writing {}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Reading a file failed.
+    #[error("reading {}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
 }

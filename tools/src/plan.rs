@@ -456,7 +456,7 @@ pub fn run(args: &PlanArgs) -> crate::error::Result<()> {
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> crate::error::Result<()> {
-    let file = File::create(path).map_err(|source| Error::Create {
+    let file = File::create(path).map_err(|source| crate::error::FileError::Create {
         path: path.to_path_buf(),
         source,
     })?;
@@ -464,8 +464,9 @@ fn write_json(path: &Path, value: &impl Serialize) -> crate::error::Result<()> {
     serde_json::to_writer(&mut writer, value)
         .map_err(std::io::Error::from)
         .and_then(|()| writer.flush())
-        .map_err(|source| Error::Write {
+        .map_err(|source| crate::error::FileError::Write {
             path: path.to_path_buf(),
             source,
-        })
+        })?;
+    Ok(())
 }

@@ -691,7 +691,7 @@ impl SoakSummary {
 /// Flies the soak of `args`, `jobs` missions at a time, with a progress bar on stderr.
 pub fn soak(args: &SoakArgs) -> crate::error::Result<SoakSummary> {
     if args.link == SoakLink::Inproc {
-        std::fs::create_dir_all(&args.out).map_err(|source| Error::Create {
+        std::fs::create_dir_all(&args.out).map_err(|source| crate::error::FileError::Create {
             path: args.out.clone(),
             source,
         })?;

@@ -217,7 +217,7 @@ pub fn write_report(
     dir: &Path,
     failure_energy_j: f64,
 ) -> crate::error::Result<PathBuf> {
-    std::fs::create_dir_all(dir).map_err(|source| Error::Create {
+    std::fs::create_dir_all(dir).map_err(|source| crate::error::FileError::Create {
         path: dir.to_path_buf(),
         source,
     })?;
@@ -243,9 +243,11 @@ pub fn write_report(
     figures::draw_prediction(&dir.join("fig9_prediction.png"), &report.columns)
         .map_err(|e| figure("fig9_prediction.png", e))?;
     let path = dir.join("report.md");
-    std::fs::write(&path, report.to_markdown()).map_err(|source| Error::Write {
-        path: path.clone(),
-        source,
+    std::fs::write(&path, report.to_markdown()).map_err(|source| {
+        crate::error::FileError::Write {
+            path: path.clone(),
+            source,
+        }
     })?;
     Ok(path)
 }
