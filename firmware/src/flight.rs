@@ -18,7 +18,9 @@ use crate::params::{FlightParams, MediumGains, RotorLimits, VehicleModel};
 use crate::scheduler::{DueLoops, LoopRates, RateError, Scheduler};
 use crate::trajectory::{KinematicState, Trajectory};
 use shared::Medium;
-use shared::energy_table::ParameterHasher;
+
+mod hash;
+pub use hash::flight_parameter_hash;
 
 /// Depth above which the pressure sensor declares the vehicle in water, m.
 pub const WATER_ENTRY_DEPTH: f32 = 0.03;
@@ -56,61 +58,6 @@ impl Default for FlightConfig {
             prefilter: true,
         }
     }
-}
-
-/// Hash of everything a flown edge energy depends on: the flight parameters, the loop rates,
-/// the estimator and pre-filter settings of `config` (not its water level, a property of
-/// the world) and the physical constants of `shared`: the key of the energy tables
-/// (`crate::planning::energy::EnergyTable::is_built_for`). A table whose header carries
-/// another hash is stale.
-pub fn flight_parameter_hash(params: &FlightParams, config: &FlightConfig) -> u64 {
-    let mut h = ParameterHasher::new();
-    let gains = |h: &mut ParameterHasher, g: &MediumGains| {
-        for x in g
-            .position
-            .kp
-            .iter()
-            .chain(&g.position.kd)
-            .chain(core::iter::once(&g.attitude.kp))
-            .chain(&g.attitude.kd)
-            .chain([&g.cruise_speed, &g.max_tilt])
-        {
-            h.write_f32(*x);
-        }
-    };
-    gains(&mut h, &params.air);
-    gains(&mut h, &params.water);
-    h.write_f32(params.force_rate_filter);
-    h.write_f32(params.max_body_rate);
-    let r = config.rates;
-    for rate in [
-        r.base_hz,
-        r.attitude_hz,
-        r.position_hz,
-        r.navigation_hz,
-        r.planning_hz,
-    ] {
-        h.write_u32(rate);
-    }
-    let e = config.estimator;
-    for x in [
-        e.attitude_kp,
-        e.attitude_ki,
-        e.acceleration_filter,
-        e.accel_gate,
-        e.process_acceleration,
-        e.odometry_position_sigma,
-        e.odometry_velocity_sigma,
-        e.depth_sigma,
-        e.depth_min,
-    ] {
-        h.write_f32(x);
-    }
-    h.write_u32(u32::from(config.prefilter));
-    let m = VehicleModel::aqwua();
-    h.write_f32(m.torque_per_thrust);
-    h.write_physical_constants();
-    h.finish()
 }
 
 /// What the vehicle is doing.
@@ -213,6 +160,9 @@ pub struct FlightStack {
     hold_position: Vec3,
     trajectory: Option<(Trajectory, f64)>,
     trajectory_complete: bool,
+    /// Whether the trajectory being flown crosses the water surface (its start, node or goal
+    /// on different sides): the position integral does not learn on such a leg.
+    crossing_leg: bool,
     setpoint: PositionSetpoint,
     attitude_target: AttitudeTarget,
     mixer_output: MixerOutput,
@@ -246,6 +196,7 @@ impl FlightStack {
             hold_position: Vec3::zeros(),
             trajectory: None,
             trajectory_complete: false,
+            crossing_leg: false,
             setpoint: PositionSetpoint::default(),
             attitude_target: AttitudeTarget {
                 attitude: Quat::identity(),
@@ -388,6 +339,7 @@ impl FlightStack {
         .map_err(|_| CommandError::TrajectoryFailed)?;
         self.trajectory = Some((trajectory, self.time()));
         self.trajectory_complete = false;
+        self.crossing_leg = self.crosses_surface(&[start, goal]);
         self.hold_position = goal;
         self.mode = FlightMode::Trajectory;
         Ok(())
@@ -442,9 +394,17 @@ impl FlightStack {
         let node_time = trajectory.node_time();
         self.trajectory = Some((trajectory, now));
         self.trajectory_complete = false;
+        self.crossing_leg = self.crosses_surface(&[from, n1, n2]);
         self.hold_position = n2;
         self.mode = FlightMode::Trajectory;
         Ok(node_time)
+    }
+
+    /// Whether `points` lie on both sides of (or on) the water surface.
+    fn crosses_surface(&self, points: &[Vec3]) -> bool {
+        let level = self.config.water_level;
+        let below = points.iter().filter(|p| p.z > level).count();
+        below != 0 && below != points.len()
     }
 
     /// Cruise speed and acceleration limit of a leg from `from` to `to`: those of the medium
@@ -534,7 +494,11 @@ impl FlightStack {
         self.due = due;
         let dt = self.scheduler.base_period();
         let frame = self.failsafe.screen(frame);
+        let medium = self.medium;
         self.fuse_sensors(&frame, dt);
+        if self.medium != medium {
+            self.position_controller.reset_integral();
+        }
         self.update_medium();
         self.monitor_failsafes();
 
@@ -560,6 +524,14 @@ impl FlightStack {
             } else {
                 Formulation::Air
             };
+            // The integral learns only in one medium, on a leg that stays there, and with the
+            // attitude known: across the surface the model changes faster than it can follow
+            // (and the exit's transient would wind it up), and without the IMU the thrust
+            // direction is open loop (docs/model.md, "Position loop").
+            let imu_lost = self.failsafe.active().contains(Failsafe::ImuLost);
+            let crossing = self.crossing_leg && self.trajectory.is_some();
+            self.position_controller
+                .set_integrating((f == 0.0 || f >= 1.0) && !imu_lost && !crossing);
             let max_total: f32 = self.rotor_limits.iter().map(RotorLimits::max_thrust).sum();
             let limits = ThrustLimits {
                 max_tilt: gains.max_tilt,

@@ -89,13 +89,19 @@ impl RotorLimits {
     }
 }
 
-/// Position controller gains (paper eq. 2): `r'' = x_d'' + K_p (x_d - x) + K_d (x_d' - x')`.
+/// Position controller gains (paper eq. 2 with an integral term):
+/// `r'' = x_d'' + K_p (x_d - x) + K_d (x_d' - x') + integral K_i (x_d - x) dt`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PositionGains {
     /// Proportional gain per axis, 1/s^2.
     pub kp: [f32; 3],
     /// Derivative gain per axis, 1/s.
     pub kd: [f32; 3],
+    /// Integral gain per axis, 1/s^3. The loop `s^3 + K_d s^2 + K_p s + K_i` is stable for
+    /// `K_i < K_p K_d` (Routh).
+    pub ki: [f32; 3],
+    /// Largest |integral| per axis, m/s^2: the largest unmodelled acceleration it may cancel.
+    pub integral_limit: f32,
 }
 
 /// Attitude controller gains (paper eq. C1): `U = -K_p q_e - K_d w_e`.
@@ -137,6 +143,8 @@ impl MediumGains {
             position: PositionGains {
                 kp: mix3(a.position.kp, b.position.kp),
                 kd: mix3(a.position.kd, b.position.kd),
+                ki: mix3(a.position.ki, b.position.ki),
+                integral_limit: mix(a.position.integral_limit, b.position.integral_limit),
             },
             attitude: AttitudeGains {
                 kp: mix(a.attitude.kp, b.attitude.kp),
@@ -169,13 +177,19 @@ impl Default for FlightParams {
     /// `k_p = 20` gives a natural frequency of about 25 rad/s in roll; `K_d` is set well above
     /// critical (about 1.5x) because the 30 ms rotor lag eats phase margin; in water `K_d` is
     /// lowered by the attitude drag `D_w`. Position bandwidth about 1.7 rad/s in air and
-    /// 1.4 rad/s in water, critically damped.
+    /// 1.4 rad/s in water, critically damped. The integral gain `K_i = 1 /s^3` (well inside
+    /// `K_p K_d` = 10.5 in air and 5.6 in water) adds a slow pole: a 10 N buoyancy error under
+    /// water (2.6 m/s^2) is back within 0.3 m about 5 s after its onset (docs/model.md,
+    /// "Position loop"). Its limit covers that error with margin in water (4 m/s^2) and the
+    /// accelerometer biases of the fault model in air (2 m/s^2).
     fn default() -> Self {
         FlightParams {
             air: MediumGains {
                 position: PositionGains {
                     kp: [3.0, 3.0, 3.0],
                     kd: [3.5, 3.5, 3.5],
+                    ki: [1.0, 1.0, 1.0],
+                    integral_limit: 2.0,
                 },
                 attitude: AttitudeGains {
                     kp: 20.0,
@@ -189,6 +203,8 @@ impl Default for FlightParams {
                 position: PositionGains {
                     kp: [2.0, 2.0, 2.0],
                     kd: [2.8, 2.8, 2.8],
+                    ki: [1.0, 1.0, 1.0],
+                    integral_limit: 4.0,
                 },
                 attitude: AttitudeGains {
                     kp: 20.0,

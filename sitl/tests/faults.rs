@@ -57,22 +57,18 @@ fn ten_newtons_of_extra_buoyancy_take_ten_newtons_off_the_hover_thrust_in_water(
     let down = final_thrust(&heavy, Medium::Water) - t0;
     assert!((up - 10.0).abs() < 0.5, "thrust drop {up} N");
     assert!((down - 10.0).abs() < 0.5, "thrust rise {down} N");
-    // The water position controller has no integral action: the vehicle holds off its
-    // target, up when too buoyant and down when too heavy, by the same amount.
-    let up_offset = to[2] - buoyant.final_position[2];
-    let down_offset = heavy.final_position[2] - to[2];
-    assert!(
-        up_offset > 0.1 && down_offset > 0.1,
-        "{up_offset} {down_offset}"
-    );
-    assert!((up_offset - down_offset).abs() < 0.1 * up_offset);
+    // The position loop's integral learns the error (docs/model.md, "Position loop"): the
+    // vehicle ends on its target however the buoyancy is off; the PD law alone held it
+    // F / (m K_p) = 1.29 m off.
     for r in [&buoyant, &heavy] {
-        assert!(!r.non_finite);
         assert!(
-            distance(r.final_position, to) < 2.0,
+            distance(r.final_position, to) < 0.05,
             "{:?}",
             r.final_position
         );
+    }
+    for r in [&buoyant, &heavy] {
+        assert!(!r.non_finite);
         assert!(r.max_tilt_deg < 30.0);
     }
 }

@@ -4,6 +4,14 @@
 //! `F^I`, the desired attitude `q_d` (the shortest-arc roll/pitch quaternion taking the body
 //! thrust axis onto `F-bar^I`, then the yaw correction) and the desired body rates
 //! `w_d = F-bar~ F-bar'` from the numerically differentiated thrust vector (eq. dFi).
+//!
+//! Beyond the paper's PD law (eq. 2) an integral term `I = integral K_i (x_d - x) dt` is added
+//! to the commanded acceleration, so a constant force the model does not know (a buoyancy
+//! error, an accelerometer bias seen through the estimate, a weak rotor) is learnt instead of
+//! leaving a steady offset `F / (m K_p)`. Anti-windup: each axis of `I` is clamped to
+//! `PositionGains::integral_limit`, and while the thrust limits cut the demanded force an axis
+//! only integrates in the direction that unwinds it. The flight stack decides when the term may
+//! learn at all (`set_integrating`) and when it is forgotten (`reset`, `reset_integral`).
 
 use crate::math::{Quat, Vec3, norm3, rotate, rotate_inverse, shortest_arc, unit3, yaw_quaternion};
 use crate::params::{PositionGains, VehicleModel};
@@ -61,14 +69,19 @@ pub struct ThrustLimits {
     pub max_body_rate: f32,
 }
 
-/// The positional controller with its one piece of state: the previous thrust vector for the
-/// numerical derivative (paper: "found via numerical differentiation"), low-pass filtered.
+/// The positional controller with its state: the previous thrust vector for the numerical
+/// derivative (paper: "found via numerical differentiation"), low-pass filtered, and the
+/// integral term.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PositionController {
     model: VehicleModel,
     previous_force: Option<Vec3>,
     force_rate: Vec3,
     filter_time_constant: f32,
+    /// `integral K_i (x_d - x) dt`, m/s^2, added to the commanded acceleration.
+    integral: Vec3,
+    /// Whether the integral learns on the next updates (it still acts while frozen).
+    integrating: bool,
 }
 
 /// Body drag in the inertial frame, paper Section II-C:
@@ -91,13 +104,31 @@ impl PositionController {
             previous_force: None,
             force_rate: Vec3::zeros(),
             filter_time_constant,
+            integral: Vec3::zeros(),
+            integrating: true,
         }
     }
 
-    /// Forgets the derivative history (after a mode change or a reset).
+    /// Forgets the derivative history and the integral (on arming).
     pub fn reset(&mut self) {
         self.previous_force = None;
         self.force_rate = Vec3::zeros();
+        self.integral = Vec3::zeros();
+    }
+
+    /// Forgets the integral alone (a change of medium: what it learnt is no longer true).
+    pub fn reset_integral(&mut self) {
+        self.integral = Vec3::zeros();
+    }
+
+    /// Lets the integral learn (`true`) or holds it at its value (`false`).
+    pub fn set_integrating(&mut self, on: bool) {
+        self.integrating = on;
+    }
+
+    /// The integral term, m/s^2.
+    pub fn integral(&self) -> Vec3 {
+        self.integral
     }
 
     /// The desired thrust vector `F^I` before limits (paper eq. 2, 3 and Section II-C).
@@ -110,7 +141,7 @@ impl PositionController {
         gains: &PositionGains,
         formulation: Formulation,
     ) -> Vec3 {
-        let mut accel = setpoint.acceleration;
+        let mut accel = setpoint.acceleration + self.integral;
         for axis in 0..3 {
             accel[axis] += gains.kp[axis] * (setpoint.position[axis] - position[axis])
                 + gains.kd[axis] * (setpoint.velocity[axis] - velocity[axis]);
@@ -153,6 +184,9 @@ impl PositionController {
             } => buoyancy_factor * self.model.mass * self.model.gravity,
         };
         let force = limit_force(raw, hover, limits);
+        if self.integrating && dt > 0.0 {
+            self.integrate(&(setpoint.position - position), gains, force != raw, dt);
+        }
 
         // Numerical derivative of F^I, low-pass filtered (first order).
         if let Some(previous) = self.previous_force
@@ -191,6 +225,20 @@ impl PositionController {
             body_rates,
             thrust,
             force,
+        }
+    }
+
+    /// One step of `I += K_i e dt`, clamped per axis to the integral limit; while `saturated`
+    /// (the limits cut the force) an axis only moves towards zero.
+    fn integrate(&mut self, error: &Vec3, gains: &PositionGains, saturated: bool, dt: f32) {
+        let limit = gains.integral_limit;
+        for axis in 0..3 {
+            let step = gains.ki[axis] * error[axis] * dt;
+            let current = self.integral[axis];
+            if !step.is_finite() || (saturated && step * current >= 0.0) {
+                continue;
+            }
+            self.integral[axis] = (current + step).clamp(-limit, limit);
         }
     }
 }
@@ -238,6 +286,8 @@ mod tests {
         PositionGains {
             kp: [3.0; 3],
             kd: [3.5; 3],
+            ki: [1.0; 3],
+            integral_limit: 2.0,
         }
     }
 
@@ -365,5 +415,132 @@ mod tests {
         // A slowly precessing 1 m/s^2 tilt gives a small but non-zero rate.
         let r = last.map(|o| norm3(&o.body_rates)).unwrap_or(0.0);
         assert!(r > 0.01 && r < 0.5, "{r}");
+    }
+
+    /// A point mass under the controller's force plus an unknown constant force `push` (N),
+    /// flown for `seconds` at 250 Hz from rest at the origin towards a hold at the origin;
+    /// returns the final position and the controller.
+    fn hold_under(
+        push: Vec3,
+        gains: &PositionGains,
+        limits: &ThrustLimits,
+        seconds: f32,
+    ) -> (Vec3, PositionController) {
+        let model = VehicleModel::aqwua();
+        let mut c = PositionController::new(model, 0.02);
+        let dt = 0.004;
+        let (mut x, mut v) = (Vec3::zeros(), Vec3::zeros());
+        let sp = PositionSetpoint::default();
+        for _ in 0..(seconds / dt) as usize {
+            let t = c.update(
+                &sp,
+                &x,
+                &v,
+                &Quat::identity(),
+                gains,
+                Formulation::Air,
+                limits,
+                dt,
+            );
+            let a = (t.force + push) / model.mass + model.gravity_vector();
+            v += a * dt;
+            x += v * dt;
+        }
+        (x, c)
+    }
+
+    #[test]
+    fn the_integral_learns_a_constant_push_the_pd_law_leaves_as_an_offset() {
+        let push = Vec3::new(2.0, -1.0, 3.0);
+        let m = VehicleModel::aqwua().mass;
+        let pd = PositionGains {
+            ki: [0.0; 3],
+            ..gains()
+        };
+        let (offset, _) = hold_under(push, &pd, &limits(), 20.0);
+        // PD alone: the steady offset push / (m K_p).
+        for axis in 0..3 {
+            let expected = push[axis] / (m * 3.0);
+            assert!((offset[axis] - expected).abs() < 1e-3, "{offset:?}");
+        }
+        let (x, c) = hold_under(push, &gains(), &limits(), 20.0);
+        assert!(norm3(&x) < 0.01, "{x:?}");
+        // The integral is the push as an acceleration, with the opposite sign.
+        assert!(
+            norm3(&(c.integral() + push / m)) < 0.01,
+            "{:?}",
+            c.integral()
+        );
+    }
+
+    #[test]
+    fn the_integral_is_clamped_frozen_and_reset() {
+        let push = Vec3::new(15.0, 0.0, 0.0);
+        let (x, mut c) = hold_under(push, &gains(), &limits(), 20.0);
+        // 15 N (3.9 m/s^2) is more than the 2 m/s^2 limit cancels: clamped, and the rest
+        // is the PD law's offset.
+        assert!((c.integral().x + 2.0).abs() < 1e-6, "{:?}", c.integral());
+        let m = VehicleModel::aqwua().mass;
+        assert!((x.x - (15.0 / m - 2.0) / 3.0).abs() < 1e-3, "{x:?}");
+        c.reset_integral();
+        assert_eq!(c.integral(), Vec3::zeros());
+        c.set_integrating(false);
+        let away = Vec3::new(1.0, 1.0, 1.0);
+        let sp = PositionSetpoint::default();
+        let z = Vec3::zeros();
+        let q = Quat::identity();
+        for _ in 0..100 {
+            c.update(
+                &sp,
+                &away,
+                &z,
+                &q,
+                &gains(),
+                Formulation::Air,
+                &limits(),
+                0.004,
+            );
+        }
+        assert_eq!(c.integral(), Vec3::zeros());
+        c.set_integrating(true);
+        c.update(
+            &sp,
+            &away,
+            &z,
+            &q,
+            &gains(),
+            Formulation::Air,
+            &limits(),
+            0.004,
+        );
+        assert!(c.integral().x < 0.0);
+        c.reset();
+        assert_eq!(c.integral(), Vec3::zeros());
+    }
+
+    #[test]
+    fn the_integral_does_not_wind_up_while_the_thrust_is_limited() {
+        // Far off target with the force cut by the tilt limit: the integral may not grow.
+        let model = VehicleModel::aqwua();
+        let mut c = PositionController::new(model, 0.02);
+        let sp = PositionSetpoint {
+            position: Vec3::new(50.0, 0.0, 0.0),
+            ..Default::default()
+        };
+        let z = Vec3::zeros();
+        for _ in 0..1000 {
+            let t = c.update(
+                &sp,
+                &z,
+                &z,
+                &Quat::identity(),
+                &gains(),
+                Formulation::Air,
+                &limits(),
+                0.004,
+            );
+            assert!(tilt_angle(&t.attitude) <= 0.6 + 1e-4);
+        }
+        assert_eq!(c.integral(), Vec3::zeros());
     }
 }

@@ -3,7 +3,8 @@
 //!
 //! Names: `AIR_` / `WAT_` prefix for the medium, then `POS_KP_X` .. `POS_KD_Z` (position
 //! loop, paper eq. 2), `ATT_KP` and `ATT_KD_X` .. `ATT_KD_Z` (attitude loop, eq. C1), `VC`
-//! (cruise speed of the trajectory generator, Section II-A) and `MAX_TILT`; then the
+//! (cruise speed of the trajectory generator, Section II-A), `MAX_TILT`, `POS_KI_X` ..
+//! `POS_KI_Z` and `POS_I_MAX` (the position loop's integral gain and limit); then the
 //! medium-independent `MAX_BODY_RATE` and `FRC_RATE_TAU`. `FRC_RATE_TAU` (time constant of
 //! the thrust-vector derivative filter) is read-only: the position controller takes it once
 //! at start-up. The failsafe settings (`crate::failsafe::FailsafeParams`) follow:
@@ -47,9 +48,13 @@ const ATTITUDE_KD_MAX: f32 = 20.0;
 const CRUISE_SPEED_RANGE: (f32, f32) = (0.05, 5.0);
 /// Tilt bounds, rad (below 90 degrees: the thrust must keep an upward component).
 const MAX_TILT_RANGE: (f32, f32) = (0.05, 1.4);
+/// Integral gain bound, 1/s^3 (the loop is stable below `K_p K_d`; the defaults are 1).
+const INTEGRAL_GAIN_MAX: f32 = 20.0;
+/// Integral limit bound, m/s^2 (about g: more is not a model error but a failure).
+const INTEGRAL_LIMIT_MAX: f32 = 10.0;
 
 /// Parameters per medium, in table order.
-const PER_MEDIUM: usize = 12;
+const PER_MEDIUM: usize = 16;
 /// Index of the first failsafe parameter.
 const FAILSAFE_FIRST: usize = 2 * PER_MEDIUM + 2;
 /// Index of `FS_GCS_ACTION` (an enumeration, not a field of `f32`).
@@ -76,6 +81,10 @@ macro_rules! medium_specs {
                 CRUISE_SPEED_RANGE.1,
             ),
             spec(concat!($p, "MAX_TILT"), MAX_TILT_RANGE.0, MAX_TILT_RANGE.1),
+            spec(concat!($p, "POS_KI_X"), 0.0, INTEGRAL_GAIN_MAX),
+            spec(concat!($p, "POS_KI_Y"), 0.0, INTEGRAL_GAIN_MAX),
+            spec(concat!($p, "POS_KI_Z"), 0.0, INTEGRAL_GAIN_MAX),
+            spec(concat!($p, "POS_I_MAX"), 0.0, INTEGRAL_LIMIT_MAX),
         ]
     };
 }
@@ -117,6 +126,8 @@ fn medium_field(gains: &mut MediumGains, index: usize) -> Option<&mut f32> {
         7..=9 => attitude.kd.get_mut(index - 7),
         10 => Some(&mut gains.cruise_speed),
         11 => Some(&mut gains.max_tilt),
+        12..=14 => position.ki.get_mut(index - 12),
+        15 => Some(&mut position.integral_limit),
         _ => None,
     }
 }
@@ -248,6 +259,12 @@ mod tests {
         let i = idx(&p, "WAT_VC");
         p.set(i, 0.75).unwrap();
         assert_eq!(p.water.cruise_speed, 0.75);
+        let i = idx(&p, "WAT_POS_KI_Z");
+        p.set(i, 0.5).unwrap();
+        assert_eq!(p.water.position.ki[2], 0.5);
+        let i = idx(&p, "AIR_POS_I_MAX");
+        p.set(i, 1.5).unwrap();
+        assert_eq!(p.air.position.integral_limit, 1.5);
         let i = idx(&p, "MAX_BODY_RATE");
         p.set(i, 2.5).unwrap();
         assert_eq!(p.max_body_rate, 2.5);
