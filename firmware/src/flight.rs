@@ -514,44 +514,7 @@ impl FlightStack {
             self.navigate();
         }
         if due.position {
-            self.setpoint = self.position_setpoint();
-            let f = self.body_water_fraction;
-            let formulation = if f > 0.0 {
-                Formulation::Water {
-                    buoyancy_factor: Medium::blended_buoyancy_factor(f64::from(f)) as f32,
-                    density: Medium::blended_density(f64::from(f)) as f32,
-                }
-            } else {
-                Formulation::Air
-            };
-            // The integral learns only in one medium, on a leg that stays there, and with the
-            // attitude known: across the surface the model changes faster than it can follow
-            // (and the exit's transient would wind it up), and without the IMU the thrust
-            // direction is open loop (docs/model.md, "Position loop").
-            let imu_lost = self.failsafe.active().contains(Failsafe::ImuLost);
-            let crossing = self.crossing_leg && self.trajectory.is_some();
-            self.position_controller
-                .set_integrating((f == 0.0 || f >= 1.0) && !imu_lost && !crossing);
-            let max_total: f32 = self.rotor_limits.iter().map(RotorLimits::max_thrust).sum();
-            let limits = ThrustLimits {
-                max_tilt: gains.max_tilt,
-                min_lift: 0.1
-                    * Medium::blended_buoyancy_factor(f64::from(f)) as f32
-                    * self.model.mass
-                    * self.model.gravity,
-                max_thrust: max_total,
-                max_body_rate: self.params.max_body_rate,
-            };
-            self.attitude_target = self.position_controller.update(
-                &self.setpoint,
-                &estimate.position,
-                &estimate.velocity,
-                &estimate.attitude,
-                &gains.position,
-                formulation,
-                &limits,
-                self.scheduler.position_period(),
-            );
+            self.update_position(&estimate, &gains);
         }
         if due.attitude {
             // Without the IMU the attitude and rate estimates are frozen: feedback on them
@@ -578,6 +541,49 @@ impl FlightStack {
             rotor_speed: self.mixer_output.rotor_speed,
             armed: true,
         }
+    }
+
+    /// The position loop (paper Section II-B/C): the setpoint from the trajectory or the hold,
+    /// the medium's formulation and thrust limits, then the controller.
+    fn update_position(&mut self, estimate: &NavigationEstimate, gains: &MediumGains) {
+        self.setpoint = self.position_setpoint();
+        let f = self.body_water_fraction;
+        let formulation = if f > 0.0 {
+            Formulation::Water {
+                buoyancy_factor: Medium::blended_buoyancy_factor(f64::from(f)) as f32,
+                density: Medium::blended_density(f64::from(f)) as f32,
+            }
+        } else {
+            Formulation::Air
+        };
+        // The integral learns only in one medium, on a leg that stays there, and with the
+        // attitude known: across the surface the model changes faster than it can follow
+        // (and the exit's transient would wind it up), and without the IMU the thrust
+        // direction is open loop (docs/model.md, "Position loop").
+        let imu_lost = self.failsafe.active().contains(Failsafe::ImuLost);
+        let crossing = self.crossing_leg && self.trajectory.is_some();
+        self.position_controller
+            .set_integrating((f == 0.0 || f >= 1.0) && !imu_lost && !crossing);
+        let max_total: f32 = self.rotor_limits.iter().map(RotorLimits::max_thrust).sum();
+        let limits = ThrustLimits {
+            max_tilt: gains.max_tilt,
+            min_lift: 0.1
+                * Medium::blended_buoyancy_factor(f64::from(f)) as f32
+                * self.model.mass
+                * self.model.gravity,
+            max_thrust: max_total,
+            max_body_rate: self.params.max_body_rate,
+        };
+        self.attitude_target = self.position_controller.update(
+            &self.setpoint,
+            &estimate.position,
+            &estimate.velocity,
+            &estimate.attitude,
+            &gains.position,
+            formulation,
+            &limits,
+            self.scheduler.position_period(),
+        );
     }
 
     /// Fuses a frame the failsafe monitor has screened (implausible samples removed).
