@@ -24,10 +24,44 @@ pub struct PacketFate {
 }
 
 /// The link faults of a run: the fate of each packet.
+///
+/// A packet's fate is a function of the run's seed and the packet's identity (its content
+/// and how often the same content went the same way at the same simulated time, from
+/// [`PacketKey`]), never of how many packets went before it. The lockstep resends a tick
+/// when its answer is slower than a wall-clock margin, so the number of packets depends on
+/// the machine's load; with fates drawn in sequence one spurious resend shifted every later
+/// fate, and the same seed flew a different mission (issue 13, "tests that never flake").
 #[derive(Debug, Clone)]
 pub struct LinkFaults {
     faults: Vec<ScheduledFault>,
-    rng: Pcg64Mcg,
+    seed: u64,
+}
+
+/// The identity of one packet for its fate: the direction, the simulated time it went at,
+/// a hash of its content without the per-send fields (sequence numbers, checksums,
+/// signatures: a resend carries the same message under a new sequence number) and the
+/// number of packets of the same content that went the same way at that time before it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct PacketKey {
+    /// True from the simulator to the firmware.
+    pub to_firmware: bool,
+    /// Simulated time of the last HIL_SENSOR sent, us.
+    pub time_us: u64,
+    /// Hash of the content.
+    pub content: u64,
+    /// Earlier packets with the same direction, time and content.
+    pub occurrence: u32,
+}
+
+impl PacketKey {
+    fn mix(&self) -> u64 {
+        let mut h = shared::energy_table::ParameterHasher::new();
+        h.write_u32(u32::from(self.to_firmware));
+        h.write_bytes(&self.time_us.to_le_bytes());
+        h.write_bytes(&self.content.to_le_bytes());
+        h.write_u32(self.occurrence);
+        h.finish()
+    }
 }
 
 impl Default for LinkFaults {
@@ -41,7 +75,7 @@ impl LinkFaults {
     pub(super) fn new(faults: Vec<ScheduledFault>, seed: u64) -> Self {
         LinkFaults {
             faults,
-            rng: Pcg64Mcg::seed_from_u64(seed ^ LINK_STREAM),
+            seed: seed ^ LINK_STREAM,
         }
     }
 
@@ -61,16 +95,16 @@ impl LinkFaults {
             .fold(0.0, f64::max)
     }
 
-    /// Draws the fate of one packet sent at simulated time `time_us`. Each kind draws once
-    /// per packet whether or not it is active, so the stream of fates depends only on the
-    /// seed and the packet count.
-    pub fn fate(&mut self, time_us: u64) -> PacketFate {
+    /// The fate of the packet `key`. Each kind draws once per packet whether or not it is
+    /// active, from a generator seeded with the run's seed and the key alone.
+    pub fn fate(&self, key: &PacketKey) -> PacketFate {
         let mut fate = PacketFate::default();
+        let mut rng = Pcg64Mcg::seed_from_u64(self.seed ^ key.mix());
         for f in &self.faults {
-            let active = f.active(time_us);
-            let draw: f64 = self.rng.random();
-            let mask: u8 = self.rng.random_range(1..=u8::MAX);
-            let index: usize = self.rng.random_range(0..usize::from(u16::MAX));
+            let active = f.active(key.time_us);
+            let draw: f64 = rng.random();
+            let mask: u8 = rng.random_range(1..=u8::MAX);
+            let index: usize = rng.random_range(0..usize::from(u16::MAX));
             match f.fault {
                 Fault::Loss { probability } if active => fate.lost |= draw < probability,
                 Fault::Duplicate { probability } if active => {

@@ -26,7 +26,7 @@ mod spec;
 #[cfg(test)]
 mod tests;
 
-pub use link::{LinkFaults, PacketFate};
+pub use link::{LinkFaults, PacketFate, PacketKey};
 pub use physical::{GUST_CORRELATION_TIME_S, PhysicalFaults};
 pub use range::RangeFaults;
 pub use sensor::SensorFaults;

@@ -296,8 +296,10 @@ fn the_same_seed_realises_the_same_faults_and_another_seed_does_not() {
     assert_eq!(winds(7), winds(7));
     assert_ne!(winds(7), winds(8));
     let fates = |seed| {
-        let mut f = p.link_faults(seed);
-        (0..200).map(|k| f.fate(k * 1000)).collect::<Vec<_>>()
+        let f = p.link_faults(seed);
+        (0..200)
+            .map(|k| f.fate(&key(k * 1000, k)))
+            .collect::<Vec<_>>()
     };
     assert_eq!(fates(7), fates(7));
     assert_ne!(fates(7), fates(8));
@@ -409,10 +411,10 @@ fn ray_faults_miss_hits_and_invent_obstacles_at_their_rate() {
 
 #[test]
 fn packet_fates_follow_their_probabilities_and_latency() {
-    let mut f = plan(&["loss:0.2", "duplicate:0.1", "latency:50@1", "corrupt:0.05"]).link_faults(9);
+    let f = plan(&["loss:0.2", "duplicate:0.1", "latency:50@1", "corrupt:0.05"]).link_faults(9);
     assert!((f.max_latency_s() - 0.05).abs() < 1e-12);
     let n = 20_000;
-    let fates: Vec<PacketFate> = (0..n).map(|k| f.fate(k * 100)).collect();
+    let fates: Vec<PacketFate> = (0..n).map(|k| f.fate(&key(k * 100, 1))).collect();
     let rate =
         |pick: fn(&PacketFate) -> bool| fates.iter().filter(|x| pick(x)).count() as f64 / n as f64;
     assert!((rate(|x| x.lost) - 0.2).abs() < 0.015);
@@ -425,6 +427,54 @@ fn packet_fates_follow_their_probabilities_and_latency() {
             .all(|x| x.corruption.is_none_or(|(_, mask)| mask != 0))
     );
     // Latency only from 1 s on.
-    assert_eq!(f.fate(999_999).delay_s, 0.0);
-    assert!((f.fate(1_000_000).delay_s - 0.05).abs() < 1e-12);
+    assert_eq!(f.fate(&key(999_999, 0)).delay_s, 0.0);
+    assert!((f.fate(&key(1_000_000, 0)).delay_s - 0.05).abs() < 1e-12);
+}
+
+/// The key of a packet going to the firmware at `time_us` with content hash `content`.
+fn key(time_us: u64, content: u64) -> PacketKey {
+    PacketKey {
+        to_firmware: true,
+        time_us,
+        content,
+        occurrence: 0,
+    }
+}
+
+#[test]
+fn a_packet_fate_depends_on_the_packet_not_on_how_many_went_before() {
+    let f = plan(&["loss:0.3", "corrupt:0.2"]).link_faults(5);
+    let alone: Vec<PacketFate> = (0..100).map(|k| f.fate(&key(k * 1000, k))).collect();
+    // The same packets with a resend (another occurrence of the same content) after each.
+    let mut with_resends = Vec::new();
+    for k in 0..100 {
+        with_resends.push(f.fate(&key(k * 1000, k)));
+        let resend = PacketKey {
+            occurrence: 1,
+            ..key(k * 1000, k)
+        };
+        let _ = f.fate(&resend);
+    }
+    assert_eq!(alone, with_resends);
+    // Direction, content and occurrence each give another draw.
+    let base = key(5000, 7);
+    let others = [
+        PacketKey {
+            to_firmware: false,
+            ..base
+        },
+        PacketKey { content: 8, ..base },
+        PacketKey {
+            occurrence: 1,
+            ..base
+        },
+    ];
+    let lost = |k: &PacketKey| {
+        (0..64)
+            .map(|s| plan(&["loss:0.5"]).link_faults(s).fate(k).lost)
+            .collect::<Vec<_>>()
+    };
+    for other in &others {
+        assert_ne!(lost(&base), lost(other), "{other:?}");
+    }
 }

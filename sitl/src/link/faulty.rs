@@ -3,9 +3,11 @@
 
 use super::splitter::{frame_message, own_frames};
 use super::transport::{Transport, TransportError};
-use crate::faults::{LinkFaults, PacketFate};
+use crate::faults::{LinkFaults, PacketFate, PacketKey};
+use firmware::link::frame::{FrameHeader, FrameLayout};
+use shared::energy_table::ParameterHasher;
 use shared::mavlink::aqwua::MavMessage;
-use std::collections::VecDeque;
+use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -110,6 +112,31 @@ pub struct FaultyTransport {
     counters: FaultCounters,
     published: SharedFaultCounters,
     scratch: Vec<u8>,
+    /// Packets of each (direction, content) seen at `clock_us` (cleared when it moves on).
+    occurrences: HashMap<(bool, u64), u32>,
+    occurrences_at_us: u64,
+}
+
+/// A hash of what `bytes` carry without the fields each send changes: per MAVLink frame its
+/// message id, system, component and payload (not the sequence number, checksum or
+/// signature); bytes that do not start a frame, raw.
+fn content_hash(bytes: &[u8]) -> u64 {
+    let mut h = ParameterHasher::new();
+    let mut covered = 0;
+    for frame in own_frames(bytes) {
+        covered += frame.len();
+        let (Some(layout), Some(header)) =
+            (FrameLayout::of_prefix(frame), FrameHeader::read(frame))
+        else {
+            h.write_bytes(frame);
+            continue;
+        };
+        h.write_u32(header.message_id);
+        h.write_bytes(&[header.system_id, header.component_id]);
+        h.write_bytes(frame.get(layout.payload()).unwrap_or(frame));
+    }
+    h.write_bytes(bytes.get(covered..).unwrap_or_default());
+    h.finish()
 }
 
 impl std::fmt::Debug for FaultyTransport {
@@ -132,7 +159,27 @@ impl FaultyTransport {
             counters: FaultCounters::default(),
             published: SharedFaultCounters::default(),
             scratch: Vec::new(),
+            occurrences: HashMap::new(),
+            occurrences_at_us: 0,
         }
+    }
+
+    /// The fate of `bytes` going one way now (`LinkFaults` explains why by identity).
+    fn fate_of(&mut self, bytes: &[u8], to_firmware: bool) -> PacketFate {
+        if self.occurrences_at_us != self.clock_us {
+            self.occurrences.clear();
+            self.occurrences_at_us = self.clock_us;
+        }
+        let content = content_hash(bytes);
+        let seen = self.occurrences.entry((to_firmware, content)).or_insert(0);
+        let key = PacketKey {
+            to_firmware,
+            time_us: self.clock_us,
+            content,
+            occurrence: *seen,
+        };
+        *seen = seen.saturating_add(1);
+        self.faults.fate(&key)
     }
 
     /// The counters so far.
@@ -171,7 +218,7 @@ impl Transport for FaultyTransport {
             }
         }
         self.counters.packets_out += 1;
-        let fate = self.faults.fate(self.clock_us);
+        let fate = self.fate_of(bytes, true);
         self.to_firmware
             .carry(bytes.to_vec(), fate, &mut self.counters);
         self.publish();
@@ -196,8 +243,8 @@ impl Transport for FaultyTransport {
             let asked = Instant::now();
             if self.inner.receive(&mut self.scratch, wait)? > 0 {
                 self.counters.packets_in += 1;
-                let fate = self.faults.fate(self.clock_us);
                 let packet = std::mem::take(&mut self.scratch);
+                let fate = self.fate_of(&packet, false);
                 self.from_firmware.carry(packet, fate, &mut self.counters);
                 self.publish();
             }

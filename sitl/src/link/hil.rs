@@ -51,6 +51,13 @@ pub const TRUTH_HZ: u64 = firmware::link::vehicle::STATE_HZ;
 pub const GCS_POLL_TICKS: u64 = 10;
 /// Resends of one tick before the link is declared dead.
 pub const MAX_RESENDS: u32 = 10;
+/// Least wall time a tick goes unanswered before the link is declared dead, whatever the
+/// resend count: the give-up must not depend on how fast the machine is. At the faulty
+/// link's 2 ms margin 50 resends were 0.1 s, and on a loaded machine a firmware thread
+/// descheduled that long ended a healthy mission as "link failed" (issue 13, "tests that
+/// never flake"). Five seconds (the default link's ten resends at 500 ms) is far past any
+/// scheduling stall and still ends a dead link soon.
+pub const LINK_DEAD_AFTER: Duration = Duration::from_secs(5);
 /// Degrees (x 1e7) per metre of the flat-earth mapping of the local frame onto latitude and
 /// longitude in HIL_STATE_QUATERNION (origin at 0 N 0 E, WGS-84 equatorial radius).
 pub const DEGE7_PER_METRE: f64 = 1.0e7 * 180.0 / (std::f64::consts::PI * 6_378_137.0);
@@ -387,9 +394,11 @@ impl HilLink {
 
     /// Waits for the answer to the tick of sensor time `now`, resending the tick after each
     /// answer timeout, and forwards the telemetry that came with it to the ground station.
+    /// The link is dead after more than the resend limit and [`LINK_DEAD_AFTER`] both.
     fn await_answer(&mut self, now: u64) -> Result<ActuatorFrame, HilError> {
         let mut answer = None;
         let mut resends = 0;
+        let mut first_resend: Option<Instant> = None;
         // The first look waits for nothing (an in-process firmware has answered already, and
         // reading no clock keeps that path cheap); the answer timeout runs from the second.
         let mut deadline: Option<Instant> = None;
@@ -419,10 +428,11 @@ impl HilLink {
             };
             if Instant::now() >= due {
                 resends += 1;
-                if resends > self.max_resends {
+                let waiting = first_resend.get_or_insert_with(Instant::now).elapsed();
+                if resends > self.max_resends && waiting >= LINK_DEAD_AFTER {
                     return Err(HilError::NoAnswer {
                         tick_us: now,
-                        resends: self.max_resends,
+                        resends,
                     });
                 }
                 self.counters.lost += 1;

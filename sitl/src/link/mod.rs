@@ -26,9 +26,9 @@ pub mod transport;
 
 pub use faulty::{FaultCounters, FaultyTransport, SharedFaultCounters};
 pub use hil::{
-    DEFAULT_ANSWER_TIMEOUT, DEGE7_PER_METRE, GCS_POLL_TICKS, HilError, HilLink, LockstepCounters,
-    MAX_RESENDS, SIMULATOR_COMPONENT_ID, SIMULATOR_LINK_ID, SIMULATOR_SYSTEM_ID, TRUTH_HZ,
-    serve_vehicle,
+    DEFAULT_ANSWER_TIMEOUT, DEGE7_PER_METRE, GCS_POLL_TICKS, HilError, HilLink, LINK_DEAD_AFTER,
+    LockstepCounters, MAX_RESENDS, SIMULATOR_COMPONENT_ID, SIMULATOR_LINK_ID, SIMULATOR_SYSTEM_ID,
+    TRUTH_HZ, serve_vehicle,
 };
 pub use router::{DEFAULT_GCS, GcsLink, ground_station, parse_gcs_address};
 pub use signing::{parse_signing_key, wall_clock_timestamp, wall_clock_unix_us};

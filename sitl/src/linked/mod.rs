@@ -87,7 +87,9 @@ pub const FAULTY_LINK_ANSWER_MARGIN: Duration = Duration::from_millis(2);
 pub const FAULTY_IN_PROCESS_ANSWER_MARGIN: Duration = Duration::from_millis(1);
 /// Resends of one tick over a faulty link before it is declared dead: at 20 % loss each way
 /// plus duplication, reordering and corruption an attempt fails with probability about 0.45,
-/// and 0.45^51 is far below one in a billion billion ticks.
+/// and 0.45^51 is far below one in a billion billion ticks. The link must also have gone
+/// [`crate::link::LINK_DEAD_AFTER`] without an answer (at the 2 ms margin 51 attempts are
+/// only 0.1 s of wall time).
 pub const FAULTY_LINK_MAX_RESENDS: u32 = 50;
 
 /// The simulator's end of the link of `options`: a remote firmware (waiting up to
