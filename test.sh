@@ -4,6 +4,8 @@
 # It installs what the tests need through the project's own files:
 #   - the thumbv7em-none-eabihf target, named in rust-toolchain.toml;
 #   - qemu-system-arm and socat from Debian's packages (when root or in CI);
+#   - Slurm (slurmctld, slurmd, slurm-client) and munge from Debian's packages (when root or in
+#     CI) for the test of deploy/slurm/ (tools/tests/slurm.rs), which starts a one-node cluster;
 #   - pymavlink in a venv under target/pyenv (created by the tests that use it);
 #   - cargo-fuzz (cargo install) for the bounded fuzz runs;
 # then builds the firmware for the Cortex-M4F, the QEMU board binaries, runs every host test and
@@ -19,10 +21,14 @@ if ! rustup target list --installed 2>/dev/null | grep -qx thumbv7em-none-eabihf
 fi
 rustc --version
 
-step "system tools the tests use (qemu-system-arm for processor-in-the-loop, socat for the serial link)"
+step "system tools the tests use (qemu-system-arm for processor-in-the-loop, socat for the serial link, Slurm and munge for the campaign on a cluster)"
 missing=()
 command -v qemu-system-arm >/dev/null 2>&1 || missing+=(qemu-system-arm)
 command -v socat >/dev/null 2>&1 || missing+=(socat)
+command -v slurmctld >/dev/null 2>&1 || missing+=(slurmctld)
+command -v slurmd >/dev/null 2>&1 || missing+=(slurmd)
+command -v sbatch >/dev/null 2>&1 || missing+=(slurm-client)
+command -v munged >/dev/null 2>&1 || missing+=(munge)
 if [ "${#missing[@]}" -gt 0 ]; then
   if [ "$(id -u)" = 0 ]; then
     apt-get update
@@ -35,6 +41,10 @@ if [ "${#missing[@]}" -gt 0 ]; then
   fi
 fi
 if command -v qemu-system-arm >/dev/null 2>&1; then qemu-system-arm --version | head -1; fi
+if command -v sbatch >/dev/null 2>&1; then sbatch --version; fi
+# tools/tests/slurm.rs starts munged, slurmctld and slurmd as root (private configuration and
+# ports, stopped at the end) only when allowed: as root this script allows it, as CI=true does.
+if [ "$(id -u)" = 0 ]; then export AQWUA_SLURM_AS_ROOT=1; fi
 
 step "firmware for the Cortex-M4F (thumbv7em-none-eabihf)"
 cargo build -p firmware --release --target thumbv7em-none-eabihf
