@@ -37,6 +37,8 @@ const NOT_COMPARED: [&str; 5] = [
 ];
 /// How long a daemon may take to become ready before the test gives up (a bound, not a sleep).
 const READY_BOUND: Duration = Duration::from_secs(60);
+/// How long a `submit.sh --wait` may take before the test gives up (about 40 s here).
+const SUBMIT_BOUND: Duration = Duration::from_secs(600);
 const INSTALL: &str = "apt-get install -y slurmctld slurmd slurm-client munge \
     (./test.sh installs them when run as root or in CI)";
 
@@ -320,7 +322,34 @@ fn submit(cluster: &Cluster, out: &Path, extra: &[&str]) -> Output {
     if !extra.is_empty() {
         command.arg("--").args(extra);
     }
-    output(&mut command)
+    let log = |name: &str| out.with_extension(name);
+    let file = |name: &str| std::fs::File::create(log(name)).unwrap();
+    let mut child = command
+        .stdout(file("stdout"))
+        .stderr(file("stderr"))
+        .spawn()
+        .expect("deploy/slurm/submit.sh");
+    // A job that never runs (a node gone down) would keep `sbatch --wait` waiting: bounded.
+    let start = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if start.elapsed() > SUBMIT_BOUND {
+            let _ = child.kill();
+            panic!(
+                "submit.sh still waiting after {SUBMIT_BOUND:?}:\n{}",
+                cluster.logs()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let read = |name: &str| std::fs::read(log(name)).unwrap();
+    Output {
+        status,
+        stdout: read("stdout"),
+        stderr: read("stderr"),
+    }
 }
 
 /// The compared columns of every row, ordered by mission, with the shard column apart.
@@ -424,6 +453,9 @@ fn the_slurm_campaign_equals_the_one_process_campaign() {
     assert_eq!(failed.status.code(), Some(1), "{failed:?}");
     assert!(stderr.contains("CANCELLED"), "{stderr}");
     assert!(!failing.join("campaign.sqlite").exists());
+    // Stopped before its directory goes; a failing run keeps the directory to read.
+    drop(cluster);
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
