@@ -57,4 +57,5 @@ pub mod params;
 pub mod planning;
 pub mod scheduler;
 pub mod storage;
+pub mod timing;
 pub mod trajectory;

@@ -165,6 +165,14 @@
       <field type="uint8_t" name="mode">Flight mode after the batch: 0 disarmed, 1 hold, 2 trajectory.</field>
       <field type="uint8_t" name="trajectory_complete">1 once the current trajectory has reached its end.</field>
       <field type="uint8_t" name="command_result" enum="AQWUA_HIL_COMMAND_RESULT">Outcome of the commands received since the previous answer: ACCEPTED if every one was, else the first refusal.</field>
+      <extensions/>
+      <field type="uint32_t" name="timed_ticks">Base ticks timed since START (every tick run).</field>
+      <field type="uint32_t" name="tick_worst">Worst base tick since START, emulated instructions (QEMU -icount shift=0; firmware::timing converts to cycles).</field>
+      <field type="uint32_t" name="tick_p99">99th percentile of the base ticks since START, instructions (upper edge of its histogram bin).</field>
+      <field type="uint64_t" name="tick_sum">Sum of every base tick since START, instructions (the mean is tick_sum / timed_ticks).</field>
+      <field type="uint32_t" name="tick_overruns">Base ticks since START over the control chain's budget (250 us at 168 MHz at the fixed conversion).</field>
+      <field type="uint32_t" name="tick_missed">Base ticks since START over the whole 1 ms tick at the fixed conversion.</field>
+      <field type="uint32_t" name="commander_worst">Worst commander call between ticks since START (a command other than START, or following the goal after a batch), instructions.</field>
     </message>
     <message id="44007" name="AQWUA_RANGE_REQUEST">
       <description>Firmware to simulator (or to the range sensor driver): the mission logic needs a range reading (paper Section III-C: the array sweep at each node reached, the pointed rangefinder along the edge about to be flown). Answered before the HIL_SENSOR of a later tick: a sweep with AQWUA_RANGE_SCAN, a probe with AQWUA_RANGE_PROBE of the same seq. Resent with the same seq while unanswered.</description>

@@ -577,6 +577,7 @@ fn run_qemu_maneuver(
         stats.bytes_to_firmware,
         stats.bytes_from_firmware
     );
+    println!("  {}", sitl::qemu::timing_line(&stats.timing));
     let mut json = maneuver_json(&r);
     json["link"] = json!({
         "kind": "qemu",
@@ -587,6 +588,7 @@ fn run_qemu_maneuver(
         "bytes_from_firmware": stats.bytes_from_firmware,
         "to_firmware_bytes_per_s": stats.to_firmware_rate(),
     });
+    json["timing"] = sitl::qemu::timing_json(&stats.timing);
     (r, json)
 }
 

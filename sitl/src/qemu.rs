@@ -9,6 +9,11 @@
 //! exchange rate (zero-order hold) instead of every tick, the sensor values quantised to the
 //! compact frame's resolution, and its default parameters; everything else, loop rates and
 //! code included, is the same. `docs/qemu.md` has the details and the measured rates.
+//!
+//! QEMU runs with `-icount shift=0`: its virtual clock advances 1 ns per guest instruction, so
+//! the board's SysTick counts instructions and every answer carries the control chain's
+//! measured timing since START ([`TimingSummary`], converted to cycles of a 168 MHz
+//! STM32F405 by `firmware::timing`; [`timing_line`], [`timing_json`]).
 
 use crate::energy::EnergyMeter;
 use crate::maneuver::{ManeuverError, ManeuverResult, ManeuverSpec, scripted_start, settle};
@@ -23,6 +28,7 @@ use firmware::link::pil::{
     Answer, MAX_TICKS_PER_SAMPLE, POSITION_RANGE, SIMULATOR_INBOUND, encode_sample,
 };
 use firmware::params::FlightParams;
+use firmware::timing::{self, TimingSummary};
 use nalgebra::{Quaternion, UnitQuaternion};
 use shared::mavlink::MessageData;
 use shared::mavlink::aqwua::{
@@ -111,7 +117,7 @@ impl core::fmt::Display for QemuError {
 
 impl std::error::Error for QemuError {}
 
-/// Traffic of one run.
+/// Traffic of one run, and the board's measured timing.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LinkStats {
     /// Samples exchanged.
@@ -122,6 +128,8 @@ pub struct LinkStats {
     pub bytes_from_firmware: u64,
     /// Wall-clock time spent in exchanges (sending to answer received), s.
     pub exchange_wall_s: f64,
+    /// The control chain's timing on the emulated board since START, from the last answer.
+    pub timing: TimingSummary,
 }
 
 impl LinkStats {
@@ -204,6 +212,9 @@ fn spawn_qemu(elf: &Path, port: u16) -> Result<Child, QemuError> {
         .arg("-serial")
         .arg(format!("tcp:127.0.0.1:{port},server=off,nodelay=on"))
         .args(["-semihosting-config", "enable=on,target=native"])
+        // Virtual time advances 1 ns per instruction: SysTick counts instructions
+        // (firmware::timing), the same figures on every run.
+        .args(["-icount", "shift=0"])
         .arg("-kernel")
         .arg(elf)
         .stdin(Stdio::null())
@@ -404,6 +415,7 @@ impl QemuBoard {
         };
         self.stats.exchanges += 1;
         self.stats.exchange_wall_s += started.elapsed().as_secs_f64();
+        self.stats.timing = answer.timing;
         if answer.tick != tick || answer.rotor_speed.len() != usize::from(ticks) {
             return Err(self.link_error(format!(
                 "answer for ticks {}+{} to the sample of ticks {tick}+{ticks}",
@@ -517,6 +529,62 @@ impl PilSimulation {
         self.tick += 1;
         Ok(())
     }
+}
+
+/// One figure of the timing report: `N instructions (C cycles, T us at 168 MHz)`.
+fn figure(instructions: u64) -> String {
+    format!(
+        "{instructions} instructions ({} cycles, {:.1} us at {} MHz)",
+        timing::cycles(instructions),
+        timing::micros(instructions),
+        timing::CPU_HZ / 1_000_000
+    )
+}
+
+/// The report line of the control chain's measured timing.
+pub fn timing_line(t: &TimingSummary) -> String {
+    let mean = t.mean().round() as u64;
+    format!(
+        "control chain on the emulated Cortex-M4F: worst {}, p99 {}, mean {}, overruns {} of {} ticks \
+         (budget {} us = {} cycles at {:.2} cycles per instruction), missed 1 ms deadlines {}; \
+         worst commander call between ticks {}",
+        figure(u64::from(t.worst)),
+        figure(u64::from(t.p99)),
+        figure(mean),
+        t.overruns,
+        t.ticks,
+        timing::CONTROL_CHAIN_BUDGET_US,
+        timing::CONTROL_CHAIN_BUDGET_CYCLES,
+        timing::CENTICYCLES_PER_INSTRUCTION as f64 / 100.0,
+        t.missed,
+        figure(u64::from(t.commander_worst)),
+    )
+}
+
+/// The measured timing as JSON (instructions, cycles and us of each figure).
+pub fn timing_json(t: &TimingSummary) -> serde_json::Value {
+    let figure = |instructions: u64| {
+        serde_json::json!({
+            "instructions": instructions,
+            "cycles": timing::cycles(instructions),
+            "us": timing::micros(instructions),
+        })
+    };
+    serde_json::json!({
+        "context": "control chain (FlightStack base tick), board-qemu under -icount shift=0",
+        "cpu_hz": timing::CPU_HZ,
+        "cycles_per_instruction": timing::CENTICYCLES_PER_INSTRUCTION as f64 / 100.0,
+        "budget_us": timing::CONTROL_CHAIN_BUDGET_US,
+        "budget_cycles": timing::CONTROL_CHAIN_BUDGET_CYCLES,
+        "ticks": t.ticks,
+        "worst": figure(u64::from(t.worst)),
+        "p99": figure(u64::from(t.p99)),
+        "mean_instructions": t.mean(),
+        "mean": figure(t.mean().round() as u64),
+        "overruns": t.overruns,
+        "missed_deadlines": t.missed,
+        "commander_worst": figure(u64::from(t.commander_worst)),
+    })
 }
 
 fn pil_error(e: QemuError) -> SimError {

@@ -116,3 +116,41 @@ fn one_tick_per_exchange_reproduces_the_in_process_simulator() {
         assert!((a - b).abs() < 0.005, "final position {a} vs {b}");
     }
 }
+
+#[test]
+fn control_chain_timing_on_the_emulated_mcu_is_deterministic_and_meets_the_tick() {
+    // Under `-icount shift=0` the board's SysTick counts instructions, so the figures are a
+    // property of the code, not of the host: two runs must agree exactly.
+    use firmware::timing::{TICK_INSTRUCTIONS, cycles};
+    let config = QemuConfig {
+        elf: board_elf(),
+        ..QemuConfig::default()
+    };
+    for medium in Medium::ALL {
+        let spec = ManeuverSpec::new(medium, [0.0; 3], [1.0, 2.0, 3.0]);
+        let (first, stats) = fly_qemu(&spec, &config).expect("PIL maneuver");
+        let (second, again) = fly_qemu(&spec, &config).expect("PIL maneuver, again");
+        let timing = stats.timing;
+        println!("{medium:?}: {}", sitl::qemu::timing_line(&timing));
+        assert_eq!(
+            timing, again.timing,
+            "{medium:?}: two runs measured differently"
+        );
+        assert_eq!(first.settling_time_s, second.settling_time_s);
+        // Every base tick the board ran was timed (the last batch is run whole).
+        assert_eq!(
+            u64::from(timing.ticks),
+            stats.exchanges * u64::from(config.ticks_per_exchange)
+        );
+        assert!(timing.p99 <= timing.worst && timing.mean() <= f64::from(timing.worst));
+        // The hard 1 kHz deadline holds at the fixed conversion (docs/qemu.md, "Timing the
+        // control chain"). Issue 14's 250 us goal for the control chain does not yet hold in
+        // trajectory flight (the f64 trajectory sample); docs/performance.md has the figures.
+        assert_eq!(timing.missed, 0, "{medium:?}: missed 1 kHz deadlines");
+        assert!(
+            u64::from(timing.worst) < TICK_INSTRUCTIONS,
+            "{medium:?}: worst tick {} cycles",
+            cycles(u64::from(timing.worst))
+        );
+    }
+}

@@ -20,12 +20,13 @@
 //! [`Answer::decode`].
 
 use crate::commander::{Command, Commander, Refusal};
-use crate::flight::{CommandError, FlightConfig, FlightMode, FlightStack, FlightStatus};
+use crate::flight::{CommandError, FlightConfig, FlightMode, FlightStack};
 use crate::hal::{
     ActuatorFrame, BatterySample, ImuSample, MotorOutputs, OdometrySample, SensorBus, SensorFrame,
 };
 use crate::link::frame::{FrameEncoder, FrameParser, MessageSpec, TxFull};
 use crate::params::FlightParams;
+use crate::timing::{Stopwatch, TickStats, TimingSummary};
 use shared::mavlink::MessageData;
 use shared::mavlink::aqwua::{
     AQWUA_HIL_ACTUATORS_DATA, AQWUA_HIL_COMMAND_DATA, AQWUA_HIL_COMPACT_DATA, AqwuaHilCommandKind,
@@ -311,9 +312,9 @@ impl PilLink {
         }
     }
 
-    /// Queues the answer to a finished batch, with the stack's status after it (`None`
-    /// before a START: the batch is answered with stopped rotors).
-    pub fn answer(&mut self, batch: &Batch, status: Option<&FlightStatus>) -> Result<(), TxFull> {
+    /// Queues the answer to a finished batch, with the vehicle's status and measured timing
+    /// after it (`None` before a START: the batch is answered with stopped rotors).
+    pub fn answer(&mut self, batch: &Batch, vehicle: Option<&PilVehicle>) -> Result<(), TxFull> {
         let mut message = AQWUA_HIL_ACTUATORS_DATA {
             tick: batch.first_tick,
             ticks: batch.done.min(batch.ticks),
@@ -321,7 +322,9 @@ impl PilLink {
             command_result: self.command_result,
             ..AQWUA_HIL_ACTUATORS_DATA::DEFAULT
         };
-        if let Some(status) = status {
+        if let Some(vehicle) = vehicle {
+            encode_timing(&mut message, &vehicle.timing.summary());
+            let status = vehicle.stack.status();
             let q = status.estimate.attitude;
             let p = status.estimate.position;
             message.attitude = [q.w, q.i, q.j, q.k];
@@ -368,13 +371,17 @@ fn refusal(refusal: Refusal) -> AqwuaHilCommandResult {
     }
 }
 
-/// The flight stack a board flies over the link, and its commander.
+/// The flight stack a board flies over the link, its commander, and the measured timing of
+/// both since START.
 #[derive(Debug)]
 pub struct PilVehicle {
     /// The flight stack.
     pub stack: FlightStack,
     /// Its commander.
     pub commander: Commander,
+    /// Instructions of every base tick and the worst commander call ([`PilVehicle::run_timed`],
+    /// [`apply_timed_command`]).
+    pub timing: TickStats,
 }
 
 impl PilVehicle {
@@ -384,6 +391,63 @@ impl PilVehicle {
             self.stack.run_tick(batch);
         }
         let _events = self.commander.follow(&mut self.stack, NO_GOALS);
+    }
+
+    /// [`PilVehicle::run`], timing every base tick (sensor intake to rotor command) and the
+    /// commander's follow-up with `clock`.
+    pub fn run_timed(&mut self, batch: &mut Batch, clock: &mut impl Stopwatch) {
+        while !batch.is_done() {
+            clock.start();
+            self.stack.run_tick(batch);
+            let instructions = clock.elapsed_instructions();
+            self.timing.record_tick(instructions);
+        }
+        clock.start();
+        let _events = self.commander.follow(&mut self.stack, NO_GOALS);
+        let instructions = clock.elapsed_instructions();
+        self.timing.record_commander(instructions);
+    }
+}
+
+/// [`apply_command`], timing it with `clock` as a commander call unless it is START (which
+/// builds a fresh vehicle and its statistics).
+pub fn apply_timed_command(
+    vehicle: &mut Option<PilVehicle>,
+    command: &AQWUA_HIL_COMMAND_DATA,
+    clock: &mut impl Stopwatch,
+) -> AqwuaHilCommandResult {
+    clock.start();
+    let result = apply_command(vehicle, command);
+    let instructions = clock.elapsed_instructions();
+    if command.command != AqwuaHilCommandKind::AQWUA_HIL_COMMAND_START
+        && let Some(vehicle) = vehicle.as_mut()
+    {
+        vehicle.timing.record_commander(instructions);
+    }
+    result
+}
+
+/// Writes the timing figures into the answer's extension fields.
+fn encode_timing(message: &mut AQWUA_HIL_ACTUATORS_DATA, timing: &TimingSummary) {
+    message.timed_ticks = timing.ticks;
+    message.tick_worst = timing.worst;
+    message.tick_p99 = timing.p99;
+    message.tick_sum = timing.sum;
+    message.tick_overruns = timing.overruns;
+    message.tick_missed = timing.missed;
+    message.commander_worst = timing.commander_worst;
+}
+
+/// The timing figures of an answer (all zero from a firmware that does not time).
+fn decode_timing(message: &AQWUA_HIL_ACTUATORS_DATA) -> TimingSummary {
+    TimingSummary {
+        ticks: message.timed_ticks,
+        worst: message.tick_worst,
+        p99: message.tick_p99,
+        sum: message.tick_sum,
+        overruns: message.tick_overruns,
+        missed: message.tick_missed,
+        commander_worst: message.commander_worst,
     }
 }
 
@@ -444,13 +508,17 @@ pub fn apply_command(
                 *vehicle = Some(PilVehicle {
                     stack,
                     commander: Commander::new(),
+                    timing: TickStats::new(),
                 });
                 accepted
             }
             Err(_) => AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_FAILED,
         };
     };
-    let Some(PilVehicle { stack, commander }) = vehicle.as_mut() else {
+    let Some(PilVehicle {
+        stack, commander, ..
+    }) = vehicle.as_mut()
+    else {
         return AqwuaHilCommandResult::AQWUA_HIL_COMMAND_RESULT_NOT_STARTED;
     };
     let (result, _events) = commander.command(decided, stack, NO_GOALS);
@@ -474,6 +542,8 @@ pub struct Answer {
     pub trajectory_complete: bool,
     /// Outcome of the command sent before the sample.
     pub command_result: AqwuaHilCommandResult,
+    /// The board's measured timing since START.
+    pub timing: TimingSummary,
 }
 
 impl Answer {
@@ -506,6 +576,7 @@ impl Answer {
             mode,
             trajectory_complete: message.trajectory_complete != 0,
             command_result: message.command_result,
+            timing: decode_timing(message),
         })
     }
 }
@@ -562,6 +633,53 @@ mod tests {
         assert_eq!(kind, AqwuaHilCommandKind::AQWUA_HIL_COMMAND_DISARM);
         assert_eq!(link_command(Command::Arm { force: true }), None);
         assert_eq!(link_command(Command::ReturnToStart), None);
+    }
+
+    /// A stopwatch that reads 1,000 instructions more on every measurement.
+    struct Ramp(u32);
+
+    impl Stopwatch for Ramp {
+        fn start(&mut self) {}
+        fn elapsed_instructions(&mut self) -> u32 {
+            self.0 += 1_000;
+            self.0
+        }
+    }
+
+    #[test]
+    fn timing_round_trips_through_the_answer() {
+        let mut link = PilLink::new(1000, 1, 1);
+        let mut vehicle = None;
+        let mut clock = Ramp(0);
+        let start = AQWUA_HIL_COMMAND_DATA {
+            target: [0.0; 3],
+            water_level: 1.0e3,
+            command: AqwuaHilCommandKind::AQWUA_HIL_COMMAND_START,
+        };
+        apply_timed_command(&mut vehicle, &start, &mut clock);
+        let arm = AQWUA_HIL_COMMAND_DATA {
+            command: AqwuaHilCommandKind::AQWUA_HIL_COMMAND_ARM,
+            ..start
+        };
+        // START is not a commander call; the refused ARM is (2,000 instructions).
+        apply_timed_command(&mut vehicle, &arm, &mut clock);
+        let mut batch = Batch::new(&encode_sample(&frame(), 0, 20), 1000);
+        let v = vehicle.as_mut().unwrap();
+        v.run_timed(&mut batch, &mut clock);
+        // Ticks of 3,000 to 22,000 instructions, then the follow-up at 23,000.
+        let want = v.timing.summary();
+        assert_eq!(want.ticks, 20);
+        assert_eq!(want.worst, 22_000);
+        assert_eq!(want.sum, (3..=22).map(|k| k * 1_000).sum::<u64>());
+        assert_eq!(want.overruns, 1);
+        assert_eq!(want.commander_worst, 23_000);
+        assert_eq!(want.p99, 22_000);
+        link.answer(&batch, Some(&*v)).unwrap();
+        let mut reply: &[u8] = link.pending_tx();
+        let mut parser = FrameParser::new(&SIMULATOR_INBOUND);
+        let frame = parser.next_frame(&mut reply).unwrap();
+        let message = AQWUA_HIL_ACTUATORS_DATA::deser(MavlinkVersion::V2, frame.payload).unwrap();
+        assert_eq!(Answer::decode(&message).unwrap().timing, want);
     }
 
     #[test]
@@ -699,7 +817,7 @@ mod tests {
                     PilRequest::Batch(mut batch) => {
                         let vehicle = stack.as_mut().unwrap();
                         vehicle.run(&mut batch);
-                        link.answer(&batch, Some(&vehicle.stack.status())).unwrap();
+                        link.answer(&batch, Some(&*vehicle)).unwrap();
                         answered = true;
                     }
                 }

@@ -4,14 +4,17 @@
 //! A thin shell: bytes from the UART go to the library's [`PilLink`]; every command goes to
 //! the commander ([`apply_command`]) and every sample it decodes becomes a
 //! [`Batch`](firmware::link::pil::Batch) of base ticks the [`PilVehicle`] runs exactly as
-//! the simulator does; the answer goes back out of the UART.
+//! the simulator does, every tick timed with SysTick ([`systick`]; instructions under
+//! `qemu-system-arm -icount shift=0`, `docs/qemu.md`); the answer, with the timing figures,
+//! goes back out of the UART.
 #![no_std]
 #![no_main]
 
+mod systick;
 mod usart;
 
 use cortex_m_rt::{entry, exception};
-use firmware::link::pil::{PilLink, PilRequest, PilVehicle, apply_command};
+use firmware::link::pil::{PilLink, PilRequest, PilVehicle, apply_timed_command};
 use firmware::link::{AUTOPILOT_COMPONENT_ID, VEHICLE_SYSTEM_ID};
 use firmware::scheduler::LoopRates;
 use panic_semihosting as _;
@@ -26,6 +29,17 @@ macro_rules! log {
 
 #[entry]
 fn main() -> ! {
+    let Some(core) = cortex_m::Peripherals::take() else {
+        // Only ever taken here, once.
+        panic!("core peripherals already taken");
+    };
+    let mut stopwatch = systick::SysTickStopwatch::new(core.SYST);
+    let _calibration = systick::calibrate(&mut stopwatch);
+    log!(
+        "board-qemu: SysTick read {} instructions over a loop of {} (exact under -icount shift=0)",
+        _calibration,
+        2 * systick::CALIBRATION_ITERATIONS
+    );
     let mut serial = usart::Usart1::init();
     let base_hz = LoopRates::default().base_hz;
     let mut link = PilLink::new(base_hz, VEHICLE_SYSTEM_ID, AUTOPILOT_COMPONENT_ID);
@@ -49,15 +63,20 @@ fn main() -> ! {
         while let Some(request) = link.receive(&mut input) {
             match request {
                 PilRequest::Command(command) => {
-                    let result = apply_command(&mut vehicle, &command);
+                    // Timed with interrupts masked, as the highest-priority context: the bytes
+                    // still arriving wait in USART1 (an ISR would add host-timed work).
+                    let result = cortex_m::interrupt::free(|_| {
+                        apply_timed_command(&mut vehicle, &command, &mut stopwatch)
+                    });
                     link.set_command_result(result);
                 }
                 PilRequest::Batch(mut batch) => {
                     if let Some(vehicle) = vehicle.as_mut() {
-                        vehicle.run(&mut batch);
+                        cortex_m::interrupt::free(|_| {
+                            vehicle.run_timed(&mut batch, &mut stopwatch)
+                        });
                     }
-                    let status = vehicle.as_ref().map(|v| v.stack.status());
-                    if link.answer(&batch, status.as_ref()).is_err() {
+                    if link.answer(&batch, vehicle.as_ref()).is_err() {
                         tx_dropped = tx_dropped.wrapping_add(1);
                         log!("board-qemu: answer dropped ({} so far)", tx_dropped);
                     }
