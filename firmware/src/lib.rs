@@ -17,6 +17,7 @@
 //! | state estimation (not in the paper) | [`estimator`] |
 //! | failsafes (not in the paper) | [`failsafe`] |
 //! | fixed-rate loops | [`scheduler`], [`flight`] |
+//! | measured timing on the Cortex-M4F: instructions to cycles, tick budgets (not in the paper) | [`timing`] |
 //! | the vehicle's state machine: commands in, events out (not in the paper) | [`commander`] |
 //! | III planning | [`planning`] |
 //! | III online loop, III-D hand-over to the trajectory generator | [`mission`], [`autopilot`] |
