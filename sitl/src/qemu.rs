@@ -480,6 +480,12 @@ impl PilSimulation {
         Ok(sim)
     }
 
+    /// The control chain's measured timing on the board since START, from the last answer
+    /// (print it with [`timing_line`]).
+    pub fn timing(&self) -> TimingSummary {
+        self.board.stats().timing
+    }
+
     /// One exchange: sample the sensors and let the firmware run its ticks; a refusal of
     /// the commands sent with it is an error.
     fn exchange(&mut self) -> Result<(), QemuError> {
