@@ -108,6 +108,16 @@ pub const INCONSISTENCY_KP_BOOST: f32 = 5.0;
 /// `e'' + Kp e' + Ki e = 0` have a natural frequency of 0.71 rad/s, damping 1.06, and settle
 /// in about 5 s, against 0.22 rad/s, damping 0.67 and some 25 s with the normal gains.
 pub const INCONSISTENCY_KI_BOOST: f32 = 10.0;
+/// Mahony proportional gain factor while the IMU samples are modelled (Kp 1.5, a 0.7 s time
+/// constant): the model's gyro drifts with every unmodelled moment, so the odometry's
+/// specific-force direction must pull the tilt back faster than with a real gyro.
+pub const MODELLED_KP_BOOST: f32 = 5.0;
+/// Mahony integral gain factor while the IMU samples are modelled (Ki 0.5): the integral
+/// learns the model's rate error (a rate the model carries from its start or an unmodelled
+/// moment), which the proportional term alone leaves as a standing tilt error of rate / Kp
+/// (0.2 rad/s was 7.6 deg in the 3 s air dropout); with Kp 1.5 the error dynamics are
+/// damped 1.06, as the inconsistency boost's.
+pub const MODELLED_KI_BOOST: f32 = 10.0;
 /// Bias snapshot rotation period, s: the older snapshot is one to two periods old.
 pub const BIAS_SNAPSHOT_PERIOD_S: f32 = 1.0;
 
@@ -240,6 +250,8 @@ pub struct Estimator {
     gyro_inconsistent: bool,
     bias_trusted: bool,
     bias_snapshots: BiasSnapshots,
+    /// While the IMU samples are modelled: the gyro's own bias, kept aside.
+    modelled_gyro_bias: Option<Vec3>,
 }
 
 impl Estimator {
@@ -261,6 +273,7 @@ impl Estimator {
             gyro_inconsistent: false,
             bias_trusted: false,
             bias_snapshots: BiasSnapshots::default(),
+            modelled_gyro_bias: None,
         }
     }
 
@@ -316,9 +329,13 @@ impl Estimator {
         {
             let expected = rotate_inverse(&self.attitude, &expected_inertial);
             let error = measured.cross(&expected);
-            self.monitor_consistency(&error, dt);
             let (kp, ki) = self.attitude_gains();
             correction = error * kp;
+            // A modelled sample (`crate::imu_model`) teaches the consistency monitor nothing;
+            // its "bias" is the model's rate error, learnt apart from the gyro's.
+            if self.modelled_gyro_bias.is_none() {
+                self.monitor_consistency(&error, dt);
+            }
             self.gyro_bias -= error * (ki * dt);
         }
         self.rotate_bias_snapshots(dt);
@@ -359,7 +376,9 @@ impl Estimator {
             self.odometry_acceleration += (raw - self.odometry_acceleration) * alpha;
         }
         self.last_odometry_velocity = Some(v);
-        self.correct_heading(&v);
+        if self.modelled_gyro_bias.is_none() {
+            self.correct_heading(&v);
+        }
         let (sp, sv) = (
             self.config.odometry_position_sigma,
             self.config.odometry_velocity_sigma,
@@ -393,10 +412,12 @@ impl Estimator {
         }
     }
 
-    /// Mahony gains: boosted while the gyro is inconsistent.
+    /// Mahony gains: boosted while the gyro is inconsistent or the samples are modelled.
     fn attitude_gains(&self) -> (f32, f32) {
         let (kp, ki) = (self.config.attitude_kp, self.config.attitude_ki);
-        if self.gyro_inconsistent {
+        if self.modelled_gyro_bias.is_some() {
+            (kp * MODELLED_KP_BOOST, ki * MODELLED_KI_BOOST)
+        } else if self.gyro_inconsistent {
             (kp * INCONSISTENCY_KP_BOOST, ki * INCONSISTENCY_KI_BOOST)
         } else {
             (kp, ki)
@@ -442,12 +463,32 @@ impl Estimator {
     /// may already hold the fault's bias, so it is overwritten too.
     pub fn restore_good_bias(&mut self) {
         let good = self.bias_snapshots.older;
-        self.gyro_bias = good;
+        match &mut self.modelled_gyro_bias {
+            Some(kept) => *kept = good,
+            None => self.gyro_bias = good,
+        }
         self.bias_snapshots = BiasSnapshots {
             older: good,
             newer: good,
             elapsed: 0.0,
         };
+    }
+
+    /// Whether the IMU samples [`Self::predict`] gets are modelled (`crate::imu_model`, the
+    /// IMU lost). While they are, the Mahony gains are [`MODELLED_KP_BOOST`] and
+    /// [`MODELLED_KI_BOOST`] times the normal ones, its integral learns the model's rate
+    /// error in place of the gyro bias (kept aside and given back when the IMU returns), and
+    /// neither the consistency monitor nor the heading windows run on them.
+    pub fn set_imu_modelled(&mut self, modelled: bool) {
+        match (modelled, self.modelled_gyro_bias) {
+            (true, None) => self.modelled_gyro_bias = Some(self.gyro_bias),
+            (false, Some(bias)) => {
+                self.gyro_bias = bias;
+                self.modelled_gyro_bias = None;
+                self.heading_window = HeadingWindow::default();
+            }
+            _ => {}
+        }
     }
 
     /// Enables or suspends the accelerometer's attitude correction. Without recent odometry

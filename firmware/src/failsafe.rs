@@ -514,6 +514,11 @@ impl FailsafeMonitor {
         self.entered
     }
 
+    /// Time since the last accepted IMU sample, us (`None` before the first).
+    pub fn imu_silent_us(&self) -> Option<u64> {
+        self.imu.last_us.map(|t| self.now_us.saturating_sub(t))
+    }
+
     /// Samples rejected so far.
     pub fn rejected(&self) -> RejectionCounts {
         self.rejected

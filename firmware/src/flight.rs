@@ -13,12 +13,16 @@ use crate::failsafe::{
     OdometryUse, Reaction, estimate_sound,
 };
 use crate::hal::{ActuatorFrame, MotorOutputs, SensorBus, SensorFrame};
+use crate::imu_model::ModelImu;
 use crate::math::{Quat, Vec3, rotate, vec3};
 use crate::params::{FlightParams, MediumGains, RotorLimits, VehicleModel};
 use crate::scheduler::{DueLoops, LoopRates, RateError, Scheduler};
 use crate::trajectory::{KinematicState, Trajectory};
 use shared::Medium;
 use shared::energy_table::ParameterHasher;
+
+mod sensor_loss;
+pub use sensor_loss::IMU_MODEL_AFTER_US;
 
 /// Depth above which the pressure sensor declares the vehicle in water, m.
 pub const WATER_ENTRY_DEPTH: f32 = 0.03;
@@ -221,6 +225,7 @@ pub struct FlightStack {
     energy_consumed: f32,
     failsafe: FailsafeMonitor,
     failsafe_hold: bool,
+    imu_model: ModelImu,
 }
 
 impl FlightStack {
@@ -265,6 +270,7 @@ impl FlightStack {
             energy_consumed: 0.0,
             failsafe: FailsafeMonitor::new(),
             failsafe_hold: false,
+            imu_model: ModelImu::new(),
         })
     }
 
@@ -582,10 +588,11 @@ impl FlightStack {
             );
         }
         if due.attitude {
-            // Without the IMU the attitude and rate estimates are frozen: feedback on them
-            // would hold a constant moment and spin the vehicle up. Command the collective
-            // alone, so the body keeps the rates it had (near zero in a hold).
-            let moments = if self.failsafe.active().contains(Failsafe::ImuLost) {
+            // Without the IMU and without its model (`crate::imu_model`) the attitude and
+            // rate estimates are frozen: feedback on them would hold a constant moment and
+            // spin the vehicle up. Command the collective alone then.
+            let frozen = self.imu_silent() && !self.imu_model.running();
+            let moments = if frozen {
                 Vec3::zeros()
             } else {
                 attitude_control(
@@ -596,6 +603,7 @@ impl FlightStack {
                     &gains.attitude,
                 )
             };
+
             self.rotor_limits = self.estimated_rotor_limits(&estimate);
             self.mixer_output = self.mixer.mix(
                 [self.attitude_target.thrust, moments.x, moments.y, moments.z],
@@ -610,7 +618,8 @@ impl FlightStack {
 
     /// Fuses a frame the failsafe monitor has screened (implausible samples removed).
     fn fuse_sensors(&mut self, frame: &SensorFrame, dt: f32) {
-        if let Some(imu) = &frame.imu {
+        let imu = self.imu_or_model(frame.imu.as_ref(), dt);
+        if let Some(imu) = &imu {
             let reference_fresh = self
                 .last_odometry_us
                 .is_some_and(|t| frame.time_us.saturating_sub(t) <= ACCELERATION_REFERENCE_AGE_US);

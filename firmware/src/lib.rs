@@ -16,6 +16,7 @@
 //! | II-E rotor mapping (X configuration) | [`control::mixer`] |
 //! | state estimation (not in the paper) | [`estimator`] |
 //! | failsafes (not in the paper) | [`failsafe`] |
+//! | flight with the IMU lost: a model IMU (not in the paper) | [`imu_model`] |
 //! | fixed-rate loops | [`scheduler`], [`flight`] |
 //! | the vehicle's state machine: commands in, events out (not in the paper) | [`commander`] |
 //! | III planning | [`planning`] |
@@ -49,6 +50,7 @@ pub mod failsafe;
 pub mod flight;
 pub mod geo;
 pub mod hal;
+pub mod imu_model;
 pub mod link;
 pub mod math;
 pub mod mission;

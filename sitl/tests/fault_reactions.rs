@@ -208,17 +208,18 @@ fn within(r: &Record, kind: Failsafe, timeout_us: u64) -> bool {
 }
 
 #[test]
-fn non_finite_imu_is_rejected_the_stack_holds_on_the_collective_and_recovers() {
+fn non_finite_imu_is_rejected_the_stack_holds_on_the_model_imu_and_recovers() {
     let r = air(&["non-finite:imu@2.5+1"]);
     // Every sample of the 1 s window rejected and counted; IMU lost after its timeout.
     assert_eq!(r.rejected.imu, 1000, "{r:?}");
     assert!(delay(&r, Failsafe::SampleRejected) < 0.002);
     assert!(within(&r, Failsafe::ImuLost, IMU_TIMEOUT_US), "{r:?}");
     assert!(r.held);
-    // Blind for a second on the collective alone: the attitude stays under control, the
-    // vehicle drifts; the leg is flown again after the recovery.
-    assert!(r.max_tilt_deg < 40.0, "{r:?}");
-    assert!(r.max_hold_offset_m < 8.0, "{r:?}");
+    // Blind for a second on the model IMU (`firmware::imu_model`): the vehicle levels out
+    // and brakes (37.5 deg and 5.3 m on the collective alone, before the model); the leg is
+    // flown again after the recovery.
+    assert!(r.max_tilt_deg < 30.0, "{r:?}");
+    assert!(r.max_hold_offset_m < 3.0, "{r:?}");
     assert!(distance(r.final_position, AIR_TO) < 0.5, "{r:?}");
 }
 

@@ -132,7 +132,9 @@ fn implausible_samples_are_rejected_counted_and_not_fused() {
     // Nothing of it reached the estimator or the energy count: still at rest at the start.
     let e = stack.status().estimate;
     assert!((e.position - Vec3::new(START[0], START[1], START[2])).norm() < 1e-3);
-    assert!(e.velocity.norm() < 1e-3);
+    // (The model IMU stood in for the last tick, `crate::flight::IMU_MODEL_AFTER_US`: a
+    // millisecond of modelled acceleration.)
+    assert!(e.velocity.norm() < 1e-2, "{:?}", e.velocity);
     assert!(stack.status().energy_consumed - energy_before < 1e-9);
     assert_eq!(stack.status().mode, FlightMode::Hold);
     // A rejected sample is reported, not flown around: the stack does not hold for it.
@@ -316,10 +318,11 @@ fn lost_imu_is_an_emergency_hold() {
 }
 
 #[test]
-fn without_the_imu_the_stack_commands_the_collective_alone() {
+fn without_the_imu_the_model_imu_brakes_the_last_rate() {
     // The IMU's last samples report a roll rate; then it goes silent. Rate feedback on the
-    // frozen estimate would keep commanding a roll moment; without the IMU the four rotors
-    // share the collective equally.
+    // frozen estimate would keep commanding a roll moment forever; the model IMU
+    // (`crate::imu_model`) carries the rate on and the rate loop brakes it: the commanded
+    // roll moment opposes the roll, and the modelled rate dies out.
     let (mut stack, mut t) = armed(FlightConfig::default(), FlightParams::default(), None);
     let rolling = |t: u64| {
         let mut f = resting(t, START, None);
@@ -333,24 +336,31 @@ fn without_the_imu_the_stack_commands_the_collective_alone() {
         stack.step(&rolling(t));
         t += TICK_US;
     }
-    let spread = |stack: &FlightStack| {
+    let roll_moment = |stack: &FlightStack| {
         let thrust = stack.status().mixer.rotor_thrust;
-        let (lo, hi) = thrust
-            .iter()
-            .fold((f32::MAX, f32::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x)));
-        hi - lo
+        crate::control::mixer::Mixer::new(stack.model()).control_from_thrusts(&thrust)[1]
     };
-    assert!(spread(&stack) > 0.1, "the rate loop acts on the roll");
-    while !stack.failsafe().active().contains(Failsafe::ImuLost) {
-        let mut f = resting(t, START, None);
-        f.imu = None;
-        stack.step(&f);
-        t += TICK_US;
-    }
-    let mut f = resting(t, START, None);
-    f.imu = None;
-    stack.step(&f);
-    assert!(spread(&stack) < 1e-3, "{:?}", stack.status().mixer);
+    assert!(
+        roll_moment(&stack) < -0.01,
+        "the rate loop acts on the roll"
+    );
+    let mut blind = |stack: &mut FlightStack, ticks: u32| {
+        for _ in 0..ticks {
+            let mut f = resting(t, START, None);
+            f.imu = None;
+            stack.step(&f);
+            t += TICK_US;
+        }
+    };
+    blind(&mut stack, 10);
+    let early = stack.status().estimate.body_rates.x;
+    assert!(early > 0.1 && early < 0.5, "{early}");
+    assert!(roll_moment(&stack) < 0.0, "the roll is braked");
+    blind(&mut stack, 500);
+    assert!(stack.failsafe().active().contains(Failsafe::ImuLost));
+    let late = stack.status().estimate.body_rates.x;
+    assert!(late.abs() < 0.05, "{late}");
+    assert!(roll_moment(&stack).abs() < 0.05, "{}", roll_moment(&stack));
 }
 
 #[test]

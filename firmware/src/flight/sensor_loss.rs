@@ -1,0 +1,68 @@
+//! The flight stack's part in sensor loss (docs/reliability.md "Sensor loss"): the model
+//! IMU standing in for a silent IMU.
+
+use super::{FlightMode, FlightStack};
+use crate::hal::ImuSample;
+use crate::imu_model::ModelInputs;
+
+/// IMU silence after which the model IMU stands in for it, us: two missed 1 kHz samples (a
+/// healthy IMU misses none; the model should take over long before `IMU_TIMEOUT_US`, while
+/// the attitude loop still acts on the last estimate).
+pub const IMU_MODEL_AFTER_US: u64 = 2_000;
+
+impl FlightStack {
+    /// The IMU sample to predict with: the IMU's own, or the model IMU's once the IMU has
+    /// been silent for [`IMU_MODEL_AFTER_US`] in flight (`None` otherwise). The model follows
+    /// the rotors' command at all times, so it starts from what they deliver.
+    pub(super) fn imu_or_model(&mut self, imu: Option<&ImuSample>, dt: f32) -> Option<ImuSample> {
+        match imu {
+            Some(imu) => {
+                let command = self
+                    .mixer
+                    .control_from_thrusts(&self.mixer_output.rotor_thrust);
+                self.imu_model.track(command, dt);
+                if self.imu_model.running() {
+                    self.imu_model.end();
+                    self.estimator.set_imu_modelled(false);
+                }
+                Some(*imu)
+            }
+            None => self.modelled_imu(dt),
+        }
+    }
+
+    /// Whether the IMU has been silent for more than [`IMU_MODEL_AFTER_US`].
+    pub(super) fn imu_silent(&self) -> bool {
+        self.failsafe
+            .imu_silent_us()
+            .is_some_and(|t| t > IMU_MODEL_AFTER_US)
+    }
+
+    /// The model IMU's sample once the IMU has been silent for [`IMU_MODEL_AFTER_US`] in
+    /// flight (started from the last estimate and the rotors' last command), else `None`.
+    fn modelled_imu(&mut self, dt: f32) -> Option<ImuSample> {
+        let command = self
+            .mixer
+            .control_from_thrusts(&self.mixer_output.rotor_thrust);
+        if !self.imu_silent() || self.mode == FlightMode::Disarmed || !self.armable() {
+            self.imu_model.track(command, dt);
+            return None;
+        }
+        let estimate = self.estimator.estimate();
+        if !self.imu_model.running() {
+            self.imu_model
+                .begin(&estimate.body_rates, &estimate.gyro_bias);
+            self.estimator.set_imu_modelled(true);
+        }
+        Some(self.imu_model.sample(
+            &self.model,
+            &ModelInputs {
+                command,
+                attitude: &estimate.attitude,
+                velocity: &estimate.velocity,
+                water_fraction: self.body_water_fraction,
+            },
+            dt,
+        ))
+    }
+}

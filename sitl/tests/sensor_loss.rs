@@ -1,0 +1,206 @@
+//! Issue 13, item 6: sensor loss in closed loop (the firmware's flight stack against sitl
+//! physics and noisy sensors). Which IMU dropouts the vehicle survives, per medium, flying a
+//! leg through a cave's corridor of free voxels (docs/reliability.md "Sensor loss").
+
+use firmware::commander::Command;
+use firmware::failsafe::{Failsafe, FailsafeSet};
+use firmware::params::FlightParams;
+use nalgebra::Vector3;
+use shared::rotor::RotorConstants;
+use sitl::faults::FaultPlan;
+use sitl::maneuver::{World, tilt_deg};
+use sitl::physics::{PhysicsConfig, RigidBodyState};
+use sitl::sensors::SensorConfig;
+use sitl::sim::{Pilot, SimConfig, Simulation};
+
+/// Seed of the sensor noise and of the fault realisations.
+const SEED: u64 = 11;
+/// The fault window opens half a second into the leg, under way at about 1 m/s and tilted
+/// into it.
+const FAULT_START_S: f64 = 2.5;
+/// The leg starts at this time (1 s on the stand, 1 s of hover).
+const LEG_START_S: f64 = 2.0;
+/// Half the width of a cave corridor one voxel wide, m: a leg runs through the centres of
+/// free voxels, and the vehicle's centre hits rock 0.25 m into the next voxel
+/// (`sitl::mission::COLLISION_DEPTH_M`), 0.75 m from the leg.
+const CORRIDOR_HALF_WIDTH_M: f64 =
+    0.5 * firmware::planning::voxel::VOXEL_SIZE_M as f64 + sitl::mission::COLLISION_DEPTH_M;
+/// Time after the fault window closed that the flight goes on (recovery and the re-flown
+/// leg), s.
+const AFTER_S: f64 = 15.0;
+
+const AIR_FROM: [f64; 3] = [0.0, 0.0, -1.0];
+const AIR_TO: [f64; 3] = [2.0, 0.0, -1.0];
+const WATER_FROM: [f64; 3] = [0.0, 0.0, 1.0];
+const WATER_TO: [f64; 3] = [2.0, 0.0, 1.0];
+/// The water surface of the water flights, h in m.
+const WATER_SURFACE_H: f64 = 0.0;
+
+/// What a flight through a sensor loss showed.
+#[derive(Debug, Default, Clone, Copy)]
+struct Flight {
+    /// Largest distance of the true position from the leg's segment, m.
+    max_off_corridor_m: f64,
+    /// Largest true tilt after the fault window opened, deg.
+    max_tilt_deg: f64,
+    /// Largest true speed during the window and after it, m/s.
+    max_speed: f64,
+    /// True position at the end, m.
+    final_position: [f64; 3],
+    /// Every failsafe entered.
+    entered: FailsafeSet,
+    /// Failsafes active at the end.
+    active_at_end: FailsafeSet,
+}
+
+impl Flight {
+    fn survived(&self) -> bool {
+        self.max_off_corridor_m < CORRIDOR_HALF_WIDTH_M && self.max_tilt_deg < 60.0
+    }
+}
+
+fn distance_to_segment(p: &Vector3<f64>, a: [f64; 3], b: [f64; 3]) -> f64 {
+    let (a, b) = (Vector3::from(a), Vector3::from(b));
+    let ab = b - a;
+    let t = ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+    (p - (a + ab * t)).norm()
+}
+
+/// A leg from `from` to `to` in `world`, the fault in force; re-flown whenever the
+/// failsafes have cleared, as the mission layer re-plans.
+fn fly(world: World, from: [f64; 3], to: [f64; 3], faults: &[&str], window_end_s: f64) -> Flight {
+    let config = SimConfig {
+        physics: PhysicsConfig::with_surface(world.water_surface()),
+        sensors: SensorConfig::default(),
+        seed: SEED,
+        params: FlightParams::default(),
+    };
+    let initial = RigidBodyState {
+        position: Vector3::from(from),
+        rotor_speeds: [RotorConstants::hover_speed(world.medium_at(from[2])); 4],
+        ..RigidBodyState::default()
+    };
+    let mut sim = Simulation::new(&config, initial).unwrap();
+    sim.hardware
+        .inject_faults(&FaultPlan::parse(faults).unwrap(), SEED);
+    while sim.time() < 1.0 {
+        sim.step_clamped();
+    }
+    sim.arm().unwrap();
+    let goal = to.map(|c| c as f32);
+    let mut flight = Flight::default();
+    let mut commanded = false;
+    let mut was_active = false;
+    let end = window_end_s + AFTER_S;
+    while sim.time() < end {
+        if !commanded && sim.time() >= LEG_START_S {
+            sim.command(Command::FlyTo { target: goal }).unwrap();
+            commanded = true;
+        }
+        sim.step();
+        let status = sim.firmware.status();
+        let state = *sim.hardware.physics.state();
+        flight.entered = flight.entered.union(status.failsafe);
+        if commanded && was_active && status.failsafe.is_empty() {
+            sim.command(Command::FlyTo { target: goal }).unwrap();
+        }
+        was_active = !status.failsafe.is_empty();
+        flight.max_off_corridor_m =
+            flight
+                .max_off_corridor_m
+                .max(distance_to_segment(&state.position, from, to));
+        if sim.time() >= FAULT_START_S {
+            flight.max_tilt_deg = flight.max_tilt_deg.max(tilt_deg(&state));
+            flight.max_speed = flight.max_speed.max(state.velocity.norm());
+        }
+        flight.active_at_end = status.failsafe;
+        flight.final_position = state.position.into();
+    }
+    flight
+}
+
+/// The leg through a dropout of the IMU for `seconds` from [`FAULT_START_S`].
+fn imu_dropout(world: World, seconds: f64) -> Flight {
+    let fault = format!("dropout:imu@{FAULT_START_S}+{seconds}");
+    let (from, to) = match world {
+        World::OpenAir => (AIR_FROM, AIR_TO),
+        _ => (WATER_FROM, WATER_TO),
+    };
+    let f = fly(world, from, to, &[&fault], FAULT_START_S + seconds);
+    eprintln!("{world:?} {fault}: {f:?} survived {}", f.survived());
+    f
+}
+
+#[test]
+#[ignore = "measurement: cargo test --release -p sitl --test sensor_loss -- --ignored --nocapture"]
+fn measure_imu_dropouts() {
+    for seconds in [0.2, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 12.0, 15.0] {
+        imu_dropout(World::OpenAir, seconds);
+        imu_dropout(World::Surface(WATER_SURFACE_H), seconds);
+    }
+}
+
+/// Largest distance from the leg's goal at the end, m: the leg re-flown after the recovery
+/// ends near its goal (0.16 m at most measured: the heading the blind flight left is
+/// re-learnt over the odometry's velocity windows; 0.05 m without a fault).
+const END_MISS_M: f64 = 0.2;
+
+/// The vehicle stays within the corridor, level enough to brake, recovers once the IMU is
+/// back and ends the re-flown leg on its goal.
+fn assert_survives(world: World, seconds: f64) {
+    let f = imu_dropout(world, seconds);
+    let to = match world {
+        World::OpenAir => AIR_TO,
+        _ => WATER_TO,
+    };
+    assert!(f.entered.contains(Failsafe::ImuLost), "{f:?}");
+    assert!(f.survived(), "{f:?}");
+    assert!(f.active_at_end.is_empty(), "not recovered: {f:?}");
+    let miss = (Vector3::from(f.final_position) - Vector3::from(to)).norm();
+    assert!(miss < END_MISS_M, "{miss} m from the goal: {f:?}");
+}
+
+#[test]
+fn in_air_an_imu_dropout_of_0_2_s_is_survived() {
+    assert_survives(World::OpenAir, 0.2);
+}
+
+#[test]
+fn in_air_an_imu_dropout_of_1_s_is_survived() {
+    assert_survives(World::OpenAir, 1.0);
+}
+
+#[test]
+fn in_air_an_imu_dropout_of_3_s_is_survived() {
+    assert_survives(World::OpenAir, 3.0);
+}
+
+#[test]
+fn in_air_an_imu_dropout_of_8_s_is_survived() {
+    assert_survives(World::OpenAir, 8.0);
+}
+
+#[test]
+fn in_water_an_imu_dropout_of_0_2_s_is_survived() {
+    assert_survives(World::Surface(WATER_SURFACE_H), 0.2);
+}
+
+#[test]
+fn in_water_an_imu_dropout_of_1_s_is_survived() {
+    assert_survives(World::Surface(WATER_SURFACE_H), 1.0);
+}
+
+#[test]
+fn in_water_an_imu_dropout_of_3_s_is_survived() {
+    assert_survives(World::Surface(WATER_SURFACE_H), 3.0);
+}
+
+#[test]
+fn in_water_an_imu_dropout_of_8_s_is_survived() {
+    assert_survives(World::Surface(WATER_SURFACE_H), 8.0);
+}
+
+#[test]
+fn in_water_an_imu_dropout_of_15_s_is_survived() {
+    assert_survives(World::Surface(WATER_SURFACE_H), 15.0);
+}
