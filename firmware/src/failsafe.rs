@@ -10,6 +10,12 @@ use crate::estimator::NavigationEstimate;
 use crate::hal::{BatterySample, ImuSample, OdometrySample, RangeReading, RangeScan, SensorFrame};
 use shared::Medium;
 
+mod stale;
+use stale::Repeats;
+pub use stale::{
+    DEPTH_STALE_MIN_M, DEPTH_STALE_REPEATS, IMU_STALE_REPEATS, ODOMETRY_STALE_REPEATS, StaleCounts,
+};
+
 /// Largest plausible angular rate, rad/s: 2000 deg/s, the widest full scale of the MEMS
 /// gyroscopes flight controllers carry (ICM-42688-P, BMI088 datasheets).
 pub const GYRO_LIMIT: f32 = 34.9;
@@ -442,6 +448,11 @@ pub struct FailsafeMonitor {
     gated_in_a_row: u32,
     diverged_since_us: Option<u64>,
     energy_reserve_reached: bool,
+    stale_check: bool,
+    stale: StaleCounts,
+    imu_repeats: Repeats<6>,
+    odometry_repeats: Repeats<6>,
+    depth_repeats: Repeats<1>,
 }
 
 fn finite(values: &[f32]) -> bool {
@@ -519,6 +530,23 @@ impl FailsafeMonitor {
         self.imu.last_us.map(|t| self.now_us.saturating_sub(t))
     }
 
+    /// Stale samples dropped so far.
+    pub fn stale(&self) -> StaleCounts {
+        self.stale
+    }
+
+    /// Turns the stale-sample check on or off: the flight stack runs it while armed. On the
+    /// stand a simulator's noise-free sensors (`sitl --ideal-sensors`) repeat every sample of a
+    /// vehicle at rest; no real sensor does, and in flight neither does a simulated one.
+    pub fn set_stale_check(&mut self, on: bool) {
+        self.stale_check = on;
+        if !on {
+            self.imu_repeats = Repeats::default();
+            self.odometry_repeats = Repeats::default();
+            self.depth_repeats = Repeats::default();
+        }
+    }
+
     /// Samples rejected so far.
     pub fn rejected(&self) -> RejectionCounts {
         self.rejected
@@ -550,10 +578,12 @@ impl FailsafeMonitor {
         *counter = counter.saturating_add(1);
     }
 
-    /// The frame with every implausible sample removed (counted); notes the accepted ones.
+    /// The frame with every implausible or stale sample removed (counted); notes the
+    /// accepted ones.
     pub fn screen(&mut self, frame: &SensorFrame) -> SensorFrame {
         self.now_us = frame.time_us;
         let now = frame.time_us;
+        let frame = &self.drop_stale(frame);
         let mut clean = *frame;
         if let Some(imu) = &frame.imu {
             if imu_plausible(imu) {

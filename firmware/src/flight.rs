@@ -333,12 +333,14 @@ impl FlightStack {
             };
             self.position_controller.reset();
             self.mode = FlightMode::Hold;
+            self.failsafe.set_stale_check(true);
         }
         Ok(())
     }
 
     /// Stops the rotors.
     pub fn disarm(&mut self) {
+        self.failsafe.set_stale_check(false);
         self.mode = FlightMode::Disarmed;
         self.trajectory = None;
     }

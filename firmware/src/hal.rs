@@ -88,3 +88,12 @@ pub trait MotorOutputs {
     /// Applies the commands of this tick.
     fn write(&mut self, command: &ActuatorFrame);
 }
+
+/// `value` moved by 0 to 2 units in its last place, differently between consecutive
+/// samples of period `period_us`: the test frames of a vehicle at rest carry it, as a real
+/// sensor's noise would, so that they are not stale (`crate::failsafe::IMU_STALE_REPEATS`).
+#[cfg(test)]
+pub fn test_dither(value: f32, time_us: u64, period_us: u64) -> f32 {
+    let k = (time_us / period_us.max(1) % 3) as u32;
+    f32::from_bits(value.to_bits().wrapping_add(k))
+}

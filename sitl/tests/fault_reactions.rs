@@ -6,7 +6,8 @@
 use firmware::commander::Command;
 use firmware::estimator::INCONSISTENCY_ENTER;
 use firmware::failsafe::{
-    DEPTH_TIMEOUT_US, Failsafe, FailsafeSet, IMU_TIMEOUT_US, ODOMETRY_TIMEOUT_US, RejectionCounts,
+    DEPTH_STALE_REPEATS, DEPTH_TIMEOUT_US, Failsafe, FailsafeSet, IMU_STALE_REPEATS,
+    IMU_TIMEOUT_US, ODOMETRY_STALE_REPEATS, ODOMETRY_TIMEOUT_US, RejectionCounts,
 };
 use firmware::flight::FlightMode;
 use firmware::params::FlightParams;
@@ -234,25 +235,21 @@ fn an_imu_dropout_holds_and_recovers() {
 }
 
 #[test]
-fn a_frozen_imu_is_caught_as_inconsistent_then_diverged_and_its_bias_is_not_kept() {
-    // A frozen driver repeats a plausible sample: no plausibility check can see it. The
-    // gyro-propagated attitude leaves the specific-force direction the odometry implies, so
-    // the consistency monitor declares the IMU inconsistent first (and its bias snapshots
-    // stop); the estimate drifts from the odometry until the innovation gate declares
-    // divergence, which resets the translation and restores the gyro bias from before the
-    // fault (without the restore the learnt 0.06 rad/s on y was kept and the re-flown leg
-    // ended 0.85 m short).
+fn a_frozen_imu_is_caught_as_stale_lost_and_flown_on_the_model_imu() {
+    // A frozen driver repeats a plausible sample: no plausibility check can see it, but no
+    // working IMU repeats all six channels bit for bit (`IMU_STALE_REPEATS`). The repeats are
+    // dropped as stale, the model IMU stands in, and `ImuLost` follows its timeout. (Before
+    // the stale check the consistency monitor caught it after 0.32 s, the odometry gate
+    // after 0.54 s, at 47 deg of tilt.)
     let r = air(&["stale:imu@2.5+0.2"]);
     assert_eq!(r.rejected.imu, 0);
-    assert!(r.entered(Failsafe::ImuLost).is_none());
-    let inconsistent = delay(&r, Failsafe::ImuInconsistent);
-    let diverged = delay(&r, Failsafe::EstimatorDiverged);
-    assert!(inconsistent < 0.5 && inconsistent < diverged, "{r:?}");
-    assert!(diverged < 0.7, "{r:?}");
-    assert!(r.held && r.rejected.odometry >= 5, "{r:?}");
-    assert!(r.max_tilt_deg < 60.0, "{r:?}");
-    assert!(r.max_hold_offset_m < 4.0, "{r:?}");
-    // 0.079 m; 0.099 m without the bias restore (boosted re-learning alone).
+    let lost = delay(&r, Failsafe::ImuLost);
+    let expected = (IMU_STALE_REPEATS as f64 + 1.0) * 1e-3 + IMU_TIMEOUT_US as f64 * 1e-6;
+    assert!((lost - expected).abs() < 0.003, "{lost} s: {r:?}");
+    assert!(r.entered(Failsafe::ImuInconsistent).is_none(), "{r:?}");
+    assert!(r.held, "{r:?}");
+    assert!(r.max_tilt_deg < 30.0, "{r:?}");
+    assert!(r.max_hold_offset_m < 2.5, "{r:?}");
     assert!(distance(r.final_position, AIR_TO) < 0.09, "{r:?}");
 }
 
@@ -278,12 +275,20 @@ fn lost_or_non_finite_odometry_holds_within_half_a_second_and_recovers() {
 }
 
 #[test]
-fn stale_odometry_goes_undetected_and_costs_a_third_of_a_metre_of_estimate() {
+fn stale_odometry_is_dropped_and_lost_within_0_6_s() {
     // A VIO that lost track and repeats its last pose: plausible, and within the gate while
-    // the IMU prediction moves away from it slowly. Not detected within a second.
+    // the IMU prediction moves away from it slowly (undetected within a second before the
+    // stale check, 0.34 m of estimate error). Its repeats are dropped after
+    // `ODOMETRY_STALE_REPEATS`, and `OdometryLost` follows the timeout.
     let r = air(&["stale:odometry@2.5+1"]);
-    assert!(r.entered.is_empty() && !r.held, "{r:?}");
-    assert!(r.max_position_error_m < 0.6, "{r:?}");
+    let lost = delay(&r, Failsafe::OdometryLost);
+    let stale_s = f64::from(ODOMETRY_STALE_REPEATS) * 0.02;
+    assert!(
+        lost <= stale_s + ODOMETRY_TIMEOUT_US as f64 * 1e-6 + 0.02,
+        "{lost} s: {r:?}"
+    );
+    assert!(r.held, "{r:?}");
+    assert!(r.max_position_error_m < 0.15, "{r:?}");
     assert!(distance(r.final_position, AIR_TO) < 0.1, "{r:?}");
 }
 
@@ -315,10 +320,18 @@ fn lost_or_non_finite_depth_under_water_holds_depth_and_recovers() {
 }
 
 #[test]
-fn stale_depth_is_harmless_while_the_odometry_fuses_h() {
+fn stale_depth_under_water_is_dropped_lost_and_held() {
+    // A frozen pressure sensor: its repeats are dropped after `DEPTH_STALE_REPEATS` (0.14 s
+    // at 50 Hz) and `DepthLost` follows the timeout; the odometry still fuses h.
     let r = water(&["stale:depth@2.5+1"]);
-    assert!(r.entered.is_empty() && !r.held, "{r:?}");
-    assert!(r.max_position_error_m < 0.5, "{r:?}");
+    let lost = delay(&r, Failsafe::DepthLost);
+    let stale_s = f64::from(DEPTH_STALE_REPEATS) * 0.02;
+    assert!(
+        lost <= stale_s + DEPTH_TIMEOUT_US as f64 * 1e-6 + 0.02,
+        "{lost} s: {r:?}"
+    );
+    assert!(r.held && r.max_tilt_deg < 5.0, "{r:?}");
+    assert!(r.max_position_error_m < 0.1, "{r:?}");
     assert!(distance(r.final_position, WATER_TO) < 0.1, "{r:?}");
 }
 

@@ -30,13 +30,15 @@ fn resting(time_us: u64, position: [f32; 3], depth: Option<f32>) -> SensorFrame 
     SensorFrame {
         time_us,
         imu: Some(ImuSample {
-            gyro: [0.0; 3],
+            gyro: [crate::hal::test_dither(0.0, time_us, 1000), 0.0, 0.0],
             accel: [0.0, 0.0, -9.81],
         }),
-        depth: depth.filter(|_| every(20_000)),
+        depth: depth
+            .filter(|_| every(20_000))
+            .map(|d| crate::hal::test_dither(d, time_us, 20_000)),
         odometry: every(20_000).then_some(OdometrySample {
             position,
-            velocity: [0.0; 3],
+            velocity: [crate::hal::test_dither(0.0, time_us, 20_000), 0.0, 0.0],
         }),
         battery: every(10_000).then_some(BatterySample {
             voltage: 22.2,
@@ -364,6 +366,69 @@ fn without_the_imu_the_model_imu_brakes_the_last_rate() {
 }
 
 #[test]
+fn repeated_samples_are_dropped_as_stale_in_flight_only() {
+    // `frozen` repeats its samples bit for bit, as a frozen sensor does. On the stand
+    // (disarmed) they are not checked; armed, the IMU's repeats beyond `IMU_STALE_REPEATS`
+    // are dropped and the IMU is lost after its timeout, the odometry's likewise.
+    let frozen = |t: u64| {
+        let mut frame = resting(t, START, None);
+        if let Some(imu) = frame.imu.as_mut() {
+            imu.gyro = [0.0; 3];
+        }
+        if let Some(odometry) = frame.odometry.as_mut() {
+            odometry.velocity = [0.0; 3];
+        }
+        frame
+    };
+    let mut stack = FlightStack::new(FlightConfig::default(), FlightParams::default()).unwrap();
+    let mut t = 0;
+    for _ in 0..500 {
+        stack.step(&frozen(t));
+        t += TICK_US;
+    }
+    stack.arm().unwrap();
+    assert_eq!(stack.failsafe().stale(), StaleCounts::default());
+    assert!(stack.failsafe().active().is_empty());
+    let mut ticks = 0u64;
+    while !stack.failsafe().active().contains(Failsafe::ImuLost) {
+        stack.step(&frozen(t));
+        t += TICK_US;
+        ticks += 1;
+        assert!(ticks < 100, "{:?}", stack.failsafe().stale());
+    }
+    // The first armed sample starts the count; its first IMU_STALE_REPEATS repeats are
+    // taken, the later ones dropped.
+    assert_eq!(
+        ticks,
+        u64::from(IMU_STALE_REPEATS) + 1 + IMU_TIMEOUT_US / TICK_US
+    );
+    assert!(stack.failsafe_holding());
+    for _ in 0..500 {
+        stack.step(&frozen(t));
+        t += TICK_US;
+    }
+    let stale = stack.failsafe().stale();
+    assert!(stale.imu > 500 && stale.odometry > 20, "{stale:?}");
+    assert!(stack.failsafe().active().contains(Failsafe::OdometryLost));
+    // Samples that change, however little, are never stale.
+    let (mut stack, mut t) = armed(FlightConfig::default(), FlightParams::default(), None);
+    for k in 0..2000u32 {
+        let mut frame = resting(t, START, None);
+        let wiggle = f32::from_bits(0x3000_0000 + k % 3);
+        if let Some(imu) = frame.imu.as_mut() {
+            imu.gyro[0] = wiggle;
+        }
+        if let Some(odometry) = frame.odometry.as_mut() {
+            odometry.velocity[0] = wiggle;
+        }
+        stack.step(&frame);
+        t += TICK_US;
+    }
+    assert_eq!(stack.failsafe().stale(), StaleCounts::default());
+    assert!(!stack.failsafe().active().contains(Failsafe::ImuLost));
+}
+
+#[test]
 fn odometry_diverging_from_the_imu_is_detected_and_reset() {
     let (mut stack, mut t) = armed(FlightConfig::default(), FlightParams::default(), None);
     // The IMU says at rest; the odometry suddenly says 3 m further on.
@@ -428,7 +493,8 @@ fn every_failsafe_has_its_bit_and_its_own_statustexts() {
 fn biased(time_us: u64, bias: [f32; 3]) -> SensorFrame {
     let mut frame = resting(time_us, START, None);
     if let Some(imu) = &mut frame.imu {
-        imu.gyro = bias;
+        // (The dither keeps the frames from being stale when the x bias is 0.)
+        imu.gyro = [bias[0] + imu.gyro[0], bias[1], bias[2]];
     }
     frame
 }

@@ -128,13 +128,13 @@ fn resting_frame(time_us: u64, position: [f32; 3]) -> SensorFrame {
     SensorFrame {
         time_us,
         imu: Some(ImuSample {
-            gyro: [0.0; 3],
+            gyro: [crate::hal::test_dither(0.0, time_us, 1000), 0.0, 0.0],
             accel: [0.0, 0.0, -9.81],
         }),
         depth: None,
         odometry: time_us.is_multiple_of(20_000).then_some(OdometrySample {
             position,
-            velocity: [0.0; 3],
+            velocity: [crate::hal::test_dither(0.0, time_us, 20_000), 0.0, 0.0],
         }),
         battery: time_us.is_multiple_of(10_000).then_some(BatterySample {
             voltage: 22.2,
