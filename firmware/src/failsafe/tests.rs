@@ -30,13 +30,15 @@ fn resting(time_us: u64, position: [f32; 3], depth: Option<f32>) -> SensorFrame 
     SensorFrame {
         time_us,
         imu: Some(ImuSample {
-            gyro: [0.0; 3],
+            gyro: [crate::hal::test_dither(0.0, time_us, 1000), 0.0, 0.0],
             accel: [0.0, 0.0, -9.81],
         }),
-        depth: depth.filter(|_| every(20_000)),
+        depth: depth
+            .filter(|_| every(20_000))
+            .map(|d| crate::hal::test_dither(d, time_us, 20_000)),
         odometry: every(20_000).then_some(OdometrySample {
             position,
-            velocity: [0.0; 3],
+            velocity: [crate::hal::test_dither(0.0, time_us, 20_000), 0.0, 0.0],
         }),
         battery: every(10_000).then_some(BatterySample {
             voltage: 22.2,
@@ -132,7 +134,9 @@ fn implausible_samples_are_rejected_counted_and_not_fused() {
     // Nothing of it reached the estimator or the energy count: still at rest at the start.
     let e = stack.status().estimate;
     assert!((e.position - Vec3::new(START[0], START[1], START[2])).norm() < 1e-3);
-    assert!(e.velocity.norm() < 1e-3);
+    // (The model IMU stood in for the last tick, `crate::flight::IMU_MODEL_AFTER_US`: a
+    // millisecond of modelled acceleration.)
+    assert!(e.velocity.norm() < 1e-2, "{:?}", e.velocity);
     assert!(stack.status().energy_consumed - energy_before < 1e-9);
     assert_eq!(stack.status().mode, FlightMode::Hold);
     // A rejected sample is reported, not flown around: the stack does not hold for it.
@@ -316,10 +320,11 @@ fn lost_imu_is_an_emergency_hold() {
 }
 
 #[test]
-fn without_the_imu_the_stack_commands_the_collective_alone() {
+fn without_the_imu_the_model_imu_brakes_the_last_rate() {
     // The IMU's last samples report a roll rate; then it goes silent. Rate feedback on the
-    // frozen estimate would keep commanding a roll moment; without the IMU the four rotors
-    // share the collective equally.
+    // frozen estimate would keep commanding a roll moment forever; the model IMU
+    // (`crate::imu_model`) carries the rate on and the rate loop brakes it: the commanded
+    // roll moment opposes the roll, and the modelled rate dies out.
     let (mut stack, mut t) = armed(FlightConfig::default(), FlightParams::default(), None);
     let rolling = |t: u64| {
         let mut f = resting(t, START, None);
@@ -333,24 +338,94 @@ fn without_the_imu_the_stack_commands_the_collective_alone() {
         stack.step(&rolling(t));
         t += TICK_US;
     }
-    let spread = |stack: &FlightStack| {
+    let roll_moment = |stack: &FlightStack| {
         let thrust = stack.status().mixer.rotor_thrust;
-        let (lo, hi) = thrust
-            .iter()
-            .fold((f32::MAX, f32::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x)));
-        hi - lo
+        crate::control::mixer::Mixer::new(stack.model()).control_from_thrusts(&thrust)[1]
     };
-    assert!(spread(&stack) > 0.1, "the rate loop acts on the roll");
-    while !stack.failsafe().active().contains(Failsafe::ImuLost) {
-        let mut f = resting(t, START, None);
-        f.imu = None;
-        stack.step(&f);
+    assert!(
+        roll_moment(&stack) < -0.01,
+        "the rate loop acts on the roll"
+    );
+    let mut blind = |stack: &mut FlightStack, ticks: u32| {
+        for _ in 0..ticks {
+            let mut f = resting(t, START, None);
+            f.imu = None;
+            stack.step(&f);
+            t += TICK_US;
+        }
+    };
+    blind(&mut stack, 10);
+    let early = stack.status().estimate.body_rates.x;
+    assert!(early > 0.1 && early < 0.5, "{early}");
+    assert!(roll_moment(&stack) < 0.0, "the roll is braked");
+    blind(&mut stack, 500);
+    assert!(stack.failsafe().active().contains(Failsafe::ImuLost));
+    let late = stack.status().estimate.body_rates.x;
+    assert!(late.abs() < 0.05, "{late}");
+    assert!(roll_moment(&stack).abs() < 0.05, "{}", roll_moment(&stack));
+}
+
+#[test]
+fn repeated_samples_are_dropped_as_stale_in_flight_only() {
+    // `frozen` repeats its samples bit for bit, as a frozen sensor does. On the stand
+    // (disarmed) they are not checked; armed, the IMU's repeats beyond `IMU_STALE_REPEATS`
+    // are dropped and the IMU is lost after its timeout, the odometry's likewise.
+    let frozen = |t: u64| {
+        let mut frame = resting(t, START, None);
+        if let Some(imu) = frame.imu.as_mut() {
+            imu.gyro = [0.0; 3];
+        }
+        if let Some(odometry) = frame.odometry.as_mut() {
+            odometry.velocity = [0.0; 3];
+        }
+        frame
+    };
+    let mut stack = FlightStack::new(FlightConfig::default(), FlightParams::default()).unwrap();
+    let mut t = 0;
+    for _ in 0..500 {
+        stack.step(&frozen(t));
         t += TICK_US;
     }
-    let mut f = resting(t, START, None);
-    f.imu = None;
-    stack.step(&f);
-    assert!(spread(&stack) < 1e-3, "{:?}", stack.status().mixer);
+    stack.arm().unwrap();
+    assert_eq!(stack.failsafe().stale(), StaleCounts::default());
+    assert!(stack.failsafe().active().is_empty());
+    let mut ticks = 0u64;
+    while !stack.failsafe().active().contains(Failsafe::ImuLost) {
+        stack.step(&frozen(t));
+        t += TICK_US;
+        ticks += 1;
+        assert!(ticks < 100, "{:?}", stack.failsafe().stale());
+    }
+    // The first armed sample starts the count; its first IMU_STALE_REPEATS repeats are
+    // taken, the later ones dropped.
+    assert_eq!(
+        ticks,
+        u64::from(IMU_STALE_REPEATS) + 1 + IMU_TIMEOUT_US / TICK_US
+    );
+    assert!(stack.failsafe_holding());
+    for _ in 0..500 {
+        stack.step(&frozen(t));
+        t += TICK_US;
+    }
+    let stale = stack.failsafe().stale();
+    assert!(stale.imu > 500 && stale.odometry > 20, "{stale:?}");
+    assert!(stack.failsafe().active().contains(Failsafe::OdometryLost));
+    // Samples that change, however little, are never stale.
+    let (mut stack, mut t) = armed(FlightConfig::default(), FlightParams::default(), None);
+    for k in 0..2000u32 {
+        let mut frame = resting(t, START, None);
+        let wiggle = f32::from_bits(0x3000_0000 + k % 3);
+        if let Some(imu) = frame.imu.as_mut() {
+            imu.gyro[0] = wiggle;
+        }
+        if let Some(odometry) = frame.odometry.as_mut() {
+            odometry.velocity[0] = wiggle;
+        }
+        stack.step(&frame);
+        t += TICK_US;
+    }
+    assert_eq!(stack.failsafe().stale(), StaleCounts::default());
+    assert!(!stack.failsafe().active().contains(Failsafe::ImuLost));
 }
 
 #[test]
@@ -418,7 +493,8 @@ fn every_failsafe_has_its_bit_and_its_own_statustexts() {
 fn biased(time_us: u64, bias: [f32; 3]) -> SensorFrame {
     let mut frame = resting(time_us, START, None);
     if let Some(imu) = &mut frame.imu {
-        imu.gyro = bias;
+        // (The dither keeps the frames from being stale when the x bias is 0.)
+        imu.gyro = [bias[0] + imu.gyro[0], bias[1], bias[2]];
     }
     frame
 }
