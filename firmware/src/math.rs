@@ -10,6 +10,13 @@ pub type Vec3 = Vector3<f32>;
 /// Unit quaternion of `f32`, Hamilton, scalar first, body to inertial.
 pub type Quat = UnitQuaternion<f32>;
 
+/// `value` as a whole number `0..=max` (a message id, an item or mode number sent as a
+/// float), or `None` (NaN, infinite, negative, fractional or above `max`).
+pub fn whole_number(value: f32, max: u32) -> Option<u32> {
+    let whole = value as u32;
+    (value >= 0.0 && whole <= max && whole as f32 == value).then_some(whole)
+}
+
 /// `[x, y, z]` as a vector.
 pub fn vec3(a: [f32; 3]) -> Vec3 {
     Vec3::new(a[0], a[1], a[2])

@@ -363,6 +363,9 @@ pub(crate) fn command_name(command: Command) -> &'static str {
         Command::ReturnToStart => "return to start",
         Command::Hold { .. } => "hold",
         Command::FlyTo { .. } => "fly_to",
+        Command::HoldPosition => "hold mode",
+        Command::FlyMission => "mission mode",
+        Command::SetCurrentItem { .. } => "set current item",
     }
 }
 

@@ -65,7 +65,10 @@ fn read_tlog_as(bytes: &[u8], aqwua_names: bool) -> (Vec<u64>, Vec<String>) {
         let message = frame_message(record.frame).unwrap();
         // pymavlink's common set names the project's own messages by id.
         names.push(
-            if !aqwua_names && message.message_name().starts_with("AQWUA_") {
+            if !aqwua_names
+                && (message.message_name().starts_with("AQWUA_")
+                    || NOT_IN_PYMAVLINK_COMMON.contains(&message.message_name()))
+            {
                 format!("UNKNOWN_{}", message.message_id())
             } else {
                 message.message_name().to_string()
@@ -74,6 +77,10 @@ fn read_tlog_as(bytes: &[u8], aqwua_names: bool) -> (Vec<u64>, Vec<String>) {
     }
     (stamps, names)
 }
+
+/// Messages of the crate's common set that pymavlink 2.4.50's `common` dialect does not define
+/// (its default ardupilotmega dialect does): read with `common`, pymavlink names them by id.
+const NOT_IN_PYMAVLINK_COMMON: [&str; 2] = ["CURRENT_MODE", "AVAILABLE_MODES"];
 
 #[test]
 fn tlog_reads_back_with_pymavlink() {

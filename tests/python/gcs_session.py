@@ -4,7 +4,9 @@ Usage: gcs_session.py PORT [MEDIUM]. Listens on udp 127.0.0.1:PORT (0: a port th
 picks) for the simulator's telemetry and prints `LISTENING <port>` once bound; MEDIUM (air or
 water, default air) is where `sitl maneuver --medium` flies.
 Parameters, a mission upload, arming and the mission start; a disarm in flight refused
-unless forced; no packet lost on the ground link (pymavlink's sequence check).
+unless forced; the modes (DO_SET_MODE, SET_MODE, DO_SET_STANDARD_MODE, AVAILABLE_MODES),
+the mission's current item and the stream rates (SET/GET_MESSAGE_INTERVAL); no packet lost
+on the ground link (pymavlink's sequence check).
 Every wait is bounded; any failure exits non-zero with a message.
 """
 import math
@@ -17,6 +19,10 @@ TIMEOUT = 20.0
 # Messages the vehicle sends in this session that pymavlink 2.4.50's dialect does not define
 # (the one PROTOCOL_VERSION answer).
 UNKNOWN_TO_PYMAVLINK = 1
+# The modes in PX4's custom-mode layout (main mode AUTO 4 in bits 16-23, the sub mode in
+# bits 24-31): Ready (on the stand), Hold (LOITER 3), Mission (4), Return (RTL 5).
+READY, HOLD, MISSION, RETURN = 0x01040000, 0x03040000, 0x04040000, 0x05040000
+ATTITUDE_ID, SYS_STATUS_ID = 30, 1
 
 
 def fail(why):
@@ -64,6 +70,84 @@ def discovery(conn, command):
     if nak.payload[3] != 129 or nak.payload[5] != 3:
         fail(f"FTP answer {list(nak.payload[:13])}")
     print(f"discovery: ping, timesync, COMMAND_INT, versions (capabilities {version.capabilities:#x}), FTP NAK",
+          flush=True)
+
+
+def mode_is(conn, custom_mode):
+    wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1 and m.custom_mode == custom_mode)
+
+
+def modes_on_the_stand(conn, command):
+    """Disarmed: Ready; the modes listed; Hold and Mission need arming; unknown modes refused."""
+    mode_is(conn, READY)
+    mavlink = mavutil.mavlink
+    if command(mavlink.MAV_CMD_REQUEST_MESSAGE, 435).result != mavlink.MAV_RESULT_ACCEPTED:
+        fail("AVAILABLE_MODES request refused")
+    listed = [wait(conn, "AVAILABLE_MODES") for _ in range(4)]
+    if [(m.mode_index, m.custom_mode) for m in listed] != [(1, READY), (2, HOLD), (3, MISSION), (4, RETURN)]:
+        fail(f"available modes {listed}")
+    if listed[0].properties & mavlink.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE == 0:
+        fail("Ready selectable")
+    current = wait(conn, "CURRENT_MODE")
+    if current.custom_mode != READY:
+        fail(f"current mode {current}")
+    set_mode = mavlink.MAV_CMD_DO_SET_MODE
+    for sub, expected in [(4, mavlink.MAV_RESULT_DENIED), (3, mavlink.MAV_RESULT_DENIED),
+                          (9, mavlink.MAV_RESULT_UNSUPPORTED)]:
+        result = command(set_mode, 1, 4, sub).result
+        if result != expected:
+            fail(f"DO_SET_MODE AUTO/{sub} on the stand: {result}, not {expected}")
+    standard = mavlink.MAV_CMD_DO_SET_STANDARD_MODE
+    if command(standard, 1).result != mavlink.MAV_RESULT_FAILED:
+        fail("standard POSITION_HOLD (a manual mode) not failed")
+    print("modes on the stand: Ready, 4 modes listed, Hold and Mission denied, unknown refused",
+          flush=True)
+
+
+def stream_rates(conn, command):
+    """ATTITUDE slowed to 5 Hz (200 ms of vehicle time apart), read back, then the default."""
+    mavlink = mavutil.mavlink
+    set_interval = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    if command(set_interval, ATTITUDE_ID, 200000).result != mavlink.MAV_RESULT_ACCEPTED:
+        fail("SET_MESSAGE_INTERVAL refused")
+    wait(conn, "MESSAGE_INTERVAL", lambda m: m.message_id == ATTITUDE_ID and m.interval_us == 200000)
+    # The first one may come on the next tick after the request; from then on 200 ms apart.
+    stamps = [wait(conn, "ATTITUDE").time_boot_ms for _ in range(4)]
+    if [b - a for a, b in zip(stamps[1:], stamps[2:])] != [200, 200]:
+        fail(f"ATTITUDE at {stamps} ms")
+    if command(mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, SYS_STATUS_ID).result != 0:
+        fail("GET_MESSAGE_INTERVAL refused")
+    wait(conn, "MESSAGE_INTERVAL", lambda m: m.message_id == SYS_STATUS_ID and m.interval_us == 500000)
+    if command(set_interval, 0, -1).result != mavlink.MAV_RESULT_DENIED:
+        fail("HEARTBEAT turned off")
+    if command(set_interval, ATTITUDE_ID, 0).result != mavlink.MAV_RESULT_ACCEPTED:
+        fail("default rate refused")
+    wait(conn, "MESSAGE_INTERVAL", lambda m: m.message_id == ATTITUDE_ID and m.interval_us == 20000)
+    print("stream rates: ATTITUDE at 200 ms, SYS_STATUS at 500 ms, HEARTBEAT stays", flush=True)
+
+
+def modes_in_flight(conn, command):
+    """Hold, the current item, Mission by SET_MODE, Return by standard mode."""
+    mavlink = mavutil.mavlink
+    ok = mavlink.MAV_RESULT_ACCEPTED
+    if command(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, 3).result != ok:
+        fail("Hold refused")
+    mode_is(conn, HOLD)
+    current = mavlink.MAV_CMD_DO_SET_MISSION_CURRENT
+    if command(current, 0).result != ok:
+        fail("current item 0 refused")
+    wait(conn, "MISSION_CURRENT", lambda m: m.seq == 0)
+    if command(current, 7).result != mavlink.MAV_RESULT_FAILED:
+        fail("current item 7 of 2 not failed")
+    conn.mav.set_mode_send(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MISSION)
+    ack = wait(conn, "COMMAND_ACK", lambda m: m.command == mavlink.MAV_CMD_DO_SET_MODE)
+    if ack.result != ok:
+        fail(f"SET_MODE Mission: {ack.result}")
+    mode_is(conn, MISSION)
+    if command(mavlink.MAV_CMD_DO_SET_STANDARD_MODE, 5).result != ok:
+        fail("standard SAFE_RECOVERY refused")
+    mode_is(conn, RETURN)
+    print("modes in flight: Hold, current item 0, Mission by SET_MODE, Return by standard mode",
           flush=True)
 
 
@@ -116,14 +200,16 @@ def main():
     if ack.type != mavutil.mavlink.MAV_MISSION_ACCEPTED:
         fail(f"mission ack {ack.type}")
 
-    def command(cmd, p1=0.0, p2=0.0):
-        conn.mav.command_long_send(1, 1, cmd, 0, p1, p2, 0, 0, 0, 0, 0)
+    def command(cmd, p1=0.0, p2=0.0, p3=0.0):
+        conn.mav.command_long_send(1, 1, cmd, 0, p1, p2, p3, 0, 0, 0, 0)
         return wait(conn, "COMMAND_ACK", lambda m: m.command == cmd and m.target_system == 255)
 
     unknown = 31999
     if command(unknown).result != mavutil.mavlink.MAV_RESULT_UNSUPPORTED:
         fail("unknown command not acked unsupported")
     discovery(conn, command)
+    modes_on_the_stand(conn, command)
+    stream_rates(conn, command)
     on_stand = wait(conn, "EXTENDED_SYS_STATE")
     if on_stand.landed_state != mavutil.mavlink.MAV_LANDED_STATE_ON_GROUND:
         fail(f"landed state on the stand {on_stand.landed_state}")
@@ -182,6 +268,7 @@ def main():
     if current.total != 2 or current.mission_state != mavutil.mavlink.MISSION_STATE_ACTIVE:
         fail(f"mission current {current}")
     print("mission: item 0 reached, item 1 of 2 current", flush=True)
+    modes_in_flight(conn, command)
     if command(arm_disarm, 0.0, 21196.0).result != mavutil.mavlink.MAV_RESULT_ACCEPTED:
         fail("forced disarm refused")
     wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 1
@@ -195,7 +282,7 @@ def main():
     if conn.mav_count < 200:
         fail(f"only {conn.mav_count} messages received")
     lost = conn.mav_loss - UNKNOWN_TO_PYMAVLINK
-    print(f"link: {conn.mav_count} received, {lost} lost", flush=True)
+    print(f"link: {conn.mav_count} received, {lost} lost (raw {conn.mav_loss})", flush=True)
     if lost != 0:
         fail(f"{lost} packets lost of {conn.mav_count}")
     print("OK", flush=True)

@@ -72,11 +72,23 @@ pub enum Command {
         /// The goal, m.
         target: [f32; 3],
     },
+    /// The Hold mode: a mission or a return stops where the vehicle is and it holds there;
+    /// already holding, nothing changes.
+    HoldPosition,
+    /// The Mission mode: fly the goal list from its current item to its last (from the
+    /// first again once it was completed); already flying a mission, nothing changes.
+    FlyMission,
+    /// Make `item` the current item of the goal list: flown at once while a mission is
+    /// flown, otherwise the item the next Mission mode starts from.
+    SetCurrentItem {
+        /// The item.
+        item: u16,
+    },
 }
 
 impl Command {
     /// One of every kind (targets at the origin), for tables of every command.
-    pub const EVERY_KIND: [Command; 8] = [
+    pub const EVERY_KIND: [Command; 11] = [
         Command::Arm { force: false },
         Command::Disarm { force: false },
         Command::Disarm { force: true },
@@ -93,6 +105,9 @@ impl Command {
         Command::ReturnToStart,
         Command::Hold { target: [0.0; 3] },
         Command::FlyTo { target: [0.0; 3] },
+        Command::HoldPosition,
+        Command::FlyMission,
+        Command::SetCurrentItem { item: 0 },
     ];
 }
 
@@ -107,7 +122,7 @@ pub enum Refusal {
     NotArmed,
     /// A mission start with no goal: none uploaded and no mission of the program's own.
     NoMission,
-    /// A mission start whose items lie outside the uploaded list.
+    /// A mission start (or a current item) outside the uploaded list.
     ItemRange,
 }
 
@@ -343,6 +358,8 @@ pub struct Commander {
     state: State,
     start_position: Option<[f32; 3]>,
     completed: bool,
+    /// The goal list's current item: flown now, or where the next Mission mode starts.
+    current_item: usize,
 }
 
 impl Default for Commander {
@@ -358,6 +375,7 @@ impl Commander {
             state: State::OnStand,
             start_position: None,
             completed: false,
+            current_item: 0,
         }
     }
 
@@ -374,6 +392,23 @@ impl Commander {
     /// True when the last mission flown was completed (until the next start).
     pub fn mission_completed(&self) -> bool {
         self.completed
+    }
+
+    /// The goal list's current item: the one flown now, or the one the next Mission mode
+    /// starts from (MISSION_CURRENT).
+    pub fn current_item(&self) -> usize {
+        self.state
+            .progress()
+            .map_or(self.current_item, |p| p.current)
+    }
+
+    /// A new goal list replaced the old one: its first item is the current one (a mission
+    /// flown goes on with the item it flies).
+    pub fn mission_replaced(&mut self) {
+        if self.state.progress().is_none() {
+            self.current_item = 0;
+            self.completed = false;
+        }
     }
 
     fn enter(&mut self, state: State, events: &mut Events) {
@@ -418,8 +453,72 @@ impl Commander {
                     self.enter(State::FlyingGoals(progress), &mut events);
                 })
             }
+            Command::HoldPosition => self.hold_position(program, &mut events),
+            Command::FlyMission => self.fly_mission(program, goals, &mut events),
+            Command::SetCurrentItem { item } => {
+                self.set_current_item(usize::from(item), program, goals, &mut events)
+            }
         };
         (result, events)
+    }
+
+    /// The Hold mode (see [`Command::HoldPosition`]).
+    fn hold_position<P: Program + ?Sized>(
+        &mut self,
+        program: &mut P,
+        events: &mut Events,
+    ) -> Result<(), Refusal> {
+        match self.state {
+            State::OnStand => Err(Refusal::NotArmed),
+            State::FlyingGoals(_) | State::FlyingCave(_) | State::Returning => {
+                program.hold(program.position())?;
+                self.enter(State::Holding(HoldCause::Commanded), events);
+                Ok(())
+            }
+            State::Armed | State::Holding(_) | State::Arrived | State::Failed(_) => Ok(()),
+        }
+    }
+
+    /// The Mission mode (see [`Command::FlyMission`]).
+    fn fly_mission<P: Program + ?Sized, G: GoalList + ?Sized>(
+        &mut self,
+        program: &mut P,
+        goals: &G,
+        events: &mut Events,
+    ) -> Result<(), Refusal> {
+        if self.state.progress().is_some() {
+            return Ok(());
+        }
+        if !self.state.armed() {
+            return Err(Refusal::NotArmed);
+        }
+        let first = if self.completed { 0 } else { self.current_item };
+        self.start((first, 0, false), program, goals, events)
+    }
+
+    /// A new current item (see [`Command::SetCurrentItem`]).
+    fn set_current_item<P: Program + ?Sized, G: GoalList + ?Sized>(
+        &mut self,
+        item: usize,
+        program: &mut P,
+        goals: &G,
+        events: &mut Events,
+    ) -> Result<(), Refusal> {
+        let Some(goal) = goals.goal(item) else {
+            return Err(Refusal::ItemRange);
+        };
+        if let State::FlyingGoals(progress) = self.state {
+            program.begin_leg(goal)?;
+            let progress = Progress {
+                first: progress.first.min(item),
+                current: item,
+                last: progress.last.max(item),
+            };
+            self.enter(State::FlyingGoals(progress), events);
+        }
+        self.current_item = item;
+        self.completed = false;
+        Ok(())
     }
 
     fn arm<P: Program + ?Sized>(
@@ -494,6 +593,7 @@ impl Commander {
             last,
         };
         self.completed = false;
+        self.current_item = first;
         let state = if program.own_goal().is_some() {
             State::FlyingCave(progress)
         } else {
@@ -598,6 +698,7 @@ impl Commander {
                     current: next,
                     ..progress
                 };
+                self.current_item = next;
                 self.state = match self.state {
                     State::FlyingCave(_) => State::FlyingCave(progress),
                     _ => State::FlyingGoals(progress),

@@ -117,6 +117,7 @@ fn commander_in(state: State) -> Commander {
         state,
         start_position: state.armed().then_some([0.0; 3]),
         completed: false,
+        current_item: 0,
     }
 }
 
@@ -131,7 +132,7 @@ enum Then {
 
 use Then::{Now, Refused, Same};
 
-fn check(state: State, mut program: Scripted, expected: [Then; 8]) {
+fn check(state: State, mut program: Scripted, expected: [Then; 11]) {
     for (command, then) in Command::EVERY_KIND.into_iter().zip(expected) {
         let mut commander = commander_in(state);
         program.armed = state.armed();
@@ -152,7 +153,8 @@ fn check(state: State, mut program: Scripted, expected: [Then; 8]) {
     }
 }
 
-/// The columns: arm, disarm, forced disarm, start, start resent, return, hold, fly to.
+/// The columns: arm, disarm, forced disarm, start, start resent, return, hold, fly to, the
+/// Hold mode, the Mission mode, current item 0.
 #[test]
 fn every_command_on_the_stand() {
     let flight = |e| Refused(Refusal::Flight(e));
@@ -169,6 +171,9 @@ fn every_command_on_the_stand() {
             Refused(Refusal::NotArmed),
             not_armed,
             not_armed,
+            Refused(Refusal::NotArmed),
+            Refused(Refusal::NotArmed),
+            Same,
         ],
     );
     let mut estimator_off = Scripted::goals();
@@ -196,10 +201,16 @@ fn every_command_in_every_armed_state() {
         State::Failed(Outcome::NoPath { at_start: true }),
     ];
     for state in states {
-        let resent = if state == State::FlyingGoals(LIST) {
+        let flying = state == State::FlyingGoals(LIST);
+        let resent = if flying {
             Same
         } else {
             Now(State::FlyingGoals(LIST))
+        };
+        let hold_mode = if flying || state == State::Returning {
+            Now(State::Holding(HoldCause::Commanded))
+        } else {
+            Same
         };
         check(
             state,
@@ -213,6 +224,9 @@ fn every_command_in_every_armed_state() {
                 Now(State::Returning),
                 Now(State::Holding(HoldCause::Commanded)),
                 Now(State::FlyingGoals(ONE)),
+                hold_mode,
+                resent,
+                Same,
             ],
         );
     }
@@ -248,6 +262,9 @@ fn every_command_flying_the_cave_mission() {
             refused_return,
             Now(State::Holding(HoldCause::Commanded)),
             Now(State::FlyingGoals(ONE)),
+            Now(State::Holding(HoldCause::Commanded)),
+            Same,
+            Same,
         ],
     );
 }
@@ -459,4 +476,72 @@ fn every_refusal_and_event_has_words() {
     for event in [Event::Armed, Event::MissionComplete, Event::Returned] {
         assert!(!std::format!("{event}").is_empty());
     }
+}
+
+/// The Mission mode flies from the current item, which a new current item moves (at once
+/// while flying); after completion it starts over; out of range is refused.
+#[test]
+fn the_mission_mode_flies_from_the_current_item() {
+    let mut program = Scripted::goals();
+    let mut commander = Commander::new();
+    let run = |commander: &mut Commander, program: &mut Scripted, command| {
+        commander.command(command, program, &GOALS[..]).0
+    };
+    let set = |item| Command::SetCurrentItem { item };
+    assert_eq!(
+        run(&mut commander, &mut program, set(1)),
+        Ok(()),
+        "disarmed"
+    );
+    assert_eq!(commander.current_item(), 1);
+    assert_eq!(
+        run(&mut commander, &mut program, set(2)),
+        Err(Refusal::ItemRange)
+    );
+    let arm = Command::Arm { force: false };
+    assert_eq!(run(&mut commander, &mut program, arm), Ok(()));
+    assert_eq!(
+        run(&mut commander, &mut program, Command::FlyMission),
+        Ok(())
+    );
+    let second = Progress {
+        first: 1,
+        current: 1,
+        last: 1,
+    };
+    assert_eq!(commander.state(), State::FlyingGoals(second));
+    assert_eq!(program.legs, [GOALS[1]]);
+    assert_eq!(run(&mut commander, &mut program, set(0)), Ok(()));
+    assert_eq!(commander.state(), State::FlyingGoals(LIST), "jumps back");
+    assert_eq!(program.legs, [GOALS[1], GOALS[0]]);
+    program.leg = LegProgress::Reached;
+    let _ = commander.follow(&mut program, &GOALS[..]);
+    assert_eq!(commander.current_item(), 1);
+    let _ = commander.follow(&mut program, &GOALS[..]);
+    assert_eq!(commander.state(), State::Arrived);
+    assert_eq!(commander.current_item(), 1, "the last item flown");
+    assert_eq!(
+        run(&mut commander, &mut program, Command::HoldPosition),
+        Ok(())
+    );
+    assert_eq!(commander.state(), State::Arrived, "already holding");
+    program.leg = LegProgress::Flying;
+    assert_eq!(
+        run(&mut commander, &mut program, Command::FlyMission),
+        Ok(())
+    );
+    assert_eq!(commander.state(), State::FlyingGoals(LIST), "starts over");
+    assert_eq!(
+        run(&mut commander, &mut program, Command::HoldPosition),
+        Ok(())
+    );
+    assert_eq!(commander.state(), State::Holding(HoldCause::Commanded));
+    commander.mission_replaced();
+    assert_eq!(commander.current_item(), 0);
+    assert_eq!(
+        Commander::new()
+            .command(Command::FlyMission, &mut Scripted::goals(), NONE)
+            .0,
+        Err(Refusal::NotArmed)
+    );
 }

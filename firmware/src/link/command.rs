@@ -6,6 +6,7 @@
 //! resolve (accept or refuse) into the [`CommandAck`] that answers it: a translator between
 //! MAVLink and the commander's [`Command`] (`crate::commander`).
 
+use super::modes::{self, ModeRefusal};
 use crate::commander::{Command, Refusal};
 use crate::flight::CommandError;
 use shared::mavlink::aqwua::{
@@ -91,6 +92,31 @@ impl CommandRequest {
     }
 }
 
+impl CommandRequest {
+    /// The MAV_CMD_DO_SET_MODE request a SET_MODE message (id 11, deprecated but still sent
+    /// by pymavlink and MAVProxy) stands for: the payload (custom_mode u32, target_system u8,
+    /// base_mode u8) decoded by hand, since its base mode need not be a MAV_MODE value, the
+    /// main and sub mode of `custom_mode` ([`modes::main_sub`]) in param2 and param3. It is
+    /// then answered as MAV_CMD_DO_SET_MODE is (COMMAND_ACK of command 176), as PX4 does.
+    pub fn decode_set_mode(payload: &[u8]) -> Self {
+        let mut bytes = [0u8; 6];
+        for (slot, &byte) in bytes.iter_mut().zip(payload) {
+            *slot = byte;
+        }
+        let [c0, c1, c2, c3, target_system, base_mode] = bytes;
+        let (main, sub) = modes::main_sub(u32::from_le_bytes([c0, c1, c2, c3]));
+        let mut params = [0.0; 7];
+        params[..3].copy_from_slice(&[f32::from(base_mode), f32::from(main), f32::from(sub)]);
+        Self {
+            command: MavCmd::MAV_CMD_DO_SET_MODE as u16,
+            params,
+            target_system,
+            target_component: 0,
+            confirmation: 0,
+        }
+    }
+}
+
 /// The answer to a [`Command`], as COMMAND_ACK gives it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CommandDecision {
@@ -124,6 +150,15 @@ impl CommandDecision {
                 | Refusal::NoMission
                 | Refusal::ItemRange,
             ) => CommandDecision::Denied,
+        }
+    }
+
+    /// The answer to `command`'s decision: as [`CommandDecision::of`], but a current item
+    /// outside the mission fails (MAV_CMD_DO_SET_MISSION_CURRENT's spec).
+    pub fn answer(command: Command, decision: Result<(), Refusal>) -> Self {
+        match (command, decision) {
+            (Command::SetCurrentItem { .. }, Err(Refusal::ItemRange)) => CommandDecision::Failed,
+            (_, decision) => Self::of(decision),
         }
     }
 }
@@ -188,6 +223,11 @@ impl PendingCommand {
     }
 }
 
+/// The COMMAND_ACK answering `request` with `result` (the link's own answers).
+pub fn refusal(request: &CommandRequest, result: MavResult, sender: (u8, u8)) -> CommandAck {
+    ack(request.command, result, sender)
+}
+
 fn ack(command: u16, result: MavResult, sender: (u8, u8)) -> CommandAck {
     CommandAck {
         command,
@@ -198,37 +238,62 @@ fn ack(command: u16, result: MavResult, sender: (u8, u8)) -> CommandAck {
 }
 
 /// Maps a command to the vehicle, or answers it directly: MAV_RESULT_UNSUPPORTED for
-/// commands the vehicle does not implement, MAV_RESULT_DENIED for invalid parameters.
+/// commands (and modes) the vehicle does not implement, MAV_RESULT_DENIED for invalid
+/// parameters or a mode that cannot be selected; mode requests are read by [`modes`].
 pub fn interpret(request: &CommandRequest, sender: (u8, u8)) -> Result<PendingCommand, CommandAck> {
     let [p1, p2, ..] = request.params;
-    let command = if request.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM as u16 {
+    let refuse = |result| ack(request.command, result, sender);
+    let mode_refusal = |refusal, unknown| match refusal {
+        ModeRefusal::Unknown => refuse(unknown),
+        ModeRefusal::NotSelectable => refuse(MavResult::MAV_RESULT_DENIED),
+    };
+    let id = request.command;
+    let command = if id == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM as u16 {
         let force = p2 == FORCE_ARM_DISARM_MAGIC;
         if p1 == 1.0 {
             Command::Arm { force }
         } else if p1 == 0.0 {
             Command::Disarm { force }
         } else {
-            return Err(ack(request.command, MavResult::MAV_RESULT_DENIED, sender));
+            return Err(refuse(MavResult::MAV_RESULT_DENIED));
         }
-    } else if request.command == MavCmd::MAV_CMD_MISSION_START as u16 {
+    } else if id == MavCmd::MAV_CMD_MISSION_START as u16 {
         // `as` saturates and maps NaN to 0, the protocol's "default".
         Command::StartMission {
             first_item: p1 as u16,
             last_item: p2 as u16,
             resent: request.confirmation > 0,
         }
-    } else if request.command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH as u16 {
+    } else if id == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH as u16 {
         Command::ReturnToStart
+    } else if id == MavCmd::MAV_CMD_DO_SET_MODE as u16 {
+        modes::requested_mode(&request.params)
+            .map_err(|r| mode_refusal(r, MavResult::MAV_RESULT_UNSUPPORTED))?
+    } else if id == MavCmd::MAV_CMD_DO_SET_STANDARD_MODE as u16 {
+        // An unsupported standard mode fails (the command's spec).
+        modes::requested_standard_mode(&request.params)
+            .map_err(|r| mode_refusal(r, MavResult::MAV_RESULT_FAILED))?
+    } else if id == MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT as u16 {
+        mission_current_item(p1).map_err(refuse)?
     } else {
-        return Err(ack(
-            request.command,
-            MavResult::MAV_RESULT_UNSUPPORTED,
-            sender,
-        ));
+        return Err(refuse(MavResult::MAV_RESULT_UNSUPPORTED));
     };
     Ok(PendingCommand {
         command,
         command_id: request.command,
         sender,
     })
+}
+
+/// MAV_CMD_DO_SET_MISSION_CURRENT param1: an item number (a whole number 0..=65535), or -1
+/// (keep the item, reset jump counters: this vehicle's missions have no jumps, so
+/// unsupported); anything else is denied.
+fn mission_current_item(seq: f32) -> Result<Command, MavResult> {
+    if seq == -1.0 {
+        Err(MavResult::MAV_RESULT_UNSUPPORTED)
+    } else {
+        let item = crate::math::whole_number(seq, u32::from(u16::MAX))
+            .ok_or(MavResult::MAV_RESULT_DENIED)?;
+        Ok(Command::SetCurrentItem { item: item as u16 })
+    }
 }

@@ -6,10 +6,60 @@
 //! and QGroundControl still send PING and ask for PROTOCOL_VERSION, so both are answered.
 #![allow(deprecated)]
 
+use shared::mavlink::MessageData;
 use shared::mavlink::aqwua::{
-    AUTOPILOT_VERSION_DATA, FILE_TRANSFER_PROTOCOL_DATA, MavProtocolCapability, PING_DATA,
-    PROTOCOL_VERSION_DATA, TIMESYNC_DATA,
+    AUTOPILOT_VERSION_DATA, AVAILABLE_MODES_DATA, CURRENT_MODE_DATA, FILE_TRANSFER_PROTOCOL_DATA,
+    MESSAGE_INTERVAL_DATA, MavProtocolCapability, PING_DATA, PROTOCOL_VERSION_DATA, TIMESYNC_DATA,
 };
+
+/// What a MAV_CMD_REQUEST_MESSAGE asks for, of the messages sent on request.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Requested {
+    /// AUTOPILOT_VERSION.
+    AutopilotVersion,
+    /// PROTOCOL_VERSION.
+    ProtocolVersion,
+    /// CURRENT_MODE.
+    CurrentMode,
+    /// AVAILABLE_MODES of these mode indices (from 1).
+    Modes(core::ops::RangeInclusive<u8>),
+    /// MESSAGE_INTERVAL of this message id.
+    Interval(u32),
+    /// AVAILABLE_MODES of an index that is no mode, or MESSAGE_INTERVAL of no message id
+    /// (denied).
+    NoSuchMode,
+}
+
+impl Requested {
+    /// The request of message `id` (param1) with `index` (param2); `None` for a message not
+    /// sent on request (UNSUPPORTED).
+    pub fn of(id: f32, index: f32) -> Option<Self> {
+        let is = |message_id: u32| id == message_id as f32;
+        if is(AUTOPILOT_VERSION_DATA::ID) {
+            Some(Self::AutopilotVersion)
+        } else if is(PROTOCOL_VERSION_DATA::ID) {
+            Some(Self::ProtocolVersion)
+        } else if is(CURRENT_MODE_DATA::ID) {
+            Some(Self::CurrentMode)
+        } else if is(AVAILABLE_MODES_DATA::ID) {
+            let count = super::modes::MODES.len() as u8;
+            Some(if index == 0.0 || index.is_nan() {
+                Self::Modes(1..=count)
+            } else {
+                match crate::math::whole_number(index, u32::from(count)) {
+                    Some(i @ 1..) => Self::Modes(i as u8..=i as u8),
+                    _ => Self::NoSuchMode,
+                }
+            })
+        } else if is(MESSAGE_INTERVAL_DATA::ID) {
+            Some(
+                crate::math::whole_number(index, u32::MAX).map_or(Self::NoSuchMode, Self::Interval),
+            )
+        } else {
+            None
+        }
+    }
+}
 
 /// MAVFTP opcode of a negative acknowledgement (MAVLink FTP spec, `NAK`).
 pub const FTP_OPCODE_NAK: u8 = 129;

@@ -10,7 +10,7 @@ use shared::mavlink::aqwua::{
     HEARTBEAT_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA,
     MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
     MISSION_REQUEST_LIST_DATA, ODOMETRY_DATA, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA,
-    PARAM_SET_DATA, PING_DATA, SETUP_SIGNING_DATA, TIMESYNC_DATA,
+    PARAM_SET_DATA, PING_DATA, SET_MODE_DATA, SETUP_SIGNING_DATA, TIMESYNC_DATA,
 };
 use shared::mavlink::{MavlinkVersion, MessageData};
 
@@ -21,7 +21,7 @@ use super::frame::{Frame, MessageSpec};
 /// [`GROUND_STATION_MESSAGE_COUNT`] are what a ground station sends (the simulator's router
 /// forwards those ids only); the rest are HIL input, accepted from the simulator alone.
 #[allow(deprecated)]
-pub static ACCEPTED_MESSAGES: [MessageSpec; 24] = [
+pub static ACCEPTED_MESSAGES: [MessageSpec; 25] = [
     MessageSpec::of::<HEARTBEAT_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_LIST_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_READ_DATA>(),
@@ -39,6 +39,7 @@ pub static ACCEPTED_MESSAGES: [MessageSpec; 24] = [
     MessageSpec::of::<PING_DATA>(),
     MessageSpec::of::<TIMESYNC_DATA>(),
     MessageSpec::of::<FILE_TRANSFER_PROTOCOL_DATA>(),
+    MessageSpec::of::<SET_MODE_DATA>(),
     // HIL input from here on.
     MessageSpec::of::<HIL_SENSOR_DATA>(),
     MessageSpec::of::<HIL_STATE_QUATERNION_DATA>(),
@@ -50,7 +51,7 @@ pub static ACCEPTED_MESSAGES: [MessageSpec; 24] = [
 ];
 
 /// How many of [`ACCEPTED_MESSAGES`], from the first, a ground station sends.
-pub const GROUND_STATION_MESSAGE_COUNT: usize = 17;
+pub const GROUND_STATION_MESSAGE_COUNT: usize = 18;
 
 /// The messages a ground station sends the vehicle (the front of [`ACCEPTED_MESSAGES`]).
 pub fn ground_station_messages() -> &'static [MessageSpec] {
@@ -118,6 +119,9 @@ pub enum Inbound {
     Timesync(TIMESYNC_DATA),
     /// FILE_TRANSFER_PROTOCOL (MAVFTP; answered with a NAK, see [`discovery`]).
     FileTransfer(FILE_TRANSFER_PROTOCOL_DATA),
+    /// SET_MODE, decoded by hand into the MAV_CMD_DO_SET_MODE it stands for (see
+    /// [`CommandRequest::decode_set_mode`]).
+    SetMode(CommandRequest),
 }
 
 impl Inbound {
@@ -187,6 +191,7 @@ pub fn decode(frame: &Frame<'_>) -> Result<Inbound, DecodeError> {
         PING_DATA::ID => deser(version, payload, Inbound::Ping),
         TIMESYNC_DATA::ID => deser(version, payload, Inbound::Timesync),
         FILE_TRANSFER_PROTOCOL_DATA::ID => deser(version, payload, Inbound::FileTransfer),
+        SET_MODE_DATA::ID => Ok(Inbound::SetMode(CommandRequest::decode_set_mode(payload))),
         _ => Err(DecodeError),
     }
 }
@@ -201,7 +206,7 @@ pub(super) fn addressee(message: &Inbound) -> Option<(u8, u8)> {
         Inbound::ParamRequestList(m) => Some((m.target_system, m.target_component)),
         Inbound::ParamRequestRead(m) => Some((m.target_system, m.target_component)),
         Inbound::ParamSet(m) => Some((m.target_system, m.target_component)),
-        Inbound::CommandLong(m) | Inbound::CommandInt(m) => {
+        Inbound::CommandLong(m) | Inbound::CommandInt(m) | Inbound::SetMode(m) => {
             Some((m.target_system, m.target_component))
         }
         Inbound::MissionCount(m) => Some((m.target_system, m.target_component)),

@@ -9,6 +9,9 @@
 //!   COMMAND_INT) and mission protocols;
 //! - [`discovery`]: PING, TIMESYNC, the MAVFTP NAK, AUTOPILOT_VERSION and PROTOCOL_VERSION
 //!   (MAV_CMD_REQUEST_MESSAGE);
+//! - [`modes`]: the flight modes (custom modes in PX4's layout, the standard modes,
+//!   AVAILABLE_MODES, CURRENT_MODE) and the mode requests (DO_SET_MODE, SET_MODE,
+//!   DO_SET_STANDARD_MODE);
 //! - [`pil`]: the compact lockstep frames of processor-in-the-loop over a slow UART;
 //! - [`telemetry`]: HEARTBEAT, SYS_STATUS, ATTITUDE_QUATERNION, ATTITUDE,
 //!   LOCAL_POSITION_NED, GLOBAL_POSITION_INT, GPS_GLOBAL_ORIGIN, HOME_POSITION (`global`),
@@ -16,6 +19,8 @@
 //!   AQWUA_PLANNER_STATUS from a [`TelemetrySnapshot`];
 //! - [`hil`]: HIL_SENSOR (+ AQWUA_DEPTH, ODOMETRY, AQWUA_POWER, AQWUA_RANGE_SCAN) to a
 //!   sensor frame and rotor commands to HIL_ACTUATOR_CONTROLS, in lockstep;
+//! - [`streams`]: the telemetry streams' rates (MAV_CMD_SET_MESSAGE_INTERVAL,
+//!   MAV_CMD_GET_MESSAGE_INTERVAL, MESSAGE_INTERVAL);
 //! - [`flight_params`]: the flight stack's gains as a [`ParameterTable`];
 //! - [`signing`]: MAVLink 2 message signing (see "Signing" below);
 //! - [`vehicle`]: [`Vehicle`], a [`FlightProgram`] (the flight stack alone, or the cave
@@ -54,10 +59,12 @@ pub mod global;
 pub mod hil;
 mod inbound;
 pub mod mission;
+pub mod modes;
 pub mod params;
 pub mod pil;
 pub mod ranges;
 pub mod signing;
+pub mod streams;
 pub mod telemetry;
 pub mod vehicle;
 
@@ -85,13 +92,10 @@ pub use signing::{Refusal, SecretKey, Signer, SigningStats, Verifier};
 pub use telemetry::{FlightState, PlannerTelemetry, StatusQueueFull, TelemetrySnapshot};
 pub use vehicle::{FlightProgram, Vehicle};
 
-// PROTOCOL_VERSION is deprecated in common but still used (see [`discovery`]).
 use inbound::addressee;
 use shared::mavlink::MessageData;
-#[allow(deprecated)]
 use shared::mavlink::aqwua::{
-    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, MavCmd, MavResult, MavSeverity,
-    PROTOCOL_VERSION_DATA, SETUP_SIGNING_DATA,
+    COMMAND_ACK_DATA, MavCmd, MavResult, MavSeverity, SETUP_SIGNING_DATA,
 };
 
 /// Default system id of the vehicle.
@@ -142,6 +146,10 @@ pub struct LinkStats {
     pub commands_dropped: u32,
     /// SETUP_SIGNING refused: over a link not marked trusted, or while armed.
     pub setup_signing_refused: u32,
+    /// Commands the link refused for their parameters (a mode that does not exist or cannot
+    /// be selected, an item number that is not one, an argument out of range): each answered
+    /// with its COMMAND_ACK.
+    pub commands_refused: u32,
 }
 
 impl LinkStats {
@@ -180,6 +188,12 @@ pub struct Endpoint {
     trusted: bool,
     /// The vehicle is armed (no key changes in flight).
     armed: bool,
+    /// The flight state and the one last commanded (CURRENT_MODE on request).
+    mode: (telemetry::FlightState, telemetry::FlightState),
+    /// Commands refused by the link for their parameters (DENIED, FAILED).
+    commands_refused: u32,
+    /// The telemetry streams' rates.
+    streams: streams::StreamTable,
     setup_signing_refused: u32,
     /// Something the vehicle persists changed (a key, a parameter) since the last call to
     /// [`Endpoint::take_persistent_change`].
@@ -202,6 +216,9 @@ impl Endpoint {
             verifier: Verifier::new(),
             trusted: false,
             armed: false,
+            mode: Default::default(),
+            commands_refused: 0,
+            streams: streams::StreamTable::new(),
             setup_signing_refused: 0,
             persistent_change: false,
         }
@@ -216,6 +233,11 @@ impl Endpoint {
     /// Tells the endpoint whether the vehicle is armed (SETUP_SIGNING is refused in flight).
     pub fn set_armed(&mut self, armed: bool) {
         self.armed = armed;
+    }
+
+    /// Tells the endpoint the flight state and the one last commanded (CURRENT_MODE).
+    pub fn set_mode(&mut self, state: telemetry::FlightState, intended: telemetry::FlightState) {
+        self.mode = (state, intended);
     }
 
     /// True once after a change of what the vehicle persists: a key installed or removed by
@@ -277,6 +299,7 @@ impl Endpoint {
             signing: self.verifier.stats(),
             commands_dropped: self.commands_dropped,
             setup_signing_refused: self.setup_signing_refused,
+            commands_refused: self.commands_refused,
         }
     }
 
@@ -352,7 +375,9 @@ impl Endpoint {
                 self.parameter_request(&message, params);
                 None
             }
-            Inbound::CommandLong(m) | Inbound::CommandInt(m) => self.command(&m, sender),
+            Inbound::CommandLong(m) | Inbound::CommandInt(m) | Inbound::SetMode(m) => {
+                self.command(&m, sender, now_us)
+            }
             Inbound::MissionCount(_)
             | Inbound::MissionItemInt(_)
             | Inbound::MissionRequestList(_)
@@ -406,14 +431,23 @@ impl Endpoint {
 
     /// COMMAND_LONG or COMMAND_INT: MAV_CMD_REQUEST_MESSAGE is answered here, a supported
     /// command goes to the flight stack, any other is refused with its COMMAND_ACK.
-    fn command(&mut self, m: &CommandRequest, sender: (u8, u8)) -> Option<LinkEvent> {
+    fn command(&mut self, m: &CommandRequest, sender: (u8, u8), now_us: u64) -> Option<LinkEvent> {
         if m.command == MavCmd::MAV_CMD_REQUEST_MESSAGE as u16 {
             self.request_message(m, sender);
+            return None;
+        }
+        if m.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL as u16
+            || m.command == streams::GET_MESSAGE_INTERVAL
+        {
+            self.message_interval(m, sender, now_us);
             return None;
         }
         match command::interpret(m, sender) {
             Ok(pending) => Some(LinkEvent::Command(pending)),
             Err(ack) => {
+                if ack.result != MavResult::MAV_RESULT_UNSUPPORTED {
+                    self.commands_refused = self.commands_refused.wrapping_add(1);
+                }
                 let _dropped = self.send_ack(&ack);
                 None
             }
@@ -490,33 +524,79 @@ impl Endpoint {
     }
 
     /// MAV_CMD_REQUEST_MESSAGE (param1 the message id): acknowledged, then the message, for
-    /// AUTOPILOT_VERSION and PROTOCOL_VERSION; UNSUPPORTED for any other message.
-    #[allow(deprecated)]
+    /// AUTOPILOT_VERSION, PROTOCOL_VERSION, CURRENT_MODE, AVAILABLE_MODES (param2 the mode
+    /// index from 1, or 0 for every mode; another index is denied) and MESSAGE_INTERVAL
+    /// (param2 the message id); UNSUPPORTED for any other message.
     fn request_message(&mut self, request: &CommandRequest, sender: (u8, u8)) {
-        let [id, ..] = request.params;
-        let result =
-            if id == AUTOPILOT_VERSION_DATA::ID as f32 || id == PROTOCOL_VERSION_DATA::ID as f32 {
-                MavResult::MAV_RESULT_ACCEPTED
-            } else {
-                MavResult::MAV_RESULT_UNSUPPORTED
-            };
-        let ack = CommandAck {
-            command: request.command,
-            result,
-            target_system: sender.0,
-            target_component: sender.1,
+        let [id, index, ..] = request.params;
+        let Some(reply) = discovery::Requested::of(id, index) else {
+            let ack = command::refusal(request, MavResult::MAV_RESULT_UNSUPPORTED, sender);
+            let _dropped = self.send_ack(&ack);
+            return;
+        };
+        let result = if reply == discovery::Requested::NoSuchMode {
+            self.commands_refused = self.commands_refused.wrapping_add(1);
+            MavResult::MAV_RESULT_DENIED
+        } else {
+            MavResult::MAV_RESULT_ACCEPTED
         };
         // A full transmit buffer drops the answer (counted); the ground station asks again.
-        if self.send_ack(&ack).is_err() {
+        if self
+            .send_ack(&command::refusal(request, result, sender))
+            .is_err()
+        {
             return;
         }
-        let _dropped = if id == AUTOPILOT_VERSION_DATA::ID as f32 {
-            self.encoder.send(&discovery::autopilot_version())
-        } else if id == PROTOCOL_VERSION_DATA::ID as f32 {
-            self.encoder.send(&discovery::protocol_version())
-        } else {
-            Ok(())
+        let _dropped = match reply {
+            discovery::Requested::AutopilotVersion => {
+                self.encoder.send(&discovery::autopilot_version())
+            }
+            #[allow(deprecated)]
+            discovery::Requested::ProtocolVersion => {
+                self.encoder.send(&discovery::protocol_version())
+            }
+            discovery::Requested::CurrentMode => self
+                .encoder
+                .send(&modes::current_mode(self.mode.0, self.mode.1)),
+            discovery::Requested::Modes(range) => range
+                .filter_map(modes::available_mode)
+                .try_for_each(|m| self.encoder.send(&m)),
+            discovery::Requested::Interval(message) => {
+                self.encoder.send(&self.streams.interval(message as f32))
+            }
+            discovery::Requested::NoSuchMode => Ok(()),
         };
+    }
+
+    /// MAV_CMD_SET_MESSAGE_INTERVAL (param1 the message id, param2 the interval, see
+    /// [`streams`]) and MAV_CMD_GET_MESSAGE_INTERVAL (param1 the message id): acknowledged,
+    /// then the MESSAGE_INTERVAL in force; a refused interval is denied and counted.
+    fn message_interval(&mut self, request: &CommandRequest, sender: (u8, u8), now_us: u64) {
+        let [id, interval, ..] = request.params;
+        let result = if request.command == streams::GET_MESSAGE_INTERVAL {
+            Ok(())
+        } else {
+            self.streams.set(id, interval, now_us)
+        };
+        let result = match result {
+            Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
+            Err(_) => {
+                self.commands_refused = self.commands_refused.wrapping_add(1);
+                MavResult::MAV_RESULT_DENIED
+            }
+        };
+        // A full transmit buffer drops the answer (counted); the ground station asks again.
+        if self
+            .send_ack(&command::refusal(request, result, sender))
+            .is_ok()
+        {
+            let _dropped = self.encoder.send(&self.streams.interval(id));
+        }
+    }
+
+    /// True when telemetry stream `id` is due at `now_us` (see [`streams::StreamTable::due`]).
+    pub fn stream_due(&mut self, id: u32, now_us: u64) -> bool {
+        self.streams.due(id, now_us)
     }
 
     /// Queues a COMMAND_ACK; one that does not fit counts its command as dropped.

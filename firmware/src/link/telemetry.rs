@@ -3,7 +3,7 @@
 //! HEARTBEAT reports `MAV_TYPE_QUADROTOR` with `MAV_AUTOPILOT_GENERIC`: the airframe is an
 //! X quadrotor (paper Section II-E) that also dives; `MAV_TYPE_SUBMARINE` would make ground
 //! stations treat it as a surface-launched ROV. The flight state goes into `custom_mode`
-//! (its [`FlightState`] number) and the standard `base_mode` flags. An active failsafe raises
+//! (its [`FlightState`] number, PX4's main/sub-mode layout, see [`super::modes`]) and the standard `base_mode` flags. An active failsafe raises
 //! `system_status` while armed, as ArduPilot and PX4 do: MAV_STATE_CRITICAL while the vehicle
 //! flies the failsafe's reaction, MAV_STATE_EMERGENCY when attitude or position control itself
 //! is in doubt (IMU lost, estimator diverged); `custom_mode` stays what the vehicle does.
@@ -14,9 +14,9 @@ use shared::mavlink::aqwua::{
     AQWUA_PLANNER_STATUS_DATA, ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, AqwuaMedium,
     AqwuaPlannerState, BATTERY_STATUS_DATA, EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA,
     LOCAL_POSITION_NED_DATA, MavAutopilot, MavBatteryChargeState, MavBatteryFault,
-    MavBatteryFunction, MavBatteryMode, MavBatteryType, MavLandedState, MavModeFlag, MavSeverity,
-    MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
-    SCALED_PRESSURE_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
+    MavBatteryFunction, MavBatteryMode, MavBatteryType, MavLandedState, MavSeverity, MavState,
+    MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState, SCALED_PRESSURE_DATA,
+    STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 use shared::mavlink::mavlink_core::types::CharArray;
 
@@ -27,60 +27,7 @@ pub const STATUS_TEXT_LEN: usize = 50;
 /// Status events waiting to be sent.
 pub const STATUS_QUEUE_CAPACITY: usize = 8;
 
-/// Flight state as reported to the ground station (`custom_mode` = the discriminant).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[repr(u32)]
-pub enum FlightState {
-    /// Initialising.
-    #[default]
-    Boot = 0,
-    /// Disarmed, ready to arm.
-    Standby = 1,
-    /// Armed, holding position.
-    Hold = 2,
-    /// Flying the uploaded mission.
-    Mission = 3,
-    /// Returning to the start position.
-    ReturnToStart = 4,
-    /// A failsafe took over.
-    Emergency = 5,
-}
-
-impl FlightState {
-    /// True when the rotors may spin.
-    pub fn is_armed(self) -> bool {
-        matches!(
-            self,
-            Self::Hold | Self::Mission | Self::ReturnToStart | Self::Emergency
-        )
-    }
-
-    /// `base_mode` flags of the state.
-    pub fn base_mode(self) -> MavModeFlag {
-        let mut mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-        if self.is_armed() {
-            mode |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
-                | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
-        }
-        if matches!(self, Self::Hold | Self::Mission | Self::ReturnToStart) {
-            mode |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
-        }
-        if matches!(self, Self::Mission | Self::ReturnToStart) {
-            mode |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED;
-        }
-        mode
-    }
-
-    /// `system_status` of the state.
-    pub fn system_status(self) -> MavState {
-        match self {
-            Self::Boot => MavState::MAV_STATE_BOOT,
-            Self::Standby => MavState::MAV_STATE_STANDBY,
-            Self::Hold | Self::Mission | Self::ReturnToStart => MavState::MAV_STATE_ACTIVE,
-            Self::Emergency => MavState::MAV_STATE_EMERGENCY,
-        }
-    }
-}
+pub use super::modes::FlightState;
 
 /// Battery state for telemetry.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

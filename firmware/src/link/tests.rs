@@ -813,7 +813,7 @@ fn telemetry_reports_state_and_battery_in_mavlink_units() {
         (
             MavType::MAV_TYPE_QUADROTOR,
             MavAutopilot::MAV_AUTOPILOT_GENERIC,
-            4,
+            FlightState::ReturnToStart as u32,
             MavState::MAV_STATE_ACTIVE
         )
     );

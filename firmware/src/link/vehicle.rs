@@ -3,9 +3,12 @@
 //! link and the commander. The program is the flight stack alone ([`FlightStack`]: fly to each
 //! uploaded goal in turn) or the cave mission ([`CaveProgram`](super::CaveProgram)).
 //!
-//! - Commands: arm, disarm, start mission, return to start, decided by the commander
+//! - Commands: arm, disarm, start mission, return to start, the modes Hold, Mission and
+//!   Return ([`super::modes`]), the mission's current item, decided by the commander
 //!   (`crate::commander`) and answered with COMMAND_ACK (see [`Vehicle::execute`]); its
-//!   events become HEARTBEAT (a state change), STATUSTEXT and MISSION_ITEM_REACHED.
+//!   events become HEARTBEAT and CURRENT_MODE (a state change), STATUSTEXT and
+//!   MISSION_ITEM_REACHED; a new current item is followed by MISSION_CURRENT.
+//! - HEARTBEAT and CURRENT_MODE at [`HEARTBEAT_HZ`].
 //! - Telemetry, paced by the sensor time: HEARTBEAT at [`HEARTBEAT_HZ`] and on every flight
 //!   state change; ATTITUDE_QUATERNION, LOCAL_POSITION_NED and POSITION_TARGET_LOCAL_NED
 //!   (the position controller's setpoint) and ATTITUDE at [`STATE_HZ`]; SYS_STATUS (with
@@ -44,14 +47,7 @@ use shared::mavlink::aqwua::{
     POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
 };
 
-/// HEARTBEAT rate, Hz.
-pub const HEARTBEAT_HZ: u64 = 1;
-/// ATTITUDE_QUATERNION and LOCAL_POSITION_NED rate, Hz.
-pub const STATE_HZ: u64 = 50;
-/// SYS_STATUS and BATTERY_STATUS rate, Hz.
-pub const SYSTEM_HZ: u64 = 2;
-/// AQWUA_PLANNER_STATUS rate, Hz.
-pub const PLANNER_HZ: u64 = 1;
+pub use super::streams::{HEARTBEAT_HZ, PLANNER_HZ, STATE_HZ, SYSTEM_HZ};
 
 /// What flies behind the endpoint, on the link's side: the commander's [`Program`] with its
 /// flight stack, one tick at a time, and what it sends and receives over the link.
@@ -113,32 +109,6 @@ pub fn flight_state(state: State) -> FlightState {
 /// A sensor with no finite sample for this long is reported unhealthy, microseconds.
 pub const SENSOR_TIMEOUT_US: u64 = 500_000;
 
-/// A periodic stream due at multiples of its period in sensor time.
-#[derive(Debug, Clone, Copy)]
-struct Stream {
-    period_us: u64,
-    next_us: u64,
-}
-
-impl Stream {
-    const fn new(rate_hz: u64) -> Self {
-        Self {
-            period_us: 1_000_000 / rate_hz,
-            next_us: 0,
-        }
-    }
-
-    /// True when due at `now_us`; schedules the next time (skipping missed periods).
-    fn due(&mut self, now_us: u64) -> bool {
-        if now_us < self.next_us {
-            return false;
-        }
-        let periods = (now_us - self.next_us) / self.period_us + 1;
-        self.next_us += periods * self.period_us;
-        true
-    }
-}
-
 /// Last time each sensor delivered a finite sample.
 #[derive(Debug, Clone, Copy, Default)]
 struct SensorTimes {
@@ -183,13 +153,11 @@ pub struct Vehicle<P = FlightStack> {
     record_sequence: u32,
     /// The flight state reported (Boot until the first tick, then the commander's).
     state: FlightState,
+    /// The flight state the last accepted command left (CURRENT_MODE's intended mode).
+    intended: FlightState,
     medium: Medium,
     now_us: u64,
     last_step: Option<(u64, ActuatorFrame)>,
-    heartbeat: Stream,
-    state_stream: Stream,
-    system_stream: Stream,
-    planner_stream: Stream,
     sensors: SensorTimes,
     battery: BatteryTelemetry,
     lockstep: LockstepStats,
@@ -215,13 +183,10 @@ impl<P: FlightProgram> Vehicle<P> {
             save: crate::storage::SavePolicy::default(),
             record_sequence: 0,
             state: FlightState::Boot,
+            intended: FlightState::Boot,
             medium: Medium::Air,
             now_us: 0,
             last_step: None,
-            heartbeat: Stream::new(HEARTBEAT_HZ),
-            state_stream: Stream::new(STATE_HZ),
-            system_stream: Stream::new(SYSTEM_HZ),
-            planner_stream: Stream::new(PLANNER_HZ),
             sensors: SensorTimes::default(),
             battery: BatteryTelemetry::default(),
             lockstep: LockstepStats::default(),
@@ -324,6 +289,7 @@ impl<P: FlightProgram> Vehicle<P> {
             match event {
                 LinkEvent::Command(pending) => self.command(pending),
                 LinkEvent::MissionUploaded => {
+                    self.commander.mission_replaced();
                     let _dropped = self
                         .endpoint
                         .report(MavSeverity::MAV_SEVERITY_INFO, "mission uploaded");
@@ -496,8 +462,12 @@ impl<P: FlightProgram> Vehicle<P> {
     fn set_state(&mut self, state: FlightState) {
         if state != self.state {
             self.state = state;
+            self.endpoint.set_mode(self.state, self.intended);
             // Ground stations follow mode changes without waiting a heartbeat period.
-            let _dropped = self.endpoint.send(&telemetry::heartbeat(&self.snapshot()));
+            let _dropped = self
+                .endpoint
+                .send(&telemetry::heartbeat(&self.snapshot()))
+                .and_then(|()| self.endpoint.send(&self.current_mode()));
         }
     }
 
@@ -552,6 +522,12 @@ impl<P: FlightProgram> Vehicle<P> {
         let decision = self.execute(pending.command());
         // A full transmit buffer drops the ack (counted); the sender retries the command.
         let _dropped = self.endpoint.acknowledge(pending, decision);
+        if decision == CommandDecision::Accepted
+            && matches!(pending.command(), Command::SetCurrentItem { .. })
+        {
+            // MAV_CMD_DO_SET_MISSION_CURRENT is followed by MISSION_CURRENT.
+            let _dropped = self.endpoint.send(&self.mission_current());
+        }
     }
 
     /// Executes a ground station command: the commander decides, and its refusal maps to
@@ -569,8 +545,20 @@ impl<P: FlightProgram> Vehicle<P> {
                 .endpoint
                 .report(MavSeverity::MAV_SEVERITY_WARNING, &text);
         }
+        if result.is_ok() {
+            // The mode the command leaves is the intended one (told with the change).
+            self.intended = events
+                .iter()
+                .rev()
+                .find_map(|e| match *e {
+                    Event::State(state) => Some(flight_state(state)),
+                    _ => None,
+                })
+                .unwrap_or(self.state);
+            self.endpoint.set_mode(self.state, self.intended);
+        }
         self.publish(&events);
-        CommandDecision::of(result)
+        CommandDecision::answer(command, result)
     }
 
     /// The telemetry view of the current state.
@@ -619,113 +607,10 @@ impl<P: FlightProgram> Vehicle<P> {
             armable: self.program.stack().armable(),
         }
     }
-
-    /// MISSION_CURRENT: the item flown (or next to fly), the count, and the mission's state.
-    fn mission_current(&self) -> MISSION_CURRENT_DATA {
-        let total = self.endpoint.mission().len();
-        let progress = self.commander.state().progress();
-        let mission_state = match (total, progress, self.commander.mission_completed()) {
-            (0, None, _) => MissionState::MISSION_STATE_NO_MISSION,
-            (_, Some(_), _) if self.state == FlightState::Mission => {
-                MissionState::MISSION_STATE_ACTIVE
-            }
-            (_, _, true) => MissionState::MISSION_STATE_COMPLETE,
-            _ => MissionState::MISSION_STATE_NOT_STARTED,
-        };
-        MISSION_CURRENT_DATA {
-            seq: progress.map_or(0, |m| m.current) as u16,
-            total: total as u16,
-            mission_state,
-            ..MISSION_CURRENT_DATA::DEFAULT
-        }
-    }
-
-    /// The current position setpoint (position, velocity and acceleration, NED).
-    fn position_target(&self) -> POSITION_TARGET_LOCAL_NED_DATA {
-        let setpoint = self.program.stack().status().setpoint;
-        POSITION_TARGET_LOCAL_NED_DATA {
-            time_boot_ms: (self.now_us / 1000) as u32,
-            x: setpoint.position.x,
-            y: setpoint.position.y,
-            z: setpoint.position.z,
-            vx: setpoint.velocity.x,
-            vy: setpoint.velocity.y,
-            vz: setpoint.velocity.z,
-            afx: setpoint.acceleration.x,
-            afy: setpoint.acceleration.y,
-            afz: setpoint.acceleration.z,
-            yaw: setpoint.yaw,
-            yaw_rate: 0.0,
-            type_mask: PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
-            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-        }
-    }
-
-    fn send_telemetry(&mut self) {
-        let now = self.now_us;
-        let snapshot = self.snapshot();
-        // A full transmit buffer drops the rest of this round (counted); the next is due soon.
-        if self.heartbeat.due(now) {
-            let _dropped = self.endpoint.send(&telemetry::heartbeat(&snapshot));
-        }
-        if self.state_stream.due(now) {
-            let _dropped = self
-                .endpoint
-                .send(&telemetry::attitude_quaternion(&snapshot))
-                .and_then(|()| self.endpoint.send(&telemetry::attitude(&snapshot)))
-                .and_then(|()| {
-                    self.endpoint
-                        .send(&telemetry::local_position_ned(&snapshot))
-                })
-                .and_then(|()| self.endpoint.send(&self.position_target()))
-                .and_then(|()| {
-                    global::global_position_int(
-                        snapshot.time_boot_ms,
-                        &self.origin,
-                        &self.home,
-                        snapshot.position,
-                        snapshot.velocity,
-                        snapshot.attitude,
-                    )
-                    .map_or(Ok(()), |m| self.endpoint.send(&m))
-                });
-        }
-        if self.system_stream.due(now) {
-            let comm_errors = self.endpoint.comm_errors();
-            let _dropped = self
-                .endpoint
-                .send(&telemetry::sys_status(&snapshot, comm_errors))
-                .and_then(|()| self.endpoint.send(&telemetry::battery_status(&snapshot)))
-                .and_then(|()| {
-                    self.endpoint
-                        .send(&telemetry::extended_sys_state(&snapshot))
-                })
-                .and_then(|()| self.endpoint.send(&self.mission_current()))
-                .and_then(|()| {
-                    self.endpoint
-                        .send(&global::gps_global_origin(&self.origin, now))
-                })
-                .and_then(|()| self.endpoint.send(&global::home_position(&self.home, now)))
-                .and_then(|()| {
-                    if snapshot.sensors.depth {
-                        let depth = self.depth_m;
-                        self.endpoint
-                            .send(&telemetry::scaled_pressure(snapshot.time_boot_ms, depth))
-                    } else {
-                        Ok(())
-                    }
-                });
-        }
-        // The planner's status is read only when it is due (its path is walked for the length).
-        if self.planner_stream.due(now)
-            && let Some(planner) = self.program.planner()
-        {
-            let _dropped = self
-                .endpoint
-                .send(&telemetry::planner_status(snapshot.time_boot_ms, &planner));
-        }
-    }
 }
+
+#[path = "vehicle_streams.rs"]
+mod streams;
 
 #[path = "vehicle_persist.rs"]
 mod persist;

@@ -737,3 +737,9 @@ fn the_ground_station_table_holds_what_a_ground_station_sends_and_no_hil_input()
         "the HIL input after the ground-station messages"
     );
 }
+
+#[path = "modes_tests.rs"]
+mod modes_tests;
+
+#[path = "streams_tests.rs"]
+mod streams_tests;

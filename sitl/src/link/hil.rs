@@ -45,7 +45,7 @@ pub const DEFAULT_ANSWER_TIMEOUT: Duration = Duration::from_millis(500);
 /// Rate of the ground truth HIL_STATE_QUATERNION, Hz: that of the firmware's
 /// LOCAL_POSITION_NED and ATTITUDE_QUATERNION, so that every estimate sample in a log has the
 /// truth of the same `time_usec` beside it.
-pub const TRUTH_HZ: u64 = firmware::link::vehicle::STATE_HZ;
+pub const TRUTH_HZ: u64 = firmware::link::streams::STATE_HZ as u64;
 /// The ground station socket is read every this many ticks (10 ms at the 1 kHz base rate,
 /// faster than any ground station sends; one read per tick was a tenth of a mission's time).
 pub const GCS_POLL_TICKS: u64 = 10;

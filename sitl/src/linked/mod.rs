@@ -17,7 +17,7 @@ use firmware::link::frame::FrameEncoder;
 use firmware::link::{FlightState, SecretKey, Signer, Vehicle};
 use nalgebra::{Quaternion, UnitQuaternion};
 use shared::mavlink::aqwua::{
-    AQWUA_RANGE_REQUEST_DATA, MavCmd, MavMessage, MavMissionResult, MavResult,
+    AQWUA_RANGE_REQUEST_DATA, MavCmd, MavMessage, MavMissionResult, MavResult, MavStandardMode,
 };
 use std::io::Write;
 use std::path::PathBuf;
@@ -569,8 +569,9 @@ impl Pilot for LinkedSimulation {
     }
 
     /// The command as a ground station sends it: COMMAND_LONG, a goal as a mission of one
-    /// uploaded and started. Arming over MAVLink holds the estimated position; there is no
-    /// hold command (a hold is accepted as done), and the forced disarm and the item range of
+    /// uploaded and started, the Mission mode as the standard mode. Arming over MAVLink holds
+    /// the estimated position; there is no hold command (a hold, and the Hold mode, are
+    /// accepted as done), and the forced disarm and the item range of
     /// a start are not sent (the scenarios use neither).
     fn command(&mut self, command: Command) -> Result<(), SimError> {
         match command {
@@ -578,7 +579,14 @@ impl Pilot for LinkedSimulation {
             Command::Disarm { .. } => self.command_long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0),
             Command::StartMission { .. } => self.command_long(MavCmd::MAV_CMD_MISSION_START, 0.0),
             Command::ReturnToStart => self.command_long(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0),
-            Command::Hold { .. } => Ok(()),
+            Command::Hold { .. } | Command::HoldPosition => Ok(()),
+            Command::FlyMission => self.command_long(
+                MavCmd::MAV_CMD_DO_SET_STANDARD_MODE,
+                MavStandardMode::MAV_STANDARD_MODE_MISSION as u8 as f32,
+            ),
+            Command::SetCurrentItem { item } => {
+                self.command_long(MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT, f32::from(item))
+            }
             Command::FlyTo { target } => {
                 self.upload_mission(&[target.map(f64::from)])?;
                 self.command_long(MavCmd::MAV_CMD_MISSION_START, 0.0)
