@@ -13,10 +13,9 @@
 use shared::mavlink::MessageData;
 use shared::mavlink::aqwua::{
     AQWUA_PLANNER_STATUS_DATA, ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, BATTERY_STATUS_DATA,
-    CURRENT_MODE_DATA, DISTANCE_SENSOR_DATA, EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA,
-    GPS_GLOBAL_ORIGIN_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
-    MESSAGE_INTERVAL_DATA, MISSION_CURRENT_DATA, POSITION_TARGET_LOCAL_NED_DATA,
-    SCALED_PRESSURE_DATA, SYS_STATUS_DATA,
+    CURRENT_MODE_DATA, EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, GPS_GLOBAL_ORIGIN_DATA,
+    HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MESSAGE_INTERVAL_DATA,
+    MISSION_CURRENT_DATA, POSITION_TARGET_LOCAL_NED_DATA, SCALED_PRESSURE_DATA, SYS_STATUS_DATA,
 };
 
 /// MAV_CMD_GET_MESSAGE_INTERVAL (510): superseded by MAV_CMD_REQUEST_MESSAGE of
@@ -34,8 +33,6 @@ pub const STATE_HZ: u32 = 50;
 pub const SYSTEM_HZ: u32 = 2;
 /// AQWUA_PLANNER_STATUS rate, Hz.
 pub const PLANNER_HZ: u32 = 1;
-/// DISTANCE_SENSOR rate, Hz (one message per ray of the range scan each period).
-pub const DISTANCE_SENSOR_HZ: u32 = 2;
 /// The fastest any stream may be set to, Hz: the state rate, which the 1 kHz control tick
 /// and the ground link's budget carry.
 pub const MAX_STREAM_HZ: u32 = STATE_HZ;
@@ -75,11 +72,10 @@ pub const STREAMS: [StreamSpec; STREAM_COUNT] = [
     spec::<HOME_POSITION_DATA>(SYSTEM_HZ),
     spec::<SCALED_PRESSURE_DATA>(SYSTEM_HZ),
     spec::<AQWUA_PLANNER_STATUS_DATA>(PLANNER_HZ),
-    spec::<DISTANCE_SENSOR_DATA>(DISTANCE_SENSOR_HZ),
 ];
 
 /// Streams in [`STREAMS`].
-pub const STREAM_COUNT: usize = 16;
+pub const STREAM_COUNT: usize = 15;
 
 /// Why an interval was not set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -121,3 +121,23 @@ fn a_ground_station_sets_and_reads_stream_rates() {
     }
     assert_eq!(v.link_stats().commands_refused, refused + 3);
 }
+
+/// Every stream of the table is really sent (MESSAGE_INTERVAL reports no stream the vehicle
+/// does not have), but for those with nothing to say here: no planner in the flight stack
+/// alone, no depth sample in these resting frames (SCALED_PRESSURE is sent only while the depth
+/// sensor is fresh, tested with a depth sensor in `discovery_tests`).
+#[test]
+fn every_stream_of_the_table_is_sent() {
+    use shared::mavlink::Message;
+    let mut v = vehicle();
+    let sent: Vec<u32> = run(&mut v, 0, 1000)
+        .iter()
+        .map(|m| m.message_id())
+        .collect();
+    for spec in crate::link::streams::STREAMS {
+        if spec.id == AQWUA_PLANNER_STATUS_DATA::ID || spec.id == SCALED_PRESSURE_DATA::ID {
+            continue;
+        }
+        assert!(sent.contains(&spec.id), "stream {} never sent", spec.id);
+    }
+}
