@@ -41,7 +41,7 @@ if [ "${#missing[@]}" -gt 0 ]; then
   fi
 fi
 if command -v qemu-system-arm >/dev/null 2>&1; then qemu-system-arm --version | head -1; fi
-if command -v sbatch >/dev/null 2>&1; then sbatch --version; fi
+if command -v slurmctld >/dev/null 2>&1; then slurmctld -V; fi  # sbatch --version needs a slurm.conf
 # tools/tests/slurm.rs starts munged, slurmctld and slurmd as root (private configuration and
 # ports, stopped at the end) only when allowed: as root this script allows it, as CI=true does.
 if [ "$(id -u)" = 0 ]; then export AQWUA_SLURM_AS_ROOT=1; fi

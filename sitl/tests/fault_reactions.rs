@@ -3,6 +3,8 @@
 //! firmware's reaction checked against docs/reliability.md "Failsafes", and the vehicle kept
 //! within measured bounds (true tilt, true position).
 
+mod common;
+
 use firmware::commander::Command;
 use firmware::estimator::INCONSISTENCY_ENTER;
 use firmware::failsafe::{
@@ -13,12 +15,9 @@ use firmware::flight::FlightMode;
 use firmware::params::FlightParams;
 use nalgebra::Vector3;
 use shared::Medium;
-use shared::rotor::RotorConstants;
 use sitl::faults::FaultPlan;
 use sitl::maneuver::{World, tilt_deg};
-use sitl::physics::{PhysicsConfig, RigidBodyState};
-use sitl::sensors::SensorConfig;
-use sitl::sim::{Pilot, SimConfig, Simulation};
+use sitl::sim::{Pilot, Simulation};
 
 /// The fault window of every flight: it opens half a second into a 2 m leg, under way.
 const FAULT_START_S: f64 = 2.5;
@@ -64,34 +63,9 @@ impl Record {
     }
 }
 
-/// The world at rest at `from` with noisy sensors.
-fn setup(world: World, from: [f64; 3]) -> (SimConfig, RigidBodyState) {
-    let physics = PhysicsConfig::with_surface(world.water_surface());
-    let config = SimConfig {
-        physics,
-        sensors: SensorConfig::default(),
-        seed: SEED,
-        params: FlightParams::default(),
-    };
-    let initial = RigidBodyState {
-        position: Vector3::from(from),
-        rotor_speeds: [RotorConstants::hover_speed(world.medium_at(from[2])); 4],
-        ..RigidBodyState::default()
-    };
-    (config, initial)
-}
-
 /// The simulation of `world` with noisy sensors and `faults`, aligned and armed at `from`.
 fn armed(world: World, from: [f64; 3], faults: &[&str]) -> Simulation {
-    let (config, initial) = setup(world, from);
-    let mut sim = Simulation::new(&config, initial).unwrap();
-    sim.hardware
-        .inject_faults(&FaultPlan::parse(faults).unwrap(), SEED);
-    while sim.time() < 1.0 {
-        sim.step_clamped();
-    }
-    sim.arm().unwrap();
-    sim
+    common::armed(world, from, faults, FlightParams::default(), SEED)
 }
 
 /// Flies until `until_s`, recording into `record`.
@@ -539,7 +513,8 @@ fn over_mavlink_the_ground_station_is_told_of_the_loss_the_hold_and_the_recovery
     use firmware::link::FlightState;
     use sitl::link::LinkSpec;
     use sitl::linked::{LinkOptions, LinkedSimulation};
-    let (config, initial) = setup(World::OpenAir, AIR_FROM);
+    let (config, initial) =
+        common::world_at_rest(World::OpenAir, AIR_FROM, FlightParams::default(), SEED);
     let options = LinkOptions {
         link: LinkSpec::InProcess,
         gcs: None,

@@ -1,17 +1,15 @@
 //! Issue 13 item 5: the position loop's integral term holds depth under a buoyancy error as
 //! ArduSub's autotest checks it (within +-0.3 m for 5 s), at 5 m and 0.5 m below the surface,
-//! and settles the air maneuver onto its target under an accelerometer bias.
+//! and recovers the band after a buoyancy step.
+
+mod common;
 
 use firmware::commander::Command;
 use firmware::params::FlightParams;
 use nalgebra::Vector3;
 use shared::Medium;
-use shared::rotor::RotorConstants;
-use sitl::faults::FaultPlan;
 use sitl::maneuver::World;
-use sitl::physics::{PhysicsConfig, RigidBodyState};
-use sitl::sensors::SensorConfig;
-use sitl::sim::{Pilot, SimConfig, Simulation};
+use sitl::sim::{Pilot, Simulation};
 
 /// Seed of the sensor noise.
 const SEED: u64 = 5;
@@ -48,25 +46,7 @@ impl Trace {
 /// The simulation of `world` with noisy sensors, `faults` and `params`, armed at `at` (h
 /// down) at 1 s.
 fn armed(world: World, at: [f64; 3], faults: &[&str], params: FlightParams) -> Simulation {
-    let config = SimConfig {
-        physics: PhysicsConfig::with_surface(world.water_surface()),
-        sensors: SensorConfig::default(),
-        seed: SEED,
-        params,
-    };
-    let initial = RigidBodyState {
-        position: Vector3::from(at),
-        rotor_speeds: [RotorConstants::hover_speed(world.medium_at(at[2])); 4],
-        ..RigidBodyState::default()
-    };
-    let mut sim = Simulation::new(&config, initial).unwrap();
-    sim.hardware
-        .inject_faults(&FaultPlan::parse(faults).unwrap(), SEED);
-    while sim.time() < 1.0 {
-        sim.step_clamped();
-    }
-    sim.arm().unwrap();
-    sim
+    common::armed(world, at, faults, params, SEED)
 }
 
 /// Flies on until `from_s`, then records the true position until `from_s + for_s`.

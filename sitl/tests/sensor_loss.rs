@@ -2,16 +2,14 @@
 //! physics and noisy sensors). Which IMU dropouts the vehicle survives, per medium, flying a
 //! leg through a cave's corridor of free voxels (docs/reliability.md "Sensor loss").
 
+mod common;
+
 use firmware::commander::Command;
 use firmware::failsafe::{Failsafe, FailsafeSet};
 use firmware::params::FlightParams;
 use nalgebra::Vector3;
-use shared::rotor::RotorConstants;
-use sitl::faults::FaultPlan;
 use sitl::maneuver::{World, tilt_deg};
-use sitl::physics::{PhysicsConfig, RigidBodyState};
-use sitl::sensors::SensorConfig;
-use sitl::sim::{Pilot, SimConfig, Simulation};
+use sitl::sim::Pilot;
 
 /// Seed of the sensor noise and of the fault realisations.
 const SEED: u64 = 11;
@@ -69,24 +67,7 @@ fn distance_to_segment(p: &Vector3<f64>, a: [f64; 3], b: [f64; 3]) -> f64 {
 /// A leg from `from` to `to` in `world`, the fault in force; re-flown whenever the
 /// failsafes have cleared, as the mission layer re-plans.
 fn fly(world: World, from: [f64; 3], to: [f64; 3], faults: &[&str], window_end_s: f64) -> Flight {
-    let config = SimConfig {
-        physics: PhysicsConfig::with_surface(world.water_surface()),
-        sensors: SensorConfig::default(),
-        seed: SEED,
-        params: FlightParams::default(),
-    };
-    let initial = RigidBodyState {
-        position: Vector3::from(from),
-        rotor_speeds: [RotorConstants::hover_speed(world.medium_at(from[2])); 4],
-        ..RigidBodyState::default()
-    };
-    let mut sim = Simulation::new(&config, initial).unwrap();
-    sim.hardware
-        .inject_faults(&FaultPlan::parse(faults).unwrap(), SEED);
-    while sim.time() < 1.0 {
-        sim.step_clamped();
-    }
-    sim.arm().unwrap();
+    let mut sim = common::armed(world, from, faults, FlightParams::default(), SEED);
     let goal = to.map(|c| c as f32);
     let mut flight = Flight::default();
     let mut commanded = false;

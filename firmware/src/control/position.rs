@@ -485,11 +485,10 @@ mod tests {
         c.reset_integral();
         assert_eq!(c.integral(), Vec3::zeros());
         c.set_integrating(false);
-        let away = Vec3::new(1.0, 1.0, 1.0);
-        let sp = PositionSetpoint::default();
-        let z = Vec3::zeros();
-        let q = Quat::identity();
-        for _ in 0..100 {
+        // One update 1 m off the hold on every axis, at rest, level.
+        let off = |c: &mut PositionController| {
+            let away = Vec3::new(1.0, 1.0, 1.0);
+            let (sp, z, q) = (PositionSetpoint::default(), Vec3::zeros(), Quat::identity());
             c.update(
                 &sp,
                 &away,
@@ -500,19 +499,13 @@ mod tests {
                 &limits(),
                 0.004,
             );
+        };
+        for _ in 0..100 {
+            off(&mut c);
         }
         assert_eq!(c.integral(), Vec3::zeros());
         c.set_integrating(true);
-        c.update(
-            &sp,
-            &away,
-            &z,
-            &q,
-            &gains(),
-            Formulation::Air,
-            &limits(),
-            0.004,
-        );
+        off(&mut c);
         assert!(c.integral().x < 0.0);
         c.reset();
         assert_eq!(c.integral(), Vec3::zeros());

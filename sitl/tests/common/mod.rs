@@ -1,5 +1,6 @@
-//! What the simulator's integration tests share so that they never interfere: a directory of
-//! each test's own, and sockets bound and held before anyone is told their port.
+//! What the simulator's integration tests share so that they never interfere (a directory of
+//! each test's own, sockets bound and held before anyone is told their port) and the start
+//! of their closed-loop flights.
 // Each test binary uses some of these helpers.
 #![allow(dead_code)]
 
@@ -89,3 +90,47 @@ pub fn received_messages(socket: &UdpSocket) -> Vec<String> {
 /// How long a test waits for a helper process to say it is ready: a failure bound, not a
 /// pacing.
 pub const READY_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// The world `world` with default (noisy) sensors, `params` and `seed`, and the vehicle at
+/// rest at `from` (h down) with its rotors at the medium's hover speed.
+pub fn world_at_rest(
+    world: sitl::maneuver::World,
+    from: [f64; 3],
+    params: firmware::params::FlightParams,
+    seed: u64,
+) -> (sitl::sim::SimConfig, sitl::physics::RigidBodyState) {
+    let config = sitl::sim::SimConfig {
+        physics: sitl::physics::PhysicsConfig::with_surface(world.water_surface()),
+        sensors: sitl::sensors::SensorConfig::default(),
+        seed,
+        params,
+    };
+    let hover = shared::rotor::RotorConstants::hover_speed(world.medium_at(from[2]));
+    let initial = sitl::physics::RigidBodyState {
+        position: nalgebra::Vector3::from(from),
+        rotor_speeds: [hover; 4],
+        ..sitl::physics::RigidBodyState::default()
+    };
+    (config, initial)
+}
+
+/// The direct simulation of [`world_at_rest`] with `faults` (realised from `seed`), aligned
+/// on the stand for 1 s and armed.
+pub fn armed(
+    world: sitl::maneuver::World,
+    from: [f64; 3],
+    faults: &[&str],
+    params: firmware::params::FlightParams,
+    seed: u64,
+) -> sitl::sim::Simulation {
+    use sitl::sim::Pilot;
+    let (config, initial) = world_at_rest(world, from, params, seed);
+    let mut sim = sitl::sim::Simulation::new(&config, initial).expect("a valid world");
+    let plan = sitl::faults::FaultPlan::parse(faults).expect("faults in the grammar");
+    sim.hardware.inject_faults(&plan, seed);
+    while sim.time() < 1.0 {
+        sim.step_clamped();
+    }
+    sim.arm().expect("armable after the alignment");
+    sim
+}
