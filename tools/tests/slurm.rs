@@ -330,19 +330,21 @@ fn submit(cluster: &Cluster, out: &Path, extra: &[&str]) -> Output {
         .spawn()
         .expect("deploy/slurm/submit.sh");
     // A job that never runs (a node gone down) would keep `sbatch --wait` waiting: bounded.
-    let start = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        if start.elapsed() > SUBMIT_BOUND {
-            let _ = child.kill();
+    // The wait is on the child's exit itself (a thread blocks in `wait`), not a poll.
+    let pid = child.id();
+    let (exited, exit) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = exited.send(child.wait());
+    });
+    let status = match exit.recv_timeout(SUBMIT_BOUND) {
+        Ok(status) => status.expect("waiting for submit.sh"),
+        Err(_) => {
+            let _ = Command::new("kill").arg(pid.to_string()).status();
             panic!(
                 "submit.sh still waiting after {SUBMIT_BOUND:?}:\n{}",
                 cluster.logs()
             );
         }
-        std::thread::sleep(Duration::from_millis(100));
     };
     let read = |name: &str| std::fs::read(log(name)).unwrap();
     Output {
