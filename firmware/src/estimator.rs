@@ -121,6 +121,32 @@ pub const MODELLED_KI_BOOST: f32 = 10.0;
 /// Bias snapshot rotation period, s: the older snapshot is one to two periods old.
 pub const BIAS_SNAPSHOT_PERIOD_S: f32 = 1.0;
 
+/// Acceleration error the dead-reckoning bound assumes, m/s^2: what an unmeasured axis' position
+/// error grows with, `1/2 A t^2` (`Estimator::dead_reckoning_sigmas`). Measured in the simulator:
+/// with the odometry lost in water the estimate's velocity error reached 0.5 m/s in 5 s
+/// (soak mission 77 of seed 1, `dropout:odometry@4.2+10.1`), from the accelerometer's
+/// residual bias and a tilt error of a few tenths of a degree (0.1 m/s^2 is 0.6 deg of g).
+/// The Kalman filter's own process noise is tuned for fusion, not for this bound: it gives
+/// 0.17 m after 10 s where the vehicle drifted metres.
+pub const DEAD_RECKONING_ACCELERATION_ERROR: f32 = 0.1;
+
+/// The same while the IMU samples are modelled (`crate::imu_model`), m/s^2: the model's
+/// attitude error times g. Measured: with the IMU and the odometry lost together in water
+/// while braking from 0.5 m/s, the vehicle reached 1 m/s 1 s later with the estimate at rest.
+pub const MODELLED_ACCELERATION_ERROR: f32 = 2.0;
+
+/// What the accelerometer's attitude correction takes the vehicle's acceleration to be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AccelerometerReference {
+    /// The acceleration the odometry's velocity shows (recent odometry).
+    Odometry,
+    /// Zero: in water under the dead-reckoning stop, where drag brings the vehicle to rest
+    /// and a steady drift is unaccelerated too (`crate::flight`, "dead_reckoning").
+    Rest,
+    /// None: the correction is suspended and the attitude runs on the gyro.
+    Off,
+}
+
 /// Kalman filter on one axis: state `[position, velocity]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct AxisFilter {
@@ -244,7 +270,7 @@ pub struct Estimator {
     attitude_ready: bool,
     last_odometry_velocity: Option<Vec3>,
     odometry_acceleration: Vec3,
-    accelerometer_correction: bool,
+    accelerometer_reference: AccelerometerReference,
     heading_window: HeadingWindow,
     direction_error: Vec3,
     gyro_inconsistent: bool,
@@ -252,6 +278,8 @@ pub struct Estimator {
     bias_snapshots: BiasSnapshots,
     /// While the IMU samples are modelled: the gyro's own bias, kept aside.
     modelled_gyro_bias: Option<Vec3>,
+    /// Per axis, the time since its position was last measured (odometry; depth for h), s.
+    unmeasured_s: [f32; 3],
 }
 
 impl Estimator {
@@ -267,13 +295,14 @@ impl Estimator {
             attitude_ready: false,
             last_odometry_velocity: None,
             odometry_acceleration: Vec3::zeros(),
-            accelerometer_correction: true,
+            accelerometer_reference: AccelerometerReference::Odometry,
             heading_window: HeadingWindow::default(),
             direction_error: Vec3::zeros(),
             gyro_inconsistent: false,
             bias_trusted: false,
             bias_snapshots: BiasSnapshots::default(),
             modelled_gyro_bias: None,
+            unmeasured_s: [0.0; 3],
         }
     }
 
@@ -320,9 +349,12 @@ impl Estimator {
         let g = Vec3::new(0.0, 0.0, gravity);
         let mut correction = Vec3::zeros();
         let magnitude = specific_force.norm();
-        let reference = self.odometry_acceleration - g;
+        let reference = match self.accelerometer_reference {
+            AccelerometerReference::Rest => -g,
+            _ => self.odometry_acceleration - g,
+        };
         let gate = self.config.accel_gate * gravity;
-        if self.accelerometer_correction
+        if self.accelerometer_reference != AccelerometerReference::Off
             && (magnitude - reference.norm()).abs() < gate
             && let (Some(measured), Some(expected_inertial)) =
                 (unit3(&specific_force), unit3(&reference))
@@ -351,6 +383,9 @@ impl Estimator {
         self.heading_window.predicted_change += self.acceleration * dt;
         self.heading_window.elapsed += dt;
         if let Some(axes) = &mut self.axes {
+            for t in &mut self.unmeasured_s {
+                *t += dt;
+            }
             for (axis, filter) in axes.iter_mut().enumerate() {
                 filter.predict(
                     self.acceleration[axis],
@@ -368,6 +403,7 @@ impl Estimator {
         if !(p.iter().chain(v.iter()).all(|c| c.is_finite())) {
             return;
         }
+        self.unmeasured_s = [0.0; 3];
         if let Some(last) = self.last_odometry_velocity
             && dt > 0.0
         {
@@ -491,11 +527,12 @@ impl Estimator {
         }
     }
 
-    /// Enables or suspends the accelerometer's attitude correction. Without recent odometry
-    /// the reference acceleration is stale (a braking vehicle would be levelled toward a
-    /// wrong tilt), so the attitude then runs on the bias-corrected gyro alone.
-    pub fn set_accelerometer_correction(&mut self, enabled: bool) {
-        self.accelerometer_correction = enabled;
+    /// Chooses what the accelerometer's attitude correction compares with. Without recent
+    /// odometry the odometry's acceleration is stale (a braking vehicle would be levelled
+    /// toward a wrong tilt), so the attitude then runs on the bias-corrected gyro alone
+    /// (`Off`), unless the vehicle is known to come to rest (`Rest`).
+    pub fn set_accelerometer_reference(&mut self, reference: AccelerometerReference) {
+        self.accelerometer_reference = reference;
     }
 
     /// Re-initialises position and velocity (and their covariance) to an odometry sample,
@@ -506,6 +543,39 @@ impl Estimator {
         self.last_odometry_velocity = None;
         self.heading_window = HeadingWindow::default();
         self.fuse_odometry(odometry, 0.0);
+    }
+
+    /// The acceleration error of dead reckoning, m/s^2: [`DEAD_RECKONING_ACCELERATION_ERROR`],
+    /// or [`MODELLED_ACCELERATION_ERROR`] while the IMU samples are modelled.
+    fn dead_reckoning_acceleration(&self) -> f32 {
+        if self.modelled_gyro_bias.is_some() {
+            MODELLED_ACCELERATION_ERROR
+        } else {
+            DEAD_RECKONING_ACCELERATION_ERROR
+        }
+    }
+
+    /// The longest time since any axis' position was last measured, s.
+    pub fn unmeasured_for(&self) -> f32 {
+        self.unmeasured_s.iter().fold(0.0, |m: f32, &t| m.max(t))
+    }
+
+    /// Per axis, a bound on the position error of dead reckoning, m: the filter's position
+    /// sigma plus `1/2 A t^2` with `A` = [`DEAD_RECKONING_ACCELERATION_ERROR`] and `t` the time
+    /// since the axis was last measured (`None` before the first odometry sample; infinite if
+    /// the filter's variance is not a number).
+    pub fn dead_reckoning_sigmas(&self) -> Option<[f32; 3]> {
+        let axes = self.axes.as_ref()?;
+        let mut sigmas = [0.0; 3];
+        for ((sigma, filter), t) in sigmas.iter_mut().zip(axes).zip(self.unmeasured_s) {
+            let variance = filter.p[0][0];
+            *sigma = if variance.is_nan() {
+                f32::INFINITY
+            } else {
+                libm::sqrtf(variance.max(0.0)) + 0.5 * self.dead_reckoning_acceleration() * t * t
+            };
+        }
+        Some(sigmas)
     }
 
     /// Largest position standard deviation of the per-axis filters, m (`None` before the
@@ -565,6 +635,7 @@ impl Estimator {
         let sigma = self.config.depth_sigma;
         if let Some(axes) = &mut self.axes {
             axes[2].update(Component::Position, water_level + depth, sigma);
+            self.unmeasured_s[2] = 0.0;
         }
     }
 }

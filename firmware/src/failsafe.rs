@@ -45,7 +45,7 @@ pub const ODOMETRY_TIMEOUT_US: u64 = 500_000;
 pub const DEPTH_TIMEOUT_US: u64 = 500_000;
 /// Odometry older than this no longer gives the accelerometer its reference acceleration, us
 /// (five 50 Hz samples): the attitude then runs on the gyro alone
-/// (`Estimator::set_accelerometer_correction`).
+/// (`Estimator::set_accelerometer_reference`).
 pub const ACCELERATION_REFERENCE_AGE_US: u64 = 100_000;
 /// A lost sensor counts as back once it has delivered for this long without a gap, us.
 pub const RECOVERY_US: u64 = 1_000_000;

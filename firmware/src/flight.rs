@@ -26,6 +26,9 @@ pub use hash::flight_parameter_hash;
 mod sensor_loss;
 pub use sensor_loss::IMU_MODEL_AFTER_US;
 
+mod dead_reckoning;
+pub use dead_reckoning::{AIR_STOP_DESCENT_MPS, AIR_STOP_DESCENT_RANGE_M, STOP_SIGMA_M};
+
 /// Depth above which the pressure sensor declares the vehicle in water, m.
 pub const WATER_ENTRY_DEPTH: f32 = 0.03;
 /// Depth below which the pressure sensor declares the vehicle back in air, m.
@@ -36,6 +39,11 @@ pub const WATER_EXIT_DEPTH: f32 = 0.01;
 /// A cave mission spans tens of metres and one battery lasts well under 2 km of flight
 /// (1.2 MJ at the hover power); beyond 1 km a goal is an error, not a destination.
 pub const MAX_GOAL_COORDINATE_M: f32 = 1000.0;
+
+/// Age of the oldest position measurement beyond which the position integral stops learning,
+/// s (five odometry periods): an error against a dead-reckoned estimate is the estimate's
+/// drift, and learning it leaves a push that outlasts the loss (`flight/dead_reckoning.rs`).
+pub const INTEGRAL_MEASUREMENT_AGE_S: f32 = 0.1;
 
 /// Vertical setpoint speed above which a surface crossing is under way, m/s.
 pub const CROSSING_SPEED_MIN: f32 = 0.05;
@@ -557,6 +565,8 @@ impl FlightStack {
     /// the medium's formulation and thrust limits, then the controller.
     fn update_position(&mut self, estimate: &NavigationEstimate, gains: &MediumGains) {
         self.setpoint = self.position_setpoint();
+        let open = self.dead_reckoning_open_axes();
+        let (setpoint, estimate) = self.stopped_view(open, &self.setpoint, estimate);
         let f = self.body_water_fraction;
         let formulation = if f > 0.0 {
             Formulation::Water {
@@ -566,14 +576,16 @@ impl FlightStack {
         } else {
             Formulation::Air
         };
-        // The integral learns only in one medium, on a leg that stays there, and with the
-        // attitude known: across the surface the model changes faster than it can follow
-        // (and the exit's transient would wind it up), and without the IMU the thrust
-        // direction is open loop (docs/model.md, "Position loop").
+        // The integral learns only in one medium, on a leg that stays there, with the attitude
+        // and the position measured: across the surface the model changes faster than it can
+        // follow (and the exit's transient would wind it up), without the IMU the thrust
+        // direction is open loop, and against a dead-reckoned position it would learn the
+        // estimate's drift (docs/model.md, "Position loop").
         let imu_lost = self.failsafe.active().contains(Failsafe::ImuLost);
+        let measured = self.estimator.unmeasured_for() <= INTEGRAL_MEASUREMENT_AGE_S;
         let crossing = self.crossing_leg && self.trajectory.is_some();
         self.position_controller
-            .set_integrating((f == 0.0 || f >= 1.0) && !imu_lost && !crossing);
+            .set_integrating((f == 0.0 || f >= 1.0) && !imu_lost && !crossing && measured);
         let max_total: f32 = self.rotor_limits.iter().map(RotorLimits::max_thrust).sum();
         let limits = ThrustLimits {
             max_tilt: gains.max_tilt,
@@ -585,7 +597,7 @@ impl FlightStack {
             max_body_rate: self.params.max_body_rate,
         };
         self.attitude_target = self.position_controller.update(
-            &self.setpoint,
+            &setpoint,
             &estimate.position,
             &estimate.velocity,
             &estimate.attitude,
@@ -603,7 +615,8 @@ impl FlightStack {
             let reference_fresh = self
                 .last_odometry_us
                 .is_some_and(|t| frame.time_us.saturating_sub(t) <= ACCELERATION_REFERENCE_AGE_US);
-            self.estimator.set_accelerometer_correction(reference_fresh);
+            self.estimator
+                .set_accelerometer_reference(self.accelerometer_reference(reference_fresh));
             self.estimator.predict(imu, dt, self.model.gravity);
         }
         if let Some(odometry) = &frame.odometry {

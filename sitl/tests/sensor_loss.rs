@@ -49,6 +49,8 @@ struct Flight {
     entered: FailsafeSet,
     /// Failsafes active at the end.
     active_at_end: FailsafeSet,
+    /// True speed on the last tick the dead-reckoning stop had an axis open, m/s.
+    last_stopped_speed: Option<f64>,
 }
 
 impl Flight {
@@ -94,6 +96,9 @@ fn fly(world: World, from: [f64; 3], to: [f64; 3], faults: &[&str], window_end_s
             flight.max_tilt_deg = flight.max_tilt_deg.max(tilt_deg(&state));
             flight.max_speed = flight.max_speed.max(state.velocity.norm());
         }
+        if sim.firmware.dead_reckoning_open_axes().contains(&true) {
+            flight.last_stopped_speed = Some(state.velocity.norm());
+        }
         flight.active_at_end = status.failsafe;
         flight.final_position = state.position.into();
     }
@@ -102,7 +107,13 @@ fn fly(world: World, from: [f64; 3], to: [f64; 3], faults: &[&str], window_end_s
 
 /// The leg through a dropout of the IMU for `seconds` from [`FAULT_START_S`].
 fn imu_dropout(world: World, seconds: f64) -> Flight {
-    let fault = format!("dropout:imu@{FAULT_START_S}+{seconds}");
+    dropout(world, "imu", seconds)
+}
+
+/// The leg through a dropout of `sensor` (a `dropout:` fault's sensor) for `seconds` from
+/// [`FAULT_START_S`].
+fn dropout(world: World, sensor: &str, seconds: f64) -> Flight {
+    let fault = format!("dropout:{sensor}@{FAULT_START_S}+{seconds}");
     let (from, to) = match world {
         World::OpenAir => (AIR_FROM, AIR_TO),
         _ => (WATER_FROM, WATER_TO),
@@ -118,6 +129,62 @@ fn measure_imu_dropouts() {
     for seconds in [0.2, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 12.0, 15.0] {
         imu_dropout(World::OpenAir, seconds);
         imu_dropout(World::Surface(WATER_SURFACE_H), seconds);
+    }
+}
+
+#[test]
+#[ignore = "measurement: cargo test --release -p sitl --test sensor_loss -- --ignored --nocapture"]
+fn measure_odometry_and_all_sensor_dropouts() {
+    for seconds in [0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0, 15.0] {
+        for sensor in ["odometry", "all"] {
+            dropout(World::OpenAir, sensor, seconds);
+            dropout(World::Surface(WATER_SURFACE_H), sensor, seconds);
+        }
+    }
+}
+
+/// The vehicle stays within the corridor through an odometry dropout of `seconds` and ends
+/// the re-flown leg on its goal.
+fn assert_survives_odometry_loss(world: World, seconds: f64) -> Flight {
+    let f = dropout(world, "odometry", seconds);
+    assert!(f.entered.contains(Failsafe::OdometryLost), "{f:?}");
+    assert!(f.survived(), "{f:?}");
+    assert!(f.active_at_end.is_empty(), "not recovered: {f:?}");
+    f
+}
+
+#[test]
+fn in_air_an_odometry_dropout_of_3_s_is_survived() {
+    // 0.46 m off the leg at most (the same without the stop: it opens 3.2 s into the loss).
+    assert_survives_odometry_loss(World::OpenAir, 3.0);
+}
+
+#[test]
+fn in_water_an_odometry_dropout_of_5_s_is_survived_with_the_dead_reckoning_stop() {
+    // 0.62 m off the leg at most; 0.81 m (into rock) without the stop.
+    let f = assert_survives_odometry_loss(World::Surface(WATER_SURFACE_H), 5.0);
+    assert!(
+        f.last_stopped_speed.is_some(),
+        "the stop never opened: {f:?}"
+    );
+}
+
+/// Largest true speed at the end of a long odometry loss under the dead-reckoning stop in
+/// water, m/s: the drift that drag balances against the push of a level-looking thrust tilted
+/// by the accelerometer's residual bias (0.26 m/s measured; without the stop the vehicle ran
+/// at 2 m/s and 15 m off the leg).
+const STOPPED_DRIFT_MAX_MPS: f64 = 0.35;
+
+#[test]
+fn in_water_the_dead_reckoning_stop_bounds_the_drift_of_a_long_odometry_loss() {
+    for seconds in [8.0, 15.0] {
+        let f = dropout(World::Surface(WATER_SURFACE_H), "odometry", seconds);
+        let speed = f.last_stopped_speed.expect("the stop opened");
+        assert!(
+            speed < STOPPED_DRIFT_MAX_MPS,
+            "{seconds} s: {speed} m/s, {f:?}"
+        );
+        assert!(f.active_at_end.is_empty(), "not recovered: {f:?}");
     }
 }
 
