@@ -5,9 +5,10 @@
 //! and feedback on a frozen estimate holds a constant moment. What the vehicle still knows is
 //! the attitude and body rates of its last sample, the moments and collective thrust it
 //! commands, and its rigid-body model. [`ModelImu`] turns those into the samples an IMU would
-//! give: body rates from Euler's equations driven by the commanded moments (through the motor
-//! lag) against the medium's rotational drag, and a specific force from the commanded
-//! thrust, the buoyancy and the body drag. Fed to the estimator in place of the lost sensor,
+//! give: body rates from Euler's equations driven by the moments the rotors deliver (each
+//! rotor's commanded speed through the motor lag, as the motor follows it, then its thrust)
+//! against the medium's rotational drag, and a specific force from the delivered thrust, the
+//! buoyancy and the body drag. Fed to the estimator in place of the lost sensor,
 //! the model's gyro propagates the attitude and its accelerometer is compared, as any
 //! accelerometer is, with the specific-force direction the odometry's velocity derivative
 //! implies (`a - g`): roll and pitch stay observed through the odometry while it lasts, and
@@ -29,10 +30,8 @@ pub const THRUST_LAG_S: f32 = shared::vehicle::MOTOR_TIME_CONSTANT as f32;
 pub struct ModelImu {
     /// Modelled body rates, rad/s.
     rates: Vec3,
-    /// Modelled moments the rotors deliver (the command through the motor lag), N m.
-    moment: Vec3,
-    /// Modelled collective thrust, N.
-    thrust: f32,
+    /// Modelled rotor speeds (the commanded speeds through the motor lag), rad/s.
+    speeds: [f32; 4],
     /// The gyro bias the estimator removed when the model started, rad/s: added to every
     /// modelled rate so that the estimator's own (modelled-mode) integral is left with the
     /// model's error alone.
@@ -45,8 +44,7 @@ impl Default for ModelImu {
     fn default() -> Self {
         ModelImu {
             rates: Vec3::zeros(),
-            moment: Vec3::zeros(),
-            thrust: 0.0,
+            speeds: [0.0; 4],
             bias: Vec3::zeros(),
             running: false,
         }
@@ -56,7 +54,8 @@ impl Default for ModelImu {
 /// What the model is driven with on one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelInputs<'a> {
-    /// The mixer's honoured command `[U0, U1, U2, U3]`: collective thrust N, moments N m.
+    /// What the rotors deliver `[U0, U1, U2, U3]`, collective thrust N and moments N m: the
+    /// mixer's forward map of [`ModelImu::delivered_thrusts`].
     pub command: [f32; 4],
     /// Estimated attitude, body to inertial.
     pub attitude: &'a Quat,
@@ -77,13 +76,27 @@ impl ModelImu {
         self.running
     }
 
-    /// Follows the command through the motor lag while the IMU works, so the model starts
-    /// from what the rotors deliver, not from what they were last told.
-    pub fn track(&mut self, command: [f32; 4], dt: f32) {
+    /// Follows the commanded rotor speeds through the motor lag, at all times, so the model
+    /// starts from what the rotors deliver, not from what they were last told. The lag is on
+    /// each rotor's speed, as the motor has it: a moment lag instead is wrong as soon as the
+    /// mixer saturates (a braking hold commands 0 and full speed on a diagonal pair, and the
+    /// thrust, which goes with the speed squared, follows neither linearly).
+    pub fn track(&mut self, rotor_speed: [f32; 4], dt: f32) {
         let alpha = dt / (THRUST_LAG_S + dt);
-        let [thrust, mx, my, mz] = command;
-        self.moment += (Vec3::new(mx, my, mz) - self.moment) * alpha;
-        self.thrust += (thrust - self.thrust) * alpha;
+        for (speed, command) in self.speeds.iter_mut().zip(rotor_speed) {
+            if command.is_finite() {
+                *speed += (command.max(0.0) - *speed) * alpha;
+            }
+        }
+    }
+
+    /// Each rotor's modelled thrust, N, for thrust constants `k_t` (N/(rad/s)^2).
+    pub fn delivered_thrusts(&self, k_t: [f32; 4]) -> [f32; 4] {
+        let mut thrusts = [0.0; 4];
+        for ((t, speed), k) in thrusts.iter_mut().zip(self.speeds).zip(k_t) {
+            *t = k * speed * speed;
+        }
+        thrusts
     }
 
     /// Starts the model from the last measured body rates (`gyro_bias` removed, the
@@ -104,9 +117,11 @@ impl ModelImu {
         self.rates
     }
 
-    /// Advances the model by `dt` s and returns the sample an IMU would have given.
+    /// Advances the model by `dt` s under the delivered `inputs.command` and returns the
+    /// sample an IMU would have given.
     pub fn sample(&mut self, model: &VehicleModel, inputs: &ModelInputs<'_>, dt: f32) -> ImuSample {
-        self.track(inputs.command, dt);
+        let [thrust, mx, my, mz] = inputs.command;
+        let moment = Vec3::new(mx, my, mz);
         let f = f64::from(inputs.water_fraction.clamp(0.0, 1.0));
         let inertia = Vec3::from(model.inertia);
         let drag = |air: f64, water: f64| (air + (water - air) * f) as f32;
@@ -118,7 +133,7 @@ impl ModelImu {
         let r = self.rates;
         let gyroscopic = -r.cross(&inertia.component_mul(&r));
         let damping = -rotational_drag.component_mul(&r);
-        let angular = (self.moment + gyroscopic + damping).component_div(&inertia);
+        let angular = (moment + gyroscopic + damping).component_div(&inertia);
         self.rates += angular * dt;
         if !self.rates.iter().all(|c| c.is_finite()) {
             self.rates = Vec3::zeros();
@@ -140,7 +155,7 @@ impl ModelImu {
             .component_mul(&body_velocity.abs())
             .component_mul(&body_velocity))
             * (0.5 * density);
-        let force = Vec3::new(0.0, 0.0, -self.thrust.max(0.0)) + lift + body_drag;
+        let force = Vec3::new(0.0, 0.0, -thrust.max(0.0)) + lift + body_drag;
         let accel = force / model.mass;
         let gyro = self.rates + self.bias;
         ImuSample {
@@ -169,20 +184,12 @@ mod tests {
         }
     }
 
-    /// The rotors delivering `command` (a second of tracking, 33 lag time constants).
-    fn settle(imu: &mut ModelImu, command: [f32; 4]) {
-        for _ in 0..1000 {
-            imu.track(command, 1e-3);
-        }
-    }
-
     #[test]
     fn a_constant_moment_spins_the_body_up_at_moment_over_inertia() {
         let model = VehicleModel::aqwua();
         let mut imu = ModelImu::new();
         let (q, v) = (Quat::identity(), Vec3::zeros());
         let command = [30.0, 0.01, 0.0, 0.0];
-        settle(&mut imu, command);
         imu.begin(&Vec3::zeros(), &Vec3::zeros());
         for _ in 0..100 {
             imu.sample(&model, &inputs(command, &q, &v, 0.0), 1e-3);
@@ -203,7 +210,6 @@ mod tests {
         let mut imu = ModelImu::new();
         let (q, v) = (Quat::identity(), Vec3::zeros());
         let command = [28.0, 0.0, 0.0, 0.0];
-        settle(&mut imu, command);
         imu.begin(&Vec3::new(0.5, 0.0, 0.0), &Vec3::zeros());
         for _ in 0..500 {
             imu.sample(&model, &inputs(command, &q, &v, 1.0), 1e-3);
@@ -220,7 +226,6 @@ mod tests {
         let (v, b) = (Vec3::zeros(), Vec3::new(0.01, -0.02, 0.003));
         let hover = model.mass * model.gravity;
         let command = [hover, 0.0, 0.0, 0.0];
-        settle(&mut imu, command);
         imu.begin(&Vec3::zeros(), &b);
         let air = imu.sample(&model, &inputs(command, &tilt, &v, 0.0), 1e-3);
         assert!((air.accel[2] + model.gravity).abs() < 1e-4, "{air:?}");
@@ -229,7 +234,6 @@ mod tests {
         // Submerged, a quarter of the weight is lifted by the hull: vertical in the inertial
         // frame, so it has a body y component under a roll.
         let water_command = [0.75 * hover, 0.0, 0.0, 0.0];
-        settle(&mut imu, water_command);
         imu.begin(&Vec3::zeros(), &b);
         let wet = imu.sample(&model, &inputs(water_command, &tilt, &v, 1.0), 1e-3);
         let lift = 0.25 * model.gravity;

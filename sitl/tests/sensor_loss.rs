@@ -252,3 +252,41 @@ fn in_water_an_imu_dropout_of_8_s_is_survived() {
 fn in_water_an_imu_dropout_of_15_s_is_survived() {
     assert_survives(World::Surface(WATER_SURFACE_H), 15.0);
 }
+
+#[test]
+fn in_air_an_imu_dropout_of_15_s_is_survived() {
+    assert_survives(World::OpenAir, 15.0);
+}
+
+#[test]
+fn in_air_an_imu_dropout_on_a_diagonal_leg_is_survived() {
+    // A leg along both horizontal axes brakes on one diagonal rotor pair, saturated at 0 and
+    // full speed: with the motor lag modelled on the moments rather than on each rotor's
+    // speed the model's heading ran off and the vehicle ended 43 m from the leg.
+    let (from, to) = (AIR_FROM, [6.0, 6.0, -1.0]);
+    let f = fly(World::OpenAir, from, to, &["dropout:imu@2.5+6"], 8.5);
+    assert!(f.entered.contains(Failsafe::ImuLost), "{f:?}");
+    assert!(f.survived(), "{f:?}");
+    assert!(f.active_at_end.is_empty(), "not recovered: {f:?}");
+    let miss = (Vector3::from(f.final_position) - Vector3::from(to)).norm();
+    assert!(miss < END_MISS_M, "{miss} m from the goal: {f:?}");
+}
+
+/// Every sensor lost for `seconds`: the vehicle stays in the corridor and recovers.
+fn assert_survives_losing_every_sensor(world: World, seconds: f64) {
+    let f = dropout(world, "all", seconds);
+    assert!(f.entered.contains(Failsafe::ImuLost), "{f:?}");
+    assert!(f.entered.contains(Failsafe::OdometryLost), "{f:?}");
+    assert!(f.survived(), "{f:?}");
+    assert!(f.active_at_end.is_empty(), "not recovered: {f:?}");
+}
+
+#[test]
+fn in_air_every_sensor_lost_for_3_s_is_survived() {
+    assert_survives_losing_every_sensor(World::OpenAir, 3.0);
+}
+
+#[test]
+fn in_water_every_sensor_lost_for_5_s_is_survived() {
+    assert_survives_losing_every_sensor(World::Surface(WATER_SURFACE_H), 5.0);
+}

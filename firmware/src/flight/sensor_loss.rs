@@ -13,14 +13,11 @@ pub const IMU_MODEL_AFTER_US: u64 = 2_000;
 impl FlightStack {
     /// The IMU sample to predict with: the IMU's own, or the model IMU's once the IMU has
     /// been silent for [`IMU_MODEL_AFTER_US`] in flight (`None` otherwise). The model follows
-    /// the rotors' command at all times, so it starts from what they deliver.
+    /// the rotors' commanded speeds at all times, so it starts from what they deliver.
     pub(super) fn imu_or_model(&mut self, imu: Option<&ImuSample>, dt: f32) -> Option<ImuSample> {
         match imu {
             Some(imu) => {
-                let command = self
-                    .mixer
-                    .control_from_thrusts(&self.mixer_output.rotor_thrust);
-                self.imu_model.track(command, dt);
+                self.imu_model.track(self.mixer_output.rotor_speed, dt);
                 if self.imu_model.running() {
                     self.imu_model.end();
                     self.estimator.set_imu_modelled(false);
@@ -41,13 +38,14 @@ impl FlightStack {
     /// The model IMU's sample once the IMU has been silent for [`IMU_MODEL_AFTER_US`] in
     /// flight (started from the last estimate and the rotors' last command), else `None`.
     fn modelled_imu(&mut self, dt: f32) -> Option<ImuSample> {
-        let command = self
-            .mixer
-            .control_from_thrusts(&self.mixer_output.rotor_thrust);
+        self.imu_model.track(self.mixer_output.rotor_speed, dt);
         if !self.imu_silent() || self.mode == FlightMode::Disarmed || !self.armable() {
-            self.imu_model.track(command, dt);
             return None;
         }
+        let k_t = self.rotor_limits.map(|limits| limits.k_t);
+        let command = self
+            .mixer
+            .control_from_thrusts(&self.imu_model.delivered_thrusts(k_t));
         let estimate = self.estimator.estimate();
         if !self.imu_model.running() {
             self.imu_model
