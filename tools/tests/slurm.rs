@@ -12,7 +12,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use rusqlite::types::Value;
 
@@ -35,7 +35,7 @@ const NOT_COMPARED: [&str; 5] = [
     "finished_at_ms",
     "shard",
 ];
-/// How long a daemon may take to become ready before the test gives up (a bound, not a sleep).
+/// How long munged may take to say it is ready before the test gives up (a bound, not a sleep).
 const READY_BOUND: Duration = Duration::from_secs(60);
 /// How long a `submit.sh --wait` may take before the test gives up (about 40 s here).
 const SUBMIT_BOUND: Duration = Duration::from_secs(600);
@@ -144,12 +144,11 @@ impl Cluster {
         let socket = cluster.start_munge();
         std::fs::write(&cluster.conf, slurm_conf(dir, &socket)).unwrap();
         let conf = cluster.conf.display().to_string();
+        // No readiness wait: `sbatch` retries the controller for Slurm's `MessageTimeout`
+        // (10 s) while slurmctld comes up, and the jobs queue until slurmd has registered the
+        // node (`ReturnToService=2`); `submit`'s bound catches a cluster that never runs them.
         cluster.spawn("slurmctld", &["-D", "-f", &conf]);
         cluster.spawn("slurmd", &["-D", "-N", NODE, "-f", &conf]);
-        cluster.wait_until("the node is idle in sinfo", |c| {
-            let out = c.slurm("sinfo").args(["-h", "-N", "-o", "%T"]).output();
-            out.is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "idle")
-        });
         cluster
     }
 
@@ -181,20 +180,47 @@ impl Cluster {
             arg("key-file", &key),
             arg("pid-file", &munge.join("munged.pid")),
             arg("seed-file", &munge.join("munged.seed")),
-            arg("log-file", &self.dir.join("log/munged.log")),
+            "--log-file=/dev/stderr".to_string(),
         ];
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        self.spawn("munged", &args);
-        self.wait_until("munged answers", |_| {
-            Command::new("munge")
-                .args(["-n", "-S"])
-                .arg(&socket)
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .status()
-                .is_ok_and(|s| s.success())
-        });
+        self.wait_for_line("munged", &args, "work threads");
         socket
+    }
+
+    /// Starts `program` with its stderr read line by line into `log/<program>.err`, and returns
+    /// once a line contains `ready` (munged's "Created 2 work threads" comes after its socket
+    /// listens); fails with the logs if the program exits first or [`READY_BOUND`] passes.
+    fn wait_for_line(&mut self, program: &'static str, args: &[&str], ready: &str) {
+        let mut log = std::fs::File::create(self.dir.join(format!("log/{program}.err"))).unwrap();
+        let mut child = slurm_command(program, &self.conf)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {program}: {e}"));
+        let stderr = child.stderr.take().unwrap();
+        self.daemons.push((program, child));
+        let (seen, wait) = std::sync::mpsc::channel();
+        let ready = ready.to_string();
+        std::thread::spawn(move || {
+            use std::io::{BufRead, Write};
+            for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+                let _ = writeln!(log, "{line}");
+                if line.contains(&ready) {
+                    let _ = seen.send(());
+                }
+            }
+        });
+        match wait.recv_timeout(READY_BOUND) {
+            Ok(()) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                panic!("{program} exited before it was ready:\n{}", self.logs())
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                panic!("waited {READY_BOUND:?} for {program}:\n{}", self.logs())
+            }
+        }
     }
 
     fn spawn(&mut self, program: &'static str, args: &[&str]) {
@@ -213,27 +239,6 @@ impl Cluster {
 
     fn slurm(&self, program: impl AsRef<std::ffi::OsStr>) -> Command {
         slurm_command(program, &self.conf)
-    }
-
-    /// Polls `ready` until it holds; fails with the daemons' logs if one exits or the bound
-    /// passes.
-    fn wait_until(&mut self, what: &str, ready: impl Fn(&Cluster) -> bool) {
-        let start = Instant::now();
-        while !ready(self) {
-            let exited = self
-                .daemons
-                .iter_mut()
-                .find_map(|(name, child)| Some((*name, child.try_wait().unwrap()?)));
-            if let Some((name, status)) = exited {
-                panic!("{name} exited ({status}) before {what}:\n{}", self.logs());
-            }
-            assert!(
-                start.elapsed() < READY_BOUND,
-                "waited {READY_BOUND:?} for {what}:\n{}",
-                self.logs()
-            );
-            std::thread::sleep(Duration::from_millis(100));
-        }
     }
 
     fn logs(&self) -> String {
