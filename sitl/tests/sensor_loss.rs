@@ -143,13 +143,23 @@ fn measure_odometry_and_all_sensor_dropouts() {
     }
 }
 
-/// The vehicle stays within the corridor through an odometry dropout of `seconds` and ends
-/// the re-flown leg on its goal.
-fn assert_survives_odometry_loss(world: World, seconds: f64) -> Flight {
-    let f = dropout(world, "odometry", seconds);
-    assert!(f.entered.contains(Failsafe::OdometryLost), "{f:?}");
+/// The flight entered every failsafe of `entered`, stayed within the corridor and recovered.
+fn assert_survived(f: &Flight, entered: &[Failsafe]) {
+    for failsafe in entered {
+        assert!(
+            f.entered.contains(*failsafe),
+            "{failsafe:?} not entered: {f:?}"
+        );
+    }
     assert!(f.survived(), "{f:?}");
     assert!(f.active_at_end.is_empty(), "not recovered: {f:?}");
+}
+
+/// The vehicle stays within the corridor through an odometry dropout of `seconds` and
+/// recovers.
+fn assert_survives_odometry_loss(world: World, seconds: f64) -> Flight {
+    let f = dropout(world, "odometry", seconds);
+    assert_survived(&f, &[Failsafe::OdometryLost]);
     f
 }
 
@@ -201,9 +211,7 @@ fn assert_survives(world: World, seconds: f64) {
         World::OpenAir => AIR_TO,
         _ => WATER_TO,
     };
-    assert!(f.entered.contains(Failsafe::ImuLost), "{f:?}");
-    assert!(f.survived(), "{f:?}");
-    assert!(f.active_at_end.is_empty(), "not recovered: {f:?}");
+    assert_survived(&f, &[Failsafe::ImuLost]);
     let miss = (Vector3::from(f.final_position) - Vector3::from(to)).norm();
     assert!(miss < END_MISS_M, "{miss} m from the goal: {f:?}");
 }
@@ -265,9 +273,7 @@ fn in_air_an_imu_dropout_on_a_diagonal_leg_is_survived() {
     // speed the model's heading ran off and the vehicle ended 43 m from the leg.
     let (from, to) = (AIR_FROM, [6.0, 6.0, -1.0]);
     let f = fly(World::OpenAir, from, to, &["dropout:imu@2.5+6"], 8.5);
-    assert!(f.entered.contains(Failsafe::ImuLost), "{f:?}");
-    assert!(f.survived(), "{f:?}");
-    assert!(f.active_at_end.is_empty(), "not recovered: {f:?}");
+    assert_survived(&f, &[Failsafe::ImuLost]);
     let miss = (Vector3::from(f.final_position) - Vector3::from(to)).norm();
     assert!(miss < END_MISS_M, "{miss} m from the goal: {f:?}");
 }
@@ -275,10 +281,7 @@ fn in_air_an_imu_dropout_on_a_diagonal_leg_is_survived() {
 /// Every sensor lost for `seconds`: the vehicle stays in the corridor and recovers.
 fn assert_survives_losing_every_sensor(world: World, seconds: f64) {
     let f = dropout(world, "all", seconds);
-    assert!(f.entered.contains(Failsafe::ImuLost), "{f:?}");
-    assert!(f.entered.contains(Failsafe::OdometryLost), "{f:?}");
-    assert!(f.survived(), "{f:?}");
-    assert!(f.active_at_end.is_empty(), "not recovered: {f:?}");
+    assert_survived(&f, &[Failsafe::ImuLost, Failsafe::OdometryLost]);
 }
 
 #[test]

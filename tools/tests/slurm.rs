@@ -205,7 +205,10 @@ impl Cluster {
         let ready = ready.to_string();
         std::thread::spawn(move || {
             use std::io::{BufRead, Write};
-            for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            for line in std::io::BufReader::new(stderr)
+                .lines()
+                .map_while(Result::ok)
+            {
                 let _ = writeln!(log, "{line}");
                 if line.contains(&ready) {
                     let _ = seen.send(());
