@@ -566,13 +566,14 @@ impl Estimator {
     /// the filter's variance is not a number).
     pub fn dead_reckoning_sigmas(&self) -> Option<[f32; 3]> {
         let axes = self.axes.as_ref()?;
+        let acceleration = self.dead_reckoning_acceleration();
         let mut sigmas = [0.0; 3];
         for ((sigma, filter), t) in sigmas.iter_mut().zip(axes).zip(self.unmeasured_s) {
             let variance = filter.p[0][0];
             *sigma = if variance.is_nan() {
                 f32::INFINITY
             } else {
-                libm::sqrtf(variance.max(0.0)) + 0.5 * self.dead_reckoning_acceleration() * t * t
+                libm::sqrtf(variance.max(0.0)) + 0.5 * acceleration * t * t
             };
         }
         Some(sigmas)

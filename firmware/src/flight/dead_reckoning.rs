@@ -17,9 +17,9 @@
 //! - **In air** the horizontal axes likewise command no force (level, coasting on whatever
 //!   velocity remains; air drag is too weak to brake it). The vertical axis keeps its damping
 //!   on the IMU's vertical velocity and descends at [`AIR_STOP_DESCENT_MPS`] when the
-//!   mission's water surface lies within [`AIR_STOP_DESCENT_RANGE_M`] below: it settles on the water, where the water rule holds
-//!   it, rather than hover on a height it cannot observe. Without water below it holds the
-//!   vertical velocity at zero.
+//!   mission's water surface lies within [`AIR_STOP_DESCENT_RANGE_M`] below: it settles on
+//!   the water, where the water rule holds it, rather than hover on a height it cannot
+//!   observe. Without water below it holds the vertical velocity at zero.
 //!
 //! The integral does not learn while the position goes unmeasured
 //! (`INTEGRAL_MEASUREMENT_AGE_S`): the drift is not learnt as a push that would outlast it.
@@ -106,7 +106,7 @@ impl FlightStack {
 mod tests {
     use super::*;
     use crate::flight::{FlightConfig, FlightMode};
-    use crate::hal::{ImuSample, OdometrySample, SensorFrame};
+    use crate::hal::{ImuSample, OdometrySample, SensorFrame, test_dither};
     use crate::math::{Quat, Vec3};
     use crate::params::FlightParams;
 
@@ -128,21 +128,21 @@ mod tests {
     }
 
     /// One tick's samples at rest: the IMU always, the odometry at 50 Hz if `odometry`, the
-    /// depth when below the surface; each with a micro-unit of deterministic noise, so the
-    /// stale check (`crate::failsafe::stale`) sees live sensors.
+    /// depth when below the surface; each with the project's last-place dither
+    /// (`hal::test_dither`), so the stale check (`crate::failsafe::stale`) sees live sensors.
     fn frame(time_us: u64, position: [f32; 3], odometry: bool, water_level: f32) -> SensorFrame {
-        let noise = 1e-6 * (time_us / 1_000 % 7) as f32;
+        let dither = |v: f32, period_us: u64| test_dither(v, time_us, period_us);
         let depth = position[2] - water_level;
         SensorFrame {
             time_us,
             imu: Some(ImuSample {
-                gyro: [noise; 3],
-                accel: [noise, -noise, -9.81 + noise],
+                gyro: [dither(0.0, 1_000); 3],
+                accel: [dither(0.0, 1_000), dither(0.0, 1_000), dither(-9.81, 1_000)],
             }),
-            depth: Some(depth.max(0.0) + noise),
+            depth: Some(dither(depth.max(0.0), 1_000)),
             odometry: (odometry && time_us.is_multiple_of(20_000)).then_some(OdometrySample {
-                position: position.map(|c| c + noise),
-                velocity: [noise; 3],
+                position: position.map(|c| dither(c, 20_000)),
+                velocity: [dither(0.0, 20_000); 3],
             }),
             battery: None,
             range: None,
