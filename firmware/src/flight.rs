@@ -3,6 +3,7 @@
 //! algorithms; it owns no physics and does no IO (paper Fig. 2a, the layered controller).
 
 use crate::control::attitude::attitude_control;
+use crate::control::disturbance::StepObserver;
 use crate::control::mixer::{Mixer, MixerOutput};
 use crate::control::position::{
     AttitudeTarget, Formulation, PositionController, PositionSetpoint, ThrustLimits,
@@ -24,6 +25,7 @@ mod hash;
 pub use hash::flight_parameter_hash;
 
 mod sensor_loss;
+mod step_rejection;
 pub use sensor_loss::IMU_MODEL_AFTER_US;
 
 mod dead_reckoning;
@@ -184,6 +186,7 @@ pub struct FlightStack {
     failsafe: FailsafeMonitor,
     failsafe_hold: bool,
     imu_model: ModelImu,
+    step_observer: StepObserver,
 }
 
 impl FlightStack {
@@ -230,6 +233,7 @@ impl FlightStack {
             failsafe: FailsafeMonitor::new(),
             failsafe_hold: false,
             imu_model: ModelImu::new(),
+            step_observer: StepObserver::new(),
         })
     }
 
@@ -291,6 +295,7 @@ impl FlightStack {
                 ..Default::default()
             };
             self.position_controller.reset();
+            self.step_observer.reset();
             self.mode = FlightMode::Hold;
             self.failsafe.set_stale_check(true);
         }
@@ -514,6 +519,7 @@ impl FlightStack {
         self.fuse_sensors(&frame, dt);
         if self.medium != medium {
             self.position_controller.reset_integral();
+            self.step_observer.reset();
         }
         self.update_medium();
         self.monitor_failsafes();
@@ -584,8 +590,9 @@ impl FlightStack {
         let imu_lost = self.failsafe.active().contains(Failsafe::ImuLost);
         let measured = self.estimator.unmeasured_for() <= INTEGRAL_MEASUREMENT_AGE_S;
         let crossing = self.crossing_leg && self.trajectory.is_some();
-        self.position_controller
-            .set_integrating((f == 0.0 || f >= 1.0) && !imu_lost && !crossing && measured);
+        let learning = (f == 0.0 || f >= 1.0) && !imu_lost && !crossing && measured;
+        self.position_controller.set_integrating(learning);
+        self.absorb_buoyancy_steps(learning, &gains.position);
         let max_total: f32 = self.rotor_limits.iter().map(RotorLimits::max_thrust).sum();
         let limits = ThrustLimits {
             max_tilt: gains.max_tilt,
@@ -611,6 +618,9 @@ impl FlightStack {
     /// Fuses a frame the failsafe monitor has screened (implausible samples removed).
     fn fuse_sensors(&mut self, frame: &SensorFrame, dt: f32) {
         let imu = self.imu_or_model(frame.imu.as_ref(), dt);
+        if let Some(measured) = &frame.imu {
+            self.observe_disturbance(measured, dt);
+        }
         if let Some(imu) = &imu {
             let reference_fresh = self
                 .last_odometry_us

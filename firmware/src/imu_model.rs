@@ -25,6 +25,17 @@ use shared::Medium;
 /// (`shared::vehicle::MOTOR_TIME_CONSTANT`, the motors' speed time constant).
 pub const THRUST_LAG_S: f32 = shared::vehicle::MOTOR_TIME_CONSTANT as f32;
 
+/// Natural frequency of the moment observer, rad/s ([`ModelImu::learn`]): it learns a
+/// constant moment the model does not know (a damaged rotor, an offset centre of mass) within
+/// about a second, slowly enough that a manoeuvre's brief model error is averaged out.
+pub const MOMENT_OBSERVER_RAD_S: f32 = 4.0;
+
+/// Largest moment the observer may learn per axis, N m: a rotor that lost all its thrust at the
+/// arm's lever (`shared::vehicle::ARM_LENGTH`) while hovering carries a quarter of the
+/// weight, `m g / 4 * l`; the same bound holds the yaw axis.
+pub const MOMENT_BIAS_LIMIT_NM: f32 =
+    (shared::vehicle::MASS * shared::frames::GRAVITY / 4.0 * shared::vehicle::ARM_LENGTH) as f32;
+
 /// The modelled IMU.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelImu {
@@ -38,6 +49,11 @@ pub struct ModelImu {
     bias: Vec3,
     /// Whether the model runs (set by [`ModelImu::begin`]).
     running: bool,
+    /// The moment observer's body rates, rad/s, following the gyro while it works.
+    observed_rates: Vec3,
+    /// The moment the model does not know, body frame, N m: learnt while the IMU works
+    /// ([`ModelImu::learn`]), added to the delivered moments while the model runs.
+    moment_bias: Vec3,
 }
 
 impl Default for ModelImu {
@@ -47,6 +63,8 @@ impl Default for ModelImu {
             speeds: [0.0; 4],
             bias: Vec3::zeros(),
             running: false,
+            observed_rates: Vec3::zeros(),
+            moment_bias: Vec3::zeros(),
         }
     }
 }
@@ -117,52 +135,105 @@ impl ModelImu {
         self.rates
     }
 
-    /// Advances the model by `dt` s under the delivered `inputs.command` and returns the
-    /// sample an IMU would have given.
-    pub fn sample(&mut self, model: &VehicleModel, inputs: &ModelInputs<'_>, dt: f32) -> ImuSample {
-        let [thrust, mx, my, mz] = inputs.command;
-        let moment = Vec3::new(mx, my, mz);
-        let f = f64::from(inputs.water_fraction.clamp(0.0, 1.0));
+    /// The learnt moment the model does not know, N m.
+    pub fn moment_bias(&self) -> Vec3 {
+        self.moment_bias
+    }
+
+    /// While the IMU works: one step of the moment observer against the measured body rates
+    /// `rates` (gyro bias removed). The rates are predicted from Euler's equations under the
+    /// delivered moments plus the learnt bias, and the prediction's error corrects both (a
+    /// second-order observer, critically damped at [`MOMENT_OBSERVER_RAD_S`]):
+    ///
+    ///   `w_o' = (M + b + gyro + drag) / J + 2 w_n (w - w_o)`,   `b' = w_n^2 J (w - w_o)`.
+    ///
+    /// A damaged rotor's missing moment, which the mixer's compensation leaves the model
+    /// seeing as a moment the vehicle does not turn under, is the bias; flying on without the
+    /// IMU the model adds it to the delivered moments.
+    pub fn learn(&mut self, model: &VehicleModel, inputs: &ModelInputs<'_>, rates: &Vec3, dt: f32) {
+        if !rates.iter().all(|c| c.is_finite()) {
+            return;
+        }
+        let [_, mx, my, mz] = inputs.command;
+        let moment = Vec3::new(mx, my, mz) + self.moment_bias;
+        let predicted = angular_acceleration(model, &moment, rates, inputs.water_fraction);
+        let innovation = rates - self.observed_rates;
+        let wn = MOMENT_OBSERVER_RAD_S;
         let inertia = Vec3::from(model.inertia);
-        let drag = |air: f64, water: f64| (air + (water - air) * f) as f32;
-        let (a, w) = (
-            shared::vehicle::ATTITUDE_DRAG_AIR,
-            shared::vehicle::ATTITUDE_DRAG_WATER,
-        );
-        let rotational_drag = Vec3::new(drag(a[0], w[0]), drag(a[1], w[1]), drag(a[2], w[2]));
-        let r = self.rates;
-        let gyroscopic = -r.cross(&inertia.component_mul(&r));
-        let damping = -rotational_drag.component_mul(&r);
-        let angular = (moment + gyroscopic + damping).component_div(&inertia);
+        self.observed_rates += (predicted + innovation * (2.0 * wn)) * dt;
+        self.moment_bias += inertia.component_mul(&innovation) * (wn * wn * dt);
+        let limit = MOMENT_BIAS_LIMIT_NM;
+        self.moment_bias = self.moment_bias.map(|c| c.clamp(-limit, limit));
+        if !(self.observed_rates.iter().chain(self.moment_bias.iter())).all(|c| c.is_finite()) {
+            self.observed_rates = *rates;
+            self.moment_bias = Vec3::zeros();
+        }
+    }
+
+    /// Advances the model by `dt` s under the delivered `inputs.command` plus the learnt
+    /// moment bias and returns the sample an IMU would have given.
+    pub fn sample(&mut self, model: &VehicleModel, inputs: &ModelInputs<'_>, dt: f32) -> ImuSample {
+        let [_, mx, my, mz] = inputs.command;
+        let moment = Vec3::new(mx, my, mz) + self.moment_bias;
+        let angular = angular_acceleration(model, &moment, &self.rates, inputs.water_fraction);
         self.rates += angular * dt;
         if !self.rates.iter().all(|c| c.is_finite()) {
             self.rates = Vec3::zeros();
         }
 
-        // Specific force: thrust along body -z, the buoyancy's lift (weight times 1 - b) and
-        // the body drag on the estimated velocity, per unit mass.
-        let buoyancy_factor = Medium::blended_buoyancy_factor(f) as f32;
-        let lift_inertial = Vec3::new(
-            0.0,
-            0.0,
-            -(1.0 - buoyancy_factor) * model.mass * model.gravity,
-        );
-        let lift = rotate_inverse(inputs.attitude, &lift_inertial);
-        let body_velocity = rotate_inverse(inputs.attitude, inputs.velocity);
-        let density = Medium::blended_density(f) as f32;
-        let area = Vec3::from(model.drag_area);
-        let body_drag = -(area
-            .component_mul(&body_velocity.abs())
-            .component_mul(&body_velocity))
-            * (0.5 * density);
-        let force = Vec3::new(0.0, 0.0, -thrust.max(0.0)) + lift + body_drag;
-        let accel = force / model.mass;
+        let accel = specific_force(model, inputs);
         let gyro = self.rates + self.bias;
         ImuSample {
             gyro: [gyro.x, gyro.y, gyro.z],
             accel: [accel.x, accel.y, accel.z],
         }
     }
+}
+
+/// Euler's equations: the body's angular acceleration, rad/s^2, under `moment` (N m) at body
+/// rates `rates`, with the gyroscopic term and the medium's rotational drag (blended by the
+/// submerged fraction).
+fn angular_acceleration(
+    model: &VehicleModel,
+    moment: &Vec3,
+    rates: &Vec3,
+    water_fraction: f32,
+) -> Vec3 {
+    let f = f64::from(water_fraction.clamp(0.0, 1.0));
+    let inertia = Vec3::from(model.inertia);
+    let drag = |air: f64, water: f64| (air + (water - air) * f) as f32;
+    let (a, w) = (
+        shared::vehicle::ATTITUDE_DRAG_AIR,
+        shared::vehicle::ATTITUDE_DRAG_WATER,
+    );
+    let rotational_drag = Vec3::new(drag(a[0], w[0]), drag(a[1], w[1]), drag(a[2], w[2]));
+    let gyroscopic = -rates.cross(&inertia.component_mul(rates));
+    let damping = -rotational_drag.component_mul(rates);
+    (moment + gyroscopic + damping).component_div(&inertia)
+}
+
+/// The specific force an accelerometer would read under `inputs`, body frame, m/s^2: the
+/// delivered thrust along body -z, the buoyancy's lift (weight times `1 - b`) and the body
+/// drag on the estimated velocity, per unit mass. The model IMU's accelerometer, and the
+/// reference the step observer (`crate::control::disturbance`) compares the real one with.
+pub fn specific_force(model: &VehicleModel, inputs: &ModelInputs<'_>) -> Vec3 {
+    let f = f64::from(inputs.water_fraction.clamp(0.0, 1.0));
+    let buoyancy_factor = Medium::blended_buoyancy_factor(f) as f32;
+    let lift_inertial = Vec3::new(
+        0.0,
+        0.0,
+        -(1.0 - buoyancy_factor) * model.mass * model.gravity,
+    );
+    let lift = rotate_inverse(inputs.attitude, &lift_inertial);
+    let body_velocity = rotate_inverse(inputs.attitude, inputs.velocity);
+    let density = Medium::blended_density(f) as f32;
+    let area = Vec3::from(model.drag_area);
+    let body_drag = -(area
+        .component_mul(&body_velocity.abs())
+        .component_mul(&body_velocity))
+        * (0.5 * density);
+    let force = Vec3::new(0.0, 0.0, -inputs.command[0].max(0.0)) + lift + body_drag;
+    force / model.mass
 }
 
 #[cfg(test)]
@@ -202,6 +273,57 @@ mod tests {
             imu.rates()
         );
         assert!(imu.rates().y.abs() < 1e-6 && imu.rates().z.abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_observer_learns_a_moment_the_model_does_not_know_and_the_model_flies_with_it() {
+        // The body holds still (the gyro reads zero) while the rotors are told to deliver a
+        // moment of 0.05 N m about x: a damaged rotor's compensation. The observer learns
+        // -0.05 N m, and the model started from it then stays still as the body did.
+        let model = VehicleModel::aqwua();
+        let mut imu = ModelImu::new();
+        let (q, v) = (Quat::identity(), Vec3::zeros());
+        let command = [30.0, 0.05, 0.0, 0.0];
+        for _ in 0..2000 {
+            imu.learn(&model, &inputs(command, &q, &v, 0.0), &Vec3::zeros(), 1e-3);
+        }
+        let b = imu.moment_bias();
+        assert!((b.x + 0.05).abs() < 0.0025, "{b:?}");
+        assert!(b.y.abs() < 1e-6 && b.z.abs() < 1e-6, "{b:?}");
+        imu.begin(&Vec3::zeros(), &Vec3::zeros());
+        for _ in 0..1000 {
+            imu.sample(&model, &inputs(command, &q, &v, 0.0), 1e-3);
+        }
+        // Without the bias 1 s of 0.05 N m would spin it up to 3 rad/s.
+        assert!(imu.rates().norm() < 0.15, "{:?}", imu.rates());
+    }
+
+    #[test]
+    fn the_learnt_moment_is_bounded_non_finite_rates_are_ignored_and_a_non_finite_command_resets_it()
+     {
+        let model = VehicleModel::aqwua();
+        let mut imu = ModelImu::new();
+        let (q, v) = (Quat::identity(), Vec3::zeros());
+        for _ in 0..5000 {
+            imu.learn(
+                &model,
+                &inputs([30.0, 50.0, 0.0, 0.0], &q, &v, 0.0),
+                &Vec3::zeros(),
+                1e-3,
+            );
+        }
+        assert!((imu.moment_bias().x + MOMENT_BIAS_LIMIT_NM).abs() < 1e-6);
+        let nan = Vec3::new(f32::NAN, 0.0, 0.0);
+        imu.learn(
+            &model,
+            &inputs([30.0, 0.0, 0.0, 0.0], &q, &v, 0.0),
+            &nan,
+            1e-3,
+        );
+        assert!((imu.moment_bias().x + MOMENT_BIAS_LIMIT_NM).abs() < 1e-6);
+        let command = [30.0, f32::NAN, 0.0, 0.0];
+        imu.learn(&model, &inputs(command, &q, &v, 0.0), &Vec3::zeros(), 1e-3);
+        assert_eq!(imu.moment_bias(), Vec3::zeros());
     }
 
     #[test]

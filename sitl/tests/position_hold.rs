@@ -1,6 +1,6 @@
 //! Issue 13 item 5: the position loop's integral term holds depth under a buoyancy error as
 //! ArduSub's autotest checks it (within +-0.3 m for 5 s), at 5 m and 0.5 m below the surface,
-//! and recovers the band after a buoyancy step.
+//! and keeps the band through a buoyancy step.
 
 mod common;
 
@@ -94,7 +94,7 @@ fn depth_hold_at_5_m_stays_within_0_3_m_for_5_s_under_a_10_n_buoyancy_error() {
 }
 
 #[test]
-fn depth_hold_recovers_the_band_within_5_s_of_a_buoyancy_step() {
+fn depth_hold_keeps_the_band_through_a_buoyancy_step() {
     let at = [0.0, 0.0, SURFACE_H + 5.0];
     let target = Vector3::from(at);
     for push in ["+10", "-10"] {
@@ -111,10 +111,12 @@ fn depth_hold_recovers_the_band_within_5_s_of_a_buoyancy_step() {
             "{fault}: max offset {:.3} m, back within {BAND_M} m {back:.2} s after the onset",
             after.max_offset(target)
         );
-        // The step pushes it about 0.9 m (the PD law's 1.3 m less what the integral learns
-        // on the way); it is back in the band within 5 s and stays there.
-        assert!(after.max_offset(target) < 1.0, "{fault}");
-        assert!(back < 5.0, "{fault}: {back}");
+        // The step observer (control::disturbance) sees the step in the accelerometer's
+        // residual within 50 ms and sets the integral: the vehicle never leaves the band (the
+        // integral learning alone, before the observer, let the step push it 0.9 m).
+        assert_eq!(sim.firmware.step_observer().steps(), 1, "{fault}");
+        assert!(after.max_offset(target) < BAND_M, "{fault}");
+        assert_eq!(back, 0.0, "{fault}");
     }
 }
 

@@ -132,6 +132,34 @@ fn measure_imu_dropouts() {
     }
 }
 
+/// The leg through an IMU dropout of `seconds` from [`FAULT_START_S`] with rotor 2 weak
+/// (`loss` of its thrust) from the start.
+fn imu_dropout_with_a_weak_rotor(world: World, seconds: f64, loss: f64) -> Flight {
+    let faults = [
+        format!("dropout:imu@{FAULT_START_S}+{seconds}"),
+        format!("rotor:2={loss}"),
+    ];
+    let (from, to) = match world {
+        World::OpenAir => (AIR_FROM, AIR_TO),
+        _ => (WATER_FROM, WATER_TO),
+    };
+    let faults: Vec<&str> = faults.iter().map(String::as_str).collect();
+    let f = fly(world, from, to, &faults, FAULT_START_S + seconds);
+    eprintln!("{world:?} {faults:?}: {f:?} survived {}", f.survived());
+    f
+}
+
+#[test]
+#[ignore = "measurement: cargo test --release -p sitl --test sensor_loss -- --ignored --nocapture"]
+fn measure_imu_dropouts_with_a_weak_rotor() {
+    for loss in [0.1, 0.2, 0.3] {
+        for seconds in [1.0, 3.0, 8.0, 15.0] {
+            imu_dropout_with_a_weak_rotor(World::OpenAir, seconds, loss);
+            imu_dropout_with_a_weak_rotor(World::Surface(WATER_SURFACE_H), seconds, loss);
+        }
+    }
+}
+
 #[test]
 #[ignore = "measurement: cargo test --release -p sitl --test sensor_loss -- --ignored --nocapture"]
 fn measure_odometry_and_all_sensor_dropouts() {
@@ -292,4 +320,19 @@ fn in_air_every_sensor_lost_for_3_s_is_survived() {
 #[test]
 fn in_water_every_sensor_lost_for_5_s_is_survived() {
     assert_survives_losing_every_sensor(World::Surface(WATER_SURFACE_H), 5.0);
+}
+
+#[test]
+fn in_air_an_imu_dropout_of_3_s_with_a_rotor_10_percent_weak_is_survived() {
+    // 0.48 m off the leg: the model IMU adds the moment it learnt while the IMU worked (the
+    // mixer's compensation of the weak rotor). Without that, 1 s was 638 m off.
+    let f = imu_dropout_with_a_weak_rotor(World::OpenAir, 3.0, 0.1);
+    assert_survived(&f, &[Failsafe::ImuLost]);
+}
+
+#[test]
+fn in_water_an_imu_dropout_of_15_s_with_a_rotor_20_percent_weak_is_survived() {
+    // 0.57 m off the leg (1 s was 3.4 m off without the learnt moment).
+    let f = imu_dropout_with_a_weak_rotor(World::Surface(WATER_SURFACE_H), 15.0, 0.2);
+    assert_survived(&f, &[Failsafe::ImuLost]);
 }

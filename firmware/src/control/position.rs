@@ -126,6 +126,15 @@ impl PositionController {
         self.integrating = on;
     }
 
+    /// Sets the vertical integral to `value` (m/s^2, clamped to the gains' integral limit): a
+    /// detected buoyancy step absorbed at once (`control::disturbance`).
+    pub fn set_vertical_integral(&mut self, value: f32, gains: &PositionGains) {
+        if value.is_finite() {
+            let limit = gains.integral_limit;
+            self.integral.z = value.clamp(-limit, limit);
+        }
+    }
+
     /// The integral term, m/s^2.
     pub fn integral(&self) -> Vec3 {
         self.integral

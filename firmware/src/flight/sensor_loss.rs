@@ -4,6 +4,7 @@
 use super::{FlightMode, FlightStack};
 use crate::hal::ImuSample;
 use crate::imu_model::ModelInputs;
+use crate::math::Vec3;
 
 /// IMU silence after which the model IMU stands in for it, us: two missed 1 kHz samples (a
 /// healthy IMU misses none; the model should take over long before `IMU_TIMEOUT_US`, while
@@ -18,6 +19,9 @@ impl FlightStack {
         match imu {
             Some(imu) => {
                 self.imu_model.track(self.mixer_output.rotor_speed, dt);
+                if self.mode != FlightMode::Disarmed {
+                    self.learn_unknown_moment(imu, dt);
+                }
                 if self.imu_model.running() {
                     self.imu_model.end();
                     self.estimator.set_imu_modelled(false);
@@ -26,6 +30,19 @@ impl FlightStack {
             }
             None => self.modelled_imu(dt),
         }
+    }
+
+    /// One step of the model's moment observer (`ModelImu::learn`) on a measured sample.
+    fn learn_unknown_moment(&mut self, imu: &ImuSample, dt: f32) {
+        let estimate = self.estimator.estimate();
+        let rates = Vec3::from(imu.gyro) - estimate.gyro_bias;
+        let inputs = ModelInputs {
+            command: self.delivered_command(),
+            attitude: &estimate.attitude,
+            velocity: &estimate.velocity,
+            water_fraction: self.body_water_fraction,
+        };
+        self.imu_model.learn(&self.model, &inputs, &rates, dt);
     }
 
     /// Whether the IMU has been silent for more than [`IMU_MODEL_AFTER_US`].
@@ -42,10 +59,7 @@ impl FlightStack {
         if !self.imu_silent() || self.mode == FlightMode::Disarmed || !self.armable() {
             return None;
         }
-        let k_t = self.rotor_limits.map(|limits| limits.k_t);
-        let command = self
-            .mixer
-            .control_from_thrusts(&self.imu_model.delivered_thrusts(k_t));
+        let command = self.delivered_command();
         let estimate = self.estimator.estimate();
         if !self.imu_model.running() {
             self.imu_model
