@@ -40,6 +40,9 @@ enum Command {
     /// Many cave missions with random faults: panics, non-finite values, failsafes, missions
     /// solved and log integrity (docs/reliability.md, "Soak").
     Soak(tools::soak::SoakArgs),
+    /// Judge the wall hits of a soak flown before (`tools soak --json` output) against the
+    /// no-safe-action table of docs/reliability.md.
+    SoakHits(tools::soak::wall_hits::SoakHitsArgs),
 }
 
 fn main() {
@@ -72,6 +75,9 @@ fn main() {
             tools::campaign::run(args, Some(&runner)).map_err(anyhow::Error::from)
         }
         Command::Soak(args) => tools::soak::run(args).map_err(anyhow::Error::from),
+        Command::SoakHits(args) => {
+            tools::soak::wall_hits::run_hits(args).map_err(anyhow::Error::from)
+        }
     };
     if let Err(error) = outcome {
         sitl::cli::exit_failure(&error);

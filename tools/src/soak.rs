@@ -24,6 +24,9 @@ use sitl::mission::{MissionOptions, MissionRun, MissionSetupError, MissionSpec, 
 use crate::campaign::RUNS_PER_CAVE;
 use crate::error::Error;
 
+pub mod wall_hits;
+use wall_hits::{Judged, WallHits};
+
 /// Cave seeds a soak mission draws from: `1..=CAVE_SEEDS`.
 pub const CAVE_SEEDS: u64 = 100_000;
 /// Earliest start of a fault window, simulated s since boot: after the alignment (1 s) and
@@ -459,6 +462,18 @@ fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
 }
 
 impl MissionReport {
+    /// What judging its wall hit needs.
+    fn judged(&self) -> Judged {
+        Judged {
+            index: self.index,
+            problem: self.problem.to_string(),
+            vehicle: self.vehicle.to_string(),
+            faults: self.faults.clone(),
+            reason: self.reason.clone(),
+            command: self.command.clone(),
+        }
+    }
+
     /// The report of `plan` before it flies: nothing solved, measured or logged yet.
     fn unflown(plan: &SoakMission, link: SoakLink) -> MissionReport {
         MissionReport {
@@ -542,6 +557,8 @@ pub struct SoakSummary {
     pub log_frames: u64,
     /// Wall time of the soak, s.
     pub wall_s: f64,
+    /// The wall hits judged against the no-safe-action table ([`wall_hits`]).
+    pub wall_hits: WallHits,
     /// Every mission.
     pub runs: Vec<MissionReport>,
 }
@@ -564,6 +581,7 @@ impl SoakSummary {
             logs_bad: 0,
             log_frames: 0,
             wall_s,
+            wall_hits: WallHits::default(),
             runs: Vec::new(),
         };
         for r in &runs {
@@ -593,6 +611,8 @@ impl SoakSummary {
                 }
             }
         }
+        let judged: Vec<Judged> = runs.iter().map(MissionReport::judged).collect();
+        s.wall_hits = WallHits::of(&judged);
         s.runs = runs;
         s
     }
@@ -679,6 +699,17 @@ impl SoakSummary {
         out.push_str(&counts("failsafes entered (missions)", &self.failsafes));
         out.push_str(&counts("faults drawn", &self.fault_kinds));
         out.push('\n');
+        out.push_str(&self.wall_hits.table());
+        for r in self
+            .runs
+            .iter()
+            .filter(|r| self.wall_hits.ours.contains(&r.index))
+        {
+            out.push_str(&format!(
+                "wall hit of ours, mission {}: {}\n",
+                r.index, r.command
+            ));
+        }
         for r in self.runs.iter().filter(|r| {
             r.panic.is_some() || r.non_finite.values > 0 || matches!(r.log, Some(Err(_)))
         }) {
