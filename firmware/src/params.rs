@@ -5,6 +5,7 @@
 //! time (the MAVLink parameter protocol writes them).
 
 use crate::failsafe::FailsafeParams;
+use crate::geo::{GeoOrigin, GlobalPosition};
 use crate::math::Vec3;
 use shared::Medium;
 use shared::rotor::RotorConstants;
@@ -170,6 +171,10 @@ pub struct FlightParams {
     pub max_body_rate: f32,
     /// Failsafe settings (`crate::failsafe`).
     pub failsafe: FailsafeParams,
+    /// Where the local frame's origin is on the earth (`crate::geo`): GLOBAL_POSITION_INT,
+    /// HOME_POSITION and global-frame mission items are read against it. Set with
+    /// SET_GPS_GLOBAL_ORIGIN or the `ORIGIN_*` parameters, persisted with them.
+    pub origin: GlobalPosition,
 }
 
 impl Default for FlightParams {
@@ -217,6 +222,7 @@ impl Default for FlightParams {
             force_rate_filter: 0.02,
             max_body_rate: 3.0,
             failsafe: FailsafeParams::default(),
+            origin: GeoOrigin::DEFAULT.position(),
         }
     }
 }

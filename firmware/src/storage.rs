@@ -1,8 +1,8 @@
-//! The vehicle's persistent record: the signing key, the signing clock and the parameters, in
-//! one documented, checksummed layout for one flash sector (issue 13, signing as ArduPilot
-//! does it: the key survives a reboot).
+//! The vehicle's persistent record: the signing key, the signing clock, the geodetic origin
+//! and the parameters, in one documented, checksummed layout for one flash sector (issue 13,
+//! signing as ArduPilot does it: the key survives a reboot; issue 15, the origin persisted).
 //!
-//! Layout, little endian (`RECORD_VERSION` 1):
+//! Layout, little endian (`RECORD_VERSION` 2):
 //!
 //! | offset | bytes | field |
 //! |---|---|---|
@@ -15,8 +15,12 @@
 //! | 16 | 32 | signing key (zero without one) |
 //! | 48 | 8 | signing clock, 10 us units since 2015 (`link::signing`) |
 //! | 56 | 4 | FNV-1a of the parameter names, NUL-terminated, in index order |
-//! | 60 | 4 n | the parameter values, `f32`, in index order |
-//! | 60 + 4 n | 4 | FNV-1a (`shared::energy_table::fnv1a32`) of every byte before |
+//! | 60 | 12 | the geodetic origin, exact: latitude and longitude in 1e-7 degree, altitude in mm above mean sea level, `i32` each (the `ORIGIN_*` parameters carry it only to the nearest `f32` degree) |
+//! | 72 | 4 n | the parameter values, `f32`, in index order |
+//! | 72 + 4 n | 4 | FNV-1a (`shared::energy_table::fnv1a32`) of every byte before |
+//!
+//! Version 1, written before the origin was persisted, has no origin field (the values start
+//! at 60); it is still read, so an update keeps the key and the parameters.
 //!
 //! Erased flash reads all `0xFF`: [`RecordError::Erased`], a vehicle that never saved. The
 //! parameter values are restored only when the name hash matches the firmware's table, so a
@@ -26,6 +30,7 @@
 //! the single-bank STM32F405 stalls instruction fetch for hundreds of milliseconds, which the
 //! 1 kHz loop cannot afford in flight. A change made while armed is written at disarm.
 
+use crate::geo::{GeoOrigin, GlobalPosition};
 use crate::link::params::ParameterTable;
 use crate::link::signing::{SECRET_KEY_LEN, SecretKey};
 use heapless::Vec;
@@ -34,11 +39,17 @@ use shared::energy_table::{FNV1A32_BASIS, fnv1a32, fnv1a32_extend};
 /// The record's first four bytes.
 pub const RECORD_MAGIC: [u8; 4] = *b"AQST";
 /// The layout version this firmware writes and reads.
-pub const RECORD_VERSION: u16 = 1;
+pub const RECORD_VERSION: u16 = 2;
+/// The layout before the origin (read, never written).
+const RECORD_VERSION_1: u16 = 1;
 /// Most parameters a record holds.
 pub const MAX_PARAMS: usize = 64;
 /// Bytes before the parameter values.
-const HEADER_LEN: usize = 60;
+const HEADER_LEN: usize = 72;
+/// Bytes before the parameter values in version 1.
+const HEADER_LEN_V1: usize = 60;
+/// Offset of the origin.
+const ORIGIN_AT: usize = 60;
 /// Bytes of the checksum.
 const CHECKSUM_LEN: usize = 4;
 /// Largest record: the bytes a store must hold.
@@ -94,6 +105,8 @@ pub struct PersistentRecord {
     pub params: Vec<f32, MAX_PARAMS>,
     /// Writes so far (the record with the larger one is newer).
     pub sequence: u32,
+    /// The geodetic origin (`None` in a version 1 record).
+    pub origin: Option<GlobalPosition>,
 }
 
 /// FNV-1a of a table's parameter names, each followed by a NUL, in index order.
@@ -105,9 +118,11 @@ pub fn params_hash(table: &impl ParameterTable) -> u32 {
 }
 
 impl PersistentRecord {
-    /// The state to save: `table`'s values (the first [`MAX_PARAMS`]), the key and clock.
+    /// The state to save: `table`'s values (the first [`MAX_PARAMS`]), the origin, the key and
+    /// clock.
     pub fn capture(
         table: &impl ParameterTable,
+        origin: GlobalPosition,
         key: Option<&SecretKey>,
         signing_timestamp: u64,
         sequence: u32,
@@ -122,6 +137,7 @@ impl PersistentRecord {
             params_hash: params_hash(table),
             params,
             sequence,
+            origin: Some(origin),
         }
     }
 
@@ -154,6 +170,14 @@ impl PersistentRecord {
         }
         out[48..56].copy_from_slice(&self.signing_timestamp.to_le_bytes());
         out[56..60].copy_from_slice(&self.params_hash.to_le_bytes());
+        let origin = self.origin.unwrap_or(GeoOrigin::DEFAULT.position());
+        for (i, value) in [origin.lat_e7, origin.lon_e7, origin.alt_mm]
+            .into_iter()
+            .enumerate()
+        {
+            let at = ORIGIN_AT + 4 * i;
+            out[at..at + 4].copy_from_slice(&value.to_le_bytes());
+        }
         let mut at = HEADER_LEN;
         for value in &self.params {
             out[at..at + 4].copy_from_slice(&value.to_le_bytes());
@@ -182,14 +206,16 @@ impl PersistentRecord {
             Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
         };
         let version = u16_at(4)?;
-        if version != RECORD_VERSION {
-            return Err(RecordError::UnsupportedVersion(version));
-        }
+        let header = match version {
+            RECORD_VERSION => HEADER_LEN,
+            RECORD_VERSION_1 => HEADER_LEN_V1,
+            other => return Err(RecordError::UnsupportedVersion(other)),
+        };
         let count = u16_at(6)?;
         if usize::from(count) > MAX_PARAMS {
             return Err(RecordError::TooManyParams(count));
         }
-        let end = HEADER_LEN + 4 * usize::from(count);
+        let end = header + 4 * usize::from(count);
         if u32_at(end)? != fnv1a32(field(0..end)?) {
             return Err(RecordError::Checksum);
         }
@@ -203,14 +229,25 @@ impl PersistentRecord {
         let mut timestamp = [0u8; 8];
         timestamp.copy_from_slice(field(48..56)?);
         let params = (0..usize::from(count))
-            .map(|i| u32_at(HEADER_LEN + 4 * i).map(f32::from_bits))
+            .map(|i| u32_at(header + 4 * i).map(f32::from_bits))
             .collect::<Result<Vec<f32, MAX_PARAMS>, RecordError>>()?;
+        let i32_at = |at: usize| u32_at(at).map(|v| v as i32);
+        let origin = if version == RECORD_VERSION {
+            Some(GlobalPosition {
+                lat_e7: i32_at(ORIGIN_AT)?,
+                lon_e7: i32_at(ORIGIN_AT + 4)?,
+                alt_mm: i32_at(ORIGIN_AT + 8)?,
+            })
+        } else {
+            None
+        };
         Ok(Self {
             key,
             signing_timestamp: u64::from_le_bytes(timestamp),
             params_hash: u32_at(56)?,
             params,
             sequence: u32_at(8)?,
+            origin,
         })
     }
 }
@@ -333,9 +370,49 @@ mod tests {
         }
     }
 
+    /// An origin below sea level and west of Greenwich, every field negative: the Dead Sea's
+    /// shore at Ein Gedi is not west, so a made-up one.
+    const ORIGIN: GlobalPosition = GlobalPosition {
+        lat_e7: -123_456_789,
+        lon_e7: -987_654_321,
+        alt_mm: -430_500,
+    };
+
     fn record() -> PersistentRecord {
         let key = SecretKey::new(*b"aqwua-storage-test-key-32-bytes!");
-        PersistentRecord::capture(&Table([1.5, 2.5, 30.0]), Some(&key), 123_456_789, 7)
+        PersistentRecord::capture(&Table([1.5, 2.5, 30.0]), ORIGIN, Some(&key), 123_456_789, 7)
+    }
+
+    #[test]
+    fn the_origin_reads_back_exactly_and_a_version_1_record_is_still_read() {
+        let mut bytes = [0u8; RECORD_CAPACITY];
+        let len = record().encode(&mut bytes);
+        assert_eq!(
+            PersistentRecord::decode(&bytes[..len]).unwrap().origin,
+            Some(ORIGIN)
+        );
+        // Version 1: the same header without the origin, the values at 60.
+        let mut v1 = [0u8; RECORD_CAPACITY];
+        v1[..ORIGIN_AT].copy_from_slice(&bytes[..ORIGIN_AT]);
+        v1[4..6].copy_from_slice(&RECORD_VERSION_1.to_le_bytes());
+        let values = len - CHECKSUM_LEN - HEADER_LEN;
+        v1[HEADER_LEN_V1..HEADER_LEN_V1 + values]
+            .copy_from_slice(&bytes[HEADER_LEN..HEADER_LEN + values]);
+        let end = HEADER_LEN_V1 + values;
+        let sum = fnv1a32(&v1[..end]);
+        v1[end..end + CHECKSUM_LEN].copy_from_slice(&sum.to_le_bytes());
+        let old = PersistentRecord::decode(&v1[..end + CHECKSUM_LEN]).unwrap();
+        assert_eq!(old.origin, None);
+        assert_eq!(old.key, record().key);
+        assert_eq!(old.params, record().params);
+        assert_eq!(
+            PersistentRecord::decode(&{
+                let mut v3 = bytes;
+                v3[4] = 3;
+                v3
+            }),
+            Err(RecordError::UnsupportedVersion(3))
+        );
     }
 
     #[test]

@@ -10,10 +10,16 @@
 //! at start-up. The failsafe settings (`crate::failsafe::FailsafeParams`) follow:
 //! `FS_BATT_ENERGY` (usable battery energy, J), `FS_ENERGY_RES` (fraction kept in reserve),
 //! `FS_GCS_TIMEOUT` (s) and `FS_GCS_ACTION` (0 continue, 1 hold, 2 return to start; only
-//! those exact values are accepted).
+//! those exact values are accepted). Last the geodetic origin of the local frame
+//! (`FlightParams::origin`): `ORIGIN_LAT` and `ORIGIN_LON` in degrees, `ORIGIN_ALT` in metres
+//! above mean sea level. They travel as `REAL32` like every parameter, which every ground
+//! station reads, and so carry the origin to the nearest `f32` degree (0.4 m at 35 deg, 1.7 m
+//! near 180 deg of longitude): SET_GPS_GLOBAL_ORIGIN sets it exactly (to 1e-7 degree, 1 mm),
+//! and the persistent record keeps it exactly (`crate::storage`).
 
 use super::params::{ParamError, ParameterTable};
 use crate::failsafe::GcsLossAction;
+use crate::geo::{GeoOrigin, GlobalPosition};
 use crate::params::{FlightParams, MediumGains};
 
 /// Description of one parameter.
@@ -59,8 +65,13 @@ const PER_MEDIUM: usize = 16;
 const FAILSAFE_FIRST: usize = 2 * PER_MEDIUM + 2;
 /// Index of `FS_GCS_ACTION` (an enumeration, not a field of `f32`).
 const GCS_ACTION_INDEX: usize = FAILSAFE_FIRST + 3;
+/// Index of `ORIGIN_LAT`; `ORIGIN_LON` and `ORIGIN_ALT` follow (integers of
+/// `GlobalPosition`, not fields of `f32`).
+pub const ORIGIN_FIRST: usize = FAILSAFE_FIRST + 4;
 /// Number of parameters.
-pub const FLIGHT_PARAM_COUNT: usize = FAILSAFE_FIRST + 4;
+pub const FLIGHT_PARAM_COUNT: usize = ORIGIN_FIRST + 3;
+/// Origin altitude bounds, m above mean sea level (the shore of the Dead Sea is at -430 m).
+const ORIGIN_ALT_RANGE_M: (f32, f32) = (-1_000.0, 10_000.0);
 
 macro_rules! medium_specs {
     ($p:literal) => {
@@ -112,8 +123,36 @@ pub static FLIGHT_PARAM_SPECS: [ParamSpec; FLIGHT_PARAM_COUNT] = {
     all[FAILSAFE_FIRST + 1] = spec("FS_ENERGY_RES", 0.0, 0.9);
     all[FAILSAFE_FIRST + 2] = spec("FS_GCS_TIMEOUT", 0.5, 120.0);
     all[GCS_ACTION_INDEX] = spec("FS_GCS_ACTION", 0.0, 2.0);
+    all[ORIGIN_FIRST] = spec("ORIGIN_LAT", -90.0, 90.0);
+    all[ORIGIN_FIRST + 1] = spec("ORIGIN_LON", -180.0, 180.0);
+    all[ORIGIN_FIRST + 2] = spec("ORIGIN_ALT", ORIGIN_ALT_RANGE_M.0, ORIGIN_ALT_RANGE_M.1);
     all
 };
+
+/// Origin parameter `index` (`0..3`: latitude and longitude in degrees, altitude in m).
+fn origin_get(origin: &GlobalPosition, index: usize) -> Option<f32> {
+    match index {
+        0 => Some((f64::from(origin.lat_e7) * 1e-7) as f32),
+        1 => Some((f64::from(origin.lon_e7) * 1e-7) as f32),
+        2 => Some((f64::from(origin.alt_mm) * 1e-3) as f32),
+        _ => None,
+    }
+}
+
+/// Writes origin parameter `index` (in range, checked by the caller) into `origin`.
+fn origin_set(origin: &mut GlobalPosition, index: usize, value: f32) -> Result<(), ParamError> {
+    let scaled = |scale: f64| libm::round(f64::from(value) * scale) as i32;
+    let mut moved = *origin;
+    match index {
+        0 => moved.lat_e7 = scaled(1e7),
+        1 => moved.lon_e7 = scaled(1e7),
+        2 => moved.alt_mm = scaled(1e3),
+        _ => return Err(ParamError::UnknownIndex),
+    }
+    GeoOrigin::new(moved).map_err(|_| ParamError::OutOfRange)?;
+    *origin = moved;
+    Ok(())
+}
 
 /// The field of medium parameter `index` (`0..PER_MEDIUM`).
 fn medium_field(gains: &mut MediumGains, index: usize) -> Option<&mut f32> {
@@ -159,6 +198,9 @@ impl ParameterTable for FlightParams {
         if usize::from(index) == GCS_ACTION_INDEX {
             return Some(self.failsafe.gcs_action as u8 as f32);
         }
+        if let Some(i) = usize::from(index).checked_sub(ORIGIN_FIRST) {
+            return origin_get(&self.origin, i);
+        }
         let mut copy = *self;
         field(&mut copy, usize::from(index)).map(|value| *value)
     }
@@ -184,6 +226,10 @@ impl ParameterTable for FlightParams {
             self.failsafe.gcs_action =
                 GcsLossAction::from_param(value).ok_or(ParamError::OutOfRange)?;
             return Ok(value);
+        }
+        if let Some(i) = usize::from(index).checked_sub(ORIGIN_FIRST) {
+            origin_set(&mut self.origin, i, value)?;
+            return origin_get(&self.origin, i).ok_or(ParamError::UnknownIndex);
         }
         let slot = field(self, usize::from(index)).ok_or(ParamError::UnknownIndex)?;
         *slot = value;
@@ -220,8 +266,8 @@ mod tests {
             let value = defaults.get(i).unwrap();
             assert!((s.min..=s.max).contains(&value), "{} = {value}", s.name);
             let mut p = defaults;
-            if usize::from(i) == GCS_ACTION_INDEX {
-                // The enumeration: every action round-trips; its own test checks the rest.
+            if usize::from(i) == GCS_ACTION_INDEX || usize::from(i) >= ORIGIN_FIRST {
+                // The enumeration and the origin's integers: their own tests check them.
                 continue;
             }
             // Writing one field through the table changes that field and no other.
@@ -279,6 +325,45 @@ mod tests {
         }
         assert_eq!(p, FlightParams::default());
         assert_eq!(p.set(999, 1.0), Err(ParamError::UnknownIndex));
+    }
+
+    #[test]
+    fn the_origin_parameters_read_and_write_the_origin_in_degrees_and_metres() {
+        let mut p = FlightParams::default();
+        let (lat, lon, alt) = (
+            p.index_of("ORIGIN_LAT").unwrap(),
+            p.index_of("ORIGIN_LON").unwrap(),
+            p.index_of("ORIGIN_ALT").unwrap(),
+        );
+        // The default, CMAC: -35.3632621, 149.1652374, 584 m.
+        assert!((p.get(lat).unwrap() + 35.363_262).abs() < 1e-5);
+        assert!((p.get(lon).unwrap() - 149.165_24).abs() < 2e-5);
+        assert_eq!(p.get(alt), Some(584.0));
+        // Wadi Rum's Lawrence's Spring: 29.5725 N, 35.4195 E, 1,040 m.
+        assert_eq!(p.set(lat, 29.5725), Ok(29.5725));
+        assert_eq!(p.set(lon, 35.4195), Ok(35.4195));
+        assert_eq!(p.set(alt, 1040.0), Ok(1040.0));
+        // To the f32 nearest the degrees: its spacing at 29.6 and 35.4 is 19 and 38 units of
+        // 1e-7 degree (2 mm and 4 mm).
+        assert!(
+            (p.origin.lat_e7 - 295_725_000).abs() <= 19,
+            "{:?}",
+            p.origin
+        );
+        assert!(
+            (p.origin.lon_e7 - 354_195_000).abs() <= 38,
+            "{:?}",
+            p.origin
+        );
+        assert_eq!(p.origin.alt_mm, 1_040_000);
+        // Below sea level, to the millimetre.
+        assert_eq!(p.set(alt, -430.5), Ok(-430.5));
+        assert_eq!(p.origin.alt_mm, -430_500);
+        let before = p;
+        for (index, bad) in [(lat, 90.5), (lon, -181.0), (alt, 20_000.0), (lat, f32::NAN)] {
+            assert_eq!(p.set(index, bad), Err(ParamError::OutOfRange), "{bad}");
+        }
+        assert_eq!(p, before);
     }
 
     #[test]

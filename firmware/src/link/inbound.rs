@@ -10,7 +10,8 @@ use shared::mavlink::aqwua::{
     HEARTBEAT_DATA, HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, MISSION_ACK_DATA,
     MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
     MISSION_REQUEST_LIST_DATA, ODOMETRY_DATA, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA,
-    PARAM_SET_DATA, PING_DATA, SET_MODE_DATA, SETUP_SIGNING_DATA, TIMESYNC_DATA,
+    PARAM_SET_DATA, PING_DATA, SET_GPS_GLOBAL_ORIGIN_DATA, SET_MODE_DATA, SETUP_SIGNING_DATA,
+    TIMESYNC_DATA,
 };
 use shared::mavlink::{MavlinkVersion, MessageData};
 
@@ -21,7 +22,7 @@ use super::frame::{Frame, MessageSpec};
 /// [`GROUND_STATION_MESSAGE_COUNT`] are what a ground station sends (the simulator's router
 /// forwards those ids only); the rest are HIL input, accepted from the simulator alone.
 #[allow(deprecated)]
-pub static ACCEPTED_MESSAGES: [MessageSpec; 25] = [
+pub static ACCEPTED_MESSAGES: [MessageSpec; 26] = [
     MessageSpec::of::<HEARTBEAT_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_LIST_DATA>(),
     MessageSpec::of::<PARAM_REQUEST_READ_DATA>(),
@@ -40,6 +41,7 @@ pub static ACCEPTED_MESSAGES: [MessageSpec; 25] = [
     MessageSpec::of::<TIMESYNC_DATA>(),
     MessageSpec::of::<FILE_TRANSFER_PROTOCOL_DATA>(),
     MessageSpec::of::<SET_MODE_DATA>(),
+    MessageSpec::of::<SET_GPS_GLOBAL_ORIGIN_DATA>(),
     // HIL input from here on.
     MessageSpec::of::<HIL_SENSOR_DATA>(),
     MessageSpec::of::<HIL_STATE_QUATERNION_DATA>(),
@@ -51,7 +53,7 @@ pub static ACCEPTED_MESSAGES: [MessageSpec; 25] = [
 ];
 
 /// How many of [`ACCEPTED_MESSAGES`], from the first, a ground station sends.
-pub const GROUND_STATION_MESSAGE_COUNT: usize = 18;
+pub const GROUND_STATION_MESSAGE_COUNT: usize = 19;
 
 /// The messages a ground station sends the vehicle (the front of [`ACCEPTED_MESSAGES`]).
 pub fn ground_station_messages() -> &'static [MessageSpec] {
@@ -122,6 +124,9 @@ pub enum Inbound {
     /// SET_MODE, decoded by hand into the MAV_CMD_DO_SET_MODE it stands for (see
     /// [`CommandRequest::decode_set_mode`]).
     SetMode(CommandRequest),
+    /// SET_GPS_GLOBAL_ORIGIN (the vehicle sets its origin while disarmed, see
+    /// `super::vehicle_origin`).
+    SetGpsGlobalOrigin(SET_GPS_GLOBAL_ORIGIN_DATA),
 }
 
 impl Inbound {
@@ -192,6 +197,7 @@ pub fn decode(frame: &Frame<'_>) -> Result<Inbound, DecodeError> {
         TIMESYNC_DATA::ID => deser(version, payload, Inbound::Timesync),
         FILE_TRANSFER_PROTOCOL_DATA::ID => deser(version, payload, Inbound::FileTransfer),
         SET_MODE_DATA::ID => Ok(Inbound::SetMode(CommandRequest::decode_set_mode(payload))),
+        SET_GPS_GLOBAL_ORIGIN_DATA::ID => deser(version, payload, Inbound::SetGpsGlobalOrigin),
         _ => Err(DecodeError),
     }
 }
@@ -215,8 +221,9 @@ pub(super) fn addressee(message: &Inbound) -> Option<(u8, u8)> {
         Inbound::MissionRequestInt(m) => Some((m.target_system, m.target_component)),
         Inbound::MissionClearAll(m) => Some((m.target_system, m.target_component)),
         Inbound::SetupSigning(m) => Some((m.target_system, m.target_component)),
-        // MAVFTP names no component.
+        // MAVFTP and SET_GPS_GLOBAL_ORIGIN name no component.
         Inbound::FileTransfer(m) => Some((m.target_system, 0)),
+        Inbound::SetGpsGlobalOrigin(m) => Some((m.target_system, 0)),
         Inbound::MissionAck(_)
         | Inbound::Ping(_)
         | Inbound::Timesync(_)

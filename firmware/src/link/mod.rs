@@ -246,6 +246,12 @@ impl Endpoint {
         core::mem::take(&mut self.persistent_change)
     }
 
+    /// Notes a change the persistent record holds, made outside the endpoint (the origin
+    /// set by SET_GPS_GLOBAL_ORIGIN).
+    pub fn note_persistent_change(&mut self) {
+        self.persistent_change = true;
+    }
+
     /// The signing key in force and the signing clock (10 us units since 2015), as the
     /// persistent record stores them.
     pub fn signing_state(&self) -> (Option<&SecretKey>, u64) {
@@ -393,6 +399,7 @@ impl Endpoint {
                 None
             }
             message @ (Inbound::Heartbeat(_)
+            | Inbound::SetGpsGlobalOrigin(_)
             | Inbound::CommandAck(_)
             | Inbound::HilSensor(_)
             | Inbound::HilStateQuaternion(_)

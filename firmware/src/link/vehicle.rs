@@ -281,11 +281,15 @@ impl<P: FlightProgram> Vehicle<P> {
     /// Consumes received bytes: protocol requests are answered, commands executed, and
     /// each HIL_SENSOR steps the stack and is answered (see the module documentation).
     pub fn receive(&mut self, mut input: &[u8]) {
-        while let Some(event) = self.endpoint.receive(
-            &mut input,
-            self.now_us,
-            self.program.stack_mut().params_mut(),
-        ) {
+        loop {
+            let armed = self.armed();
+            let mut params = origin::OriginGuard {
+                table: self.program.stack_mut().params_mut(),
+                armed,
+            };
+            let Some(event) = self.endpoint.receive(&mut input, self.now_us, &mut params) else {
+                break;
+            };
             match event {
                 LinkEvent::Command(pending) => self.command(pending),
                 LinkEvent::MissionUploaded => {
@@ -300,6 +304,10 @@ impl<P: FlightProgram> Vehicle<P> {
                 } if beat.mavtype == MavType::MAV_TYPE_GCS => {
                     self.gcs_heartbeat_us = Some(self.now_us);
                 }
+                LinkEvent::Message {
+                    message: Inbound::SetGpsGlobalOrigin(request),
+                    ..
+                } => self.set_global_origin(&request),
                 LinkEvent::Message {
                     message,
                     system_id,
@@ -316,6 +324,7 @@ impl<P: FlightProgram> Vehicle<P> {
                 }
             }
         }
+        self.refresh_origin();
     }
 
     /// One tick from sensors read on the board itself: steps the stack, runs the link's
@@ -614,4 +623,7 @@ mod streams;
 
 #[path = "vehicle_persist.rs"]
 mod persist;
+
+#[path = "vehicle_origin.rs"]
+mod origin;
 pub use persist::{PersistStats, RestoreError, Restored};

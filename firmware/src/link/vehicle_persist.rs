@@ -3,6 +3,7 @@
 //! trust, which decides whether a key may be installed over it.
 
 use super::{FlightProgram, Vehicle};
+use crate::geo::GeoOrigin;
 use crate::storage::{
     PersistentRecord, RECORD_CAPACITY, RecordError, RecordSink, RecordSource, StoreError,
 };
@@ -68,6 +69,13 @@ impl<P: FlightProgram> Vehicle<P> {
         let params = record
             .apply_params(self.program.stack_mut().params_mut())
             .ok();
+        // The parameters carry the origin to an f32 degree; the record has it exactly.
+        if let Some(origin) = record.origin
+            && GeoOrigin::new(origin).is_ok()
+        {
+            self.program.stack_mut().params_mut().origin = origin;
+        }
+        self.refresh_origin();
         let key = record.key.clone();
         if let Some(key) = key.clone() {
             self.endpoint
@@ -95,8 +103,8 @@ impl<P: FlightProgram> Vehicle<P> {
         }
         let (key, timestamp) = self.endpoint.signing_state();
         let sequence = self.record_sequence.wrapping_add(1);
-        let record =
-            PersistentRecord::capture(self.program.stack().params(), key, timestamp, sequence);
+        let params = self.program.stack().params();
+        let record = PersistentRecord::capture(params, params.origin, key, timestamp, sequence);
         let mut bytes = [0u8; RECORD_CAPACITY];
         let n = record.encode(&mut bytes);
         let result = sink.write_record(bytes.get(..n).unwrap_or(&[]));

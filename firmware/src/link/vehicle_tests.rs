@@ -707,6 +707,7 @@ fn a_board_vehicle_takes_no_hil_input_at_all() {
 }
 
 #[test]
+#[allow(deprecated)]
 fn the_ground_station_table_holds_what_a_ground_station_sends_and_no_hil_input() {
     for id in [
         HEARTBEAT_DATA::ID,
@@ -716,6 +717,7 @@ fn the_ground_station_table_holds_what_a_ground_station_sends_and_no_hil_input()
         MISSION_ITEM_INT_DATA::ID,
         SETUP_SIGNING_DATA::ID,
         TIMESYNC_DATA::ID,
+        SET_GPS_GLOBAL_ORIGIN_DATA::ID,
     ] {
         assert!(is_ground_station_message(id), "{id}");
     }
@@ -743,3 +745,6 @@ mod modes_tests;
 
 #[path = "streams_tests.rs"]
 mod streams_tests;
+
+#[path = "vehicle_origin_tests.rs"]
+mod origin_tests;
