@@ -13,6 +13,12 @@
 //! uploads of them MAV_MISSION_UNSUPPORTED. A goal coordinate beyond
 //! [`crate::flight::MAX_GOAL_COORDINATE_M`] (or not finite) ends the upload with
 //! MAV_MISSION_INVALID_PARAM5_X, PARAM6_Y or PARAM7.
+//!
+//! Each item is kept as it was uploaded (frame, `x`, `y`, `z`) beside its local goal: a
+//! download returns it in that frame, to the unit it was sent in, as ArduPilot and PX4 do
+//! (QGroundControl and MAVSDK read a mission back in the frame they planned it in), and when
+//! the origin or home moves (the vehicle arms: MAV_FRAME_GLOBAL_RELATIVE_ALT is above home)
+//! the global items' local goals are read again against them.
 
 use super::global::{self, Home, ItemFrameError};
 use crate::geo::GeoOrigin;
@@ -35,6 +41,26 @@ pub use super::global::LOCAL_POSITION_SCALE;
 pub struct LocalWaypoint {
     /// x, y, z in metres.
     pub position: [f32; 3],
+}
+
+/// An item as it was uploaded: its frame and coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct UploadedItem {
+    frame: MavFrame,
+    x: i32,
+    y: i32,
+    z: f32,
+}
+
+impl UploadedItem {
+    fn of(item: &MISSION_ITEM_INT_DATA) -> Self {
+        Self {
+            frame: item.frame,
+            x: item.x,
+            y: item.y,
+            z: item.z,
+        }
+    }
 }
 
 /// A message for the ground station.
@@ -63,6 +89,9 @@ struct Upload {
 pub struct MissionServer {
     mission: Vec<LocalWaypoint, MISSION_CAPACITY>,
     staging: Vec<LocalWaypoint, MISSION_CAPACITY>,
+    /// The mission's items as uploaded, index for index with `mission`.
+    uploaded: Vec<UploadedItem, MISSION_CAPACITY>,
+    staging_uploaded: Vec<UploadedItem, MISSION_CAPACITY>,
     upload: Option<Upload>,
     /// Sender and item count of the last upload accepted, until another upload or a clear:
     /// its final item sent again (the sender missed the MISSION_ACK) is acknowledged again.
@@ -100,6 +129,11 @@ fn goal_of(
     if !item.z.is_finite() {
         return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM7);
     }
+    local_goal(&UploadedItem::of(item), geodetic)
+}
+
+/// The local goal of an uploaded item's coordinates, or the result that refuses them.
+fn local_goal(item: &UploadedItem, geodetic: &Geodetic) -> Result<LocalWaypoint, MavMissionResult> {
     let position = global::item_target(
         &geodetic.origin,
         &geodetic.home,
@@ -152,9 +186,17 @@ fn ack(result: MavMissionResult, mission_type: MavMissionType, partner: (u8, u8)
 
 impl MissionServer {
     /// Sets the origin and home that global-frame items are read against (the vehicle's, on
-    /// every change).
+    /// every change), and reads the stored global items' goals again against them (a goal
+    /// that would leave the documented range keeps its last one).
     pub fn set_geodetic(&mut self, geodetic: Geodetic) {
         self.geodetic = geodetic;
+        for (goal, item) in self.mission.iter_mut().zip(&self.uploaded) {
+            if item.frame != MavFrame::MAV_FRAME_LOCAL_NED
+                && let Ok(moved) = local_goal(item, &geodetic)
+            {
+                *goal = moved;
+            }
+        }
     }
 
     /// The stored mission.
@@ -191,10 +233,12 @@ impl MissionServer {
             );
         }
         self.staging.clear();
+        self.staging_uploaded.clear();
         self.completed = None;
         if message.count == 0 {
             self.upload = None;
             self.mission.clear();
+            self.uploaded.clear();
             return ack(
                 MavMissionResult::MAV_MISSION_ACCEPTED,
                 mission_type,
@@ -251,7 +295,9 @@ impl MissionServer {
                 return (Some(ack(result, mission_type, partner)), false);
             }
         };
-        if self.staging.push(waypoint).is_err() {
+        if self.staging.push(waypoint).is_err()
+            || self.staging_uploaded.push(UploadedItem::of(item)).is_err()
+        {
             self.upload = None;
             return (
                 Some(ack(
@@ -267,7 +313,9 @@ impl MissionServer {
             self.upload = None;
             self.completed = Some((partner, upload.count));
             core::mem::swap(&mut self.mission, &mut self.staging);
+            core::mem::swap(&mut self.uploaded, &mut self.staging_uploaded);
             self.staging.clear();
+            self.staging_uploaded.clear();
             return (
                 Some(ack(
                     MavMissionResult::MAV_MISSION_ACCEPTED,
@@ -326,29 +374,28 @@ impl MissionServer {
         partner: (u8, u8),
     ) -> MissionReply {
         let stored = (message.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION)
-            .then(|| self.mission.get(usize::from(message.seq)))
+            .then(|| self.uploaded.get(usize::from(message.seq)))
             .flatten();
-        let Some(waypoint) = stored else {
+        let Some(uploaded) = stored else {
             return ack(
                 MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
                 message.mission_type,
                 partner,
             );
         };
-        let [x, y, z] = waypoint.position;
         MissionReply::Item(MISSION_ITEM_INT_DATA {
             param1: 0.0,
             param2: 0.0,
             param3: 0.0,
             param4: f32::NAN,
-            x: (x * LOCAL_POSITION_SCALE) as i32,
-            y: (y * LOCAL_POSITION_SCALE) as i32,
-            z,
+            x: uploaded.x,
+            y: uploaded.y,
+            z: uploaded.z,
             seq: message.seq,
             command: MavCmd::MAV_CMD_NAV_WAYPOINT,
             target_system: partner.0,
             target_component: partner.1,
-            frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            frame: uploaded.frame,
             current: u8::from(message.seq == 0),
             autocontinue: 1,
             mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
@@ -362,6 +409,7 @@ impl MissionServer {
             MavMissionType::MAV_MISSION_TYPE_MISSION | MavMissionType::MAV_MISSION_TYPE_ALL
         ) {
             self.mission.clear();
+            self.uploaded.clear();
             self.upload = None;
             self.completed = None;
         }
@@ -487,6 +535,86 @@ mod tests {
         }
         // The refused uploads left the stored mission as it was.
         assert_eq!(server.mission().len(), 2);
+    }
+
+    fn downloaded(server: &MissionServer, seq: u16) -> MISSION_ITEM_INT_DATA {
+        let request = MISSION_REQUEST_INT_DATA {
+            seq,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            ..MISSION_REQUEST_INT_DATA::DEFAULT
+        };
+        match server.request_item(&request, GCS) {
+            MissionReply::Item(item) => item,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    #[allow(deprecated)]
+    fn a_download_returns_each_item_in_the_frame_and_units_it_was_uploaded_in() {
+        let mut server = MissionServer::default();
+        let home = Home::origin(&GeoOrigin::DEFAULT);
+        let items = [
+            global_item(0, [10.0, -4.0, -1.0], MavFrame::MAV_FRAME_GLOBAL_INT, &home),
+            item(1, 3.25),
+            global_item(
+                2,
+                [20.0, 3.0, 2.0],
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                &home,
+            ),
+        ];
+        let _ = server.count(&count(3), GCS, 0);
+        for (k, it) in items.iter().enumerate() {
+            let _ = server.item(it, GCS, 10 * k as u64);
+        }
+        assert_eq!(server.mission().len(), 3);
+        for it in &items {
+            let back = downloaded(&server, it.seq);
+            assert_eq!(
+                (back.frame, back.x, back.y, back.z),
+                (it.frame, it.x, it.y, it.z)
+            );
+        }
+    }
+
+    #[test]
+    #[allow(deprecated)]
+    fn when_home_moves_the_relative_altitude_goals_follow_and_the_others_stay() {
+        let mut server = MissionServer::default();
+        let home = Home::origin(&GeoOrigin::DEFAULT);
+        let items = [
+            global_item(0, [10.0, -4.0, -1.0], MavFrame::MAV_FRAME_GLOBAL_INT, &home),
+            global_item(
+                1,
+                [20.0, 3.0, -2.0],
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                &home,
+            ),
+            item(2, 3.25),
+        ];
+        let _ = server.count(&count(3), GCS, 0);
+        for (k, it) in items.iter().enumerate() {
+            let _ = server.item(it, GCS, 10 * k as u64);
+        }
+        let positions = |s: &MissionServer| -> [[f32; 3]; 3] {
+            core::array::from_fn(|i| s.mission()[i].position)
+        };
+        let before = positions(&server);
+        // Armed 1.5 m below the origin: the relative item is 1.5 m lower, the others are not.
+        let armed = Home::at(&GeoOrigin::DEFAULT, [0.0, 0.0, 1.5]).unwrap();
+        server.set_geodetic(Geodetic {
+            origin: GeoOrigin::DEFAULT,
+            home: armed,
+        });
+        let after = positions(&server);
+        assert_eq!(after[0], before[0]);
+        assert_eq!(after[2], before[2]);
+        assert!(
+            (after[1][2] - before[1][2] - 1.5).abs() < 0.002,
+            "{before:?} {after:?}"
+        );
+        assert!((after[1][0] - before[1][0]).abs() < 1e-6);
     }
 
     #[test]
