@@ -53,6 +53,7 @@
 
 pub mod command;
 pub mod discovery;
+pub mod distance;
 pub mod flight_params;
 pub mod frame;
 pub mod global;

@@ -169,6 +169,8 @@ pub struct Vehicle<P = FlightStack> {
     origin: GeoOrigin,
     /// Where the vehicle was last armed (the origin before that): HOME_POSITION.
     home: Home,
+    /// The range sweep being sent as DISTANCE_SENSOR.
+    sweep: distance::PendingSweep,
 }
 
 impl<P: FlightProgram> Vehicle<P> {
@@ -195,6 +197,7 @@ impl<P: FlightProgram> Vehicle<P> {
             depth_m: 0.0,
             origin: GeoOrigin::DEFAULT,
             home: Home::origin(&GeoOrigin::DEFAULT),
+            sweep: distance::PendingSweep::default(),
         }
     }
 
@@ -383,6 +386,7 @@ impl<P: FlightProgram> Vehicle<P> {
             });
         }
         self.send_telemetry();
+        self.send_distance_sensors(frame);
         self.endpoint
             .tick(self.now_us, self.program.stack().params());
     }
@@ -626,4 +630,8 @@ mod persist;
 
 #[path = "vehicle_origin.rs"]
 mod origin;
+
+#[path = "vehicle_distance.rs"]
+mod distance;
+pub use distance::DISTANCE_SENSORS_PER_TICK;
 pub use persist::{PersistStats, RestoreError, Restored};

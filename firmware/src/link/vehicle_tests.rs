@@ -748,3 +748,6 @@ mod streams_tests;
 
 #[path = "vehicle_origin_tests.rs"]
 mod origin_tests;
+
+#[path = "vehicle_distance_tests.rs"]
+mod distance_tests;
