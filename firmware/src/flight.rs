@@ -520,6 +520,7 @@ impl FlightStack {
         if self.medium != medium {
             self.position_controller.reset_integral();
             self.step_observer.reset();
+            self.imu_model.forget_moment_bias();
         }
         self.update_medium();
         self.monitor_failsafes();
@@ -592,7 +593,7 @@ impl FlightStack {
         let crossing = self.crossing_leg && self.trajectory.is_some();
         let learning = (f == 0.0 || f >= 1.0) && !imu_lost && !crossing && measured;
         self.position_controller.set_integrating(learning);
-        self.absorb_buoyancy_steps(learning, &gains.position);
+        self.absorb_buoyancy_steps(!imu_lost && measured, crossing, &gains.position);
         let max_total: f32 = self.rotor_limits.iter().map(RotorLimits::max_thrust).sum();
         let limits = ThrustLimits {
             max_tilt: gains.max_tilt,

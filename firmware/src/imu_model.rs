@@ -54,6 +54,8 @@ pub struct ModelImu {
     /// The moment the model does not know, body frame, N m: learnt while the IMU works
     /// ([`ModelImu::learn`]), added to the delivered moments while the model runs.
     moment_bias: Vec3,
+    /// Whether the observer follows the gyro (false after [`ModelImu::pause_learning`]).
+    observing: bool,
 }
 
 impl Default for ModelImu {
@@ -65,6 +67,7 @@ impl Default for ModelImu {
             running: false,
             observed_rates: Vec3::zeros(),
             moment_bias: Vec3::zeros(),
+            observing: false,
         }
     }
 }
@@ -140,6 +143,19 @@ impl ModelImu {
         self.moment_bias
     }
 
+    /// Holds the learnt moment while the model's moments are not the rotors' (the rotors or
+    /// the hull between the media); [`ModelImu::learn`] resumes from the gyro.
+    pub fn pause_learning(&mut self) {
+        self.observing = false;
+    }
+
+    /// Forgets the learnt moment (a change of medium: a damaged rotor's missing moment goes
+    /// with its thrust, which the medium changes several-fold).
+    pub fn forget_moment_bias(&mut self) {
+        self.moment_bias = Vec3::zeros();
+        self.observing = false;
+    }
+
     /// While the IMU works: one step of the moment observer against the measured body rates
     /// `rates` (gyro bias removed). The rates are predicted from Euler's equations under the
     /// delivered moments plus the learnt bias, and the prediction's error corrects both (a
@@ -152,6 +168,12 @@ impl ModelImu {
     /// IMU the model adds it to the delivered moments.
     pub fn learn(&mut self, model: &VehicleModel, inputs: &ModelInputs<'_>, rates: &Vec3, dt: f32) {
         if !rates.iter().all(|c| c.is_finite()) {
+            return;
+        }
+        if !self.observing {
+            // Resuming: start from the gyro, not from where the observer was left.
+            self.observed_rates = *rates;
+            self.observing = true;
             return;
         }
         let [_, mx, my, mz] = inputs.command;

@@ -134,6 +134,7 @@ mod tests {
             params_hash: 9,
             params: [1.5f32, 2.5].into_iter().collect(),
             sequence: 1,
+            origin: Some(firmware::geo::GeoOrigin::DEFAULT.position()),
         };
         let mut bytes = [0u8; RECORD_CAPACITY];
         let n = record.encode(&mut bytes);

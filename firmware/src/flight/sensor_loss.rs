@@ -5,6 +5,7 @@ use super::{FlightMode, FlightStack};
 use crate::hal::ImuSample;
 use crate::imu_model::ModelInputs;
 use crate::math::Vec3;
+use crate::params::RotorLimits;
 
 /// IMU silence after which the model IMU stands in for it, us: two missed 1 kHz samples (a
 /// healthy IMU misses none; the model should take over long before `IMU_TIMEOUT_US`, while
@@ -32,8 +33,19 @@ impl FlightStack {
         }
     }
 
-    /// One step of the model's moment observer (`ModelImu::learn`) on a measured sample.
+    /// One step of the model's moment observer (`ModelImu::learn`) on a measured sample,
+    /// while the model's moments are the rotors': the hull in one medium and every rotor's
+    /// constants that medium's (near the surface they are shifted a transition height ahead,
+    /// `FlightStack::estimated_rotor_limits`, and the crossing's moments are not modelled).
     fn learn_unknown_moment(&mut self, imu: &ImuSample, dt: f32) {
+        let f = self.body_water_fraction;
+        let medium = RotorLimits::for_water_fraction(if f >= 1.0 { 1.0 } else { 0.0 }).k_t;
+        let one_medium =
+            (f == 0.0 || f >= 1.0) && self.rotor_limits.iter().all(|l| l.k_t == medium);
+        if !one_medium {
+            self.imu_model.pause_learning();
+            return;
+        }
         let estimate = self.estimator.estimate();
         let rates = Vec3::from(imu.gyro) - estimate.gyro_bias;
         let inputs = ModelInputs {

@@ -6,7 +6,7 @@ use super::FlightStack;
 use crate::hal::ImuSample;
 use crate::imu_model::{ModelInputs, specific_force};
 use crate::math::{Vec3, rotate};
-use crate::params::PositionGains;
+use crate::params::{PositionGains, RotorLimits};
 
 impl FlightStack {
     /// What the rotors deliver `[U0, U1, U2, U3]`: each rotor's commanded speed through the
@@ -34,12 +34,22 @@ impl FlightStack {
             .observe(&rotate(&estimate.attitude, &(measured - modelled)), dt);
     }
 
-    /// One position-loop update of the observer: in water, while the integral may learn, a
-    /// detected step sets the vertical integral; otherwise a step being followed ends. It acts
-    /// through the integral, so with the vertical `K_i` at 0 (the integral turned off) it is
-    /// off too.
-    pub(super) fn absorb_buoyancy_steps(&mut self, learning: bool, gains: &PositionGains) {
-        if !(learning && self.body_water_fraction >= 1.0 && gains.ki[2] > 0.0) {
+    /// One position-loop update of the observer: in water, with the IMU and the position
+    /// measured (`sensed`), a detected step sets the vertical integral; otherwise a step
+    /// being followed ends. On a leg that crosses the surface (where the integral does not
+    /// learn) it acts once the hull and every rotor are under water: a vehicle diving in
+    /// with a buoyancy error sinks below its leg at once, and near the surface the rotors'
+    /// constants, shifted a transition height ahead (`FlightStack::estimated_rotor_limits`),
+    /// are not the model's. It acts through the integral, so with the vertical `K_i` at 0
+    /// (the integral turned off) it is off too.
+    pub(super) fn absorb_buoyancy_steps(
+        &mut self,
+        sensed: bool,
+        crossing: bool,
+        gains: &PositionGains,
+    ) {
+        let submerged = self.body_water_fraction >= 1.0 && (!crossing || self.rotors_wet());
+        if !(sensed && submerged && gains.ki[2] > 0.0) {
             self.step_observer.pause();
             return;
         }
@@ -48,6 +58,12 @@ impl FlightStack {
         if let Some(value) = self.step_observer.absorb(integral_z, period) {
             self.position_controller.set_vertical_integral(value, gains);
         }
+    }
+
+    /// Whether every rotor's constants are the submerged ones.
+    fn rotors_wet(&self) -> bool {
+        let wet = RotorLimits::for_water_fraction(1.0).k_t;
+        self.rotor_limits.iter().all(|limits| limits.k_t == wet)
     }
 }
 
