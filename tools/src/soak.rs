@@ -664,7 +664,14 @@ impl SoakSummary {
                 r.faults.join(" ")
             ));
         }
-        out.push_str("\n| figure | value |\n|---|---|\n");
+        out.push_str(&self.figures());
+        out
+    }
+
+    /// The report's figures after the table of missions: counts, ends, failsafes, faults,
+    /// the wall hits judged, and the missions to reproduce.
+    fn figures(&self) -> String {
+        let mut out = String::from("\n| figure | value |\n|---|---|\n");
         let rows = [
             ("missions", self.missions.to_string()),
             ("flown to an end", self.flown.to_string()),
