@@ -230,16 +230,7 @@ fn gcs_heartbeat() -> Vec<u8> {
 }
 
 fn set_param(v: &mut Vehicle, name: &str, value: f32) {
-    v.receive(&frame_bytes(
-        &PARAM_SET_DATA {
-            param_value: value,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            param_id: name.into(),
-            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-        },
-        GCS,
-    ));
+    v.receive(&param_set_frame(name, value));
     drain(v);
 }
 

@@ -38,19 +38,6 @@ fn origins(messages: &[MavMessage]) -> Vec<(i32, i32, i32)> {
         .collect()
 }
 
-fn param_set(name: &str, value: f32) -> Vec<u8> {
-    frame_bytes(
-        &PARAM_SET_DATA {
-            param_value: value,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            param_id: name.into(),
-            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-        },
-        GCS,
-    )
-}
-
 #[test]
 fn set_gps_global_origin_moves_the_origin_exactly_and_is_answered() {
     let mut v = vehicle();
@@ -111,7 +98,7 @@ fn armed_the_origin_is_fixed_by_message_and_by_parameter() {
         texts(&run(&mut v, 501_000, 1)),
         ["origin not changed: armed"]
     );
-    v.receive(&param_set("ORIGIN_LAT", 10.0));
+    v.receive(&param_set_frame("ORIGIN_LAT", 10.0));
     let m = drain(&mut v);
     let MavMessage::PARAM_VALUE(value) = &m[0] else {
         panic!("{m:?}");
@@ -124,8 +111,8 @@ fn armed_the_origin_is_fixed_by_message_and_by_parameter() {
 #[test]
 fn the_origin_parameters_move_the_origin_while_disarmed() {
     let mut v = vehicle();
-    v.receive(&param_set("ORIGIN_LON", -86.1005));
-    v.receive(&param_set("ORIGIN_ALT", 200.5));
+    v.receive(&param_set_frame("ORIGIN_LON", -86.1005));
+    v.receive(&param_set_frame("ORIGIN_ALT", 200.5));
     drain(&mut v);
     let origin = v.origin().position();
     assert!((origin.lon_e7 + 861_005_000).abs() <= 38, "{origin:?}");

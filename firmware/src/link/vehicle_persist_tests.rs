@@ -34,16 +34,7 @@ impl RecordSink for Memory {
 }
 
 fn param_set(value: f32) -> Vec<u8> {
-    frame_bytes(
-        &PARAM_SET_DATA {
-            param_value: value,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            param_id: "AIR_POS_KP_Z".into(),
-            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-        },
-        GCS,
-    )
+    param_set_frame("AIR_POS_KP_Z", value)
 }
 
 fn setup_signing(key: [u8; 32]) -> Vec<u8> {

@@ -48,6 +48,20 @@ fn drain(vehicle: &mut Vehicle) -> Vec<MavMessage> {
     read_all(&bytes)
 }
 
+/// A ground station's PARAM_SET of `name` to `value` (REAL32).
+fn param_set_frame(name: &str, value: f32) -> Vec<u8> {
+    frame_bytes(
+        &PARAM_SET_DATA {
+            param_value: value,
+            target_system: VEHICLE_SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            param_id: name.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        },
+        GCS,
+    )
+}
+
 /// Uploads a one-item mission: a waypoint `x` forward of the origin (in the wire's
 /// `1 / LOCAL_POSITION_SCALE` m), 1 m up; the replies are drained.
 fn upload_one_goal(v: &mut Vehicle, x: i32) {
@@ -475,16 +489,7 @@ fn telemetry_streams_at_the_documented_rates() {
 #[test]
 fn parameters_are_listed_and_set_through_the_stack() {
     let mut v = vehicle();
-    v.receive(&frame_bytes(
-        &PARAM_SET_DATA {
-            param_value: 2.5,
-            target_system: VEHICLE_SYSTEM_ID,
-            target_component: AUTOPILOT_COMPONENT_ID,
-            param_id: "AIR_POS_KP_Z".into(),
-            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-        },
-        GCS,
-    ));
+    v.receive(&param_set_frame("AIR_POS_KP_Z", 2.5));
     let m = drain(&mut v);
     let MavMessage::PARAM_VALUE(value) = &m[0] else {
         panic!("{m:?}");
