@@ -187,6 +187,8 @@ pub struct FlightStack {
     failsafe_hold: bool,
     imu_model: ModelImu,
     step_observer: StepObserver,
+    /// A rotor's constants in air and under water (computed once: they need `f64`).
+    medium_rotors: [RotorLimits; 2],
 }
 
 impl FlightStack {
@@ -234,6 +236,7 @@ impl FlightStack {
             failsafe_hold: false,
             imu_model: ModelImu::new(),
             step_observer: StepObserver::new(),
+            medium_rotors: [air, RotorLimits::for_water_fraction(1.0)],
         })
     }
 

@@ -5,7 +5,6 @@ use super::{FlightMode, FlightStack};
 use crate::hal::ImuSample;
 use crate::imu_model::ModelInputs;
 use crate::math::Vec3;
-use crate::params::RotorLimits;
 
 /// IMU silence after which the model IMU stands in for it, us: two missed 1 kHz samples (a
 /// healthy IMU misses none; the model should take over long before `IMU_TIMEOUT_US`, while
@@ -39,9 +38,9 @@ impl FlightStack {
     /// `FlightStack::estimated_rotor_limits`, and the crossing's moments are not modelled).
     fn learn_unknown_moment(&mut self, imu: &ImuSample, dt: f32) {
         let f = self.body_water_fraction;
-        let medium = RotorLimits::for_water_fraction(if f >= 1.0 { 1.0 } else { 0.0 }).k_t;
-        let one_medium =
-            (f == 0.0 || f >= 1.0) && self.rotor_limits.iter().all(|l| l.k_t == medium);
+        let [air, water] = self.medium_rotors.map(|limits| limits.k_t);
+        let medium = (f == 0.0).then_some(air).or((f >= 1.0).then_some(water));
+        let one_medium = medium.is_some_and(|k_t| self.rotor_limits.iter().all(|l| l.k_t == k_t));
         if !one_medium {
             self.imu_model.pause_learning();
             return;

@@ -6,7 +6,7 @@ use super::FlightStack;
 use crate::hal::ImuSample;
 use crate::imu_model::{ModelInputs, specific_force};
 use crate::math::{Vec3, rotate};
-use crate::params::{PositionGains, RotorLimits};
+use crate::params::PositionGains;
 
 impl FlightStack {
     /// What the rotors deliver `[U0, U1, U2, U3]`: each rotor's commanded speed through the
@@ -62,8 +62,8 @@ impl FlightStack {
 
     /// Whether every rotor's constants are the submerged ones.
     fn rotors_wet(&self) -> bool {
-        let wet = RotorLimits::for_water_fraction(1.0).k_t;
-        self.rotor_limits.iter().all(|limits| limits.k_t == wet)
+        let [_, wet] = self.medium_rotors;
+        self.rotor_limits.iter().all(|limits| limits.k_t == wet.k_t)
     }
 }
 
