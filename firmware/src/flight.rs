@@ -622,9 +622,6 @@ impl FlightStack {
     /// Fuses a frame the failsafe monitor has screened (implausible samples removed).
     fn fuse_sensors(&mut self, frame: &SensorFrame, dt: f32) {
         let imu = self.imu_or_model(frame.imu.as_ref(), dt);
-        if let Some(measured) = &frame.imu {
-            self.observe_disturbance(measured, dt);
-        }
         if let Some(imu) = &imu {
             let reference_fresh = self
                 .last_odometry_us

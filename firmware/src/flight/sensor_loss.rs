@@ -14,46 +14,48 @@ pub const IMU_MODEL_AFTER_US: u64 = 2_000;
 impl FlightStack {
     /// The IMU sample to predict with: the IMU's own, or the model IMU's once the IMU has
     /// been silent for [`IMU_MODEL_AFTER_US`] in flight (`None` otherwise). The model follows
-    /// the rotors' commanded speeds at all times, so it starts from what they deliver.
+    /// the rotors' commanded speeds at all times, so it starts from what they deliver. A
+    /// measured sample also feeds the model's moment observer and the buoyancy-step
+    /// observer, both driven by the same model inputs, built once here.
     pub(super) fn imu_or_model(&mut self, imu: Option<&ImuSample>, dt: f32) -> Option<ImuSample> {
-        match imu {
-            Some(imu) => {
-                self.imu_model.track(self.mixer_output.rotor_speed, dt);
-                if self.mode != FlightMode::Disarmed {
-                    self.learn_unknown_moment(imu, dt);
-                }
-                if self.imu_model.running() {
-                    self.imu_model.end();
-                    self.estimator.set_imu_modelled(false);
-                }
-                Some(*imu)
-            }
-            None => self.modelled_imu(dt),
-        }
-    }
-
-    /// One step of the model's moment observer (`ModelImu::learn`) on a measured sample,
-    /// while the model's moments are the rotors': the hull in one medium and every rotor's
-    /// constants that medium's (near the surface they are shifted a transition height ahead,
-    /// `FlightStack::estimated_rotor_limits`, and the crossing's moments are not modelled).
-    fn learn_unknown_moment(&mut self, imu: &ImuSample, dt: f32) {
-        let f = self.body_water_fraction;
-        let [air, water] = self.medium_rotors.map(|limits| limits.k_t);
-        let medium = (f == 0.0).then_some(air).or((f >= 1.0).then_some(water));
-        let one_medium = medium.is_some_and(|k_t| self.rotor_limits.iter().all(|l| l.k_t == k_t));
-        if !one_medium {
-            self.imu_model.pause_learning();
-            return;
-        }
+        let Some(imu) = imu else {
+            return self.modelled_imu(dt);
+        };
+        self.imu_model.track(self.mixer_output.rotor_speed, dt);
         let estimate = self.estimator.estimate();
-        let rates = Vec3::from(imu.gyro) - estimate.gyro_bias;
         let inputs = ModelInputs {
             command: self.delivered_command(),
             attitude: &estimate.attitude,
             velocity: &estimate.velocity,
             water_fraction: self.body_water_fraction,
         };
-        self.imu_model.learn(&self.model, &inputs, &rates, dt);
+        if self.mode != FlightMode::Disarmed {
+            let rates = Vec3::from(imu.gyro) - estimate.gyro_bias;
+            self.learn_unknown_moment(&inputs, &rates, dt);
+        }
+        if self.imu_model.running() {
+            self.imu_model.end();
+            self.estimator.set_imu_modelled(false);
+        }
+        self.observe_disturbance(imu, &inputs, dt);
+        Some(*imu)
+    }
+
+    /// One step of the model's moment observer (`ModelImu::learn`) on a measured sample's
+    /// bias-corrected `rates`, while the model's moments are the rotors': the hull in one
+    /// medium and every rotor's constants that medium's (near the surface they are shifted a
+    /// transition height ahead, `FlightStack::estimated_rotor_limits`, and the crossing's
+    /// moments are not modelled).
+    fn learn_unknown_moment(&mut self, inputs: &ModelInputs<'_>, rates: &Vec3, dt: f32) {
+        let f = self.body_water_fraction;
+        let [air, water] = self.medium_rotors.map(|limits| limits.k_t);
+        let medium = (f == 0.0).then_some(air).or((f >= 1.0).then_some(water));
+        let one_medium = medium.is_some_and(|k_t| self.rotor_limits.iter().all(|l| l.k_t == k_t));
+        if one_medium {
+            self.imu_model.learn(&self.model, inputs, rates, dt);
+        } else {
+            self.imu_model.pause_learning();
+        }
     }
 
     /// Whether the IMU has been silent for more than [`IMU_MODEL_AFTER_US`].

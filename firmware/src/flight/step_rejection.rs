@@ -17,21 +17,18 @@ impl FlightStack {
             .control_from_thrusts(&self.imu_model.delivered_thrusts(k_t))
     }
 
-    /// Feeds the step observer one measured IMU sample: `R (a_meas - a_model)`.
-    pub(super) fn observe_disturbance(&mut self, imu: &ImuSample, dt: f32) {
-        let estimate = self.estimator.estimate();
-        let modelled = specific_force(
-            &self.model,
-            &ModelInputs {
-                command: self.delivered_command(),
-                attitude: &estimate.attitude,
-                velocity: &estimate.velocity,
-                water_fraction: self.body_water_fraction,
-            },
-        );
+    /// Feeds the step observer one measured IMU sample: `R (a_meas - a_model)`, with the
+    /// model driven by `inputs`.
+    pub(super) fn observe_disturbance(
+        &mut self,
+        imu: &ImuSample,
+        inputs: &ModelInputs<'_>,
+        dt: f32,
+    ) {
+        let modelled = specific_force(&self.model, inputs);
         let measured = Vec3::from(imu.accel);
         self.step_observer
-            .observe(&rotate(&estimate.attitude, &(measured - modelled)), dt);
+            .observe(&rotate(inputs.attitude, &(measured - modelled)), dt);
     }
 
     /// One position-loop update of the observer: in water, with the IMU and the position

@@ -537,6 +537,14 @@ mod tests {
         assert_eq!(server.mission().len(), 2);
     }
 
+    /// Uploads `items` whole, one item per 10 ms from the ground station.
+    fn upload(server: &mut MissionServer, items: &[MISSION_ITEM_INT_DATA]) {
+        let _ = server.count(&count(items.len() as u16), GCS, 0);
+        for (k, it) in items.iter().enumerate() {
+            let _ = server.item(it, GCS, 10 * k as u64);
+        }
+    }
+
     fn downloaded(server: &MissionServer, seq: u16) -> MISSION_ITEM_INT_DATA {
         let request = MISSION_REQUEST_INT_DATA {
             seq,
@@ -564,10 +572,7 @@ mod tests {
                 &home,
             ),
         ];
-        let _ = server.count(&count(3), GCS, 0);
-        for (k, it) in items.iter().enumerate() {
-            let _ = server.item(it, GCS, 10 * k as u64);
-        }
+        upload(&mut server, &items);
         assert_eq!(server.mission().len(), 3);
         for it in &items {
             let back = downloaded(&server, it.seq);
@@ -593,10 +598,7 @@ mod tests {
             ),
             item(2, 3.25),
         ];
-        let _ = server.count(&count(3), GCS, 0);
-        for (k, it) in items.iter().enumerate() {
-            let _ = server.item(it, GCS, 10 * k as u64);
-        }
+        upload(&mut server, &items);
         let positions = |s: &MissionServer| -> [[f32; 3]; 3] {
             core::array::from_fn(|i| s.mission()[i].position)
         };
