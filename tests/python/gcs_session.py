@@ -5,7 +5,8 @@ picks) for the simulator's telemetry and prints `LISTENING <port>` once bound; M
 water, default air) is where `sitl maneuver --medium` flies.
 Parameters, a mission upload, arming and the mission start; a disarm in flight refused
 unless forced; the modes (DO_SET_MODE, SET_MODE, DO_SET_STANDARD_MODE, AVAILABLE_MODES),
-the mission's current item and the stream rates (SET/GET_MESSAGE_INTERVAL); no packet lost
+the mission's current item and the stream rates (SET/GET_MESSAGE_INTERVAL); the geodetic
+origin and home (MAV_CMD_DO_SET_GLOBAL_ORIGIN in COMMAND_INT, MAV_CMD_DO_SET_HOME); no packet lost
 on the ground link (pymavlink's sequence check).
 Every wait is bounded; any failure exits non-zero with a message.
 """
@@ -71,6 +72,28 @@ def discovery(conn, command):
         fail(f"FTP answer {list(nak.payload[:13])}")
     print(f"discovery: ping, timesync, COMMAND_INT, versions (capabilities {version.capabilities:#x}), FTP NAK",
           flush=True)
+
+
+def geodetic(conn, origin):
+    """MAV_CMD_DO_SET_GLOBAL_ORIGIN (COMMAND_INT, exact to 1e-7 degree) and MAV_CMD_DO_SET_HOME
+    (param1 = 1: here), both answered with the point in force."""
+    lat, lon, alt = origin.latitude + 123, origin.longitude - 456, origin.altitude + 789
+    conn.mav.command_int_send(1, 1, mavutil.mavlink.MAV_FRAME_GLOBAL,
+                              mavutil.mavlink.MAV_CMD_DO_SET_GLOBAL_ORIGIN, 0, 0,
+                              0, 0, 0, 0, lat, lon, alt / 1000.0)
+    ack = wait(conn, "COMMAND_ACK", lambda m: m.command == mavutil.mavlink.MAV_CMD_DO_SET_GLOBAL_ORIGIN)
+    if ack.result != mavutil.mavlink.MAV_RESULT_ACCEPTED:
+        fail(f"DO_SET_GLOBAL_ORIGIN ack {ack.result}")
+    moved = wait(conn, "GPS_GLOBAL_ORIGIN", lambda m: m.latitude == lat)
+    if (moved.longitude, moved.altitude) != (lon, alt):
+        fail(f"origin set to {moved}, not {lat}, {lon}, {alt}")
+    conn.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_SET_HOME, 0, 1, 0, 0, 0, 0, 0, 0)
+    ack = wait(conn, "COMMAND_ACK", lambda m: m.command == mavutil.mavlink.MAV_CMD_DO_SET_HOME)
+    if ack.result != mavutil.mavlink.MAV_RESULT_ACCEPTED:
+        fail(f"DO_SET_HOME ack {ack.result}")
+    home = wait(conn, "HOME_POSITION", lambda m: abs(m.latitude - lat) < 1000)
+    print(f"origin moved to {lat / 1e7:.7f}, {lon / 1e7:.7f}, {alt / 1000:.3f} m; "
+          f"home set here: {home.latitude / 1e7:.7f}, {home.longitude / 1e7:.7f}", flush=True)
 
 
 def mode_is(conn, custom_mode):
@@ -233,6 +256,7 @@ def main():
         fail(f"global position {where} far from the origin {origin}")
     print(f"on the stand: pre-arm check passed, battery {status.battery_remaining} %, "
           f"{pressure.press_abs:.1f} hPa, at {where.lat / 1e7:.7f}, {where.lon / 1e7:.7f}", flush=True)
+    geodetic(conn, origin)
     end = time.time() + TIMEOUT
     while True:
         result = command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0).result

@@ -9,8 +9,9 @@
 use super::modes::{self, ModeRefusal};
 use crate::commander::{Command, Refusal};
 use crate::flight::CommandError;
+use crate::geo::GlobalPosition;
 use shared::mavlink::aqwua::{
-    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MavCmd, MavResult,
+    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MavCmd, MavFrame, MavResult,
 };
 
 /// MAV_CMD_COMPONENT_ARM_DISARM param2 value that forces arming/disarming.
@@ -29,6 +30,21 @@ pub struct CommandRequest {
     pub target_component: u8,
     /// Retransmission counter.
     pub confirmation: u8,
+    /// A COMMAND_INT's frame and its `x` and `y` as sent, which param5 and param6 carry only
+    /// to `f32` precision (`None` for COMMAND_LONG and SET_MODE).
+    pub int_location: Option<IntLocation>,
+}
+
+/// COMMAND_INT's position fields as sent: in the global frames `x` and `y` are latitude and
+/// longitude in degE7.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IntLocation {
+    /// `MAV_FRAME` of the position.
+    pub frame: u8,
+    /// Latitude, degE7, in the global frames.
+    pub x: i32,
+    /// Longitude, degE7, in the global frames.
+    pub y: i32,
 }
 
 impl CommandRequest {
@@ -51,6 +67,7 @@ impl CommandRequest {
             target_system,
             target_component,
             confirmation,
+            int_location: None,
         }
     }
 }
@@ -58,7 +75,8 @@ impl CommandRequest {
 impl CommandRequest {
     /// Decodes a COMMAND_INT payload (id 75: param1..4, x, y i32, z, command u16, target
     /// system and component, frame, current, autocontinue) into the same request: `x` and `y`
-    /// become param5 and param6 (none of the commands here reads them), `z` param7.
+    /// become param5 and param6 as `f32` and are kept exactly with the frame in
+    /// [`CommandRequest::int_location`], `z` is param7.
     pub fn decode_int(payload: &[u8]) -> Self {
         let mut bytes = [0u8; COMMAND_INT_DATA::ENCODED_LEN];
         for (slot, &byte) in bytes.iter_mut().zip(payload) {
@@ -74,6 +92,8 @@ impl CommandRequest {
         let float = |at: usize| f32::from_le_bytes(word(at));
         let int = |at: usize| i32::from_le_bytes(word(at)) as f32;
         let [c0, c1, target_system, target_component] = word(28);
+        let [frame, ..] = word(32);
+        let exact = |at: usize| i32::from_le_bytes(word(at));
         Self {
             command: u16::from_le_bytes([c0, c1]),
             params: [
@@ -88,8 +108,48 @@ impl CommandRequest {
             target_system,
             target_component,
             confirmation: 0,
+            int_location: Some(IntLocation {
+                frame,
+                x: exact(16),
+                y: exact(20),
+            }),
         }
     }
+
+    /// The global position of a command with a location in param5..7 (MAV_CMD_DO_SET_HOME,
+    /// MAV_CMD_DO_SET_GLOBAL_ORIGIN), altitude in metres above mean sea level: from
+    /// COMMAND_INT exactly, in MAV_FRAME_GLOBAL (or its deprecated `_INT` twin); from
+    /// COMMAND_LONG in `f32` degrees (about 1 m at 180 degrees of longitude), the frame
+    /// MAV_FRAME_GLOBAL assumed, as the commands' specification says. `None` in another
+    /// frame or for a value that is not a number or beyond the earth's range (a latitude
+    /// beyond 90 degrees is [`crate::geo::GeoOrigin`]'s to refuse).
+    #[allow(deprecated)]
+    pub fn global_location(&self) -> Option<GlobalPosition> {
+        let [.., p5, p6, p7] = self.params;
+        let alt_mm = scaled(p7, 1e3, MAX_ALTITUDE_M)?;
+        let (lat_e7, lon_e7) = match self.int_location {
+            Some(IntLocation { frame, x, y }) => {
+                let global = [MavFrame::MAV_FRAME_GLOBAL, MavFrame::MAV_FRAME_GLOBAL_INT];
+                global.iter().any(|f| *f as u8 == frame).then_some((x, y))?
+            }
+            None => (scaled(p5, 1e7, 180.0)?, scaled(p6, 1e7, 180.0)?),
+        };
+        Some(GlobalPosition {
+            lat_e7,
+            lon_e7,
+            alt_mm,
+        })
+    }
+}
+
+/// Largest altitude a command's location may give, m (either side of mean sea level): more
+/// than any cave or mountain, well inside `i32` millimetres.
+pub const MAX_ALTITUDE_M: f32 = 100_000.0;
+
+/// `value * scale`, rounded, when `value` is a number within `limit`.
+fn scaled(value: f32, scale: f64, limit: f32) -> Option<i32> {
+    (value.is_finite() && value.abs() <= limit)
+        .then(|| libm::round(f64::from(value) * scale) as i32)
 }
 
 impl CommandRequest {
@@ -113,6 +173,7 @@ impl CommandRequest {
             target_system,
             target_component: 0,
             confirmation: 0,
+            int_location: None,
         }
     }
 }
@@ -196,18 +257,22 @@ impl CommandAck {
     }
 }
 
-/// A supported command waiting for the flight stack's decision.
+/// A supported command waiting for its decision: the commander's [`Command`] (the flight
+/// stack decides) or a [`GeodeticCommand`] (the vehicle decides).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[must_use = "a pending command must be resolved into its COMMAND_ACK"]
-pub struct PendingCommand {
-    command: Command,
+pub struct Pending<T> {
+    command: T,
     command_id: u16,
     sender: (u8, u8),
 }
 
-impl PendingCommand {
+/// A command for the commander waiting for the flight stack's decision.
+pub type PendingCommand = Pending<Command>;
+
+impl<T: Copy> Pending<T> {
     /// What the ground station asked for.
-    pub fn command(&self) -> Command {
+    pub fn command(&self) -> T {
         self.command
     }
 
@@ -221,6 +286,47 @@ impl PendingCommand {
         };
         ack(self.command_id, result, self.sender)
     }
+}
+
+/// A command on the vehicle's geodetic frame (`link::vehicle_origin`): the link's vehicle
+/// owns the origin and the home, not the commander.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GeodeticCommand {
+    /// MAV_CMD_DO_SET_GLOBAL_ORIGIN: the local origin's position.
+    Origin(GlobalPosition),
+    /// MAV_CMD_DO_SET_HOME: home at this position, or (`None`, param1 = 1) at the vehicle's.
+    Home(Option<GlobalPosition>),
+}
+
+/// MAV_CMD_DO_SET_GLOBAL_ORIGIN and MAV_CMD_DO_SET_HOME (`None` for any other command): the
+/// pending command, or its refusal when the location is not one
+/// ([`CommandRequest::global_location`], DENIED) or DO_SET_HOME's param1 is neither 0 nor 1.
+pub fn interpret_geodetic(
+    request: &CommandRequest,
+    sender: (u8, u8),
+) -> Option<Result<Pending<GeodeticCommand>, CommandAck>> {
+    let id = request.command;
+    let denied = ack(id, MavResult::MAV_RESULT_DENIED, sender);
+    let command = if id == MavCmd::MAV_CMD_DO_SET_GLOBAL_ORIGIN as u16 {
+        request.global_location().map(GeodeticCommand::Origin)
+    } else if id == MavCmd::MAV_CMD_DO_SET_HOME as u16 {
+        match request.params[0] {
+            1.0 => Some(GeodeticCommand::Home(None)),
+            0.0 => request
+                .global_location()
+                .map(|at| GeodeticCommand::Home(Some(at))),
+            _ => None,
+        }
+    } else {
+        return None;
+    };
+    Some(command.map_or(Err(denied), |command| {
+        Ok(Pending {
+            command,
+            command_id: id,
+            sender,
+        })
+    }))
 }
 
 /// The COMMAND_ACK answering `request` with `result` (the link's own answers).

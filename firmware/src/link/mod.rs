@@ -80,7 +80,9 @@ mod tests;
 #[cfg(test)]
 mod vehicle_tests;
 
-pub use command::{CommandAck, CommandDecision, CommandRequest, PendingCommand};
+pub use command::{
+    CommandAck, CommandDecision, CommandRequest, GeodeticCommand, Pending, PendingCommand,
+};
 pub use frame::{Frame, FrameEncoder, FrameParser, MessageSpec, ParserStats, TxFull, TxLink};
 pub use inbound::{
     ACCEPTED_MESSAGES, DecodeError, GROUND_STATION_MESSAGE_COUNT, Inbound, decode,
@@ -114,6 +116,9 @@ pub const PARAMS_PER_TICK: usize = 4;
 pub enum LinkEvent {
     /// A supported command; answer it with [`Endpoint::acknowledge`].
     Command(PendingCommand),
+    /// A command on the geodetic origin or the home; answer it with
+    /// [`Endpoint::acknowledge`].
+    Geodetic(Pending<GeodeticCommand>),
     /// A mission upload completed; read it with [`Endpoint::mission`].
     MissionUploaded,
     /// Simulator input or a peer message the protocols here do not consume.
@@ -450,8 +455,12 @@ impl Endpoint {
             self.message_interval(m, sender, now_us);
             return None;
         }
-        match command::interpret(m, sender) {
-            Ok(pending) => Some(LinkEvent::Command(pending)),
+        let interpreted = match command::interpret_geodetic(m, sender) {
+            Some(geodetic) => geodetic.map(LinkEvent::Geodetic),
+            None => command::interpret(m, sender).map(LinkEvent::Command),
+        };
+        match interpreted {
+            Ok(event) => Some(event),
             Err(ack) => {
                 if ack.result != MavResult::MAV_RESULT_UNSUPPORTED {
                     self.commands_refused = self.commands_refused.wrapping_add(1);
@@ -629,10 +638,11 @@ impl Endpoint {
         };
     }
 
-    /// Answers a [`LinkEvent::Command`] with the flight stack's decision.
-    pub fn acknowledge(
+    /// Answers a [`LinkEvent::Command`] with the flight stack's decision, or a
+    /// [`LinkEvent::Geodetic`] with the vehicle's.
+    pub fn acknowledge<T: Copy>(
         &mut self,
-        pending: PendingCommand,
+        pending: Pending<T>,
         decision: CommandDecision,
     ) -> Result<(), TxFull> {
         let ack = pending.resolve(decision);

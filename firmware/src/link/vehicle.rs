@@ -167,8 +167,11 @@ pub struct Vehicle<P = FlightStack> {
     depth_m: f32,
     /// Where the local frame sits on the earth (GLOBAL_POSITION_INT, GPS_GLOBAL_ORIGIN).
     origin: GeoOrigin,
-    /// Where the vehicle was last armed (the origin before that): HOME_POSITION.
+    /// Where the vehicle was last armed (the origin before that), or where
+    /// MAV_CMD_DO_SET_HOME put it: HOME_POSITION.
     home: Home,
+    /// Whether MAV_CMD_DO_SET_HOME set the home (arming keeps it then, until a reboot).
+    home_set_by_command: bool,
     /// The range sweep being sent as DISTANCE_SENSOR.
     sweep: distance::PendingSweep,
 }
@@ -197,6 +200,7 @@ impl<P: FlightProgram> Vehicle<P> {
             depth_m: 0.0,
             origin: GeoOrigin::DEFAULT,
             home: Home::origin(&GeoOrigin::DEFAULT),
+            home_set_by_command: false,
             sweep: distance::PendingSweep::default(),
         }
     }
@@ -295,6 +299,7 @@ impl<P: FlightProgram> Vehicle<P> {
             };
             match event {
                 LinkEvent::Command(pending) => self.command(pending),
+                LinkEvent::Geodetic(pending) => self.geodetic_command(pending),
                 LinkEvent::MissionUploaded => {
                     self.commander.mission_replaced();
                     let _dropped = self
@@ -504,14 +509,9 @@ impl<P: FlightProgram> Vehicle<P> {
             match *event {
                 Event::State(state) => self.set_state(flight_state(state)),
                 Event::Armed => {
-                    // Home is where the vehicle arms (a position beyond the map keeps the old).
-                    let position = self.snapshot().position;
-                    if let Ok(home) = Home::at(&self.origin, position) {
-                        self.home = home;
-                        self.endpoint.set_geodetic(super::mission::Geodetic {
-                            origin: self.origin,
-                            home,
-                        });
+                    // Home is where the vehicle arms, unless a ground station set it.
+                    if !self.home_set_by_command {
+                        self.move_home_here();
                     }
                     self.report("armed");
                 }
