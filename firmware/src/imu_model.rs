@@ -19,7 +19,6 @@
 use crate::hal::ImuSample;
 use crate::math::{Quat, Vec3, rotate_inverse};
 use crate::params::VehicleModel;
-use shared::Medium;
 
 /// First-order lag of the rotors' thrust behind their command, s
 /// (`shared::vehicle::MOTOR_TIME_CONSTANT`, the motors' speed time constant).
@@ -221,14 +220,8 @@ fn angular_acceleration(
     rates: &Vec3,
     water_fraction: f32,
 ) -> Vec3 {
-    let f = f64::from(water_fraction.clamp(0.0, 1.0));
     let inertia = Vec3::from(model.inertia);
-    let drag = |air: f64, water: f64| (air + (water - air) * f) as f32;
-    let (a, w) = (
-        shared::vehicle::ATTITUDE_DRAG_AIR,
-        shared::vehicle::ATTITUDE_DRAG_WATER,
-    );
-    let rotational_drag = Vec3::new(drag(a[0], w[0]), drag(a[1], w[1]), drag(a[2], w[2]));
+    let rotational_drag = Vec3::from(model.medium_terms(water_fraction).attitude_drag);
     let gyroscopic = -rates.cross(&inertia.component_mul(rates));
     let damping = -rotational_drag.component_mul(rates);
     (moment + gyroscopic + damping).component_div(&inertia)
@@ -239,16 +232,15 @@ fn angular_acceleration(
 /// drag on the estimated velocity, per unit mass. The model IMU's accelerometer, and the
 /// reference the step observer (`crate::control::disturbance`) compares the real one with.
 pub fn specific_force(model: &VehicleModel, inputs: &ModelInputs<'_>) -> Vec3 {
-    let f = f64::from(inputs.water_fraction.clamp(0.0, 1.0));
-    let buoyancy_factor = Medium::blended_buoyancy_factor(f) as f32;
+    let medium = model.medium_terms(inputs.water_fraction);
     let lift_inertial = Vec3::new(
         0.0,
         0.0,
-        -(1.0 - buoyancy_factor) * model.mass * model.gravity,
+        -(1.0 - medium.buoyancy_factor) * model.mass * model.gravity,
     );
     let lift = rotate_inverse(inputs.attitude, &lift_inertial);
     let body_velocity = rotate_inverse(inputs.attitude, inputs.velocity);
-    let density = Medium::blended_density(f) as f32;
+    let density = medium.density;
     let area = Vec3::from(model.drag_area);
     let body_drag = -(area
         .component_mul(&body_velocity.abs())

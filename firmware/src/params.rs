@@ -29,6 +29,36 @@ pub struct VehicleModel {
     pub rotor_plane_height: f32,
     /// Ratio `K_Q / K_T` = `C_Q R / C_T`, m: the same in both media.
     pub torque_per_thrust: f32,
+    /// The hull's medium terms in air and in water (`shared`'s constants as `f32`).
+    pub media: [MediumTerms; 2],
+}
+
+/// The terms of the medium around the hull that the model IMU and the step observer use on
+/// every tick, in `f32`: the Cortex-M4F's FPU is single precision and `f64` is a software
+/// routine there (issue 14). Taken once from `shared`'s `f64` constants, one place for each.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MediumTerms {
+    /// Fluid density, kg/m^3 (`shared::Medium::density`).
+    pub density: f32,
+    /// Buoyancy factor `b`: the motors carry `b m g` (`shared::Medium::buoyancy_factor`).
+    pub buoyancy_factor: f32,
+    /// Rotational drag per body axis, N m s/rad (`shared::vehicle::ATTITUDE_DRAG_*`).
+    pub attitude_drag: [f32; 3],
+}
+
+impl MediumTerms {
+    /// The terms of `medium`.
+    pub fn of(medium: Medium) -> Self {
+        let drag = match medium {
+            Medium::Air => shared::vehicle::ATTITUDE_DRAG_AIR,
+            Medium::Water => shared::vehicle::ATTITUDE_DRAG_WATER,
+        };
+        MediumTerms {
+            density: medium.density() as f32,
+            buoyancy_factor: medium.buoyancy_factor() as f32,
+            attitude_drag: drag.map(|d| d as f32),
+        }
+    }
 }
 
 impl VehicleModel {
@@ -55,6 +85,24 @@ impl VehicleModel {
             rotor_yaw_signs,
             rotor_plane_height: v::ROTOR_PLANE_HEIGHT as f32,
             torque_per_thrust: (air.k_q / air.k_t) as f32,
+            media: Medium::ALL.map(MediumTerms::of),
+        }
+    }
+
+    /// The medium terms of a hull with `water_fraction` of it submerged: air's and water's
+    /// blended linearly, as `shared::Medium`'s blends do, in `f32`.
+    pub fn medium_terms(&self, water_fraction: f32) -> MediumTerms {
+        let f = water_fraction.clamp(0.0, 1.0);
+        let [air, water] = &self.media;
+        let blend = |a: f32, w: f32| a + f * (w - a);
+        let mut attitude_drag = air.attitude_drag;
+        for (d, w) in attitude_drag.iter_mut().zip(water.attitude_drag) {
+            *d = blend(*d, w);
+        }
+        MediumTerms {
+            density: blend(air.density, water.density),
+            buoyancy_factor: blend(air.buoyancy_factor, water.buoyancy_factor),
+            attitude_drag,
         }
     }
 
@@ -247,6 +295,30 @@ mod tests {
         assert_eq!(m.mass, 3.865);
         assert_eq!(m.inertia, [0.0165, 0.0324, 0.0385]);
         assert!((m.torque_per_thrust - 0.00118 * 0.1905 / 0.0103).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_f32_medium_terms_are_shared_s_blends_to_f32_rounding() {
+        let m = VehicleModel::aqwua();
+        for f in [0.0f32, 0.1, 0.25, 0.5, 0.75, 0.999, 1.0, -1.0, 2.0] {
+            let terms = m.medium_terms(f);
+            let g = f64::from(f);
+            let close = |a: f32, b: f64| (f64::from(a) - b).abs() <= 1e-6 * b.abs().max(1.0);
+            assert!(close(terms.density, Medium::blended_density(g)), "{f}");
+            let b = Medium::blended_buoyancy_factor(g);
+            assert!(close(terms.buoyancy_factor, b), "{f}");
+            let c = g.clamp(0.0, 1.0);
+            let (air, water) = (
+                shared::vehicle::ATTITUDE_DRAG_AIR,
+                shared::vehicle::ATTITUDE_DRAG_WATER,
+            );
+            for axis in 0..3 {
+                let d = air[axis] + c * (water[axis] - air[axis]);
+                assert!(close(terms.attitude_drag[axis], d), "{f} axis {axis}");
+            }
+        }
+        assert_eq!(m.medium_terms(0.0), MediumTerms::of(Medium::Air));
+        assert_eq!(m.medium_terms(1.0), MediumTerms::of(Medium::Water));
     }
 
     #[test]
