@@ -118,16 +118,6 @@ pub const MODELLED_KP_BOOST: f32 = 5.0;
 /// (0.2 rad/s was 7.6 deg in the 3 s air dropout); with Kp 1.5 the error dynamics are
 /// damped 1.06, as the inconsistency boost's.
 pub const MODELLED_KI_BOOST: f32 = 10.0;
-/// While the IMU samples are modelled, a heading window corrects the heading only when the
-/// odometry's horizontal velocity change and the model's agree in magnitude within this
-/// ratio (either way). A heading error turns the velocity change and keeps its length; a
-/// modelled change of the wrong length comes from a model error (a damaged rotor's missing
-/// thrust, a tilt error), whose direction says nothing about the heading. Measured on the
-/// 2 m air legs (`sitl/tests/sensor_loss.rs`): without the gate the heading windows turned a
-/// 3 s IMU dropout with a rotor 20 % weak from 0.72 m off the leg into 7.8 m; with it every
-/// weak-rotor row is as without modelled heading windows, and soak mission 136 (the IMU frozen
-/// 14.6 s in air, the heading unobserved: it turned 87 deg into the wall) reaches its goal.
-pub const MODELLED_HEADING_MAGNITUDE_RATIO: f32 = 0.75;
 /// Bias snapshot rotation period, s: the older snapshot is one to two periods old.
 pub const BIAS_SNAPSHOT_PERIOD_S: f32 = 1.0;
 
@@ -422,7 +412,9 @@ impl Estimator {
             self.odometry_acceleration += (raw - self.odometry_acceleration) * alpha;
         }
         self.last_odometry_velocity = Some(v);
-        self.correct_heading(&v);
+        if self.modelled_gyro_bias.is_none() {
+            self.correct_heading(&v);
+        }
         let (sp, sv) = (
             self.config.odometry_position_sigma,
             self.config.odometry_velocity_sigma,
@@ -521,11 +513,8 @@ impl Estimator {
     /// Whether the IMU samples [`Self::predict`] gets are modelled (`crate::imu_model`, the
     /// IMU lost). While they are, the Mahony gains are [`MODELLED_KP_BOOST`] and
     /// [`MODELLED_KI_BOOST`] times the normal ones, its integral learns the model's rate
-    /// error in place of the gyro bias (kept aside and given back when the IMU returns), the
-    /// consistency monitor does not run on them, and a heading window corrects the heading
-    /// only when the model's velocity change has the odometry's length
-    /// ([`MODELLED_HEADING_MAGNITUDE_RATIO`]): without the IMU nothing else observes the
-    /// heading in air, and a heading error of tens of degrees turns the position loop's force.
+    /// error in place of the gyro bias (kept aside and given back when the IMU returns), and
+    /// neither the consistency monitor nor the heading windows run on them.
     pub fn set_imu_modelled(&mut self, modelled: bool) {
         match (modelled, self.modelled_gyro_bias) {
             (true, None) => self.modelled_gyro_bias = Some(self.gyro_bias),
@@ -604,9 +593,7 @@ impl Estimator {
 
     /// Closes a heading window at the odometry velocity `v` once it is long enough: the angle
     /// about the vertical from the IMU's horizontal velocity change to the odometry's is the
-    /// heading error; a fraction of it turns the attitude about the inertial vertical (with
-    /// modelled IMU samples only when the two changes' lengths agree,
-    /// [`MODELLED_HEADING_MAGNITUDE_RATIO`]). (The
+    /// heading error; a fraction of it turns the attitude about the inertial vertical. (The
     /// vertical gyro bias is left alone: its drift, 0.1 deg/s, is small against the correction,
     /// and an integral on these noisy windows wandered by 2 deg/s.)
     fn correct_heading(&mut self, v: &Vec3) {
@@ -629,13 +616,7 @@ impl Estimator {
         let predicted = window.predicted_change;
         let (mx, my, px, py) = (measured.x, measured.y, predicted.x, predicted.y);
         let min = self.config.heading_min_velocity_change;
-        let (measured_norm, predicted_norm) = (libm::hypotf(mx, my), libm::hypotf(px, py));
-        if measured_norm < min || predicted_norm < min {
-            return;
-        }
-        let ratio = measured_norm / predicted_norm;
-        let agree = MODELLED_HEADING_MAGNITUDE_RATIO..=1.0 / MODELLED_HEADING_MAGNITUDE_RATIO;
-        if self.modelled_gyro_bias.is_some() && !agree.contains(&ratio) {
+        if libm::hypotf(mx, my) < min || libm::hypotf(px, py) < min {
             return;
         }
         let error = libm::atan2f(px * my - py * mx, px * mx + py * my);
@@ -724,14 +705,6 @@ mod tests {
     /// A level vehicle accelerating back and forth along x at 0.5 m/s^2, with odometry every
     /// 20 ms; the estimator's heading starts `yaw_error` rad away from the truth (yaw 0).
     fn heading_after_shuttling(yaw_error: f32, accelerate: bool, seconds: u32) -> f32 {
-        shuttle(yaw_error, accelerate, seconds, None)
-    }
-
-    /// [`heading_after_shuttling`]; with `modelled: Some(scale)` the IMU samples are the
-    /// model's (`Estimator::set_imu_modelled`), their horizontal specific force `scale`
-    /// times the truth, and the accelerometer's attitude correction is off (its cross
-    /// product turns the heading too while accelerating), so the heading windows alone act.
-    fn shuttle(yaw_error: f32, accelerate: bool, seconds: u32, modelled: Option<f32>) -> f32 {
         let mut e = Estimator::new(EstimatorConfig::default());
         let rest = ImuSample {
             gyro: [0.0; 3],
@@ -740,11 +713,6 @@ mod tests {
         e.predict(&rest, 0.001, 9.81);
         e.fuse_odometry(&OdometrySample::default(), 0.02);
         e.attitude = yaw_quaternion(yaw_error);
-        e.set_imu_modelled(modelled.is_some());
-        if modelled.is_some() {
-            e.set_accelerometer_reference(AccelerometerReference::Off);
-        }
-        let scale = modelled.unwrap_or(1.0);
         let (mut position, mut velocity) = (0.0f32, 0.0f32);
         for step in 1..=seconds * 1000 {
             // +a for 2 s, -a for 2 s: the velocity shuttles between 0 and 1 m/s.
@@ -756,7 +724,7 @@ mod tests {
             e.predict(
                 &ImuSample {
                     gyro: [0.0; 3],
-                    accel: [a * scale, 0.0, -9.81],
+                    accel: [a, 0.0, -9.81],
                 },
                 0.001,
                 9.81,
@@ -783,27 +751,6 @@ mod tests {
         // Hovering says nothing about the heading: it is left where it was.
         let yaw = heading_after_shuttling(0.8, false, 30);
         assert!((yaw - 0.8).abs() < 1e-3, "hover moved the heading to {yaw}");
-    }
-
-    #[test]
-    fn modelled_samples_correct_the_heading_only_when_their_velocity_change_has_the_right_length() {
-        // The model's force of the right length (10 % off): the heading is corrected.
-        for scale in [1.0, 1.1] {
-            let yaw = shuttle(0.8, true, 30, Some(scale));
-            assert!(yaw.abs() < 0.01, "scale {scale}: heading error left {yaw}");
-        }
-        // 60 % too long or 40 % too short: a model error, the heading is left alone...
-        for scale in [1.6, 0.6] {
-            let yaw = shuttle(0.8, true, 30, Some(scale));
-            assert!(
-                (yaw - 0.8).abs() < 1e-3,
-                "scale {scale}: heading moved to {yaw}"
-            );
-        }
-        // ...while a real IMU's force of the same length error still corrects it (its
-        // direction is the vehicle's).
-        let yaw = shuttle(0.8, true, 30, None);
-        assert!(yaw.abs() < 0.01, "{yaw}");
     }
 
     #[test]

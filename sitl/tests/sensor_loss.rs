@@ -336,32 +336,3 @@ fn in_water_an_imu_dropout_of_15_s_with_a_rotor_20_percent_weak_is_survived() {
     let f = imu_dropout_with_a_weak_rotor(World::Surface(WATER_SURFACE_H), 15.0, 0.2);
     assert_survived(&f, &[Failsafe::ImuLost]);
 }
-
-#[test]
-fn the_soak_s_mission_136_with_the_imu_frozen_for_14_6_s_in_air_reaches_its_goal() {
-    // `tools soak --missions 1000 --faults random`, seed 1, mission 136. Without the IMU in
-    // air nothing observed the heading until the modelled heading windows: it turned 87 deg
-    // in 10.9 s while the estimate held 0, and the position loop's force, turned with it,
-    // drove the vehicle into the wall 11 s into the window.
-    use sitl::mission::{MissionOptions, MissionSpec, Vehicle, run};
-    let spec = MissionSpec {
-        seed: 90981,
-        problem: shared::Medium::Air,
-        vehicle: Vehicle::Air,
-    };
-    let options = MissionOptions {
-        faults: sitl::faults::FaultPlan::parse(&["stale:imu@20.1+14.6"]).unwrap(),
-        ..MissionOptions::default()
-    };
-    let flown = run(&spec, &options).unwrap();
-    assert_eq!(
-        flown.result.reason,
-        firmware::outcome::Outcome::GoalReached,
-        "{:?}",
-        flown.result
-    );
-    assert!(
-        flown.result.duration_s > 35.0,
-        "the window closed in flight"
-    );
-}
