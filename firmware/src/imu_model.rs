@@ -81,6 +81,9 @@ pub struct ModelInputs<'a> {
     pub attitude: &'a Quat,
     /// Estimated inertial velocity, m/s.
     pub velocity: &'a Vec3,
+    /// Estimated body rates, rad/s: the gyroscopic and damping terms of the model's rates
+    /// are taken at them ([`ModelImu::sample`]).
+    pub body_rates: &'a Vec3,
     /// Submerged fraction of the hull.
     pub water_fraction: f32,
 }
@@ -177,7 +180,8 @@ impl ModelImu {
         }
         let [_, mx, my, mz] = inputs.command;
         let moment = Vec3::new(mx, my, mz) + self.moment_bias;
-        let predicted = angular_acceleration(model, &moment, rates, inputs.water_fraction);
+        let f = inputs.water_fraction;
+        let predicted = angular_acceleration(model, &moment, rates, rates, f);
         let innovation = rates - self.observed_rates;
         let wn = MOMENT_OBSERVER_RAD_S;
         let inertia = Vec3::from(model.inertia);
@@ -196,7 +200,14 @@ impl ModelImu {
     pub fn sample(&mut self, model: &VehicleModel, inputs: &ModelInputs<'_>, dt: f32) -> ImuSample {
         let [_, mx, my, mz] = inputs.command;
         let moment = Vec3::new(mx, my, mz) + self.moment_bias;
-        let angular = angular_acceleration(model, &moment, &self.rates, inputs.water_fraction);
+        // The gyroscopic term at the estimated rates, not the model's own: the model
+        // integrates open loop, and a rate offset it carries from its start (which the
+        // estimator learns as a bias) makes a gyroscopic moment that is not there (soak
+        // mission 136: -0.34 and 0.16 rad/s of roll and pitch made 8.6e-4 N m of yaw, which
+        // the attitude loop cancelled on the real vehicle and so spun it up). The drag damps
+        // the model's own rates, as the water damps the vehicle's: the offset decays with it.
+        let (rates, f) = (self.rates, inputs.water_fraction);
+        let angular = angular_acceleration(model, &moment, &rates, inputs.body_rates, f);
         self.rates += angular * dt;
         if !self.rates.iter().all(|c| c.is_finite()) {
             self.rates = Vec3::zeros();
@@ -212,17 +223,19 @@ impl ModelImu {
 }
 
 /// Euler's equations: the body's angular acceleration, rad/s^2, under `moment` (N m) at body
-/// rates `rates`, with the gyroscopic term and the medium's rotational drag (blended by the
-/// submerged fraction).
+/// rates `rates`, with the gyroscopic term taken at `gyroscopic_rates` and the medium's
+/// rotational drag (blended by the submerged fraction) at `rates`.
 fn angular_acceleration(
     model: &VehicleModel,
     moment: &Vec3,
     rates: &Vec3,
+    gyroscopic_rates: &Vec3,
     water_fraction: f32,
 ) -> Vec3 {
     let inertia = Vec3::from(model.inertia);
     let rotational_drag = Vec3::from(model.medium_terms(water_fraction).attitude_drag);
-    let gyroscopic = -rates.cross(&inertia.component_mul(rates));
+    let w = gyroscopic_rates;
+    let gyroscopic = -w.cross(&inertia.component_mul(w));
     let damping = -rotational_drag.component_mul(rates);
     (moment + gyroscopic + damping).component_div(&inertia)
 }
@@ -255,16 +268,21 @@ mod tests {
     use super::*;
     use crate::math::quat_from_wxyz;
 
+    /// The model driven by `command` at the estimate `attitude`, `velocity` and `body_rates`
+    /// (the model's own rates in the tests that fly the model alone: with the IMU lost the
+    /// estimate's rates are the model's less the bias the estimator learns).
     fn inputs<'a>(
         command: [f32; 4],
         attitude: &'a Quat,
         velocity: &'a Vec3,
+        body_rates: &'a Vec3,
         water_fraction: f32,
     ) -> ModelInputs<'a> {
         ModelInputs {
             command,
             attitude,
             velocity,
+            body_rates,
             water_fraction,
         }
     }
@@ -277,7 +295,7 @@ mod tests {
         let command = [30.0, 0.01, 0.0, 0.0];
         imu.begin(&Vec3::zeros(), &Vec3::zeros());
         for _ in 0..100 {
-            imu.sample(&model, &inputs(command, &q, &v, 0.0), 1e-3);
+            imu.sample(&model, &inputs(command, &q, &v, &imu.rates(), 0.0), 1e-3);
         }
         // 0.1 s at 0.01 / 0.0165 rad/s^2, less the (tiny) air drag.
         let expected = 0.01 / model.inertia[0] * 0.1;
@@ -299,14 +317,19 @@ mod tests {
         let (q, v) = (Quat::identity(), Vec3::zeros());
         let command = [30.0, 0.05, 0.0, 0.0];
         for _ in 0..2000 {
-            imu.learn(&model, &inputs(command, &q, &v, 0.0), &Vec3::zeros(), 1e-3);
+            imu.learn(
+                &model,
+                &inputs(command, &q, &v, &Vec3::zeros(), 0.0),
+                &Vec3::zeros(),
+                1e-3,
+            );
         }
         let b = imu.moment_bias();
         assert!((b.x + 0.05).abs() < 0.0025, "{b:?}");
         assert!(b.y.abs() < 1e-6 && b.z.abs() < 1e-6, "{b:?}");
         imu.begin(&Vec3::zeros(), &Vec3::zeros());
         for _ in 0..1000 {
-            imu.sample(&model, &inputs(command, &q, &v, 0.0), 1e-3);
+            imu.sample(&model, &inputs(command, &q, &v, &imu.rates(), 0.0), 1e-3);
         }
         // Without the bias 1 s of 0.05 N m would spin it up to 3 rad/s.
         assert!(imu.rates().norm() < 0.15, "{:?}", imu.rates());
@@ -321,7 +344,7 @@ mod tests {
         for _ in 0..5000 {
             imu.learn(
                 &model,
-                &inputs([30.0, 50.0, 0.0, 0.0], &q, &v, 0.0),
+                &inputs([30.0, 50.0, 0.0, 0.0], &q, &v, &Vec3::zeros(), 0.0),
                 &Vec3::zeros(),
                 1e-3,
             );
@@ -330,13 +353,18 @@ mod tests {
         let nan = Vec3::new(f32::NAN, 0.0, 0.0);
         imu.learn(
             &model,
-            &inputs([30.0, 0.0, 0.0, 0.0], &q, &v, 0.0),
+            &inputs([30.0, 0.0, 0.0, 0.0], &q, &v, &Vec3::zeros(), 0.0),
             &nan,
             1e-3,
         );
         assert!((imu.moment_bias().x + MOMENT_BIAS_LIMIT_NM).abs() < 1e-6);
         let command = [30.0, f32::NAN, 0.0, 0.0];
-        imu.learn(&model, &inputs(command, &q, &v, 0.0), &Vec3::zeros(), 1e-3);
+        imu.learn(
+            &model,
+            &inputs(command, &q, &v, &Vec3::zeros(), 0.0),
+            &Vec3::zeros(),
+            1e-3,
+        );
         assert_eq!(imu.moment_bias(), Vec3::zeros());
     }
 
@@ -348,10 +376,48 @@ mod tests {
         let command = [28.0, 0.0, 0.0, 0.0];
         imu.begin(&Vec3::new(0.5, 0.0, 0.0), &Vec3::zeros());
         for _ in 0..500 {
-            imu.sample(&model, &inputs(command, &q, &v, 1.0), 1e-3);
+            imu.sample(&model, &inputs(command, &q, &v, &imu.rates(), 1.0), 1e-3);
         }
         // Time constant J / c = 0.0165 / 0.12 = 0.14 s: after 0.5 s under 3 % is left.
         assert!(imu.rates().x.abs() < 0.03 * 0.5, "{:?}", imu.rates());
+    }
+
+    #[test]
+    fn a_rate_offset_of_the_model_makes_no_gyroscopic_moment_when_the_estimate_is_still() {
+        // Soak mission 136: the model started from rates 3 ms old in a hard turn and carried
+        // (-0.34, 0.16, 0) rad/s of roll and pitch while the vehicle (and the estimate, the
+        // estimator having learnt the offset as a bias) was still. The gyroscopic term on the
+        // model's own rates would yaw it at -w_x w_y (J_y - J_x) / J_z = 0.0225 rad/s^2.
+        let model = VehicleModel::aqwua();
+        let mut imu = ModelImu::new();
+        let (q, v, still) = (Quat::identity(), Vec3::zeros(), Vec3::zeros());
+        imu.begin(&Vec3::new(-0.34, 0.16, 0.0), &Vec3::zeros());
+        for _ in 0..1000 {
+            imu.sample(
+                &model,
+                &inputs([38.0, 0.0, 0.0, 0.0], &q, &v, &still, 0.0),
+                1e-3,
+            );
+        }
+        assert!(imu.rates().z.abs() < 1e-4, "{:?}", imu.rates());
+        // The offset itself stays (in air nothing damps it); the estimator carries it.
+        assert!((imu.rates().x + 0.34).abs() < 0.01, "{:?}", imu.rates());
+        // At rates the estimate shares, the term is there: Euler's equations are unchanged.
+        let mut turning = ModelImu::new();
+        let w = Vec3::new(-0.34, 0.16, 0.0);
+        turning.begin(&w, &Vec3::zeros());
+        turning.sample(
+            &model,
+            &inputs([38.0, 0.0, 0.0, 0.0], &q, &v, &w, 0.0),
+            1e-3,
+        );
+        let j = model.inertia;
+        let expected = -w.x * w.y * (j[1] - j[0]) / j[2] * 1e-3;
+        assert!(
+            (turning.rates().z - expected).abs() < 1e-3 * expected.abs(),
+            "{:?}",
+            turning.rates()
+        );
     }
 
     #[test]
@@ -363,7 +429,7 @@ mod tests {
         let hover = model.mass * model.gravity;
         let command = [hover, 0.0, 0.0, 0.0];
         imu.begin(&Vec3::zeros(), &b);
-        let air = imu.sample(&model, &inputs(command, &tilt, &v, 0.0), 1e-3);
+        let air = imu.sample(&model, &inputs(command, &tilt, &v, &imu.rates(), 0.0), 1e-3);
         assert!((air.accel[2] + model.gravity).abs() < 1e-4, "{air:?}");
         assert!(air.accel[0].abs() < 1e-6 && air.accel[1].abs() < 1e-6);
         assert!((Vec3::from(air.gyro) - b).norm() < 1e-7);
@@ -371,7 +437,11 @@ mod tests {
         // frame, so it has a body y component under a roll.
         let water_command = [0.75 * hover, 0.0, 0.0, 0.0];
         imu.begin(&Vec3::zeros(), &b);
-        let wet = imu.sample(&model, &inputs(water_command, &tilt, &v, 1.0), 1e-3);
+        let wet = imu.sample(
+            &model,
+            &inputs(water_command, &tilt, &v, &imu.rates(), 1.0),
+            1e-3,
+        );
         let lift = 0.25 * model.gravity;
         let expected_y = -lift * libm::sinf(0.2);
         assert!((wet.accel[1] - expected_y).abs() < 1e-3, "{wet:?}");

@@ -336,3 +336,32 @@ fn in_water_an_imu_dropout_of_15_s_with_a_rotor_20_percent_weak_is_survived() {
     let f = imu_dropout_with_a_weak_rotor(World::Surface(WATER_SURFACE_H), 15.0, 0.2);
     assert_survived(&f, &[Failsafe::ImuLost]);
 }
+
+#[test]
+fn the_soak_s_mission_136_with_the_imu_frozen_for_14_6_s_in_air_reaches_its_goal() {
+    // `tools soak --missions 1000 --faults random`, seed 1, mission 136, and two windows
+    // opening beside it. The model IMU's gyroscopic term on its own rates (a rate offset it
+    // carried from its start in a hard turn) made a yaw moment that was not there; the
+    // attitude loop cancelled it on the real vehicle and turned the heading 87 deg into the
+    // wall 11 s into the window.
+    use sitl::mission::{MissionOptions, MissionSpec, Vehicle, run};
+    let spec = MissionSpec {
+        seed: 90981,
+        problem: shared::Medium::Air,
+        vehicle: Vehicle::Air,
+    };
+    for window in ["stale:imu@20.1+14.6", "stale:imu@20.05+14.6", "stale:imu@20.15+14.6"] {
+        let options = MissionOptions {
+            faults: sitl::faults::FaultPlan::parse(&[window]).unwrap(),
+            ..MissionOptions::default()
+        };
+        let flown = run(&spec, &options).unwrap();
+        assert_eq!(
+            flown.result.reason,
+            firmware::outcome::Outcome::GoalReached,
+            "{window}: {:?}",
+            flown.result
+        );
+        assert!(flown.result.duration_s > 35.0, "{window}: the window closed in flight");
+    }
+}

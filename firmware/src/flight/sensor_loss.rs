@@ -27,6 +27,7 @@ impl FlightStack {
             command: self.delivered_command(),
             attitude: &estimate.attitude,
             velocity: &estimate.velocity,
+            body_rates: &estimate.body_rates,
             water_fraction: self.body_water_fraction,
         };
         if self.mode != FlightMode::Disarmed {
@@ -85,6 +86,7 @@ impl FlightStack {
                 command,
                 attitude: &estimate.attitude,
                 velocity: &estimate.velocity,
+                body_rates: &estimate.body_rates,
                 water_fraction: self.body_water_fraction,
             },
             dt,
