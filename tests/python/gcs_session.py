@@ -61,8 +61,14 @@ def discovery(conn, command):
     if command(request, 300).result != 0:
         fail("PROTOCOL_VERSION request refused")
     wait(conn, "UNKNOWN_300")
-    if command(request, 33).result != mavutil.mavlink.MAV_RESULT_UNSUPPORTED:
-        fail("GLOBAL_POSITION_INT request not unsupported")
+    # Any streamed message on request (HOME_POSITION: MAVSDK asks for it until it has home);
+    # RC_CHANNELS is not streamed (no radio).
+    if command(request, mavutil.mavlink.MAVLINK_MSG_ID_HOME_POSITION).result != 0:
+        fail("HOME_POSITION request refused")
+    wait(conn, "HOME_POSITION")
+    if command(request, mavutil.mavlink.MAVLINK_MSG_ID_RC_CHANNELS).result != \
+            mavutil.mavlink.MAV_RESULT_UNSUPPORTED:
+        fail("RC_CHANNELS request not unsupported")
     payload = [0] * 251
     payload[3] = 3  # ListDirectory
     conn.mav.file_transfer_protocol_send(0, 1, 1, payload)

@@ -1,6 +1,8 @@
 //! What ground stations ask before and beside flying: PING and TIMESYNC answers, the MAVFTP
-//! NAK (no file server here, so clients fall back at once), and AUTOPILOT_VERSION and
-//! PROTOCOL_VERSION for MAV_CMD_REQUEST_MESSAGE. Pure functions from a request to its reply.
+//! NAK (no file server here, so clients fall back at once), and what MAV_CMD_REQUEST_MESSAGE
+//! may ask for: AUTOPILOT_VERSION, PROTOCOL_VERSION, the modes, MESSAGE_INTERVAL and one
+//! message of any stream (HOME_POSITION, which MAVSDK asks for until it has home, as the
+//! message's spec says). Pure functions from a request to its reply.
 //!
 //! PING and PROTOCOL_VERSION are deprecated in MAVLink's common set, but MAVProxy, pymavlink
 //! and QGroundControl still send PING and ask for PROTOCOL_VERSION, so both are answered.
@@ -25,6 +27,8 @@ pub enum Requested {
     Modes(core::ops::RangeInclusive<u8>),
     /// MESSAGE_INTERVAL of this message id.
     Interval(u32),
+    /// One message of this stream ([`super::streams::STREAMS`]), with the next telemetry round.
+    Stream(u32),
     /// AVAILABLE_MODES of an index that is no mode, or MESSAGE_INTERVAL of no message id
     /// (denied).
     NoSuchMode,
@@ -56,7 +60,9 @@ impl Requested {
                 crate::math::whole_number(index, u32::MAX).map_or(Self::NoSuchMode, Self::Interval),
             )
         } else {
-            None
+            crate::math::whole_number(id, u32::MAX)
+                .filter(|&id| super::streams::StreamTable::is_streamed(id))
+                .map(Self::Stream)
         }
     }
 }

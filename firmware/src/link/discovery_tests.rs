@@ -126,7 +126,8 @@ fn request_message_answers_the_version_messages_and_refuses_others() {
         matches!(m.get(1), Some(MavMessage::PROTOCOL_VERSION(p)) if p.version == 200 && p.min_version == 100),
         "{m:?}"
     );
-    v.receive(&frame(&command_int(request, 33.0)));
+    // RC_CHANNELS: this vehicle has no radio, so nothing streams it.
+    v.receive(&frame(&command_int(request, 65.0)));
     assert_eq!(
         acks(&drain(&mut v)),
         [(request, MavResult::MAV_RESULT_UNSUPPORTED)]

@@ -533,8 +533,9 @@ impl Endpoint {
 
     /// MAV_CMD_REQUEST_MESSAGE (param1 the message id): acknowledged, then the message, for
     /// AUTOPILOT_VERSION, PROTOCOL_VERSION, CURRENT_MODE, AVAILABLE_MODES (param2 the mode
-    /// index from 1, or 0 for every mode; another index is denied) and MESSAGE_INTERVAL
-    /// (param2 the message id); UNSUPPORTED for any other message.
+    /// index from 1, or 0 for every mode; another index is denied), MESSAGE_INTERVAL
+    /// (param2 the message id) and every streamed message (sent with the next telemetry
+    /// round, even while its stream is off); UNSUPPORTED for any other message.
     fn request_message(&mut self, request: &CommandRequest, sender: (u8, u8)) {
         let [id, index, ..] = request.params;
         let Some(reply) = discovery::Requested::of(id, index) else {
@@ -572,6 +573,10 @@ impl Endpoint {
             discovery::Requested::Interval(message) => {
                 self.encoder.send(&self.streams.interval(message as f32))
             }
+            discovery::Requested::Stream(message) => {
+                self.streams.request_once(message);
+                Ok(())
+            }
             discovery::Requested::NoSuchMode => Ok(()),
         };
     }
@@ -605,6 +610,12 @@ impl Endpoint {
     /// True when telemetry stream `id` is due at `now_us` (see [`streams::StreamTable::due`]).
     pub fn stream_due(&mut self, id: u32, now_us: u64) -> bool {
         self.streams.due(id, now_us)
+    }
+
+    /// One message of stream `id` with the next telemetry round, whatever its rate (home
+    /// moved, say); false when `id` is not streamed.
+    pub fn send_stream_once(&mut self, id: u32) -> bool {
+        self.streams.request_once(id)
     }
 
     /// Queues a COMMAND_ACK; one that does not fit counts its command as dropped.

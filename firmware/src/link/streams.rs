@@ -8,7 +8,9 @@
 //! [`MAX_STREAM_HZ`]: a shorter interval is accepted and set to [`MIN_INTERVAL_US`] (the
 //! MESSAGE_INTERVAL answer says what is in force). A message that is not streamed, or an
 //! interval that is not a whole number of microseconds, is denied. The intervals are not
-//! persisted: each boot starts at the defaults. Pure and heap-free.
+//! persisted: each boot starts at the defaults. Any streamed message can also be asked for once
+//! ([`StreamTable::request_once`]: MAV_CMD_REQUEST_MESSAGE, or the vehicle when home moves):
+//! it is then due at the next round, even while its stream is off. Pure and heap-free.
 
 use shared::mavlink::MessageData;
 use shared::mavlink::aqwua::{
@@ -94,6 +96,8 @@ struct Entry {
     interval_us: Option<u32>,
     /// When next due, us of sensor time.
     next_us: u64,
+    /// Asked for once (MAV_CMD_REQUEST_MESSAGE): due at the next round whatever the interval.
+    once: bool,
 }
 
 /// The rates in force and when each stream is next due.
@@ -122,6 +126,7 @@ impl StreamTable {
         let mut entries = [Entry {
             interval_us: None,
             next_us: 0,
+            once: false,
         }; STREAM_COUNT];
         for (entry, spec) in entries.iter_mut().zip(STREAMS.iter()) {
             entry.interval_us = Some(default_interval_us(spec));
@@ -129,17 +134,19 @@ impl StreamTable {
         Self { entries }
     }
 
-    /// True when stream `id` is due at `now_us`; schedules its next time (missed periods
-    /// are skipped). An unknown or disabled stream is never due.
+    /// True when stream `id` is due at `now_us` (or was asked for once since the last
+    /// round); schedules its next time (missed periods are skipped). An unknown stream is
+    /// never due, a disabled one only when asked for.
     pub fn due(&mut self, id: u32, now_us: u64) -> bool {
         let Some(entry) = index_of(id).and_then(|i| self.entries.get_mut(i)) else {
             return false;
         };
+        let once = core::mem::take(&mut entry.once);
         let Some(period) = entry.interval_us.map(u64::from) else {
-            return false;
+            return once;
         };
         if now_us < entry.next_us {
-            return false;
+            return once;
         }
         let periods = (now_us - entry.next_us) / period + 1;
         entry.next_us += periods * period;
@@ -170,9 +177,27 @@ impl StreamTable {
             *entry = Entry {
                 interval_us: interval,
                 next_us: now_us,
+                once: entry.once,
             };
         }
         Ok(())
+    }
+
+    /// Asks for one message of stream `id` at the next round, whatever its interval (off
+    /// too); false when `id` is not streamed.
+    pub fn request_once(&mut self, id: u32) -> bool {
+        match index_of(id).and_then(|i| self.entries.get_mut(i)) {
+            Some(entry) => {
+                entry.once = true;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// True when message `id` is one of [`STREAMS`].
+    pub fn is_streamed(id: u32) -> bool {
+        index_of(id).is_some()
     }
 
     /// MESSAGE_INTERVAL of message `id`: the interval in force, -1 off, 0 not streamed.

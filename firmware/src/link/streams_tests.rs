@@ -141,3 +141,47 @@ fn every_stream_of_the_table_is_sent() {
         assert!(sent.contains(&spec.id), "stream {} never sent", spec.id);
     }
 }
+
+/// MAV_CMD_REQUEST_MESSAGE of a streamed message (HOME_POSITION, which MAVSDK asks for until
+/// it has home; GLOBAL_POSITION_INT) is accepted and the message sent once with the next
+/// round, even while its stream is off; arming sends the new home at once.
+#[test]
+fn a_streamed_message_is_sent_once_on_request_and_home_when_it_moves() {
+    let mut v = vehicle();
+    run(&mut v, 0, 10);
+    let set = MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL;
+    let home_id = HOME_POSITION_DATA::ID;
+    v.receive(&command(set, home_id as f32, -1.0));
+    assert_eq!(intervals(&drain(&mut v)), [(home_id as u16, -1)]);
+    let homes = |m: &[MavMessage]| {
+        m.iter()
+            .filter(|x| matches!(x, MavMessage::HOME_POSITION(_)))
+            .count()
+    };
+    assert_eq!(homes(&run(&mut v, 10_000, 1000)), 0, "off");
+    let request = MavCmd::MAV_CMD_REQUEST_MESSAGE;
+    v.receive(&command(request, home_id as f32, 0.0));
+    assert_eq!(
+        acks(&drain(&mut v)),
+        [(request, MavResult::MAV_RESULT_ACCEPTED)]
+    );
+    let m = run(&mut v, 1_010_000, 1);
+    assert_eq!(homes(&m), 1, "sent with the next round");
+    assert_eq!(homes(&run(&mut v, 1_011_000, 1000)), 0, "once");
+
+    v.receive(&command(request, GLOBAL_POSITION_INT_DATA::ID as f32, 0.0));
+    assert_eq!(
+        acks(&drain(&mut v)),
+        [(request, MavResult::MAV_RESULT_ACCEPTED)]
+    );
+    let m = run(&mut v, 2_011_000, 1);
+    assert!(
+        m.iter()
+            .any(|x| matches!(x, MavMessage::GLOBAL_POSITION_INT(_)))
+    );
+
+    v.receive(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    drain(&mut v);
+    let m = run(&mut v, 2_012_000, 1);
+    assert_eq!(homes(&m), 1, "the new home at arming, its stream off");
+}

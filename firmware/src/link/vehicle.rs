@@ -42,9 +42,10 @@ use crate::geo::GeoOrigin;
 use crate::hal::{ActuatorFrame, SensorFrame};
 use core::fmt::Write as _;
 use shared::Medium;
+use shared::mavlink::MessageData as _;
 use shared::mavlink::aqwua::{
-    MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MavFrame, MavSeverity, MavType, MissionState,
-    POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
+    HOME_POSITION_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MavFrame, MavSeverity,
+    MavType, MissionState, POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
 };
 
 pub use super::streams::{HEARTBEAT_HZ, PLANNER_HZ, STATE_HZ, SYSTEM_HZ};
@@ -512,6 +513,9 @@ impl<P: FlightProgram> Vehicle<P> {
                             origin: self.origin,
                             home,
                         });
+                        // The new home at once (as PX4 sends it when it changes), not at the
+                        // stream's next 2 Hz slot.
+                        self.endpoint.send_stream_once(HOME_POSITION_DATA::ID);
                     }
                     self.report("armed");
                 }

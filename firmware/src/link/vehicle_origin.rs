@@ -82,6 +82,8 @@ impl<P: FlightProgram> Vehicle<P> {
             origin,
             home: self.home,
         });
+        // Home's global position moved with the origin: sent at once.
+        self.endpoint.send_stream_once(HOME_POSITION_DATA::ID);
     }
 
     /// SET_GPS_GLOBAL_ORIGIN: while disarmed the origin moves there, is persisted, and
