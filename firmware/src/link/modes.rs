@@ -212,20 +212,35 @@ fn small_whole(value: f32) -> Option<u8> {
     crate::math::whole_number(value, u32::from(u8::MAX)).map(|v| v as u8)
 }
 
+/// Smallest whole `custom_mode` DO_SET_MODE's param2 may carry: a main mode is below 256.
+const WHOLE_CUSTOM_MODE_MIN: u32 = 1 << 16;
+
 /// MAV_CMD_DO_SET_MODE: param1 the base mode (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED must be
-/// set: only custom modes are selected here), param2 the main mode, param3 the sub mode.
+/// set: only custom modes are selected here), then either param2 the main mode and param3
+/// the sub mode (PX4's way, what MAVSDK sends), or param2 the whole `custom_mode` as
+/// HEARTBEAT reports it and param3 0 (what pymavlink's `set_mode` and MAVProxy's
+/// `mode NUMBER` send for an autopilot that is not PX4). A main mode is below 256 and every
+/// whole `custom_mode` of this vehicle at least 2^16 with its reserved low 16 bits clear, so
+/// the two readings never meet.
 pub fn requested_mode(params: &[f32; 7]) -> Result<Command, ModeRefusal> {
     let [base, main, sub, ..] = *params;
     let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits();
-    let (Some(base), Some(main), Some(sub)) =
-        (small_whole(base), small_whole(main), small_whole(sub))
-    else {
+    let (Some(base), Some(sub)) = (small_whole(base), small_whole(sub)) else {
         return Err(ModeRefusal::Unknown);
     };
     if base & custom == 0 {
         return Err(ModeRefusal::Unknown);
     }
-    state_of_custom(custom_mode(main, sub))
+    let wanted = match (small_whole(main), crate::math::whole_number(main, u32::MAX)) {
+        (Some(main), _) => custom_mode(main, sub),
+        (None, Some(whole))
+            if sub == 0 && whole >= WHOLE_CUSTOM_MODE_MIN && whole & 0xFFFF == 0 =>
+        {
+            whole
+        }
+        _ => return Err(ModeRefusal::Unknown),
+    };
+    state_of_custom(wanted)
         .ok_or(ModeRefusal::Unknown)
         .and_then(command_of)
 }

@@ -203,6 +203,49 @@ fn modes_are_set_by_custom_and_standard_mode_and_refused_honestly() {
     assert_eq!(v.state(), FlightState::ReturnToStart);
 }
 
+/// DO_SET_MODE with the whole `custom_mode` in param2 (param3 0), as pymavlink's `set_mode`
+/// and MAVProxy's `mode NUMBER` send it for an autopilot that is not PX4: the same modes as
+/// main/sub, the same refusals; a number with reserved low bits, a sub mode beside it, or a
+/// number that is no mode is unsupported.
+#[test]
+fn the_whole_custom_mode_in_param2_selects_the_mode_too() {
+    let mut v = vehicle();
+    run(&mut v, 0, 500);
+    let set = MavCmd::MAV_CMD_DO_SET_MODE;
+    let whole = |state: FlightState| command3(set, [1.0, state as u32 as f32, 0.0]);
+    assert_eq!(
+        one_ack(&mut v, &whole(FlightState::Hold), set),
+        MavResult::MAV_RESULT_DENIED,
+        "disarmed"
+    );
+    let arm = command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0);
+    answer(&mut v, &arm);
+    upload_one_goal(&mut v, 3000);
+    for state in [
+        FlightState::Mission,
+        FlightState::Hold,
+        FlightState::ReturnToStart,
+    ] {
+        let (acks, m) = answer(&mut v, &whole(state));
+        assert_eq!(acks, [(set, MavResult::MAV_RESULT_ACCEPTED)], "{state:?}");
+        assert_eq!(v.state(), state);
+        assert_eq!(heartbeats(&m)[0].custom_mode, state as u32);
+    }
+    for params in [
+        [1.0, (FlightState::Hold as u32 | 0x100) as f32, 0.0],
+        [1.0, FlightState::Hold as u32 as f32, 3.0],
+        [1.0, 0x0904_0000 as f32, 0.0],
+        [0.0, FlightState::Hold as u32 as f32, 0.0],
+    ] {
+        assert_eq!(
+            one_ack(&mut v, &command3(set, params), set),
+            MavResult::MAV_RESULT_UNSUPPORTED,
+            "{params:?}"
+        );
+    }
+    assert_eq!(v.state(), FlightState::ReturnToStart);
+}
+
 /// MAV_CMD_DO_SET_MISSION_CURRENT: an item of the mission is accepted and followed by
 /// MISSION_CURRENT; one outside fails; -1 (reset jump counters) is unsupported; garbage is
 /// denied and counted.
