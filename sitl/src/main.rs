@@ -57,10 +57,12 @@ struct Common {
     /// udp:ADDR, tcp:ADDR or serial:PATH[:BAUD].
     #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
     link: LinkSpec,
-    /// Ground station UDP address (IP:PORT) the telemetry goes to, or `none`. Without it,
+    /// Ground station UDP address (IP:PORT) the telemetry goes to; `listen:IP:PORT` to bind
+    /// that address and answer the first ground station that sends to it (port 0: the
+    /// system picks one, printed as `gcs: listening on IP:PORT`); or `none`. Without it,
     /// telemetry goes to 127.0.0.1:14550 only at `--speed 1` or slower or with
     /// `--wait-for-gcs` (docs/architecture.md).
-    #[arg(long, value_parser = parse_gcs_address, value_name = "IP:PORT|none")]
+    #[arg(long, value_parser = parse_gcs_address, value_name = "IP:PORT|listen:IP:PORT|none")]
     gcs: Option<String>,
     /// Simulated seconds per wall-clock second (0.01 to 1000), or `max`.
     #[arg(long, value_parser = parse_speed, default_value = "max", value_name = "FACTOR|max")]
@@ -241,10 +243,12 @@ struct MissionLinkArgs {
     /// directly, no MAVLink, no tlog: the campaign's runner). qemu and serial are refused.
     #[arg(long, value_parser = LinkSpec::parse, default_value = "inproc")]
     link: LinkSpec,
-    /// Ground station UDP address (IP:PORT) the telemetry goes to, or `none`. Without it,
+    /// Ground station UDP address (IP:PORT) the telemetry goes to; `listen:IP:PORT` to bind
+    /// that address and answer the first ground station that sends to it (port 0: the
+    /// system picks one, printed as `gcs: listening on IP:PORT`); or `none`. Without it,
     /// telemetry goes to 127.0.0.1:14550 only at `--speed 1` or slower or with
     /// `--wait-for-gcs` (docs/architecture.md).
-    #[arg(long, value_parser = parse_gcs_address, value_name = "IP:PORT|none")]
+    #[arg(long, value_parser = parse_gcs_address, value_name = "IP:PORT|listen:IP:PORT|none")]
     gcs: Option<String>,
     /// Simulated seconds per wall-clock second (0.01 to 1000), or `max`.
     #[arg(long, value_parser = parse_speed, default_value = "max", value_name = "FACTOR|max")]

@@ -107,3 +107,63 @@ fn mission_takes_a_signing_key_like_maneuver() {
         .unwrap();
     assert_eq!(direct.status.code(), Some(2));
 }
+
+/// Polls `link` until `done` (given the foreign datagrams counted so far) holds: a bounded
+/// wait for datagrams to cross loopback, never a pacing.
+fn poll_until(
+    link: &mut sitl::link::GcsLink,
+    done: impl Fn(&sitl::link::GcsLink, u64) -> bool,
+) -> u64 {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    let mut splitter = sitl::link::FrameSplitter::default();
+    let mut foreign = 0;
+    while !done(link, foreign) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no datagram within 5 s"
+        );
+        foreign += link.poll(&mut splitter);
+    }
+    foreign
+}
+
+/// `--gcs listen:IP:PORT` (for a ground station that connects out, as MAVSDK's `udpout://`
+/// and MAVProxy's `udpout:` do): the simulator binds the address and keeps it, sends nothing
+/// until a ground station sends, then answers that first sender alone (others are dropped and
+/// counted); an address already taken is an error that names it.
+#[test]
+fn listening_the_simulator_answers_the_first_ground_station_that_sends() {
+    use sitl::link::{GcsLink, parse_gcs_address};
+    use std::net::UdpSocket;
+    assert_eq!(
+        parse_gcs_address("listen:127.0.0.1:0").as_deref(),
+        Ok("listen:127.0.0.1:0")
+    );
+    assert!(parse_gcs_address("listen:nowhere").is_err());
+    let mut link = GcsLink::new("listen:127.0.0.1:0").unwrap();
+    let local = link.listening_on().expect("listening");
+    assert_ne!(local.port(), 0, "the port the system picked");
+    assert_eq!(link.ground_station(), None);
+    let taken = GcsLink::new(&format!("listen:{local}")).unwrap_err();
+    assert!(taken.to_string().contains(&local.to_string()), "{taken}");
+
+    let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
+    gcs.set_read_timeout(Some(std::time::Duration::from_secs(5)))
+        .unwrap();
+    gcs.send_to(b"hello", local).unwrap();
+    poll_until(&mut link, |link, _| link.ground_station().is_some());
+    assert_eq!(link.ground_station(), Some(gcs.local_addr().unwrap()));
+    link.forward(b"telemetry");
+    let mut buffer = [0u8; 64];
+    let (n, from) = gcs.recv_from(&mut buffer).unwrap();
+    assert_eq!((&buffer[..n], from), (&b"telemetry"[..], local));
+
+    let other = UdpSocket::bind("127.0.0.1:0").unwrap();
+    other.send_to(b"intruder", local).unwrap();
+    assert_eq!(poll_until(&mut link, |_, foreign| foreign > 0), 1);
+    assert_eq!(
+        link.ground_station(),
+        Some(gcs.local_addr().unwrap()),
+        "the first sender stays"
+    );
+}

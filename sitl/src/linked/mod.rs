@@ -323,6 +323,12 @@ impl LinkedSimulation {
             .map(GcsLink::new)
             .transpose()
             .map_err(link_error)?;
+        if let Some(local) = gcs.as_ref().and_then(GcsLink::listening_on) {
+            // The port the system picked for `--gcs listen:IP:0`, for the ground station to
+            // connect out to (the socket is bound and stays so for the whole run).
+            println!("gcs: listening on {local}");
+            std::io::Write::flush(&mut std::io::stdout()).ok();
+        }
         let epoch_us = crate::link::tlog_epoch_us(options.speed, crate::link::wall_clock_unix_us());
         let tlog = options
             .tlog
