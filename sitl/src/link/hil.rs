@@ -23,11 +23,10 @@ use super::transport::{Transport, TransportError};
 use firmware::hal::{ActuatorFrame, SensorFrame};
 use firmware::link::frame::{FrameEncoder, FrameHeader, FrameLayout};
 use firmware::link::hil;
-use firmware::link::mission::{LOCAL_POSITION_SCALE, LocalWaypoint};
 use firmware::link::signing::{SecretKey, Signature, Signer};
 use firmware::link::{FlightProgram, Vehicle};
 use shared::mavlink::MessageData;
-use shared::mavlink::aqwua::{HIL_STATE_QUATERNION_DATA, MavMessage};
+use shared::mavlink::aqwua::{HIL_STATE_QUATERNION_DATA, MISSION_ITEM_INT_DATA, MavMessage};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -138,7 +137,8 @@ pub struct HilLink {
     inbox: Vec<MavMessage>,
     /// Latest signing timestamp seen on the firmware's frames.
     peer_timestamp: u64,
-    gcs_first_goal: Option<LocalWaypoint>,
+    /// The first item of the last mission a ground station uploaded through this link.
+    gcs_first_item: Option<MISSION_ITEM_INT_DATA>,
     /// Sensor time of the next ground truth frame, us.
     next_truth_us: u64,
 }
@@ -217,7 +217,7 @@ impl HilLink {
             counters: LockstepCounters::default(),
             inbox: Vec::new(),
             peer_timestamp: 0,
-            gcs_first_goal: None,
+            gcs_first_item: None,
             next_truth_us: 0,
         }
     }
@@ -265,9 +265,10 @@ impl HilLink {
         std::mem::take(&mut self.inbox)
     }
 
-    /// The first goal of the last mission a ground station uploaded through this link.
-    pub fn gcs_first_goal(&self) -> Option<[f64; 3]> {
-        self.gcs_first_goal.map(|w| w.position.map(f64::from))
+    /// The first item of the last mission a ground station uploaded through this link, as
+    /// sent (in its own frame: local, or global for the firmware to place).
+    pub fn gcs_first_item(&self) -> Option<&MISSION_ITEM_INT_DATA> {
+        self.gcs_first_item.as_ref()
     }
 
     /// Queues raw frames (e.g. from an onboard script acting as a ground station) to go to
@@ -341,13 +342,7 @@ impl HilLink {
             if let Some(MavMessage::MISSION_ITEM_INT(item)) = frame_message(f)
                 && item.seq == 0
             {
-                self.gcs_first_goal = Some(LocalWaypoint {
-                    position: [
-                        item.x as f32 / LOCAL_POSITION_SCALE,
-                        item.y as f32 / LOCAL_POSITION_SCALE,
-                        item.z,
-                    ],
-                });
+                self.gcs_first_item = Some(item);
             }
             if let Some(tlog) = &mut self.tlog {
                 tlog.record(now, f)?;

@@ -214,6 +214,10 @@ pub struct ScriptCounters {
 #[derive(Debug, Clone, Copy, Default)]
 struct Telemetry {
     custom_mode: Option<u32>,
+    /// The geodetic origin and home the firmware last reported (GPS_GLOBAL_ORIGIN,
+    /// HOME_POSITION): where it places a ground station's global-frame mission items.
+    origin: Option<firmware::geo::GeoOrigin>,
+    home: Option<firmware::link::global::Home>,
     position: Option<[f64; 3]>,
     attitude: Option<UnitQuaternion<f64>>,
     setpoint: Option<[[f64; 3]; 3]>,
@@ -485,6 +489,11 @@ impl LinkedSimulation {
     }
 
     fn absorb(&mut self) {
+        let global = |lat_e7, lon_e7, alt_mm| firmware::geo::GlobalPosition {
+            lat_e7,
+            lon_e7,
+            alt_mm,
+        };
         for message in self.link.take_received() {
             match message {
                 MavMessage::HEARTBEAT(h) => self.telemetry.custom_mode = Some(h.custom_mode),
@@ -508,6 +517,17 @@ impl LinkedSimulation {
                         f(t.vx, t.vy, t.vz),
                         f(t.afx, t.afy, t.afz),
                     ]);
+                }
+                MavMessage::GPS_GLOBAL_ORIGIN(o) => {
+                    self.telemetry.origin =
+                        firmware::geo::GeoOrigin::new(global(o.latitude, o.longitude, o.altitude))
+                            .ok();
+                }
+                MavMessage::HOME_POSITION(h) => {
+                    self.telemetry.home = Some(firmware::link::global::Home {
+                        ned_m: [h.x, h.y, h.z],
+                        global: global(h.latitude, h.longitude, h.altitude),
+                    });
                 }
                 MavMessage::AQWUA_RANGE_REQUEST(r) => self.range_requests.push(r),
                 MavMessage::AQWUA_PLANNER_STATUS(p) => self.telemetry.replans = p.replans,

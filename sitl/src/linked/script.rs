@@ -205,11 +205,28 @@ impl LinkedSimulation {
             let armed = self.hardware.armed;
             self.tick(armed)?;
             if self.telemetry.custom_mode == Some(FlightState::Mission as u32) {
-                return Ok(self.link.gcs_first_goal().unwrap_or(default_goal));
+                return match self.link.gcs_first_item() {
+                    Some(item) => self.local_goal(item),
+                    None => Ok(default_goal),
+                };
             }
         }
         Err(SimError::Link(format!(
             "no ground station started the mission within {limit_s} s"
         )))
+    }
+
+    /// The local goal of a ground station's mission item, placed as the firmware places it
+    /// (`firmware::link::global::item_target`) with the origin and home it reported: a
+    /// global-frame item is in degrees, not metres.
+    fn local_goal(&self, item: &MISSION_ITEM_INT_DATA) -> Result<[f64; 3], SimError> {
+        let origin = self.telemetry.origin.unwrap_or_default();
+        let home = self
+            .telemetry
+            .home
+            .unwrap_or_else(|| firmware::link::global::Home::origin(&origin));
+        firmware::link::global::item_target(&origin, &home, item.frame, item.x, item.y, item.z)
+            .map(|goal| goal.map(f64::from))
+            .map_err(|e| SimError::Link(format!("the ground station's first item: {e}")))
     }
 }
