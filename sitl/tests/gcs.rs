@@ -167,3 +167,128 @@ fn listening_the_simulator_answers_the_first_ground_station_that_sends() {
         "the first sender stays"
     );
 }
+
+/// A ground station on `socket` (blocking, with a read timeout): uploads one waypoint in
+/// MAV_FRAME_GLOBAL_RELATIVE_ALT (what MAVSDK and MAVProxy send) 36e-7 degree (0.40 m) north
+/// of the default origin, arms and starts the mission; panics after 30 s.
+fn global_mission_station(socket: std::net::UdpSocket) {
+    use firmware::link::frame::FrameEncoder;
+    use firmware::link::{AUTOPILOT_COMPONENT_ID, VEHICLE_SYSTEM_ID};
+    use shared::mavlink::aqwua::{
+        COMMAND_LONG_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavCmd, MavFrame, MavMessage,
+        MavResult,
+    };
+    use sitl::link::{FrameSplitter, frame_message};
+    let origin = firmware::geo::GeoOrigin::default().position();
+    let mut encoder = FrameEncoder::new(255, 190);
+    let command = |command, param1| COMMAND_LONG_DATA {
+        command,
+        param1,
+        target_system: VEHICLE_SYSTEM_ID,
+        target_component: AUTOPILOT_COMPONENT_ID,
+        ..COMMAND_LONG_DATA::DEFAULT
+    };
+    // Each step sent once, but arming: again at each HEARTBEAT until accepted.
+    let (mut counted, mut uploaded, mut armed) = (false, false, false);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let mut datagram = vec![0u8; 65_536];
+    loop {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no mission start in 30 s"
+        );
+        let Ok((n, simulator)) = socket.recv_from(&mut datagram) else {
+            continue;
+        };
+        let mut splitter = FrameSplitter::default();
+        splitter.push_datagram(&datagram[..n]);
+        while let Some(frame) = splitter.next_frame() {
+            let sent = match frame_message(&frame) {
+                Some(MavMessage::HEARTBEAT(_)) if !counted => {
+                    counted = true;
+                    encoder.send(&MISSION_COUNT_DATA {
+                        count: 1,
+                        target_system: VEHICLE_SYSTEM_ID,
+                        target_component: AUTOPILOT_COMPONENT_ID,
+                        ..MISSION_COUNT_DATA::DEFAULT
+                    })
+                }
+                Some(MavMessage::MISSION_REQUEST_INT(r)) if r.target_system == 255 => {
+                    encoder.send(&MISSION_ITEM_INT_DATA {
+                        x: origin.lat_e7 + 36,
+                        y: origin.lon_e7,
+                        z: 0.0,
+                        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+                        frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                        autocontinue: 1,
+                        target_system: VEHICLE_SYSTEM_ID,
+                        target_component: AUTOPILOT_COMPONENT_ID,
+                        ..MISSION_ITEM_INT_DATA::DEFAULT
+                    })
+                }
+                Some(MavMessage::MISSION_ACK(a)) if a.target_system == 255 => {
+                    uploaded = true;
+                    Ok(())
+                }
+                Some(MavMessage::HEARTBEAT(_)) if uploaded && !armed => {
+                    encoder.send(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0))
+                }
+                Some(MavMessage::COMMAND_ACK(a))
+                    if a.target_system == 255 && a.result == MavResult::MAV_RESULT_ACCEPTED =>
+                {
+                    match a.command {
+                        MavCmd::MAV_CMD_MISSION_START => return,
+                        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if !armed => {
+                            armed = true;
+                            encoder.send(&command(MavCmd::MAV_CMD_MISSION_START, 0.0))
+                        }
+                        _ => Ok(()),
+                    }
+                }
+                _ => Ok(()),
+            };
+            sent.unwrap();
+        }
+        if !encoder.pending().is_empty() {
+            socket.send_to(encoder.pending(), simulator).unwrap();
+            encoder.consume(encoder.pending().len());
+        }
+    }
+}
+
+/// `--wait-for-gcs` flies to the ground station's first item read in its own frame: a global
+/// one (degrees, as MAVSDK's mission plugin and MAVProxy's `wp load` send) is placed where the
+/// firmware places it, 0.40 m north, not read as metres (it was -35363 m).
+#[test]
+fn the_first_item_of_a_global_mission_is_the_goal_in_metres() {
+    use sitl::link::LinkSpec;
+    use sitl::linked::{LinkOptions, LinkedSimulation};
+    let (config, initial) = common::world_at_rest(
+        sitl::maneuver::World::OpenAir,
+        [0.0; 3],
+        firmware::params::FlightParams::default(),
+        1,
+    );
+    let (socket, address) = common::ground_station();
+    socket
+        .set_read_timeout(Some(std::time::Duration::from_millis(100)))
+        .unwrap();
+    let options = LinkOptions {
+        link: LinkSpec::InProcess,
+        gcs: Some(address),
+        tlog: None,
+        state_csv: None,
+        speed: None,
+        signing_key: None,
+        storage: None,
+        trusted_link: false,
+    };
+    let mut sim = LinkedSimulation::open(&config, initial, &options).unwrap();
+    let station = std::thread::spawn(move || global_mission_station(socket));
+    let goal = sim.wait_for_mission_start([9.0, 9.0, 9.0], 120.0).unwrap();
+    station.join().unwrap();
+    assert!(
+        (goal[0] - 0.40).abs() < 0.01 && goal[1].abs() < 1e-6 && goal[2].abs() < 0.01,
+        "{goal:?}"
+    );
+}
