@@ -6,7 +6,8 @@
 #   - qemu-system-arm and socat from Debian's packages (when root or in CI);
 #   - Slurm (slurmctld, slurmd, slurm-client) and munge from Debian's packages (when root or in
 #     CI) for the test of deploy/slurm/ (tools/tests/slurm.rs), which starts a one-node cluster;
-#   - pymavlink in a venv under target/pyenv (created by the tests that use it);
+#   - pymavlink, MAVSDK and MAVProxy (pinned, from PyPI) in a venv under target/pyenv (created
+#     by the tests that use them, sitl/tests/common/python.rs);
 #   - cargo-fuzz (cargo install) for the bounded fuzz runs;
 # then builds the firmware for the Cortex-M4F, the QEMU board binaries, runs every host test and
 # a short run of each fuzz target (cargo-fuzz, installed when missing).

@@ -1,53 +1,16 @@
 //! Interoperability with pymavlink: the `.tlog` reads back with `mavutil`, and a pymavlink
 //! ground station (tests/python/gcs_session.py) flies a session against `sitl maneuver`.
-//! The Python environment is made under `target/pyenv` on first use (pymavlink from PyPI).
+//! The Python environment is made under `target/pyenv` on first use (`common::python`).
 
 mod common;
 
+use common::python::{lines_of, python, text_of, workspace};
 use common::{READY_TIMEOUT, TestDir};
 use shared::mavlink::Message;
 use sitl::link::{TLOG_EPOCH_US, TlogReader, frame_message};
-use std::io::{BufRead, Read};
-use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::OnceLock;
-use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::sync::mpsc::RecvTimeoutError;
 use std::time::{Duration, Instant};
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// The venv's python, created once per test binary.
-fn python() -> PathBuf {
-    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
-    PYTHON
-        .get_or_init(|| {
-            let env = workspace().join("target/pyenv");
-            let python = env.join("bin/python");
-            if !python.exists() {
-                let made = Command::new("python3")
-                    .args(["-m", "venv"])
-                    .arg(&env)
-                    .status()
-                    .unwrap_or_else(|e| panic!("python3 is required for the pymavlink tests: {e}"));
-                assert!(made.success(), "python3 -m venv {} failed", env.display());
-            }
-            let check = Command::new(&python)
-                .args(["-c", "import pymavlink"])
-                .status()
-                .unwrap();
-            if !check.success() {
-                let pip = Command::new(env.join("bin/pip"))
-                    .args(["install", "-q", "pymavlink==2.4.50"])
-                    .status()
-                    .unwrap();
-                assert!(pip.success(), "pip install pymavlink==2.4.50 failed");
-            }
-            python
-        })
-        .clone()
-}
 
 /// Message names in a tlog, read by this crate: (timestamps, names), the AQWUA messages
 /// named `UNKNOWN_<id>` as pymavlink's common set names them.
@@ -154,31 +117,6 @@ print(' '.join(sorted(types)))
 
 /// Longest a ground station session may take (its own waits are bounded, 20 s each).
 const SESSION_TIMEOUT: Duration = Duration::from_secs(120);
-
-/// The lines `source` prints, as they come; the channel closes at its end.
-fn lines_of(source: impl Read + Send + 'static) -> Receiver<String> {
-    let (tx, rx) = channel();
-    std::thread::spawn(move || {
-        for line in std::io::BufReader::new(source)
-            .lines()
-            .map_while(Result::ok)
-        {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    rx
-}
-
-/// All that `source` prints, read to its end in a thread (a full pipe never blocks the writer).
-fn text_of(mut source: impl Read + Send + 'static) -> std::thread::JoinHandle<String> {
-    std::thread::spawn(move || {
-        let mut text = String::new();
-        source.read_to_string(&mut text).ok();
-        text
-    })
-}
 
 /// Runs `tests/python/<script> 0 <script_args>` (the script binds a port the system picks and
 /// prints `LISTENING <port>`), then `sitl maneuver --wait-for-gcs` in air (plus `sitl_args`)

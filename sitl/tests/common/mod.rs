@@ -4,6 +4,8 @@
 // Each test binary uses some of these helpers.
 #![allow(dead_code)]
 
+pub mod python;
+
 use sitl::link::{FrameSplitter, Udp, frame_message};
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
