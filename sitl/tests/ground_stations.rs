@@ -73,11 +73,16 @@ fn session(script: &str, args: impl Fn(&Path) -> Vec<String>) -> (String, Vec<u8
     let dir = TestDir::new(&format!("ground-stations-{script}"));
     let tlog = dir.join("run.tlog");
     let (mut sitl, _sitl_lines, port) = listening_sitl(&dir, &tlog);
+    // HOME (and the XDG directories) in the test's directory: MAVSDK keeps a cache in
+    // ~/.cache/mavsdk, MAVProxy ~/.mavproxy, ~/.tilecache and matplotlib's ~/.config.
     let mut client = Command::new(python())
         .arg(workspace().join("tests/python").join(script))
         .arg(port.to_string())
         .args(args(dir.path()))
         .current_dir(dir.path())
+        .env("HOME", dir.path())
+        .env("XDG_CACHE_HOME", dir.join(".cache"))
+        .env("XDG_CONFIG_HOME", dir.join(".config"))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
