@@ -8,7 +8,7 @@
 //! - [`params`], [`command`], [`mission`]: the parameter, command (COMMAND_LONG and
 //!   COMMAND_INT) and mission protocols;
 //! - [`discovery`]: PING, TIMESYNC, the MAVFTP NAK, AUTOPILOT_VERSION and PROTOCOL_VERSION
-//!   (MAV_CMD_REQUEST_MESSAGE);
+//!   (MAV_CMD_REQUEST_MESSAGE, which also asks for one message of any stream);
 //! - [`modes`]: the flight modes (custom modes in PX4's layout, the standard modes,
 //!   AVAILABLE_MODES, CURRENT_MODE) and the mode requests (DO_SET_MODE, SET_MODE,
 //!   DO_SET_STANDARD_MODE);
@@ -20,7 +20,7 @@
 //! - [`hil`]: HIL_SENSOR (+ AQWUA_DEPTH, ODOMETRY, AQWUA_POWER, AQWUA_RANGE_SCAN) to a
 //!   sensor frame and rotor commands to HIL_ACTUATOR_CONTROLS, in lockstep;
 //! - [`streams`]: the telemetry streams' rates (MAV_CMD_SET_MESSAGE_INTERVAL,
-//!   MAV_CMD_GET_MESSAGE_INTERVAL, MESSAGE_INTERVAL);
+//!   MAV_CMD_GET_MESSAGE_INTERVAL, MESSAGE_INTERVAL) and the messages asked for once;
 //! - [`flight_params`]: the flight stack's gains as a [`ParameterTable`];
 //! - [`signing`]: MAVLink 2 message signing (see "Signing" below);
 //! - [`vehicle`]: [`Vehicle`], a [`FlightProgram`] (the flight stack alone, or the cave
