@@ -135,6 +135,19 @@ fn tlog_messages(bytes: &[u8]) -> Vec<(u8, MavMessage)> {
     messages
 }
 
+/// The vehicle's COMMAND_ACKs to the ground station `system` in a tlog: command and result.
+fn acks_to(tlog: &[u8], system: u8) -> Vec<(MavCmd, MavResult)> {
+    tlog_messages(tlog)
+        .into_iter()
+        .filter_map(|(from, m)| match m {
+            MavMessage::COMMAND_ACK(a) if from == 1 && a.target_system == system => {
+                Some((a.command, a.result))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
 /// The line of `text` that starts with `prefix`, without it.
 fn line_after<'a>(text: &'a str, prefix: &str) -> &'a str {
     text.lines()
@@ -172,15 +185,7 @@ fn mavsdk_flies_a_global_mission_and_returns() {
         line_after(&text, "modes: "),
         "READY HOLD MISSION HOLD RETURN_TO_LAUNCH HOLD"
     );
-    let acks: Vec<(MavCmd, MavResult)> = tlog_messages(&tlog)
-        .into_iter()
-        .filter_map(|(from, m)| match m {
-            MavMessage::COMMAND_ACK(a) if from == 1 && a.target_system == MAVSDK_SYSTEM => {
-                Some((a.command, a.result))
-            }
-            _ => None,
-        })
-        .collect();
+    let acks = acks_to(&tlog, MAVSDK_SYSTEM);
     for command in [
         MavCmd::MAV_CMD_REQUEST_MESSAGE,
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
@@ -200,8 +205,8 @@ fn mavsdk_flies_a_global_mission_and_returns() {
 
 /// MAVProxy, given its commands one at a time: the whole parameter list through the
 /// parameter protocol right after the vehicle NAKed its MAVFTP requests (each answered, none
-/// repeated), a global mission loaded from a file and listed back in degrees, the modes by
-/// name (aliases of the custom-mode numbers), and `link` without loss.
+/// repeated), a global mission loaded from a file and listed back in degrees, arming and the
+/// modes by name (aliases of the custom-mode numbers) accepted, and `link` without loss.
 #[test]
 fn mavproxy_lists_parameters_and_waypoints_changes_modes_and_loses_nothing() {
     let (text, tlog) = session("mavproxy_session.py", |dir| vec![dir.display().to_string()]);
@@ -223,6 +228,22 @@ fn mavproxy_lists_parameters_and_waypoints_changes_modes_and_loses_nothing() {
     assert!(
         line_after(&text, "link: ").ends_with(" packets, 0 lost, 0.0% loss"),
         "{text}"
+    );
+    // Arming and the three mode changes, all accepted.
+    let acks = acks_to(&tlog, MAVPROXY_SYSTEM);
+    assert_eq!(
+        acks.iter().map(|(c, _)| *c).collect::<Vec<_>>(),
+        [
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            MavCmd::MAV_CMD_DO_SET_MODE
+        ]
+    );
+    assert!(
+        acks.iter()
+            .all(|(_, r)| *r == MavResult::MAV_RESULT_ACCEPTED),
+        "{acks:?}"
     );
     // Up to its PARAM_REQUEST_LIST: MAVProxy's FTP requests, each NAKed before the next.
     let mut ftp = Vec::new();
