@@ -85,6 +85,8 @@ impl<P: FlightProgram> Vehicle<P> {
             origin,
             home: self.home,
         });
+        // Home's global position moved with the origin: sent at once.
+        self.endpoint.send_stream_once(HOME_POSITION_DATA::ID);
     }
 
     /// SET_GPS_GLOBAL_ORIGIN: as [`Self::move_origin`], a refusal said in a STATUSTEXT.
@@ -163,10 +165,13 @@ impl<P: FlightProgram> Vehicle<P> {
         CommandDecision::Accepted
     }
 
-    /// Home at the vehicle's position (at arming; a position beyond the map keeps the old).
+    /// Home at the vehicle's position (at arming; a position beyond the map keeps the old),
+    /// and HOME_POSITION with the next telemetry round (as PX4 sends it when it changes), not
+    /// at the stream's next 2 Hz slot.
     pub(super) fn move_home_here(&mut self) {
         if let Ok(home) = global::Home::at(&self.origin, self.snapshot().position) {
             self.set_home_point(home);
+            self.endpoint.send_stream_once(HOME_POSITION_DATA::ID);
         }
     }
 
