@@ -350,7 +350,11 @@ fn the_soak_s_mission_136_with_the_imu_frozen_for_14_6_s_in_air_reaches_its_goal
         problem: shared::Medium::Air,
         vehicle: Vehicle::Air,
     };
-    for window in ["stale:imu@20.1+14.6", "stale:imu@20.05+14.6", "stale:imu@20.15+14.6"] {
+    for window in [
+        "stale:imu@20.1+14.6",
+        "stale:imu@20.05+14.6",
+        "stale:imu@20.15+14.6",
+    ] {
         let options = MissionOptions {
             faults: sitl::faults::FaultPlan::parse(&[window]).unwrap(),
             ..MissionOptions::default()
@@ -362,6 +366,9 @@ fn the_soak_s_mission_136_with_the_imu_frozen_for_14_6_s_in_air_reaches_its_goal
             "{window}: {:?}",
             flown.result
         );
-        assert!(flown.result.duration_s > 35.0, "{window}: the window closed in flight");
+        assert!(
+            flown.result.duration_s > 35.0,
+            "{window}: the window closed in flight"
+        );
     }
 }
